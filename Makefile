@@ -1,0 +1,32 @@
+# Two commands on a fresh machine: `make demo` and `make test`. Both create .venv when it is
+# missing or older than pyproject.toml.
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed-stamp
+DEMO   ?= stores/demo
+
+.PHONY: venv test demo bench clean
+
+$(STAMP): pyproject.toml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]'
+	@touch $(STAMP)
+
+venv: $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest
+
+demo: $(STAMP)
+	rm -rf $(DEMO)
+	$(VENV)/bin/crustflow simulate $(DEMO)/incoming --cruise DEMO01 --dives 2 --minutes 3 --decimate 4 --labels --seed 1
+	$(VENV)/bin/crustflow ingest $(DEMO)/incoming/DEMO01 --store $(DEMO)/DEMO01.zarr
+	$(VENV)/bin/crustflow status --store $(DEMO)/DEMO01.zarr
+
+bench: $(STAMP)
+	$(PY) -m benchmarks
+
+clean:
+	rm -rf $(VENV) .pytest_cache

@@ -1,0 +1,107 @@
+"""The ``crustflow`` command line."""
+from __future__ import annotations
+
+import datetime
+import json
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from . import __version__
+from .errors import CrustflowError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="Maps and inventories of cobalt-rich manganese crust from AUV/ROV survey data.")
+console = Console()
+err_console = Console(stderr=True)
+
+
+def _version(value: bool) -> None:
+    if value:
+        console.print(f"crustflow {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def main(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                      help="Print the version and exit.")) -> None:
+    """crustflow: ingest ship data, classify the seafloor, measure crust thickness, estimate tonnes."""
+
+
+def _fail(exc: Exception) -> None:
+    err_console.print(f"[bold red]error:[/] {exc}", highlight=False)
+    raise typer.Exit(code=2)
+
+
+@app.command()
+def ingest(incoming: Path = typer.Argument(..., help="A cruise folder, or a folder of cruise folders."),
+           store: Path = typer.Option(Path("stores/cruise.zarr"), "--store",
+                                      help="Store of the cruise (for a folder of cruises: folder of stores <cruise>.zarr)."),
+           settle: float = typer.Option(2.0, help="Seconds a file must be unmodified before it is read (dives without COMPLETE)."),
+           wait: float = typer.Option(0.0, help="Seconds to wait for another ingest holding the store's lock."),
+           as_json: bool = typer.Option(False, "--json", help="Print the report as JSON.")) -> None:
+    """Ingest new and corrected ship files into the cruise store (safe to rerun, safe to kill)."""
+    from .io.ingest import ingest as run_ingest
+
+    def progress(event: str, dive: str, name: str, detail: str) -> None:
+        if not as_json:
+            colour = {"ingested": "green", "pending": "yellow", "quarantined": "red"}[event]
+            console.print(f"[{colour}]{event:>11}[/] {dive + '/' if dive else ''}{name}  {detail}", highlight=False)
+
+    try:
+        reports = run_ingest(incoming, store, settle_s=settle, wait_s=wait, progress=progress)
+    except CrustflowError as exc:
+        _fail(exc)
+    if as_json:
+        console.print_json(json.dumps([r.as_dict() for r in reports]))
+        return
+    for r in reports:
+        console.print(f"{r.store}: {len(r.ingested)} ingested ({len(r.replaced)} replaced), {r.unchanged} unchanged, "
+                      f"{len(r.pending)} pending, {len(r.quarantined)} quarantined", highlight=False)
+
+
+def _time(t: float | None) -> str:
+    if t is None:
+        return "-"
+    return datetime.datetime.fromtimestamp(t, datetime.timezone.utc).strftime("%Y-%m-%d %H:%M:%S")
+
+
+@app.command()
+def status(store: Path = typer.Option(Path("stores/cruise.zarr"), "--store", help="The cruise store."),
+           as_json: bool = typer.Option(False, "--json", help="Print the same facts as JSON.")) -> None:
+    """Per dive: files ingested / pending / quarantined, pings, points, time span, track length, sections."""
+    from .io.store import CruiseStore
+    from .status import store_status
+
+    try:
+        facts = store_status(CruiseStore(store))
+    except CrustflowError as exc:
+        _fail(exc)
+    if as_json:
+        console.print_json(json.dumps(facts))
+        return
+    table = Table(title=f"cruise {facts['cruise']}  ({facts['crs']}, config {facts['config_hash']}, "
+                        f"{facts['samples']} samples)")
+    for column in ("dive", "complete", "files ok/pend/quar", "points", "pings", "start (UTC)", "end (UTC)",
+                   "track m", "sections"):
+        table.add_column(column, justify="right" if column not in ("dive",) else "left")
+    for d in facts["dives"]:
+        table.add_row(d["dive"], "yes" if d["complete"] else "no",
+                      f"{d['files_ingested']}/{d['files_pending']}/{d['files_quarantined']}",
+                      f"{d['points']:,}", f"{d['pings']:,}", _time(d["t_start"]), _time(d["t_end"]),
+                      "-" if d["track_length_m"] is None else f"{d['track_length_m']:.1f}", str(d["sections"]))
+    console.print(table)
+    for d in facts["dives"]:
+        for name, reason in d["pending"].items():
+            console.print(f"[yellow]pending[/] {d['dive']}/{name}: {reason}", highlight=False)
+        for name, reason in d["quarantined"].items():
+            console.print(f"[red]quarantined[/] {d['dive']}/{name}: {reason}", highlight=False)
+    for name, reason in {**facts["cruise_pending"], **facts["cruise_quarantined"]}.items():
+        console.print(f"[red]cruise file[/] {name}: {reason}", highlight=False)
+
+
+if __name__ == "__main__":
+    app()

@@ -1,0 +1,141 @@
+"""Every constant of the method in one typed, validated, hashable object.
+
+The defaults are those of ``shared/spec/method.md`` (§0 and the stage
+sections); a cruise overrides them in the ``[constants]`` table of its
+``cruise.toml``.  Every result written by crustflow carries
+:meth:`Config.as_record` (the values and their hash).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import tomllib
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from .errors import ConfigError
+
+_PositiveFloat = Field(gt=0)
+
+
+class Config(BaseModel):
+    """Constants of the crustflow method (SI units unless the name says otherwise)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True)
+
+    # --- §0 constants -------------------------------------------------------
+    cell_size_m: float = Field(0.10, gt=0, le=1.0, description="visual cell size (thesis 3.2)")
+    section_length_m: float = Field(10.0, ge=1.0, le=1000.0, description="along-track section length (thesis 3.1)")
+    sound_speed_crust_m_s: float = Field(2932.0, ge=1000.0, le=6000.0, description="thesis 3.3, 3.5")
+    sound_speed_crust_sd_m_s: float = Field(179.0, ge=0.0, le=1000.0, description="1 sigma, thesis 3.5")
+    sound_speed_water_m_s: float = Field(1500.0, ge=1400.0, le=1600.0, description="default when dive.toml gives none")
+    attenuation_db_cm: float = Field(1.266, ge=0.0, le=10.0, description="crust attenuation, thesis 3.3")
+    density_kg_m3: float = Field(1920.0, ge=500.0, le=5000.0, description="crust density, thesis 3.5")
+    density_sd_kg_m3: float = Field(36.0, ge=0.0, le=1000.0, description="1 sigma, thesis 3.5")
+    sample_rate_hz: float = Field(2.0e6, gt=0, le=1e8, description="probe ADC rate, thesis 3.3")
+    samples_per_ping: int = Field(8192, ge=256, le=1 << 20, description="record length")
+    ping_rate_hz: float = Field(20.0, gt=0, le=1000.0, description="pings per second")
+    csd_band_low_hz: float = Field(70.0e3, gt=0, description="CSD band, thesis 3.3")
+    csd_band_high_hz: float = Field(300.0e3, gt=0, description="CSD band, thesis 3.3")
+    window_of_influence_m: float = Field(1.0, gt=0, le=20.0, description="d_th; not in the thesis: our choice")
+    area_error_pct: float = Field(9.17, ge=0, le=100, description="mapped-area error, thesis 3.5")
+    cover_error_pct: float = Field(10.0, ge=0, le=100, description="cover error, thesis 3.5")
+
+    # --- §1 cells and features ---------------------------------------------
+    min_points_per_cell: int = Field(50, ge=3, le=100000)
+    map_cell_size_m: float = Field(0.5, gt=0, le=10.0, description="coarse map grid (method §4)")
+
+    # --- §2 classifier -----------------------------------------------------
+    crust_class_weight: float = Field(2.0, gt=0, le=100.0)
+    train_cells: int = Field(5000, ge=10)
+    test_cells: int = Field(5000, ge=10)
+
+    # --- §3 thickness ---------------------------------------------------------
+    csd_x_shift: int = Field(2, ge=1, le=64, description="samples between CSD outputs")
+    roi_samples: int = Field(1000, ge=64, le=1 << 20, description="CSD region of interest around the first echo")
+    pulse_length_s: float = Field(20e-6, gt=0, le=1e-3)
+    closing_rows: int = Field(11, ge=1, le=201)
+    closing_pings: int = Field(6, ge=1, le=201)
+    min_run_mm: float = Field(7.5, ge=0, le=100)
+    median_filter_mm: float = Field(5.0, ge=0, le=100)
+    hough_min_length_m: float = Field(0.6, gt=0, le=100)
+    hough_max_gap_m: float = Field(0.1, ge=0, le=100)
+    trace_step_m: float = Field(0.01, gt=0, le=1.0, description="horizontal resampling of the spatial frame")
+    peak_search_px: int = Field(3, ge=0, le=50)
+    thickness_min_mm: float = Field(10.0, ge=0, le=1000)
+    thickness_max_mm: float = Field(300.0, gt=0, le=2000)
+
+    # --- §4-6 fusion, uncertainty, validation -------------------------------
+    fusion_weights: Literal["normalised", "thesis"] = "normalised"
+    error_combine: Literal["linear", "rss"] = "linear"
+    sample_radius_m: float = Field(10.0, gt=0, le=1000)
+    simulated_sampling_repeats: int = Field(50, ge=1, le=100000)
+
+    @model_validator(mode="after")
+    def _check_ranges(self) -> "Config":
+        if self.csd_band_low_hz >= self.csd_band_high_hz:
+            raise ValueError("csd_band_low_hz must be below csd_band_high_hz")
+        if self.csd_band_high_hz > self.sample_rate_hz / 2:
+            raise ValueError("csd_band_high_hz must be below the Nyquist frequency sample_rate_hz / 2")
+        if self.thickness_min_mm >= self.thickness_max_mm:
+            raise ValueError("thickness_min_mm must be below thickness_max_mm")
+        if self.map_cell_size_m < self.cell_size_m:
+            raise ValueError("map_cell_size_m must not be finer than cell_size_m")
+        return self
+
+    # --- derived ------------------------------------------------------------
+    @property
+    def thickness_error_pct(self) -> float:
+        """Relative thickness error = relative crust sound-speed error (thesis 3.5)."""
+        return 100.0 * self.sound_speed_crust_sd_m_s / self.sound_speed_crust_m_s
+
+    @property
+    def density_error_pct(self) -> float:
+        return 100.0 * self.density_sd_kg_m3 / self.density_kg_m3
+
+    # --- construction -------------------------------------------------------
+    @classmethod
+    def from_mapping(cls, values: dict[str, Any] | None, *, source: str = "constants") -> "Config":
+        """Build a config from overrides; unknown keys and bad values raise :class:`ConfigError`."""
+        try:
+            return cls(**(values or {}))
+        except ValidationError as exc:
+            problems = "; ".join(
+                f"{'.'.join(str(p) for p in err['loc']) or 'constants'}: {err['msg']}"
+                + (f" (got {err['input']!r})" if err["type"] != "missing" and err["loc"] else "")
+                for err in exc.errors()
+            )
+            raise ConfigError(f"{source}: {problems}") from None
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> "Config":
+        """Read the ``[constants]`` table of a ``cruise.toml`` (defaults where absent)."""
+        path = Path(path)
+        try:
+            doc = tomllib.loads(path.read_text())
+        except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"{path}: cannot read TOML: {exc}") from None
+        constants = doc.get("constants", {})
+        if not isinstance(constants, dict):
+            raise ConfigError(f"{path}: [constants] must be a table")
+        return cls.from_mapping(constants, source=f"{path} [constants]")
+
+    def values(self) -> dict[str, Any]:
+        return self.model_dump()
+
+    def config_hash(self) -> str:
+        """SHA-256 (hex, 16 chars) of the canonical JSON of every value."""
+        canonical = json.dumps(self.values(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(canonical.encode()).hexdigest()[:16]
+
+    def as_record(self) -> dict[str, Any]:
+        """What every result stores: the values and their hash."""
+        return {"config_hash": self.config_hash(), "config": self.values()}
+
+    def __hash__(self) -> int:  # pydantic frozen models hash fields; make it the content hash
+        return int(self.config_hash(), 16)
+
+
+DEFAULT = Config()

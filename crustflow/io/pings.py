@@ -1,0 +1,110 @@
+"""Acoustic ping files (``pings/*.nc``, NetCDF4/HDF5)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..config import Config
+from ..errors import InputError
+from .tables import check_increasing
+
+GIMBAL_LIMITS_DEG = {"gimbal_roll": 15.0, "gimbal_pitch": 45.0}
+
+
+def default_pulse(sample_rate_hz: float, frequency_hz: float, length_s: float = 20e-6, decay_s: float = 4e-6) -> np.ndarray:
+    """The reference waveform when a file has no ``pulse``: ``exp(-t/4us) sin(2 pi f t)``, 0 <= t < 20 us."""
+    t = np.arange(int(round(length_s * sample_rate_hz))) / sample_rate_hz
+    return (np.exp(-t / decay_s) * np.sin(2 * np.pi * frequency_hz * t)).astype(np.float32)
+
+
+@dataclass
+class PingFile:
+    time: np.ndarray                    # (ping,) float64 transmit time, s since epoch
+    amplitude: np.ndarray               # (ping, sample) int16 ADC counts
+    gimbal_roll: np.ndarray             # (ping,) float32 deg
+    gimbal_pitch: np.ndarray            # (ping,) float32 deg
+    sample_rate_hz: float
+    record_delay_s: float
+    pulse_frequency_hz: float
+    pulse: np.ndarray | None = field(default=None)   # (pulse_sample,) float32
+
+    def __len__(self) -> int:
+        return len(self.time)
+
+
+def _attr(attrs, name: str, path: Path, default: float | None = None) -> float:
+    if name not in attrs:
+        if default is not None:
+            return default
+        raise InputError(path, f"attribute {name!r}", "expected this global attribute")
+    value = np.asarray(attrs[name]).ravel()
+    if value.size != 1 or not np.issubdtype(value.dtype, np.number) or not np.isfinite(value[0]):
+        raise InputError(path, f"attribute {name!r}", f"expected one finite number, got {attrs[name]!r}")
+    return float(value[0])
+
+
+def read_pings(path: str | Path, config: Config | None = None) -> PingFile:
+    """Read and validate a ping file against the format and the dive's sample rate and record length."""
+    import h5netcdf
+
+    config = config or Config()
+    path = Path(path)
+    try:
+        handle = h5netcdf.File(path, "r")
+    except (OSError, ValueError, KeyError) as exc:
+        raise InputError(path, "file", f"expected a complete NetCDF4/HDF5 file ({type(exc).__name__}: {exc})") from None
+    try:
+        with handle as nc:
+            for dim in ("ping", "sample"):
+                if dim not in nc.dimensions:
+                    raise InputError(path, f"dimension {dim!r}", f"expected this dimension; file has {list(nc.dimensions)}")
+            wanted = {"time": (("ping",), "f8"), "amplitude": (("ping", "sample"), "i2"),
+                      "gimbal_roll": (("ping",), "f4"), "gimbal_pitch": (("ping",), "f4")}
+            arrays = {}
+            for name, (dims, dtype) in wanted.items():
+                if name not in nc.variables:
+                    raise InputError(path, f"variable {name!r}", f"expected this variable; file has {list(nc.variables)}")
+                var = nc.variables[name]
+                if tuple(var.dimensions) != dims:
+                    raise InputError(path, f"variable {name!r}", f"expected dimensions {dims}, got {tuple(var.dimensions)}")
+                if var.dtype != np.dtype(dtype):
+                    raise InputError(path, f"variable {name!r}", f"expected dtype {np.dtype(dtype)}, got {var.dtype}")
+                arrays[name] = np.asarray(var[...])
+            pulse = None
+            if "pulse" in nc.variables:
+                pulse = np.asarray(nc.variables["pulse"][...], dtype=np.float32)
+                if pulse.ndim != 1 or pulse.size < 2 or not np.isfinite(pulse).all():
+                    raise InputError(path, "variable 'pulse'", "expected a finite 1-D waveform of at least 2 samples")
+            rate = _attr(nc.attrs, "sample_rate_hz", path)
+            delay = _attr(nc.attrs, "record_delay_s", path, default=0.0)
+            frequency = _attr(nc.attrs, "pulse_frequency_hz", path)
+    except InputError:
+        raise
+    except (OSError, ValueError, KeyError, RuntimeError) as exc:  # truncated datasets fail on read
+        raise InputError(path, "file", f"expected a complete NetCDF4/HDF5 file ({type(exc).__name__}: {exc})") from None
+
+    if abs(rate - config.sample_rate_hz) > 1e-6 * config.sample_rate_hz:
+        raise InputError(path, "attribute 'sample_rate_hz'", f"expected {config.sample_rate_hz:g} Hz (the dive's), got {rate:g}")
+    if arrays["amplitude"].shape[1] != config.samples_per_ping:
+        raise InputError(path, "dimension 'sample'", f"expected {config.samples_per_ping} samples per ping, got {arrays['amplitude'].shape[1]}")
+    if len(arrays["time"]) == 0:
+        raise InputError(path, "dimension 'ping'", "expected at least one ping, got none")
+    if not 0 < frequency < rate / 2:
+        raise InputError(path, "attribute 'pulse_frequency_hz'", f"expected a frequency below Nyquist ({rate / 2:g} Hz), got {frequency:g}")
+    if delay < 0:
+        raise InputError(path, "attribute 'record_delay_s'", f"expected a delay >= 0 s, got {delay}")
+    for name in ("time", "gimbal_roll", "gimbal_pitch"):
+        bad = ~np.isfinite(arrays[name])
+        if bad.any():
+            raise InputError(path, f"variable {name!r}, ping {int(np.argmax(bad))}", "expected a finite value (NaN in a required field)")
+    check_increasing(arrays["time"], path, "variable 'time'", row_offset=0, unit="ping")
+    for name, limit in GIMBAL_LIMITS_DEG.items():
+        bad = np.abs(arrays[name]) > limit + 1e-3
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise InputError(path, f"variable {name!r}, ping {i}", f"expected degrees within ±{limit:g}, got {arrays[name][i]}")
+    return PingFile(time=arrays["time"], amplitude=arrays["amplitude"], gimbal_roll=arrays["gimbal_roll"],
+                    gimbal_pitch=arrays["gimbal_pitch"], sample_rate_hz=rate, record_delay_s=delay,
+                    pulse_frequency_hz=frequency, pulse=pulse)

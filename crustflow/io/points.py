@@ -1,0 +1,109 @@
+"""Point-cloud tiles: binary PLY and LAS/LAZ 1.4 (point formats 7 and 8)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+
+# GPS epoch (1980-01-06) to Unix epoch, less the 18 leap seconds; adjusted
+# standard GPS time is GPS seconds minus 1e9 (formats.md).
+GPS_ADJUSTED_TO_UNIX_S = 1e9 + 315964800.0 - 18.0
+
+
+@dataclass
+class PointTile:
+    """One tile of colour points; ``time`` is ``None`` where the file has none."""
+
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    red: np.ndarray
+    green: np.ndarray
+    blue: np.ndarray
+    time: np.ndarray | None
+
+    def __len__(self) -> int:
+        return len(self.x)
+
+
+def _check_values(path: Path, tile: PointTile) -> PointTile:
+    if len(tile) == 0:
+        raise InputError(path, "points", "expected at least one point, got an empty tile")
+    for name in ("x", "y", "z") + (("time",) if tile.time is not None else ()):
+        values = getattr(tile, name)
+        bad = ~np.isfinite(values)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise InputError(path, f"point {i}, field {name!r}", f"expected a finite number, got {values[i]}")
+    return tile
+
+
+def read_ply(path: str | Path) -> PointTile:
+    """Binary little-endian PLY with ``vertex`` x, y, z (double), red, green, blue (uchar), optional time."""
+    from plyfile import PlyData, PlyParseError
+
+    path = Path(path)
+    try:
+        with open(path, "rb") as stream:
+            ply = PlyData.read(stream)
+    except (PlyParseError, ValueError, EOFError, IndexError, OSError) as exc:
+        raise InputError(path, "file", f"expected a complete binary PLY ({type(exc).__name__}: {exc})") from None
+    if ply.text or ply.byte_order != "<":
+        raise InputError(path, "format", "expected binary_little_endian PLY")
+    if "vertex" not in ply:
+        raise InputError(path, "element 'vertex'", "expected this element")
+    vertex = ply["vertex"].data
+    names = vertex.dtype.names or ()
+    wanted = {"x": "f8", "y": "f8", "z": "f8", "red": "u1", "green": "u1", "blue": "u1"}
+    for name, kind in wanted.items():
+        if name not in names:
+            raise InputError(path, f"vertex property {name!r}", f"expected this property; file has {list(names)}")
+        if vertex.dtype[name] != np.dtype(kind):
+            raise InputError(path, f"vertex property {name!r}",
+                             f"expected {'double' if kind == 'f8' else 'uchar'}, got {vertex.dtype[name]}")
+    time = None
+    if "time" in names:
+        if vertex.dtype["time"] != np.dtype("f8"):
+            raise InputError(path, "vertex property 'time'", f"expected double, got {vertex.dtype['time']}")
+        time = np.ascontiguousarray(vertex["time"], dtype=float)
+    tile = PointTile(*(np.ascontiguousarray(vertex[n]) for n in ("x", "y", "z", "red", "green", "blue")), time=time)
+    return _check_values(path, tile)
+
+
+def read_las(path: str | Path) -> PointTile:
+    """LAS/LAZ 1.4, point format 7 or 8; 16-bit colour scaled to 8 bits; adjusted GPS time to Unix time."""
+    import laspy
+    from laspy.errors import LaspyException
+
+    path = Path(path)
+    try:
+        las = laspy.read(path)
+    except (LaspyException, ValueError, EOFError, OSError) as exc:
+        raise InputError(path, "file", f"expected a complete LAS/LAZ file ({type(exc).__name__}: {exc})") from None
+    fmt = las.header.point_format.id
+    if fmt not in (7, 8):
+        raise InputError(path, "header point format", f"expected point format 7 or 8 (RGB, GPS time), got {fmt}")
+    if len(las.points) != las.header.point_count:
+        raise InputError(path, "points", f"expected {las.header.point_count} points (header), got {len(las.points)}")
+    colour = [np.asarray(las[c], dtype=np.uint16) for c in ("red", "green", "blue")]
+    if max(int(c.max(initial=0)) for c in colour) > 255:
+        # 16-bit colour: 65535 maps to 255 (formats.md)
+        colour = [np.round(c / 257.0).astype(np.uint8) for c in colour]
+    else:
+        colour = [c.astype(np.uint8) for c in colour]
+    adjusted = bool(int(las.header.global_encoding.value) & 1)
+    time = np.asarray(las.gps_time, dtype=float) + GPS_ADJUSTED_TO_UNIX_S if adjusted else None
+    tile = PointTile(np.asarray(las.x, float), np.asarray(las.y, float), np.asarray(las.z, float), *colour, time=time)
+    return _check_values(path, tile)
+
+
+def read_tile(path: str | Path) -> PointTile:
+    suffix = Path(path).suffix.lower()
+    if suffix == ".ply":
+        return read_ply(path)
+    if suffix in (".las", ".laz"):
+        return read_las(path)
+    raise InputError(path, "file name", f"expected .ply, .las or .laz, got {suffix!r}")

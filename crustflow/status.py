@@ -1,0 +1,47 @@
+"""What a store holds, per dive: the facts behind ``crustflow status``."""
+from __future__ import annotations
+
+from typing import Any
+
+from .io.store import CruiseStore
+
+
+def store_status(store: CruiseStore) -> dict[str, Any]:
+    """Per dive: files ingested / pending / quarantined, counts, time span, track length, sections."""
+    manifest = store.manifest()
+    cruise = manifest.get("cruise") or {}
+    dives = []
+    for dive, info in sorted(manifest["dives"].items()):
+        files = info["files"]
+        by_kind = lambda kind: [e for e in files.values() if e["kind"] == kind]  # noqa: E731
+        timed = [e for e in files.values() if "t_min" in e]
+        nav = files.get("nav.csv")
+        dives.append({
+            "dive": dive,
+            "complete": info["complete"],
+            "files_ingested": len(files),
+            "files_pending": len(info["pending"]),
+            "files_quarantined": len(info["quarantined"]),
+            "pending": {name: p["reason"] for name, p in sorted(info["pending"].items())},
+            "quarantined": {name: q["error"] for name, q in sorted(info["quarantined"].items())},
+            "point_tiles": len(by_kind("points")),
+            "points": sum(e["n"] for e in by_kind("points")),
+            "ping_files": len(by_kind("pings")),
+            "pings": sum(e["n"] for e in by_kind("pings")),
+            "t_start": min((e["t_min"] for e in timed), default=None),
+            "t_end": max((e["t_max"] for e in timed), default=None),
+            "track_length_m": nav["track_length_m"] if nav else None,
+            "sections": nav["n_sections"] if nav else 0,
+            "labels": "labels.geojson" in files,
+        })
+    cruise_state = manifest.get("cruise_state", {"pending": {}, "quarantined": {}})
+    return {
+        "store": str(store.path),
+        "cruise": cruise.get("id"),
+        "crs": cruise.get("crs"),
+        "config_hash": cruise.get("config_hash"),
+        "samples": (manifest["cruise_files"].get("samples.csv") or {}).get("n", 0),
+        "cruise_pending": {k: v["reason"] for k, v in cruise_state["pending"].items()},
+        "cruise_quarantined": {k: v["error"] for k, v in cruise_state["quarantined"].items()},
+        "dives": dives,
+    }

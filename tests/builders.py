@@ -1,0 +1,87 @@
+"""Build small cruise folders by hand, in the formats of shared/spec/formats.md."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from crustflow.io.labels import Labels
+from crustflow.io.nav import Nav
+from crustflow.io.pings import PingFile, default_pulse
+from crustflow.io.points import PointTile
+from crustflow.io.writers import (write_cruise_toml, write_dive_toml, write_las, write_labels, write_nav_csv,
+                                  write_pings_nc, write_ply, write_samples_csv)
+
+CRS = "EPSG:32654"
+T0 = 1.5e9
+X0, Y0 = 500000.0, 3500000.0
+
+
+def make_nav(seconds: float = 300.0, rate_hz: float = 10.0, speed_m_s: float = 0.1) -> Nav:
+    t = T0 + np.arange(int(seconds * rate_hz)) / rate_hz
+    s = (t - T0) * speed_m_s
+    n = len(t)
+    return Nav(time=t, x=X0 + s, y=Y0 + 0.2 * np.sin(s / 5), depth=np.full(n, 1450.0), altitude=np.full(n, 1.5),
+               roll=np.zeros(n), pitch=np.zeros(n), heading=np.full(n, 90.0))
+
+
+def make_tile(nav: Nav, t0: float, t1: float, n: int, *, with_time: bool = True, seed: int = 0) -> PointTile:
+    rng = np.random.default_rng(seed)
+    t = np.sort(rng.uniform(t0, t1, n))
+    x = np.interp(t, nav.time, nav.x)
+    y = np.interp(t, nav.time, nav.y) + rng.uniform(-0.75, 0.75, n)
+    z = -1451.5 + rng.normal(0, 0.003, n)
+    colour = rng.integers(0, 256, (3, n)).astype(np.uint8)
+    return PointTile(x, y, z, *colour, time=t if with_time else None)
+
+
+def make_pings(t0: float, n: int = 20, seed: int = 0, rate_hz: float = 2e6) -> PingFile:
+    rng = np.random.default_rng(seed)
+    amplitude = rng.normal(0, 50, (n, 8192)).astype(np.int16)
+    amplitude[:, 2000:2040] += (3000 * default_pulse(rate_hz, 2e5)).astype(np.int16)
+    return PingFile(time=t0 + np.arange(n) / 20.0, amplitude=amplitude, gimbal_roll=np.zeros(n, np.float32),
+                    gimbal_pitch=np.zeros(n, np.float32), sample_rate_hz=rate_hz, record_delay_s=0.0,
+                    pulse_frequency_hz=2e5)
+
+
+def square(x0, y0, size):
+    return np.array([[x0, y0], [x0 + size, y0], [x0 + size, y0 + size], [x0, y0 + size], [x0, y0]])
+
+
+def age(folder: Path, seconds: float = 60.0) -> None:
+    """Make every file look settled (modified ``seconds`` ago)."""
+    old = __import__("time").time() - seconds
+    for path in Path(folder).rglob("*"):
+        if path.is_file():
+            os.utime(path, (old, old))
+
+
+def build_cruise(root: Path, *, cruise: str = "TEST01", dives=("D01",), complete: bool = True,
+                 seconds: float = 300.0, points_per_tile: int = 4000, ping_files: int = 2) -> Path:
+    """A cruise folder: cruise.toml, samples.csv and, per dive, dive.toml, nav, a PLY with time, a PLY without,
+    a LAS tile, ping files and labels."""
+    folder = Path(root) / cruise
+    folder.mkdir(parents=True)
+    write_cruise_toml(folder / "cruise.toml", cruise, CRS, {"section_length_m": 10.0})
+    for k, dive in enumerate(dives):
+        d = folder / dive
+        (d / "points").mkdir(parents=True)
+        (d / "pings").mkdir()
+        write_dive_toml(d / "dive.toml", dive, cruise, crs=CRS)
+        nav = make_nav(seconds)
+        write_nav_csv(d / "nav.csv", nav)
+        third = seconds / 3
+        write_ply(d / "points" / "tile_000.ply", make_tile(nav, T0, T0 + third, points_per_tile, seed=1 + k))
+        write_ply(d / "points" / "tile_001.ply", make_tile(nav, T0 + third, T0 + 2 * third, points_per_tile,
+                                                           with_time=False, seed=2 + k))
+        write_las(d / "points" / "tile_002.las", make_tile(nav, T0 + 2 * third, T0 + seconds - 1, points_per_tile, seed=3 + k))
+        for f in range(ping_files):
+            write_pings_nc(d / "pings" / f"pings_{f:03d}.nc", make_pings(T0 + 10 * f, seed=f))
+        write_labels(d / "labels.geojson", Labels([[square(X0, Y0 - 1, 10)], [square(X0 + 10, Y0 - 1, 10)]],
+                                                  np.array([0, 2], np.int8)))
+        if complete:
+            (d / "COMPLETE").touch()
+    write_samples_csv(folder / "samples.csv", ["S1", "S2"], [X0 + 3, X0 + 12], [Y0, Y0 + 1], [1450, 1451], [65.0, 80.0])
+    age(folder)
+    return folder
