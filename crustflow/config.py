@@ -42,6 +42,10 @@ class Config(BaseModel):
     window_of_influence_m: float = Field(1.0, gt=0, le=20.0, description="d_th; not in the thesis: our choice")
     area_error_pct: float = Field(9.17, ge=0, le=100, description="mapped-area error, thesis 3.5")
     cover_error_pct: float = Field(10.0, ge=0, le=100, description="cover error, thesis 3.5")
+    # method §5 states the relative errors as rounded percentages (6.1 = 179/2932, 1.9 ~ 36/1920); the
+    # thesis's check figures (18 %, 27.2 %) are sums of these rounded values, so they are constants too.
+    thickness_error_pct: float = Field(6.1, ge=0, le=100, description="crust sound-speed error, thesis 3.5")
+    density_error_pct: float = Field(1.9, ge=0, le=100, description="density error, thesis 3.5")
 
     # --- §1 cells and features ---------------------------------------------
     min_points_per_cell: int = Field(50, ge=3, le=100000)
@@ -84,16 +88,6 @@ class Config(BaseModel):
         if self.map_cell_size_m < self.cell_size_m:
             raise ValueError("map_cell_size_m must not be finer than cell_size_m")
         return self
-
-    # --- derived ------------------------------------------------------------
-    @property
-    def thickness_error_pct(self) -> float:
-        """Relative thickness error = relative crust sound-speed error (thesis 3.5)."""
-        return 100.0 * self.sound_speed_crust_sd_m_s / self.sound_speed_crust_m_s
-
-    @property
-    def density_error_pct(self) -> float:
-        return 100.0 * self.density_sd_kg_m3 / self.density_kg_m3
 
     # --- construction -------------------------------------------------------
     @classmethod

@@ -39,7 +39,8 @@ def make_tile(nav: Nav, t0: float, t1: float, n: int, *, with_time: bool = True,
 def make_pings(t0: float, n: int = 20, seed: int = 0, rate_hz: float = 2e6) -> PingFile:
     rng = np.random.default_rng(seed)
     amplitude = rng.normal(0, 50, (n, 8192)).astype(np.int16)
-    amplitude[:, 2000:2040] += (3000 * default_pulse(rate_hz, 2e5)).astype(np.int16)
+    pulse = default_pulse(rate_hz, 2e5)
+    amplitude[:, 2000:2000 + len(pulse)] += (3000 * pulse).astype(np.int16)
     return PingFile(time=t0 + np.arange(n) / 20.0, amplitude=amplitude, gimbal_roll=np.zeros(n, np.float32),
                     gimbal_pitch=np.zeros(n, np.float32), sample_rate_hz=rate_hz, record_delay_s=0.0,
                     pulse_frequency_hz=2e5)

@@ -21,6 +21,11 @@ def read_csv_text(path: Path) -> pd.DataFrame:
     except (pd.errors.ParserError, UnicodeDecodeError, csv.Error) as exc:
         raise InputError(path, "file", f"expected comma-separated values ({exc})") from None
     frame.columns = [str(c).strip() for c in frame.columns]
+    with open(path, newline="") as stream:
+        for line_no, row in enumerate(csv.reader(stream), start=1):
+            if row and len(row) != len(frame.columns):
+                raise InputError(path, f"row {line_no}", f"expected {len(frame.columns)} fields as in the header, "
+                                 f"got {len(row)} (truncated or malformed row)")
     duplicated = [c for c in frame.columns if list(frame.columns).count(c) > 1]
     if duplicated:
         raise InputError(path, f"column {duplicated[0]!r}", "expected each column once")

@@ -1,0 +1,410 @@
+"""Every bad case of formats.md 'Bad input' gets a file wrong in exactly that way and an error naming it."""
+import re
+
+import h5netcdf
+import numpy as np
+import pytest
+
+from crustflow.errors import InputError
+from crustflow.io.labels import read_labels
+from crustflow.io.meta import read_cruise_toml, read_dive_toml
+from crustflow.io.nav import read_nav
+from crustflow.io.pings import read_pings
+from crustflow.io.points import GPS_ADJUSTED_TO_UNIX_S, read_las, read_ply, read_tile
+from crustflow.io.samples import read_samples
+from crustflow.io.writers import write_dive_toml, write_las, write_nav_csv, write_pings_nc, write_ply
+from tests.builders import CRS, make_nav, make_pings, make_tile
+
+
+def raises_naming(path, *patterns):
+    """pytest.raises for an InputError whose message names the file and matches every pattern."""
+    class _Ctx:
+        def __enter__(self):
+            self.ctx = pytest.raises(InputError)
+            self.info = self.ctx.__enter__()
+            return self.info
+
+        def __exit__(self, *exc):
+            handled = self.ctx.__exit__(*exc)
+            message = str(self.info.value)
+            assert str(path) in message, message
+            for pattern in patterns:
+                assert re.search(pattern, message), f"{pattern!r} not in {message!r}"
+            return handled
+    return _Ctx()
+
+
+# --- nav.csv ---------------------------------------------------------------
+@pytest.fixture
+def nav_file(tmp_path):
+    path = tmp_path / "nav.csv"
+    write_nav_csv(path, make_nav(30))
+    return path
+
+
+def _edit_line(path, line_no, old, new):
+    lines = path.read_text().splitlines()
+    lines[line_no - 1] = lines[line_no - 1].replace(old, new, 1)
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_nav_reads_back(nav_file):
+    nav = read_nav(nav_file, CRS)
+    ref = make_nav(30)
+    assert len(nav) == 300 and np.allclose(nav.x, ref.x, atol=1e-4) and np.allclose(nav.time, ref.time)
+
+
+def test_nav_missing_column(tmp_path):
+    path = tmp_path / "nav.csv"
+    path.write_text("time,x,y,depth,altitude,roll,pitch\n1,2,3,4,5,6,7\n")
+    with raises_naming(path, "column 'heading'", "expected this column"):
+        read_nav(path, CRS)
+
+
+def test_nav_text_in_a_number_column(nav_file):
+    _edit_line(nav_file, 5, "1450.000", "deep")
+    with raises_naming(nav_file, r"row 5, column 'depth'", "expected a number", "deep"):
+        read_nav(nav_file, CRS)
+
+
+def test_nav_non_increasing_times(nav_file):
+    lines = nav_file.read_text().splitlines()
+    lines[7], lines[8] = lines[8], lines[7]
+    nav_file.write_text("\n".join(lines) + "\n")
+    with raises_naming(nav_file, r"row 9, column 'time'", "strictly increasing"):
+        read_nav(nav_file, CRS)
+
+
+def test_nav_nan_in_required_field(nav_file):
+    _edit_line(nav_file, 12, "90.000", "nan")
+    with raises_naming(nav_file, r"row 12, column 'heading'", "finite value"):
+        read_nav(nav_file, CRS)
+
+
+def test_nav_truncated(nav_file):
+    text = nav_file.read_text()
+    nav_file.write_text(text[: len(text) // 2].rsplit(",", 3)[0])  # cut in the middle of a row
+    with raises_naming(nav_file, r"row 151", "expected 8 fields", "truncated"):
+        read_nav(nav_file, CRS)
+
+
+def test_nav_lat_lon_is_projected(tmp_path):
+    import pyproj
+
+    path = tmp_path / "nav.csv"
+    to_ll = pyproj.Transformer.from_crs(CRS, "EPSG:4326", always_xy=True)
+    lon, lat = to_ll.transform(500100.0, 3500200.0)
+    path.write_text(f"time,lat,lon,depth,altitude,roll,pitch,heading\n1.0,{lat:.9f},{lon:.9f},1450,1.5,0,0,90\n"
+                    f"2.0,{lat:.9f},{lon:.9f},1450,1.5,0,0,90\n")
+    nav = read_nav(path, CRS)
+    assert nav.x[0] == pytest.approx(500100.0, abs=0.01) and nav.y[0] == pytest.approx(3500200.0, abs=0.01)
+
+
+def test_nav_gap_longer_than_one_second(tmp_path):
+    path = tmp_path / "nav.csv"
+    path.write_text("time,x,y,depth,altitude,roll,pitch,heading\n1,0,0,1,1,0,0,0\n2,0,0,1,1,0,0,0\n5,0,0,1,1,0,0,0\n")
+    with raises_naming(path, r"row 4, column 'time'", "at least every 1 s"):
+        read_nav(path, CRS)
+
+
+# --- dive.toml / cruise.toml -------------------------------------------------
+def test_dive_toml_reads(tmp_path):
+    path = tmp_path / "dive.toml"
+    write_dive_toml(path, "BSA038", "YK17-23C", crs=CRS, water_m_s=1510.0)
+    meta = read_dive_toml(path, folder_name="BSA038")
+    assert meta.id == "BSA038" and meta.lever_arm_m == (0.4, 0.0, 0.35) and meta.water_m_s == 1510.0
+
+
+@pytest.mark.parametrize("bad_id", ["../etc", "a/b", "..", "dive one", ""])
+def test_dive_id_with_path_tricks(tmp_path, bad_id):
+    path = tmp_path / "dive.toml"
+    path.write_text(f'[dive]\nid = "{bad_id}"\ncruise = "C"\nkind = "auv"\ncrs = "{CRS}"\n')
+    with raises_naming(path, r"\[dive\]\.id", "letters, digits"):
+        read_dive_toml(path)
+
+
+def test_dive_crs_geographic(tmp_path):
+    path = tmp_path / "dive.toml"
+    path.write_text('[dive]\nid = "D"\ncruise = "C"\nkind = "auv"\ncrs = "EPSG:4326"\n')
+    with raises_naming(path, r"\[dive\]\.crs", "projected CRS"):
+        read_dive_toml(path)
+
+
+def test_dive_crs_unknown(tmp_path):
+    path = tmp_path / "dive.toml"
+    path.write_text('[dive]\nid = "D"\ncruise = "C"\nkind = "auv"\ncrs = "EPSG:999999"\n')
+    with raises_naming(path, r"\[dive\]\.crs", "expected a CRS"):
+        read_dive_toml(path)
+
+
+def test_dive_folder_name_must_match(tmp_path):
+    path = tmp_path / "dive.toml"
+    write_dive_toml(path, "D1", "C", crs=CRS)
+    with raises_naming(path, r"\[dive\]\.id", "folder name 'D2'"):
+        read_dive_toml(path, folder_name="D2")
+
+
+def test_dive_toml_wrong_kind_and_lever_arm(tmp_path):
+    path = tmp_path / "dive.toml"
+    path.write_text(f'[dive]\nid = "D"\ncruise = "C"\nkind = "glider"\ncrs = "{CRS}"\n')
+    with raises_naming(path, r"\[dive\]\.kind", "'auv' or 'rov'"):
+        read_dive_toml(path)
+    path.write_text(f'[dive]\nid = "D"\ncruise = "C"\nkind = "auv"\ncrs = "{CRS}"\n[probe]\nlever_arm_m = [1, 2]\n')
+    with raises_naming(path, r"\[probe\]\.lever_arm_m", "3 numbers"):
+        read_dive_toml(path)
+
+
+def test_cruise_toml_unknown_constant(tmp_path):
+    path = tmp_path / "cruise.toml"
+    path.write_text('[cruise]\nid = "C"\n[constants]\ncell_size = 0.2\n')
+    with raises_naming(path, r"\[constants\]", "cell_size"):
+        read_cruise_toml(path, folder_name="C")
+
+
+def test_cruise_toml_geographic_crs(tmp_path):
+    path = tmp_path / "cruise.toml"
+    path.write_text('[cruise]\nid = "C"\ncrs = "EPSG:4326"\n')
+    with raises_naming(path, r"\[cruise\]\.crs", "projected"):
+        read_cruise_toml(path, folder_name="C")
+
+
+# --- point tiles -------------------------------------------------------------
+@pytest.fixture
+def tile():
+    return make_tile(make_nav(30), 1.5e9, 1.5e9 + 20, 500)
+
+
+def test_ply_roundtrip(tmp_path, tile):
+    path = tmp_path / "t.ply"
+    write_ply(path, tile)
+    back = read_tile(path)
+    assert np.array_equal(back.x, tile.x) and np.array_equal(back.red, tile.red) and np.array_equal(back.time, tile.time)
+
+
+def test_ply_without_time(tmp_path, tile):
+    tile.time = None
+    path = tmp_path / "t.ply"
+    write_ply(path, tile)
+    assert read_ply(path).time is None
+
+
+def test_ply_truncated(tmp_path, tile):
+    path = tmp_path / "t.ply"
+    write_ply(path, tile)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) - 100])
+    with raises_naming(path, "file", "complete binary PLY"):
+        read_ply(path)
+
+
+def test_ply_zero_points(tmp_path, tile):
+    path = tmp_path / "t.ply"
+    for name in ("x", "y", "z", "red", "green", "blue", "time"):
+        setattr(tile, name, getattr(tile, name)[:0])
+    write_ply(path, tile)
+    with raises_naming(path, "points", "at least one point"):
+        read_ply(path)
+
+
+def test_ply_wrong_property_type(tmp_path, tile):
+    from plyfile import PlyData, PlyElement
+
+    path = tmp_path / "t.ply"
+    vertex = np.empty(10, dtype=[("x", "f4"), ("y", "f8"), ("z", "f8"), ("red", "u1"), ("green", "u1"), ("blue", "u1")])
+    PlyData([PlyElement.describe(vertex, "vertex")], byte_order="<").write(str(path))
+    with raises_naming(path, "vertex property 'x'", "expected double"):
+        read_ply(path)
+
+
+def test_ply_missing_colour(tmp_path):
+    from plyfile import PlyData, PlyElement
+
+    path = tmp_path / "t.ply"
+    vertex = np.zeros(10, dtype=[("x", "f8"), ("y", "f8"), ("z", "f8")])
+    PlyData([PlyElement.describe(vertex, "vertex")], byte_order="<").write(str(path))
+    with raises_naming(path, "vertex property 'red'", "expected this property"):
+        read_ply(path)
+
+
+def test_ply_nan_coordinate(tmp_path, tile):
+    tile.z[7] = np.nan
+    path = tmp_path / "t.ply"
+    write_ply(path, tile)
+    with raises_naming(path, "point 7, field 'z'", "finite"):
+        read_ply(path)
+
+
+def test_las_16bit_colour_and_gps_time(tmp_path, tile):
+    path = tmp_path / "t.las"
+    write_las(path, tile, colour_16bit=True)
+    back = read_las(path)
+    assert np.array_equal(back.red, tile.red) and np.array_equal(back.blue, tile.blue)
+    assert np.allclose(back.time, tile.time, atol=1e-6)
+    assert np.allclose(back.x, tile.x, atol=1e-4)
+
+
+def test_las_8bit_colour_is_kept(tmp_path, tile):
+    tile.red[:] = np.minimum(tile.red, 200)
+    path = tmp_path / "t.laz"
+    write_las(path, tile, colour_16bit=False)
+    assert np.array_equal(read_las(path).red, tile.red)
+
+
+def test_las_week_time_is_no_time(tmp_path, tile):
+    tile.time = None
+    path = tmp_path / "t.las"
+    write_las(path, tile)
+    assert read_las(path).time is None
+
+
+def test_las_wrong_point_format(tmp_path, tile):
+    import laspy
+
+    path = tmp_path / "t.las"
+    las = laspy.LasData(laspy.LasHeader(point_format=1, version="1.4"))
+    las.x, las.y, las.z = tile.x, tile.y, tile.z
+    las.write(str(path))
+    with raises_naming(path, "point format", "7 or 8"):
+        read_las(path)
+
+
+def test_las_truncated(tmp_path, tile):
+    path = tmp_path / "t.las"
+    write_las(path, tile)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with raises_naming(path, "(file|points)", "expected"):
+        read_las(path)
+
+
+# --- ping files --------------------------------------------------------------
+@pytest.fixture
+def ping_file(tmp_path):
+    path = tmp_path / "p.nc"
+    write_pings_nc(path, make_pings(1.5e9))
+    return path
+
+
+def test_pings_roundtrip(ping_file):
+    pings = read_pings(ping_file)
+    ref = make_pings(1.5e9)
+    assert np.array_equal(pings.amplitude, ref.amplitude) and pings.sample_rate_hz == 2e6 and pings.pulse is None
+
+
+def test_pings_wrong_sample_rate(tmp_path):
+    path = tmp_path / "p.nc"
+    write_pings_nc(path, make_pings(1.5e9, rate_hz=1e6))
+    with raises_naming(path, "attribute 'sample_rate_hz'", "expected 2e.06 Hz"):
+        read_pings(path)
+
+
+def test_pings_truncated(ping_file):
+    data = ping_file.read_bytes()
+    ping_file.write_bytes(data[: len(data) // 2])
+    with raises_naming(ping_file, "file", "complete NetCDF4"):
+        read_pings(ping_file)
+
+
+def test_pings_non_increasing_time(tmp_path):
+    pings = make_pings(1.5e9)
+    pings.time[5] = pings.time[4]
+    path = tmp_path / "p.nc"
+    write_pings_nc(path, pings)
+    with raises_naming(path, "ping 5, variable 'time'", "strictly increasing"):
+        read_pings(path)
+
+
+def test_pings_nan_gimbal(tmp_path):
+    pings = make_pings(1.5e9)
+    pings.gimbal_pitch[3] = np.nan
+    path = tmp_path / "p.nc"
+    write_pings_nc(path, pings)
+    with raises_naming(path, "variable 'gimbal_pitch', ping 3", "finite"):
+        read_pings(path)
+
+
+def test_pings_wrong_dtype(tmp_path):
+    path = tmp_path / "p.nc"
+    with h5netcdf.File(path, "w") as nc:
+        nc.dimensions = {"ping": 2, "sample": 8192}
+        nc.create_variable("time", ("ping",), data=np.array([1.0, 2.0]))
+        nc.create_variable("amplitude", ("ping", "sample"), data=np.zeros((2, 8192), "f4"))
+        nc.create_variable("gimbal_roll", ("ping",), data=np.zeros(2, "f4"))
+        nc.create_variable("gimbal_pitch", ("ping",), data=np.zeros(2, "f4"))
+        nc.attrs["sample_rate_hz"] = 2e6
+        nc.attrs["pulse_frequency_hz"] = 2e5
+    with raises_naming(path, "variable 'amplitude'", "expected dtype int16"):
+        read_pings(path)
+
+
+def test_pings_missing_variable_and_record_length(tmp_path):
+    path = tmp_path / "p.nc"
+    with h5netcdf.File(path, "w") as nc:
+        nc.dimensions = {"ping": 2, "sample": 100}
+        nc.create_variable("time", ("ping",), data=np.array([1.0, 2.0]))
+    with raises_naming(path, "variable 'amplitude'", "expected this variable"):
+        read_pings(path)
+
+
+def test_pings_gimbal_out_of_range(tmp_path):
+    pings = make_pings(1.5e9)
+    pings.gimbal_roll[2] = 20.0
+    path = tmp_path / "p.nc"
+    write_pings_nc(path, pings)
+    with raises_naming(path, "variable 'gimbal_roll', ping 2", "±15"):
+        read_pings(path)
+
+
+# --- labels and samples ---------------------------------------------------------
+def test_labels_unknown_class(tmp_path):
+    path = tmp_path / "labels.geojson"
+    path.write_text('{"type": "FeatureCollection", "features": [{"type": "Feature", "properties": {"class": "rock"},'
+                    '"geometry": {"type": "Polygon", "coordinates": [[[0,0],[1,0],[1,1],[0,0]]]}}]}')
+    with raises_naming(path, "feature 0, properties.class", "crust", "rock"):
+        read_labels(path)
+
+
+def test_labels_bad_geometry(tmp_path):
+    path = tmp_path / "labels.geojson"
+    path.write_text('{"type": "FeatureCollection", "features": [{"type": "Feature", "properties": {"class": "crust"},'
+                    '"geometry": {"type": "Point", "coordinates": [0, 0]}}]}')
+    with raises_naming(path, "feature 0, geometry.type", "Polygon or MultiPolygon"):
+        read_labels(path)
+
+
+def test_labels_label_points(tmp_path):
+    path = tmp_path / "labels.geojson"
+    path.write_text('{"type": "FeatureCollection", "features": [{"type": "Feature", "properties": {"class": "sediment"},'
+                    '"geometry": {"type": "MultiPolygon", "coordinates": [[[[0,0],[2,0],[2,2],[0,2],[0,0]]]]}}]}')
+    labels = read_labels(path)
+    assert labels.label_points(np.array([1.0, 3.0]), np.array([1.0, 1.0])).tolist() == [2, -2]
+
+
+def test_samples_duplicate_id(tmp_path):
+    path = tmp_path / "samples.csv"
+    path.write_text("sample_id,x,y,depth,thickness_mm\nS1,1,2,1400,60\nS1,1,2,1400,61\n")
+    with raises_naming(path, r"row 3, column 'sample_id'", "unique"):
+        read_samples(path, None)
+
+
+def test_samples_missing_thickness(tmp_path):
+    path = tmp_path / "samples.csv"
+    path.write_text("sample_id,x,y,depth\nS1,1,2,1400\n")
+    with raises_naming(path, "column 'thickness_mm'", "expected this column"):
+        read_samples(path, None)
+
+
+def test_samples_bad_date(tmp_path):
+    path = tmp_path / "samples.csv"
+    path.write_text("sample_id,x,y,depth,thickness_mm,collected\nS1,1,2,1400,60,2017-13-45\n")
+    with raises_naming(path, r"row 2, column 'collected'", "ISO date"):
+        read_samples(path, None)
+
+
+def test_samples_lat_lon_need_a_crs(tmp_path):
+    path = tmp_path / "samples.csv"
+    path.write_text("sample_id,lat,lon,depth,thickness_mm\nS1,31.6,141.0,1400,60\n")
+    with raises_naming(path, "'lat', 'lon'", "projected CRS"):
+        read_samples(path, None)
+    samples = read_samples(path, __import__("pyproj").CRS(CRS))
+    assert 400000 < samples.x[0] < 600000
