@@ -15,8 +15,8 @@ from .errors import CrustflowError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Maps and inventories of cobalt-rich manganese crust from AUV/ROV survey data.")
-console = Console()
-err_console = Console(stderr=True)
+console = Console(soft_wrap=True)
+err_console = Console(stderr=True, soft_wrap=True)
 
 
 def _version(value: bool) -> None:
@@ -32,8 +32,34 @@ def main(version: bool = typer.Option(False, "--version", callback=_version, is_
 
 
 def _fail(exc: Exception) -> None:
-    err_console.print(f"[bold red]error:[/] {exc}", highlight=False)
+    err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
     raise typer.Exit(code=2)
+
+
+@app.command()
+def simulate(out: Path = typer.Argument(..., help="Folder to write <cruise>/ (ship files) and <cruise>-truth/ into."),
+             cruise: str = typer.Option("SIM01", "--cruise", help="Cruise id."),
+             dives: int = typer.Option(2, min=1, max=50, help="Number of dives (every third is an ROV dive)."),
+             minutes: float = typer.Option(5.0, min=0.1, max=600, help="Length of each dive in minutes."),
+             seed: int = typer.Option(0, help="Seed: the same seed gives the same bytes."),
+             decimate: int = typer.Option(1, min=1, max=64, help="Keep every K-th laser point across track."),
+             labels: bool = typer.Option(False, "--labels", help="Write expert labels for the first two dives."),
+             drift: float = typer.Option(0.0, min=0.0, help="Dead-reckoning drift of the logged track, m per hour."),
+             noise: float = typer.Option(60.0, min=0.0, help="Acoustic receiver noise, ADC counts (1 sigma).")) -> None:
+    """Write a simulated cruise in the ship formats, with ground truth beside it."""
+    import time
+
+    from .simulate import Acoustics, simulate_cruise
+
+    started = time.perf_counter()
+    try:
+        folder = simulate_cruise(out, cruise, dives=dives, minutes=minutes, seed=seed, decimate=decimate, labels=labels,
+                                 drift_m_per_h=drift, acoustics=Acoustics(noise_counts=noise),
+                                 progress=lambda message: console.print(f"  {message}", highlight=False))
+    except CrustflowError as exc:
+        _fail(exc)
+    console.print(f"wrote {folder} and {folder.parent / (folder.name + '-truth')} in {time.perf_counter() - started:.1f} s",
+                  highlight=False)
 
 
 @app.command()
@@ -66,7 +92,7 @@ def ingest(incoming: Path = typer.Argument(..., help="A cruise folder, or a fold
 def _time(t: float | None) -> str:
     if t is None:
         return "-"
-    return datetime.datetime.fromtimestamp(t, datetime.timezone.utc).strftime("%Y-%m-%d %H:%M:%S")
+    return datetime.datetime.fromtimestamp(t, datetime.timezone.utc).strftime("%Y-%m-%d %H:%M")
 
 
 @app.command()
@@ -85,13 +111,13 @@ def status(store: Path = typer.Option(Path("stores/cruise.zarr"), "--store", hel
         return
     table = Table(title=f"cruise {facts['cruise']}  ({facts['crs']}, config {facts['config_hash']}, "
                         f"{facts['samples']} samples)")
-    for column in ("dive", "complete", "files ok/pend/quar", "points", "pings", "start (UTC)", "end (UTC)",
-                   "track m", "sections"):
-        table.add_column(column, justify="right" if column not in ("dive",) else "left")
+    for column in ("dive", "done", "files ok/pend/quar", "points", "pings", "start (UTC)", "minutes", "track m", "sections"):
+        table.add_column(column, justify="left" if column == "dive" else "right", no_wrap=True)
     for d in facts["dives"]:
+        span = "-" if d["t_start"] is None else f"{(d['t_end'] - d['t_start']) / 60:.1f}"
         table.add_row(d["dive"], "yes" if d["complete"] else "no",
                       f"{d['files_ingested']}/{d['files_pending']}/{d['files_quarantined']}",
-                      f"{d['points']:,}", f"{d['pings']:,}", _time(d["t_start"]), _time(d["t_end"]),
+                      f"{d['points']:,}", f"{d['pings']:,}", _time(d["t_start"]), span,
                       "-" if d["track_length_m"] is None else f"{d['track_length_m']:.1f}", str(d["sections"]))
     console.print(table)
     for d in facts["dives"]:

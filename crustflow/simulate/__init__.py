@@ -1,0 +1,5 @@
+"""Survey simulator: raw cruises in the ship formats, with ground truth (issue #3)."""
+from .cruise import Acoustics, simulate_cruise, simulate_pings, simulate_points
+from .scene import Scene
+
+__all__ = ["Acoustics", "Scene", "simulate_cruise", "simulate_pings", "simulate_points"]

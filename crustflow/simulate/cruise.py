@@ -1,0 +1,296 @@
+"""Write a simulated cruise folder (shared/spec/formats.md) and its ground truth beside it."""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .. import geometry
+from ..io.labels import Labels
+from ..io.nav import Nav
+from ..io.pings import PingFile, default_pulse
+from ..io.points import PointTile
+from ..io.writers import (write_cruise_toml, write_dive_toml, write_las, write_labels, write_nav_csv, write_pings_nc,
+                          write_ply, write_samples_csv)
+from . import _kernels as K
+from .scene import Scene
+from .vehicle import Track, gimbal_angles, plan_track
+
+CRUISE_START = 1500508800.0        # 2017-07-20T00:00:00Z
+LEVER_ARM_M = (0.40, 0.0, 0.35)
+WATER_M_S = 1500.0
+FPS = 15.0
+LINE_POINTS = 1072                 # 1.5 m at 1.4 mm
+LINE_SPACING_M = 1.5 / (LINE_POINTS - 1)
+CAMERA_BASELINE_M = 0.6
+DEPTH_NOISE_M = 0.003
+TILE_S = 60.0                      # one tile and one ping file per minute
+PING_RATE_HZ = 20.0
+SAMPLE_RATE_HZ = 2.0e6
+N_SAMPLES = 8192
+PULSE_HZ = 2.0e5
+ATTENUATION_DB_CM = 1.266
+Progress = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class Acoustics:
+    """Acoustic instrument settings of the simulation."""
+
+    noise_counts: float = 60.0      # 1 sigma of the receiver noise
+    gain_counts: float = 9000.0     # seafloor echo of flat crust at normal incidence
+    spike_rate: float = 0.3         # shot-noise spikes per ping
+    drop_rate: float = 0.002        # dropped pings (all zeros)
+    saturate_rate: float = 0.003    # saturated pings (clipped)
+
+
+def _tile_times(start: float, stop: float, rate: float) -> np.ndarray:
+    return start + np.arange(int(math.floor((stop - start) * rate))) / rate
+
+
+def simulate_points(scene: Scene, track: Track, t0: float, t1: float, *, decimate: int = 1, frame0: int = 0) -> PointTile:
+    """Laser-line points of the frames in [t0, t1): the cloud georeferenced with the logged navigation."""
+    times = _tile_times(t0, t1, FPS)
+    true = track.pose(times)
+    logged = track.pose(times, logged=True)
+    lx, ly = scene.to_local(true["x"], true["y"])
+    vz = -true["depth"]
+    n_out = LINE_POINTS // decimate
+    xyz = np.empty((len(times), n_out, 3))
+    rgb = np.empty((len(times), n_out, 3))
+    valid = np.empty((len(times), n_out), np.bool_)
+    frames = frame0 + np.arange(len(times), dtype=np.int64)
+    K.laser_frames(frames, lx, ly, vz, true["heading"], true["roll"], logged["x"] - true["x"], logged["y"] - true["y"],
+                   LINE_POINTS, LINE_SPACING_M, decimate, CAMERA_BASELINE_M, DEPTH_NOISE_M, scene.palette_array(),
+                   scene.params(), xyz, rgb, valid)
+    keep = valid.ravel()
+    pts = xyz.reshape(-1, 3)[keep]
+    colour = np.rint(rgb.reshape(-1, 3)[keep]).astype(np.uint8)
+    t = np.repeat(times, n_out)[keep]
+    return PointTile(pts[:, 0] + scene.origin_x, pts[:, 1] + scene.origin_y, pts[:, 2],
+                     colour[:, 0].copy(), colour[:, 1].copy(), colour[:, 2].copy(), time=t)
+
+
+def simulate_pings(scene: Scene, track: Track, t0: float, t1: float, rng: np.random.Generator, acoustics: Acoustics,
+                   scatter_seed: int) -> tuple[PingFile, dict[str, np.ndarray]]:
+    """Pings transmitted in [t0, t1) and their per-ping truth."""
+    times = _tile_times(t0, t1, PING_RATE_HZ)
+    n = len(times)
+    pose = track.pose(times)
+    gimbal_roll, gimbal_pitch = gimbal_angles(scene, pose, LEVER_ARM_M, times - track.time[0], rng)
+    gimbal_roll, gimbal_pitch = gimbal_roll.astype(np.float32), gimbal_pitch.astype(np.float32)   # as recorded
+    gr, gp = gimbal_roll.astype(float), gimbal_pitch.astype(float)
+    probe = geometry.probe_ned(pose["x"], pose["y"], pose["depth"], pose["roll"], pose["pitch"], pose["heading"], LEVER_ARM_M)
+    beam = geometry.beam_ned(pose["roll"], pose["pitch"], pose["heading"], gr, gp)
+    px, py = scene.to_local(probe[:, 1], probe[:, 0])
+    ranges = np.empty(n)
+    K.beam_ranges(np.ascontiguousarray(px), np.ascontiguousarray(py), -probe[:, 2], beam[:, 1].copy(), beam[:, 0].copy(),
+                  -beam[:, 2], scene.params(), 0.3, 3.0, 0.01, ranges)
+    missing = ~np.isfinite(ranges)
+    ranges[missing] = 3.0
+    hit = geometry.hit_xyz(pose["x"], pose["y"], pose["depth"], pose["roll"], pose["pitch"], pose["heading"], gr, gp,
+                           LEVER_ARM_M, 2 * ranges / WATER_M_S, WATER_M_S)
+    surf = scene.surface(hit[:, 0], hit[:, 1])
+    cls, thickness, v_crust = scene.truth(hit[:, 0], hit[:, 1])
+    on_nodule = surf[:, 3] > 0
+    # incidence: angle between the beam and the normal of the terrain at the hit (smoothed over 5 cm)
+    h = 0.05
+    z = scene.elevation(np.concatenate([hit[:, 0] + h, hit[:, 0] - h, hit[:, 0], hit[:, 0]]),
+                        np.concatenate([hit[:, 1], hit[:, 1], hit[:, 1] + h, hit[:, 1] - h]))
+    zx1, zx0, zy1, zy0 = np.split(z, 4)
+    up = np.stack([-(zx1 - zx0) / (2 * h), -(zy1 - zy0) / (2 * h), np.ones(n)], -1)
+    up /= np.linalg.norm(up, axis=-1, keepdims=True)
+    cos_inc = np.clip(np.abs(beam[:, 1] * up[:, 0] + beam[:, 0] * up[:, 1] - beam[:, 2] * up[:, 2]), 0.05, 1.0)
+    reflectivity = np.select([cls == K.CRUST, (cls == K.NODULES) & on_nodule, cls == K.BURIED], [1.0, 0.7, 0.32], 0.35)
+    amp0 = acoustics.gain_counts * reflectivity * cos_inc ** 2 * rng.lognormal(0.0, 0.15, n)
+    tau0 = 2 * ranges / WATER_M_S
+    sediment_m = np.where(cls == K.BURIED, rng.uniform(*scene.sediment_cover_m, n), 0.0)
+    crust_delay = 2 * thickness / v_crust
+    tau1 = np.where(cls == K.CRUST, tau0 + crust_delay, np.where(cls == K.BURIED, tau0 + 2 * sediment_m / scene.v_sediment_m_s, np.nan))
+    attenuation = 10 ** (-2 * ATTENUATION_DB_CM * thickness * 100 / 20)     # two-way, 1.266 dB/cm
+    amp1 = np.where(cls == K.CRUST, amp0 * 0.35 * rng.lognormal(0.0, 0.2, n) * attenuation,
+                    np.where(cls == K.BURIED, amp0 * 0.45 * rng.lognormal(0.0, 0.2, n), 0.0))
+    dropped = rng.random(n) < acoustics.drop_rate
+    saturated = ~dropped & (rng.random(n) < acoustics.saturate_rate)
+    amp0 = np.where(dropped | missing, 0.0, amp0) * np.where(saturated, 8.0, 1.0)
+    amp1 = amp1 * np.where(saturated, 8.0, 1.0)
+    traces = np.empty((n, N_SAMPLES), np.float32)
+    fs = SAMPLE_RATE_HZ
+    K.echo_traces(tau0 * fs, np.nan_to_num(tau1 * fs, nan=0.0), cls.astype(np.int64), thickness, amp0, amp1,
+                  hit[:, 0] - scene.origin_x, hit[:, 1] - scene.origin_y, scatter_seed,
+                  PULSE_HZ / fs, 4e-6 * fs, 20e-6 * fs, traces)
+    traces += rng.normal(0.0, acoustics.noise_counts, traces.shape).astype(np.float32)
+    spikes = rng.poisson(acoustics.spike_rate, n)
+    rows = np.repeat(np.arange(n), spikes)
+    traces[rows, rng.integers(0, N_SAMPLES, len(rows))] += rng.choice([-1, 1], len(rows)) * rng.uniform(3000, 20000, len(rows))
+    traces[dropped] = 0.0
+    amplitude = np.clip(np.rint(traces), -32768, 32767).astype(np.int16)
+    pings = PingFile(time=times, amplitude=amplitude, gimbal_roll=np.degrees(gr).astype(np.float32),
+                     gimbal_pitch=np.degrees(gp).astype(np.float32), sample_rate_hz=fs, record_delay_s=0.0,
+                     pulse_frequency_hz=PULSE_HZ)
+    visual_class = np.where(cls == K.BURIED, K.SEDIMENT, cls).astype(np.int8)
+    truth = {"time": times, "hit_x": hit[:, 0], "hit_y": hit[:, 1], "hit_z": hit[:, 2], "class": visual_class,
+             "buried_crust": cls == K.BURIED, "thickness_mm": np.where(cls == K.CRUST, thickness * 1000, np.nan),
+             "buried_depth_mm": np.where(cls == K.BURIED, sediment_m * 1000, np.nan),
+             "v_crust_m_s": v_crust, "tau0_s": tau0, "tau1_s": tau1, "dropped": dropped | missing, "saturated": saturated,
+             "range_m": ranges}
+    return pings, truth
+
+
+def swath_cells(scene: Scene, track: Track, cell_size_m: float = 0.1) -> dict[str, np.ndarray]:
+    """True class and thickness of every 0.1 m cell the swath covers (global grid, floor(x / 0.1))."""
+    step = np.linspace(track.time[0], track.time[-1], max(2, int(len(track.time) / 2)))
+    pose = track.pose(step)
+    sh, ch = np.sin(pose["heading"]), np.cos(pose["heading"])
+    across = np.arange(-0.75, 0.75 + 1e-9, cell_size_m / 2)
+    x = (pose["x"][:, None] + across[None, :] * ch[:, None]).ravel()
+    y = (pose["y"][:, None] - across[None, :] * sh[:, None]).ravel()
+    ix, iy = np.floor(x / cell_size_m).astype(np.int64), np.floor(y / cell_size_m).astype(np.int64)
+    key = np.unique(np.stack([ix, iy], 1), axis=0)
+    cx, cy = (key[:, 0] + 0.5) * cell_size_m, (key[:, 1] + 0.5) * cell_size_m
+    cls, thickness, speed = scene.truth(cx, cy)
+    visual = np.where(cls == K.BURIED, K.SEDIMENT, cls).astype(np.int8)
+    return {"ix": key[:, 0].astype(np.int32), "iy": key[:, 1].astype(np.int32), "class": visual,
+            "buried_crust": cls == K.BURIED,
+            "thickness_mm": np.where(cls == K.CRUST, thickness * 1000, np.nan).astype(np.float32),
+            "v_crust_m_s": speed.astype(np.float32)}
+
+
+def expert_labels(cells: dict[str, np.ndarray], cell_size_m: float = 0.1, tolerance_m: float = 0.25) -> Labels:
+    """Polygons as an expert draws them: smoothed, simplified outlines of the larger patches, unsure edges left out."""
+    from scipy import ndimage
+    from skimage.measure import approximate_polygon, find_contours
+
+    ix, iy = cells["ix"] - cells["ix"].min() + 2, cells["iy"] - cells["iy"].min() + 2
+    shape = (ix.max() + 3, iy.max() + 3)
+    polygons, classes = [], []
+    for code in (K.SEDIMENT, K.NODULES, K.CRUST):       # later polygons win where they overlap
+        mask = np.zeros(shape, bool)
+        mask[ix[cells["class"] == code], iy[cells["class"] == code]] = True
+        mask = ndimage.binary_opening(mask, iterations=2)
+        mask = ndimage.binary_erosion(mask, iterations=1)   # the expert stays clear of transitions
+        smooth = ndimage.gaussian_filter(mask.astype(float), 1.5)
+        components, count = ndimage.label(smooth > 0.5)
+        for k in range(1, count + 1):
+            part = components == k
+            if part.sum() < 100:                            # below 1 m2: not worth drawing
+                continue
+            contours = find_contours(np.pad(part, 1).astype(float), 0.5)
+            ring = max(contours, key=len) - 1.0
+            ring = approximate_polygon(ring, tolerance_m / cell_size_m)
+            if len(ring) < 4:
+                continue
+            xy = (ring + [cells["ix"].min() - 2 + 0.5, cells["iy"].min() - 2 + 0.5]) * cell_size_m
+            if not np.allclose(xy[0], xy[-1]):
+                xy = np.vstack([xy, xy[:1]])
+            polygons.append([xy])
+            classes.append(code)
+    return Labels(polygons, np.asarray(classes, np.int8))
+
+
+def _write_netcdf(path: Path, arrays: dict[str, np.ndarray], dim: str, attrs: dict | None = None) -> None:
+    import h5netcdf
+
+    with h5netcdf.File(path, "w") as nc:
+        nc.dimensions = {dim: len(next(iter(arrays.values())))}
+        for name, values in arrays.items():
+            values = np.asarray(values)
+            nc.create_variable(name, (dim,), data=values.astype(np.int8) if values.dtype == bool else values)
+        for key, value in (attrs or {}).items():
+            nc.attrs[key] = value
+
+
+def simulate_cruise(out: str | Path, cruise: str, *, dives: int = 2, minutes: float = 5.0, seed: int = 0,
+                    decimate: int = 1, labels: bool = False, drift_m_per_h: float = 0.0, las_every: int = 4,
+                    acoustics: Acoustics = Acoustics(), scene: Scene | None = None,
+                    progress: Progress | None = None) -> Path:
+    """Write ``out/<cruise>/`` (the ship's delivery) and ``out/<cruise>-truth/`` (ground truth).
+
+    Dives alternate AUV transects (all crossing the scene centre) with, every
+    third dive, an ROV following the crust ridge.  With ``labels``, the first
+    two dives (training dive A and cross-validation dive B) get expert labels.
+    Deterministic for a seed.
+    """
+    from ..io.meta import check_id
+
+    check_id(cruise, "--cruise", "cruise id")
+    progress = progress or (lambda message: None)
+    scene = scene or Scene(seed=seed)
+    root = Path(out) / cruise
+    truth_dir = Path(out) / f"{cruise}-truth"
+    root.mkdir(parents=True, exist_ok=True)
+    truth_dir.mkdir(parents=True, exist_ok=True)
+    write_cruise_toml(root / "cruise.toml", cruise, scene.crs)
+    (truth_dir / "scene.json").write_text(json.dumps({"scene": scene.as_dict(), "acoustics": acoustics.__dict__,
+                                                      "dives": dives, "minutes": minutes, "decimate": decimate,
+                                                      "drift_m_per_h": drift_m_per_h}, indent=1))
+    sample_rng = np.random.default_rng([seed, 999])
+    tracks = []
+    for d in range(dives):
+        dive = f"{cruise}-D{d + 1:02d}"
+        kind = "rov" if d % 3 == 2 else "auv"
+        rng = np.random.default_rng([seed, d])
+        track = plan_track(scene, d, kind, minutes, CRUISE_START + d * 86400.0, rng, drift_m_per_h=drift_m_per_h)
+        tracks.append(track)
+        folder = root / dive
+        (folder / "points").mkdir(parents=True, exist_ok=True)
+        (folder / "pings").mkdir(exist_ok=True)
+        write_dive_toml(folder / "dive.toml", dive, cruise, crs=scene.crs, kind=kind,
+                        vehicle="Boss-A" if kind == "auv" else "Hyper-Dolphin", lever_arm_m=LEVER_ARM_M, water_m_s=WATER_M_S)
+        write_nav_csv(folder / "nav.csv", Nav(track.time, track.x_logged, track.y_logged, track.depth, track.altitude,
+                                              track.roll, track.pitch, track.heading))
+        starts = np.arange(track.time[0], track.time[-1], TILE_S)
+        ping_truth = []
+        for k, t0 in enumerate(starts):
+            t1 = min(t0 + TILE_S, track.time[-1])
+            tile = simulate_points(scene, track, t0, t1, decimate=decimate, frame0=int(round((t0 - track.time[0]) * FPS)))
+            if len(tile):
+                if las_every and k % las_every == las_every - 1:
+                    write_las(folder / "points" / f"tile_{k:04d}.las", tile)
+                else:
+                    write_ply(folder / "points" / f"tile_{k:04d}.ply", tile)
+            pings, truth = simulate_pings(scene, track, t0, t1, np.random.default_rng([seed, d, k]), acoustics,
+                                          scatter_seed=seed * 7919 + d * 104729 + k)
+            if len(pings):
+                write_pings_nc(folder / "pings" / f"pings_{k:04d}.nc", pings, compression=None)
+                ping_truth.append(truth)
+            progress(f"{dive}: minute {k + 1}/{len(starts)}: {len(tile):,} points, {len(pings):,} pings")
+        cells = swath_cells(scene, track)
+        if labels and d < 2:
+            write_labels(folder / "labels.geojson", expert_labels(cells))
+        _write_netcdf(truth_dir / f"{dive}_cells.nc", cells, "cell", {"cell_size_m": 0.1})
+        _write_netcdf(truth_dir / f"{dive}_pings.nc", {k: np.concatenate([t[k] for t in ping_truth]) for k in ping_truth[0]},
+                      "ping")
+        _write_netcdf(truth_dir / f"{dive}_track.nc", {"time": track.time, "x": track.x, "y": track.y, "depth": track.depth,
+                                                       "roll": track.roll, "pitch": track.pitch, "heading": track.heading},
+                      "fix")
+        (folder / "COMPLETE").touch()
+    _write_samples(root / "samples.csv", truth_dir / "samples_truth.json", scene, tracks, sample_rng)
+    return root
+
+
+def _write_samples(path: Path, truth_path: Path, scene: Scene, tracks: list[Track], rng: np.random.Generator) -> None:
+    """7-30 crust samples within 10 m of the transects; measured thickness = truth + 5 mm error."""
+    wanted = int(np.clip(4 * len(tracks) + 3, 7, 30))
+    xs, ys, truth = [], [], []
+    for _ in range(200 * wanted):
+        if len(xs) == wanted:
+            break
+        track = tracks[rng.integers(len(tracks))]
+        i = rng.integers(len(track.time))
+        angle, dist = rng.uniform(0, 2 * np.pi), rng.uniform(0, 9.5)
+        x, y = track.x[i] + dist * np.cos(angle), track.y[i] + dist * np.sin(angle)
+        cls, thickness, _ = scene.truth(np.array([x]), np.array([y]))
+        if cls[0] == K.CRUST:
+            xs.append(x)
+            ys.append(y)
+            truth.append(thickness[0] * 1000)
+    measured = np.asarray(truth) + rng.normal(0, 5.0, len(truth))
+    depth = -scene.elevation(np.asarray(xs), np.asarray(ys), large=True)
+    ids = [f"S{k + 1:02d}" for k in range(len(xs))]
+    write_samples_csv(path, ids, xs, ys, depth, measured)
+    truth_path.write_text(json.dumps({"sample_id": ids, "thickness_mm_true": list(map(float, truth))}))
