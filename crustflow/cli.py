@@ -119,7 +119,7 @@ def status(store: Path = typer.Option(Path("stores/cruise.zarr"), "--store", hel
                       f"{d['files_ingested']}/{d['files_pending']}/{d['files_quarantined']}",
                       f"{d['points']:,}", f"{d['pings']:,}", _time(d["t_start"]), span,
                       "-" if d["track_length_m"] is None else f"{d['track_length_m']:.1f}", str(d["sections"]))
-    console.print(table)
+    Console(width=max(console.width, 120)).print(table)   # a table is unreadable squeezed into 80 columns
     for d in facts["dives"]:
         for name, reason in d["pending"].items():
             console.print(f"[yellow]pending[/] {d['dive']}/{name}: {reason}", highlight=False)

@@ -231,7 +231,8 @@ class _CruiseIngest:
         samples = self.cruise_dir / "samples.csv"
         if samples.exists():
             crs = meta.crs or next((d["meta"]["crs"] for _, d in sorted(self.manifest["dives"].items()) if d.get("meta")), None)
-            self._handle(None, "samples.csv", samples, "samples", True, lambda p: self._build_samples(p, crs))
+            self._handle(None, "samples.csv", samples, "samples", True, lambda p: self._build_samples(p, crs),
+                         {"crs": crs})
         self._save_cache()
         return self.report
 
@@ -275,7 +276,7 @@ class _CruiseIngest:
         meta = DiveMeta.from_attrs(info["meta"])
         nav_path = dive_dir / "nav.csv"
         if nav_path.exists():
-            deps = {"section_length_m": self.config.section_length_m}
+            deps = {"section_length_m": self.config.section_length_m, "crs": meta.crs}
             self._handle(dive, "nav.csv", nav_path, "nav", complete, lambda p: self._build_nav(p, dive, meta, deps), deps)
         else:
             self._mark_pending(dive, "nav.csv", "waiting for nav.csv")
@@ -364,7 +365,7 @@ class _CruiseIngest:
         samples = read_samples(path, crs)
         arrays = {name: (getattr(samples, name), ("sample",), None)
                   for name in ("x", "y", "depth", "thickness_mm", "weight_kg")}
-        return arrays, {**samples.to_attrs(), "crs": crs}, {"n": len(samples)}, {}
+        return arrays, {**samples.to_attrs(), "crs": crs}, {"n": len(samples)}, {"crs": crs}
 
 
 def ingest_cruise(cruise_dir: str | Path, store_path: str | Path, *, settle_s: float = 2.0, wait_s: float = 0.0,

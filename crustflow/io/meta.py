@@ -41,8 +41,10 @@ def projected_crs(value: Any, path: str | Path, field_name: str) -> pyproj.CRS:
 def project_lonlat(lon_deg: np.ndarray, lat_deg: np.ndarray, crs: pyproj.CRS) -> tuple[np.ndarray, np.ndarray]:
     """WGS84 longitude/latitude (degrees) to x/y (m) in ``crs``."""
     transformer = pyproj.Transformer.from_crs("EPSG:4326", crs, always_xy=True)
-    x, y = transformer.transform(np.asarray(lon_deg, float), np.asarray(lat_deg, float))
-    return np.asarray(x), np.asarray(y)
+    lon, lat = np.atleast_1d(np.asarray(lon_deg, float)), np.atleast_1d(np.asarray(lat_deg, float))
+    # pyproj takes a one-element array for a scalar point (and numpy warns); give it a longer one
+    x, y = transformer.transform(np.append(lon, lon[:1]), np.append(lat, lat[:1]))
+    return np.asarray(x)[:-1], np.asarray(y)[:-1]
 
 
 def _read_toml(path: Path) -> dict[str, Any]:

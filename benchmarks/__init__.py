@@ -1,0 +1,1 @@
+"""crustflow benchmarks: ``make bench`` (``python -m benchmarks``). Never run by ``make test``."""
