@@ -1,0 +1,44 @@
+"""Slow, readable references of the numba kernels (stumpy's tests/naive.py habit)."""
+from __future__ import annotations
+
+import numpy as np
+
+DEGENERATE = 1e-9
+
+
+def plane_normal(points: np.ndarray) -> np.ndarray:
+    cov = np.cov(points.T, bias=True)
+    values, vectors = np.linalg.eigh(cov)
+    if values[2] <= 0:
+        return np.array([0.0, 0.0, 1.0])
+    if values[1] <= DEGENERATE * values[2]:
+        d = vectors[:, 2]
+        n = np.array([0.0, 0.0, 1.0]) - d[2] * d
+        return n / np.linalg.norm(n) if np.linalg.norm(n) > 1e-12 else np.array([1.0, 0.0, 0.0])
+    n = vectors[:, 0]
+    return -n if n[2] < 0 else n
+
+
+def cell_features(x, y, z, r, g, b, cell_size=0.1, min_points=50) -> dict[tuple[int, int], np.ndarray | None]:
+    """{(ix, iy): 13 features, or None for an invalid cell}, straight from method.md §1."""
+    ix, iy = np.floor(x / cell_size).astype(int), np.floor(y / cell_size).astype(int)
+    out = {}
+    for key in set(zip(ix.tolist(), iy.tolist())):
+        m = (ix == key[0]) & (iy == key[1])
+        n = m.sum()
+        if n < min_points:
+            out[key] = None
+            continue
+        p = np.column_stack([x[m], y[m], z[m]])
+        c = p.mean(0)
+        normal = plane_normal(p - p[0])
+        h = np.abs((p - c) @ normal)
+        lum = 0.21 * r[m] + 0.72 * g[m] + 0.07 * b[m]
+        hist, _ = np.histogram(np.clip(np.floor(lum), 0, 255), bins=256, range=(0, 256))
+        prob = hist[hist > 0] / n
+        out[key] = np.array([
+            np.degrees(np.arccos(min(1.0, abs(normal[2])))), np.std(z[m], ddof=1), h.mean(), np.sqrt((h ** 2).sum() / (n - 1)),
+            lum.mean(), np.std(lum, ddof=1), -(prob * np.log2(prob)).sum(),
+            r[m].mean(), g[m].mean(), b[m].mean(), np.std(r[m].astype(float), ddof=1), np.std(g[m].astype(float), ddof=1),
+            np.std(b[m].astype(float), ddof=1)])
+    return out
