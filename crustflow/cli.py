@@ -129,5 +129,83 @@ def status(store: Path = typer.Option(Path("stores/cruise.zarr"), "--store", hel
         console.print(f"[red]cruise file[/] {name}: {reason}", highlight=False)
 
 
+@app.command()
+def train(store: Path = typer.Option(..., "--store", help="The cruise store."),
+          dive: str = typer.Option(..., "--dive", help="Labelled dive A to train and test on."),
+          cv_dive: Optional[str] = typer.Option(None, "--cv-dive", help="Labelled dive B for cross-validation."),
+          name: Optional[str] = typer.Option(None, "--name", help="Model name (default: a dated id)."),
+          search: str = typer.Option("quick", "--search", help="quick (minutes on 2 cores) or full (the thesis's exhaustive search)."),
+          seed: int = typer.Option(0, help="Seed of the split and the random search."),
+          scheduler: str = typer.Option("processes", help="Dask scheduler: processes, threads, or a tcp:// address."),
+          figures: Optional[Path] = typer.Option(None, help="Folder for the figures (default: STORE/figures/models/NAME).")) -> None:
+    """Select features and hyper-parameters, train the SVM on dive A, score it, store it as a model."""
+    from .io.store import CruiseStore
+    from .visual.report import training_figures
+    from .visual.training import train_model
+
+    try:
+        cruise_store = CruiseStore(store)
+        model = train_model(cruise_store, dive, cv_dive=cv_dive, name=name, search=search, seed=seed, scheduler=scheduler,
+                            progress=lambda message: console.print(f"  {message}", highlight=False))
+        folder = figures or cruise_store.path / "figures" / "models" / model.metadata["name"]
+        paths = training_figures(cruise_store, model, folder)
+    except CrustflowError as exc:
+        _fail(exc)
+    m = model.metadata
+    console.print(f"model {m['name']}: {model.kernel}, C={model.C:.3g}, gamma={model.gamma:.3g}, "
+                  f"features {', '.join(model.features)}", highlight=False)
+    if m["cv_is_test_split"]:
+        console.print("[yellow]no --cv-dive: the test split stands in for cross-validation[/]")
+    for which in ("train", "test", "cv"):
+        s = m["scores"][which]
+        console.print(f"  {which:>5}: crust F1 {s['crust_f1']:.3f}  precision {s['crust_precision']:.3f}  "
+                      f"recall {s['crust_recall']:.3f}  accuracy {s['accuracy']:.3f}  (n={s['n']})", highlight=False)
+    console.print(f"  confusion (cv, rows true crust/nodules/sediment): {m['scores']['cv']['confusion']}", highlight=False)
+    console.print(f"  thesis zeta-9 set: CV crust F1 {m['before']['cv']['crust_f1']:.3f} with default parameters, "
+                  f"{m['zeta9_tuned']['cv']['crust_f1']:.3f} tuned", highlight=False)
+    console.print(f"figures: {', '.join(str(p) for p in paths)}", highlight=False)
+
+
+@app.command()
+def models(store: Path = typer.Option(..., "--store", help="The cruise store."),
+           as_json: bool = typer.Option(False, "--json", help="Print as JSON.")) -> None:
+    """List the stored classifiers, newest first, with their scores."""
+    from .io.store import CruiseStore
+    from .visual.training import list_models
+
+    try:
+        rows = list_models(CruiseStore(store))
+    except CrustflowError as exc:
+        _fail(exc)
+    if as_json:
+        console.print_json(json.dumps(rows))
+        return
+    table = Table(title="models (newest first; process uses the first unless --model)")
+    for column in ("name", "created", "kernel", "features", "trained on", "cv on", "CV crust F1", "test crust F1"):
+        table.add_column(column, no_wrap=True)
+    for r in rows:
+        table.add_row(r["name"], r["created"] or "-", r["kernel"], str(len(r["features"])), r["training_dive"] or "-",
+                      (r["cv_dive"] or "test split") if not r["cv_is_test_split"] else "test split",
+                      f"{r['cv_crust_f1']:.3f}", f"{r['test_crust_f1']:.3f}")
+    Console(width=max(console.width, 140)).print(table)
+
+
+@app.command()
+def process(store: Path = typer.Option(..., "--store", help="The cruise store."),
+            dive: Optional[list[str]] = typer.Option(None, "--dive", help="Dive(s) to process (default: all)."),
+            model: Optional[str] = typer.Option(None, "--model", help="Model name or path (default: the newest)."),
+            probabilities: bool = typer.Option(False, "--probabilities", help="Also store per-cell class probabilities.")) -> None:
+    """Run the processing stages on every section (today: cells, classes and cover; thickness and fusion follow)."""
+    from .io.store import CruiseStore
+    from .visual.training import process_visual
+
+    try:
+        rows = process_visual(CruiseStore(store), dive or None, model_name=model, probabilities=probabilities,
+                              progress=lambda message: console.print(f"  {message}", highlight=False))
+    except CrustflowError as exc:
+        _fail(exc)
+    console.print(f"{len(rows)} sections classified", highlight=False)
+
+
 if __name__ == "__main__":
     app()

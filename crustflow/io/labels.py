@@ -57,6 +57,11 @@ def read_labels(path: str | Path) -> Labels:
         doc = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise InputError(path, "file", f"expected GeoJSON ({exc})") from None
+    return parse_labels(doc, path)
+
+
+def parse_labels(doc, path: str | Path = "labels.geojson") -> Labels:
+    """Validate a GeoJSON document (already parsed); ``path`` names it in errors."""
     if not isinstance(doc, dict) or doc.get("type") != "FeatureCollection" or not isinstance(doc.get("features"), list):
         raise InputError(path, "type", "expected a GeoJSON FeatureCollection with a 'features' list")
     polygons, classes = [], []

@@ -139,7 +139,7 @@ def _nodule_height(x, y, p, density):
 
 @njit
 def nodule_density(n, p):
-    return min(0.85, 2.5 * (n - p[P_NODULE_T]))
+    return min(0.95, 3.0 * (n - p[P_NODULE_T]))
 
 
 @njit
@@ -162,9 +162,14 @@ def surface(x, y, p, out):
         slab = fbm(x, y, 0.8, seed + 24, 1)
         if slab > 0.55:
             z += 0.03 * (slab - 0.55) / 0.45        # broken, tilted slabs
-        refl = 0.24 * (1.0 + 0.35 * fbm(x, y, 0.015, seed + 25, 2))
+        # crust tint varies between patches (age, coating): from dark to a lighter brown
+        refl = 0.24 * (1.0 + 0.3 * fbm(x, y, 6.0, seed + 35, 2)) * (1.0 + 0.35 * fbm(x, y, 0.015, seed + 25, 2))
         if crack < 0.025:
             refl *= 0.6
+        # a veneer of sediment dust lightens crust in patches: visually ambiguous, acoustically crust
+        dust = fbm(x, y, 2.5, seed + 32, 3)
+        if dust > 0.2:
+            refl += min(1.0, (dust - 0.2) / 0.6) * 0.30 * (1.0 + 0.3 * fbm(x, y, 0.03, seed + 33, 2))
     elif cls == NODULES:
         h = _nodule_height(x, y, p, nodule_density(n, p))
         z += 0.001 * fbm(x, y, 0.05, seed + 26, 2) + h
@@ -176,6 +181,9 @@ def surface(x, y, p, out):
     else:  # sediment, and crust under thin sediment (looks like sediment, a little darker and speckled)
         z += 0.001 * fbm(x, y, 0.05, seed + 29, 2)
         refl = 0.68 * (1.0 + 0.05 * fbm(x, y, 0.06, seed + 30, 2))
+        stain = fbm(x, y, 1.8, seed + 34, 3)          # darker, stained or coarser sediment in patches
+        if stain > 0.3:
+            refl *= 1.0 - 0.4 * min(1.0, (stain - 0.3) / 0.5)
         if cls == BURIED:
             refl *= 0.93 + 0.05 * fbm(x, y, 0.02, seed + 31, 1)
     out[0] = z
@@ -200,12 +208,13 @@ def _gauss(i, j, seed):
 
 
 @njit(parallel=True)
-def laser_frames(frame_index, vx, vy, vz, heading, roll, shift_x, shift_y, n_line, spacing_m, decimate,
+def laser_frames(frame_index, vx, vy, vz, heading, roll, shift_x, shift_y, exposure, n_line, spacing_m, decimate,
                  camera_baseline_m, depth_noise_m, palette, p, xyz, rgb, valid):
     """One laser line per frame: points of the 1.5 m swath seen by the camera.
 
     vx, vy, vz : true vehicle position (local x, y and elevation) per frame
     shift_x, shift_y : logged minus true position (the cloud is georeferenced with logged navigation)
+    exposure : per-frame brightness factor (residual of the altitude-dependent colour correction)
     palette : (4, 3) base colours of crust, nodule, sediment ground, buried crust
     xyz, rgb, valid : outputs (frame, n_line // decimate, ...)
     """
@@ -266,7 +275,7 @@ def laser_frames(frame_index, vx, vy, vz, heading, roll, shift_x, shift_y, n_lin
             xyz[f, m, 2] = zs[k] + depth_noise_m * noise
             # LED fall-off across the swath and the colour correction's residual at the edges
             edge = abs(us[k] - centre) / half
-            light = (1.0 - 0.28 * edge ** 3) * (1.0 + 0.05 * _gauss(np.int64(frame_index[f]), np.int64(k), seed + 7))
+            light = exposure[f] * (1.0 - 0.28 * edge ** 3) * (1.0 + 0.05 * _gauss(np.int64(frame_index[f]), np.int64(k), seed + 7))
             c = int(cls[k])
             base = 0 if c == CRUST else (2 if c != NODULES or nod[k] == 0.0 else 1)
             if c == BURIED:

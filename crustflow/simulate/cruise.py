@@ -64,7 +64,10 @@ def simulate_points(scene: Scene, track: Track, t0: float, t1: float, *, decimat
     rgb = np.empty((len(times), n_out, 3))
     valid = np.empty((len(times), n_out), np.bool_)
     frames = frame0 + np.arange(len(times), dtype=np.int64)
-    K.laser_frames(frames, lx, ly, vz, true["heading"], true["roll"], logged["x"] - true["x"], logged["y"] - true["y"],
+    # the colour correction assumes 1.5 m altitude: brightness follows (1.5 / altitude)^2 only partly
+    altitude = vz - scene.elevation(true["x"], true["y"], large=True)
+    exposure = (1.5 / np.clip(altitude, 0.5, 3.0)) ** 1.2 * (1.0 + 0.08 * np.sin(2 * np.pi * times / 97.0))
+    K.laser_frames(frames, lx, ly, vz, true["heading"], true["roll"], logged["x"] - true["x"], logged["y"] - true["y"], exposure,
                    LINE_POINTS, LINE_SPACING_M, decimate, CAMERA_BASELINE_M, DEPTH_NOISE_M, scene.palette_array(),
                    scene.params(), xyz, rgb, valid)
     keep = valid.ravel()
@@ -160,8 +163,14 @@ def swath_cells(scene: Scene, track: Track, cell_size_m: float = 0.1) -> dict[st
             "v_crust_m_s": speed.astype(np.float32)}
 
 
-def expert_labels(cells: dict[str, np.ndarray], cell_size_m: float = 0.1, tolerance_m: float = 0.25) -> Labels:
-    """Polygons as an expert draws them: smoothed, simplified outlines of the larger patches, unsure edges left out."""
+def expert_labels(cells: dict[str, np.ndarray], cell_size_m: float = 0.1, tolerance_m: float = 0.4) -> Labels:
+    """Polygons as an expert draws them: smoothed, simplified outlines of the larger patches.
+
+    Like an expert's, they are coarse: small pockets of another type inside a
+    patch are drawn over, outlines cut corners, and the narrow band of a
+    transition is left out (about a tenth of the labelled cells then carry
+    another true class, as hand labels do).
+    """
     from scipy import ndimage
     from skimage.measure import approximate_polygon, find_contours
 
@@ -171,9 +180,7 @@ def expert_labels(cells: dict[str, np.ndarray], cell_size_m: float = 0.1, tolera
     for code in (K.SEDIMENT, K.NODULES, K.CRUST):       # later polygons win where they overlap
         mask = np.zeros(shape, bool)
         mask[ix[cells["class"] == code], iy[cells["class"] == code]] = True
-        mask = ndimage.binary_opening(mask, iterations=2)
-        mask = ndimage.binary_erosion(mask, iterations=1)   # the expert stays clear of transitions
-        smooth = ndimage.gaussian_filter(mask.astype(float), 1.5)
+        smooth = ndimage.gaussian_filter(mask.astype(float), 3.0)   # the expert sees patches, not cells
         components, count = ndimage.label(smooth > 0.5)
         for k in range(1, count + 1):
             part = components == k

@@ -8,7 +8,7 @@ import numpy as np
 from ..io.pings import read_pings
 from ..io.points import read_tile
 
-CLASS_COLOURS = {0: "#d62728", 1: "#1f77b4", 2: "#bcbd22"}   # crust, nodules, sediment (thesis figures)
+from ..plotting import CLASS_COLOURS
 
 
 def section_figure(cruise_dir: str | Path, dive: str, out_png: str | Path, *, t0_s: float = 0.0, seconds: float = 40.0) -> Path:

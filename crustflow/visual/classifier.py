@@ -15,6 +15,7 @@ import itertools
 import json
 import os
 import shutil
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,7 @@ from . import _kernels
 
 CLASSES = ("crust", "nodules", "sediment")
 KERNELS = ("poly", "rbf", "linear")
+MAX_ITER = 300_000     # libsvm iterations per fit (a few seconds at most)
 
 
 @dataclass
@@ -190,6 +192,7 @@ def fit_svm(x: np.ndarray, y: np.ndarray, features, *, kernel: str = "poly", C: 
     ``gamma`` None means 1 / n_features (on standardised features).
     ``calibrate`` = (x, y) of held-out cells fits the probability calibration.
     """
+    from sklearn.exceptions import ConvergenceWarning
     from sklearn.svm import SVC
 
     if kernel not in KERNELS:
@@ -204,14 +207,19 @@ def fit_svm(x: np.ndarray, y: np.ndarray, features, *, kernel: str = "poly", C: 
     scale[scale == 0] = 1.0
     z = (x - mean) / scale
     gamma = 1.0 / x.shape[1] if gamma is None else float(gamma)
+    # libsvm can crawl on heavy-tailed features with a polynomial kernel; bound its work, say so in the metadata
     svc = SVC(kernel=kernel, degree=2, C=C, gamma=gamma, coef0=coef0, class_weight={0: crust_weight, 1: 1.0, 2: 1.0},
-              decision_function_shape="ovo", cache_size=500)
-    svc.fit(z, y)
+              decision_function_shape="ovo", cache_size=500, max_iter=MAX_ITER)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ConvergenceWarning)
+        svc.fit(z, y)
+    converged = not any(issubclass(w.category, ConvergenceWarning) for w in caught)
     model = SvmModel(tuple(features), kernel, float(C), gamma, float(coef0), mean, scale, svc.support_vectors_.copy(),
                      svc.dual_coef_.copy(), svc.intercept_.copy(), svc.n_support_.astype(np.int64),
                      metadata=dict(metadata or {}))
     model.metadata.setdefault("created", datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))
     model.metadata.setdefault("versions", library_versions())
+    model.metadata["converged"] = converged
     if calibrate is not None:
         from sklearn.linear_model import LogisticRegression
 

@@ -1,0 +1,127 @@
+"""Training, model files, inference and the visual stage of `process`, on a small simulated cruise."""
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from crustflow.cli import app
+from crustflow.io.ingest import ingest
+from crustflow.io.store import CruiseStore
+from crustflow.simulate import simulate_cruise
+from crustflow.visual.cells import dive_cells, label_cells
+from crustflow.visual.classifier import SvmModel, fit_svm
+from crustflow.visual.features import FEATURES, ZETA9, feature_matrix
+from crustflow.visual.selection import make_split, select
+from crustflow.visual.training import (classify_cells, list_models, load_model, open_section_cells, percent_cover,
+                                       process_visual, train_model)
+from crustflow.config import Config
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    root = tmp_path_factory.mktemp("visual")
+    cruise = simulate_cruise(root / "in", "TV", dives=2, minutes=4, seed=4, decimate=8, labels=True)
+    with open(cruise / "cruise.toml", "a") as stream:        # small splits keep the search fast
+        stream.write("\n[constants]\ntrain_cells = 600\ntest_cells = 600\n")
+    ingest(cruise, root / "TV.zarr")
+    return CruiseStore(root / "TV.zarr")
+
+
+def test_sections_partition_the_dive_cells(store):
+    cells = dive_cells(store, "TV-D02")
+    keys = list(zip(cells.ix.values.tolist(), cells.iy.values.tolist()))
+    assert len(keys) == len(set(keys))                            # every cell once, in one section
+    points = store.points("TV-D02")
+    from crustflow.visual import cell_features
+
+    whole = cell_features(*(points[n].values for n in ("x", "y", "z", "red", "green", "blue")))
+    assert set(keys) == set(zip(whole.ix.values.tolist(), whole.iy.values.tolist()))
+    merged = dict(zip(keys, cells.n_points.values))
+    assert all(merged[k] == n for k, n in zip(zip(whole.ix.values.tolist(), whole.iy.values.tolist()), whole.n_points.values))
+
+
+def test_folded_labels_equal_sklearn_on_every_cell_of_a_dive(store):
+    cells = dive_cells(store, "TV-D02")
+    labels = label_cells(cells, store.labels_geojson("TV-D02"))
+    x = feature_matrix(cells, ZETA9)
+    ok = cells.valid.values
+    train = ok & (labels >= 0)
+    model = fit_svm(x[train], labels[train], ZETA9, kernel="poly", C=2.0, coef0=1.0)
+    ours = model.predict(x[ok])
+    theirs = model._sklearn.predict((x[ok] - model.mean) / model.scale)
+    assert ok.sum() > 2000 and np.array_equal(ours, theirs)
+
+
+def test_split_rules():
+    rng = np.random.default_rng(0)
+    x, y = rng.normal(size=(30000, 13)), rng.integers(0, 3, 30000)
+    split = make_split(x, y, None, None, Config(), rng)
+    assert len(split.train[1]) == 5000 and len(split.test[1]) == 5000 and split.cv_is_test
+    assert "stands in" in split.note
+    small = make_split(x[:3000], y[:3000], x[3000:4000], y[3000:4000], Config(), rng)
+    assert len(small.train[1]) == 1500 and len(small.cv[1]) == 1000 and not small.cv_is_test and "half" in small.note
+
+
+@pytest.fixture(scope="module")
+def trained(store):
+    return train_model(store, "TV-D02", cv_dive="TV-D01", name="m-test", search="quick", scheduler="threads")
+
+
+def test_train_stores_a_scored_model(store, trained):
+    m = trained.metadata
+    assert m["name"] == "m-test" and m["training_dive"] == "TV-D02" and not m["cv_is_test_split"]
+    for which in ("train", "test", "cv"):
+        s = m["scores"][which]
+        assert set(s) >= {"crust_f1", "crust_precision", "crust_recall", "accuracy", "confusion"}
+        assert np.array(s["confusion"]).shape == (3, 3) and np.array(s["confusion"]).sum() == s["n"]
+    assert m["scores"]["cv"]["crust_f1"] > 0.8
+    assert m["before"]["features"] == list(ZETA9) and "cv" in m["zeta9_tuned"]
+    families = {r["family"] for r in m["feature_search"]}
+    assert families == {"image", "bathymetric", "mixed"}
+    assert {r["kernel"] for r in m["hyper_search"]} == {"poly", "rbf", "linear"}
+    assert m["config_hash"] == store.config().config_hash()
+    loaded = load_model(store, "m-test")
+    assert loaded.features == trained.features and [r["name"] for r in list_models(store)][0] == "m-test"
+
+
+def test_model_trained_on_one_store_applies_to_another(store, trained, tmp_path):
+    path = trained.save(tmp_path / "exported")
+    model = load_model(store, str(path))
+    cells = classify_cells(dive_cells(store, "TV-D01"), model, probabilities=True)
+    assert set(np.unique(cells.class_code.values)) <= {-1, 0, 1, 2}
+    ok = cells.class_code.values >= 0
+    assert np.allclose(cells.probability.values[ok].sum(1), 1.0)
+    assert 0 <= percent_cover(cells) <= 100
+
+
+def test_process_writes_lazy_section_cells(store, trained):
+    rows = process_visual(store, ["TV-D01"], model_name="m-test")
+    assert len(rows) == store.sections("TV-D01").sizes["section"]
+    ds = open_section_cells(store, "TV-D01", 0)
+    assert ds.class_code.chunks is not None and ds.attrs["model"] == "m-test"
+    assert ds.slope_deg.attrs["units"] == "deg" and "config_hash" in ds.attrs
+    assert rows[0]["cover_pct"] == pytest.approx(percent_cover(ds.load()))
+
+
+def test_cli_models_and_figures(store, trained, tmp_path):
+    from crustflow.visual.report import training_figures
+
+    paths = training_figures(store, trained, tmp_path / "fig")
+    assert all(p.exists() and p.stat().st_size > 10_000 for p in paths) and len(paths) == 4
+    result = CliRunner().invoke(app, ["models", "--store", str(store.path), "--json"])
+    assert result.exit_code == 0 and json.loads(result.output)[0]["name"] == "m-test"
+
+
+def test_selection_runs_on_a_dask_cluster(store):
+    from distributed import Client, LocalCluster
+
+    cells = dive_cells(store, "TV-D02")
+    labels = label_cells(cells, store.labels_geojson("TV-D02"))
+    split = make_split(feature_matrix(cells), labels, None, None,
+                       Config(train_cells=300, test_cells=300), np.random.default_rng(1))
+    with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None) as cluster:
+        with Client(cluster) as client:
+            report = select(split, "quick", scheduler=cluster.scheduler_address)
+            assert len(client.scheduler_info()["workers"]) == 2
+    assert report["winner"]["cv"]["crust_f1"] > 0.5
