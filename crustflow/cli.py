@@ -133,6 +133,7 @@ def status(store: Path = typer.Option(Path("stores/cruise.zarr"), "--store", hel
 def train(store: Path = typer.Option(..., "--store", help="The cruise store."),
           dive: str = typer.Option(..., "--dive", help="Labelled dive A to train and test on."),
           cv_dive: Optional[str] = typer.Option(None, "--cv-dive", help="Labelled dive B for cross-validation."),
+          cv_store: Optional[Path] = typer.Option(None, "--cv-store", help="Store holding dive B, if another cruise's."),
           name: Optional[str] = typer.Option(None, "--name", help="Model name (default: a dated id)."),
           search: str = typer.Option("quick", "--search", help="quick (minutes on 2 cores) or full (the thesis's exhaustive search)."),
           seed: int = typer.Option(0, help="Seed of the split and the random search."),
@@ -145,7 +146,7 @@ def train(store: Path = typer.Option(..., "--store", help="The cruise store."),
 
     try:
         cruise_store = CruiseStore(store)
-        model = train_model(cruise_store, dive, cv_dive=cv_dive, name=name, search=search, seed=seed, scheduler=scheduler,
+        model = train_model(cruise_store, dive, cv_dive=cv_dive, cv_store=CruiseStore(cv_store) if cv_store else None, name=name, search=search, seed=seed, scheduler=scheduler,
                             progress=lambda message: console.print(f"  {message}", highlight=False))
         folder = figures or cruise_store.path / "figures" / "models" / model.metadata["name"]
         paths = training_figures(cruise_store, model, folder)

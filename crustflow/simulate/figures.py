@@ -8,7 +8,7 @@ import numpy as np
 from ..io.pings import read_pings
 from ..io.points import read_tile
 
-from ..plotting import CLASS_COLOURS
+from ..plotting import CLASS_COLOURS, rgb_raster
 
 
 def section_figure(cruise_dir: str | Path, dive: str, out_png: str | Path, *, t0_s: float = 0.0, seconds: float = 40.0) -> Path:
@@ -38,9 +38,10 @@ def section_figure(cruise_dir: str | Path, dive: str, out_png: str | Path, *, t0
 
     x0, y0 = tile.x[keep].min(), tile.y[keep].min()
     fig, (ax_top, ax_frame) = plt.subplots(1, 2, figsize=(13, 5.5), gridspec_kw={"width_ratios": [1, 1.5]})
-    colours = np.column_stack([tile.red[keep], tile.green[keep], tile.blue[keep]]) / 255.0
-    step = max(1, keep.sum() // 400_000)
-    ax_top.scatter(tile.x[keep][::step] - x0, tile.y[keep][::step] - y0, c=colours[::step], s=0.3, marker=".", linewidths=0)
+    width, height = tile.x[keep].max() - x0, tile.y[keep].max() - y0
+    image = rgb_raster(tile.x[keep], tile.y[keep], tile.red[keep], tile.green[keep], tile.blue[keep],
+                       x0=x0, y0=y0, width_m=width, height_m=height)
+    ax_top.imshow(image, origin="lower", extent=[0, image.shape[1] * 0.01, 0, image.shape[0] * 0.01], interpolation="nearest")
     for code, name in ((0, "crust"), (1, "nodules"), (2, "sediment")):
         m = hit_class == code
         ax_top.scatter(hx[m] - x0, hy[m] - y0, s=3, c=CLASS_COLOURS[code], label=f"ping on {name}")

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from ..plotting import CLASS_COLOURS, CLASS_NAMES, pyplot, save
+from ..plotting import CLASS_COLOURS, CLASS_NAMES, pyplot, rgb_raster, save
 from .features import FEATURE_SPECS
 
 
@@ -22,24 +22,28 @@ def class_map(cells: xr.Dataset, points: xr.Dataset | None, path: str | Path, *,
     grid = np.full((iy.max() - iy.min() + 1, ix.max() - ix.min() + 1), np.nan)
     grid[iy - iy.min(), ix - ix.min()] = cells.class_code.values
     extent = [0, grid.shape[1] * size, 0, grid.shape[0] * size]
-    fig, axes = plt.subplots(1, 2, figsize=(12, 5.5), sharex=True, sharey=True)
+    width, height = extent[1], extent[3]
+    if width >= height:     # a section running east-west: panels one above the other
+        fig, axes = plt.subplots(2, 1, figsize=(11, min(11, 2 * 11 * height / width + 1.8)), sharex=True, sharey=True)
+    else:
+        fig, axes = plt.subplots(1, 2, figsize=(min(14, 2 * 6.5 * width / height + 2.5), 7.5), sharex=True, sharey=True)
     if points is not None and points.sizes["point"]:
-        step = max(1, points.sizes["point"] // 300_000)
-        px, py = points.x.values[::step], points.y.values[::step]
-        rgb = np.column_stack([points[c].values[::step] for c in ("red", "green", "blue")]) / 255
-        axes[0].scatter(px - x0, py - y0, c=rgb, s=0.2, marker=".", linewidths=0)
+        image = rgb_raster(points.x.values, points.y.values, *(points[c].values for c in ("red", "green", "blue")),
+                           x0=x0, y0=y0, width_m=width, height_m=height)
+        axes[0].imshow(image, origin="lower", extent=extent, interpolation="nearest")
     axes[0].set_title("top view of the 3D map")
     cmap = ListedColormap([CLASS_COLOURS[k] for k in (-1, 0, 1, 2)])
     axes[1].imshow(grid, origin="lower", extent=extent, cmap=cmap, vmin=-1.5, vmax=2.5, interpolation="nearest")
-    axes[1].legend(handles=[Patch(color=CLASS_COLOURS[k], label=n) for k, n in zip((0, 1, 2, -1), CLASS_NAMES + ("invalid",))],
-                   loc="upper left", fontsize=8)
+    fig.legend(handles=[Patch(color=CLASS_COLOURS[k], label=n) for k, n in zip((0, 1, 2, -1), CLASS_NAMES + ("invalid",))],
+               loc="lower center", ncol=4, fontsize=9, frameon=False)
     axes[1].set_title("SVM classification")
     for ax in axes:
         ax.set_aspect("equal")
         ax.set_xlabel(f"easting - {x0:.1f} (m)")
-    axes[0].set_ylabel(f"northing - {y0:.1f} (m)")
+        ax.set_ylabel(f"northing - {y0:.1f} (m)")
     if title:
         fig.suptitle(title)
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
     return save(fig, path)
 
 

@@ -22,7 +22,7 @@ def training_figures(store: CruiseStore, model: SvmModel, folder: str | Path) ->
     cells, labels = labelled_cells(store, m["training_dive"])
     paths.append(figures.feature_distributions(cells, labels, folder / "feature_distributions.png"))
     paths.append(figures.feature_set_search(m["feature_search"], folder / "feature_search.png"))
-    dive = m.get("cv_dive") or m["training_dive"]
+    dive = m["training_dive"]
     sections = store.sections(dive)
     k = sections.sizes["section"] // 2
     classified = classify_cells(section_cells(store, dive, k), model)

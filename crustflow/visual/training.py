@@ -26,10 +26,14 @@ def labelled_cells(store: CruiseStore, dive: str):
     return cells, label_cells(cells, doc)
 
 
-def train_model(store: CruiseStore, dive: str, *, cv_dive: str | None = None, name: str | None = None,
-                search: str = "quick", seed: int = 0, scheduler: Any = "processes",
+def train_model(store: CruiseStore, dive: str, *, cv_dive: str | None = None, cv_store: CruiseStore | None = None,
+                name: str | None = None, search: str = "quick", seed: int = 0, scheduler: Any = "processes",
                 progress: Callable[[str], None] | None = None) -> SvmModel:
-    """Model selection and training on labelled dive ``dive`` (CV on ``cv_dive``); stored as ``models/<name>``."""
+    """Model selection and training on labelled dive ``dive``; stored as ``models/<name>``.
+
+    Cross-validation uses ``cv_dive`` of ``cv_store`` (default: this store), so a
+    model can be validated on another cruise.
+    """
     progress = progress or (lambda message: None)
     config = store.config()
     name = check_id(name or datetime.datetime.now(datetime.timezone.utc).strftime("svm-%Y%m%dT%H%M%S"), "--name", "model name")
@@ -37,7 +41,7 @@ def train_model(store: CruiseStore, dive: str, *, cv_dive: str | None = None, na
     x_a = feature_matrix(cells_a)
     x_b = y_b = None
     if cv_dive:
-        cells_b, y_b = labelled_cells(store, cv_dive)
+        cells_b, y_b = labelled_cells(cv_store or store, cv_dive)
         x_b = feature_matrix(cells_b)
     split = make_split(x_a, y_a, x_b, y_b, config, np.random.default_rng(seed))
     progress(split.note)
@@ -53,6 +57,7 @@ def train_model(store: CruiseStore, dive: str, *, cv_dive: str | None = None, na
              for which in ("train", "test", "cv")}
     model.metadata.update({
         "name": name, "training_dive": dive, "cv_dive": cv_dive, "cv_is_test_split": split.cv_is_test,
+        "cv_store": str((cv_store or store).path) if cv_dive else None,
         "split": split.note, "search": search, "seed": seed, "scores": final,
         "before": {"features": report["baseline_zeta9"]["features"], "cv": report["baseline_zeta9"]["cv"],
                    "test": report["baseline_zeta9"]["test"]},
