@@ -21,8 +21,10 @@ test: $(STAMP)
 
 demo: $(STAMP)
 	rm -rf $(DEMO)
-	$(VENV)/bin/crustflow simulate $(DEMO)/incoming --cruise DEMO01 --dives 2 --minutes 3 --decimate 4 --labels --seed 1
+	$(VENV)/bin/crustflow simulate $(DEMO)/incoming --cruise DEMO01 --dives 2 --minutes 6 --decimate 8 --labels --seed 1
 	$(VENV)/bin/crustflow ingest $(DEMO)/incoming/DEMO01 --store $(DEMO)/DEMO01.zarr
+	$(VENV)/bin/crustflow train --store $(DEMO)/DEMO01.zarr --dive DEMO01-D02 --cv-dive DEMO01-D01 --name demo
+	$(VENV)/bin/crustflow process --store $(DEMO)/DEMO01.zarr
 	$(VENV)/bin/crustflow status --store $(DEMO)/DEMO01.zarr
 
 bench: $(STAMP)

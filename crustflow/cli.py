@@ -111,14 +111,16 @@ def status(store: Path = typer.Option(Path("stores/cruise.zarr"), "--store", hel
         return
     table = Table(title=f"cruise {facts['cruise']}  ({facts['crs']}, config {facts['config_hash']}, "
                         f"{facts['samples']} samples)")
-    for column in ("dive", "done", "files ok/pend/quar", "points", "pings", "start (UTC)", "minutes", "track m", "sections"):
+    for column in ("dive", "done", "files ok/pend/quar", "points", "pings", "start (UTC)", "minutes", "track m", "sections",
+                   "classified"):
         table.add_column(column, justify="left" if column == "dive" else "right", no_wrap=True)
     for d in facts["dives"]:
         span = "-" if d["t_start"] is None else f"{(d['t_end'] - d['t_start']) / 60:.1f}"
         table.add_row(d["dive"], "yes" if d["complete"] else "no",
                       f"{d['files_ingested']}/{d['files_pending']}/{d['files_quarantined']}",
                       f"{d['points']:,}", f"{d['pings']:,}", _time(d["t_start"]), span,
-                      "-" if d["track_length_m"] is None else f"{d['track_length_m']:.1f}", str(d["sections"]))
+                      "-" if d["track_length_m"] is None else f"{d['track_length_m']:.1f}", str(d["sections"]),
+                      str(d["sections_classified"]))
     Console(width=max(console.width, 120)).print(table)   # a table is unreadable squeezed into 80 columns
     for d in facts["dives"]:
         for name, reason in d["pending"].items():

@@ -58,6 +58,8 @@ class Config(BaseModel):
 
     # --- §3 thickness ---------------------------------------------------------
     csd_x_shift: int = Field(2, ge=1, le=64, description="samples between CSD outputs")
+    csd_window_samples: int = Field(64, ge=8, le=4096, description="CSD window (longer than the 40-sample pulse)")
+    roi_lead_samples: int = Field(100, ge=0, le=1 << 16, description="region of interest starts this early")
     roi_samples: int = Field(1000, ge=64, le=1 << 20, description="CSD region of interest around the first echo")
     pulse_length_s: float = Field(20e-6, gt=0, le=1e-3)
     closing_rows: int = Field(11, ge=1, le=201)
@@ -70,6 +72,9 @@ class Config(BaseModel):
     peak_search_px: int = Field(3, ge=0, le=50)
     thickness_min_mm: float = Field(10.0, ge=0, le=1000)
     thickness_max_mm: float = Field(300.0, gt=0, le=2000)
+    picker: Literal["hough", "viterbi"] = "hough"
+    viterbi_penalty: float = Field(0.05, ge=0, le=100, description="continuity penalty per pixel of depth change")
+    buried_min_fraction: float = Field(0.5, ge=0, le=1, description="non-crust pings with a second layer to flag it")
 
     # --- §4-6 fusion, uncertainty, validation -------------------------------
     fusion_weights: Literal["normalised", "thesis"] = "normalised"

@@ -33,6 +33,7 @@ def store_status(store: CruiseStore) -> dict[str, Any]:
             "track_length_m": nav["track_length_m"] if nav else None,
             "sections": nav["n_sections"] if nav else 0,
             "labels": "labels.geojson" in files,
+            "sections_classified": len(list((store.path / "results" / dive / "visual").glob("s*"))),
         })
     cruise_state = manifest.get("cruise_state", {"pending": {}, "quarantined": {}})
     return {

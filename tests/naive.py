@@ -42,3 +42,18 @@ def cell_features(x, y, z, r, g, b, cell_size=0.1, min_points=50) -> dict[tuple[
             r[m].mean(), g[m].mean(), b[m].mean(), np.std(r[m].astype(float), ddof=1), np.std(g[m].astype(float), ddof=1),
             np.std(b[m].astype(float), ddof=1)])
     return out
+
+
+def csd_envelope(trace: np.ndarray, pulse: np.ndarray, starts, window: int, fs: float, band=(70e3, 300e3)) -> np.ndarray:
+    """method.md §3.1 literally: per window start, DFT of the window and of the padded pulse, the cross spectrum
+    X P* summed over the positive in-band bins, magnitude."""
+    freqs = np.fft.fftfreq(window, 1 / fs)
+    keep = (freqs >= band[0]) & (freqs <= band[1])
+    p = np.fft.fft(pulse, window)
+    out = []
+    for k in starts:
+        w = np.zeros(window)
+        piece = trace[max(k, 0):k + window]
+        w[max(0, -k):max(0, -k) + len(piece)] = piece
+        out.append(abs(np.sum((np.fft.fft(w) * np.conj(p))[keep])))
+    return np.array(out)

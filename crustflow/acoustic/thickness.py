@@ -1,0 +1,223 @@
+"""Crust thickness of a section's pings (thesis 3.3, method.md §3 steps 2-6)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import xarray as xr
+
+from .. import geometry
+from ..config import Config
+from . import _kernels
+from .csd import csd_envelope, first_echo
+
+
+@dataclass
+class Pose:
+    """Navigation of a dive (degrees as in nav.csv) and the probe's mounting."""
+
+    time: np.ndarray
+    nav: dict[str, np.ndarray]       # x, y, depth, roll, pitch, heading
+    lever_arm_m: tuple[float, float, float]
+    water_m_s: float
+
+
+def _subpixel(column: np.ndarray, r: int) -> float:
+    """Parabolic refinement of a peak at row r."""
+    if 0 < r < len(column) - 1:
+        a, b, c = column[r - 1], column[r], column[r + 1]
+        denom = a - 2 * b + c
+        if denom < 0:
+            return r + 0.5 * (a - c) / denom
+    return float(r)
+
+
+def section_thickness(amplitude: np.ndarray, ping_time: np.ndarray, gimbal_roll_deg: np.ndarray,
+                      gimbal_pitch_deg: np.ndarray, pulse: np.ndarray, sample_rate_hz: float, record_delay_s: float,
+                      pose: Pose, footprint_class: Callable[[np.ndarray, np.ndarray], np.ndarray],
+                      config: Config | None = None, *, picker: str | None = None) -> tuple[xr.Dataset, xr.Dataset]:
+    """Thickness per ping of one section, and the intermediate frames.
+
+    Parameters
+    ----------
+    amplitude : (ping, sample) int16
+    ping_time, gimbal_roll_deg, gimbal_pitch_deg : (ping,)
+    pulse : reference waveform at ``sample_rate_hz``
+    pose : the dive's navigation and probe mounting
+    footprint_class : (x, y) -> class code per hit point (0 crust, 1 nodules, 2 sediment, -1 unknown)
+    picker : "hough" (thesis, eq. 3.14-3.15) or "viterbi"; default from config
+
+    Returns
+    -------
+    pings : Dataset over ``ping`` (time, hit_x/y/z, footprint_class, thickness_mm, quality, buried_crust, flags)
+    frames : Dataset with the CSD frame, the binary signal region and the spatial frame
+
+    References
+    ----------
+    Thesis section 3.3, eqs. 3.12-3.15; method.md §3.
+    """
+    from scipy import ndimage
+    from scipy.spatial import cKDTree
+    from skimage.filters import threshold_otsu
+
+    config = config or Config()
+    picker = picker or config.picker
+    n = len(ping_time)
+    fs = sample_rate_hz
+    x_shift = config.csd_x_shift
+    v_res_m = x_shift * config.sound_speed_crust_m_s / (2 * fs)              # eq. 3.12
+    pulse_samples = max(2, len(pulse))
+    onset, dropped, saturated, empty = first_echo(amplitude, pulse_samples)
+    roi_start = np.maximum(onset - config.roi_lead_samples, 0)
+    csd = csd_envelope(amplitude, roi_start, pulse, config, fs)              # (ping, row)
+    usable = ~(dropped | empty)
+    rows = csd.shape[1]
+
+    # step 2: frame -> median -> Otsu (log) -> closing -> signal region per ping
+    frame = ndimage.median_filter(csd.T, size=3)                             # (row, ping)
+    logf = np.log10(frame + 1.0)
+    level = threshold_otsu(logf[:, usable]) if usable.sum() > 1 else np.inf
+    binary = ndimage.binary_closing(logf > level, structure=np.ones((config.closing_rows, config.closing_pings)))
+    min_run = max(1, int(round(config.min_run_mm / 1000 / v_res_m)))
+    # The envelope of a window-W correlation rises W samples before the echo onset, so the seafloor
+    # peak is searched over one pulse length plus one window below the top boundary (method.md says
+    # one pulse length, which assumes the envelope rises at the onset).
+    search_rows = max(1, int(round((config.pulse_length_s * fs + config.csd_window_samples) / x_shift)))
+    top = np.empty(n, np.int64)
+    bottom = np.empty(n, np.int64)
+    _kernels.signal_bounds(np.ascontiguousarray(binary), usable, min_run, top, bottom)
+    peak_row = np.full(n, -1)
+    peak_sub = np.full(n, np.nan)
+    for p in np.flatnonzero(top >= 0):
+        window = csd[p, top[p]:min(rows, top[p] + search_rows)]
+        peak_row[p] = top[p] + int(np.argmax(window))
+        peak_sub[p] = _subpixel(csd[p], peak_row[p])
+    found = peak_row >= 0
+    twt = (roi_start + peak_sub * x_shift) / fs + record_delay_s             # two-way time of the seafloor echo peak
+
+    # step 3: hit points, trace distance, spatial frame on a 0.01 m grid
+    p6 = geometry.interpolate_pose(pose.time, pose.nav, ping_time)
+    hit = geometry.hit_xyz(p6["x"], p6["y"], p6["depth"], p6["roll"], p6["pitch"], p6["heading"],
+                           np.radians(gimbal_roll_deg.astype(float)), np.radians(gimbal_pitch_deg.astype(float)),
+                           pose.lever_arm_m, np.where(found, twt, 0.0), pose.water_m_s)
+    hit[~found] = np.nan
+    classes = np.full(n, -1, np.int8)
+    if found.any():
+        classes[found] = footprint_class(hit[found, 0], hit[found, 1])
+    depth_rows = int(np.ceil(config.thickness_max_mm / 1000 / v_res_m)) + 8
+    lead_rows = 8
+    spatial = np.zeros((lead_rows + depth_rows, 0))
+    column_ping = np.empty(0, np.int64)
+    if found.sum() >= 2:
+        idx = np.flatnonzero(found)
+        step = np.linalg.norm(np.diff(hit[idx], axis=0), axis=1)
+        trace = np.r_[0.0, np.cumsum(step)]
+        grid = np.arange(0.0, trace[-1] + 1e-9, config.trace_step_m)
+        _, nearest = cKDTree(trace[:, None]).query(grid[:, None])
+        column_ping = idx[nearest]
+        src = peak_row[column_ping][None, :] - lead_rows + np.arange(lead_rows + depth_rows)[:, None]
+        inside_record = (src >= 0) & (src < rows)
+        spatial = np.where(inside_record, csd[column_ping[None, :], np.clip(src, 0, rows - 1)], 0.0)
+    # step 4: ~5 mm median, attenuation correction inside the signal region (eq. 3.13)
+    size_rows = max(1, int(round(config.median_filter_mm / 1000 / v_res_m)) | 1)
+    size_cols = max(1, int(round(config.median_filter_mm / 1000 / config.trace_step_m)) | 1)
+    filtered = ndimage.median_filter(spatial, size=(size_rows, size_cols)) if spatial.size else spatial
+    depth_m = (np.arange(spatial.shape[0]) - lead_rows) * v_res_m
+    corrected = filtered.copy()
+    top_depth = np.where(found, (top - peak_row) * v_res_m, 0.0)
+    bottom_depth = np.where(found, (bottom - peak_row) * v_res_m, 0.0)
+    if len(column_ping):
+        col_top, col_bottom = top_depth[column_ping][None, :], bottom_depth[column_ping][None, :]
+        inside = (depth_m[:, None] >= col_top) & (depth_m[:, None] <= col_bottom)
+        z_cm = (depth_m[:, None] - col_top) * 100
+        corrected = np.where(inside, filtered * 10 ** (2 * config.attenuation_db_cm * z_cm / 20), filtered)
+
+    # step 5: local maxima along depth, only crust columns, 10-300 mm, above the bottom boundary
+    col_class = classes[column_ping] if len(column_ping) else np.empty(0, np.int8)
+    allowed = (depth_m >= config.thickness_min_mm / 1000) & (depth_m <= config.thickness_max_mm / 1000)
+    peaks = np.zeros_like(corrected)
+    if corrected.size:
+        is_max = np.zeros_like(corrected, bool)
+        is_max[1:-1] = (corrected[1:-1] > corrected[:-2]) & (corrected[1:-1] >= corrected[2:])
+        below_bottom = depth_m[:, None] > bottom_depth[column_ping][None, :]
+        peaks = np.where(is_max & allowed[:, None] & ~below_bottom, corrected, 0.0)
+    crust_cols = col_class == 0
+    col_rows = _pick(peaks * crust_cols[None, :], allowed, picker, config)
+    other_rows = _pick(peaks * ~crust_cols[None, :] * (col_class >= 0)[None, :], allowed, picker, config)
+
+    # per ping: the thickness of its columns (peak-to-peak, sub-pixel), quality, buried-crust flag
+    thickness_mm = np.full(n, np.nan)
+    quality = np.full(n, np.nan)
+    second = np.full(n, np.nan)
+    for c, p in enumerate(column_ping):
+        r = col_rows[c] if crust_cols[c] else other_rows[c]
+        if r < 0:
+            continue
+        value = _subpixel(corrected[:, c], r) - lead_rows
+        if crust_cols[c]:
+            thickness_mm[p] = np.nanmean([thickness_mm[p], value * v_res_m * 1000]) if np.isfinite(thickness_mm[p]) \
+                else value * v_res_m * 1000
+        else:
+            second[p] = value * v_res_m * 1000
+        quality[p] = filtered[r, c] / max(filtered[lead_rows, c], 1e-9)
+    thickness_mm[classes != 0] = np.nan
+    non_crust = found & (classes > 0)
+    layered = non_crust & np.isfinite(second)
+    buried = np.zeros(n, bool)
+    if non_crust.sum() and layered.sum() >= config.buried_min_fraction * non_crust.sum():
+        buried = layered                                                     # a consistent weak second layer
+    pings = xr.Dataset(
+        {"hit_x": ("ping", hit[:, 0], {"units": "m"}), "hit_y": ("ping", hit[:, 1], {"units": "m"}),
+         "hit_z": ("ping", hit[:, 2], {"units": "m"}),
+         "footprint_class": ("ping", classes, {"flag_values": [-1, 0, 1, 2], "flag_meanings": "unknown crust nodules sediment"}),
+         "thickness_mm": ("ping", thickness_mm, {"units": "mm"}),
+         "quality": ("ping", quality, {"long_name": "secondary / primary amplitude ratio"}),
+         "buried_crust": ("ping", buried), "seafloor_twt_s": ("ping", np.where(found, twt, np.nan), {"units": "s"}),
+         "dropped": ("ping", dropped), "saturated": ("ping", saturated), "empty": ("ping", empty | (~dropped & ~found))},
+        coords={"time": ("ping", ping_time, {"units": "s"})},
+        attrs={"picker": picker, "v_res_m": v_res_m, **config.as_record()})
+    pings.attrs["config"] = dict(pings.attrs["config"])
+    frames = xr.Dataset(
+        {"csd": (("row", "frame_ping"), frame), "signal_region": (("row", "frame_ping"), binary),
+         "spatial": (("depth", "trace"), corrected), "column_ping": ("trace", column_ping),
+         "picked_row": ("trace", np.where(crust_cols, col_rows, -1) if len(column_ping) else np.empty(0, int))},
+        coords={"depth_m": ("depth", depth_m), "trace_m": ("trace", np.arange(len(column_ping)) * config.trace_step_m)})
+    return pings, frames
+
+
+def _pick(peaks: np.ndarray, allowed: np.ndarray, picker: str, config: Config) -> np.ndarray:
+    """Row of the secondary reflection per column (-1 where none): Hough + eq. 3.14 cost, or Viterbi."""
+    cols = peaks.shape[1]
+    out = np.full(cols, -1)
+    if cols == 0 or not peaks.any():
+        return out
+    rows_allowed = np.flatnonzero(allowed)
+    lo, hi = rows_allowed[0], rows_allowed[-1] + 1
+    w = config.peak_search_px
+    if picker == "viterbi":
+        score = np.where(peaks > 0, np.log1p(peaks / np.median(peaks[peaks > 0])), 0.0)
+        has = peaks.any(axis=0)
+        track = _kernels.viterbi_track(np.ascontiguousarray(score), config.viterbi_penalty, lo, hi)
+        for c in np.flatnonzero(has):
+            window = peaks[max(track[c] - w, 0):track[c] + w + 1, c]
+            if window.max() > 0:
+                out[c] = max(track[c] - w, 0) + int(np.argmax(window))
+        return out
+    from skimage.transform import probabilistic_hough_line
+
+    lines = probabilistic_hough_line(peaks > 0, threshold=10,
+                                     line_length=max(2, int(round(config.hough_min_length_m / config.trace_step_m))),
+                                     line_gap=int(round(config.hough_max_gap_m / config.trace_step_m)), rng=0)
+    candidates = sorted({r for (c0, r0), (c1, r1) in lines for r in range(min(r0, r1), max(r0, r1) + 1) if lo <= r < hi})
+    if not candidates:
+        return out
+    padded = np.pad(peaks, ((w, w), (0, 0)))
+    # phi_i(tau): strongest peak of column i within +-w rows of tau; cost = -sum_i phi_i (eq. 3.14)
+    costs = [-padded[tau:tau + 2 * w + 1].max(axis=0).sum() for tau in candidates]
+    tau = candidates[int(np.argmin(costs))]
+    window = padded[tau:tau + 2 * w + 1]
+    best = window.argmax(axis=0)
+    has = window.max(axis=0) > 0
+    out[has] = tau - w + best[has]                                            # eq. 3.15
+    return out
