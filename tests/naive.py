@@ -49,7 +49,7 @@ def csd_envelope(trace: np.ndarray, pulse: np.ndarray, starts, window: int, fs: 
     X P* summed over the positive in-band bins, magnitude."""
     freqs = np.fft.fftfreq(window, 1 / fs)
     keep = (freqs >= band[0]) & (freqs <= band[1])
-    p = np.fft.fft(pulse, window)
+    p = np.fft.fft(np.asarray(pulse, float), window)
     out = []
     for k in starts:
         w = np.zeros(window)
@@ -57,3 +57,20 @@ def csd_envelope(trace: np.ndarray, pulse: np.ndarray, starts, window: int, fs: 
         w[max(0, -k):max(0, -k) + len(piece)] = piece
         out.append(abs(np.sum((np.fft.fft(w) * np.conj(p))[keep])))
     return np.array(out)
+
+
+def viterbi(score: np.ndarray, penalty: float, lo: int, hi: int) -> np.ndarray:
+    """Plain dynamic programme: the row path maximising sum(score) - penalty * sum |row change|."""
+    rows = np.arange(lo, hi)
+    total = np.zeros(len(rows))
+    back = []
+    for c in range(score.shape[1]):
+        cand = total[None, :] - penalty * np.abs(rows[:, None] - rows[None, :])   # [to, from]
+        arg = np.argmax(cand, axis=1)
+        s = np.nan_to_num(score[lo:hi, c], nan=0.0)
+        total = cand[np.arange(len(rows)), arg] + s
+        back.append(arg)
+    path = [int(np.argmax(total))]
+    for c in range(score.shape[1] - 1, 0, -1):
+        path.append(int(back[c][path[-1]]))
+    return rows[np.array(path[::-1])]

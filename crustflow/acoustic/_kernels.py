@@ -132,5 +132,5 @@ def first_echo(amplitude, width, noise_samples, fraction, onset, peak_level, noi
         onset[p] = 0
         for k in range(m):
             if level[k] >= fraction * best:
-                onset[p] = max(0, k - width + 1)
+                onset[p] = k                      # the echo has begun by k (within one averaging width)
                 break

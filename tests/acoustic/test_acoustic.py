@@ -1,0 +1,109 @@
+"""Acoustic stage: the CSD kernel against numpy, echo detection, and thickness against the simulator's truth."""
+import h5netcdf
+import numpy as np
+import pytest
+
+from crustflow.acoustic import _kernels
+from crustflow.acoustic.csd import csd_envelope, first_echo, reference_kernel
+from crustflow.acoustic.process import cell_classifier, dive_acoustic, section_acoustic
+from crustflow.config import Config
+from crustflow.io.ingest import ingest
+from crustflow.io.pings import default_pulse
+from crustflow.io.store import CruiseStore
+from crustflow.simulate import simulate_cruise
+from tests import naive
+
+FS = 2e6
+
+
+def test_csd_kernel_matches_the_numpy_definition():
+    rng = np.random.default_rng(0)
+    pulse = default_pulse(FS, 2e5)
+    amplitude = rng.normal(0, 100, (4, 600)).astype(np.int16)
+    starts = np.array([0, 37, 300, 560])          # the last runs past the record end
+    config = Config(roi_samples=80, csd_window_samples=64)
+    ours = csd_envelope(amplitude, starts, pulse, config, FS)
+    for p in range(4):
+        reference = naive.csd_envelope(amplitude[p].astype(float), pulse, starts[p] + 2 * np.arange(40), 64, FS)
+        np.testing.assert_allclose(ours[p], reference, rtol=1e-9, atol=1e-6)
+
+
+def test_csd_resolves_40_mm_of_crust():
+    pulse = default_pulse(FS, 2e5)
+    gap = 2 * 0.040 / 2932 * FS                      # 54.6 samples
+    trace = np.zeros(1000)
+    t = np.arange(1000)
+    for delay, amp in ((300.0, 1.0), (300.0 + gap, 0.3)):
+        s = t - delay
+        trace += np.where((s >= 0) & (s < 40), amp * np.exp(-s / 8.0) * np.sin(2 * np.pi * 0.1 * s), 0.0)
+    env = csd_envelope((trace * 1000).astype(np.int16)[None, :], np.array([0]), pulse, Config(roi_samples=1000), FS)[0]
+    lags = 2 * np.arange(len(env))
+    first = lags[np.argmax(env)]
+    later = (lags > first + 30)
+    second = lags[later][np.argmax(env[later])]
+    assert abs(first - 300) <= 2 and abs(second - (300 + gap)) <= 2
+    between = env[(lags > first + 10) & (lags < second - 10)]
+    assert between.min() < 0.5 * env[lags == second][0]       # two separate peaks, not one smeared echo
+
+
+def test_reference_kernel_rejects_a_window_shorter_than_the_pulse():
+    with pytest.raises(Exception, match="window"):
+        reference_kernel(np.ones(50), 32, FS, (7e4, 3e5))
+
+
+def test_first_echo_ignores_spikes_and_flags_bad_pings():
+    rng = np.random.default_rng(1)
+    pulse = default_pulse(FS, 2e5)
+    a = rng.normal(0, 30, (4, 8192))
+    a[:, 4000:4040] += 5000 * pulse
+    a[0, 1500] = 25000                                 # shot noise before the echo
+    a[1] = 0                                           # dropped
+    a[2, 4000:4040] = 32767                            # saturated
+    a[3] = rng.normal(0, 30, 8192)                     # empty
+    onset, dropped, saturated, empty = first_echo(a.astype(np.int16), 40)
+    assert 4000 <= onset[0] <= 4020 and dropped.tolist() == [False, True, False, False]
+    assert saturated.tolist() == [False, False, True, False] and empty.tolist() == [False, False, False, True]
+
+
+def test_viterbi_kernel_matches_the_numpy_reference():
+    rng = np.random.default_rng(2)
+    score = rng.random((60, 40))
+    score[rng.random(score.shape) < 0.5] = 0
+    for penalty in (0.0, 0.1, 1.0):
+        assert np.array_equal(_kernels.viterbi_track(score, penalty, 5, 50), naive.viterbi(score, penalty, 5, 50))
+
+
+@pytest.fixture(scope="module")
+def dive(tmp_path_factory):
+    root = tmp_path_factory.mktemp("acoustic")
+    cruise = simulate_cruise(root / "in", "AT", dives=1, minutes=2, seed=2, decimate=16)
+    ingest(cruise, root / "AT.zarr")
+    truth_dir = root / "in" / "AT-truth"
+    with h5netcdf.File(truth_dir / "AT-D01_cells.nc") as nc:
+        classes = cell_classifier(nc.variables["ix"][...], nc.variables["iy"][...], nc.variables["class"][...], 0.1)
+    with h5netcdf.File(truth_dir / "AT-D01_pings.nc") as nc:
+        truth = {k: np.asarray(nc.variables[k][...]) for k in nc.variables}
+    return CruiseStore(root / "AT.zarr"), classes, truth
+
+
+@pytest.mark.parametrize("picker,within_3mm", [("viterbi", 0.6), ("hough", 0.4)])
+def test_thickness_against_truth(dive, picker, within_3mm):
+    store, classes, truth = dive
+    result = dive_acoustic(store, "AT-D01", classes, picker=picker)
+    assert np.array_equal(result.time.values, truth["time"])
+    ok = ~(result.dropped.values | result.saturated.values | result.empty.values)
+    hit_error = np.hypot(result.hit_x.values - truth["hit_x"], result.hit_y.values - truth["hit_y"])[ok]
+    assert np.nanmax(hit_error) < 0.005                                 # hit points from the picked echo time
+    crust = (truth["class"] == 0) & ok
+    error = result.thickness_mm.values[crust] - truth["thickness_mm"][crust]
+    assert np.nanmedian(np.abs(error)) < 1.5
+    assert np.mean(np.abs(error) <= 3.0) >= within_3mm
+    assert np.all(np.isnan(result.thickness_mm.values[truth["class"] != 0]))   # never on non-crust footprints
+    assert (result.footprint_class.values[ok] == truth["class"][ok]).mean() > 0.99
+
+
+def test_section_without_crust_gives_no_thickness_and_no_error(dive):
+    store, _, truth = dive
+    pings, frames = section_acoustic(store, "AT-D01", 0, lambda x, y: np.full(len(x), 2, np.int8))
+    assert np.isnan(pings.thickness_mm.values).all() and pings.sizes["ping"] > 100
+    assert frames.spatial.dims == ("depth", "trace") and frames.csd.shape[1] == pings.sizes["ping"]
