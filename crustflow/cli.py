@@ -36,6 +36,20 @@ def _fail(exc: Exception) -> None:
     raise typer.Exit(code=2)
 
 
+def _call(fn, *args, **kwargs):
+    """Run a library call; a CrustflowError becomes a clear message and exit code 2."""
+    try:
+        return fn(*args, **kwargs)
+    except CrustflowError as exc:
+        _fail(exc)
+
+
+def _printed_json(facts, as_json: bool) -> bool:
+    if as_json:
+        console.print_json(json.dumps(facts))
+    return as_json
+
+
 @app.command()
 def simulate(out: Path = typer.Argument(..., help="Folder to write <cruise>/ (ship files) and <cruise>-truth/ into."),
              cruise: str = typer.Option("SIM01", "--cruise", help="Cruise id."),
@@ -102,12 +116,8 @@ def status(store: Path = typer.Option(Path("stores/cruise.zarr"), "--store", hel
     from .io.store import CruiseStore
     from .status import store_status
 
-    try:
-        facts = store_status(CruiseStore(store))
-    except CrustflowError as exc:
-        _fail(exc)
-    if as_json:
-        console.print_json(json.dumps(facts))
+    facts = _call(lambda: store_status(CruiseStore(store)))
+    if _printed_json(facts, as_json):
         return
     table = Table(title=f"cruise {facts['cruise']}  ({facts['crs']}, config {facts['config_hash']}, "
                         f"{facts['samples']} samples)")
@@ -176,12 +186,8 @@ def models(store: Path = typer.Option(..., "--store", help="The cruise store."),
     from .io.store import CruiseStore
     from .visual.training import list_models
 
-    try:
-        rows = list_models(CruiseStore(store))
-    except CrustflowError as exc:
-        _fail(exc)
-    if as_json:
-        console.print_json(json.dumps(rows))
+    rows = _call(lambda: list_models(CruiseStore(store)))
+    if _printed_json(rows, as_json):
         return
     table = Table(title="models (newest first; process uses the first unless --model)")
     for column in ("name", "created", "kernel", "features", "trained on", "cv on", "CV crust F1", "test crust F1"):
@@ -197,17 +203,45 @@ def models(store: Path = typer.Option(..., "--store", help="The cruise store."),
 def process(store: Path = typer.Option(..., "--store", help="The cruise store."),
             dive: Optional[list[str]] = typer.Option(None, "--dive", help="Dive(s) to process (default: all)."),
             model: Optional[str] = typer.Option(None, "--model", help="Model name or path (default: the newest)."),
-            probabilities: bool = typer.Option(False, "--probabilities", help="Also store per-cell class probabilities.")) -> None:
-    """Run the processing stages on every section (today: cells, classes and cover; thickness and fusion follow)."""
+            probabilities: bool = typer.Option(False, "--probabilities", help="Also store per-cell class probabilities."),
+            picker: Optional[str] = typer.Option(None, "--picker", help="Interface picker: viterbi (default) or hough (thesis).")) -> None:
+    """Per section: cells, classes and cover (visual), then crust thickness per ping (acoustic)."""
+    from .acoustic.process import process_acoustic
     from .io.store import CruiseStore
     from .visual.training import process_visual
 
+    say = lambda message: console.print(f"  {message}", highlight=False)  # noqa: E731
     try:
-        rows = process_visual(CruiseStore(store), dive or None, model_name=model, probabilities=probabilities,
-                              progress=lambda message: console.print(f"  {message}", highlight=False))
+        cruise_store = CruiseStore(store)
+        visual = process_visual(cruise_store, dive or None, model_name=model, probabilities=probabilities, progress=say)
+        acoustic = process_acoustic(cruise_store, dive or None, picker=picker, progress=say)
     except CrustflowError as exc:
         _fail(exc)
-    console.print(f"{len(rows)} sections classified", highlight=False)
+    measured = sum(r["with_thickness"] for r in acoustic)
+    console.print(f"{len(visual)} sections classified; {len(acoustic)} sections of pings, {measured:,} pings with a "
+                  f"thickness", highlight=False)
+
+
+@app.command()
+def frames(store: Path = typer.Option(..., "--store", help="The cruise store (after `process`)."),
+           dive: str = typer.Option(..., "--dive"), section: int = typer.Option(0, "--section", min=0),
+           out: Path = typer.Option(Path("figures"), "--out", help="Folder for the PNG figures.")) -> None:
+    """Draw a section's acoustic frames: the CSD frame and signal region (Fig. 3-13), the spatial frame
+    with the picked interface and the thickness profile (Fig. 3-15)."""
+    from .acoustic.figures import frame_steps, spatial_frame
+    from .acoustic.process import open_section_pings
+    from .io.store import CruiseStore
+
+    try:
+        cruise_store = CruiseStore(store)
+        pings = open_section_pings(cruise_store, dive, section).load()
+        frame = open_section_pings(cruise_store, dive, section, "frames").load()
+    except (CrustflowError, FileNotFoundError, KeyError) as exc:
+        _fail(CrustflowError(f"{store}: no acoustic results for {dive} section {section} (run `crustflow process`): {exc}"))
+    title = f"{dive} section {section}"
+    paths = [frame_steps(frame, pings, out / f"{dive}_s{section:05d}_frame.png", title=title),
+             spatial_frame(frame, pings, out / f"{dive}_s{section:05d}_spatial.png", title=title)]
+    console.print("wrote " + ", ".join(str(p) for p in paths), highlight=False)
 
 
 if __name__ == "__main__":

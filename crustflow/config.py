@@ -72,7 +72,8 @@ class Config(BaseModel):
     peak_search_px: int = Field(3, ge=0, le=50)
     thickness_min_mm: float = Field(10.0, ge=0, le=1000)
     thickness_max_mm: float = Field(300.0, gt=0, le=2000)
-    picker: Literal["hough", "viterbi"] = "hough"
+    min_echo_snr: float = Field(2.0, ge=0, le=1000, description="secondary echo over the ping's noise floor to count")
+    picker: Literal["hough", "viterbi"] = "viterbi"   # beyond the thesis; "hough" is eq. 3.14-3.15 as printed
     viterbi_penalty: float = Field(0.05, ge=0, le=100, description="continuity penalty per pixel of depth change")
     buried_min_fraction: float = Field(0.5, ge=0, le=1, description="non-crust pings with a second layer to flag it")
 

@@ -75,3 +75,50 @@ def dive_acoustic(store: CruiseStore, dive: str, footprint_class: Callable, *, p
         if out is not None:
             parts.append(out[0].assign(section=("ping", np.full(out[0].sizes["ping"], k))))
     return xr.concat(parts, dim="ping", combine_attrs="drop_conflicts")
+
+
+def results_group(dive: str, section: int, what: str = "pings") -> str:
+    return f"results/{dive}/acoustic/s{section:05d}/{what}"
+
+
+def _write(store: CruiseStore, ds: xr.Dataset, group: str) -> None:
+    import json
+
+    ds = ds.copy()
+    if "config" in ds.attrs:
+        ds.attrs["config_values"] = json.dumps(ds.attrs.pop("config"))
+    ds.to_zarr(str(store.path), group=group, mode="w", zarr_format=3, consolidated=False)
+
+
+def process_acoustic(store: CruiseStore, dives: list[str] | None = None, *, picker: str | None = None,
+                     progress: Callable[[str], None] | None = None) -> list[dict]:
+    """Thickness of every section's pings, footprint classes from the visual results; written to the store."""
+    progress = progress or (lambda message: None)
+    config = store.config()
+    rows = []
+    for dive in dives or store.dives():
+        if not store.dive_meta(dive).get("lever_arm_m"):
+            progress(f"{dive}: no acoustic probe in dive.toml, skipped")
+            continue
+        classes = visual_classifier(store, dive)
+        pose = dive_pose(store, dive)
+        n = store.sections(dive).sizes["section"]
+        for k in range(n):
+            out = section_acoustic(store, dive, k, classes, config=config, picker=picker, pose=pose)
+            if out is None:
+                continue
+            pings, frames = out
+            _write(store, pings, results_group(dive, k, "pings"))
+            _write(store, frames, results_group(dive, k, "frames"))
+            t = pings.thickness_mm.values
+            row = {"dive": dive, "section": k, "pings": int(pings.sizes["ping"]), "with_thickness": int(np.isfinite(t).sum()),
+                   "thickness_mm_mean": float(np.nanmean(t)) if np.isfinite(t).any() else float("nan"),
+                   "flagged": int((pings.dropped | pings.saturated | pings.empty).sum())}
+            rows.append(row)
+            progress(f"{dive} section {k + 1}/{n}: {row['with_thickness']}/{row['pings']} pings with thickness"
+                     + (f", mean {row['thickness_mm_mean']:.1f} mm" if row["with_thickness"] else ""))
+    return rows
+
+
+def open_section_pings(store: CruiseStore, dive: str, section: int, what: str = "pings") -> xr.Dataset:
+    return xr.open_zarr(str(store.path), group=results_group(dive, section, what), zarr_format=3, consolidated=False)

@@ -12,6 +12,8 @@ from ..config import Config
 from . import _kernels
 from .csd import csd_envelope, first_echo
 
+PROMINENCE_ROWS = 4      # flank length (rows of V_res) over which a peak's prominence is measured
+
 
 @dataclass
 class Pose:
@@ -89,9 +91,14 @@ def section_thickness(amplitude: np.ndarray, ping_time: np.ndarray, gimbal_roll_
     _kernels.signal_bounds(np.ascontiguousarray(binary), usable, min_run, top, bottom)
     peak_row = np.full(n, -1)
     peak_sub = np.full(n, np.nan)
+    # at high noise the signal region can begin in noise well before the echo: never search above
+    # one window before the first strong echo that ``first_echo`` found
+    onset_row = (onset - roi_start) // x_shift
+    window_rows = config.csd_window_samples // x_shift
     for p in np.flatnonzero(top >= 0):
-        window = csd[p, top[p]:min(rows, top[p] + search_rows)]
-        peak_row[p] = top[p] + int(np.argmax(window))
+        start = max(top[p], onset_row[p] - window_rows)
+        window = csd[p, start:min(rows, start + search_rows)]
+        peak_row[p] = start + int(np.argmax(window))
         peak_sub[p] = _subpixel(csd[p], peak_row[p])
     found = peak_row >= 0
     twt = (roi_start + peak_sub * x_shift) / fs + record_delay_s             # two-way time of the seafloor echo peak
@@ -105,63 +112,94 @@ def section_thickness(amplitude: np.ndarray, ping_time: np.ndarray, gimbal_roll_
     classes = np.full(n, -1, np.int8)
     if found.any():
         classes[found] = footprint_class(hit[found, 0], hit[found, 1])
-    depth_rows = int(np.ceil(config.thickness_max_mm / 1000 / v_res_m)) + 8
+    # each ping's profile below its seafloor peak (rows of V_res), ~5 mm median, attenuation (eq. 3.13)
     lead_rows = 8
-    spatial = np.zeros((lead_rows + depth_rows, 0))
-    column_ping = np.empty(0, np.int64)
-    if found.sum() >= 2:
-        idx = np.flatnonzero(found)
-        step = np.linalg.norm(np.diff(hit[idx], axis=0), axis=1)
-        trace = np.r_[0.0, np.cumsum(step)]
-        grid = np.arange(0.0, trace[-1] + 1e-9, config.trace_step_m)
-        _, nearest = cKDTree(trace[:, None]).query(grid[:, None])
-        column_ping = idx[nearest]
-        src = peak_row[column_ping][None, :] - lead_rows + np.arange(lead_rows + depth_rows)[:, None]
-        inside_record = (src >= 0) & (src < rows)
-        spatial = np.where(inside_record, csd[column_ping[None, :], np.clip(src, 0, rows - 1)], 0.0)
-    # step 4: ~5 mm median, attenuation correction inside the signal region (eq. 3.13)
+    depth_rows = lead_rows + int(np.ceil(config.thickness_max_mm / 1000 / v_res_m)) + 8
+    depth_m = (np.arange(depth_rows) - lead_rows) * v_res_m
+    src = np.where(found, peak_row, 0)[None, :] - lead_rows + np.arange(depth_rows)[:, None]
+    profiles = np.where((src >= 0) & (src < rows) & found[None, :], csd[np.arange(n)[None, :], np.clip(src, 0, rows - 1)], 0.0)
     size_rows = max(1, int(round(config.median_filter_mm / 1000 / v_res_m)) | 1)
     size_cols = max(1, int(round(config.median_filter_mm / 1000 / config.trace_step_m)) | 1)
-    filtered = ndimage.median_filter(spatial, size=(size_rows, size_cols)) if spatial.size else spatial
-    depth_m = (np.arange(spatial.shape[0]) - lead_rows) * v_res_m
-    corrected = filtered.copy()
     top_depth = np.where(found, (top - peak_row) * v_res_m, 0.0)
     bottom_depth = np.where(found, (bottom - peak_row) * v_res_m, 0.0)
-    if len(column_ping):
-        col_top, col_bottom = top_depth[column_ping][None, :], bottom_depth[column_ping][None, :]
-        inside = (depth_m[:, None] >= col_top) & (depth_m[:, None] <= col_bottom)
-        z_cm = (depth_m[:, None] - col_top) * 100
-        corrected = np.where(inside, filtered * 10 ** (2 * config.attenuation_db_cm * z_cm / 20), filtered)
 
-    # step 5: local maxima along depth, only crust columns, 10-300 mm, above the bottom boundary
-    col_class = classes[column_ping] if len(column_ping) else np.empty(0, np.int8)
+    def attenuate(values: np.ndarray, pings_of_columns: np.ndarray) -> np.ndarray:
+        t, b = top_depth[pings_of_columns][None, :], bottom_depth[pings_of_columns][None, :]
+        inside = (depth_m[:, None] >= t) & (depth_m[:, None] <= b)    # never below the bottom boundary
+        return np.where(inside, values * 10 ** (2 * config.attenuation_db_cm * (depth_m[:, None] - t) * 100 / 20), values)
+
+    ping_filtered = ndimage.median_filter(profiles, size=(size_rows, 1))
+    # noise floor of each ping: the envelope before its echo (the region of interest starts early)
+    quiet_rows = max(1, (config.roi_lead_samples - config.csd_window_samples) // x_shift)
+    noise_floor = np.median(csd[:, :quiet_rows], axis=1) + 1e-9
+    ping_corrected = attenuate(ping_filtered, np.arange(n))
+    # step 3: the trace of hit points, resampled every 0.01 m by nearest neighbour -> the spatial frame
+    idx = np.flatnonzero(found)
+    trace = np.full(n, np.nan)
+    column_ping = np.empty(0, np.int64)
+    if len(idx) >= 2:
+        trace[idx] = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(hit[idx], axis=0), axis=1))]
+        grid = np.arange(0.0, trace[idx[-1]] + 1e-9, config.trace_step_m)
+        _, nearest = cKDTree(trace[idx, None]).query(grid[:, None])
+        column_ping = idx[nearest]
+    spatial_raw = profiles[:, column_ping]
+    spatial = attenuate(ndimage.median_filter(spatial_raw, size=(size_rows, size_cols)) if spatial_raw.size else spatial_raw,
+                        column_ping)
+
+    # step 5: local maxima along depth (10-300 mm, above the bottom boundary) and the pickers
     allowed = (depth_m >= config.thickness_min_mm / 1000) & (depth_m <= config.thickness_max_mm / 1000)
-    peaks = np.zeros_like(corrected)
-    if corrected.size:
-        is_max = np.zeros_like(corrected, bool)
-        is_max[1:-1] = (corrected[1:-1] > corrected[:-2]) & (corrected[1:-1] >= corrected[2:])
-        below_bottom = depth_m[:, None] > bottom_depth[column_ping][None, :]
-        peaks = np.where(is_max & allowed[:, None] & ~below_bottom, corrected, 0.0)
-    crust_cols = col_class == 0
-    col_rows = _pick(peaks * crust_cols[None, :], allowed, picker, config)
-    other_rows = _pick(peaks * ~crust_cols[None, :] * (col_class >= 0)[None, :], allowed, picker, config)
+    # A weak interface echo may fall outside the Otsu signal region when noise is high; candidates may lie
+    # up to half a pulse-plus-window below the bottom boundary (a departure from method.md §3.6, where
+    # the bottom boundary is a hard limit). Attenuation correction still stops at the bottom boundary.
+    reach_m = 0.5 * search_rows * v_res_m
 
-    # per ping: the thickness of its columns (peak-to-peak, sub-pixel), quality, buried-crust flag
+    def peak_map(values: np.ndarray, pings_of_columns: np.ndarray) -> np.ndarray:
+        """Local maxima along depth, valued by their prominence over the lower of the two flanks within
+        PROMINENCE_ROWS (a bump on the seafloor echo's decaying tail is a maximum too, but barely prominent;
+        the thesis values a peak by its height)."""
+        is_max = np.zeros_like(values, bool)
+        is_max[1:-1] = (values[1:-1] > values[:-2]) & (values[1:-1] >= values[2:])
+        below = depth_m[:, None] > bottom_depth[pings_of_columns][None, :] + reach_m
+        k = PROMINENCE_ROWS
+        padded = np.pad(values, ((k, k), (0, 0)), mode="edge")
+        rows_ = len(values)
+        above_min = np.min([padded[k - j:k - j + rows_] for j in range(1, k + 1)], axis=0)    # min of v[r-k:r]
+        below_min = np.min([padded[k + j:k + j + rows_] for j in range(1, k + 1)], axis=0)    # min of v[r+1:r+k+1]
+        prominence = values - np.maximum(above_min, below_min)
+        return np.where(is_max & allowed[:, None] & ~below, np.maximum(prominence, 0.0), 0.0)
+
+    col_class = classes[column_ping]
+    crust_cols = col_class == 0
+    peaks = peak_map(spatial, column_ping)
+    col_rows = _pick(peaks * crust_cols[None, :], allowed, picker, config)
+    other_rows = _pick(peaks * (~crust_cols & (col_class > 0))[None, :], allowed, picker, config)
+
+    # step 6, per ping: its column's pick refined within +-3 rows on the ping's own profile (eq. 3.15)
     thickness_mm = np.full(n, np.nan)
     quality = np.full(n, np.nan)
     second = np.full(n, np.nan)
-    for c, p in enumerate(column_ping):
-        r = col_rows[c] if crust_cols[c] else other_rows[c]
-        if r < 0:
-            continue
-        value = _subpixel(corrected[:, c], r) - lead_rows
-        if crust_cols[c]:
-            thickness_mm[p] = np.nanmean([thickness_mm[p], value * v_res_m * 1000]) if np.isfinite(thickness_mm[p]) \
-                else value * v_res_m * 1000
-        else:
-            second[p] = value * v_res_m * 1000
-        quality[p] = filtered[r, c] / max(filtered[lead_rows, c], 1e-9)
-    thickness_mm[classes != 0] = np.nan
+    own_peaks = peak_map(ping_corrected, np.arange(n))
+    w = config.peak_search_px
+    if len(column_ping):
+        column_of = np.clip(np.rint(np.nan_to_num(trace) / config.trace_step_m).astype(np.int64), 0, len(column_ping) - 1)
+        for p in idx:
+            c = column_of[p]
+            r = col_rows[c] if crust_cols[c] else other_rows[c]
+            if r < 0 or classes[p] < 0:
+                continue
+            lo = max(r - w, 0)
+            window = own_peaks[lo:r + w + 1, p]
+            if window.max() <= 0:
+                continue
+            row = lo + int(np.argmax(window))
+            if ping_filtered[row, p] < config.min_echo_snr * noise_floor[p]:
+                continue                                             # too weak to tell from noise
+            depth_mm = (_subpixel(ping_corrected[:, p], row) - lead_rows) * v_res_m * 1000
+            if classes[p] == 0:
+                thickness_mm[p] = depth_mm
+            else:
+                second[p] = depth_mm
+            quality[p] = ping_filtered[row, p] / max(ping_filtered[lead_rows, p], 1e-9)
     non_crust = found & (classes > 0)
     layered = non_crust & np.isfinite(second)
     buried = np.zeros(n, bool)
@@ -180,7 +218,7 @@ def section_thickness(amplitude: np.ndarray, ping_time: np.ndarray, gimbal_roll_
     pings.attrs["config"] = dict(pings.attrs["config"])
     frames = xr.Dataset(
         {"csd": (("row", "frame_ping"), frame), "signal_region": (("row", "frame_ping"), binary),
-         "spatial": (("depth", "trace"), corrected), "column_ping": ("trace", column_ping),
+         "spatial": (("depth", "trace"), spatial), "column_ping": ("trace", column_ping),
          "picked_row": ("trace", np.where(crust_cols, col_rows, -1) if len(column_ping) else np.empty(0, int))},
         coords={"depth_m": ("depth", depth_m), "trace_m": ("trace", np.arange(len(column_ping)) * config.trace_step_m)})
     return pings, frames

@@ -125,3 +125,23 @@ def test_selection_runs_on_a_dask_cluster(store):
             report = select(split, "quick", scheduler=cluster.scheduler_address)
             assert len(client.scheduler_info()["workers"]) == 2
     assert report["winner"]["cv"]["crust_f1"] > 0.5
+
+
+def test_process_cli_runs_both_stages_and_frames_draws_them(store, trained, tmp_path):
+    from crustflow.acoustic.process import open_section_pings
+
+    runner = CliRunner()
+    result = runner.invoke(app, ["process", "--store", str(store.path), "--dive", "TV-D01", "--model", "m-test"])
+    assert result.exit_code == 0, result.output
+    assert "sections classified" in result.output and "pings with a thickness" in result.output
+    pings = open_section_pings(store, "TV-D01", 0)
+    assert {"thickness_mm", "footprint_class", "quality", "buried_crust", "hit_x"} <= set(pings.data_vars)
+    assert pings.attrs["picker"] == "viterbi" and "config_hash" in pings.attrs
+    classified = open_section_cells(store, "TV-D01", 0)
+    crust_share = float((classified.class_code == 0).sum() / (classified.class_code >= 0).sum())
+    measured = np.isfinite(pings.thickness_mm.values)
+    assert (measured.any() or crust_share < 0.05) and np.all(pings.footprint_class.values[measured] == 0)
+    figures = runner.invoke(app, ["frames", "--store", str(store.path), "--dive", "TV-D01", "--section", "0",
+                                  "--out", str(tmp_path)])
+    assert figures.exit_code == 0, figures.output
+    assert sorted(p.name for p in tmp_path.glob("*.png")) == ["TV-D01_s00000_frame.png", "TV-D01_s00000_spatial.png"]
