@@ -131,7 +131,7 @@ def status(store: Path = typer.Option(Path("stores/cruise.zarr"), "--store", hel
                       f"{d['points']:,}", f"{d['pings']:,}", _time(d["t_start"]), span,
                       "-" if d["track_length_m"] is None else f"{d['track_length_m']:.1f}", str(d["sections"]),
                       str(d["sections_classified"]))
-    Console(width=max(console.width, 120)).print(table)   # a table is unreadable squeezed into 80 columns
+    Console(width=max(console.width, 140)).print(table)   # a table is unreadable squeezed into 80 columns
     for d in facts["dives"]:
         for name, reason in d["pending"].items():
             console.print(f"[yellow]pending[/] {d['dive']}/{name}: {reason}", highlight=False)
