@@ -75,7 +75,8 @@ class Config(BaseModel):
     min_echo_snr: float = Field(2.0, ge=0, le=1000, description="secondary echo over the ping's noise floor to count")
     picker: Literal["hough", "viterbi"] = "viterbi"   # beyond the thesis; "hough" is eq. 3.14-3.15 as printed
     viterbi_penalty: float = Field(0.05, ge=0, le=100, description="continuity penalty per pixel of depth change")
-    buried_min_fraction: float = Field(0.5, ge=0, le=1, description="non-crust pings with a second layer to flag it")
+    buried_min_fraction: float = Field(0.3, ge=0, le=1, description="share of a non-crust run with a second layer to flag it")
+    buried_min_quality: float = Field(0.2, ge=0, le=10, description="secondary / primary amplitude of a buried layer")
 
     # --- §4-6 fusion, uncertainty, validation -------------------------------
     fusion_weights: Literal["normalised", "thesis"] = "normalised"

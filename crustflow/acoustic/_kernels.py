@@ -40,23 +40,38 @@ def viterbi_track(score, penalty, lo, hi):
     """Row of maximum total score per column, with a cost ``penalty`` per row of change between columns.
 
     score : (rows, cols); columns with no finite score carry the track through.
+    The best predecessor under an L1 penalty, max_q total[q] - penalty |q - r|, is found for every r
+    in two linear sweeps (a distance transform), so a column costs O(rows), not O(rows^2).
     Returns (cols,) int rows within [lo, hi).
     """
     rows, cols = score.shape
     span = hi - lo
     total = np.zeros(span)
     back = np.zeros((cols, span), np.int64)
+    fwd = np.empty(span)
+    fwd_arg = np.empty(span, np.int64)
     for c in range(cols):
+        # forward sweep: best over q <= r; backward sweep: best over q >= r
+        fwd[0], fwd_arg[0] = total[0], 0
+        for r in range(1, span):
+            carried = fwd[r - 1] - penalty
+            if total[r] > carried:
+                fwd[r], fwd_arg[r] = total[r], r
+            else:
+                fwd[r], fwd_arg[r] = carried, fwd_arg[r - 1]
         new = np.empty(span)
-        for r in range(span):
-            best = -1e300
-            arg = r
-            lo_r = 0
-            for q in range(lo_r, span):
-                v = total[q] - penalty * abs(q - r)
-                if v > best:
-                    best = v
-                    arg = q
+        bwd, bwd_arg = total[span - 1], span - 1
+        for r in range(span - 1, -1, -1):
+            if r < span - 1:
+                carried = bwd - penalty
+                if total[r] >= carried:
+                    bwd, bwd_arg = total[r], r
+                else:
+                    bwd = carried
+            if bwd > fwd[r]:
+                best, arg = bwd, bwd_arg
+            else:
+                best, arg = fwd[r], fwd_arg[r]
             s = score[lo + r, c]
             new[r] = best + (s if np.isfinite(s) else 0.0)
             back[c, r] = arg

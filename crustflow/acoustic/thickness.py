@@ -200,11 +200,7 @@ def section_thickness(amplitude: np.ndarray, ping_time: np.ndarray, gimbal_roll_
             else:
                 second[p] = depth_mm
             quality[p] = ping_filtered[row, p] / max(ping_filtered[lead_rows, p], 1e-9)
-    non_crust = found & (classes > 0)
-    layered = non_crust & np.isfinite(second)
-    buried = np.zeros(n, bool)
-    if non_crust.sum() and layered.sum() >= config.buried_min_fraction * non_crust.sum():
-        buried = layered                                                     # a consistent weak second layer
+    buried = buried_layer(second, quality, classes, found, config)
     pings = xr.Dataset(
         {"hit_x": ("ping", hit[:, 0], {"units": "m"}), "hit_y": ("ping", hit[:, 1], {"units": "m"}),
          "hit_z": ("ping", hit[:, 2], {"units": "m"}),
@@ -259,3 +255,30 @@ def _pick(peaks: np.ndarray, allowed: np.ndarray, picker: str, config: Config) -
     has = window.max(axis=0) > 0
     out[has] = tau - w + best[has]                                            # eq. 3.15
     return out
+
+
+def buried_layer(second_mm: np.ndarray, quality: np.ndarray, classes: np.ndarray, found: np.ndarray,
+                 config: Config, *, max_step_mm: float = 2.0) -> np.ndarray:
+    """Non-crust pings over a consistent second layer (possible buried crust).
+
+    A ping qualifies when its second echo is strong (quality >= ``buried_min_quality``: diffuse
+    scatter under sediment is a few percent of the seafloor echo) and continues its neighbour's
+    depth within ``max_step_mm``; the flag is raised only where such pings make up at least
+    ``buried_min_fraction`` of a run of consecutive non-crust pings.
+    """
+    n = len(classes)
+    strong = found & (classes > 0) & np.isfinite(second_mm) & (np.nan_to_num(quality) >= config.buried_min_quality)
+    continuous = np.zeros(n, bool)
+    idx = np.flatnonzero(strong)
+    if len(idx) >= 2:
+        close = np.abs(np.diff(second_mm[idx])) <= max_step_mm
+        continuous[idx[1:][close]] = True
+        continuous[idx[:-1][close]] = True
+    flagged = np.zeros(n, bool)
+    non_crust = found & (classes > 0)
+    edges = np.flatnonzero(np.diff(np.r_[0, non_crust.astype(int), 0]))
+    for start, stop in zip(edges[::2], edges[1::2]):                 # runs of consecutive non-crust pings
+        run = slice(start, stop)
+        if continuous[run].sum() >= config.buried_min_fraction * (stop - start):
+            flagged[run] = continuous[run]
+    return flagged

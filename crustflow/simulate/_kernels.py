@@ -410,3 +410,11 @@ def surface_many(x, y, p, large_only, out):
             row = np.empty(4)
             surface(x[i], y[i], p, row)
             out[i, 0], out[i, 1], out[i, 2], out[i, 3] = row[0], row[1], row[2], row[3]
+
+
+@njit(parallel=True)
+def sediment_cover(x, y, p, lo, hi, out):
+    """Thickness of the thin sediment over buried crust: a smooth field between lo and hi (m)."""
+    for i in prange(len(x)):
+        f = 0.5 * (1.0 + max(-1.0, min(1.0, fbm(x[i], y[i], 5.0, np.int64(p[P_SEED]) + 61, 2))))
+        out[i] = lo + (hi - lo) * f

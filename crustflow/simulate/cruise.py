@@ -111,7 +111,9 @@ def simulate_pings(scene: Scene, track: Track, t0: float, t1: float, rng: np.ran
     reflectivity = np.select([cls == K.CRUST, (cls == K.NODULES) & on_nodule, cls == K.BURIED], [1.0, 0.7, 0.32], 0.35)
     amp0 = acoustics.gain_counts * reflectivity * cos_inc ** 2 * rng.lognormal(0.0, 0.15, n)
     tau0 = 2 * ranges / WATER_M_S
-    sediment_m = np.where(cls == K.BURIED, rng.uniform(*scene.sediment_cover_m, n), 0.0)
+    cover = np.empty(n)
+    K.sediment_cover(hit[:, 0] - scene.origin_x, hit[:, 1] - scene.origin_y, scene.params(), *scene.sediment_cover_m, cover)
+    sediment_m = np.where(cls == K.BURIED, cover, 0.0)        # a smooth layer: neighbouring pings agree
     crust_delay = 2 * thickness / v_crust
     tau1 = np.where(cls == K.CRUST, tau0 + crust_delay, np.where(cls == K.BURIED, tau0 + 2 * sediment_m / scene.v_sediment_m_s, np.nan))
     attenuation = 10 ** (-2 * ATTENUATION_DB_CM * thickness * 100 / 20)     # two-way, 1.266 dB/cm

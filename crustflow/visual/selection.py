@@ -91,6 +91,15 @@ def _dask_compute(tasks: list, scheduler: str | Any = "processes") -> list:
     return list(dask.compute(*tasks, scheduler=scheduler))
 
 
+def all_subsets(family: str) -> list[tuple[str, ...]]:
+    """Every subset of a family (mixed: those holding both bathymetric and image features)."""
+    pool = FAMILIES[family]
+    subsets = [s for k in range(1, len(pool) + 1) for s in itertools.combinations(pool, k)]
+    if family == "mixed":
+        subsets = [s for s in subsets if set(s) & set(BATHYMETRIC) and set(s) & set(IMAGE)]
+    return subsets
+
+
 def feature_set_search(split: Split, mode: str, crust_weight: float, compute: Callable[[list], list]) -> list[dict]:
     """Forward selection (quick) or every subset (full) within each family, scored on the test split;
     the best two per family and size are re-scored on the CV set."""
@@ -100,9 +109,7 @@ def feature_set_search(split: Split, mode: str, crust_weight: float, compute: Ca
     records = []
     for family, pool in FAMILIES.items():
         if mode == "full":
-            subsets = [s for k in range(1, len(pool) + 1) for s in itertools.combinations(pool, k)]
-            if family == "mixed":
-                subsets = [s for s in subsets if set(s) & set(BATHYMETRIC) and set(s) & set(IMAGE)]
+            subsets = all_subsets(family)
             results = compute([dask.delayed(evaluate)(split, s, DEFAULT_PARAMS, crust_weight, ("test",)) for s in subsets])
         else:
             results, chosen = [], ()

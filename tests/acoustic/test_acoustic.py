@@ -107,3 +107,22 @@ def test_section_without_crust_gives_no_thickness_and_no_error(dive):
     pings, frames = section_acoustic(store, "AT-D01", 0, lambda x, y: np.full(len(x), 2, np.int8))
     assert np.isnan(pings.thickness_mm.values).all() and pings.sizes["ping"] > 100
     assert frames.spatial.dims == ("depth", "trace") and frames.csd.shape[1] == pings.sizes["ping"]
+
+
+def test_buried_crust_is_flagged_and_never_counted(tmp_path):
+    cruise = simulate_cruise(tmp_path / "in", "AB", dives=2, minutes=4, seed=4, decimate=32)
+    ingest(cruise, tmp_path / "AB.zarr")
+    truth_dir = tmp_path / "in" / "AB-truth"
+    with h5netcdf.File(truth_dir / "AB-D02_cells.nc") as nc:
+        classes = cell_classifier(nc.variables["ix"][...], nc.variables["iy"][...], nc.variables["class"][...], 0.1)
+    with h5netcdf.File(truth_dir / "AB-D02_pings.nc") as nc:
+        truth = {k: np.asarray(nc.variables[k][...]) for k in nc.variables}
+    result = dive_acoustic(CruiseStore(tmp_path / "AB.zarr"), "AB-D02", classes)
+    buried = truth["buried_crust"].astype(bool)
+    other = (truth["class"] != 0) & ~buried
+    assert buried.sum() > 500 and other.sum() > 500
+    assert result.buried_crust.values[buried].mean() > 0.7
+    assert result.buried_crust.values[other].mean() < 0.1
+    off_crust = buried & (result.footprint_class.values != 0)
+    assert np.isnan(result.thickness_mm.values[off_crust]).all()       # reported, never counted as crust
+    assert np.isfinite(result.thickness_mm.values[buried]).mean() < 0.05   # only where the footprint cell is crust

@@ -145,3 +145,11 @@ def test_process_cli_runs_both_stages_and_frames_draws_them(store, trained, tmp_
                                   "--out", str(tmp_path)])
     assert figures.exit_code == 0, figures.output
     assert sorted(p.name for p in tmp_path.glob("*.png")) == ["TV-D01_s00000_frame.png", "TV-D01_s00000_spatial.png"]
+
+
+def test_full_search_enumerates_every_subset_of_each_family():
+    from crustflow.visual.selection import all_subsets
+
+    counts = {family: len(all_subsets(family)) for family in ("bathymetric", "image", "mixed")}
+    assert counts == {"bathymetric": 15, "image": 511, "mixed": 8191 - 15 - 511}
+    assert all(set(s) & {"slope_deg", "z_std_m", "roughness_mean_m", "roughness_std_m"} for s in all_subsets("mixed"))
