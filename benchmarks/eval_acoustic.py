@@ -35,7 +35,9 @@ def scores(result, truth) -> dict:
             "within_3mm": float(np.mean(np.abs(error) <= 3.0)),
             "false_thickness_non_crust": float(np.isfinite(est[(truth["class"] != 0) & ok]).mean())
             if ((truth["class"] != 0) & ok).any() else float("nan"),
-            "non_crust_pings": int(((truth["class"] != 0) & ok).sum())}
+            "non_crust_pings": int(((truth["class"] != 0) & ok).sum()),
+            # what no picker can remove: V_res assumes 2932 m/s, the crust's own speed varies +-6 %
+            "speed_bias_over_3mm": float(np.mean(np.abs(truth["thickness_mm"][crust] * (2932.0 / truth["v_crust_m_s"][crust] - 1)) > 3.0))}
 
 
 def csd_peer(amplitude: np.ndarray, roi_start: np.ndarray, pulse: np.ndarray, n_out: int, window: int, fs: float) -> np.ndarray:
@@ -86,7 +88,8 @@ def main(argv=None) -> dict:
                 print(f"noise {noise:g} counts, {picker:>7}: median |error| {s['median_abs_error_mm']:.2f} mm, "
                       f"within ±3 mm {100 * s['within_3mm']:.1f} % of {s['crust_pings']} crust pings, detection "
                       f"{100 * s['detection']:.1f} %, false thickness {100 * s['false_thickness_non_crust']:.2f} % of "
-                      f"{s['non_crust_pings']} non-crust pings; whole stage {s['pings_per_s']:.0f} pings/s")
+                      f"{s['non_crust_pings']} non-crust pings; whole stage {s['pings_per_s']:.0f} pings/s; "
+                      f"sound-speed bias alone > 3 mm on {100 * s['speed_bias_over_3mm']:.1f} % of crust pings")
         # the CSD kernel alone against the peer, same pings
         pings = store.pings("EA-D01").isel(ping=slice(0, 2400)).load()
         amplitude = pings.amplitude.values

@@ -148,29 +148,27 @@ def section_thickness(amplitude: np.ndarray, ping_time: np.ndarray, gimbal_roll_
 
     # step 5: local maxima along depth (10-300 mm, above the bottom boundary) and the pickers
     allowed = (depth_m >= config.thickness_min_mm / 1000) & (depth_m <= config.thickness_max_mm / 1000)
-    # A weak interface echo may fall outside the Otsu signal region when noise is high; candidates may lie
-    # up to half a pulse-plus-window below the bottom boundary (a departure from method.md §3.6, where
-    # the bottom boundary is a hard limit). Attenuation correction still stops at the bottom boundary.
-    reach_m = 0.5 * search_rows * v_res_m
+    # The Otsu signal region often ends above a weak interface echo (thick, attenuated crust), so unlike
+    # method.md §3.6 the bottom boundary does not limit the candidates, only the attenuation
+    # correction (which would amplify noise below it); continuity and the noise floor reject noise.
 
-    def peak_map(values: np.ndarray, pings_of_columns: np.ndarray) -> np.ndarray:
-        """Local maxima along depth, valued by their prominence over the lower of the two flanks within
-        PROMINENCE_ROWS (a bump on the seafloor echo's decaying tail is a maximum too, but barely prominent;
-        the thesis values a peak by its height)."""
+    def peak_map(values: np.ndarray) -> np.ndarray:
+        """Local maxima along depth within the thickness range, valued by their prominence over the lower of
+        the two flanks within PROMINENCE_ROWS (a bump on the seafloor echo's decaying tail is a maximum too,
+        but barely prominent; the thesis values a peak by its height)."""
         is_max = np.zeros_like(values, bool)
         is_max[1:-1] = (values[1:-1] > values[:-2]) & (values[1:-1] >= values[2:])
-        below = depth_m[:, None] > bottom_depth[pings_of_columns][None, :] + reach_m
         k = PROMINENCE_ROWS
         padded = np.pad(values, ((k, k), (0, 0)), mode="edge")
         rows_ = len(values)
         above_min = np.min([padded[k - j:k - j + rows_] for j in range(1, k + 1)], axis=0)    # min of v[r-k:r]
         below_min = np.min([padded[k + j:k + j + rows_] for j in range(1, k + 1)], axis=0)    # min of v[r+1:r+k+1]
         prominence = values - np.maximum(above_min, below_min)
-        return np.where(is_max & allowed[:, None] & ~below, np.maximum(prominence, 0.0), 0.0)
+        return np.where(is_max & allowed[:, None], np.maximum(prominence, 0.0), 0.0)
 
     col_class = classes[column_ping]
     crust_cols = col_class == 0
-    peaks = peak_map(spatial, column_ping)
+    peaks = peak_map(spatial)
     col_rows = _pick(peaks * crust_cols[None, :], allowed, picker, config)
     other_rows = _pick(peaks * (~crust_cols & (col_class > 0))[None, :], allowed, picker, config)
 
@@ -178,7 +176,7 @@ def section_thickness(amplitude: np.ndarray, ping_time: np.ndarray, gimbal_roll_
     thickness_mm = np.full(n, np.nan)
     quality = np.full(n, np.nan)
     second = np.full(n, np.nan)
-    own_peaks = peak_map(ping_corrected, np.arange(n))
+    own_peaks = peak_map(ping_corrected)
     w = config.peak_search_px
     if len(column_ping):
         column_of = np.clip(np.rint(np.nan_to_num(trace) / config.trace_step_m).astype(np.int64), 0, len(column_ping) - 1)

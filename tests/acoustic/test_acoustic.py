@@ -86,7 +86,7 @@ def dive(tmp_path_factory):
     return CruiseStore(root / "AT.zarr"), classes, truth
 
 
-@pytest.mark.parametrize("picker,within_3mm", [("viterbi", 0.6), ("hough", 0.4)])
+@pytest.mark.parametrize("picker,within_3mm", [("viterbi", 0.9), ("hough", 0.75)])   # issue #5 target: 90 %
 def test_thickness_against_truth(dive, picker, within_3mm):
     store, classes, truth = dive
     result = dive_acoustic(store, "AT-D01", classes, picker=picker)
@@ -96,7 +96,7 @@ def test_thickness_against_truth(dive, picker, within_3mm):
     assert np.nanmax(hit_error) < 0.005                                 # hit points from the picked echo time
     crust = (truth["class"] == 0) & ok
     error = result.thickness_mm.values[crust] - truth["thickness_mm"][crust]
-    assert np.nanmedian(np.abs(error)) < 1.5
+    assert np.nanmedian(np.abs(error)) < 1.0
     assert np.mean(np.abs(error) <= 3.0) >= within_3mm
     assert np.all(np.isnan(result.thickness_mm.values[truth["class"] != 0]))   # never on non-crust footprints
     assert (result.footprint_class.values[ok] == truth["class"][ok]).mean() > 0.99
