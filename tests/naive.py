@@ -74,3 +74,24 @@ def viterbi(score: np.ndarray, penalty: float, lo: int, hi: int) -> np.ndarray:
     for c in range(score.shape[1] - 1, 0, -1):
         path.append(int(back[c][path[-1]]))
     return rows[np.array(path[::-1])]
+
+
+def signal_bounds(binary: np.ndarray, min_run: int) -> tuple[np.ndarray, np.ndarray]:
+    """First row of the first run of min_run set pixels from the top, last row of the first from the bottom."""
+    tops, bottoms = [], []
+    for column in binary.T:
+        runs = [r for r in range(len(column) - min_run + 1) if column[r:r + min_run].all()]
+        tops.append(runs[0] if runs else -1)
+        bottoms.append(runs[-1] + min_run - 1 if runs else -1)
+    return np.array(tops), np.array(bottoms)
+
+
+def first_echo_level(trace: np.ndarray, width: int) -> np.ndarray:
+    """Trailing mean over ``width`` samples of the 3-sample median of |trace| (edges replicated)."""
+    a = np.abs(trace.astype(float))
+    padded = np.r_[a[0], a, a[-1]]
+    med = np.median(np.stack([padded[:-2], padded[1:-1], padded[2:]]), axis=0)
+    csum = np.cumsum(med)
+    out = csum.copy()
+    out[width:] = csum[width:] - csum[:-width]
+    return out / width

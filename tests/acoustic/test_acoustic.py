@@ -126,3 +126,27 @@ def test_buried_crust_is_flagged_and_never_counted(tmp_path):
     off_crust = buried & (result.footprint_class.values != 0)
     assert np.isnan(result.thickness_mm.values[off_crust]).all()       # reported, never counted as crust
     assert np.isfinite(result.thickness_mm.values[buried]).mean() < 0.05   # only where the footprint cell is crust
+
+
+def test_signal_bounds_kernel_matches_numpy():
+    rng = np.random.default_rng(3)
+    binary = rng.random((80, 30)) < 0.6
+    binary[:, 5] = False
+    top, bottom = np.empty(30, np.int64), np.empty(30, np.int64)
+    _kernels.signal_bounds(binary, np.ones(30, bool), 4, top, bottom)
+    ref_top, ref_bottom = naive.signal_bounds(binary, 4)
+    assert np.array_equal(top, ref_top) and np.array_equal(bottom, ref_bottom) and top[5] == -1
+
+
+def test_first_echo_kernel_matches_numpy():
+    rng = np.random.default_rng(4)
+    amplitude = rng.normal(0, 50, (3, 3000)).astype(np.int16)
+    amplitude[:, 1800:1840] += 4000
+    amplitude[1, 700] = 30000
+    onset, peak, noise = np.empty(3, np.int64), np.empty(3), np.empty(3)
+    _kernels.first_echo(amplitude, 20, 1000, 0.25, onset, peak, noise)
+    for p in range(3):
+        level = naive.first_echo_level(amplitude[p], 20)
+        assert peak[p] == pytest.approx(level.max())
+        assert onset[p] == np.argmax(level >= 0.25 * level.max())
+        assert noise[p] == pytest.approx(level[20:1000].mean())
