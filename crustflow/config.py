@@ -49,6 +49,7 @@ class Config(BaseModel):
 
     # --- §1 cells and features ---------------------------------------------
     min_points_per_cell: int = Field(50, ge=3, le=100000)
+    section_margin_s: float = Field(5.0, ge=0, le=600, description="points read around a section to complete its edge cells")
     map_cell_size_m: float = Field(0.5, gt=0, le=10.0, description="coarse map grid (method §4)")
 
     # --- §2 classifier -----------------------------------------------------
@@ -72,6 +73,9 @@ class Config(BaseModel):
     peak_search_px: int = Field(3, ge=0, le=50)
     thickness_min_mm: float = Field(10.0, ge=0, le=1000)
     thickness_max_mm: float = Field(300.0, gt=0, le=2000)
+    echo_over_noise: float = Field(8.0, gt=0, le=1000, description="a first echo stands this far over the record's level")
+    saturation_counts: int = Field(32000, ge=1, le=32767, description="|ADC counts| at which a sample is clipped")
+    prominence_rows: int = Field(4, ge=1, le=100, description="flank over which a depth peak's prominence is measured")
     min_echo_snr: float = Field(2.0, ge=0, le=1000, description="secondary echo over the ping's noise floor to count")
     picker: Literal["hough", "viterbi"] = "viterbi"   # beyond the thesis; "hough" is eq. 3.14-3.15 as printed
     viterbi_penalty: float = Field(0.05, ge=0, le=100, description="continuity penalty per pixel of depth change")

@@ -7,9 +7,7 @@ from ..config import Config
 from ..errors import CrustflowError
 from . import _kernels
 
-SATURATION_COUNTS = 32000        # |amplitude| at or above this is clipped by the ADC
 SATURATED_SAMPLES = 3            # this many clipped samples flag a ping as saturated
-ECHO_OVER_NOISE = 8.0            # a first echo must stand this far above the record's median level
 
 
 def reference_kernel(pulse: np.ndarray, window: int, sample_rate_hz: float, band_hz: tuple[float, float]) -> np.ndarray:
@@ -27,7 +25,7 @@ def reference_kernel(pulse: np.ndarray, window: int, sample_rate_hz: float, band
     return window * np.conj(np.fft.ifft(spectrum))
 
 
-def first_echo(amplitude: np.ndarray, pulse_samples: int, noise_samples: int = 1000
+def first_echo(amplitude: np.ndarray, pulse_samples: int, noise_samples: int = 1000, *, config: Config | None = None
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Onset sample of each ping's first strong echo and the dropped / saturated / empty flags.
 
@@ -36,6 +34,7 @@ def first_echo(amplitude: np.ndarray, pulse_samples: int, noise_samples: int = 1
     above a quarter of the strongest level. ``noise_samples``: the first
     samples (1000 = 0.375 m of range at 2 MHz) hold no echo and set the noise level.
     """
+    config = config or Config()
     amplitude = np.ascontiguousarray(amplitude)
     n = len(amplitude)
     onset = np.empty(n, np.int64)
@@ -44,8 +43,8 @@ def first_echo(amplitude: np.ndarray, pulse_samples: int, noise_samples: int = 1
     _kernels.first_echo(amplitude, max(2, pulse_samples // 2), noise_samples, 0.25, onset, peak, noise)
     a_max = np.abs(amplitude).max(axis=1) if n else np.empty(0)
     dropped = a_max == 0
-    saturated = (np.abs(amplitude) >= SATURATION_COUNTS).sum(axis=1) >= SATURATED_SAMPLES
-    empty = ~dropped & (peak < ECHO_OVER_NOISE * (noise + 1e-9))
+    saturated = (np.abs(amplitude) >= config.saturation_counts).sum(axis=1) >= SATURATED_SAMPLES
+    empty = ~dropped & (peak < config.echo_over_noise * (noise + 1e-9))
     return onset, dropped, saturated, empty
 
 

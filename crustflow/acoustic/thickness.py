@@ -12,8 +12,6 @@ from ..config import Config
 from . import _kernels
 from .csd import csd_envelope, first_echo
 
-PROMINENCE_ROWS = 4      # flank length (rows of V_res) over which a peak's prominence is measured
-
 
 @dataclass
 class Pose:
@@ -70,7 +68,7 @@ def section_thickness(amplitude: np.ndarray, ping_time: np.ndarray, gimbal_roll_
     x_shift = config.csd_x_shift
     v_res_m = x_shift * config.sound_speed_crust_m_s / (2 * fs)              # eq. 3.12
     pulse_samples = max(2, len(pulse))
-    onset, dropped, saturated, empty = first_echo(amplitude, pulse_samples)
+    onset, dropped, saturated, empty = first_echo(amplitude, pulse_samples, config=config)
     roi_start = np.maximum(onset - config.roi_lead_samples, 0)
     csd = csd_envelope(amplitude, roi_start, pulse, config, fs)              # (ping, row)
     usable = ~(dropped | empty)
@@ -154,11 +152,11 @@ def section_thickness(amplitude: np.ndarray, ping_time: np.ndarray, gimbal_roll_
 
     def peak_map(values: np.ndarray) -> np.ndarray:
         """Local maxima along depth within the thickness range, valued by their prominence over the lower of
-        the two flanks within PROMINENCE_ROWS (a bump on the seafloor echo's decaying tail is a maximum too,
+        the two flanks within ``prominence_rows`` (a bump on the seafloor echo's decaying tail is a maximum too,
         but barely prominent; the thesis values a peak by its height)."""
         is_max = np.zeros_like(values, bool)
         is_max[1:-1] = (values[1:-1] > values[:-2]) & (values[1:-1] >= values[2:])
-        k = PROMINENCE_ROWS
+        k = config.prominence_rows
         padded = np.pad(values, ((k, k), (0, 0)), mode="edge")
         rows_ = len(values)
         above_min = np.min([padded[k - j:k - j + rows_] for j in range(1, k + 1)], axis=0)    # min of v[r-k:r]

@@ -9,8 +9,6 @@ from ..io.labels import UNLABELLED, Labels
 from ..io.store import CruiseStore
 from .features import cell_features
 
-SECTION_MARGIN_S = 5.0     # points this long before and after a section complete its boundary cells
-
 
 def section_cells(store: CruiseStore, dive: str, section: int, config: Config | None = None) -> xr.Dataset:
     """Cells owned by one section, with their features.
@@ -24,8 +22,8 @@ def section_cells(store: CruiseStore, dive: str, section: int, config: Config | 
 
     config = config or store.config()
     sections = store.sections(dive)
-    t0 = float(sections["t_start"][section]) - SECTION_MARGIN_S
-    t1 = float(sections["t_end"][section]) + SECTION_MARGIN_S
+    t0 = float(sections["t_start"][section]) - config.section_margin_s
+    t1 = float(sections["t_end"][section]) + config.section_margin_s
     points = store.points(dive, t0, t1)
     if points is None or points.sizes["point"] == 0:
         cells = cell_features(*(np.empty(0),) * 3, *(np.empty(0, np.uint8),) * 3, config=config)
