@@ -14,15 +14,9 @@ import numpy as np
 
 
 def _truth(truth_dir: Path, dive: str):
-    import h5netcdf
+    from crustflow.simulate.truth import read_truth_table, truth_classifier
 
-    from crustflow.acoustic.process import cell_classifier
-
-    with h5netcdf.File(truth_dir / f"{dive}_cells.nc") as nc:
-        classes = cell_classifier(nc.variables["ix"][...], nc.variables["iy"][...], nc.variables["class"][...], 0.1)
-    with h5netcdf.File(truth_dir / f"{dive}_pings.nc") as nc:
-        truth = {k: np.asarray(nc.variables[k][...]) for k in nc.variables}
-    return classes, truth
+    return truth_classifier(truth_dir, dive), read_truth_table(truth_dir, dive, "pings")
 
 
 def scores(result, truth) -> dict:

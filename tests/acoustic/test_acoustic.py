@@ -1,16 +1,16 @@
 """Acoustic stage: the CSD kernel against numpy, echo detection, and thickness against the simulator's truth."""
-import h5netcdf
 import numpy as np
 import pytest
 
 from crustflow.acoustic import _kernels
 from crustflow.acoustic.csd import csd_envelope, first_echo, reference_kernel
-from crustflow.acoustic.process import cell_classifier, dive_acoustic, section_acoustic
+from crustflow.acoustic.process import dive_acoustic, section_acoustic
 from crustflow.config import Config
 from crustflow.io.ingest import ingest
 from crustflow.io.pings import default_pulse
 from crustflow.io.store import CruiseStore
 from crustflow.simulate import simulate_cruise
+from crustflow.simulate.truth import read_truth_table, truth_classifier
 from tests import naive
 
 FS = 2e6
@@ -79,11 +79,7 @@ def dive(tmp_path_factory):
     cruise = simulate_cruise(root / "in", "AT", dives=1, minutes=2, seed=2, decimate=16)
     ingest(cruise, root / "AT.zarr")
     truth_dir = root / "in" / "AT-truth"
-    with h5netcdf.File(truth_dir / "AT-D01_cells.nc") as nc:
-        classes = cell_classifier(nc.variables["ix"][...], nc.variables["iy"][...], nc.variables["class"][...], 0.1)
-    with h5netcdf.File(truth_dir / "AT-D01_pings.nc") as nc:
-        truth = {k: np.asarray(nc.variables[k][...]) for k in nc.variables}
-    return CruiseStore(root / "AT.zarr"), classes, truth
+    return CruiseStore(root / "AT.zarr"), truth_classifier(truth_dir, "AT-D01"), read_truth_table(truth_dir, "AT-D01", "pings")
 
 
 @pytest.mark.parametrize("picker,within_3mm", [("viterbi", 0.9), ("hough", 0.75)])   # issue #5 target: 90 %
@@ -113,10 +109,7 @@ def test_buried_crust_is_flagged_and_never_counted(tmp_path):
     cruise = simulate_cruise(tmp_path / "in", "AB", dives=2, minutes=4, seed=4, decimate=32)
     ingest(cruise, tmp_path / "AB.zarr")
     truth_dir = tmp_path / "in" / "AB-truth"
-    with h5netcdf.File(truth_dir / "AB-D02_cells.nc") as nc:
-        classes = cell_classifier(nc.variables["ix"][...], nc.variables["iy"][...], nc.variables["class"][...], 0.1)
-    with h5netcdf.File(truth_dir / "AB-D02_pings.nc") as nc:
-        truth = {k: np.asarray(nc.variables[k][...]) for k in nc.variables}
+    classes, truth = truth_classifier(truth_dir, "AB-D02"), read_truth_table(truth_dir, "AB-D02", "pings")
     result = dive_acoustic(CruiseStore(tmp_path / "AB.zarr"), "AB-D02", classes)
     buried = truth["buried_crust"].astype(bool)
     other = (truth["class"] != 0) & ~buried

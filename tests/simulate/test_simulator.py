@@ -2,7 +2,6 @@
 import hashlib
 import json
 
-import h5netcdf
 import numpy as np
 import pytest
 
@@ -16,11 +15,13 @@ from crustflow.io.points import read_tile
 from crustflow.io.samples import read_samples
 from crustflow.simulate import Scene, simulate_cruise
 from crustflow.simulate import _kernels as K
+from crustflow.simulate.truth import read_truth_table
 
 
 def _truth(path):
-    with h5netcdf.File(path, "r") as nc:
-        return {name: np.asarray(nc.variables[name][...]) for name in nc.variables}
+    """A truth table by its file path (<truth dir>/<dive>_<what>.nc)."""
+    dive, what = path.stem.rsplit("_", 1)
+    return read_truth_table(path.parent, dive, what)
 
 
 @pytest.fixture(scope="module")
