@@ -95,3 +95,33 @@ def first_echo_level(trace: np.ndarray, width: int) -> np.ndarray:
     out = csum.copy()
     out[width:] = csum[width:] - csum[:-width]
     return out / width
+
+
+def fuse(valid, crust, measured_mm, d_th=1.0, cell=0.1, density=1920.0, weights="normalised"):
+    """method.md §4 by neighbour search over every pair of cells."""
+    nx, ny = valid.shape
+    out = {k: np.full((nx, ny), np.nan) for k in ("thickness_mm", "cover_pct", "mass_kg_m2")}
+    cells = [(i, j) for i in range(nx) for j in range(ny) if valid[i, j]]
+
+    def near(i, j):
+        return [(a, b) for a, b in cells if np.hypot(a - i, b - j) * cell <= d_th + 1e-9]
+
+    thickness = np.zeros((nx, ny))
+    for i, j in cells:
+        if not crust[i, j]:
+            continue
+        js = [(a, b) for a, b in near(i, j) if crust[a, b] and np.isfinite(measured_mm[a, b])]
+        # window of influence over all cells (valid or not) holding a measurement
+        w = [1 - np.hypot(a - i, b - j) * cell / d_th for a, b in js]
+        if not js:
+            thickness[i, j] = np.nan
+        else:
+            num = sum(wk * measured_mm[a, b] for wk, (a, b) in zip(w, js))
+            thickness[i, j] = num / (sum(w) if weights == "normalised" else len(js))
+    for i, j in cells:
+        J = near(i, j)
+        out["thickness_mm"][i, j] = thickness[i, j]
+        out["cover_pct"][i, j] = 100 * sum(crust[a, b] for a, b in J) / len(J)
+        known = [(a, b) for a, b in J if np.isfinite(thickness[a, b])]
+        out["mass_kg_m2"][i, j] = density * sum(thickness[a, b] / 1000 for a, b in known) / len(known) if known else np.nan
+    return out

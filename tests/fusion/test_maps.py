@@ -1,0 +1,35 @@
+import numpy as np
+import pytest
+
+from crustflow.fusion.maps import coarse, fuse, rasterise, window_kernels
+from tests import naive
+
+
+@pytest.mark.parametrize("weights", ["normalised", "thesis"])
+def test_convolution_fusion_matches_the_neighbour_search(weights):
+    rng = np.random.default_rng(0)
+    nx, ny = 30, 18
+    ix, iy = np.meshgrid(np.arange(nx) + 5000, np.arange(ny) - 40, indexing="ij")
+    codes = rng.choice([-1, 0, 0, 0, 1, 2], size=(nx, ny))
+    pick = (codes == 0) & (rng.random((nx, ny)) < 0.15)
+    grid = rasterise(ix.ravel(), iy.ravel(), codes.ravel(), ix[pick], iy[pick], rng.uniform(40, 110, pick.sum()))
+    ours = fuse(grid, weights=weights)
+    reference = naive.fuse(grid.valid, grid.crust, grid.measured_mm, weights=weights)
+    for key in ours:
+        np.testing.assert_allclose(ours[key], reference[key], rtol=1e-9, atol=1e-9, equal_nan=True, err_msg=key)
+
+
+def test_thesis_weights_bias_thickness_low():
+    valid = np.ones((21, 21), bool)
+    grid = rasterise(*np.indices((21, 21)).reshape(2, -1), np.zeros(441, int), [10, 12], [10, 10], [70.0, 70.0])
+    normal, thesis = fuse(grid)["thickness_mm"], fuse(grid, weights="thesis")["thickness_mm"]
+    assert np.nanmax(np.abs(normal[np.isfinite(normal)] - 70.0)) < 1e-9
+    assert np.nanmax(thesis) < 70.0 and valid.all()
+
+
+def test_window_kernels_and_coarse_maps():
+    disc, cone = window_kernels(1.0, 0.1)
+    assert disc.shape == (21, 21) and disc.sum() == pytest.approx(317) and cone.max() == 1.0 and cone[0, 10] == 0.0
+    fine = np.arange(100.0).reshape(10, 10)
+    fine[0, 0] = np.nan
+    assert coarse(fine, 5)[0, 0] == pytest.approx(np.nanmean(fine[:5, :5]))
