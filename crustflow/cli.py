@@ -244,5 +244,42 @@ def frames(store: Path = typer.Option(..., "--store", help="The cruise store (af
     console.print("wrote " + ", ".join(str(p) for p in paths), highlight=False)
 
 
+@app.command()
+def summary(store: Path = typer.Option(..., "--store", help="The cruise store (after `process`)."),
+            dive: Optional[list[str]] = typer.Option(None, "--dive", help="Dive(s) (default: all)."),
+            as_json: bool = typer.Option(False, "--json", help="Print as JSON.")) -> None:
+    """Per-transect and cruise estimates (thesis Tables 4.4 and 4.3) with the uncertainty budget."""
+    from .fusion.estimates import cruise_summary
+    from .io.store import CruiseStore
+
+    facts = _call(lambda: cruise_summary(CruiseStore(store), dive or None))
+    if _printed_json(facts, as_json):
+        return
+    table = Table(title="transects (thesis Table 4.4): mean ± variability (1 sd)")
+    for column in ("dive", "length m", "area m2", "thickness mm", "cover %", "mass kg/m2", "total t"):
+        table.add_column(column, justify="right", no_wrap=True)
+    for r in facts["transects"]:
+        table.add_row(r["dive"], f"{r['length_m']:.0f}", f"{r['area_m2']:.1f}",
+                      f"{r['thickness_mm_mean']:.1f} ± {r['thickness_mm_sd']:.1f}", f"{r['cover_pct_mean']:.1f} ± {r['cover_pct_sd']:.1f}",
+                      f"{r['mass_kg_m2_mean']:.1f} ± {r['mass_kg_m2_sd']:.1f}", f"{r['total_t']:.2f}")
+    Console(width=max(console.width, 140)).print(table)
+    if "budget_linear" in facts:
+        budget = Table(title="cruise (thesis Table 4.3): value ± uncertainty, linear sum | root-sum-square")
+        for column in ("", "value", "linear", "rss", "samples"):
+            budget.add_column(column, justify="right", no_wrap=True)
+        s = facts.get("samples")
+        sample_cells = {"thickness_mm": f"{s['thickness_mean_mm']:.1f} ± {s['thickness_mean_uncertainty_mm']:.1f}" if s else "-",
+                        "mass_kg_m2": f"{s['mass_kg_m2']:.1f} ± {s['mass_uncertainty_kg_m2']:.1f}" if s else "-",
+                        "total_t": f"{s['total_t']:.2f} ± {s['total_uncertainty_t']:.2f}" if s else "-"}
+        for key in ("area_m2", "cover_pct", "thickness_mm", "mass_kg_m2", "total_t"):
+            lin, rss = facts["budget_linear"][key], facts["budget_rss"][key]
+            budget.add_row(key, f"{lin['value']:.2f}", f"± {lin['uncertainty']:.2f} ({lin['relative_pct']:.1f} %)",
+                           f"± {rss['uncertainty']:.2f} ({rss['relative_pct']:.1f} %)", sample_cells.get(key, "-"))
+        Console(width=max(console.width, 140)).print(budget)
+        if s:
+            console.print(f"{s['n']} samples; {s['samples_needed']} would bring the statistical error under the "
+                          f"thickness error", highlight=False)
+
+
 if __name__ == "__main__":
     app()

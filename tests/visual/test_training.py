@@ -153,3 +153,23 @@ def test_full_search_enumerates_every_subset_of_each_family():
     counts = {family: len(all_subsets(family)) for family in ("bathymetric", "image", "mixed")}
     assert counts == {"bathymetric": 15, "image": 511, "mixed": 8191 - 15 - 511}
     assert all(set(s) & {"slope_deg", "z_std_m", "roughness_mean_m", "roughness_std_m"} for s in all_subsets("mixed"))
+
+
+def test_summary_after_process(store, trained):
+    process_visual(store, None, model_name="m-test")
+    from crustflow.acoustic.process import process_acoustic
+
+    process_acoustic(store)
+    result = CliRunner().invoke(app, ["summary", "--store", str(store.path), "--json"])
+    assert result.exit_code == 0, result.output
+    facts = json.loads(result.output)
+    rows = {r["dive"]: r for r in facts["transects"]}
+    assert set(rows) == {"TV-D01", "TV-D02"}
+    cruise = facts["cruise"]
+    assert cruise["area_m2"] < sum(r["area_m2"] for r in rows.values())      # the crossing is counted once
+    lin = facts["budget_linear"]
+    assert lin["mass_kg_m2"]["value"] == pytest.approx(1920 * cruise["thickness_mm_mean"] / 1000 * cruise["cover_pct_mean"] / 100)
+    assert lin["total_t"]["relative_pct"] == pytest.approx(27.17) and facts["budget_rss"]["total_t"]["relative_pct"] < 27.17
+    assert facts["samples"]["n"] >= 7 and facts["samples"]["samples_needed"] == 269
+    table = CliRunner().invoke(app, ["summary", "--store", str(store.path)])
+    assert table.exit_code == 0 and "Table 4.3" in table.output
