@@ -26,6 +26,7 @@ demo: $(STAMP)
 	$(VENV)/bin/crustflow train --store $(DEMO)/DEMO01.zarr --dive DEMO01-D02 --cv-dive DEMO01-D01 --name demo
 	$(VENV)/bin/crustflow process --store $(DEMO)/DEMO01.zarr
 	$(VENV)/bin/crustflow frames --store $(DEMO)/DEMO01.zarr --dive DEMO01-D01 --section 0 --out $(DEMO)/figures
+	$(VENV)/bin/crustflow summary --store $(DEMO)/DEMO01.zarr
 	$(VENV)/bin/crustflow status --store $(DEMO)/DEMO01.zarr
 
 bench: $(STAMP)

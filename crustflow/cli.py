@@ -244,6 +244,10 @@ def frames(store: Path = typer.Option(..., "--store", help="The cruise store (af
     console.print("wrote " + ", ".join(str(p) for p in paths), highlight=False)
 
 
+def store_radius(facts: dict) -> float:
+    return float(facts["config"]["sample_radius_m"])
+
+
 @app.command()
 def summary(store: Path = typer.Option(..., "--store", help="The cruise store (after `process`)."),
             dive: Optional[list[str]] = typer.Option(None, "--dive", help="Dive(s) (default: all)."),
@@ -267,7 +271,7 @@ def summary(store: Path = typer.Option(..., "--store", help="The cruise store (a
         budget = Table(title="cruise (thesis Table 4.3): value ± uncertainty, linear sum | root-sum-square")
         for column in ("", "value", "linear", "rss", "samples"):
             budget.add_column(column, justify="right", no_wrap=True)
-        s = facts.get("samples")
+        s = facts.get("samples_estimate")
         sample_cells = {"thickness_mm": f"{s['thickness_mean_mm']:.1f} ± {s['thickness_mean_uncertainty_mm']:.1f}" if s else "-",
                         "mass_kg_m2": f"{s['mass_kg_m2']:.1f} ± {s['mass_uncertainty_kg_m2']:.1f}" if s else "-",
                         "total_t": f"{s['total_t']:.2f} ± {s['total_uncertainty_t']:.2f}" if s else "-"}
@@ -279,6 +283,11 @@ def summary(store: Path = typer.Option(..., "--store", help="The cruise store (a
         if s:
             console.print(f"{s['n']} samples; {s['samples_needed']} would bring the statistical error under the "
                           f"thickness error", highlight=False)
+    for v in facts.get("samples", []):
+        where = (f"{v['n']} measured within {store_radius(facts):g} m: {v['min_mm']:.1f}-{v['max_mm']:.1f} mm "
+                 f"(mean {v['mean_mm']:.1f}), {'inside' if v['inside_range'] else 'outside'} the range") if v["n"] else \
+            ("no measurement within range" + (f"; nearest {v['nearest_m']:.1f} m away: {v['nearest_mm']:.1f} mm" if v["nearest_m"] is not None else ""))
+        console.print(f"sample {v['sample_id']} ({v['thickness_mm']:.1f} mm): {where}", highlight=False)
 
 
 if __name__ == "__main__":

@@ -55,32 +55,84 @@ def dive_estimate(store: CruiseStore, dive: str, config: Config | None = None) -
            "mass_kg_m2_mean": mass_mean, "mass_kg_m2_sd": float(np.nanstd(mass_series, ddof=1)),
            "total_t": mass_mean * area / 1000.0, "pings_with_thickness": int(len(thickness))}
     valid_cells = {(grid.i0 + i, grid.j0 + j) for i, j in zip(*np.nonzero(grid.valid))}
+    codes = cells.class_code.values
+    t_all = pings.thickness_mm.values
+    counts = {"total": int(pings.sizes["ping"]), "with_thickness": int(np.isfinite(t_all).sum()),
+              "on_crust": int(grid.crust[gi[inside], gj[inside]].sum())}
     return {"row": row, "valid_cells": valid_cells, "cover_series": cover_series, "mass_series": mass_series,
-            "thickness": thickness, "maps": maps, "grid": grid}
+            "thickness": thickness, "maps": maps, "grid": grid, "grid_codes": codes, "ping_counts": counts,
+            "ping_x": pings.hit_x.values, "ping_y": pings.hit_y.values, "ping_thickness": t_all}
+
+
+def validate_samples(samples: xr.Dataset, ping_x: np.ndarray, ping_y: np.ndarray, thickness_mm: np.ndarray,
+                     radius_m: float) -> list[dict[str, Any]]:
+    """For each sample, the measured thicknesses within ``radius_m``: count, min, mean, max, the nearest
+    one's distance and value, and whether the sample's thickness lies within their range (thesis 4.4.1)."""
+    from scipy.spatial import cKDTree
+
+    ok = np.isfinite(thickness_mm) & np.isfinite(ping_x)
+    x, y, t = ping_x[ok], ping_y[ok], thickness_mm[ok]
+    tree = cKDTree(np.column_stack([x, y])) if len(t) else None
+    rows = []
+    for sid, sx, sy, st in zip(samples.sample_id.values, samples.x.values, samples.y.values, samples.thickness_mm.values):
+        row = {"sample_id": str(sid), "x": float(sx), "y": float(sy), "thickness_mm": float(st), "n": 0,
+               "min_mm": None, "mean_mm": None, "max_mm": None, "nearest_m": None, "nearest_mm": None, "inside_range": False}
+        if tree is not None:
+            near = tree.query_ball_point([sx, sy], radius_m)
+            distance, nearest = tree.query([sx, sy])
+            row.update(nearest_m=float(distance), nearest_mm=float(t[nearest]))
+            if near:
+                values = t[near]
+                row.update(n=len(near), min_mm=float(values.min()), mean_mm=float(values.mean()), max_mm=float(values.max()),
+                           inside_range=bool(values.min() <= st <= values.max()))
+        rows.append(row)
+    return rows
 
 
 def cruise_summary(store: CruiseStore, dives: list[str] | None = None) -> dict[str, Any]:
-    """Per-transect rows, the cruise estimate with its uncertainty budget (linear and rss) and the samples column.
+    """Per-transect rows, the cruise estimate with its uncertainty budget (linear and rss), cell and ping
+    counts, the sample-based estimate and the validation against each sample.
 
     The cruise area counts each cell once, also where transects cross.
     """
     config = store.config()
-    per_dive = [dive_estimate(store, d, config) for d in (dives or store.dives())]
+    names = dives or store.dives()
+    per_dive = [dive_estimate(store, d, config) for d in names]
     cells = set().union(*(e["valid_cells"] for e in per_dive))
     area = len(cells) * config.cell_size_m ** 2
     cover = np.concatenate([e["cover_series"] for e in per_dive])
     mass = np.concatenate([e["mass_series"] for e in per_dive])
     thickness = np.concatenate([e["thickness"] for e in per_dive])
-    cover_mean, thickness_mean = float(np.nanmean(cover)), float(np.mean(thickness)) if len(thickness) else float("nan")
-    cruise = {"area_m2": area, "cover_pct_mean": cover_mean, "cover_pct_sd": float(np.nanstd(cover, ddof=1)),
-              "thickness_mm_mean": thickness_mean, "thickness_mm_sd": float(np.std(thickness, ddof=1)) if len(thickness) > 1 else float("nan"),
-              "mass_kg_m2_mean": float(np.nanmean(mass)), "mass_kg_m2_sd": float(np.nanstd(mass, ddof=1)),
-              "total_t": float(np.nanmean(mass)) * area / 1000.0}
-    out = {"transects": [e["row"] for e in per_dive], "cruise": cruise, **config.as_record()}
-    if np.isfinite(thickness_mean):
-        out["budget_linear"] = error_budget(area, cover_mean, thickness_mean, config=config)
-        out["budget_rss"] = error_budget(area, cover_mean, thickness_mean, combine="rss", config=config)
+    cover_mean = float(np.nanmean(cover))
+    thickness_mean = float(np.mean(thickness)) if len(thickness) else float("nan")
+    mass_mean = float(np.nanmean(mass))
+    out: dict[str, Any] = {"transects": [e["row"] for e in per_dive], **config.as_record()}
+    out["cruise"] = {"area_m2": area, "cover_pct_mean": cover_mean, "cover_pct_sd": float(np.nanstd(cover, ddof=1)),
+                     "thickness_mm_mean": thickness_mean,
+                     "thickness_mm_sd": float(np.std(thickness, ddof=1)) if len(thickness) > 1 else float("nan"),
+                     "mass_kg_m2_mean": mass_mean, "mass_kg_m2_sd": float(np.nanstd(mass, ddof=1)),
+                     "total_t": mass_mean * area / 1000.0}
+    linear = error_budget(area, cover_mean, thickness_mean if np.isfinite(thickness_mean) else 0.0, config=config)
+    out["budget_linear"] = linear
+    out["budget_rss"] = error_budget(area, cover_mean, thickness_mean if np.isfinite(thickness_mean) else 0.0,
+                                     combine="rss", config=config)
+    out["area_m2"] = {"mean": area, "sd": None, "uncertainty": linear["area_m2"]["uncertainty"]}
+    out["cover_pct"] = {"mean": cover_mean, "sd": float(np.nanstd(cover, ddof=1)), "uncertainty": linear["cover_pct"]["uncertainty"]}
+    out["thickness_mm"] = {"mean": thickness_mean, "sd": float(np.std(thickness, ddof=1)) if len(thickness) > 1 else None,
+                           "uncertainty": linear["thickness_mm"]["uncertainty"]}
+    out["mass_kg_m2"] = {"mean": mass_mean, "sd": float(np.nanstd(mass, ddof=1)),
+                         "uncertainty": mass_mean * linear["mass_kg_m2"]["relative_pct"] / 100}
+    out["mass_t"] = {"value": mass_mean * area / 1000.0, "uncertainty": mass_mean * area / 1000.0 * linear["total_t"]["relative_pct"] / 100}
+    codes = np.concatenate([e["grid_codes"] for e in per_dive])
+    out["cells"] = {"total": int(len(codes)), "crust": int((codes == 0).sum()), "nodules": int((codes == 1).sum()),
+                    "sediment": int((codes == 2).sum()), "invalid": int((codes < 0).sum())}
+    out["pings"] = {k: int(sum(e["ping_counts"][k] for e in per_dive)) for k in ("total", "on_crust", "with_thickness")}
     samples = store.samples()
     if samples is not None and samples.sizes["sample"] >= 2:
-        out["samples"] = sample_estimate(samples.thickness_mm.values, cover_mean, area, config=config)
+        samples = samples.load()
+        out["samples_estimate"] = sample_estimate(samples.thickness_mm.values, cover_mean, area, config=config)
+        px = np.concatenate([e["ping_x"] for e in per_dive])
+        py = np.concatenate([e["ping_y"] for e in per_dive])
+        pt = np.concatenate([e["ping_thickness"] for e in per_dive])
+        out["samples"] = validate_samples(samples, px, py, pt, config.sample_radius_m)
     return out
