@@ -81,15 +81,6 @@ def results_group(dive: str, section: int, what: str = "pings") -> str:
     return f"results/{dive}/acoustic/s{section:05d}/{what}"
 
 
-def _write(store: CruiseStore, ds: xr.Dataset, group: str) -> None:
-    import json
-
-    ds = ds.copy()
-    if "config" in ds.attrs:
-        ds.attrs["config_values"] = json.dumps(ds.attrs.pop("config"))
-    ds.to_zarr(str(store.path), group=group, mode="w", zarr_format=3, consolidated=False)
-
-
 def process_acoustic(store: CruiseStore, dives: list[str] | None = None, *, picker: str | None = None,
                      progress: Callable[[str], None] | None = None) -> list[dict]:
     """Thickness of every section's pings, footprint classes from the visual results; written to the store."""
@@ -108,8 +99,8 @@ def process_acoustic(store: CruiseStore, dives: list[str] | None = None, *, pick
             if out is None:
                 continue
             pings, frames = out
-            _write(store, pings, results_group(dive, k, "pings"))
-            _write(store, frames, results_group(dive, k, "frames"))
+            store.write_result(pings, results_group(dive, k, "pings"))
+            store.write_result(frames, results_group(dive, k, "frames"))
             t = pings.thickness_mm.values
             row = {"dive": dive, "section": k, "pings": int(pings.sizes["ping"]), "with_thickness": int(np.isfinite(t).sum()),
                    "thickness_mm_mean": float(np.nanmean(t)) if np.isfinite(t).any() else float("nan"),
@@ -121,4 +112,4 @@ def process_acoustic(store: CruiseStore, dives: list[str] | None = None, *, pick
 
 
 def open_section_pings(store: CruiseStore, dive: str, section: int, what: str = "pings") -> xr.Dataset:
-    return xr.open_zarr(str(store.path), group=results_group(dive, section, what), zarr_format=3, consolidated=False)
+    return store.open_result(results_group(dive, section, what))

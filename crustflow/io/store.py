@@ -28,7 +28,7 @@ import os
 import shutil
 import tempfile
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import numpy as np
 import xarray as xr
@@ -125,6 +125,17 @@ class CruiseStore:
             if values.size:
                 array[...] = values
         group.attrs.update(attrs or {})
+
+    def write_result(self, ds: xr.Dataset, group: str) -> str:
+        """Write a result Dataset as a zarr group (the config values become one JSON attribute)."""
+        ds = ds.copy()
+        if "config" in ds.attrs:
+            ds.attrs["config_values"] = json.dumps(ds.attrs.pop("config"))
+        ds.to_zarr(str(self.path), group=group, mode="w", zarr_format=3, consolidated=False)
+        return group
+
+    def open_result(self, group: str) -> xr.Dataset:
+        return xr.open_zarr(str(self.path), group=group, zarr_format=3, consolidated=False)
 
     def remove_part(self, part: str) -> None:
         shutil.rmtree(self.path / part, ignore_errors=True)
@@ -235,15 +246,6 @@ class CruiseStore:
             return None
         ds = self._open(entry["part"])
         return ds.assign_coords(sample_id=("sample", ds.attrs["sample_id"]))
-
-
-def iter_entries(manifest: dict[str, Any]) -> Iterable[tuple[str | None, str, dict[str, Any]]]:
-    """(dive or None, file name, entry) for every visible file."""
-    for name, entry in manifest["cruise_files"].items():
-        yield None, name, entry
-    for dive, info in manifest["dives"].items():
-        for name, entry in info["files"].items():
-            yield dive, name, entry
 
 
 class StoreLock:

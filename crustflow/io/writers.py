@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .labels import CLASS_CODES, Labels
+from .labels import Labels
 from .nav import NAV_FIELDS, Nav
 from .pings import PingFile
 from .points import GPS_ADJUSTED_TO_UNIX_S, PointTile
@@ -94,4 +94,4 @@ def write_samples_csv(path: Path, sample_id, x, y, depth, thickness_mm) -> None:
 
 
 __all__ = ["write_cruise_toml", "write_dive_toml", "write_nav_csv", "write_ply", "write_las", "write_pings_nc",
-           "write_labels", "write_samples_csv", "CLASS_CODES"]
+           "write_labels", "write_samples_csv"]

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import datetime
 import itertools
-import json
 import os
 import shutil
 import warnings
@@ -249,7 +248,3 @@ def scores(y_true: np.ndarray, y_pred: np.ndarray) -> dict[str, Any]:
             "accuracy": float(np.mean(y_true == y_pred)),
             "confusion": confusion_matrix(y_true, y_pred, labels=[0, 1, 2]).tolist(),
             "n": int(len(y_true))}
-
-
-def dumps(model: SvmModel) -> str:
-    return json.dumps({"features": model.features, "kernel": model.kernel, **model.metadata}, indent=1)

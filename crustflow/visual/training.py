@@ -142,17 +142,12 @@ def results_path(store: CruiseStore, dive: str, section: int, stage: str = "visu
 
 
 def write_section_cells(store: CruiseStore, cells: xr.Dataset, dive: str, section: int) -> str:
-    """Write a section's classified cells as a zarr group (opened lazily with ``open_section_cells``)."""
-    group = results_path(store, dive, section)
-    ds = cells.copy()
-    ds.attrs = {k: v for k, v in ds.attrs.items() if k != "config"}
-    ds.attrs["config_values"] = __import__("json").dumps(cells.attrs.get("config", {}))
-    ds.to_zarr(str(store.path), group=group, mode="w", zarr_format=3, consolidated=False)
-    return group
+    """Write a section's classified cells (opened lazily with ``open_section_cells``)."""
+    return store.write_result(cells, results_path(store, dive, section))
 
 
 def open_section_cells(store: CruiseStore, dive: str, section: int) -> xr.Dataset:
-    return xr.open_zarr(str(store.path), group=results_path(store, dive, section), zarr_format=3, consolidated=False)
+    return store.open_result(results_path(store, dive, section))
 
 
 def process_visual(store: CruiseStore, dives: list[str] | None = None, *, model_name: str | None = None,
