@@ -135,4 +135,25 @@ def cruise_summary(store: CruiseStore, dives: list[str] | None = None) -> dict[s
         py = np.concatenate([e["ping_y"] for e in per_dive])
         pt = np.concatenate([e["ping_thickness"] for e in per_dive])
         out["samples"] = validate_samples(samples, px, py, pt, config.sample_radius_m)
+    out["simulated_sampling"] = simulated_sampling([e["mass_series"] for e in per_dive],
+                                                   repeats=config.simulated_sampling_repeats)
     return out
+
+
+def simulated_sampling(mass_series_per_dive: list[np.ndarray], ks=(5, 10, 20, 50, 100, 200, 500), *,
+                       repeats: int = 50, seed: int = 0) -> list[dict[str, float]]:
+    """Thesis Fig. 4-17: estimate the mean mass per unit area from k random measurement points, drawn
+    equally from each transect, ``repeats`` times; mean and sd of the estimate for each k."""
+    rng = np.random.default_rng(seed)
+    series = [np.asarray(m, float)[np.isfinite(m)] for m in mass_series_per_dive]
+    series = [m for m in series if len(m)]
+    if not series:
+        raise CrustflowError("simulated_sampling: no window positions with a mass per unit area")
+    rows = []
+    for k in ks:
+        per = max(1, int(round(k / len(series))))
+        estimates = [np.mean(np.concatenate([rng.choice(m, size=per, replace=len(m) < per) for m in series]))
+                     for _ in range(repeats)]
+        rows.append({"k": int(per * len(series)), "mean_kg_m2": float(np.mean(estimates)),
+                     "sd_kg_m2": float(np.std(estimates, ddof=1))})
+    return rows

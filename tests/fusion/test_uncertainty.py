@@ -53,3 +53,17 @@ def test_bad_arguments():
         crustflow.error_budget(1, 1, np.nan)
     with pytest.raises(CrustflowError, match="at least 2"):
         crustflow.sample_estimate([60.0], 50, 100)
+
+
+def test_simulated_sampling_narrows_with_more_points():
+    from crustflow.fusion.estimates import simulated_sampling
+
+    rng = np.random.default_rng(1)
+    series = [rng.gamma(2.0, 30.0, 4000), rng.gamma(3.0, 20.0, 3000)]
+    rows = simulated_sampling(series, ks=(6, 50, 500), repeats=50, seed=3)
+    assert [r["k"] for r in rows] == [6, 50, 500]
+    sds = [r["sd_kg_m2"] for r in rows]
+    assert sds[0] > sds[1] > sds[2] > 0
+    truth = np.mean([np.mean(s) for s in series])                 # equal shares from each transect
+    assert abs(rows[-1]["mean_kg_m2"] - truth) < 3 * sds[-1] / np.sqrt(50) + 1.0
+    assert simulated_sampling(series, ks=(10,), seed=3) == simulated_sampling(series, ks=(10,), seed=3)
