@@ -21,7 +21,6 @@ def main(argv=None) -> dict:
     store = CruiseStore(args.store)
     config = store.config()
     facts = cruise_summary(store)
-    from crustflow.acoustic.process import open_section_pings  # noqa: F401  (results must exist)
     from crustflow.visual.training import open_section_cells
 
     surveyed = set()

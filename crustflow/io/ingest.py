@@ -164,11 +164,7 @@ class _CruiseIngest:
             if (after.st_size, after.st_mtime_ns) != (stat.st_size, stat.st_mtime_ns):
                 raise _Pending("changed while being read")
         except _Pending as why:
-            if pending.get(name) != {"reason": str(why)}:
-                pending[name] = {"reason": str(why)}
-                self._commit()
-            self.report.pending[label] = str(why)
-            self.progress("pending", dive or "", name, str(why))
+            self._mark_pending(dive, name, str(why))
             return False
         part = _part_name(dive, kind, name, sha, deps)
         self.store.write_part(part, arrays, attrs)
@@ -294,12 +290,13 @@ class _CruiseIngest:
         if labels.exists():
             self._handle(dive, "labels.geojson", labels, "labels", complete, self._build_labels)
 
-    def _mark_pending(self, dive: str, name: str, reason: str) -> None:
-        pending = self.manifest["dives"][dive]["pending"]
+    def _mark_pending(self, dive: str | None, name: str, reason: str) -> None:
+        pending = self._files_state(dive)[1]
         if pending.get(name) != {"reason": reason}:
             pending[name] = {"reason": reason}
             self._commit()
-        self.report.pending[f"{dive}/{name}"] = reason
+        self.report.pending[self._label(dive, name)] = reason
+        self.progress("pending", dive or "", name, reason)
 
     # --- builders: file -> (arrays, attrs, facts, deps) ----------------------
     def _build_nav(self, path: Path, dive: str, meta: DiveMeta, deps: dict):

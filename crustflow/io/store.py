@@ -106,6 +106,17 @@ class CruiseStore:
         except json.JSONDecodeError as exc:  # cannot happen with atomic writes; say so if it does
             raise StoreError(f"{self.manifest_path}: unreadable manifest ({exc})") from None
 
+    def _view(self) -> dict[str, Any]:
+        """The manifest for reading inside this class, parsed again only when the file was replaced."""
+        try:
+            st = self.manifest_path.stat()
+            key = (st.st_ino, st.st_mtime_ns, st.st_size)
+        except FileNotFoundError:
+            key = None
+        if getattr(self, "_view_key", object()) != key:
+            self._view_cache, self._view_key = self.manifest(), key
+        return self._view_cache
+
     def write_manifest(self, manifest: dict[str, Any]) -> None:
         manifest = dict(manifest, crustflow_version=__version__)
         atomic_write_text(self.manifest_path, json.dumps(manifest, indent=1, sort_keys=True))
@@ -150,7 +161,7 @@ class CruiseStore:
         return found
 
     def visible_parts(self, manifest: dict[str, Any] | None = None) -> set[str]:
-        manifest = manifest or self.manifest()
+        manifest = manifest or self._view()
         parts = {e["part"] for e in manifest["cruise_files"].values() if e.get("part")}
         for dive in manifest["dives"].values():
             parts |= {e["part"] for e in dive["files"].values() if e.get("part")}
@@ -165,15 +176,15 @@ class CruiseStore:
 
     # --- reading ----------------------------------------------------------
     def config(self) -> Config:
-        cruise = self.manifest().get("cruise") or {}
+        cruise = self._view().get("cruise") or {}
         return Config.from_mapping(cruise.get("config") or {}, source=f"{self.manifest_path} cruise.config")
 
     def dives(self) -> list[str]:
-        return sorted(self.manifest()["dives"])
+        return sorted(self._view()["dives"])
 
     def _dive(self, dive: str) -> dict[str, Any]:
         try:
-            return self.manifest()["dives"][dive]
+            return self._view()["dives"][dive]
         except KeyError:
             raise StoreError(f"{self.path}: no dive {dive!r}; dives are {self.dives()}") from None
 
@@ -241,7 +252,7 @@ class CruiseStore:
         return None if not entries else self._open(entries[0]["part"]).attrs["geojson"]
 
     def samples(self) -> xr.Dataset | None:
-        entry = self.manifest()["cruise_files"].get("samples.csv")
+        entry = self._view()["cruise_files"].get("samples.csv")
         if not entry or not entry.get("part"):
             return None
         ds = self._open(entry["part"])

@@ -10,7 +10,16 @@ from ..io.store import CruiseStore
 from .features import cell_features
 
 
-def section_cells(store: CruiseStore, dive: str, section: int, config: Config | None = None) -> xr.Dataset:
+def dive_track(store: CruiseStore, dive: str):
+    """(k-d tree of the logged track's x/y, along-track distance of each fix), read once per dive."""
+    from scipy.spatial import cKDTree
+
+    nav = store._open(store._entries(dive, "nav")[0]["part"])[["x", "y", "along_track_m"]].load()
+    return cKDTree(np.column_stack([nav["x"].values, nav["y"].values])), nav["along_track_m"].values
+
+
+def section_cells(store: CruiseStore, dive: str, section: int, config: Config | None = None,
+                  track=None) -> xr.Dataset:
     """Cells owned by one section, with their features.
 
     A cell belongs to the section whose along-track range holds the nearest
@@ -18,8 +27,6 @@ def section_cells(store: CruiseStore, dive: str, section: int, config: Config | 
     once and whole (its points are read from a margin around the section's
     time range).
     """
-    from scipy.spatial import cKDTree
-
     config = config or store.config()
     sections = store.sections(dive)
     t0 = float(sections["t_start"][section]) - config.section_margin_s
@@ -29,9 +36,7 @@ def section_cells(store: CruiseStore, dive: str, section: int, config: Config | 
         cells = cell_features(*(np.empty(0),) * 3, *(np.empty(0, np.uint8),) * 3, config=config)
     else:
         cells = cell_features(*(points[name].values for name in ("x", "y", "z", "red", "green", "blue")), config=config)
-    nav = store.nav(dive)
-    along = store._open(store._entries(dive, "nav")[0]["part"])["along_track_m"].values
-    tree = cKDTree(np.column_stack([nav["x"].values, nav["y"].values]))
+    tree, along = track or dive_track(store, dive)
     _, nearest = tree.query(np.column_stack([cells.x.values, cells.y.values])) if cells.sizes["cell"] else (None, np.empty(0, int))
     s = along[nearest] if cells.sizes["cell"] else np.empty(0)
     s_start, s_end = float(sections["s_start_m"][section]), float(sections["s_end_m"][section])
@@ -48,7 +53,8 @@ def dive_cells(store: CruiseStore, dive: str, config: Config | None = None) -> x
     """All cells of a dive (the concatenation of its sections)."""
     config = config or store.config()
     n = store.sections(dive).sizes["section"]
-    parts = [section_cells(store, dive, k, config) for k in range(n)]
+    track = dive_track(store, dive)
+    parts = [section_cells(store, dive, k, config, track) for k in range(n)]
     out = xr.concat(parts, dim="cell", combine_attrs="drop_conflicts")
     out.attrs.pop("section_id", None)
     return out

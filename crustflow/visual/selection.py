@@ -78,14 +78,9 @@ def evaluate(split: Split, names, params: dict, crust_weight: float, on=("test",
 
 
 def _dask_compute(tasks: list, scheduler: str | Any = "processes") -> list:
-    """Run delayed tasks: a local scheduler by name, or a ``distributed.Client`` / its address."""
+    """Run delayed tasks: a local scheduler by name, or a ``distributed.Client``."""
     import dask
 
-    if isinstance(scheduler, str) and scheduler.startswith(("tcp://", "tls://", "inproc://")):
-        from distributed import Client
-
-        with Client(scheduler) as client:
-            return list(client.gather(client.compute(tasks)))
     if hasattr(scheduler, "compute"):
         return list(scheduler.gather(scheduler.compute(tasks)))
     return list(dask.compute(*tasks, scheduler=scheduler))
@@ -187,6 +182,11 @@ def select(split: Split, mode: str = "quick", *, config: Config | None = None, s
     config = config or Config()
     progress = progress or (lambda message: None)
     rng = np.random.default_rng(seed)
+    if isinstance(scheduler, str) and scheduler.startswith(("tcp://", "tls://", "inproc://")):
+        from distributed import Client
+
+        with Client(scheduler) as client:           # one connection for the whole search
+            return select(split, mode, config=config, seed=seed, scheduler=client, progress=progress)
     compute = lambda tasks: _dask_compute(tasks, scheduler)  # noqa: E731
     weight = config.crust_class_weight
     baseline = evaluate(split, ZETA9, DEFAULT_PARAMS, weight)

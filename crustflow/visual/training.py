@@ -12,7 +12,7 @@ from ..errors import CrustflowError
 from ..io.labels import INVALID
 from ..io.meta import check_id
 from ..io.store import CruiseStore
-from .cells import dive_cells, label_cells, section_cells
+from .cells import dive_cells, dive_track, label_cells, section_cells
 from .classifier import SvmModel, fit_svm, scores
 from .features import FEATURES, feature_matrix
 from .selection import make_split, select
@@ -137,17 +137,17 @@ def percent_cover(cells: xr.Dataset) -> float:
     return float(100.0 * np.sum(codes == 0) / valid.sum()) if valid.any() else float("nan")
 
 
-def results_path(store: CruiseStore, dive: str, section: int, stage: str = "visual") -> str:
+def results_path(dive: str, section: int, stage: str = "visual") -> str:
     return f"results/{dive}/{stage}/s{section:05d}"
 
 
 def write_section_cells(store: CruiseStore, cells: xr.Dataset, dive: str, section: int) -> str:
     """Write a section's classified cells (opened lazily with ``open_section_cells``)."""
-    return store.write_result(cells, results_path(store, dive, section))
+    return store.write_result(cells, results_path(dive, section))
 
 
 def open_section_cells(store: CruiseStore, dive: str, section: int) -> xr.Dataset:
-    return store.open_result(results_path(store, dive, section))
+    return store.open_result(results_path(dive, section))
 
 
 def process_visual(store: CruiseStore, dives: list[str] | None = None, *, model_name: str | None = None,
@@ -159,8 +159,9 @@ def process_visual(store: CruiseStore, dives: list[str] | None = None, *, model_
     rows = []
     for dive in dives or store.dives():
         n = store.sections(dive).sizes["section"]
+        track = dive_track(store, dive)
         for k in range(n):
-            cells = classify_cells(section_cells(store, dive, k, config), model, probabilities=probabilities)
+            cells = classify_cells(section_cells(store, dive, k, config, track), model, probabilities=probabilities)
             write_section_cells(store, cells, dive, k)
             row = {"dive": dive, "section": k, "cells": int(cells.sizes["cell"]), "valid": int(cells.valid.sum()),
                    "cover_pct": percent_cover(cells), "model": model.metadata.get("name")}
