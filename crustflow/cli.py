@@ -109,6 +109,13 @@ def _time(t: float | None) -> str:
     return datetime.datetime.fromtimestamp(t, datetime.timezone.utc).strftime("%Y-%m-%d %H:%M")
 
 
+def _stage_cell(counts) -> str:
+    """``done`` sections, with the failed ones in red (pending = sections - done - failed)."""
+    if not counts:
+        return "-"
+    return f"{counts['done']}" + (f" [red]{counts['failed']} failed[/]" if counts["failed"] else "")
+
+
 @app.command()
 def status(store: Path = typer.Option(Path("stores/cruise.zarr"), "--store", help="The cruise store."),
            as_json: bool = typer.Option(False, "--json", help="Print the same facts as JSON.")) -> None:
@@ -122,7 +129,7 @@ def status(store: Path = typer.Option(Path("stores/cruise.zarr"), "--store", hel
     table = Table(title=f"cruise {facts['cruise']}  ({facts['crs']}, config {facts['config_hash']}, "
                         f"{facts['samples']} samples)")
     for column in ("dive", "done", "files ok/pend/quar", "points", "pings", "start (UTC)", "minutes", "track m", "sections",
-                   "classified"):
+                   "visual", "acoustic", "fusion"):
         table.add_column(column, justify="left" if column == "dive" else "right", no_wrap=True)
     for d in facts["dives"]:
         span = "-" if d["t_start"] is None else f"{(d['t_end'] - d['t_start']) / 60:.1f}"
@@ -130,13 +137,15 @@ def status(store: Path = typer.Option(Path("stores/cruise.zarr"), "--store", hel
                       f"{d['files_ingested']}/{d['files_pending']}/{d['files_quarantined']}",
                       f"{d['points']:,}", f"{d['pings']:,}", _time(d["t_start"]), span,
                       "-" if d["track_length_m"] is None else f"{d['track_length_m']:.1f}", str(d["sections"]),
-                      str(d["sections_classified"]))
+                      *(_stage_cell(d["stages"].get(stage)) for stage in ("visual", "acoustic", "fusion")))
     Console(width=max(console.width, 140)).print(table)   # a table is unreadable squeezed into 80 columns
     for d in facts["dives"]:
         for name, reason in d["pending"].items():
             console.print(f"[yellow]pending[/] {d['dive']}/{name}: {reason}", highlight=False)
         for name, reason in d["quarantined"].items():
             console.print(f"[red]quarantined[/] {d['dive']}/{name}: {reason}", highlight=False)
+        for f in d["failed_sections"]:
+            console.print(f"[red]failed[/] {d['dive']} section {f['section']} {f['stage']}: {f['error']}", highlight=False)
     for name, reason in {**facts["cruise_pending"], **facts["cruise_quarantined"]}.items():
         console.print(f"[red]cruise file[/] {name}: {reason}", highlight=False)
 
@@ -203,23 +212,102 @@ def models(store: Path = typer.Option(..., "--store", help="The cruise store."),
 def process(store: Path = typer.Option(..., "--store", help="The cruise store."),
             dive: Optional[list[str]] = typer.Option(None, "--dive", help="Dive(s) to process (default: all)."),
             model: Optional[str] = typer.Option(None, "--model", help="Model name or path (default: the newest)."),
-            probabilities: bool = typer.Option(False, "--probabilities", help="Also store per-cell class probabilities."),
-            picker: Optional[str] = typer.Option(None, "--picker", help="Interface picker: viterbi (default) or hough (thesis).")) -> None:
-    """Per section: cells, classes and cover (visual), then crust thickness per ping (acoustic)."""
-    from .acoustic.process import process_acoustic
+            scheduler: Optional[str] = typer.Option(None, "--scheduler", envvar="CRUSTFLOW_DASK_SCHEDULER",
+                                                    help="A running dask scheduler (tcp://HOST:PORT); default: a "
+                                                         "local cluster with one worker per core."),
+            workers: Optional[int] = typer.Option(None, "--workers", min=1, help="Workers of the local cluster."),
+            rerun_failed: bool = typer.Option(True, "--rerun-failed/--skip-failed",
+                                              help="Retry sections whose last run failed (default), or leave them."),
+            sequential: bool = typer.Option(False, "--sequential",
+                                            help="Run the sections one after another in this process, without "
+                                                 "Prefect or dask (for debugging).")) -> None:
+    """Per section: cells and classes (visual), thickness per ping (acoustic), thickness, cover and mass
+    maps (fusion); then the dives' 0.5 m maps and the cruise summary. Runs the Prefect flow `process` on
+    dask; sections already done with the same inputs, config and model are skipped."""
     from .io.store import CruiseStore
-    from .visual.training import process_visual
+    from .pipeline import process_store, resolve_model
 
-    say = lambda message: console.print(f"  {message}", highlight=False)  # noqa: E731
-    try:
-        cruise_store = CruiseStore(store)
-        visual = process_visual(cruise_store, dive or None, model_name=model, probabilities=probabilities, progress=say)
-        acoustic = process_acoustic(cruise_store, dive or None, picker=picker, progress=say)
-    except CrustflowError as exc:
-        _fail(exc)
-    measured = sum(r["with_thickness"] for r in acoustic)
-    console.print(f"{len(visual)} sections classified; {len(acoustic)} sections of pings, {measured:,} pings with a "
-                  f"thickness", highlight=False)
+    cruise_store = _call(CruiseStore, store)
+    _call(resolve_model, cruise_store, model)                      # fail fast, before any cluster starts
+    with _section_progress(cruise_store, dive or None) as advance:
+        if sequential:
+            result = _call(process_store, cruise_store, dive or None, model=model, rerun_failed=rerun_failed,
+                           progress=advance)
+        else:
+            _quiet_prefect()
+            from flows.process import run_process
+
+            _quiet_dask()
+
+            result = _call(run_process, str(store), dive or None, model=model, scheduler=scheduler, workers=workers,
+                           rerun_failed=rerun_failed, progress=advance)
+    _report_process(result)
+
+
+def _quiet_dask() -> None:
+    """Prefect's logging set-up lets every distributed INFO line through; the cluster's start and stop
+    are not news."""
+    import logging
+
+    for name in ("distributed", "distributed.scheduler", "distributed.nanny", "distributed.core",
+                 "distributed.http.proxy", "distributed.worker"):
+        logging.getLogger(name).setLevel(logging.WARNING)
+
+
+def _quiet_prefect() -> None:
+    """Prefect logs every task run at INFO; the progress bar says the same in one line."""
+    import os
+
+    os.environ.setdefault("PREFECT_LOGGING_LEVEL", "WARNING")
+    os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")     # no network at sea
+    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "warning")
+
+
+def _section_progress(store, dives):
+    """A progress bar over every stage of every section: done / total, rate, ETA."""
+    from contextlib import contextmanager
+
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    from .pipeline import STAGES, plan
+
+    @contextmanager
+    def bar():
+        total = len(_call(plan, store, dives)) * len(STAGES)
+        columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                   TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())
+        # no redirection of stdout/stderr: the flow's context is pickled for the dask workers, and rich's
+        # redirecting proxy holds a lock that cannot be
+        with Progress(*columns, console=console, transient=False, redirect_stdout=False,
+                      redirect_stderr=False) as progress:
+            task = progress.add_task("sections", total=total, rate="")
+
+            def advance(record):
+                progress.advance(task)
+                elapsed = progress.tasks[task].elapsed or 0.0
+                done = progress.tasks[task].completed
+                what = "skipped" if record.get("skipped") else record["status"]
+                progress.update(task, description=f"{record['stage']:>8} {record['dive']} s{record['section']:05d} {what}",
+                                rate=f"{done / elapsed:.2f}/s" if elapsed > 0 else "")
+            yield advance
+
+    return bar()
+
+
+def _report_process(result) -> None:
+    c = result["counts"]
+    console.print(f"{result['sections']} sections x 3 stages: {c['done']} computed, {c['skipped']} already done, "
+                  f"{c['failed']} failed", highlight=False)
+    for f in result["failures"]:
+        err_console.print(f"[red]failed[/] {f['dive']} section {f['section']} {f['stage']}: {f['error']}", highlight=False)
+    if result["failures"]:
+        err_console.print("the summary needs every section: fix the data and run `crustflow process` again "
+                          "(`crustflow status` lists the failures)")
+        raise typer.Exit(code=1)
+    s = result["summary"]
+    console.print(f"cruise: {s['area_m2']['mean']:.1f} m2, cover {s['cover_pct']['mean']:.1f} %, thickness "
+                  f"{s['thickness_mm']['mean']:.1f} mm, {s['mass_t']['value']:.2f} ± {s['mass_t']['uncertainty']:.2f} t "
+                  f"(`crustflow summary` for the tables)", highlight=False)
 
 
 @app.command()
@@ -288,6 +376,25 @@ def summary(store: Path = typer.Option(..., "--store", help="The cruise store (a
                  f"(mean {v['mean_mm']:.1f}), {'inside' if v['inside_range'] else 'outside'} the range") if v["n"] else \
             ("no measurement within range" + (f"; nearest {v['nearest_m']:.1f} m away: {v['nearest_mm']:.1f} mm" if v["nearest_m"] is not None else ""))
         console.print(f"sample {v['sample_id']} ({v['thickness_mm']:.1f} mm): {where}", highlight=False)
+
+
+@app.command()
+def export(store: Path = typer.Option(..., "--store", help="The cruise store (after `process`)."),
+           dive: list[str] = typer.Option(..., "--dive", help="Dive(s) to export."),
+           out: Path = typer.Option(..., "--out", help="Folder to write into (one sub-folder per dive when several)."),
+           as_json: bool = typer.Option(False, "--json", help="Print what was written as JSON.")) -> None:
+    """pings.csv, cells.csv, windows.csv, and GeoTIFFs in the dive CRS: class at 0.1 m; cover, thickness and
+    mass per unit area at 0.5 m."""
+    from .io.export import export_dive
+    from .io.store import CruiseStore
+
+    cruise_store = _call(CruiseStore, store)
+    written = [_call(export_dive, cruise_store, d, out if len(dive) == 1 else out / d) for d in dive]
+    if _printed_json(written, as_json):
+        return
+    for w in written:
+        console.print(f"{w['dive']} ({w['crs']}): " + ", ".join(Path(f).name for f in w["files"]) +
+                      f" in {Path(w['files'][0]).parent}", highlight=False)
 
 
 if __name__ == "__main__":

@@ -51,6 +51,9 @@ class Config(BaseModel):
     min_points_per_cell: int = Field(50, ge=3, le=100000)
     section_margin_s: float = Field(5.0, ge=0, le=600, description="points read around a section to complete its edge cells")
     map_cell_size_m: float = Field(0.5, gt=0, le=10.0, description="coarse map grid (method §4)")
+    section_halo_m: float = Field(3.0, ge=0, le=100.0,
+                                  description="along-track reach of the neighbouring sections whose cells and pings "
+                                              "a section's footprints and windows use (at least d_th)")
 
     # --- §2 classifier -----------------------------------------------------
     crust_class_weight: float = Field(2.0, gt=0, le=100.0)
@@ -58,6 +61,9 @@ class Config(BaseModel):
     test_cells: int = Field(5000, ge=10)
 
     # --- §3 thickness ---------------------------------------------------------
+    acoustic_frame_m: float = Field(10.0, ge=1.0, le=1000.0,
+                                    description="track length of one acoustic frame (thesis: one section); fixed "
+                                                "multiples from the track start, independent of section_length_m")
     csd_x_shift: int = Field(2, ge=1, le=64, description="samples between CSD outputs")
     csd_window_samples: int = Field(64, ge=8, le=4096, description="CSD window (longer than the 40-sample pulse)")
     roi_lead_samples: int = Field(100, ge=0, le=1 << 16, description="region of interest starts this early")
@@ -96,6 +102,8 @@ class Config(BaseModel):
             raise ValueError("csd_band_high_hz must be below the Nyquist frequency sample_rate_hz / 2")
         if self.thickness_min_mm >= self.thickness_max_mm:
             raise ValueError("thickness_min_mm must be below thickness_max_mm")
+        if self.section_halo_m < self.window_of_influence_m:
+            raise ValueError("section_halo_m must be at least window_of_influence_m (d_th)")
         if self.map_cell_size_m < self.cell_size_m:
             raise ValueError("map_cell_size_m must not be finer than cell_size_m")
         return self

@@ -6,6 +6,19 @@ from typing import Any
 from .io.store import CruiseStore
 
 
+def _processing(store: CruiseStore, dive: str, nav) -> dict[str, Any]:
+    """Sections done / failed / pending per stage, and the failures with their errors."""
+    from .pipeline import STAGES, section_states
+
+    if not nav:
+        return {"stages": {}, "failed_sections": []}
+    states = section_states(store, dive)
+    stages = {stage: {s: sum(row[stage] == s for row in states) for s in ("done", "failed", "pending")} for stage in STAGES}
+    failed = [{"section": row["section"], "stage": stage, "error": error}
+              for row in states for stage, error in row.get("errors", {}).items()]
+    return {"stages": stages, "failed_sections": failed}
+
+
 def store_status(store: CruiseStore) -> dict[str, Any]:
     """Per dive: files ingested / pending / quarantined, counts, time span, track length, sections."""
     manifest = store.manifest()
@@ -33,7 +46,7 @@ def store_status(store: CruiseStore) -> dict[str, Any]:
             "track_length_m": nav["track_length_m"] if nav else None,
             "sections": nav["n_sections"] if nav else 0,
             "labels": "labels.geojson" in files,
-            "sections_classified": len(list((store.path / "results" / dive / "visual").glob("s*"))),
+            **_processing(store, dive, nav),
         })
     cruise_state = manifest.get("cruise_state", {"pending": {}, "quarantined": {}})
     return {

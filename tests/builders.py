@@ -86,3 +86,18 @@ def build_cruise(root: Path, *, cruise: str = "TEST01", dives=("D01",), complete
     write_samples_csv(folder / "samples.csv", ["S1", "S2"], [X0 + 3, X0 + 12], [Y0, Y0 + 1], [1450, 1451], [65.0, 80.0])
     age(folder)
     return folder
+
+
+def quick_model(store, dive: str, name: str, *, n: int = 1500, seed: int = 0) -> Path:
+    """A poly-2 SVM on the ζ9 features of a labelled dive, without the model search (seconds, not minutes);
+    saved in the store's models/ and returned as its path."""
+    from crustflow.visual.classifier import fit_svm
+    from crustflow.visual.features import ZETA9, feature_matrix
+    from crustflow.visual.training import labelled_cells
+
+    cells, labels = labelled_cells(store, dive)
+    x = feature_matrix(cells, ZETA9)
+    ok = np.flatnonzero(cells.valid.values & (labels >= 0) & np.isfinite(x).all(1))
+    pick = np.random.default_rng(seed).choice(ok, min(n, len(ok)), replace=False)
+    model = fit_svm(x[pick], labels[pick], ZETA9, kernel="poly", C=2.0, metadata={"name": name})
+    return model.save(store.path / "models" / name)

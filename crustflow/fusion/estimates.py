@@ -1,6 +1,7 @@
 """Per-transect and cruise estimates from the stored visual and acoustic results (method.md §4-5)."""
 from __future__ import annotations
 
+import json
 from typing import Any
 
 import numpy as np
@@ -9,59 +10,102 @@ import xarray as xr
 from ..config import Config
 from ..errors import CrustflowError
 from ..io.store import CruiseStore
-from ..visual.features import cell_index
-from .maps import fuse, rasterise
+from .maps import FUSED_ATTRS
 from .uncertainty import error_budget, sample_estimate
 
 
-def _dive_results(store: CruiseStore, dive: str) -> tuple[xr.Dataset, xr.Dataset]:
-    from ..acoustic.process import open_section_pings
-    from ..visual.training import open_section_cells
+def dive_results(store: CruiseStore, dive: str) -> tuple[xr.Dataset, xr.Dataset]:
+    """The fused cells and the window series of every section of a dive (after ``crustflow process``)."""
+    from ..pipeline import fusion_group, read_record
 
     n = store.sections(dive).sizes["section"]
-    try:
-        cells = xr.concat([open_section_cells(store, dive, k)[["class_code"]].load() for k in range(n)], dim="cell")
-        pings = xr.concat([open_section_pings(store, dive, k)[["hit_x", "hit_y", "thickness_mm"]].load() for k in range(n)],
-                          dim="ping")
-    except (FileNotFoundError, KeyError) as exc:
-        raise CrustflowError(f"{store.path}: dive {dive!r} is not fully processed; run `crustflow process` ({exc})") from None
-    return cells, pings
+    missing = [k for k in range(n) if (read_record(store, dive, "fusion", k) or {}).get("status") != "done"]
+    if missing:
+        raise CrustflowError(f"{store.path}: dive {dive!r} is not fully processed ({len(missing)} of {n} sections "
+                             f"lack their fusion stage, first {missing[0]}); run `crustflow process`")
+    cells = xr.concat([store.open_result(fusion_group(dive, k, "cells")).load() for k in range(n)], dim="cell",
+                      combine_attrs="drop_conflicts")
+    windows = xr.concat([store.open_result(fusion_group(dive, k, "windows")).load() for k in range(n)], dim="ping",
+                        combine_attrs="drop_conflicts")
+    return cells, windows
+
+
+def _sd(values: np.ndarray) -> float:
+    values = values[np.isfinite(values)]
+    return float(np.std(values, ddof=1)) if len(values) > 1 else float("nan")
+
+
+def _mean(values: np.ndarray) -> float:
+    values = values[np.isfinite(values)]
+    return float(np.mean(values)) if len(values) else float("nan")
 
 
 def dive_estimate(store: CruiseStore, dive: str, config: Config | None = None) -> dict[str, Any]:
     """Thesis Table 4.4 row of one transect, and the window series at every ping footprint."""
     config = config or store.config()
-    cells, pings = _dive_results(store, dive)
+    cells, windows = dive_results(store, dive)
     size = config.cell_size_m
-    ok = np.isfinite(pings.hit_x.values)
-    pix, piy = cell_index(pings.hit_x.values[ok], pings.hit_y.values[ok], size)
-    halo = int(np.ceil(config.window_of_influence_m / size))
-    grid = rasterise(cells.ix.values, cells.iy.values, cells.class_code.values, pix, piy,
-                     pings.thickness_mm.values[ok], halo=halo)
-    maps = fuse(grid, config)
-    gi, gj = pix - grid.i0, piy - grid.j0
-    inside = (gi >= 0) & (gi < grid.valid.shape[0]) & (gj >= 0) & (gj < grid.valid.shape[1])
-    cover_series = np.full(ok.sum(), np.nan)
-    mass_series = np.full(ok.sum(), np.nan)
-    cover_series[inside] = maps["cover_pct"][gi[inside], gj[inside]]     # window centred at each footprint
-    mass_series[inside] = maps["mass_kg_m2"][gi[inside], gj[inside]]
-    thickness = pings.thickness_mm.values[np.isfinite(pings.thickness_mm.values)]
-    area = float(grid.valid.sum() * size * size)
-    mass_mean = float(np.nanmean(mass_series)) if np.isfinite(mass_series).any() else float("nan")
-    row = {"dive": dive, "length_m": float(store.manifest()["dives"][dive]["files"]["nav.csv"]["track_length_m"]),
-           "area_m2": area, "thickness_mm_mean": float(np.mean(thickness)) if len(thickness) else float("nan"),
-           "thickness_mm_sd": float(np.std(thickness, ddof=1)) if len(thickness) > 1 else float("nan"),
-           "cover_pct_mean": float(np.nanmean(cover_series)), "cover_pct_sd": float(np.nanstd(cover_series, ddof=1)),
-           "mass_kg_m2_mean": mass_mean, "mass_kg_m2_sd": float(np.nanstd(mass_series, ddof=1)),
-           "total_t": mass_mean * area / 1000.0, "pings_with_thickness": int(len(thickness))}
-    valid_cells = {(grid.i0 + i, grid.j0 + j) for i, j in zip(*np.nonzero(grid.valid))}
     codes = cells.class_code.values
-    t_all = pings.thickness_mm.values
-    counts = {"total": int(pings.sizes["ping"]), "with_thickness": int(np.isfinite(t_all).sum()),
-              "on_crust": int(grid.crust[gi[inside], gj[inside]].sum())}
+    valid = codes >= 0
+    thickness = windows.ping_thickness_mm.values
+    thickness = thickness[np.isfinite(thickness)]
+    cover_series, mass_series = windows.cover_pct.values, windows.mass_kg_m2.values
+    area = float(valid.sum() * size * size)
+    mass_mean = _mean(mass_series)
+    row = {"dive": dive, "length_m": float(store.manifest()["dives"][dive]["files"]["nav.csv"]["track_length_m"]),
+           "area_m2": area, "thickness_mm_mean": _mean(thickness), "thickness_mm_sd": _sd(thickness),
+           "cover_pct_mean": _mean(cover_series), "cover_pct_sd": _sd(cover_series),
+           "mass_kg_m2_mean": mass_mean, "mass_kg_m2_sd": _sd(mass_series),
+           "total_t": mass_mean * area / 1000.0, "pings_with_thickness": int(len(thickness))}
+    valid_cells = set(zip(cells.ix.values[valid].tolist(), cells.iy.values[valid].tolist()))
+    counts = {"total": int(windows.sizes["ping"]), "with_thickness": int(len(thickness)),
+              "on_crust": int((windows.footprint_class.values == 0).sum())}
     return {"row": row, "valid_cells": valid_cells, "cover_series": cover_series, "mass_series": mass_series,
-            "thickness": thickness, "maps": maps, "grid": grid, "grid_codes": codes, "ping_counts": counts,
-            "ping_x": pings.hit_x.values, "ping_y": pings.hit_y.values, "ping_thickness": t_all}
+            "thickness": thickness, "cells": cells, "grid_codes": codes, "ping_counts": counts,
+            "ping_x": windows.hit_x.values, "ping_y": windows.hit_y.values,
+            "ping_thickness": windows.ping_thickness_mm.values}
+
+
+def dive_maps(cells: xr.Dataset, config: Config) -> xr.Dataset:
+    """The 0.5 m maps of a dive: the mean of the 0.1 m values of each map cell (method.md §4), on a grid
+    aligned to multiples of ``map_cell_size_m``; x and y are cell centres in the dive CRS."""
+    factor = int(round(config.map_cell_size_m / config.cell_size_m))
+    bi, bj = np.floor_divide(cells.ix.values, factor), np.floor_divide(cells.iy.values, factor)
+    i0, j0 = int(bi.min()), int(bj.min())
+    shape = (int(bi.max()) - i0 + 1, int(bj.max()) - j0 + 1)
+    flat = (bi - i0) * shape[1] + (bj - j0)
+    out = {}
+    for name in ("thickness_mm", "cover_pct", "mass_kg_m2"):
+        v = cells[name].values
+        ok = np.isfinite(v)
+        total = np.bincount(flat[ok], weights=v[ok], minlength=shape[0] * shape[1])
+        count = np.bincount(flat[ok], minlength=shape[0] * shape[1])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = np.where(count > 0, total / count, np.nan).reshape(shape)
+        out[name] = (("x", "y"), mean, dict(FUSED_ATTRS[name]))
+    crust = np.bincount(flat, weights=(cells.class_code.values == 0), minlength=shape[0] * shape[1])
+    out["cells"] = (("x", "y"), np.bincount(flat, weights=cells.class_code.values >= 0,
+                                            minlength=shape[0] * shape[1]).reshape(shape).astype(np.int16),
+                    {"long_name": "valid 0.1 m cells in the map cell"})
+    out["crust_cells"] = (("x", "y"), crust.reshape(shape).astype(np.int16), {"long_name": "crust 0.1 m cells"})
+    step = config.map_cell_size_m
+    return xr.Dataset(out, coords={"x": ("x", (np.arange(shape[0]) + i0 + 0.5) * step, {"units": "m"}),
+                                   "y": ("y", (np.arange(shape[1]) + j0 + 0.5) * step, {"units": "m"})},
+                      attrs={"map_cell_size_m": step})
+
+
+def maps_group(dive: str) -> str:
+    return f"results/{dive}/maps"
+
+
+def write_dive_maps(store: CruiseStore, dive: str) -> xr.Dataset:
+    config = store.config()
+    cells, _ = dive_results(store, dive)
+    maps = dive_maps(cells, config)
+    maps.attrs.update({"dive": dive, "crs": store.dive_meta(dive).get("crs") or (store.manifest()["cruise"] or {}).get("crs"),
+                       "config_hash": config.config_hash(), "config": json.dumps(config.values())})
+    store.write_result(maps, maps_group(dive))
+    return maps
 
 
 def validate_samples(samples: xr.Dataset, ping_x: np.ndarray, ping_y: np.ndarray, thickness_mm: np.ndarray,

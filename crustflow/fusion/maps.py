@@ -5,13 +5,16 @@ are convolutions of cell grids with a disc, or with the cone 1 - d/d_th.
 """
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 
 import numpy as np
+import xarray as xr
 from scipy import ndimage
 
 from ..config import Config
 from ..errors import CrustflowError
+from ..visual.features import cell_index
 
 
 @dataclass
@@ -93,3 +96,84 @@ def coarse(values: np.ndarray, factor: int) -> np.ndarray:
 
     with np.errstate(invalid="ignore"):
         return block_reduce(values, (factor, factor), func=np.nanmean, cval=np.nan)
+
+
+def fuse_cells(cells: xr.Dataset, pings: xr.Dataset | None, config: Config) -> tuple[CellGrid, dict[str, np.ndarray]]:
+    """Rasterise classified cells (``ix``, ``iy``, ``class_code``) and ping thicknesses (``hit_x``, ``hit_y``,
+    ``thickness_mm``) and fuse them (the same call serves a section with its halo and a whole dive)."""
+    pix = piy = t = None
+    if pings is not None and pings.sizes["ping"]:
+        ok = np.isfinite(pings.hit_x.values)
+        pix, piy = cell_index(pings.hit_x.values[ok], pings.hit_y.values[ok], config.cell_size_m)
+        t = pings.thickness_mm.values[ok]
+    halo = int(np.ceil(config.window_of_influence_m / config.cell_size_m))
+    grid = rasterise(cells.ix.values, cells.iy.values, cells.class_code.values, pix, piy, t, halo=halo)
+    return grid, fuse(grid, config)
+
+
+def sample_grid(grid: CellGrid, maps: dict[str, np.ndarray], ix: np.ndarray, iy: np.ndarray) -> dict[str, np.ndarray]:
+    """The fused values at cells (ix, iy) (NaN outside the grid)."""
+    gi, gj = np.asarray(ix) - grid.i0, np.asarray(iy) - grid.j0
+    inside = (gi >= 0) & (gi < grid.valid.shape[0]) & (gj >= 0) & (gj < grid.valid.shape[1])
+    out = {}
+    for name, values in maps.items():
+        v = np.full(len(gi), np.nan)
+        v[inside] = values[gi[inside], gj[inside]]
+        out[name] = v
+    return out
+
+
+FUSED_ATTRS = {"thickness_mm": {"units": "mm", "long_name": "crust thickness (extrapolated, method §4)"},
+               "cover_pct": {"units": "%", "long_name": "percentage cover within d_th (eq. 3.18)"},
+               "mass_kg_m2": {"units": "kg m-2", "long_name": "mass per unit area within d_th (eq. 3.19)"}}
+
+
+def section_fusion(store, dive: str, section: int, config: Config) -> tuple[xr.Dataset, xr.Dataset]:
+    """Fused cells of one section and the moving window at each of its pings.
+
+    The grid holds the cells and pings of every section within ``section_halo_m`` (at least d_th), so
+    each window sees all of its cells and the values equal those of a fusion of the whole dive.
+    """
+    from ..acoustic.process import open_section_pings
+    from ..pipeline import has_pings, neighbours
+    from ..visual.training import open_section_cells
+
+    sections = store.sections(dive)
+    near = neighbours(sections, float(sections.s_start_m[section]), float(sections.s_end_m[section]),
+                      config.section_halo_m)
+    cell_vars = ["class_code"]
+    ping_vars = ["hit_x", "hit_y", "hit_z", "footprint_class", "thickness_mm"]
+    cells = xr.concat([open_section_cells(store, dive, j)[cell_vars].load() for j in near], dim="cell")
+    pings = [open_section_pings(store, dive, j)[ping_vars].load() for j in near if has_pings(store, dive, j)]
+    pings = xr.concat(pings, dim="ping") if pings else None
+    own = open_section_cells(store, dive, section)[cell_vars].load()
+    own_pings = open_section_pings(store, dive, section)[ping_vars].load() if has_pings(store, dive, section) else None
+    record = {"dive": dive, "section": section, **config.as_record()}
+    record["config"] = json.dumps(record["config"])
+    if cells.sizes["cell"] == 0:
+        values = {name: np.full(own.sizes["cell"], np.nan) for name in FUSED_ATTRS}
+        window_values = {name: np.full(0 if own_pings is None else own_pings.sizes["ping"], np.nan) for name in FUSED_ATTRS}
+    else:
+        grid, maps = fuse_cells(cells, pings, config)
+        values = sample_grid(grid, maps, own.ix.values, own.iy.values)
+        window_values = {name: np.empty(0) for name in FUSED_ATTRS}
+        if own_pings is not None:
+            hx, hy = own_pings.hit_x.values, own_pings.hit_y.values
+            ok = np.isfinite(hx)
+            px, py = np.zeros(len(hx), np.int64), np.zeros(len(hx), np.int64)
+            px[ok], py[ok] = cell_index(hx[ok], hy[ok], config.cell_size_m)
+            sampled = sample_grid(grid, maps, px, py)
+            window_values = {name: np.where(ok, v, np.nan) for name, v in sampled.items()}
+    fused_cells = own.assign({name: ("cell", values[name], FUSED_ATTRS[name]) for name in FUSED_ATTRS})
+    fused_cells.attrs = dict(record)
+    if own_pings is None:
+        windows = xr.Dataset({name: ("ping", np.empty(0), FUSED_ATTRS[name]) for name in FUSED_ATTRS},
+                             coords={"time": ("ping", np.empty(0))})
+        for name in ping_vars:
+            windows[name if name != "thickness_mm" else "ping_thickness_mm"] = ("ping", np.empty(0, np.int8 if name == "footprint_class" else float))
+    else:
+        windows = own_pings.rename({"thickness_mm": "ping_thickness_mm"}).assign(
+            {name: ("ping", window_values[name], FUSED_ATTRS[name]) for name in FUSED_ATTRS})
+        windows["ping_thickness_mm"].attrs = {"units": "mm", "long_name": "thickness measured by this ping"}
+    windows.attrs = dict(record)
+    return fused_cells, windows

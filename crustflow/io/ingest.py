@@ -68,9 +68,17 @@ class IngestReport:
     pending: dict[str, str] = field(default_factory=dict)
     quarantined: dict[str, str] = field(default_factory=dict)
     garbage_removed: list[str] = field(default_factory=list)
+    completed: list[str] = field(default_factory=list)      # dives whose COMPLETE marker appeared in this run
+    complete: list[str] = field(default_factory=list)       # every dive with its marker, after this run
 
     def as_dict(self) -> dict[str, Any]:
         return self.__dict__.copy()
+
+    def ready_dives(self) -> list[str]:
+        """Complete dives that this run changed: newly complete, or complete and given new or corrected
+        files (what a scheduled ingest hands on to ``process``)."""
+        changed = {label.split("/", 1)[0] for label in self.ingested if "/" in label}
+        return sorted(set(self.completed) | (changed & set(self.complete)))
 
 
 def _sha256(path: Path) -> str:
@@ -248,7 +256,11 @@ class _CruiseIngest:
         complete = (dive_dir / "COMPLETE").exists()
         if complete != info["complete"]:
             info["complete"] = complete
+            if complete:
+                self.report.completed.append(dive)
             self._commit()
+        if complete:
+            self.report.complete.append(dive)
         toml = dive_dir / "dive.toml"
         if not toml.exists():
             self._mark_pending(dive, "dive.toml", "waiting for dive.toml")

@@ -204,6 +204,13 @@ class CruiseStore:
             raise StoreError(f"{self.path}: dive {dive!r} has no navigation yet")
         return self._open(entries[0]["part"])[["time", "x", "y", "depth", "altitude", "roll", "pitch", "heading"]]
 
+    def nav_track(self, dive: str) -> xr.Dataset:
+        """The logged track (time, x, y, along_track_m), loaded."""
+        entries = self._entries(dive, "nav")
+        if not entries:
+            raise StoreError(f"{self.path}: dive {dive!r} has no navigation yet")
+        return self._open(entries[0]["part"])[["time", "x", "y", "along_track_m"]].load()
+
     def sections(self, dive: str) -> xr.Dataset:
         entries = self._entries(dive, "nav")
         if not entries:

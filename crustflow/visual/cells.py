@@ -14,7 +14,7 @@ def dive_track(store: CruiseStore, dive: str):
     """(k-d tree of the logged track's x/y, along-track distance of each fix), read once per dive."""
     from scipy.spatial import cKDTree
 
-    nav = store._open(store._entries(dive, "nav")[0]["part"])[["x", "y", "along_track_m"]].load()
+    nav = store.nav_track(dive)
     return cKDTree(np.column_stack([nav["x"].values, nav["y"].values])), nav["along_track_m"].values
 
 

@@ -148,23 +148,3 @@ def write_section_cells(store: CruiseStore, cells: xr.Dataset, dive: str, sectio
 
 def open_section_cells(store: CruiseStore, dive: str, section: int) -> xr.Dataset:
     return store.open_result(results_path(dive, section))
-
-
-def process_visual(store: CruiseStore, dives: list[str] | None = None, *, model_name: str | None = None,
-                   probabilities: bool = False, progress: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
-    """Cells, classes and percentage cover of every section of ``dives`` (all by default), written to the store."""
-    progress = progress or (lambda message: None)
-    model = load_model(store, model_name)
-    config = store.config()
-    rows = []
-    for dive in dives or store.dives():
-        n = store.sections(dive).sizes["section"]
-        track = dive_track(store, dive)
-        for k in range(n):
-            cells = classify_cells(section_cells(store, dive, k, config, track), model, probabilities=probabilities)
-            write_section_cells(store, cells, dive, k)
-            row = {"dive": dive, "section": k, "cells": int(cells.sizes["cell"]), "valid": int(cells.valid.sum()),
-                   "cover_pct": percent_cover(cells), "model": model.metadata.get("name")}
-            rows.append(row)
-            progress(f"{dive} section {k + 1}/{n}: {row['valid']} valid cells, cover {row['cover_pct']:.1f} %")
-    return rows

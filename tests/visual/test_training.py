@@ -13,8 +13,9 @@ from crustflow.visual.cells import dive_cells, label_cells
 from crustflow.visual.classifier import SvmModel, fit_svm
 from crustflow.visual.features import FEATURES, ZETA9, feature_matrix
 from crustflow.visual.selection import make_split, select
+from crustflow.pipeline import process_section, process_store
 from crustflow.visual.training import (classify_cells, list_models, load_model, open_section_cells, percent_cover,
-                                       process_visual, train_model)
+                                       train_model)
 from crustflow.config import Config
 
 
@@ -96,12 +97,14 @@ def test_model_trained_on_one_store_applies_to_another(store, trained, tmp_path)
 
 
 def test_process_writes_lazy_section_cells(store, trained):
-    rows = process_visual(store, ["TV-D01"], model_name="m-test")
-    assert len(rows) == store.sections("TV-D01").sizes["section"]
+    records = [process_section(store, "TV-D01", k, "visual", model="m-test")
+               for k in range(store.sections("TV-D01").sizes["section"])]
+    assert all(r["status"] == "done" and r["model"].startswith("m-test@") for r in records)
     ds = open_section_cells(store, "TV-D01", 0)
     assert ds.class_code.chunks is not None and ds.attrs["model"] == "m-test"
     assert ds.slope_deg.attrs["units"] == "deg" and "config_hash" in ds.attrs
-    assert rows[0]["cover_pct"] == pytest.approx(percent_cover(ds.load()))
+    assert records[0]["summary"]["cover_pct"] == pytest.approx(percent_cover(ds.load()))
+    assert process_section(store, "TV-D01", 0, "visual", model="m-test")["skipped"]
 
 
 def test_cli_models_and_figures(store, trained, tmp_path):
@@ -133,7 +136,7 @@ def test_process_cli_runs_both_stages_and_frames_draws_them(store, trained, tmp_
     runner = CliRunner()
     result = runner.invoke(app, ["process", "--store", str(store.path), "--dive", "TV-D01", "--model", "m-test"])
     assert result.exit_code == 0, result.output
-    assert "sections classified" in result.output and "pings with a thickness" in result.output
+    assert "0 failed" in result.output and "cruise:" in result.output
     pings = open_section_pings(store, "TV-D01", 0)
     assert {"thickness_mm", "footprint_class", "quality", "buried_crust", "hit_x"} <= set(pings.data_vars)
     assert pings.attrs["picker"] == "viterbi" and "config_hash" in pings.attrs
@@ -156,10 +159,7 @@ def test_full_search_enumerates_every_subset_of_each_family():
 
 
 def test_summary_after_process(store, trained):
-    process_visual(store, None, model_name="m-test")
-    from crustflow.acoustic.process import process_acoustic
-
-    process_acoustic(store)
+    process_store(store, model="m-test")
     result = CliRunner().invoke(app, ["summary", "--store", str(store.path), "--json"])
     assert result.exit_code == 0, result.output
     facts = json.loads(result.output)

@@ -1,0 +1,63 @@
+"""Flow ``process``: every section of a cruise (or of chosen dives), visual -> acoustic -> fusion, one
+Prefect task per section and stage on a dask cluster, then the dives' maps and the cruise summary.
+
+Wiring only: the work is ``crustflow.pipeline.process_section``; tasks get a store path, a dive and a
+section number, never arrays; each task's result is the section's record.
+"""
+from __future__ import annotations
+
+import os
+from typing import Any, Callable, Optional
+
+from prefect import flow
+from prefect.futures import as_completed
+
+from crustflow import pipeline
+from crustflow.io.store import CruiseStore
+
+from . import listeners
+from .tasks import section_task
+
+
+def _on_dask(store: str) -> Callable:
+    def run(stage: str, work: list[tuple[str, int]], model_path: str):
+        futures = [section_task.submit(store, dive, k, stage, model_path) for dive, k in work]
+        for future in as_completed(futures):
+            yield future.result()
+
+    return run
+
+
+@flow(name="process")
+def process(store: str, dives: Optional[list[str]] = None, model: Optional[str] = None,
+            rerun_failed: bool = True) -> dict[str, Any]:
+    """Process a cruise store; sections already done with the same inputs are skipped."""
+    return pipeline.process_store(CruiseStore(store), dives or None, model=model, rerun_failed=rerun_failed,
+                                  progress=listeners.notify, run_stage=_on_dask(store))
+
+
+def task_runner(scheduler: Optional[str] = None, workers: Optional[int] = None):
+    """An existing cluster at ``scheduler`` (tcp://HOST:PORT), else a LocalCluster sized to this machine:
+    one single-threaded worker process per core, the memory shared out between them."""
+    from prefect_dask import DaskTaskRunner
+
+    scheduler = scheduler or os.environ.get("CRUSTFLOW_DASK_SCHEDULER")
+    if scheduler:
+        return DaskTaskRunner(address=scheduler)
+    n = workers or os.cpu_count() or 1
+    return DaskTaskRunner(cluster_kwargs={"n_workers": n, "threads_per_worker": 1, "processes": True,
+                                          "dashboard_address": ":0", "host": "127.0.0.1"})
+
+
+def run_process(store: str, dives: Optional[list[str]] = None, *, model: Optional[str] = None,
+                scheduler: Optional[str] = None, workers: Optional[int] = None, rerun_failed: bool = True,
+                progress: Optional[Callable[[dict[str, Any]], None]] = None) -> dict[str, Any]:
+    """Run the ``process`` flow on the chosen cluster, with ``progress`` called for every section record."""
+    if progress:
+        listeners.LISTENERS.append(progress)
+    try:
+        return process.with_options(task_runner=task_runner(scheduler, workers))(
+            str(store), dives, model, rerun_failed)
+    finally:
+        if progress:
+            listeners.LISTENERS.remove(progress)

@@ -1,0 +1,213 @@
+"""The per-section chain: results independent of the section length, records that make reruns exact,
+failures that do not stop the others, exports."""
+import json
+import shutil
+
+import numpy as np
+import pytest
+import xarray as xr
+from typer.testing import CliRunner
+
+from crustflow import pipeline
+from crustflow.cli import app
+from crustflow.errors import CrustflowError
+from crustflow.fusion.estimates import dive_maps, dive_results
+from crustflow.fusion.maps import fuse_cells
+from crustflow.io.ingest import ingest
+from crustflow.io.pings import read_pings
+from crustflow.io.store import CruiseStore
+from crustflow.io.writers import write_pings_nc
+from crustflow.simulate import simulate_cruise
+from tests.builders import age, quick_model
+
+CRUISE = "PL"
+
+
+@pytest.fixture(scope="module")
+def cruise(tmp_path_factory):
+    root = tmp_path_factory.mktemp("pipeline")
+    return simulate_cruise(root / "in", CRUISE, dives=2, minutes=4, seed=4, decimate=8, labels=True)
+
+
+def _store(cruise, root, name, constants=None):
+    folder = root / name / CRUISE
+    shutil.copytree(cruise, folder)
+    if constants:
+        with open(folder / "cruise.toml", "a") as stream:
+            stream.write("\n[constants]\n" + "".join(f"{k} = {v}\n" for k, v in constants.items()))
+    ingest(folder, root / name / "store.zarr")
+    return CruiseStore(root / name / "store.zarr"), folder
+
+
+@pytest.fixture(scope="module")
+def model_path(cruise, tmp_path_factory):
+    store, _ = _store(cruise, tmp_path_factory.mktemp("model"), "m")
+    return quick_model(store, f"{CRUISE}-D02", "quick")
+
+
+@pytest.fixture(scope="module")
+def ten(cruise, model_path, tmp_path_factory):
+    store, folder = _store(cruise, tmp_path_factory.mktemp("ten"), "ten")
+    result = pipeline.process_store(store, model=str(model_path))
+    assert result["counts"] == {"done": 3 * result["sections"], "skipped": 0, "failed": 0}
+    return store, folder
+
+
+def _sorted_cells(store, dive):
+    cells, windows = dive_results(store, dive)
+    order = np.lexsort((cells.iy.values, cells.ix.values))
+    return cells.isel(cell=order), windows.isel(ping=np.argsort(windows.time.values, kind="stable"))
+
+
+def test_results_do_not_depend_on_the_section_length(cruise, model_path, ten, tmp_path):
+    a, _ = ten
+    b, _ = _store(cruise, tmp_path, "seven", {"section_length_m": 7.0})
+    pipeline.process_store(b, model=str(model_path))
+    for dive in a.dives():
+        assert b.sections(dive).sizes["section"] > a.sections(dive).sizes["section"] >= 3
+        cells_a, win_a = _sorted_cells(a, dive)
+        cells_b, win_b = _sorted_cells(b, dive)
+        assert np.array_equal(cells_a.ix.values, cells_b.ix.values) and np.array_equal(cells_a.iy.values, cells_b.iy.values)
+        for name in ("class_code", "thickness_mm", "cover_pct", "mass_kg_m2"):
+            assert np.array_equal(cells_a[name].values, cells_b[name].values, equal_nan=True), (dive, name)
+        assert np.array_equal(win_a.time.values, win_b.time.values)
+        for name in ("ping_thickness_mm", "thickness_mm", "cover_pct", "mass_kg_m2", "footprint_class"):
+            assert np.array_equal(win_a[name].values, win_b[name].values, equal_nan=True), (dive, name)
+        assert np.isfinite(win_a.ping_thickness_mm.values).sum() > 500          # not vacuous: many measured pings
+    summary_a = json.loads((a.path / "results" / "summary.json").read_text())
+    summary_b = json.loads((b.path / "results" / "summary.json").read_text())
+    for key in ("area_m2", "cover_pct", "thickness_mm", "mass_kg_m2"):
+        assert summary_a[key]["mean"] == summary_b[key]["mean"]
+    assert summary_a["mass_t"] == summary_b["mass_t"] and summary_a["config_hash"] != summary_b["config_hash"]
+
+
+def test_sections_with_their_halo_equal_one_fusion_of_the_whole_dive(ten):
+    store, _ = ten
+    config = store.config()
+    from crustflow.acoustic.process import open_section_pings
+    from crustflow.visual.training import open_section_cells
+
+    for dive in store.dives():
+        n = store.sections(dive).sizes["section"]
+        cells = xr.concat([open_section_cells(store, dive, k)[["class_code"]].load() for k in range(n)], dim="cell")
+        pings = xr.concat([open_section_pings(store, dive, k)[["hit_x", "hit_y", "thickness_mm"]].load()
+                           for k in range(n) if pipeline.has_pings(store, dive, k)], dim="ping")
+        grid, maps = fuse_cells(cells, pings, config)
+        fused, _ = dive_results(store, dive)
+        gi, gj = fused.ix.values - grid.i0, fused.iy.values - grid.j0
+        for name in ("thickness_mm", "cover_pct", "mass_kg_m2"):
+            assert np.allclose(maps[name][gi, gj], fused[name].values, equal_nan=True, rtol=0, atol=1e-9), name
+        assert np.isfinite(fused.mass_kg_m2.values).mean() > 0.5
+
+
+def test_a_rerun_skips_everything_and_a_corrected_ping_file_redoes_only_its_sections(ten, model_path):
+    store, folder = ten
+    again = pipeline.process_store(store, model=str(model_path))
+    assert again["counts"] == {"done": 0, "skipped": 3 * again["sections"], "failed": 0}
+    dive = f"{CRUISE}-D01"
+    path = folder / dive / "pings" / "pings_0001.nc"
+    ping_file = read_pings(path)
+    ping_file.amplitude[:, :50] += 1                     # a corrected file: different bytes, same times
+    write_pings_nc(path, ping_file)
+    age(folder)
+    ingest(folder, store.path)
+    sections = store.sections(dive)
+    t0, t1 = ping_file.time.min(), ping_file.time.max()
+    hit = {k for k in range(sections.sizes["section"])
+           if sections.t_start.values[k] <= t1 and sections.t_end.values[k] >= t0}
+    records = []
+    result = pipeline.process_store(store, model=str(model_path), progress=records.append)
+    computed = {(r["dive"], r["stage"], r["section"]) for r in records if not r.get("skipped")}
+    assert {s for d, st, s in computed if st == "visual"} == set()
+    assert {(d, s) for d, st, s in computed if st == "acoustic"} == {(dive, k) for k in hit}
+    fusion = {(d, s) for d, st, s in computed if st == "fusion"}
+    halo = {(dive, j) for k in hit for j in pipeline.neighbours(sections, float(sections.s_start_m[k]),
+                                                                 float(sections.s_end_m[k]), store.config().section_halo_m)}
+    assert {(dive, k) for k in hit} <= fusion <= halo
+    assert result["counts"]["failed"] == 0
+
+
+def test_a_failing_section_is_recorded_and_the_others_go_on(ten, model_path, tmp_path, monkeypatch):
+    source, _ = ten
+    shutil.copytree(source.path, tmp_path / "copy.zarr")
+    store = CruiseStore(tmp_path / "copy.zarr")
+    dive = f"{CRUISE}-D02"
+    for stage in pipeline.STAGES:                        # forget what was done, so that everything runs again
+        shutil.rmtree(store.path / "records" / dive / stage)
+    real = pipeline.RUNNERS["acoustic"]
+
+    def broken(store_, dive_, k, *args):
+        if dive_ == dive and k == 1:
+            raise CrustflowError("ping file pings_0002.nc: amplitude is all zeros (test)")
+        return real(store_, dive_, k, *args)
+
+    monkeypatch.setitem(pipeline.RUNNERS, "acoustic", broken)
+    result = pipeline.process_store(store, model=str(model_path))
+    failed = {(f["stage"], f["section"]) for f in result["failures"]}
+    assert ("acoustic", 1) in failed and not any(stage == "visual" for stage, _ in failed)
+    assert result["summary"] is None
+    assert all(f["dive"] == dive for f in result["failures"])
+    n = store.sections(dive).sizes["section"]
+    assert result["counts"]["done"] == 3 * n - len(failed)              # every other stage of every section ran
+    states = pipeline.section_states(store, dive)
+    assert states[1]["acoustic"] == "failed" and "all zeros" in states[1]["errors"]["acoustic"]
+    status = CliRunner().invoke(app, ["status", "--store", str(store.path)])
+    assert "failed" in status.output and "all zeros" in status.output
+    monkeypatch.setitem(pipeline.RUNNERS, "acoustic", real)
+    records = []
+    fixed = pipeline.process_store(store, model=str(model_path), progress=records.append)
+    assert {(r["stage"], r["section"]) for r in records if not r.get("skipped")} == failed
+    assert fixed["counts"]["failed"] == 0
+    a, _ = _sorted_cells(source, dive)
+    b, _ = _sorted_cells(store, dive)
+    assert np.array_equal(a.mass_kg_m2.values, b.mass_kg_m2.values, equal_nan=True)
+
+
+def test_maps_on_the_coarse_grid_are_block_means(ten):
+    store, _ = ten
+    dive = f"{CRUISE}-D01"
+    cells, _ = dive_results(store, dive)
+    maps = store.open_result(f"results/{dive}/maps").load()
+    expected = dive_maps(cells, store.config())
+    assert np.array_equal(maps.cover_pct.values, expected.cover_pct.values, equal_nan=True)
+    # the naive way: every 0.5 m cell is the mean of the finite 0.1 m values whose centres it holds
+    for name in ("cover_pct", "thickness_mm"):
+        for i, j in [(a, b) for a in range(0, maps.sizes["x"], 3) for b in range(0, maps.sizes["y"], 2)]:
+            x0, y0 = maps.x.values[i] - 0.25, maps.y.values[j] - 0.25
+            inside = (cells.x.values > x0) & (cells.x.values < x0 + 0.5) & (cells.y.values > y0) & (cells.y.values < y0 + 0.5)
+            values = cells[name].values[inside]
+            values = values[np.isfinite(values)]
+            got = maps[name].values[i, j]
+            assert (np.isnan(got) and len(values) == 0) or got == pytest.approx(values.mean(), rel=1e-12)
+
+
+def test_export_writes_tables_and_georeferenced_rasters(ten, tmp_path):
+    import rasterio
+
+    store, _ = ten
+    dive = f"{CRUISE}-D01"
+    result = CliRunner().invoke(app, ["export", "--store", str(store.path), "--dive", dive, "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    cells, windows = dive_results(store, dive)
+    lines = (tmp_path / "cells.csv").read_text().splitlines()
+    assert lines[0] == "x,y,class,thickness_mm,cover_pct,mass_kg_m2" and len(lines) == cells.sizes["cell"] + 1
+    assert (tmp_path / "pings.csv").read_text().splitlines()[0] == "time,x,y,z,class,thickness_mm,quality,buried_crust"
+    assert len((tmp_path / "windows.csv").read_text().splitlines()) == windows.sizes["ping"] + 1
+    with rasterio.open(tmp_path / "class_0.1m.tif") as raster:
+        assert raster.crs.to_string() == store.dive_meta(dive)["crs"] and raster.res == pytest.approx((0.1, 0.1))
+        values = raster.read(1)
+        assert (values == 0).sum() == (cells.class_code.values == 0).sum()
+        # the pixel holding a cell centre has the cell's class
+        row, col = raster.index(float(cells.x.values[0]), float(cells.y.values[0]))
+        assert values[row, col] == cells.class_code.values[0]
+    maps = store.open_result(f"results/{dive}/maps").load()
+    with rasterio.open(tmp_path / "cover_pct_0.5m.tif") as raster:
+        assert raster.res == pytest.approx((0.5, 0.5))
+        grid = raster.read(1)
+        assert np.nanmean(grid) == pytest.approx(float(np.nanmean(maps.cover_pct.values)), rel=1e-5)
+
+
+def test_process_names_a_missing_model_clearly(tmp_path, cruise):
+    store, _ = _store(cruise, tmp_path, "nomodel")
+    result = CliRunner().invoke(app, ["process", "--store", str(store.path)])
+    assert result.exit_code == 2 and "no trained model" in result.output
