@@ -378,6 +378,46 @@ def summary(store: Path = typer.Option(..., "--store", help="The cruise store (a
         console.print(f"sample {v['sample_id']} ({v['thickness_mm']:.1f} mm): {where}", highlight=False)
 
 
+def parse_duration(text: str) -> float:
+    """``90``, ``90s``, ``5m``, ``2h`` -> seconds."""
+    import re
+
+    match = re.fullmatch(r"\s*(\d+(?:\.\d+)?)\s*([smh]?)\s*", text)
+    if not match or float(match.group(1)) <= 0:
+        raise typer.BadParameter(f"expected a duration such as 30s, 5m or 1h, got {text!r}")
+    return float(match.group(1)) * {"": 1, "s": 1, "m": 60, "h": 3600}[match.group(2)]
+
+
+@app.command()
+def watch(incoming: Path = typer.Argument(..., help="The folder the ship copies dives into (a cruise folder, or a "
+                                                    "folder of cruises)."),
+          store: Path = typer.Option(..., "--store", help="The store (or folder of stores) to ingest into."),
+          every: str = typer.Option("5m", "--every", help="Interval between ingests: 30s, 5m, 1h."),
+          process_ready: bool = typer.Option(True, "--process/--no-process",
+                                             help="Process each dive when its COMPLETE marker arrives (default).")
+          ) -> None:
+    """Ingest new and re-sent files on an interval, and process each dive when it is complete.
+
+    With PREFECT_API_URL set, serves the `ingest` flow as a Prefect deployment on that interval (and
+    `process` on demand) on that server; without, runs the same loop in this process. Stop with Ctrl-C."""
+    import os
+
+    seconds = parse_duration(every)
+    _quiet_prefect()
+    if os.environ.get("PREFECT_API_URL"):
+        from flows.ingest import watch as serve_watch
+
+        console.print(f"serving ingest every {seconds:g} s on {os.environ['PREFECT_API_URL']} "
+                      f"(deployments ingest/ingest-every, process/process-on-demand)", highlight=False)
+        serve_watch(str(incoming), str(store), seconds, process_ready=process_ready)
+    else:
+        from flows.ingest import watch_without_server
+
+        console.print(f"no PREFECT_API_URL: ingesting every {seconds:g} s in this process", highlight=False)
+        watch_without_server(str(incoming), str(store), seconds, process_ready=process_ready,
+                             say=lambda m: console.print(m, highlight=False))
+
+
 @app.command()
 def export(store: Path = typer.Option(..., "--store", help="The cruise store (after `process`)."),
            dive: list[str] = typer.Option(..., "--dive", help="Dive(s) to export."),

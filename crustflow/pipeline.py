@@ -198,6 +198,13 @@ def current_key(store: CruiseStore, dive: str, section: int, stage: str, model_r
         return None
 
 
+def peak_rss_mib() -> float:
+    """Peak resident memory of this process so far (a dask worker's, when run as a task)."""
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
 def process_section(store: CruiseStore | str | Path, dive: str, section: int, stage: str, *,
                     model: str | None = None, force: bool = False) -> dict[str, Any]:
     """Run one stage of one section unless its record says it is done with the same inputs.
@@ -233,7 +240,7 @@ def process_section(store: CruiseStore | str | Path, dive: str, section: int, st
         return record
     record = {**base, "status": "done", "key": key, "inputs": inputs, "config_hash": inputs["config_hash"],
               "model": inputs.get("model"), "summary": summary, "finished_at": time.time(),
-              "seconds": time.time() - started}
+              "seconds": time.time() - started, "peak_rss_mib": peak_rss_mib()}
     _write_record(store, dive, stage, section, record)
     return record
 
@@ -309,11 +316,18 @@ def process_store(store: CruiseStore, dives: list[str] | None = None, *, model: 
     ``run_stage(stage, [(dive, section), ...], model_path)`` yields each section's record as it finishes
     (default: :func:`sequential`); ``progress`` gets every record. With ``rerun_failed=False`` sections whose
     last run failed are left as they are. Returns counts per outcome, the failures and the summary (None
-    while any section has failed).
+    while any section has failed). One run at a time per store (the process lock).
     """
-    dives = dives or store.dives()
+    from .io.store import StoreLock
+
+    with StoreLock(store.path, what="process"):
+        return _process_store(store, dives, model, rerun_failed, progress, run_stage)
+
+
+def _process_store(store, dives, model, rerun_failed, progress, run_stage) -> dict[str, Any]:
     from .visual.training import load_model
 
+    dives = dives or store.dives()
     model_path = resolve_model(store, model)
     model_ref = model_id(load_model(store, model_path))
     prepare_results(store, dives)

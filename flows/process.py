@@ -28,14 +28,6 @@ def _on_dask(store: str) -> Callable:
     return run
 
 
-@flow(name="process")
-def process(store: str, dives: Optional[list[str]] = None, model: Optional[str] = None,
-            rerun_failed: bool = True) -> dict[str, Any]:
-    """Process a cruise store; sections already done with the same inputs are skipped."""
-    return pipeline.process_store(CruiseStore(store), dives or None, model=model, rerun_failed=rerun_failed,
-                                  progress=listeners.notify, run_stage=_on_dask(store))
-
-
 def task_runner(scheduler: Optional[str] = None, workers: Optional[int] = None):
     """An existing cluster at ``scheduler`` (tcp://HOST:PORT), else a LocalCluster sized to this machine:
     one single-threaded worker process per core, the memory shared out between them."""
@@ -47,6 +39,15 @@ def task_runner(scheduler: Optional[str] = None, workers: Optional[int] = None):
     n = workers or os.cpu_count() or 1
     return DaskTaskRunner(cluster_kwargs={"n_workers": n, "threads_per_worker": 1, "processes": True,
                                           "dashboard_address": ":0", "host": "127.0.0.1"})
+
+
+# served or deployed, the flow runs on CRUSTFLOW_DASK_SCHEDULER if set, else on a local cluster
+@flow(name="process", task_runner=task_runner())
+def process(store: str, dives: Optional[list[str]] = None, model: Optional[str] = None,
+            rerun_failed: bool = True) -> dict[str, Any]:
+    """Process a cruise store; sections already done with the same inputs are skipped."""
+    return pipeline.process_store(CruiseStore(store), dives or None, model=model, rerun_failed=rerun_failed,
+                                  progress=listeners.notify, run_stage=_on_dask(store))
 
 
 def run_process(store: str, dives: Optional[list[str]] = None, *, model: Optional[str] = None,

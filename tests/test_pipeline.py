@@ -17,38 +17,29 @@ from crustflow.io.ingest import ingest
 from crustflow.io.pings import read_pings
 from crustflow.io.store import CruiseStore
 from crustflow.io.writers import write_pings_nc
-from crustflow.simulate import simulate_cruise
-from tests.builders import age, quick_model
+from tests.builders import age
+from tests.conftest import SIM_CRUISE, fresh_store
 
-CRUISE = "PL"
-
-
-@pytest.fixture(scope="module")
-def cruise(tmp_path_factory):
-    root = tmp_path_factory.mktemp("pipeline")
-    return simulate_cruise(root / "in", CRUISE, dives=2, minutes=4, seed=4, decimate=8, labels=True)
+CRUISE = SIM_CRUISE
 
 
-def _store(cruise, root, name, constants=None):
-    folder = root / name / CRUISE
-    shutil.copytree(cruise, folder)
-    if constants:
-        with open(folder / "cruise.toml", "a") as stream:
-            stream.write("\n[constants]\n" + "".join(f"{k} = {v}\n" for k, v in constants.items()))
-    ingest(folder, root / name / "store.zarr")
-    return CruiseStore(root / name / "store.zarr"), folder
+@pytest.fixture
+def cruise(sim_cruise):
+    return sim_cruise
+
+
+@pytest.fixture
+def model_path(sim_model):
+    return sim_model
+
+
+_store = fresh_store
 
 
 @pytest.fixture(scope="module")
-def model_path(cruise, tmp_path_factory):
-    store, _ = _store(cruise, tmp_path_factory.mktemp("model"), "m")
-    return quick_model(store, f"{CRUISE}-D02", "quick")
-
-
-@pytest.fixture(scope="module")
-def ten(cruise, model_path, tmp_path_factory):
-    store, folder = _store(cruise, tmp_path_factory.mktemp("ten"), "ten")
-    result = pipeline.process_store(store, model=str(model_path))
+def ten(sim_cruise, sim_model, tmp_path_factory):
+    store, folder = _store(sim_cruise, tmp_path_factory.mktemp("ten"), "ten")
+    result = pipeline.process_store(store, model=str(sim_model))
     assert result["counts"] == {"done": 3 * result["sections"], "skipped": 0, "failed": 0}
     return store, folder
 

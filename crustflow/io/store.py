@@ -267,16 +267,23 @@ class CruiseStore:
 
 
 class StoreLock:
-    """Exclusive write lock of a store; a second writer waits ``wait_s`` then gets :class:`StoreLockedError`."""
+    """Exclusive lock of a store; a second holder waits ``wait_s`` then gets :class:`StoreLockedError`.
 
-    def __init__(self, path: Path, wait_s: float = 0.0):
+    ``what`` names the lock: ``"ingest"`` (``.lock``, the writers of parts and the manifest) or
+    ``"process"`` (``.process.lock``, one ``crustflow process`` at a time). The operating system
+    releases a lock whose holder dies, so a killed run never blocks the next.
+    """
+
+    def __init__(self, path: Path, wait_s: float = 0.0, what: str = "ingest"):
         from filelock import FileLock
 
         self.path = Path(path)
         self.path.mkdir(parents=True, exist_ok=True)
         self.wait_s = wait_s
-        self._lock = FileLock(str(self.path / ".lock"))
-        self._info = self.path / ".lock.info"
+        self.what = what
+        name = ".lock" if what == "ingest" else f".{what}.lock"
+        self._lock = FileLock(str(self.path / name))
+        self._info = self.path / f"{name}.info"
 
     def __enter__(self) -> "StoreLock":
         from filelock import Timeout
@@ -286,7 +293,7 @@ class StoreLock:
         except Timeout:
             holder = self._info.read_text().strip() if self._info.exists() else "unknown process"
             raise StoreLockedError(
-                f"{self.path}: another ingest is writing this store ({holder}); "
+                f"{self.path}: another {self.what} is using this store ({holder}); "
                 f"waited {self.wait_s:g} s. Wait for it to finish or pass a longer --wait.") from None
         import datetime
         import socket

@@ -202,11 +202,11 @@ def test_folder_of_cruises(tmp_path):
 def test_second_writer_fails_with_a_clear_message(cruise, tmp_path):
     store_path = tmp_path / "store.zarr"
     with StoreLock(store_path):
-        with pytest.raises(StoreLockedError, match=r"another ingest is writing this store \(pid \d+"):
+        with pytest.raises(StoreLockedError, match=r"another ingest is using this store \(pid \d+"):
             ingest(cruise, store_path, wait_s=0.2)
         result = subprocess.run([sys.executable, "-m", "crustflow.cli", "ingest", str(cruise), "--store", str(store_path)],
                                 capture_output=True, text=True, timeout=120)
-        assert result.returncode == 2 and "another ingest is writing this store" in result.stderr
+        assert result.returncode == 2 and "another ingest is using this store" in result.stderr
     [report] = ingest(cruise, store_path)
     assert len(report.ingested) == 9
 
