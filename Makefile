@@ -21,13 +21,22 @@ test: $(STAMP)
 
 demo: $(STAMP)
 	rm -rf $(DEMO)
-	$(VENV)/bin/crustflow simulate $(DEMO)/incoming --cruise DEMO01 --dives 2 --minutes 6 --decimate 8 --labels --seed 1
+	$(VENV)/bin/crustflow simulate $(DEMO)/incoming --cruise DEMO01 --dives 3 --minutes 6 --decimate 8 --labels --seed 1
 	$(VENV)/bin/crustflow ingest $(DEMO)/incoming/DEMO01 --store $(DEMO)/DEMO01.zarr
-	$(VENV)/bin/crustflow train --store $(DEMO)/DEMO01.zarr --dive DEMO01-D02 --cv-dive DEMO01-D01 --name demo
+	$(VENV)/bin/crustflow train --store $(DEMO)/DEMO01.zarr --dive DEMO01-D01 --cv-dive DEMO01-D02 --name demo
 	$(VENV)/bin/crustflow process --store $(DEMO)/DEMO01.zarr
-	$(VENV)/bin/crustflow frames --store $(DEMO)/DEMO01.zarr --dive DEMO01-D01 --section 0 --out $(DEMO)/figures
 	$(VENV)/bin/crustflow summary --store $(DEMO)/DEMO01.zarr
+	$(VENV)/bin/crustflow export --store $(DEMO)/DEMO01.zarr --dive DEMO01-D01 --dive DEMO01-D02 --dive DEMO01-D03 --out $(DEMO)/exports
+	$(VENV)/bin/crustflow frames --store $(DEMO)/DEMO01.zarr --dive DEMO01-D02 --section 0 --out $(DEMO)/figures
+	$(VENV)/bin/crustflow report --store $(DEMO)/DEMO01.zarr --out $(DEMO)/report
 	$(VENV)/bin/crustflow status --store $(DEMO)/DEMO01.zarr
+	@echo
+	@echo "demo outputs:"
+	@echo "  report      $(DEMO)/report/report.html (open it in a browser; figures in $(DEMO)/report/figures)"
+	@echo "  exports     $(DEMO)/exports/<dive>/ (pings.csv, cells.csv, windows.csv, GeoTIFFs for QGIS)"
+	@echo "  frames      $(DEMO)/figures/"
+	@echo "  store       $(DEMO)/DEMO01.zarr (results/summary.json, results/<dive>/maps, records/)"
+	@echo "  ship files  $(DEMO)/incoming/DEMO01, simulator truth in $(DEMO)/incoming/DEMO01-truth"
 
 bench: $(STAMP)
 	$(PY) -m benchmarks

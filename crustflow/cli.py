@@ -378,6 +378,19 @@ def summary(store: Path = typer.Option(..., "--store", help="The cruise store (a
         console.print(f"sample {v['sample_id']} ({v['thickness_mm']:.1f} mm): {where}", highlight=False)
 
 
+@app.command()
+def report(store: Path = typer.Option(..., "--store", help="The cruise store (after `process`)."),
+           out: Path = typer.Option(..., "--out", help="Folder for report.html and its figures/.")) -> None:
+    """The survey report: maps, Tables 4.3 and 4.4, sampling, sample validation, a section gallery, the
+    classifier and the provenance, as one HTML file that opens from disk, with its figures."""
+    from .io.store import CruiseStore
+    from .report import build_report
+
+    path = _call(build_report, _call(CruiseStore, store), out,
+                 progress=lambda m: console.print(f"  drawing {m}", highlight=False))
+    console.print(f"wrote {path} (figures in {path.parent / 'figures'})", highlight=False)
+
+
 def parse_duration(text: str) -> float:
     """``90``, ``90s``, ``5m``, ``2h`` -> seconds."""
     import re

@@ -213,6 +213,17 @@ def process_section(store: CruiseStore | str | Path, dive: str, section: int, st
     a failed neighbour, a bug) is recorded with its reason and returned, not raised, so that the
     other sections go on; errors of the filesystem (``OSError``) are raised, for retries.
     """
+    import dask
+
+    # a section's arrays are read by this process alone: inside a dask worker, computing xarray's lazy
+    # arrays would otherwise go back to the cluster as tasks of their own, and the waiting task would
+    # leave its thread to another section (oversubscribing the worker's cores and memory)
+    with dask.config.set(scheduler="synchronous"):
+        return _process_section(store, dive, section, stage, model=model, force=force)
+
+
+def _process_section(store: CruiseStore | str | Path, dive: str, section: int, stage: str, *,
+                     model: str | None = None, force: bool = False) -> dict[str, Any]:
     store = store if isinstance(store, CruiseStore) else CruiseStore(store)
     if stage not in RUNNERS:
         raise CrustflowError(f"unknown stage {stage!r}; stages are {STAGES}")

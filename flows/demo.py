@@ -1,5 +1,5 @@
 """Flow ``demo``: simulate a small cruise, then run the other flows on it (ingest, train, process) and
-export every dive. ``make demo`` runs the same steps through the command line. Wiring only."""
+export every dive and write the report. ``make demo`` runs the same steps through the command line. Wiring only."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -12,6 +12,7 @@ from crustflow.simulate import simulate_cruise
 
 from .ingest import ingest
 from .process import process
+from .report import report
 from .train import train
 
 
@@ -27,4 +28,5 @@ def demo(out: str = "stores/demo", cruise: str = "DEMO01", dives: int = 3, minut
     result = process(store, None, model)
     for dive in CruiseStore(store).dives():
         export_dive(CruiseStore(store), dive, out_path / "exports" / dive)
+    report(store, str(out_path / "report"))
     return result["summary"]

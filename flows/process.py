@@ -6,6 +6,7 @@ section number, never arrays; each task's result is the section's record.
 """
 from __future__ import annotations
 
+import contextlib
 import os
 from typing import Any, Callable, Optional
 
@@ -57,8 +58,32 @@ def run_process(store: str, dives: Optional[list[str]] = None, *, model: Optiona
     if progress:
         listeners.LISTENERS.append(progress)
     try:
-        return process.with_options(task_runner=task_runner(scheduler, workers))(
-            str(store), dives, model, rerun_failed)
+        with _one_server():
+            return process.with_options(task_runner=task_runner(scheduler, workers))(
+                str(store), dives, model, rerun_failed)
     finally:
         if progress:
             listeners.LISTENERS.remove(progress)
+
+
+@contextlib.contextmanager
+def _one_server():
+    """Without ``PREFECT_API_URL``, one temporary Prefect server for the run, announced to the workers the
+    run starts (they inherit the environment), so that they report their task runs to it instead of each
+    starting a temporary server of its own. Workers of an existing cluster need ``PREFECT_API_URL`` set
+    where they start, to a server they can reach (deploy/README.md)."""
+    if os.environ.get("PREFECT_API_URL"):
+        yield
+        return
+    from prefect.server.api.server import SubprocessASGIServer
+    from prefect.settings import PREFECT_API_URL, temporary_settings
+
+    server = SubprocessASGIServer()
+    server.start()
+    os.environ["PREFECT_API_URL"] = server.api_url
+    try:
+        with temporary_settings(updates={PREFECT_API_URL: server.api_url}):
+            yield
+    finally:
+        os.environ.pop("PREFECT_API_URL", None)
+        server.stop()

@@ -82,26 +82,27 @@ def dask_cluster(tmp_path: Path, workers: int, env: dict):
     dask = str(Path(sys.executable).with_name("dask"))
     procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
                                "--scheduler-file", str(scheduler_file)], env=env, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)]
+                              stderr=subprocess.DEVNULL, start_new_session=True)]
     try:
         _wait(scheduler_file.exists, 60, "the scheduler file")
         address = json.loads(scheduler_file.read_text())["address"]
         worker_procs = [subprocess.Popen([dask, "worker", address, "--nthreads", "1", "--nworkers", "1",
                                           "--no-dashboard", "--name", f"w{i}"], env=env, cwd=REPO,
-                                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
                         for i in range(workers)]
         procs += worker_procs
         with Client(address, timeout=60) as client:
             client.wait_for_workers(workers, timeout=120)
         yield address, worker_procs
-    finally:
+    finally:        # each in its own process group, with whatever it started (a worker's temporary Prefect server)
         for proc in reversed(procs):
-            proc.terminate()
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGTERM)
         for proc in procs:
             try:
                 proc.wait(timeout=30)
             except subprocess.TimeoutExpired:
-                proc.kill()
+                os.killpg(proc.pid, signal.SIGKILL)
 
 
 def test_a_real_scheduler_gives_the_local_results_even_when_a_worker_dies(sim_cruise, sim_model, local_run, tmp_path):
@@ -111,7 +112,7 @@ def test_a_real_scheduler_gives_the_local_results_even_when_a_worker_dies(sim_cr
         proc = subprocess.Popen(_cli("process", "--store", store.path, "--model", sim_model, "--scheduler", address),
                                 env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
         _wait(lambda: len(_done_records(store)) >= 2 or proc.poll() is not None, 300, "the first sections")
-        workers[0].kill()                                    # a worker dies mid-run
+        os.killpg(workers[0].pid, signal.SIGKILL)            # a worker dies mid-run
         out, err = proc.communicate(timeout=600)
         assert proc.returncode == 0, out + err
         assert workers[0].wait(timeout=10) == -signal.SIGKILL

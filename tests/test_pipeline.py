@@ -167,7 +167,8 @@ def test_maps_on_the_coarse_grid_are_block_means(ten):
             x0, y0 = maps.x.values[i] - 0.25, maps.y.values[j] - 0.25
             inside = (cells.x.values > x0) & (cells.x.values < x0 + 0.5) & (cells.y.values > y0) & (cells.y.values < y0 + 0.5)
             values = cells[name].values[inside]
-            values = values[np.isfinite(values)]
+            keep = np.isfinite(values) & ((cells.class_code.values[inside] == 0) if name == "thickness_mm" else True)
+            values = values[keep]
             got = maps[name].values[i, j]
             assert (np.isnan(got) and len(values) == 0) or got == pytest.approx(values.mean(), rel=1e-12)
 

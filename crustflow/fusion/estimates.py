@@ -68,16 +68,19 @@ def dive_estimate(store: CruiseStore, dive: str, config: Config | None = None) -
 
 def dive_maps(cells: xr.Dataset, config: Config) -> xr.Dataset:
     """The 0.5 m maps of a dive: the mean of the 0.1 m values of each map cell (method.md §4), on a grid
-    aligned to multiples of ``map_cell_size_m``; x and y are cell centres in the dive CRS."""
+    aligned to multiples of ``map_cell_size_m``; x and y are cell centres in the dive CRS. The thickness
+    map averages the crust cells only (NaN where a map cell has none)."""
     factor = int(round(config.map_cell_size_m / config.cell_size_m))
     bi, bj = np.floor_divide(cells.ix.values, factor), np.floor_divide(cells.iy.values, factor)
     i0, j0 = int(bi.min()), int(bj.min())
     shape = (int(bi.max()) - i0 + 1, int(bj.max()) - j0 + 1)
     flat = (bi - i0) * shape[1] + (bj - j0)
     out = {}
+    crust_cell = cells.class_code.values == 0
     for name in ("thickness_mm", "cover_pct", "mass_kg_m2"):
         v = cells[name].values
-        ok = np.isfinite(v)
+        # thickness is that of the crust in the block: its non-crust cells hold 0 (method §4), not a thickness
+        ok = np.isfinite(v) & (crust_cell if name == "thickness_mm" else True)
         total = np.bincount(flat[ok], weights=v[ok], minlength=shape[0] * shape[1])
         count = np.bincount(flat[ok], minlength=shape[0] * shape[1])
         with np.errstate(invalid="ignore", divide="ignore"):

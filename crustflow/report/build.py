@@ -1,0 +1,296 @@
+"""``crustflow report``: one self-contained HTML file and its figures, from a processed store."""
+from __future__ import annotations
+
+import datetime
+import html
+import json
+import os
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import xarray as xr
+
+from .. import __version__
+from ..errors import CrustflowError
+from ..io.store import CruiseStore
+
+CSS = """
+body { font-family: -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; margin: 2em auto; max-width: 1150px;
+       color: #222; line-height: 1.4; padding: 0 1em; }
+h1 { margin-bottom: 0.1em; } h2 { border-bottom: 1px solid #ccc; padding-bottom: 0.2em; margin-top: 2em; }
+table { border-collapse: collapse; margin: 0.8em 0; font-size: 0.92em; }
+th, td { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: right; }
+th { background: #f3f3f3; } td.l, th.l { text-align: left; }
+figure { margin: 1em 0; } figure img { max-width: 100%; border: 1px solid #eee; }
+figcaption { font-size: 0.9em; color: #555; }
+.small { font-size: 0.85em; color: #555; } code { background: #f6f6f6; padding: 0 0.2em; }
+details { margin: 0.5em 0; }
+"""
+
+# every image reports whether it loaded; a test reads this back from the rendered page
+CHECK_SCRIPT = """
+window.addEventListener('load', function () {
+  var images = Array.prototype.slice.call(document.images);
+  var broken = images.filter(function (i) { return !(i.complete && i.naturalWidth > 0); });
+  var out = document.getElementById('figure-check');
+  out.setAttribute('data-images', images.length);
+  out.setAttribute('data-broken', broken.length);
+  out.setAttribute('data-broken-names', broken.map(function (i) { return i.getAttribute('src'); }).join(' '));
+  out.textContent = images.length + ' figures, ' + broken.length + ' missing';
+});
+"""
+
+
+def _fmt(value: Any, digits: int = 1) -> str:
+    if value is None or (isinstance(value, float) and not np.isfinite(value)):
+        return "–"
+    if isinstance(value, (int, np.integer)):
+        return f"{int(value):,}"
+    return f"{value:,.{digits}f}"
+
+
+def _cell(key: str, value: Any, digits: int = 1) -> str:
+    """A table cell that also carries which summary value it shows (``data-key``) and its precision."""
+    return f'<td data-key="{html.escape(key)}" data-digits="{digits}">{_fmt(value, digits)}</td>'
+
+
+def _table(header: list[str], rows: list[list[str]], cls: str = "") -> str:
+    head = "".join(f'<th class="{"l" if i == 0 else ""}">{html.escape(h)}</th>' for i, h in enumerate(header))
+    body = "".join("<tr>" + "".join(r) + "</tr>" for r in rows)
+    return f'<table class="{cls}"><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>'
+
+
+def _label(text: str) -> str:
+    return f'<td class="l">{html.escape(str(text))}</td>'
+
+
+def _figure(path: Path | None, out: Path, caption: str) -> str:
+    if path is None:
+        return ""
+    rel = path.relative_to(out).as_posix()
+    return (f'<figure><a href="{rel}"><img src="{rel}" alt="{html.escape(caption)}" loading="eager"></a>'
+            f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+
+
+def cruise_table(s: dict[str, Any]) -> str:
+    """Thesis Table 4.3: value, variability and uncertainty (linear | rss) and the samples column."""
+    lin, rss, smp = s["budget_linear"], s["budget_rss"], s.get("samples_estimate")
+    rows = [
+        [_label("area (m²)"), _cell("area_m2.mean", s["area_m2"]["mean"]), "<td>–</td>",
+         _cell("budget_linear.area_m2.uncertainty", lin["area_m2"]["uncertainty"]),
+         _cell("budget_rss.area_m2.uncertainty", rss["area_m2"]["uncertainty"]), "<td>–</td>"],
+        [_label("percentage cover (%)"), _cell("cover_pct.mean", s["cover_pct"]["mean"]),
+         _cell("cover_pct.sd", s["cover_pct"]["sd"]), _cell("budget_linear.cover_pct.uncertainty", lin["cover_pct"]["uncertainty"]),
+         _cell("budget_rss.cover_pct.uncertainty", rss["cover_pct"]["uncertainty"]), "<td>–</td>"],
+        [_label("thickness (mm)"), _cell("thickness_mm.mean", s["thickness_mm"]["mean"]),
+         _cell("thickness_mm.sd", s["thickness_mm"]["sd"]),
+         _cell("budget_linear.thickness_mm.uncertainty", lin["thickness_mm"]["uncertainty"]),
+         _cell("budget_rss.thickness_mm.uncertainty", rss["thickness_mm"]["uncertainty"]),
+         (_cell("samples_estimate.thickness_mean_mm", smp["thickness_mean_mm"]) if smp else "<td>–</td>")],
+        [_label("mass per unit area (kg/m²)"), _cell("mass_kg_m2.mean", s["mass_kg_m2"]["mean"]),
+         _cell("mass_kg_m2.sd", s["mass_kg_m2"]["sd"]),
+         _cell("budget_linear.mass_kg_m2.uncertainty", lin["mass_kg_m2"]["uncertainty"]),
+         _cell("budget_rss.mass_kg_m2.uncertainty", rss["mass_kg_m2"]["uncertainty"]),
+         (_cell("samples_estimate.mass_kg_m2", smp["mass_kg_m2"]) if smp else "<td>–</td>")],
+        [_label("total mass (t)"), _cell("mass_t.value", s["mass_t"]["value"], 2), "<td>–</td>",
+         _cell("mass_t.uncertainty", s["mass_t"]["uncertainty"], 2),
+         _cell("budget_rss.total_t.uncertainty", rss["total_t"]["uncertainty"], 2),
+         (_cell("samples_estimate.total_t", smp["total_t"], 2) if smp else "<td>–</td>")],
+    ]
+    header = ["", "mean", "variability (sd)", "uncertainty, linear", "uncertainty, rss", "from samples"]
+    note = ""
+    if smp:
+        note = (f'<p class="small">{smp["n"]} physical samples; <span data-key="samples_estimate.samples_needed" '
+                f'data-digits="0">{smp["samples_needed"]}</span> would bring the statistical error under the thickness '
+                f"error. Uncertainties are 1σ: the thesis adds the relative errors linearly (area "
+                f"{lin['area_m2']['relative_pct']:.2f} %, cover {lin['cover_pct']['relative_pct']:.1f} %, thickness "
+                f"{lin['thickness_mm']['relative_pct']:.1f} %, density), root-sum-square beside it.</p>")
+    return _table(header, rows) + note
+
+
+def transect_table(s: dict[str, Any]) -> str:
+    """Thesis Table 4.4."""
+    rows = []
+    for i, r in enumerate(s["transects"]):
+        k = f"transects.{i}."
+        rows.append([_label(r["dive"]), _cell(k + "length_m", r["length_m"]), _cell(k + "area_m2", r["area_m2"]),
+                     _cell(k + "thickness_mm_mean", r["thickness_mm_mean"]), _cell(k + "thickness_mm_sd", r["thickness_mm_sd"]),
+                     _cell(k + "cover_pct_mean", r["cover_pct_mean"]), _cell(k + "cover_pct_sd", r["cover_pct_sd"]),
+                     _cell(k + "mass_kg_m2_mean", r["mass_kg_m2_mean"]), _cell(k + "mass_kg_m2_sd", r["mass_kg_m2_sd"]),
+                     _cell(k + "total_t", r["total_t"], 2)])
+    return _table(["transect", "length (m)", "area (m²)", "thickness (mm)", "sd", "cover (%)", "sd",
+                   "mass (kg/m²)", "sd", "total (t)"], rows)
+
+
+def samples_table(s: dict[str, Any], radius_m: float) -> str:
+    rows = []
+    for i, v in enumerate(s.get("samples", [])):
+        k = f"samples.{i}."
+        rows.append([_label(v["sample_id"]), _cell(k + "thickness_mm", v["thickness_mm"]), _cell(k + "n", v["n"], 0),
+                     _cell(k + "min_mm", v["min_mm"]), _cell(k + "mean_mm", v["mean_mm"]), _cell(k + "max_mm", v["max_mm"]),
+                     _cell(k + "nearest_m", v["nearest_m"]), _label("yes" if v["inside_range"] else "no")])
+    return _table(["sample", "thickness (mm)", f"pings within {radius_m:g} m", "min (mm)", "mean (mm)", "max (mm)",
+                   "nearest (m)", "inside range"], rows)
+
+
+def representative_sections(store: CruiseStore, dives: list[str]) -> list[tuple[str, str, int]]:
+    """(label, dive, section): the section with most crust, the one closest to half crust, and one without."""
+    from ..pipeline import read_record
+
+    rows = []
+    for dive in dives:
+        for k in range(store.sections(dive).sizes["section"]):
+            rec = read_record(store, dive, "fusion", k)
+            if rec and rec["status"] == "done" and rec["summary"]["cells"] > 50:
+                rows.append((rec["summary"]["crust_cells"] / rec["summary"]["cells"], dive, k))
+    if not rows:
+        return []
+    chosen = [("most crust", *max(rows)[1:]), ("a transition", *min(rows, key=lambda r: abs(r[0] - 0.5))[1:]),
+              ("least crust", *min(rows)[1:])]
+    seen, out = set(), []
+    for label, dive, k in chosen:
+        if (dive, k) not in seen:
+            seen.add((dive, k))
+            out.append((label, dive, k))
+    return out
+
+
+def build_report(store: CruiseStore, out: str | Path, *, progress: Callable[[str], None] | None = None) -> Path:
+    """Write ``out/report.html`` and ``out/figures/*.png`` (300 dpi, each usable on its own)."""
+    from ..acoustic.process import open_section_pings
+    from ..fusion.estimates import cruise_summary, dive_results, maps_group
+    from ..pipeline import fusion_group, has_pings, processed_dives, read_record
+    from ..visual.training import load_model
+    from . import figures
+
+    progress = progress or (lambda message: None)
+    out = Path(out)
+    fig_dir = out / "figures"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    dives = processed_dives(store)
+    if not dives:
+        raise CrustflowError(f"{store.path}: no dive is fully processed yet; run `crustflow process` first")
+    config = store.config()
+    summary = cruise_summary(store, dives)
+    manifest = store.manifest()
+    crs = (manifest.get("cruise") or {}).get("crs") or ""
+    maps = {d: store.open_result(maps_group(d)).load() for d in dives}
+    samples = store.samples()
+    samples = samples.load() if samples is not None else None
+    parts: list[str] = []
+    progress("overview maps")
+    overview = [figures.overview_map(maps, name, samples, crs, fig_dir / f"overview_{name}.png")
+                for name in ("cover_pct", "thickness_mm", "mass_kg_m2")]
+    progress("transects and simulated sampling")
+    transect_fig = figures.transects_and_sampling(summary, fig_dir / "transects_sampling.png")
+    windows = {d: dive_results(store, d)[1] for d in dives}
+    px = np.concatenate([w.hit_x.values for w in windows.values()])
+    py = np.concatenate([w.hit_y.values for w in windows.values()])
+    pt = np.concatenate([w.ping_thickness_mm.values for w in windows.values()])
+    progress("sample validation")
+    sample_fig = figures.sample_profiles(summary.get("samples", []), px, py, pt, config.sample_radius_m,
+                                         fig_dir / "samples.png")
+    gallery = []
+    for label, dive, k in representative_sections(store, dives):
+        progress(f"section {dive} s{k} ({label})")
+        sections = store.sections(dive)
+        points = store.points(dive, float(sections.t_start[k]), float(sections.t_end[k]))
+        points = None if points is None else points[["x", "y", "red", "green", "blue"]].load()
+        cells = store.open_result(fusion_group(dive, k, "cells")).load()
+        win = store.open_result(fusion_group(dive, k, "windows")).load()
+        frames = open_section_pings(store, dive, k, "frames").load() if has_pings(store, dive, k) else None
+        crust = float((cells.class_code.values == 0).sum() / max(1, (cells.class_code.values >= 0).sum()) * 100)
+        path = figures.section_panel(points, cells, win, frames, f"{dive} section {k}: {label} ({crust:.0f} % crust cells)",
+                                     fig_dir / f"section_{dive}_s{k:05d}.png")
+        gallery.append((label, dive, k, path))
+
+    # --- the page -------------------------------------------------------------------
+    now = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    cruise_id = (manifest.get("cruise") or {}).get("id") or store.path.stem
+    parts.append(f"<h1>Crust survey report: {html.escape(str(cruise_id))}</h1>")
+    parts.append(f'<p class="small">{len(dives)} transects, {_fmt(summary["area_m2"]["mean"])} m² mapped, written {now} by '
+                 f"crustflow {__version__} from <code>{html.escape(str(store.path))}</code>.</p>")
+    parts.append('<p id="figure-check" class="small" data-images="" data-broken="">figures not checked yet</p>')
+    parts.append("<h2>Cruise estimate (thesis Table 4.3)</h2>" + cruise_table(summary))
+    parts.append("<h2>Transects (thesis Table 4.4)</h2>" + transect_table(summary))
+    parts.append("<h2>Maps</h2><p>Each transect on the 0.5 m grid (the mean of the 0.1 m cells); where transects "
+                 "cross, the later one is drawn on top. Triangles: physical samples.</p>")
+    captions = {"cover_pct": "Percentage cover within d_th of each cell (thesis Fig. 4-9).",
+                "thickness_mm": "Crust thickness extrapolated into crust cells (thesis Fig. 4-10).",
+                "mass_kg_m2": "Mass per unit area (thesis Fig. 4-11)."}
+    for path, name in zip(overview, ("cover_pct", "thickness_mm", "mass_kg_m2")):
+        parts.append(_figure(path, out, captions[name]))
+    parts.append("<h2>Mass per transect and simulated sampling</h2>" +
+                 _figure(transect_fig, out, "Mass per unit area per transect (mean ± sd) and the estimate from k random "
+                                            "measurement points, 50 draws each (thesis Fig. 4-17)."))
+    parts.append("<h2>Validation against physical samples (thesis 4.4.1)</h2>" +
+                 samples_table(summary, config.sample_radius_m) +
+                 _figure(sample_fig, out, f"Measured thickness within {config.sample_radius_m:g} m of each sample against "
+                                          "distance; the sample's thickness as a red line, the measured range shaded "
+                                          "(thesis Figs. 4-12 to 4-16)."))
+    parts.append("<h2>Section gallery (thesis Figs. 4-4, 4-5)</h2>")
+    for label, dive, k, path in gallery:
+        parts.append(_figure(path, out, f"{dive} section {k}, {label}: top view with ping footprints, classes, "
+                                        "thickness, acoustic frame, and cover and mass along the trace."))
+    parts.append(classifier_card(store, dives, read_record, load_model))
+    parts.append(provenance(store, manifest, config, now))
+    page = (f'<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>crustflow report {html.escape(str(cruise_id))}'
+            f"</title><style>{CSS}</style></head><body>{''.join(parts)}<script>{CHECK_SCRIPT}</script></body></html>")
+    target = out / "report.html"
+    tmp = out / ".report.html.tmp"
+    tmp.write_text(page, encoding="utf-8")
+    os.replace(tmp, target)
+    (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
+    return target
+
+
+def classifier_card(store: CruiseStore, dives: list[str], read_record, load_model) -> str:
+    """Features, kernel, scores, confusion matrix, training dives and id of the model(s) used."""
+    used = sorted({(read_record(store, d, "visual", k) or {}).get("model") or ""
+                   for d in dives for k in range(store.sections(d).sizes["section"])} - {""})
+    parts = ["<h2>Classifier</h2>"]
+    for model_id in used:
+        name = model_id.split("@")[0]
+        try:
+            model = load_model(store, name)
+        except CrustflowError:
+            parts.append(f"<p>model <code>{html.escape(model_id)}</code> (no longer in the store)</p>")
+            continue
+        m = model.metadata
+        cv = (m.get("scores") or {}).get("cv") or {}
+        test = (m.get("scores") or {}).get("test") or {}
+        parts.append(f"<p>model <code>{html.escape(model_id)}</code>: {html.escape(model.kernel)} kernel, C = {model.C:g}, "
+                     f"γ = {model.gamma:g}; trained on <b>{html.escape(str(m.get('training_dive')))}</b>"
+                     f"{', cross-validated on ' + html.escape(str(m['cv_dive'])) if m.get('cv_dive') else ''}.</p>")
+        parts.append("<p>features: " + ", ".join(f"<code>{html.escape(f)}</code>" for f in model.features) + "</p>")
+        if cv or test:
+            rows = [[_label(which), f"<td>{_fmt(s.get('crust_f1'), 3)}</td>", f"<td>{_fmt(s.get('crust_precision'), 3)}</td>",
+                     f"<td>{_fmt(s.get('crust_recall'), 3)}</td>", f"<td>{_fmt(s.get('accuracy'), 3)}</td>",
+                     f"<td>{_fmt(s.get('n'), 0)}</td>"] for which, s in (("test", test), ("cross-validation", cv)) if s]
+            parts.append(_table(["", "crust F1", "precision", "recall", "accuracy", "cells"], rows))
+        confusion = cv.get("confusion") or test.get("confusion")
+        if confusion:
+            names = ("crust", "nodules", "sediment")
+            rows = [[_label(f"true {n}")] + [f"<td>{_fmt(v, 0)}</td>" for v in row] for n, row in zip(names, confusion)]
+            parts.append("<p class='small'>confusion matrix (" + ("cross-validation" if cv.get("confusion") else "test") +
+                         ")</p>" + _table([""] + [f"predicted {n}" for n in names], rows))
+    return "".join(parts)
+
+
+def provenance(store: CruiseStore, manifest: dict, config, now: str) -> str:
+    rows = [[_label(k), f'<td class="l"><code>{html.escape(json.dumps(v))}</code></td>'] for k, v in config.values().items()]
+    files = []
+    for dive, info in sorted(manifest["dives"].items()):
+        for name, entry in sorted(info["files"].items()):
+            files.append([_label(dive), _label(name), f'<td class="l"><code>{entry["sha256"][:16]}</code></td>',
+                          f"<td>{_fmt(entry.get('size'), 0)}</td>", _label(entry.get("ingested_at", ""))])
+    for name, entry in sorted(manifest.get("cruise_files", {}).items()):
+        files.append([_label("cruise"), _label(name), f'<td class="l"><code>{entry["sha256"][:16]}</code></td>',
+                      f"<td>{_fmt(entry.get('size'), 0)}</td>", _label(entry.get("ingested_at", ""))])
+    return ("<h2>Provenance</h2>"
+            f"<p>crustflow {__version__}; report written {now}; config hash <code>{config.config_hash()}</code>; "
+            f"store <code>{html.escape(str(store.path))}</code>.</p>"
+            "<details><summary>configuration (every constant)</summary>" + _table(["constant", "value"], rows) +
+            "</details><details><summary>files ingested (SHA-256)</summary>" +
+            _table(["dive", "file", "sha256", "bytes", "ingested"], files) + "</details>")
