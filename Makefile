@@ -23,7 +23,7 @@ demo: $(STAMP)
 	rm -rf $(DEMO)
 	$(VENV)/bin/crustflow simulate $(DEMO)/incoming --cruise DEMO01 --dives 3 --minutes 6 --decimate 8 --labels --seed 1
 	$(VENV)/bin/crustflow ingest $(DEMO)/incoming/DEMO01 --store $(DEMO)/DEMO01.zarr
-	$(VENV)/bin/crustflow train --store $(DEMO)/DEMO01.zarr --dive DEMO01-D01 --cv-dive DEMO01-D02 --name demo
+	$(VENV)/bin/crustflow train --store $(DEMO)/DEMO01.zarr --dive DEMO01-D02 --cv-dive DEMO01-D01 --name demo
 	$(VENV)/bin/crustflow process --store $(DEMO)/DEMO01.zarr
 	$(VENV)/bin/crustflow summary --store $(DEMO)/DEMO01.zarr
 	$(VENV)/bin/crustflow export --store $(DEMO)/DEMO01.zarr --dive DEMO01-D01 --dive DEMO01-D02 --dive DEMO01-D03 --out $(DEMO)/exports

@@ -24,7 +24,7 @@ def demo(out: str = "stores/demo", cruise: str = "DEMO01", dives: int = 3, minut
                              decimate=decimate, labels=True)
     store = str(out_path / f"{cruise}.zarr")
     ingest(str(folder), store)
-    model = train(store, f"{cruise}-D01", name="demo")
+    model = train(store, f"{cruise}-D02", cv_dive=f"{cruise}-D01", name="demo")
     result = process(store, None, model)
     for dive in CruiseStore(store).dives():
         export_dive(CruiseStore(store), dive, out_path / "exports" / dive)
