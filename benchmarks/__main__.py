@@ -6,7 +6,35 @@ import os
 import platform
 from pathlib import Path
 
-from . import bench_simulate, bench_visual, eval_acoustic
+from . import bench_e2e, bench_simulate, bench_visual, eval_acoustic
+
+
+def e2e_lines(e: dict) -> list[str]:
+    p, i, w, sc, o, pe = e["process"], e["ingest"], e["workers"], e["scaling"], e["overhead"], e["peers"]
+    out = [f"- `crustflow process`, one {e['minutes']:g}-minute dive at full rate ({p['sections']} sections, "
+           f"{e['cores']} workers): {p['seconds']:.1f} s, {p['realtime_factor']:.1f}x real time (target >= 60x)",
+           f"- floor, reading the dive's points and pings from the store once: {p['floor_seconds']:.1f} s; end to end "
+           f"= {p['vs_floor']:.1f}x the floor (target < 3x)",
+           f"- time inside the sections, summed: visual {p['stage_seconds']['visual']:.1f} s, acoustic "
+           f"{p['stage_seconds']['acoustic']:.1f} s, fusion {p['stage_seconds']['fusion']:.1f} s",
+           f"- peak resident memory per worker: {p['peak_rss_mib_per_worker']:.0f} MiB (target < 2 GiB)",
+           f"- ingest: {i['bytes'] / 1e9:.2f} GB in {i['seconds']:.1f} s = {i['mb_s']:.0f} MB/s; plain copy of the same "
+           f"files {i['copy_mb_s']:.0f} MB/s; ingest takes {i['vs_copy']:.1f}x the copy",
+           f"- workers: 1 worker {w['one_s']:.1f} s, 2 workers {w['two_s']:.1f} s, parallel efficiency "
+           f"{100 * w['efficiency']:.0f} % (target >= 80 %)"]
+    for r in sc["runs"]:
+        out.append(f"- scaling, {r['minutes']:g}-minute dive: {r['seconds']:.1f} s wall, {r['per_dive_hour_s']:.0f} s per "
+                   f"dive-hour, {r['section_work_s']:.1f} s inside sections, peak {r['peak_rss_mib']:.0f} MiB per worker")
+    out.append(f"- scaling, log-log slope of wall time against dive length {sc['loglog_slope']:.2f}, of the time "
+               f"inside sections {sc['loglog_slope_section_work']:.2f} (target 0.9-1.1)")
+    out.append(f"- Prefect + dask overhead: {o['tasks']} nearly empty section tasks, flow {o['flow_s']:.1f} s vs the "
+               f"same calls in one process {o['sequential_s']:.1f} s: {o['per_task_s'] * 1000:.0f} ms per task "
+               f"(start-up of the temporary server and the cluster included)")
+    out.append(f"- peers on {pe['points']:,} points: cell features {pe['features_vs_pandas']:.0f}x a pandas groupby "
+               f"({pe['features_s']:.2f} s vs {pe['pandas_s']:.1f} s); folded inference "
+               f"{pe['inference_vs_sklearn']:.0f}x scikit-learn predict; CSD {pe['csd_vs_scipy']:.1f}x the scipy.fft "
+               f"window peer (targets >= 10x)")
+    return out
 
 
 def main() -> None:
@@ -35,6 +63,7 @@ def main() -> None:
     c = a["csd"]
     lines.append(f"- CSD kernel {c['kernel_pings_per_s']:,.0f} pings/s vs scipy.fft window peer "
                  f"{c['peer_pings_per_s']:,.0f} pings/s: {c['ratio']:.1f}x")
+    lines += ["", "## End to end (issue #9), medians of 3 runs", ""] + e2e_lines(bench_e2e.main(["--repeats", "3"]))
     Path(__file__).with_name("RESULTS.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

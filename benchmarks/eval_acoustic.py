@@ -49,12 +49,37 @@ def csd_peer(amplitude: np.ndarray, roi_start: np.ndarray, pulse: np.ndarray, n_
     return out
 
 
-def main(argv=None) -> dict:
+def csd_comparison(amplitude: np.ndarray, repeats: int = 1) -> dict:
+    """The numba CSD kernel against the scipy.fft window peer on the same pings (median of ``repeats``)."""
     from crustflow.acoustic.csd import csd_envelope, first_echo
-    from crustflow.acoustic.process import dive_acoustic
     from crustflow.config import Config
-    from crustflow.io.ingest import ingest
     from crustflow.io.pings import default_pulse
+
+    pulse = default_pulse(2e6, 2e5)
+    onset, *_ = first_echo(amplitude, len(pulse))
+    roi = np.maximum(onset - 100, 0)
+    config = Config()
+    csd_envelope(amplitude[:10], roi[:10], pulse, config, 2e6)
+    kernel, peer_times = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        ours = csd_envelope(amplitude, roi, pulse, config, 2e6)
+        kernel.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        peer = csd_peer(amplitude, roi, pulse, ours.shape[1], config.csd_window_samples, 2e6)
+        peer_times.append(time.perf_counter() - t0)
+    assert np.allclose(ours, peer, rtol=1e-6, atol=1e-3)
+    kernel_s, peer_s = float(np.median(kernel)), float(np.median(peer_times))
+    out = {"pings": len(amplitude), "kernel_pings_per_s": len(amplitude) / kernel_s,
+           "peer_pings_per_s": len(amplitude) / peer_s, "ratio": peer_s / kernel_s}
+    print(f"CSD kernel: {out['kernel_pings_per_s']:,.0f} pings/s; scipy.fft window peer "
+          f"{out['peer_pings_per_s']:,.0f} pings/s; ratio {out['ratio']:.1f}x")
+    return out
+
+
+def main(argv=None) -> dict:
+    from crustflow.acoustic.process import dive_acoustic
+    from crustflow.io.ingest import ingest
     from crustflow.io.store import CruiseStore
     from crustflow.simulate import Acoustics, simulate_cruise
 
@@ -85,24 +110,8 @@ def main(argv=None) -> dict:
                       f"{s['non_crust_pings']} non-crust pings; whole stage {s['pings_per_s']:.0f} pings/s; "
                       f"sound-speed bias alone > 3 mm on {100 * s['speed_bias_over_3mm']:.1f} % of crust pings")
         # the CSD kernel alone against the peer, same pings
-        pings = store.pings("EA-D01").isel(ping=slice(0, 2400)).load()
-        amplitude = pings.amplitude.values
-        pulse = default_pulse(2e6, 2e5)
-        onset, *_ = first_echo(amplitude, len(pulse))
-        roi = np.maximum(onset - 100, 0)
-        config = Config()
-        csd_envelope(amplitude[:10], roi[:10], pulse, config, 2e6)
-        t0 = time.perf_counter()
-        ours = csd_envelope(amplitude, roi, pulse, config, 2e6)
-        kernel_s = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        peer = csd_peer(amplitude, roi, pulse, ours.shape[1], config.csd_window_samples, 2e6)
-        peer_s = time.perf_counter() - t0
-        assert np.allclose(ours, peer, rtol=1e-6, atol=1e-3)
-        results["csd"] = {"pings": len(amplitude), "kernel_pings_per_s": len(amplitude) / kernel_s,
-                          "peer_pings_per_s": len(amplitude) / peer_s, "ratio": peer_s / kernel_s}
-        print(f"CSD kernel: {results['csd']['kernel_pings_per_s']:,.0f} pings/s (2 cores); scipy.fft window peer "
-              f"{results['csd']['peer_pings_per_s']:,.0f} pings/s; ratio {results['csd']['ratio']:.1f}x")
+        amplitude = store.pings("EA-D01").isel(ping=slice(0, 2400)).load().amplitude.values
+        results["csd"] = csd_comparison(amplitude)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return results

@@ -19,28 +19,30 @@ def plane_normal(points: np.ndarray) -> np.ndarray:
     return -n if n[2] < 0 else n
 
 
+def cell_feature_row(x, y, z, r, g, b) -> np.ndarray:
+    """The 13 features of one cell's points, straight from method.md §1."""
+    n = len(x)
+    p = np.column_stack([x, y, z])
+    c = p.mean(0)
+    normal = plane_normal(p - p[0])
+    h = np.abs((p - c) @ normal)
+    lum = 0.21 * r + 0.72 * g + 0.07 * b
+    hist, _ = np.histogram(np.clip(np.floor(lum), 0, 255), bins=256, range=(0, 256))
+    prob = hist[hist > 0] / n
+    return np.array([
+        np.degrees(np.arccos(min(1.0, abs(normal[2])))), np.std(z, ddof=1), h.mean(), np.sqrt((h ** 2).sum() / (n - 1)),
+        lum.mean(), np.std(lum, ddof=1), -(prob * np.log2(prob)).sum(),
+        r.mean(), g.mean(), b.mean(), np.std(r.astype(float), ddof=1), np.std(g.astype(float), ddof=1),
+        np.std(b.astype(float), ddof=1)])
+
+
 def cell_features(x, y, z, r, g, b, cell_size=0.1, min_points=50) -> dict[tuple[int, int], np.ndarray | None]:
-    """{(ix, iy): 13 features, or None for an invalid cell}, straight from method.md §1."""
+    """{(ix, iy): 13 features, or None for an invalid cell}."""
     ix, iy = np.floor(x / cell_size).astype(int), np.floor(y / cell_size).astype(int)
     out = {}
     for key in set(zip(ix.tolist(), iy.tolist())):
         m = (ix == key[0]) & (iy == key[1])
-        n = m.sum()
-        if n < min_points:
-            out[key] = None
-            continue
-        p = np.column_stack([x[m], y[m], z[m]])
-        c = p.mean(0)
-        normal = plane_normal(p - p[0])
-        h = np.abs((p - c) @ normal)
-        lum = 0.21 * r[m] + 0.72 * g[m] + 0.07 * b[m]
-        hist, _ = np.histogram(np.clip(np.floor(lum), 0, 255), bins=256, range=(0, 256))
-        prob = hist[hist > 0] / n
-        out[key] = np.array([
-            np.degrees(np.arccos(min(1.0, abs(normal[2])))), np.std(z[m], ddof=1), h.mean(), np.sqrt((h ** 2).sum() / (n - 1)),
-            lum.mean(), np.std(lum, ddof=1), -(prob * np.log2(prob)).sum(),
-            r[m].mean(), g[m].mean(), b[m].mean(), np.std(r[m].astype(float), ddof=1), np.std(g[m].astype(float), ddof=1),
-            np.std(b[m].astype(float), ddof=1)])
+        out[key] = None if m.sum() < min_points else cell_feature_row(x[m], y[m], z[m], r[m], g[m], b[m])
     return out
 
 

@@ -71,6 +71,12 @@ def dive_maps(cells: xr.Dataset, config: Config) -> xr.Dataset:
     aligned to multiples of ``map_cell_size_m``; x and y are cell centres in the dive CRS. The thickness
     map averages the crust cells only (NaN where a map cell has none)."""
     factor = int(round(config.map_cell_size_m / config.cell_size_m))
+    if cells.sizes["cell"] == 0:                 # a dive without points (a camera that failed): empty maps
+        empty = {name: (("x", "y"), np.empty((0, 0)), dict(FUSED_ATTRS[name])) for name in FUSED_ATTRS}
+        return xr.Dataset({**empty, "cells": (("x", "y"), np.empty((0, 0), np.int16)),
+                           "crust_cells": (("x", "y"), np.empty((0, 0), np.int16))},
+                          coords={"x": ("x", np.empty(0)), "y": ("y", np.empty(0))},
+                          attrs={"map_cell_size_m": config.map_cell_size_m})
     bi, bj = np.floor_divide(cells.ix.values, factor), np.floor_divide(cells.iy.values, factor)
     i0, j0 = int(bi.min()), int(bj.min())
     shape = (int(bi.max()) - i0 + 1, int(bj.max()) - j0 + 1)
@@ -159,10 +165,15 @@ def cruise_summary(store: CruiseStore, dives: list[str] | None = None) -> dict[s
                      "thickness_mm_sd": float(np.std(thickness, ddof=1)) if len(thickness) > 1 else float("nan"),
                      "mass_kg_m2_mean": mass_mean, "mass_kg_m2_sd": float(np.nanstd(mass, ddof=1)),
                      "total_t": mass_mean * area / 1000.0}
-    linear = error_budget(area, cover_mean, thickness_mean if np.isfinite(thickness_mean) else 0.0, config=config)
+    # a cruise without a single valid window or measured thickness (a camera or probe that failed) still gets
+    # its summary: the budget is computed with 0 in place of the unknown, and the unknown values stay NaN
+    known = {"cover_pct": bool(np.isfinite(cover_mean)), "thickness_mm": bool(np.isfinite(thickness_mean))}
+    cover_b = cover_mean if known["cover_pct"] else 0.0
+    thickness_b = thickness_mean if known["thickness_mm"] else 0.0
+    linear = error_budget(area, cover_b, thickness_b, config=config)
     out["budget_linear"] = linear
-    out["budget_rss"] = error_budget(area, cover_mean, thickness_mean if np.isfinite(thickness_mean) else 0.0,
-                                     combine="rss", config=config)
+    out["budget_rss"] = error_budget(area, cover_b, thickness_b, combine="rss", config=config)
+    out["estimable"] = known
     out["area_m2"] = {"mean": area, "sd": None, "uncertainty": linear["area_m2"]["uncertainty"]}
     out["cover_pct"] = {"mean": cover_mean, "sd": float(np.nanstd(cover, ddof=1)), "uncertainty": linear["cover_pct"]["uncertainty"]}
     out["thickness_mm"] = {"mean": thickness_mean, "sd": float(np.std(thickness, ddof=1)) if len(thickness) > 1 else None,
@@ -177,13 +188,14 @@ def cruise_summary(store: CruiseStore, dives: list[str] | None = None) -> dict[s
     samples = store.samples()
     if samples is not None and samples.sizes["sample"] >= 2:
         samples = samples.load()
-        out["samples_estimate"] = sample_estimate(samples.thickness_mm.values, cover_mean, area, config=config)
+        out["samples_estimate"] = sample_estimate(samples.thickness_mm.values, cover_b, area, config=config)
         px = np.concatenate([e["ping_x"] for e in per_dive])
         py = np.concatenate([e["ping_y"] for e in per_dive])
         pt = np.concatenate([e["ping_thickness"] for e in per_dive])
         out["samples"] = validate_samples(samples, px, py, pt, config.sample_radius_m)
+    has_mass = any(np.isfinite(e["mass_series"]).any() for e in per_dive)
     out["simulated_sampling"] = simulated_sampling([e["mass_series"] for e in per_dive],
-                                                   repeats=config.simulated_sampling_repeats)
+                                                   repeats=config.simulated_sampling_repeats) if has_mass else []
     return out
 
 

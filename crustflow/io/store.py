@@ -229,12 +229,19 @@ class CruiseStore:
             ds = self._open(entry["part"])
             if t0 is not None or t1 is not None:
                 time = ds["time"].values
-                keep = np.ones(len(time), bool)
-                if t0 is not None:
-                    keep &= time >= t0
-                if t1 is not None:
-                    keep &= time < t1
-                ds = ds.isel({dim: np.flatnonzero(keep)})
+                if len(time) < 2 or bool(np.all(time[1:] >= time[:-1])):
+                    # parts are sorted by time (points at ingest): a slice, which a lazy read takes chunk by
+                    # chunk, where an index list would make dask shuffle the whole part
+                    lo = 0 if t0 is None else int(np.searchsorted(time, t0, side="left"))
+                    hi = len(time) if t1 is None else int(np.searchsorted(time, t1, side="left"))
+                    ds = ds.isel({dim: slice(lo, hi)})
+                else:
+                    keep = np.ones(len(time), bool)
+                    if t0 is not None:
+                        keep &= time >= t0
+                    if t1 is not None:
+                        keep &= time < t1
+                    ds = ds.isel({dim: np.flatnonzero(keep)})
             pieces.append(ds)
         if not pieces:
             return None

@@ -12,7 +12,7 @@ from ..plotting import CLASS_COLOURS, CLASS_NAMES, pyplot, rgb_raster, save
 PRINT_DPI = 300
 MAP_LABELS = {"cover_pct": ("percentage cover (%)", "viridis", (0, 100)),
               "thickness_mm": ("crust thickness (mm)", "magma_r", None),
-              "mass_kg_m2": ("mass per unit area (kg/m²)", "cividis_r", None)}
+              "mass_kg_m2": ("mass per unit area (kg/m²)", "YlGnBu", None)}
 
 
 def _scale_bar(ax, extent_m: float) -> None:
@@ -65,8 +65,8 @@ def overview_map(maps: dict[str, xr.Dataset], name: str, samples: xr.Dataset | N
         have = np.isfinite(m[name].values)
         if have.any():
             i, j = np.argwhere(have)[0]
-            ax.annotate(dive, (m.x.values[i], m.y.values[j]), xytext=(-6, 6), textcoords="offset points", fontsize=8,
-                        ha="right")
+            ax.annotate(dive, (m.x.values[i], m.y.values[j]), xytext=(4, 8), textcoords="offset points", fontsize=8,
+                        ha="left", bbox={"boxstyle": "round,pad=0.2", "facecolor": "white", "alpha": 0.7, "linewidth": 0})
     if samples is not None and samples.sizes["sample"]:
         ax.scatter(samples.x.values, samples.y.values, marker="^", s=60, facecolor="white", edgecolor="black",
                    linewidths=1.0, label="physical samples", zorder=5)

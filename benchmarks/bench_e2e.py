@@ -1,0 +1,254 @@
+"""End to end on this machine (issue #9): `crustflow process` on a simulated full-rate dive against the floor
+(reading the dive's arrays once), scaling with dive length and with workers, ingest against a plain copy,
+peak memory per worker, the Prefect + dask overhead per section, and the peers of the three kernels.
+
+    python -m benchmarks.bench_e2e [--minutes 60] [--repeats 3] [--work benchmarks/work]
+
+Every figure is the median of ``--repeats`` runs; ratios are of figures measured in this run.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+CRUISE = "BE"
+
+
+def _median(values) -> float:
+    return float(np.median(values))
+
+
+def _run(args: list[str], env: dict | None = None) -> float:
+    started = time.perf_counter()
+    done = subprocess.run(args, capture_output=True, text=True, env=env)
+    if done.returncode:
+        raise RuntimeError(f"{' '.join(map(str, args))} failed:\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}")
+    return time.perf_counter() - started
+
+
+def _cli(*args) -> list[str]:
+    return [sys.executable, "-m", "crustflow.cli", *map(str, args)]
+
+
+def _env() -> dict:
+    env = {k: v for k, v in os.environ.items() if k != "PREFECT_API_URL"}
+    env.update(PREFECT_SERVER_ANALYTICS_ENABLED="false", PREFECT_LOGGING_LEVEL="WARNING")
+    return env
+
+
+def _folder_bytes(folder: Path) -> int:
+    return sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
+
+
+def dive(work: Path, minutes: float, decimate: int, seed: int = 3) -> Path:
+    """A simulated full-rate (``decimate`` = 1) one-dive cruise, kept between runs."""
+    folder = work / f"{CRUISE}-{minutes:g}min-d{decimate}" / CRUISE
+    if not (folder / "cruise.toml").exists():
+        from crustflow.simulate import simulate_cruise
+
+        shutil.rmtree(folder.parent, ignore_errors=True)
+        simulate_cruise(folder.parent, CRUISE, dives=1, minutes=minutes, seed=seed, decimate=decimate, labels=True)
+    return folder
+
+
+def ingested(work: Path, folder: Path, name: str, model_from: Path | None = None) -> tuple[Path, float]:
+    """A fresh store of ``folder`` (seconds to ingest it), with a quick model."""
+    from crustflow.io.store import CruiseStore
+    from tests.builders import quick_model
+
+    store = work / name
+    shutil.rmtree(store, ignore_errors=True)
+    seconds = _run(_cli("ingest", folder, "--store", store))
+    if model_from is None:
+        quick_model(CruiseStore(store), f"{CRUISE}-D01", "quick", n=3000)
+    else:
+        shutil.copytree(model_from, store / "models" / "quick")
+    return store, seconds
+
+
+def _reset(store: Path) -> None:
+    for sub in ("records", "results"):
+        shutil.rmtree(store / sub, ignore_errors=True)
+
+
+def process_seconds(store: Path, repeats: int, *extra) -> tuple[float, list[dict]]:
+    """Median wall time of `crustflow process` from scratch, and the records of the last run."""
+    times = []
+    for _ in range(repeats):
+        _reset(store)
+        times.append(_run(_cli("process", "--store", store, "--model", "quick", *extra), _env()))
+    records = [json.loads(p.read_text()) for p in (store / "records").rglob("*.json")]
+    return _median(times), records
+
+
+def floor_seconds(store: Path, repeats: int) -> float:
+    """Reading every array of the dive's points and pings from the store once (what any processing must do)."""
+    from crustflow.io.store import CruiseStore
+
+    def read_all() -> None:
+        s = CruiseStore(store)
+        for d in s.dives():
+            for kind in ("points", "pings"):
+                for entry in s._entries(d, kind):
+                    part = s._open(entry["part"])
+                    for name in part.data_vars:
+                        np.asarray(part[name].values)
+
+    times = []
+    for _ in range(repeats):
+        started = time.perf_counter()
+        read_all()
+        times.append(time.perf_counter() - started)
+    return _median(times)
+
+
+def copy_seconds(folder: Path, work: Path, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        target = work / "copy"
+        shutil.rmtree(target, ignore_errors=True)
+        started = time.perf_counter()
+        shutil.copytree(folder, target)
+        os.sync()
+        times.append(time.perf_counter() - started)
+        shutil.rmtree(target, ignore_errors=True)
+    return _median(times)
+
+
+def overhead_per_section(work: Path, model: Path, repeats: int) -> dict:
+    """Nearly empty sections (a few points and pings each): the flow on dask against the same calls in one process."""
+    from tests.builders import build_cruise
+
+    root = work / "empty"
+    shutil.rmtree(root, ignore_errors=True)
+    folder = build_cruise(root, cruise="EM01", dives=("EM01-D01",), seconds=1200.0, points_per_tile=600)
+    store, _ = ingested(root, folder, "EM01.zarr", model_from=model)
+    from crustflow.io.store import CruiseStore
+
+    n = CruiseStore(store).sections("EM01-D01").sizes["section"] * 3
+    flow, _ = process_seconds(store, repeats)
+    sequential, _ = process_seconds(store, repeats, "--sequential")
+    return {"tasks": n, "flow_s": flow, "sequential_s": sequential, "per_task_s": (flow - sequential) / n}
+
+
+def peers(minutes: float, repeats: int, store: Path) -> dict:
+    """The three kernels against the way a script would do it, on the same data in this run."""
+    import pandas as pd
+
+    from benchmarks.bench_visual import main as visual
+    from benchmarks.eval_acoustic import csd_comparison
+    from crustflow.io.store import CruiseStore
+    from crustflow.simulate import Scene
+    from crustflow.simulate.cruise import simulate_points
+    from crustflow.simulate.vehicle import plan_track
+    from crustflow.visual import cell_features
+    from tests.naive import cell_feature_row
+
+    scene = Scene(seed=3)
+    track = plan_track(scene, 0, "auv", minutes, 1.5e9, np.random.default_rng(0))
+    tile = simulate_points(scene, track, track.time[0], track.time[-1])
+    arrays = (tile.x, tile.y, tile.z, tile.red, tile.green, tile.blue)
+    cell_features(*(a[:1000] for a in arrays))
+    ours = []
+    for _ in range(repeats):
+        started = time.perf_counter()
+        cells = cell_features(*arrays)
+        ours.append(time.perf_counter() - started)
+    frame = pd.DataFrame({"x": tile.x, "y": tile.y, "z": tile.z, "r": tile.red.astype(float), "g": tile.green.astype(float),
+                          "b": tile.blue.astype(float)})
+    frame["ix"] = np.floor(frame.x / 0.1).astype(int)
+    frame["iy"] = np.floor(frame.y / 0.1).astype(int)
+
+    def grouped():
+        groups = frame.groupby(["ix", "iy"])
+        sizes = groups.size()
+        big = sizes[sizes >= 50].index
+        kept = frame.set_index(["ix", "iy"]).loc[big].reset_index()
+        return kept.groupby(["ix", "iy"]).apply(
+            lambda g: pd.Series(cell_feature_row(g.x.values, g.y.values, g.z.values, g.r.values, g.g.values, g.b.values)),
+            include_groups=False)
+
+    started = time.perf_counter()
+    theirs = grouped()
+    pandas_s = time.perf_counter() - started
+    valid = cells.isel(cell=np.flatnonzero(cells.valid.values))
+    assert len(theirs) == valid.sizes["cell"]                   # the same cells, so the same work
+    v = visual(["--minutes", str(minutes), "--repeats", str(repeats)])
+    pings = CruiseStore(store).pings(f"{CRUISE}-D01")
+    csd = csd_comparison(pings.isel(ping=slice(0, min(2400, pings.sizes["ping"]))).load().amplitude.values, repeats)
+    return {"points": len(tile), "features_s": _median(ours), "pandas_s": pandas_s,
+            "features_vs_pandas": pandas_s / _median(ours), "inference_vs_sklearn": v["speedup"],
+            "csd_vs_scipy": csd["ratio"], "csd": csd}
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--minutes", type=float, default=60.0, help="dive length of the main run (the 1x of scaling)")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--decimate", type=int, default=1, help="1 = full rate")
+    parser.add_argument("--work", type=Path, default=Path("benchmarks/work"))
+    parser.add_argument("--model", type=Path, default=None, help="a model folder to use (default: fit a quick one)")
+    parser.add_argument("--peer-minutes", type=float, default=1.0, help="minutes of full-rate points for the peers")
+    args = parser.parse_args(argv)
+    work = args.work.resolve()
+    work.mkdir(parents=True, exist_ok=True)
+    out: dict = {"minutes": args.minutes, "decimate": args.decimate, "repeats": args.repeats, "cores": os.cpu_count()}
+
+    folder = dive(work, args.minutes, args.decimate)
+    raw = _folder_bytes(folder)
+    ingest_times = []
+    for i in range(args.repeats):
+        store, seconds = ingested(work, folder, "main.zarr", args.model if i == 0 else work / "model")
+        if i == 0:
+            shutil.rmtree(work / "model", ignore_errors=True)
+            shutil.copytree(store / "models" / "quick", work / "model")
+        ingest_times.append(seconds)
+    out["ingest"] = {"bytes": raw, "seconds": _median(ingest_times), "mb_s": raw / 1e6 / _median(ingest_times)}
+    copy = copy_seconds(folder, work, args.repeats)
+    out["ingest"].update(copy_seconds=copy, copy_mb_s=raw / 1e6 / copy, vs_copy=_median(ingest_times) / copy)
+
+    wall, records = process_seconds(store, args.repeats)
+    floor = floor_seconds(store, args.repeats)
+    section_s = {st: sum(r["seconds"] for r in records if r["stage"] == st) for st in ("visual", "acoustic", "fusion")}
+    out["process"] = {"seconds": wall, "realtime_factor": args.minutes * 60 / wall, "floor_seconds": floor,
+                      "vs_floor": wall / floor, "peak_rss_mib_per_worker": max(r["peak_rss_mib"] for r in records),
+                      "stage_seconds": section_s, "sections": len(records) // 3}
+    print(json.dumps(out["process"], indent=1))
+
+    one, _ = process_seconds(store, args.repeats, "--workers", "1")
+    two, _ = process_seconds(store, args.repeats, "--workers", "2")
+    out["workers"] = {"one_s": one, "two_s": two, "efficiency": one / (2 * two)}
+    scaling = []
+    for factor in (0.25, 0.5):                  # 1x, 2x of a quarter of the main dive; the main run is 4x
+        minutes = args.minutes * factor
+        f = dive(work, minutes, args.decimate)
+        s, _ = ingested(work, f, f"scale-{minutes:g}.zarr", work / "model")
+        seconds, recs = process_seconds(s, args.repeats)
+        scaling.append({"minutes": minutes, "seconds": seconds, "per_dive_hour_s": seconds * 60 / minutes,
+                        "section_work_s": sum(r["seconds"] for r in recs),
+                        "peak_rss_mib": max(r["peak_rss_mib"] for r in recs)})
+        shutil.rmtree(s, ignore_errors=True)
+    scaling.append({"minutes": args.minutes, "seconds": wall, "per_dive_hour_s": wall * 60 / args.minutes,
+                    "section_work_s": sum(r["seconds"] for r in records),
+                    "peak_rss_mib": out["process"]["peak_rss_mib_per_worker"]})
+    x = np.log([r["minutes"] for r in scaling])
+    y = np.log([r["seconds"] for r in scaling])
+    work_y = np.log([r["section_work_s"] for r in scaling])
+    out["scaling"] = {"runs": scaling, "loglog_slope": float(np.polyfit(x, y, 1)[0]),
+                      "loglog_slope_section_work": float(np.polyfit(x, work_y, 1)[0])}
+    out["overhead"] = overhead_per_section(work, work / "model", args.repeats)
+    out["peers"] = peers(args.peer_minutes, args.repeats, store)
+    print(json.dumps(out, indent=1, default=float))
+    return out
+
+
+if __name__ == "__main__":
+    main()
