@@ -143,7 +143,8 @@ def _visual(store: CruiseStore, dive: str, k: int, config: Config, model, inputs
     from .visual.cells import section_cells
     from .visual.training import classify_cells, percent_cover, write_section_cells
 
-    cells = classify_cells(section_cells(store, dive, k, config), model)
+    cells = classify_cells(section_cells(store, dive, k, config), model,
+                           probabilities=model.calibration_coef is not None)     # models from `train` are calibrated
     write_section_cells(store, cells, dive, k)
     return {"cells": int(cells.sizes["cell"]), "valid": int(cells.valid.sum()), "cover_pct": percent_cover(cells)}
 

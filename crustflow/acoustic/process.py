@@ -66,7 +66,7 @@ def range_acoustic(store: CruiseStore, dive: str, t0: float, t1: float, footprin
     pings = store.pings(dive, t0, t1)
     if pings is None or pings.sizes["ping"] == 0:
         return None
-    part = store.ping_parts(dive)[0]
+    part = store.ping_part(dive, t0)
     fs = float(part.attrs["sample_rate_hz"])
     pulse = part["pulse"].values if "pulse" in part else default_pulse(fs, float(part.attrs["pulse_frequency_hz"]),
                                                                       config.pulse_length_s)

@@ -208,9 +208,10 @@ def section_thickness(amplitude: np.ndarray, ping_time: np.ndarray, gimbal_roll_
         coords={"time": ("ping", ping_time, {"units": "s"})},
         attrs={"picker": picker, "v_res_m": v_res_m, **config.as_record()})
     pings.attrs["config"] = dict(pings.attrs["config"])
+    # the frames are kept for the figures: single precision halves what each section writes
     frames = xr.Dataset(
-        {"csd": (("row", "frame_ping"), frame), "signal_region": (("row", "frame_ping"), binary),
-         "spatial": (("depth", "trace"), spatial), "column_ping": ("trace", column_ping),
+        {"csd": (("row", "frame_ping"), frame.astype(np.float32)), "signal_region": (("row", "frame_ping"), binary),
+         "spatial": (("depth", "trace"), spatial.astype(np.float32)), "column_ping": ("trace", column_ping),
          "picked_row": ("trace", np.where(crust_cols, col_rows, -1) if len(column_ping) else np.empty(0, int))},
         coords={"depth_m": ("depth", depth_m), "trace_m": ("trace", np.arange(len(column_ping)) * config.trace_step_m)})
     return pings, frames

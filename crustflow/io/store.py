@@ -257,9 +257,13 @@ class CruiseStore:
         ds = self._concat(dive, "pings", "ping", t0, t1)
         return None if ds is None else ds.drop_vars("pulse", errors="ignore")
 
-    def ping_parts(self, dive: str) -> list[xr.Dataset]:
-        """Each ping file's part, with its attributes and pulse."""
-        return [self._open(e["part"]) for e in self._entries(dive, "pings")]
+    def ping_part(self, dive: str, t: float | None = None) -> xr.Dataset:
+        """The ping file's part holding time ``t`` (the first file when None), with its attributes and pulse."""
+        entries = self._entries(dive, "pings")
+        if not entries:
+            raise StoreError(f"{self.path}: dive {dive!r} has no ping files")
+        chosen = next((e for e in entries if t is not None and e["t_min"] <= t <= e["t_max"]), entries[0])
+        return self._open(chosen["part"])
 
     def labels_geojson(self, dive: str) -> dict | None:
         entries = self._entries(dive, "labels")
