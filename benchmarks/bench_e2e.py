@@ -176,9 +176,12 @@ def peers(minutes: float, repeats: int, store: Path) -> dict:
             lambda g: pd.Series(cell_feature_row(g.x.values, g.y.values, g.z.values, g.r.values, g.g.values, g.b.values)),
             include_groups=False)
 
-    started = time.perf_counter()
-    theirs = grouped()
-    pandas_s = time.perf_counter() - started
+    pandas_times = []
+    for _ in range(repeats):
+        started = time.perf_counter()
+        theirs = grouped()
+        pandas_times.append(time.perf_counter() - started)
+    pandas_s = _median(pandas_times)
     valid = cells.isel(cell=np.flatnonzero(cells.valid.values))
     assert len(theirs) == valid.sizes["cell"]                   # the same cells, so the same work
     v = visual(["--minutes", str(minutes), "--repeats", str(repeats)])
