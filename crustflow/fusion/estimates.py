@@ -92,7 +92,7 @@ def dive_maps(cells: xr.Dataset, config: Config) -> xr.Dataset:
         with np.errstate(invalid="ignore", divide="ignore"):
             mean = np.where(count > 0, total / count, np.nan).reshape(shape)
         out[name] = (("x", "y"), mean, dict(FUSED_ATTRS[name]))
-    crust = np.bincount(flat, weights=(cells.class_code.values == 0), minlength=shape[0] * shape[1])
+    crust = np.bincount(flat, weights=crust_cell, minlength=shape[0] * shape[1])
     out["cells"] = (("x", "y"), np.bincount(flat, weights=cells.class_code.values >= 0,
                                             minlength=shape[0] * shape[1]).reshape(shape).astype(np.int16),
                     {"long_name": "valid 0.1 m cells in the map cell"})
@@ -111,7 +111,7 @@ def write_dive_maps(store: CruiseStore, dive: str) -> xr.Dataset:
     config = store.config()
     cells, _ = dive_results(store, dive)
     maps = dive_maps(cells, config)
-    maps.attrs.update({"dive": dive, "crs": store.dive_meta(dive).get("crs") or (store.manifest()["cruise"] or {}).get("crs"),
+    maps.attrs.update({"dive": dive, "crs": store.dive_crs(dive),
                        "config_hash": config.config_hash(), "config": json.dumps(config.values())})
     store.write_result(maps, maps_group(dive))
     return maps

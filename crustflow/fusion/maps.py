@@ -143,11 +143,11 @@ def section_fusion(store, dive: str, section: int, config: Config) -> tuple[xr.D
                       config.section_halo_m)
     cell_vars = ["class_code"]
     ping_vars = ["hit_x", "hit_y", "hit_z", "footprint_class", "thickness_mm"]
-    cells = xr.concat([open_section_cells(store, dive, j)[cell_vars].load() for j in near], dim="cell")
-    pings = [open_section_pings(store, dive, j)[ping_vars].load() for j in near if has_pings(store, dive, j)]
-    pings = xr.concat(pings, dim="ping") if pings else None
-    own = open_section_cells(store, dive, section)[cell_vars].load()
-    own_pings = open_section_pings(store, dive, section)[ping_vars].load() if has_pings(store, dive, section) else None
+    near_cells = {j: open_section_cells(store, dive, j)[cell_vars].load() for j in near}
+    near_pings = {j: open_section_pings(store, dive, j)[ping_vars].load() for j in near if has_pings(store, dive, j)}
+    cells = xr.concat(list(near_cells.values()), dim="cell")
+    pings = xr.concat(list(near_pings.values()), dim="ping") if near_pings else None
+    own, own_pings = near_cells[section], near_pings.get(section)        # a section is its own neighbour
     record = {"dive": dive, "section": section, **config.as_record()}
     record["config"] = json.dumps(record["config"])
     if cells.sizes["cell"] == 0:

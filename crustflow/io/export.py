@@ -10,9 +10,10 @@ import numpy as np
 import xarray as xr
 
 from ..errors import CrustflowError
+from ..plotting import CLASS_NAMES as _NAMES
 from .store import CruiseStore
 
-CLASS_NAMES = {-1: "invalid", 0: "crust", 1: "nodules", 2: "sediment"}
+CLASS_NAMES = {-1: "invalid", **dict(enumerate(_NAMES))}
 
 
 def _write_csv(path: Path, header: list[str], columns: list[np.ndarray], formats: list[str]) -> Path:
@@ -59,7 +60,7 @@ def export_dive(store: CruiseStore, dive: str, out: str | Path) -> dict[str, Any
     cells, windows = dive_results(store, dive)
     n = store.sections(dive).sizes["section"]
     pings = [open_section_pings(store, dive, k).load() for k in range(n) if has_pings(store, dive, k)]
-    crs = store.dive_meta(dive).get("crs") or (store.manifest()["cruise"] or {}).get("crs")
+    crs = store.dive_crs(dive)
     if not crs:
         raise CrustflowError(f"{store.path}: dive {dive!r} has no CRS in dive.toml or cruise.toml")
     written = []

@@ -26,12 +26,11 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..config import Config
 from ..errors import InputError, StoreError
 from ..sections import section_table
 from .labels import read_labels
 from .meta import DiveMeta, check_id, read_cruise_toml, read_dive_toml
-from .nav import NAV_FIELDS, read_nav
+from .nav import read_nav
 from .pings import read_pings
 from .points import read_tile
 from .samples import read_samples

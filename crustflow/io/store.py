@@ -191,6 +191,10 @@ class CruiseStore:
     def dive_meta(self, dive: str) -> dict[str, Any]:
         return self._dive(dive)["meta"]
 
+    def dive_crs(self, dive: str) -> str | None:
+        """The dive's CRS (dive.toml), else the cruise's (cruise.toml)."""
+        return self.dive_meta(dive).get("crs") or (self._view().get("cruise") or {}).get("crs")
+
     def _entries(self, dive: str, kind: str) -> list[dict[str, Any]]:
         entries = [e for e in self._dive(dive)["files"].values() if e["kind"] == kind]
         return sorted(entries, key=lambda e: (e.get("t_min", 0.0), e["part"]))

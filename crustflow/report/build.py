@@ -9,7 +9,6 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
-import xarray as xr
 
 from .. import __version__
 from ..errors import CrustflowError
@@ -160,8 +159,7 @@ def build_report(store: CruiseStore, out: str | Path, *, progress: Callable[[str
     """Write ``out/report.html`` and ``out/figures/*.png`` (300 dpi, each usable on its own)."""
     from ..acoustic.process import open_section_pings
     from ..fusion.estimates import cruise_summary, dive_results, maps_group
-    from ..pipeline import fusion_group, has_pings, processed_dives, read_record
-    from ..visual.training import load_model
+    from ..pipeline import fusion_group, has_pings, processed_dives
     from . import figures
 
     progress = progress or (lambda message: None)
@@ -233,7 +231,7 @@ def build_report(store: CruiseStore, out: str | Path, *, progress: Callable[[str
     for label, dive, k, path in gallery:
         parts.append(_figure(path, out, f"{dive} section {k}, {label}: top view with ping footprints, classes, "
                                         "thickness, acoustic frame, and cover and mass along the trace."))
-    parts.append(classifier_card(store, dives, read_record, load_model))
+    parts.append(classifier_card(store, dives))
     parts.append(provenance(store, manifest, config, now))
     page = (f'<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>crustflow report {html.escape(str(cruise_id))}'
             f"</title><style>{CSS}</style></head><body>{''.join(parts)}<script>{CHECK_SCRIPT}</script></body></html>")
@@ -245,8 +243,11 @@ def build_report(store: CruiseStore, out: str | Path, *, progress: Callable[[str
     return target
 
 
-def classifier_card(store: CruiseStore, dives: list[str], read_record, load_model) -> str:
+def classifier_card(store: CruiseStore, dives: list[str]) -> str:
     """Features, kernel, scores, confusion matrix, training dives and id of the model(s) used."""
+    from ..pipeline import read_record
+    from ..visual.training import load_model
+
     used = sorted({(read_record(store, d, "visual", k) or {}).get("model") or ""
                    for d in dives for k in range(store.sections(d).sizes["section"])} - {""})
     parts = ["<h2>Classifier</h2>"]

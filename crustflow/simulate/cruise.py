@@ -12,7 +12,7 @@ import numpy as np
 from .. import geometry
 from ..io.labels import Labels
 from ..io.nav import Nav
-from ..io.pings import PingFile, default_pulse
+from ..io.pings import PingFile
 from ..io.points import PointTile
 from ..io.writers import (write_cruise_toml, write_dive_toml, write_las, write_labels, write_nav_csv, write_pings_nc,
                           write_ply, write_samples_csv)

@@ -18,7 +18,7 @@ def training_figures(store: CruiseStore, model: SvmModel, folder: str | Path) ->
     folder = Path(folder)
     m = model.metadata
     paths = [figures.confusion_matrices(m["before"]["cv"], m["scores"]["cv"], folder / "confusion.png",
-                                        labels=("zeta-9, default parameters (CV)", f"selected model (CV)"))]
+                                        labels=("zeta-9, default parameters (CV)", "selected model (CV)"))]
     cells, labels = labelled_cells(store, m["training_dive"])
     paths.append(figures.feature_distributions(cells, labels, folder / "feature_distributions.png"))
     paths.append(figures.feature_set_search(m["feature_search"], folder / "feature_search.png"))

@@ -12,7 +12,7 @@ from ..errors import CrustflowError
 from ..io.labels import INVALID
 from ..io.meta import check_id
 from ..io.store import CruiseStore
-from .cells import dive_cells, dive_track, label_cells, section_cells
+from .cells import dive_cells, label_cells
 from .classifier import SvmModel, fit_svm, scores
 from .features import FEATURES, feature_matrix
 from .selection import make_split, select

@@ -10,7 +10,7 @@ from crustflow.io.labels import read_labels
 from crustflow.io.meta import read_cruise_toml, read_dive_toml
 from crustflow.io.nav import read_nav
 from crustflow.io.pings import read_pings
-from crustflow.io.points import GPS_ADJUSTED_TO_UNIX_S, read_las, read_ply, read_tile
+from crustflow.io.points import read_las, read_ply, read_tile
 from crustflow.io.samples import read_samples
 from crustflow.io.writers import write_dive_toml, write_las, write_nav_csv, write_pings_nc, write_ply
 from tests.builders import CRS, make_nav, make_pings, make_tile

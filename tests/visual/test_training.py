@@ -10,8 +10,8 @@ from crustflow.io.ingest import ingest
 from crustflow.io.store import CruiseStore
 from crustflow.simulate import simulate_cruise
 from crustflow.visual.cells import dive_cells, label_cells
-from crustflow.visual.classifier import SvmModel, fit_svm
-from crustflow.visual.features import FEATURES, ZETA9, feature_matrix
+from crustflow.visual.classifier import fit_svm
+from crustflow.visual.features import ZETA9, feature_matrix
 from crustflow.visual.selection import make_split, select
 from crustflow.pipeline import process_section, process_store
 from crustflow.visual.training import (classify_cells, list_models, load_model, open_section_cells, percent_cover,
