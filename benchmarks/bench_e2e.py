@@ -61,7 +61,7 @@ def dive(work: Path, minutes: float, decimate: int, seed: int = 3) -> Path:
 
 def ingested(work: Path, folder: Path, name: str, model_from: Path | None = None) -> tuple[Path, float]:
     """A fresh store of ``folder`` (seconds to ingest it), with a quick model."""
-    from crustflow.io.store import CruiseStore
+    from crustflow.store import CruiseStore
     from tests.builders import quick_model
 
     store = work / name
@@ -91,13 +91,13 @@ def process_seconds(store: Path, repeats: int, *extra) -> tuple[float, list[dict
 
 def floor_seconds(store: Path, repeats: int) -> float:
     """Reading every array of the dive's points and pings from the store once (what any processing must do)."""
-    from crustflow.io.store import CruiseStore
+    from crustflow.store import CruiseStore
 
     def read_all() -> None:
         s = CruiseStore(store)
         for d in s.dives():
             for kind in ("points", "pings"):
-                for entry in s._entries(d, kind):
+                for entry in s.entries(d, kind):
                     part = s._open(entry["part"])
                     for name in part.data_vars:
                         np.asarray(part[name].values)
@@ -131,7 +131,7 @@ def overhead_per_section(work: Path, model: Path, repeats: int) -> dict:
     shutil.rmtree(root, ignore_errors=True)
     folder = build_cruise(root, cruise="EM01", dives=("EM01-D01",), seconds=1200.0, points_per_tile=600)
     store, _ = ingested(root, folder, "EM01.zarr", model_from=model)
-    from crustflow.io.store import CruiseStore
+    from crustflow.store import CruiseStore
 
     n = CruiseStore(store).sections("EM01-D01").sizes["section"] * 3
     flow, _ = process_seconds(store, repeats)
@@ -145,7 +145,7 @@ def peers(minutes: float, repeats: int, store: Path) -> dict:
 
     from benchmarks.bench_visual import main as visual
     from benchmarks.eval_acoustic import csd_comparison
-    from crustflow.io.store import CruiseStore
+    from crustflow.store import CruiseStore
     from crustflow.simulate import Scene
     from crustflow.simulate.cruise import simulate_points
     from crustflow.simulate.vehicle import plan_track

@@ -78,9 +78,9 @@ def csd_comparison(amplitude: np.ndarray, repeats: int = 1) -> dict:
 
 
 def main(argv=None) -> dict:
-    from crustflow.acoustic.process import dive_acoustic
-    from crustflow.io.ingest import ingest
-    from crustflow.io.store import CruiseStore
+    from crustflow.stages.acoustic import dive_acoustic
+    from crustflow.stages.ingest import ingest
+    from crustflow.store import CruiseStore
     from crustflow.simulate import Acoustics, simulate_cruise
 
     parser = argparse.ArgumentParser(description=__doc__)

@@ -10,8 +10,8 @@ import numpy as np
 
 
 def main(argv=None) -> dict:
-    from crustflow.fusion.estimates import cruise_summary
-    from crustflow.io.store import CruiseStore
+    from crustflow.products.summary import cruise_summary
+    from crustflow.store import CruiseStore
     from crustflow.simulate.truth import read_truth_table
 
     parser = argparse.ArgumentParser(description=__doc__)
@@ -21,7 +21,7 @@ def main(argv=None) -> dict:
     store = CruiseStore(args.store)
     config = store.config()
     facts = cruise_summary(store)
-    from crustflow.visual.training import open_section_cells
+    from crustflow.stages.visual import open_section_cells
 
     surveyed = set()
     for dive in store.dives():

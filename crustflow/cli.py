@@ -84,7 +84,7 @@ def ingest(incoming: Path = typer.Argument(..., help="A cruise folder, or a fold
            wait: float = typer.Option(0.0, help="Seconds to wait for another ingest holding the store's lock."),
            as_json: bool = typer.Option(False, "--json", help="Print the report as JSON.")) -> None:
     """Ingest new and corrected ship files into the cruise store (safe to rerun, safe to kill)."""
-    from .io.ingest import ingest as run_ingest
+    from .stages.ingest import ingest as run_ingest
 
     def progress(event: str, dive: str, name: str, detail: str) -> None:
         if not as_json:
@@ -120,8 +120,8 @@ def _stage_cell(counts) -> str:
 def status(store: Path = typer.Option(Path("stores/cruise.zarr"), "--store", help="The cruise store."),
            as_json: bool = typer.Option(False, "--json", help="Print the same facts as JSON.")) -> None:
     """Per dive: files ingested / pending / quarantined, pings, points, time span, track length, sections."""
-    from .io.store import CruiseStore
-    from .status import store_status
+    from .store import CruiseStore
+    from .products.status import store_status
 
     facts = _call(lambda: store_status(CruiseStore(store)))
     if _printed_json(facts, as_json):
@@ -161,15 +161,15 @@ def train(store: Path = typer.Option(..., "--store", help="The cruise store."),
           scheduler: str = typer.Option("processes", help="Dask scheduler: processes, threads, or a tcp:// address."),
           figures: Optional[Path] = typer.Option(None, help="Folder for the figures (default: STORE/figures/models/NAME).")) -> None:
     """Select features and hyper-parameters, train the SVM on dive A, score it, store it as a model."""
-    from .io.store import CruiseStore
-    from .visual.report import training_figures
-    from .visual.training import train_model
+    from .products.training_figures import training_figures
+    from .stages.training import train_model
+    from .store import CruiseStore, layout
 
     try:
         cruise_store = CruiseStore(store)
         model = train_model(cruise_store, dive, cv_dive=cv_dive, cv_store=CruiseStore(cv_store) if cv_store else None, name=name, search=search, seed=seed, scheduler=scheduler,
                             progress=lambda message: console.print(f"  {message}", highlight=False))
-        folder = figures or cruise_store.path / "figures" / "models" / model.metadata["name"]
+        folder = figures or layout.model_figures(cruise_store.path, model.metadata["name"])
         paths = training_figures(cruise_store, model, folder)
     except CrustflowError as exc:
         _fail(exc)
@@ -192,8 +192,8 @@ def train(store: Path = typer.Option(..., "--store", help="The cruise store."),
 def models(store: Path = typer.Option(..., "--store", help="The cruise store."),
            as_json: bool = typer.Option(False, "--json", help="Print as JSON.")) -> None:
     """List the stored classifiers, newest first, with their scores."""
-    from .io.store import CruiseStore
-    from .visual.training import list_models
+    from .store import CruiseStore
+    from .stages.training import list_models
 
     rows = _call(lambda: list_models(CruiseStore(store)))
     if _printed_json(rows, as_json):
@@ -224,14 +224,15 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
     """Per section: cells and classes (visual), thickness per ping (acoustic), thickness, cover and mass
     maps (fusion); then the dives' 0.5 m maps and the cruise summary. Runs the Prefect flow `process` on
     dask; sections already done with the same inputs, config and model are skipped."""
-    from .io.store import CruiseStore
-    from .pipeline import process_store, resolve_model
+    from .store import CruiseStore
+    from .products.summary import process_cruise
+    from .stages.training import resolve_model
 
     cruise_store = _call(CruiseStore, store)
     _call(resolve_model, cruise_store, model)                      # fail fast, before any cluster starts
     with _section_progress(cruise_store, dive or None) as advance:
         if sequential:
-            result = _call(process_store, cruise_store, dive or None, model=model, rerun_failed=rerun_failed,
+            result = _call(process_cruise, cruise_store, dive or None, model=model, rerun_failed=rerun_failed,
                            progress=advance)
         else:
             _quiet_prefect()
@@ -269,7 +270,8 @@ def _section_progress(store, dives):
 
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-    from .pipeline import STAGES, plan
+    from .pipeline import plan
+    from .store.layout import STAGES
 
     @contextmanager
     def bar():
@@ -317,8 +319,8 @@ def frames(store: Path = typer.Option(..., "--store", help="The cruise store (af
     """Draw a section's acoustic frames: the CSD frame and signal region (Fig. 3-13), the spatial frame
     with the picked interface and the thickness profile (Fig. 3-15)."""
     from .acoustic.figures import frame_steps, spatial_frame
-    from .acoustic.process import open_section_pings
-    from .io.store import CruiseStore
+    from .stages.acoustic import open_section_pings
+    from .store import CruiseStore
 
     try:
         cruise_store = CruiseStore(store)
@@ -341,8 +343,8 @@ def summary(store: Path = typer.Option(..., "--store", help="The cruise store (a
             dive: Optional[list[str]] = typer.Option(None, "--dive", help="Dive(s) (default: all)."),
             as_json: bool = typer.Option(False, "--json", help="Print as JSON.")) -> None:
     """Per-transect and cruise estimates (thesis Tables 4.4 and 4.3) with the uncertainty budget."""
-    from .fusion.estimates import cruise_summary
-    from .io.store import CruiseStore
+    from .products.summary import cruise_summary
+    from .store import CruiseStore
 
     facts = _call(lambda: cruise_summary(CruiseStore(store), dive or None))
     if _printed_json(facts, as_json):
@@ -383,7 +385,7 @@ def report(store: Path = typer.Option(..., "--store", help="The cruise store (af
            out: Path = typer.Option(..., "--out", help="Folder for report.html and its figures/.")) -> None:
     """The survey report: maps, Tables 4.3 and 4.4, sampling, sample validation, a section gallery, the
     classifier and the provenance, as one HTML file that opens from disk, with its figures."""
-    from .io.store import CruiseStore
+    from .store import CruiseStore
     from .report import build_report
 
     path = _call(build_report, _call(CruiseStore, store), out,
@@ -438,8 +440,8 @@ def export(store: Path = typer.Option(..., "--store", help="The cruise store (af
            as_json: bool = typer.Option(False, "--json", help="Print what was written as JSON.")) -> None:
     """pings.csv, cells.csv, windows.csv, and GeoTIFFs in the dive CRS: class at 0.1 m; cover, thickness and
     mass per unit area at 0.5 m."""
-    from .io.export import export_dive
-    from .io.store import CruiseStore
+    from .products.export import export_dive
+    from .store import CruiseStore
 
     cruise_store = _call(CruiseStore, store)
     written = [_call(export_dive, cruise_store, d, out if len(dive) == 1 else out / d) for d in dive]

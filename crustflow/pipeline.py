@@ -22,73 +22,24 @@ from __future__ import annotations
 
 import hashlib
 import json
+import resource
 import time
 import traceback
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
-import xarray as xr
+import dask
 
 from . import __version__
-from .config import Config
 from .errors import CrustflowError
-from .io.store import CruiseStore, atomic_write_text
-
-STAGES = ("visual", "acoustic", "fusion")
-
-
-# --- records ------------------------------------------------------------------
-def record_path(store: CruiseStore, dive: str, stage: str, section: int) -> Path:
-    return store.path / "records" / dive / stage / f"s{section:05d}.json"
-
-
-def read_record(store: CruiseStore, dive: str, stage: str, section: int) -> dict[str, Any] | None:
-    path = record_path(store, dive, stage, section)
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        return None
-    except (OSError, json.JSONDecodeError):          # unreadable: as if never written
-        return None
-
-
-def _write_record(store: CruiseStore, dive: str, stage: str, section: int, record: dict[str, Any]) -> None:
-    atomic_write_text(record_path(store, dive, stage, section), json.dumps(record, indent=1, sort_keys=True))
-
-
-def section_states(store: CruiseStore, dive: str) -> list[dict[str, Any]]:
-    """Per section: the status of each stage (pending, done or failed with its error)."""
-    n = store.sections(dive).sizes["section"]
-    rows = []
-    for k in range(n):
-        row: dict[str, Any] = {"section": k}
-        for stage in STAGES:
-            rec = read_record(store, dive, stage, k)
-            row[stage] = "pending" if rec is None else rec["status"]
-            if rec and rec["status"] == "failed":
-                row.setdefault("errors", {})[stage] = rec["error"]
-        rows.append(row)
-    return rows
+from .sections import neighbours, overlapping, piece_range
+from .stages import acoustic, fusion, visual
+from .stages.training import load_model, model_id, resolve_model
+from .store import CruiseStore, read_record, write_record
+from .store.layout import STAGES
 
 
 # --- inputs and keys ----------------------------------------------------------
-def neighbours(sections: xr.Dataset, s0: float, s1: float, halo_m: float) -> list[int]:
-    """Sections whose along-track range comes within ``halo_m`` of [s0, s1]."""
-    start, end = sections.s_start_m.values, sections.s_end_m.values
-    return np.flatnonzero((end >= s0 - halo_m) & (start <= s1 + halo_m)).tolist()
-
-
-def _section_span(sections: xr.Dataset, k: int) -> tuple[float, float, float, float]:
-    t0, t1 = float(sections.t_start[k]), float(sections.t_end[k])
-    return t0, t1, float(sections.s_start_m[k]), float(sections.s_end_m[k])
-
-
-def _parts(store: CruiseStore, dive: str, kind: str, t0: float | None = None, t1: float | None = None) -> list[str]:
-    return sorted(e["part"] for e in store._entries(dive, kind)
-                  if t0 is None or (e.get("t_max", np.inf) >= t0 and e.get("t_min", -np.inf) <= t1))
-
-
 def _upstream(store: CruiseStore, dive: str, stage: str, sections: list[int]) -> dict[str, str]:
     keys = {}
     for j in sections:
@@ -100,35 +51,30 @@ def _upstream(store: CruiseStore, dive: str, stage: str, sections: list[int]) ->
     return keys
 
 
-def model_id(model) -> str:
-    return f"{model.metadata.get('name', '')}@{model.metadata.get('created', '')}"
-
-
 def stage_inputs(store: CruiseStore, dive: str, section: int, stage: str, model_ref: str | None = None) -> dict[str, Any]:
     """What the stage of a section is computed from (its key hashes this)."""
     config = store.config()
     sections = store.sections(dive)
-    t0, t1, s0, s1 = _section_span(sections, section)
+    t0, t1 = float(sections.t_start[section]), float(sections.t_end[section])
+    s0, s1 = float(sections.s_start_m[section]), float(sections.s_end_m[section])
     common = {"stage": stage, "config_hash": config.config_hash(), "crustflow": __version__,
-              "nav": _parts(store, dive, "nav"), "section": [t0, t1, s0, s1]}
+              "nav": store.parts(dive, "nav"), "section": [t0, t1, s0, s1]}
     if stage == "visual":
         m = config.section_margin_s
-        return {**common, "points": _parts(store, dive, "points", t0 - m, t1 + m), "model": model_ref}
+        return {**common, "points": store.parts(dive, "points", t0 - m, t1 + m), "model": model_ref}
     if stage == "acoustic":
-        from .acoustic.process import _overlapping, frame_table
-
-        frames = frame_table(store, dive, config)
-        idx = _overlapping(frames.t_start, frames.t_end, t0, t1 if section < len(sections.section) - 1 else np.inf)
+        frames = acoustic.frame_table(store, dive, config)
+        idx = overlapping(frames.t_start, frames.t_end, *piece_range(sections.t_start.values, sections.t_end.values, section))
         if len(idx):
             f0, f1 = float(frames.t_start[idx[0]]), float(frames.t_end[idx[-1]])
             fs0, fs1 = float(frames.s_start_m[idx[0]]), float(frames.s_end_m[idx[-1]])
         else:
             f0, f1, fs0, fs1 = t0, t1, s0, s1
-        near = neighbours(sections, fs0, fs1, config.section_halo_m)
-        return {**common, "meta": _parts(store, dive, "meta"), "pings": _parts(store, dive, "pings", f0, f1),
+        near = neighbours(sections.s_start_m.values, sections.s_end_m.values, fs0, fs1, config.section_halo_m)
+        return {**common, "meta": store.parts(dive, "meta"), "pings": store.parts(dive, "pings", f0, f1),
                 "visual": _upstream(store, dive, "visual", near)}
     if stage == "fusion":
-        near = neighbours(sections, s0, s1, config.section_halo_m)
+        near = fusion.section_neighbours(store, dive, section, config)
         return {**common, "visual": _upstream(store, dive, "visual", near),
                 "acoustic": _upstream(store, dive, "acoustic", near)}
     raise CrustflowError(f"unknown stage {stage!r}; stages are {STAGES}")
@@ -138,57 +84,7 @@ def _key(inputs: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()[:20]
 
 
-# --- the stages -----------------------------------------------------------------
-def _visual(store: CruiseStore, dive: str, k: int, config: Config, model, inputs: dict) -> dict[str, Any]:
-    from .visual.cells import section_cells
-    from .visual.training import classify_cells, percent_cover, write_section_cells
-
-    cells = classify_cells(section_cells(store, dive, k, config), model,
-                           probabilities=model.calibration_coef is not None)     # models from `train` are calibrated
-    write_section_cells(store, cells, dive, k)
-    return {"cells": int(cells.sizes["cell"]), "valid": int(cells.valid.sum()), "cover_pct": percent_cover(cells)}
-
-
-def _acoustic(store: CruiseStore, dive: str, k: int, config: Config, model, inputs: dict) -> dict[str, Any]:
-    from .acoustic.process import results_group, section_acoustic, visual_classifier
-
-    if not store.dive_meta(dive).get("lever_arm_m"):
-        return {"pings": 0, "with_thickness": 0, "note": "no acoustic probe in dive.toml"}
-    classes = visual_classifier(store, dive, [int(j) for j in inputs["visual"]])
-    out = section_acoustic(store, dive, k, classes, config=config)
-    if out is None:
-        return {"pings": 0, "with_thickness": 0}
-    pings, frames = out
-    store.write_result(pings, results_group(dive, k, "pings"))
-    store.write_result(frames, results_group(dive, k, "frames"))
-    t = pings.thickness_mm.values
-    return {"pings": int(pings.sizes["ping"]), "with_thickness": int(np.isfinite(t).sum()),
-            "thickness_mm_mean": float(np.nanmean(t)) if np.isfinite(t).any() else None,
-            "flagged": int((pings.dropped | pings.saturated | pings.empty).sum())}
-
-
-def _fusion(store: CruiseStore, dive: str, k: int, config: Config, model, inputs: dict) -> dict[str, Any]:
-    from .fusion.maps import section_fusion
-
-    cells, windows = section_fusion(store, dive, k, config)
-    store.write_result(cells, fusion_group(dive, k, "cells"))
-    store.write_result(windows, fusion_group(dive, k, "windows"))
-    crust = cells.class_code.values == 0
-    return {"cells": int(cells.sizes["cell"]), "windows": int(windows.sizes["ping"]),
-            "crust_cells": int(crust.sum()),
-            "cover_pct_mean": float(np.nanmean(windows.cover_pct.values)) if windows.sizes["ping"] else None}
-
-
-RUNNERS: dict[str, Callable] = {"visual": _visual, "acoustic": _acoustic, "fusion": _fusion}
-
-
-def fusion_group(dive: str, section: int, what: str) -> str:
-    return f"results/{dive}/fusion/s{section:05d}/{what}"
-
-
-def has_pings(store: CruiseStore, dive: str, section: int) -> bool:
-    rec = read_record(store, dive, "acoustic", section)
-    return bool(rec and rec["status"] == "done" and rec["summary"]["pings"] > 0)
+RUNNERS: dict[str, Callable] = {"visual": visual.run, "acoustic": acoustic.run, "fusion": fusion.run}
 
 
 def current_key(store: CruiseStore, dive: str, section: int, stage: str, model_ref: str | None = None) -> str | None:
@@ -201,8 +97,6 @@ def current_key(store: CruiseStore, dive: str, section: int, stage: str, model_r
 
 def peak_rss_mib() -> float:
     """Peak resident memory of this process so far (a dask worker's, when run as a task)."""
-    import resource
-
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
@@ -214,8 +108,6 @@ def process_section(store: CruiseStore | str | Path, dive: str, section: int, st
     a failed neighbour, a bug) is recorded with its reason and returned, not raised, so that the
     other sections go on; errors of the filesystem (``OSError``) are raised, for retries.
     """
-    import dask
-
     # a section's arrays are read by this process alone: inside a dask worker, computing xarray's lazy
     # arrays would otherwise go back to the cluster as tasks of their own, and the waiting task would
     # leave its thread to another section (oversubscribing the worker's cores and memory)
@@ -232,11 +124,7 @@ def _process_section(store: CruiseStore | str | Path, dive: str, section: int, s
     base = {"dive": dive, "section": section, "stage": stage, "crustflow": __version__}
     try:
         config = store.config()
-        loaded = None
-        if stage == "visual":
-            from .visual.training import load_model
-
-            loaded = load_model(store, model)
+        loaded = load_model(store, model) if stage == "visual" else None
         inputs = stage_inputs(store, dive, section, stage, model_id(loaded) if loaded is not None else None)
         key = _key(inputs)
         old = read_record(store, dive, stage, section)
@@ -248,70 +136,23 @@ def _process_section(store: CruiseStore | str | Path, dive: str, section: int, s
     except Exception as exc:  # recorded, so that one bad section does not stop the cruise
         record = {**base, "status": "failed", "key": None, "error": f"{type(exc).__name__}: {exc}",
                   "traceback": traceback.format_exc(), "finished_at": time.time(), "seconds": time.time() - started}
-        _write_record(store, dive, stage, section, record)
+        write_record(store, dive, stage, section, record)
         return record
     record = {**base, "status": "done", "key": key, "inputs": inputs, "config_hash": inputs["config_hash"],
               "model": inputs.get("model"), "summary": summary, "finished_at": time.time(),
               "seconds": time.time() - started, "peak_rss_mib": peak_rss_mib()}
-    _write_record(store, dive, stage, section, record)
+    write_record(store, dive, stage, section, record)
     return record
 
 
-# --- the whole chain, one section after another --------------------------------
+# --- the whole chain, one wave per stage -----------------------------------------
 def plan(store: CruiseStore, dives: list[str] | None = None) -> list[tuple[str, int]]:
     """Every (dive, section) of ``dives`` (default: all dives)."""
-    out = []
-    for dive in dives or store.dives():
-        out += [(dive, k) for k in range(store.sections(dive).sizes["section"])]
-    return out
-
-
-def resolve_model(store: CruiseStore, model: str | None) -> str:
-    """The model every section of a run uses (the newest when none is named), as a path."""
-    from .visual.training import list_models, load_model
-
-    if model is None:
-        models = list_models(store)
-        if not models:
-            raise CrustflowError(f"{store.path}: no trained model; run `crustflow train` first")
-        return models[0]["path"]
-    load_model(store, model)                        # fails clearly on a bad name
-    candidate = Path(model)
-    return str(candidate if (candidate / "zarr.json").exists() else store.path / "models" / model)
-
-
-def processed_dives(store: CruiseStore) -> list[str]:
-    """Dives whose every section has its fusion stage done."""
-    def done(dive: str) -> bool:
-        n = store.sections(dive).sizes["section"]
-        return all((read_record(store, dive, "fusion", k) or {}).get("status") == "done" for k in range(n))
-
-    return [d for d in store.dives() if store._entries(d, "nav") and done(d)]
-
-
-def prepare_results(store: CruiseStore, dives: list[str]) -> None:
-    """Create the parent groups of every result before parallel writers add their own."""
-    import zarr
-
-    for dive in dives:
-        for stage in STAGES:
-            zarr.open_group(str(store.path), mode="a", zarr_format=3).require_group(f"results/{dive}/{stage}")
-
-
-def finish(store: CruiseStore, dives: list[str] | None = None) -> dict[str, Any]:
-    """After every section: the dives' 0.5 m maps and the cruise summary, written to the store."""
-    from .fusion.estimates import cruise_summary, write_dive_maps
-
-    dives = dives or store.dives()
-    for dive in dives:
-        write_dive_maps(store, dive)
-    facts = cruise_summary(store, processed_dives(store))
-    atomic_write_text(store.path / "results" / "summary.json", json.dumps(facts, indent=1, default=float))
-    return facts
+    return [(dive, k) for dive in dives or store.dives() for k in range(store.n_sections(dive))]
 
 
 def sequential(store: CruiseStore) -> Callable:
-    """Run a stage's sections one after another in this process (what ``process_store`` does by default;
+    """Run a stage's sections one after another in this process (what ``run_waves`` does by default;
     the Prefect flow passes a function that maps them over a dask cluster instead)."""
     def run(stage: str, work: list[tuple[str, int]], model_path: str):
         for dive, k in work:
@@ -320,29 +161,20 @@ def sequential(store: CruiseStore) -> Callable:
     return run
 
 
-def process_store(store: CruiseStore, dives: list[str] | None = None, *, model: str | None = None,
-                  rerun_failed: bool = True, progress: Callable[[dict[str, Any]], None] | None = None,
-                  run_stage: Callable | None = None) -> dict[str, Any]:
-    """Every stage of every section (a wave per stage), then the maps and the summary.
+def run_waves(store: CruiseStore, dives: list[str] | None = None, *, model: str | None = None,
+              rerun_failed: bool = True, progress: Callable[[dict[str, Any]], None] | None = None,
+              run_stage: Callable | None = None) -> dict[str, Any]:
+    """Every stage of every section (a wave per stage), then, when none failed, the dives' 0.5 m maps.
 
     ``run_stage(stage, [(dive, section), ...], model_path)`` yields each section's record as it finishes
     (default: :func:`sequential`); ``progress`` gets every record. With ``rerun_failed=False`` sections whose
-    last run failed are left as they are. Returns counts per outcome, the failures and the summary (None
-    while any section has failed). One run at a time per store (the process lock).
+    last run failed are left as they are. Returns counts per outcome, the failures and the number of
+    sections. The caller holds the store's process lock (``crustflow.products.summary.process_cruise``).
     """
-    from .io.store import StoreLock
-
-    with StoreLock(store.path, what="process"):
-        return _process_store(store, dives, model, rerun_failed, progress, run_stage)
-
-
-def _process_store(store, dives, model, rerun_failed, progress, run_stage) -> dict[str, Any]:
-    from .visual.training import load_model
-
     dives = dives or store.dives()
     model_path = resolve_model(store, model)
     model_ref = model_id(load_model(store, model_path))
-    prepare_results(store, dives)
+    store.prepare_results(dives)
     work = plan(store, dives)
     run_stage = run_stage or sequential(store)
     counts = {"done": 0, "skipped": 0, "failed": 0}
@@ -363,8 +195,10 @@ def _process_store(store, dives, model, rerun_failed, progress, run_stage) -> di
             _count(record, counts, failures)
             if progress:
                 progress(record)
-    summary = finish(store, dives) if not failures else None
-    return {"counts": counts, "failures": failures, "sections": len(work), "summary": summary}
+    if not failures:
+        for dive in dives:
+            fusion.write_dive_maps(store, dive)
+    return {"counts": counts, "failures": failures, "sections": len(work)}
 
 
 def _count(record: dict[str, Any], counts: dict[str, int], failures: list) -> None:

@@ -3,9 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-CLASS_NAMES = ("crust", "nodules", "sediment")
-# thesis figures: crust red, nodules green, sediment blue; invalid cells light grey
-CLASS_COLOURS = {0: "#d62728", 1: "#2ca02c", 2: "#1f77b4", -1: "#dddddd"}
+from .classes import CLASS_COLOURS, CLASS_NAMES  # noqa: F401  (the figures' class conventions)
 
 
 def pyplot():

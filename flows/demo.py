@@ -6,8 +6,8 @@ from pathlib import Path
 
 from prefect import flow
 
-from crustflow.io.export import export_dive
-from crustflow.io.store import CruiseStore
+from crustflow.products.export import export_dive
+from crustflow.store import CruiseStore
 from crustflow.simulate import simulate_cruise
 
 from .ingest import ingest

@@ -8,7 +8,9 @@ from typing import Any, Optional
 
 from prefect import flow, task
 
-from crustflow.io.ingest import ingest as ingest_folder
+from crustflow.stages.ingest import ingest as ingest_folder
+
+from .process import process, run_process
 
 
 @task(name="ingest-folder", retries=3, retry_delay_seconds=[2, 10, 30])
@@ -38,8 +40,6 @@ def watch(incoming: str, store: str, every_s: float, *, process_ready: bool = Tr
     """
     from prefect import serve
 
-    from .process import process
-
     serve(ingest.to_deployment(name="ingest-every", interval=datetime.timedelta(seconds=every_s),
                                parameters={"incoming": incoming, "store": store, "process_ready": process_ready}),
           process.to_deployment(name="process-on-demand"), print_starting_message=False)
@@ -49,8 +49,6 @@ def watch_without_server(incoming: str, store: str, every_s: float, *, process_r
                          ticks: Optional[int] = None, say=print) -> None:
     """The same loop without a Prefect server: ingest, process what became ready, sleep, again."""
     import time
-
-    from .process import run_process
 
     tick = 0
     while ticks is None or tick < ticks:

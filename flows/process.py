@@ -2,7 +2,9 @@
 Prefect task per section and stage on a dask cluster, then the dives' maps and the cruise summary.
 
 Wiring only: the work is ``crustflow.pipeline.process_section``; tasks get a store path, a dive and a
-section number, never arrays; each task's result is the section's record.
+section number, never arrays; each task's result is the section's record. The task runner is chosen when
+a run starts (its ``scheduler`` parameter, else ``CRUSTFLOW_DASK_SCHEDULER`` in the run's environment,
+else a local cluster), never at import.
 """
 from __future__ import annotations
 
@@ -13,8 +15,8 @@ from typing import Any, Callable, Optional
 from prefect import flow
 from prefect.futures import as_completed
 
-from crustflow import pipeline
-from crustflow.io.store import CruiseStore
+from crustflow.products.summary import process_cruise
+from crustflow.store import CruiseStore
 
 from . import listeners
 from .tasks import section_task
@@ -29,62 +31,72 @@ def _on_dask(store: str) -> Callable:
     return run
 
 
-def task_runner(scheduler: Optional[str] = None, workers: Optional[int] = None):
+def task_runner(scheduler: Optional[str] = None, workers: Optional[int] = None,
+                worker_env: Optional[dict[str, str]] = None):
     """An existing cluster at ``scheduler`` (tcp://HOST:PORT), else a LocalCluster sized to this machine:
-    one single-threaded worker process per core, the memory shared out between them."""
+    one single-threaded worker process per core, the memory shared out between them; its workers get
+    ``worker_env`` on top of this process's environment."""
     from prefect_dask import DaskTaskRunner
 
-    scheduler = scheduler or os.environ.get("CRUSTFLOW_DASK_SCHEDULER")
     if scheduler:
         return DaskTaskRunner(address=scheduler)
     n = workers or os.cpu_count() or 1
     return DaskTaskRunner(cluster_kwargs={"n_workers": n, "threads_per_worker": 1, "processes": True,
-                                          "dashboard_address": ":0", "host": "127.0.0.1"})
+                                          "dashboard_address": ":0", "host": "127.0.0.1", "env": worker_env or {}})
 
 
-# served or deployed, the flow runs on CRUSTFLOW_DASK_SCHEDULER if set, else on a local cluster
-@flow(name="process", task_runner=task_runner())
+@flow(name="process-sections")
+def process_sections(store: str, dives: Optional[list[str]], model: Optional[str], rerun_failed: bool) -> dict[str, Any]:
+    """Every section on the flow's dask task runner, then the maps and the summary."""
+    return process_cruise(CruiseStore(store), dives or None, model=model, rerun_failed=rerun_failed,
+                          progress=listeners.notify, run_stage=_on_dask(store))
+
+
+@flow(name="process")
 def process(store: str, dives: Optional[list[str]] = None, model: Optional[str] = None,
-            rerun_failed: bool = True) -> dict[str, Any]:
-    """Process a cruise store; sections already done with the same inputs are skipped."""
-    return pipeline.process_store(CruiseStore(store), dives or None, model=model, rerun_failed=rerun_failed,
-                                  progress=listeners.notify, run_stage=_on_dask(store))
+            rerun_failed: bool = True, scheduler: Optional[str] = None) -> dict[str, Any]:
+    """Process a cruise store; sections already done with the same inputs are skipped. Served or deployed,
+    it runs on ``scheduler``, else on ``CRUSTFLOW_DASK_SCHEDULER`` of its environment, else a local cluster."""
+    runner = task_runner(scheduler or os.environ.get("CRUSTFLOW_DASK_SCHEDULER"))
+    return process_sections.with_options(task_runner=runner)(store, dives, model, rerun_failed)
 
 
 def run_process(store: str, dives: Optional[list[str]] = None, *, model: Optional[str] = None,
                 scheduler: Optional[str] = None, workers: Optional[int] = None, rerun_failed: bool = True,
                 progress: Optional[Callable[[dict[str, Any]], None]] = None) -> dict[str, Any]:
-    """Run the ``process`` flow on the chosen cluster, with ``progress`` called for every section record."""
+    """Run the sections flow on the chosen cluster, with ``progress`` called for every section record."""
     if progress:
         listeners.LISTENERS.append(progress)
     try:
-        with _one_server():
-            return process.with_options(task_runner=task_runner(scheduler, workers))(
-                str(store), dives, model, rerun_failed)
+        with _one_server() as api_env:
+            runner = task_runner(scheduler, workers, worker_env=api_env)
+            return process_sections.with_options(task_runner=runner)(str(store), dives, model, rerun_failed)
     finally:
         if progress:
             listeners.LISTENERS.remove(progress)
 
 
+# Prefect's default (20 s) is too short for a loaded 2-core machine; a run that cannot start its server fails
+SERVER_START_TIMEOUT_S = 120
+
+
 @contextlib.contextmanager
 def _one_server():
-    """Without ``PREFECT_API_URL``, one temporary Prefect server for the run, announced to the workers the
-    run starts (they inherit the environment), so that they report their task runs to it instead of each
-    starting a temporary server of its own. Workers of an existing cluster need ``PREFECT_API_URL`` set
-    where they start, to a server they can reach (deploy/README.md)."""
+    """Without ``PREFECT_API_URL``, one temporary Prefect server for the run; yields the environment the
+    workers of a local cluster get (the server's address), so that they report their task runs to it
+    instead of each starting a temporary server of its own. Workers of an existing cluster need
+    ``PREFECT_API_URL`` set where they start, to a server they can reach (deploy/README.md)."""
     if os.environ.get("PREFECT_API_URL"):
-        yield
+        yield {}
         return
     from prefect.server.api.server import SubprocessASGIServer
     from prefect.settings import PREFECT_API_URL, PREFECT_LOGGING_TO_API_ENABLED, temporary_settings
 
     server = SubprocessASGIServer()
-    server.start()
-    os.environ["PREFECT_API_URL"] = server.api_url
+    server.start(timeout=SERVER_START_TIMEOUT_S)
     try:
         # the server goes with the run: its logs would be sent after it stopped
         with temporary_settings(updates={PREFECT_API_URL: server.api_url, PREFECT_LOGGING_TO_API_ENABLED: False}):
-            yield
+            yield {"PREFECT_API_URL": server.api_url, "PREFECT_LOGGING_TO_API_ENABLED": "false"}
     finally:
-        os.environ.pop("PREFECT_API_URL", None)
         server.stop()

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from prefect import flow
 
-from crustflow.io.store import CruiseStore
+from crustflow.store import CruiseStore
 from crustflow.report import build_report
 
 

@@ -5,8 +5,8 @@ from typing import Optional
 
 from prefect import flow
 
-from crustflow.io.store import CruiseStore
-from crustflow.visual.training import train_model
+from crustflow.stages.training import train_model
+from crustflow.store import CruiseStore
 
 
 @flow(name="train")

@@ -93,11 +93,11 @@ def quick_model(store, dive: str, name: str, *, n: int = 1500, seed: int = 0) ->
     saved in the store's models/ and returned as its path."""
     from crustflow.visual.classifier import fit_svm
     from crustflow.visual.features import ZETA9, feature_matrix
-    from crustflow.visual.training import labelled_cells
+    from crustflow.stages.visual import labelled_cells
 
     cells, labels = labelled_cells(store, dive)
     x = feature_matrix(cells, ZETA9)
     ok = np.flatnonzero(cells.valid.values & (labels >= 0) & np.isfinite(x).all(1))
     pick = np.random.default_rng(seed).choice(ok, min(n, len(ok)), replace=False)
     model = fit_svm(x[pick], labels[pick], ZETA9, kernel="poly", C=2.0, metadata={"name": name})
-    return model.save(store.path / "models" / name)
+    return model.save(store.model_path(name))

@@ -3,8 +3,8 @@ import shutil
 
 import pytest
 
-from crustflow.io.ingest import ingest
-from crustflow.io.store import CruiseStore
+from crustflow.stages.ingest import ingest
+from crustflow.store import CruiseStore
 from crustflow.simulate import simulate_cruise
 from tests.builders import quick_model
 

@@ -12,8 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from crustflow.fusion.estimates import dive_results
-from crustflow.io.ingest import ingest
+from crustflow.stages.fusion import dive_results
+from crustflow.stages.ingest import ingest
+from crustflow.store import layout
 from tests.builders import T0, age, build_cruise, make_nav, make_pings, make_tile
 from tests.conftest import fresh_store
 
@@ -43,7 +44,7 @@ def _wait(condition, timeout_s: float, what: str, poll_s: float = 0.5):
 
 
 def _done_records(store) -> list[Path]:
-    return [p for p in (store.path / "records").rglob("*.json") if json.loads(p.read_text())["status"] == "done"]
+    return [p for p in layout.records(store.path).rglob("*.json") if json.loads(p.read_text())["status"] == "done"]
 
 
 def _same_results(a, b) -> None:
@@ -56,8 +57,8 @@ def _same_results(a, b) -> None:
         ta, tb = np.argsort(win_a.time.values), np.argsort(win_b.time.values)
         for name in ("ping_thickness_mm", "cover_pct", "mass_kg_m2"):
             assert np.array_equal(win_a[name].values[ta], win_b[name].values[tb], equal_nan=True), (dive, name)
-    sa = json.loads((a.path / "results" / "summary.json").read_text())
-    sb = json.loads((b.path / "results" / "summary.json").read_text())
+    sa = json.loads(a.summary_path.read_text())
+    sb = json.loads(b.summary_path.read_text())
     assert sa["mass_t"] == sb["mass_t"] and sa["transects"] == sb["transects"]
 
 

@@ -9,13 +9,16 @@ import xarray as xr
 from typer.testing import CliRunner
 
 from crustflow import pipeline
+from crustflow.products.summary import process_cruise
+from crustflow.sections import neighbours
 from crustflow.cli import app
 from crustflow.errors import CrustflowError
-from crustflow.fusion.estimates import dive_maps, dive_results
+from crustflow.fusion.estimates import dive_maps
+from crustflow.stages.fusion import dive_results
 from crustflow.fusion.maps import fuse_cells
-from crustflow.io.ingest import ingest
+from crustflow.stages.ingest import ingest
 from crustflow.io.pings import read_pings
-from crustflow.io.store import CruiseStore
+from crustflow.store import CruiseStore, has_pings, layout, section_states
 from crustflow.io.writers import write_pings_nc
 from tests.builders import age
 from tests.conftest import SIM_CRUISE, fresh_store
@@ -39,7 +42,7 @@ _store = fresh_store
 @pytest.fixture(scope="module")
 def ten(sim_cruise, sim_model, tmp_path_factory):
     store, folder = _store(sim_cruise, tmp_path_factory.mktemp("ten"), "ten")
-    result = pipeline.process_store(store, model=str(sim_model))
+    result = process_cruise(store, model=str(sim_model))
     assert result["counts"] == {"done": 3 * result["sections"], "skipped": 0, "failed": 0}
     return store, folder
 
@@ -53,7 +56,7 @@ def _sorted_cells(store, dive):
 def test_results_do_not_depend_on_the_section_length(cruise, model_path, ten, tmp_path):
     a, _ = ten
     b, _ = _store(cruise, tmp_path, "seven", {"section_length_m": 7.0})
-    pipeline.process_store(b, model=str(model_path))
+    process_cruise(b, model=str(model_path))
     for dive in a.dives():
         assert b.sections(dive).sizes["section"] > a.sections(dive).sizes["section"] >= 3
         cells_a, win_a = _sorted_cells(a, dive)
@@ -65,8 +68,8 @@ def test_results_do_not_depend_on_the_section_length(cruise, model_path, ten, tm
         for name in ("ping_thickness_mm", "thickness_mm", "cover_pct", "mass_kg_m2", "footprint_class"):
             assert np.array_equal(win_a[name].values, win_b[name].values, equal_nan=True), (dive, name)
         assert np.isfinite(win_a.ping_thickness_mm.values).sum() > 500          # not vacuous: many measured pings
-    summary_a = json.loads((a.path / "results" / "summary.json").read_text())
-    summary_b = json.loads((b.path / "results" / "summary.json").read_text())
+    summary_a = json.loads(a.summary_path.read_text())
+    summary_b = json.loads(b.summary_path.read_text())
     for key in ("area_m2", "cover_pct", "thickness_mm", "mass_kg_m2"):
         assert summary_a[key]["mean"] == summary_b[key]["mean"]
     assert summary_a["mass_t"] == summary_b["mass_t"] and summary_a["config_hash"] != summary_b["config_hash"]
@@ -75,14 +78,14 @@ def test_results_do_not_depend_on_the_section_length(cruise, model_path, ten, tm
 def test_sections_with_their_halo_equal_one_fusion_of_the_whole_dive(ten):
     store, _ = ten
     config = store.config()
-    from crustflow.acoustic.process import open_section_pings
-    from crustflow.visual.training import open_section_cells
+    from crustflow.stages.acoustic import open_section_pings
+    from crustflow.stages.visual import open_section_cells
 
     for dive in store.dives():
         n = store.sections(dive).sizes["section"]
         cells = xr.concat([open_section_cells(store, dive, k)[["class_code"]].load() for k in range(n)], dim="cell")
         pings = xr.concat([open_section_pings(store, dive, k)[["hit_x", "hit_y", "thickness_mm"]].load()
-                           for k in range(n) if pipeline.has_pings(store, dive, k)], dim="ping")
+                           for k in range(n) if has_pings(store, dive, k)], dim="ping")
         grid, maps = fuse_cells(cells, pings, config)
         fused, _ = dive_results(store, dive)
         gi, gj = fused.ix.values - grid.i0, fused.iy.values - grid.j0
@@ -93,7 +96,7 @@ def test_sections_with_their_halo_equal_one_fusion_of_the_whole_dive(ten):
 
 def test_a_rerun_skips_everything_and_a_corrected_ping_file_redoes_only_its_sections(ten, model_path):
     store, folder = ten
-    again = pipeline.process_store(store, model=str(model_path))
+    again = process_cruise(store, model=str(model_path))
     assert again["counts"] == {"done": 0, "skipped": 3 * again["sections"], "failed": 0}
     dive = f"{CRUISE}-D01"
     path = folder / dive / "pings" / "pings_0001.nc"
@@ -107,12 +110,12 @@ def test_a_rerun_skips_everything_and_a_corrected_ping_file_redoes_only_its_sect
     hit = {k for k in range(sections.sizes["section"])
            if sections.t_start.values[k] <= t1 and sections.t_end.values[k] >= t0}
     records = []
-    result = pipeline.process_store(store, model=str(model_path), progress=records.append)
+    result = process_cruise(store, model=str(model_path), progress=records.append)
     computed = {(r["dive"], r["stage"], r["section"]) for r in records if not r.get("skipped")}
     assert {s for d, st, s in computed if st == "visual"} == set()
     assert {(d, s) for d, st, s in computed if st == "acoustic"} == {(dive, k) for k in hit}
     fusion = {(d, s) for d, st, s in computed if st == "fusion"}
-    halo = {(dive, j) for k in hit for j in pipeline.neighbours(sections, float(sections.s_start_m[k]),
+    halo = {(dive, j) for k in hit for j in neighbours(sections.s_start_m.values, sections.s_end_m.values, float(sections.s_start_m[k]),
                                                                  float(sections.s_end_m[k]), store.config().section_halo_m)}
     assert {(dive, k) for k in hit} <= fusion <= halo
     assert result["counts"]["failed"] == 0
@@ -123,8 +126,8 @@ def test_a_failing_section_is_recorded_and_the_others_go_on(ten, model_path, tmp
     shutil.copytree(source.path, tmp_path / "copy.zarr")
     store = CruiseStore(tmp_path / "copy.zarr")
     dive = f"{CRUISE}-D02"
-    for stage in pipeline.STAGES:                        # forget what was done, so that everything runs again
-        shutil.rmtree(store.path / "records" / dive / stage)
+    for stage in layout.STAGES:                        # forget what was done, so that everything runs again
+        shutil.rmtree(layout.records(store.path, dive, stage))
     real = pipeline.RUNNERS["acoustic"]
 
     def broken(store_, dive_, k, *args):
@@ -133,20 +136,20 @@ def test_a_failing_section_is_recorded_and_the_others_go_on(ten, model_path, tmp
         return real(store_, dive_, k, *args)
 
     monkeypatch.setitem(pipeline.RUNNERS, "acoustic", broken)
-    result = pipeline.process_store(store, model=str(model_path))
+    result = process_cruise(store, model=str(model_path))
     failed = {(f["stage"], f["section"]) for f in result["failures"]}
     assert ("acoustic", 1) in failed and not any(stage == "visual" for stage, _ in failed)
     assert result["summary"] is None
     assert all(f["dive"] == dive for f in result["failures"])
     n = store.sections(dive).sizes["section"]
     assert result["counts"]["done"] == 3 * n - len(failed)              # every other stage of every section ran
-    states = pipeline.section_states(store, dive)
+    states = section_states(store, dive)
     assert states[1]["acoustic"] == "failed" and "all zeros" in states[1]["errors"]["acoustic"]
     status = CliRunner().invoke(app, ["status", "--store", str(store.path)])
     assert "failed" in status.output and "all zeros" in status.output
     monkeypatch.setitem(pipeline.RUNNERS, "acoustic", real)
     records = []
-    fixed = pipeline.process_store(store, model=str(model_path), progress=records.append)
+    fixed = process_cruise(store, model=str(model_path), progress=records.append)
     assert {(r["stage"], r["section"]) for r in records if not r.get("skipped")} == failed
     assert fixed["counts"]["failed"] == 0
     a, _ = _sorted_cells(source, dive)

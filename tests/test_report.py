@@ -11,6 +11,7 @@ import pytest
 from typer.testing import CliRunner
 
 from crustflow import pipeline
+from crustflow.products.summary import process_cruise
 from crustflow.cli import app
 from tests.conftest import fresh_store
 
@@ -73,7 +74,7 @@ def _lookup(facts, key: str):
 def report(sim_cruise, sim_model, tmp_path_factory):
     root = tmp_path_factory.mktemp("report")
     store, _ = fresh_store(sim_cruise, root, "r")
-    pipeline.process_store(store, model=str(sim_model))
+    process_cruise(store, model=str(sim_model))
     result = CliRunner().invoke(app, ["report", "--store", str(store.path), "--out", str(root / "out")])
     assert result.exit_code == 0, result.output
     summary = CliRunner().invoke(app, ["summary", "--store", str(store.path), "--json"])

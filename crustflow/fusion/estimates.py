@@ -1,33 +1,16 @@
-"""Per-transect and cruise estimates from the stored visual and acoustic results (method.md §4-5)."""
+"""Per-transect and cruise estimates from fused cells and window series (method.md §4-5)."""
 from __future__ import annotations
 
-import json
 from typing import Any
 
 import numpy as np
 import xarray as xr
 
+from ..classes import CLASS_NAMES, CRUST
 from ..config import Config
 from ..errors import CrustflowError
-from ..io.store import CruiseStore
 from .maps import FUSED_ATTRS
 from .uncertainty import error_budget, sample_estimate
-
-
-def dive_results(store: CruiseStore, dive: str) -> tuple[xr.Dataset, xr.Dataset]:
-    """The fused cells and the window series of every section of a dive (after ``crustflow process``)."""
-    from ..pipeline import fusion_group, read_record
-
-    n = store.sections(dive).sizes["section"]
-    missing = [k for k in range(n) if (read_record(store, dive, "fusion", k) or {}).get("status") != "done"]
-    if missing:
-        raise CrustflowError(f"{store.path}: dive {dive!r} is not fully processed ({len(missing)} of {n} sections "
-                             f"lack their fusion stage, first {missing[0]}); run `crustflow process`")
-    cells = xr.concat([store.open_result(fusion_group(dive, k, "cells")).load() for k in range(n)], dim="cell",
-                      combine_attrs="drop_conflicts")
-    windows = xr.concat([store.open_result(fusion_group(dive, k, "windows")).load() for k in range(n)], dim="ping",
-                        combine_attrs="drop_conflicts")
-    return cells, windows
 
 
 def _sd(values: np.ndarray) -> float:
@@ -40,10 +23,9 @@ def _mean(values: np.ndarray) -> float:
     return float(np.mean(values)) if len(values) else float("nan")
 
 
-def dive_estimate(store: CruiseStore, dive: str, config: Config | None = None) -> dict[str, Any]:
-    """Thesis Table 4.4 row of one transect, and the window series at every ping footprint."""
-    config = config or store.config()
-    cells, windows = dive_results(store, dive)
+def transect_estimate(dive: str, cells: xr.Dataset, windows: xr.Dataset, length_m: float,
+                      config: Config) -> dict[str, Any]:
+    """Thesis Table 4.4 row of one transect from its fused cells and window series, and those series."""
     size = config.cell_size_m
     codes = cells.class_code.values
     valid = codes >= 0
@@ -52,7 +34,7 @@ def dive_estimate(store: CruiseStore, dive: str, config: Config | None = None) -
     cover_series, mass_series = windows.cover_pct.values, windows.mass_kg_m2.values
     area = float(valid.sum() * size * size)
     mass_mean = _mean(mass_series)
-    row = {"dive": dive, "length_m": float(store.manifest()["dives"][dive]["files"]["nav.csv"]["track_length_m"]),
+    row = {"dive": dive, "length_m": float(length_m),
            "area_m2": area, "thickness_mm_mean": _mean(thickness), "thickness_mm_sd": _sd(thickness),
            "cover_pct_mean": _mean(cover_series), "cover_pct_sd": _sd(cover_series),
            "mass_kg_m2_mean": mass_mean, "mass_kg_m2_sd": _sd(mass_series),
@@ -82,7 +64,7 @@ def dive_maps(cells: xr.Dataset, config: Config) -> xr.Dataset:
     shape = (int(bi.max()) - i0 + 1, int(bj.max()) - j0 + 1)
     flat = (bi - i0) * shape[1] + (bj - j0)
     out = {}
-    crust_cell = cells.class_code.values == 0
+    crust_cell = cells.class_code.values == CRUST
     for name in ("thickness_mm", "cover_pct", "mass_kg_m2"):
         v = cells[name].values
         # thickness is that of the crust in the block: its non-crust cells hold 0 (method §4), not a thickness
@@ -101,20 +83,6 @@ def dive_maps(cells: xr.Dataset, config: Config) -> xr.Dataset:
     return xr.Dataset(out, coords={"x": ("x", (np.arange(shape[0]) + i0 + 0.5) * step, {"units": "m"}),
                                    "y": ("y", (np.arange(shape[1]) + j0 + 0.5) * step, {"units": "m"})},
                       attrs={"map_cell_size_m": step})
-
-
-def maps_group(dive: str) -> str:
-    return f"results/{dive}/maps"
-
-
-def write_dive_maps(store: CruiseStore, dive: str) -> xr.Dataset:
-    config = store.config()
-    cells, _ = dive_results(store, dive)
-    maps = dive_maps(cells, config)
-    maps.attrs.update({"dive": dive, "crs": store.dive_crs(dive),
-                       "config_hash": config.config_hash(), "config": json.dumps(config.values())})
-    store.write_result(maps, maps_group(dive))
-    return maps
 
 
 def validate_samples(samples: xr.Dataset, ping_x: np.ndarray, ping_y: np.ndarray, thickness_mm: np.ndarray,
@@ -142,15 +110,12 @@ def validate_samples(samples: xr.Dataset, ping_x: np.ndarray, ping_y: np.ndarray
     return rows
 
 
-def cruise_summary(store: CruiseStore, dives: list[str] | None = None) -> dict[str, Any]:
-    """Per-transect rows, the cruise estimate with its uncertainty budget (linear and rss), cell and ping
-    counts, the sample-based estimate and the validation against each sample.
+def cruise_estimate(per_dive: list[dict[str, Any]], samples: xr.Dataset | None, config: Config) -> dict[str, Any]:
+    """Per-transect rows (``transect_estimate`` of each dive), the cruise estimate with its uncertainty budget
+    (linear and rss), cell and ping counts, the sample-based estimate and the validation against each sample.
 
     The cruise area counts each cell once, also where transects cross.
     """
-    config = store.config()
-    names = dives or store.dives()
-    per_dive = [dive_estimate(store, d, config) for d in names]
     cells = set().union(*(e["valid_cells"] for e in per_dive))
     area = len(cells) * config.cell_size_m ** 2
     cover = np.concatenate([e["cover_series"] for e in per_dive])
@@ -182,12 +147,10 @@ def cruise_summary(store: CruiseStore, dives: list[str] | None = None) -> dict[s
                          "uncertainty": mass_mean * linear["mass_kg_m2"]["relative_pct"] / 100}
     out["mass_t"] = {"value": mass_mean * area / 1000.0, "uncertainty": mass_mean * area / 1000.0 * linear["total_t"]["relative_pct"] / 100}
     codes = np.concatenate([e["grid_codes"] for e in per_dive])
-    out["cells"] = {"total": int(len(codes)), "crust": int((codes == 0).sum()), "nodules": int((codes == 1).sum()),
-                    "sediment": int((codes == 2).sum()), "invalid": int((codes < 0).sum())}
+    out["cells"] = {"total": int(len(codes)), **{name: int((codes == code).sum()) for code, name in enumerate(CLASS_NAMES)},
+                    "invalid": int((codes < 0).sum())}
     out["pings"] = {k: int(sum(e["ping_counts"][k] for e in per_dive)) for k in ("total", "on_crust", "with_thickness")}
-    samples = store.samples()
     if samples is not None and samples.sizes["sample"] >= 2:
-        samples = samples.load()
         out["samples_estimate"] = sample_estimate(samples.thickness_mm.values, cover_b, area, config=config)
         px = np.concatenate([e["ping_x"] for e in per_dive])
         py = np.concatenate([e["ping_y"] for e in per_dive])

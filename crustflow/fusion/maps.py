@@ -5,7 +5,6 @@ are convolutions of cell grids with a disc, or with the cone 1 - d/d_th.
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,7 +13,7 @@ from scipy import ndimage
 
 from ..config import Config
 from ..errors import CrustflowError
-from ..visual.features import cell_index
+from ..grid import cell_index
 
 
 @dataclass
@@ -128,52 +127,49 @@ FUSED_ATTRS = {"thickness_mm": {"units": "mm", "long_name": "crust thickness (ex
                "mass_kg_m2": {"units": "kg m-2", "long_name": "mass per unit area within d_th (eq. 3.19)"}}
 
 
-def section_fusion(store, dive: str, section: int, config: Config) -> tuple[xr.Dataset, xr.Dataset]:
-    """Fused cells of one section and the moving window at each of its pings.
+PING_VARS = ("hit_x", "hit_y", "hit_z", "footprint_class", "thickness_mm")
 
-    The grid holds the cells and pings of every section within ``section_halo_m`` (at least d_th), so
-    each window sees all of its cells and the values equal those of a fusion of the whole dive.
+
+def fuse_section(cells: xr.Dataset, pings: xr.Dataset | None, own: xr.Dataset, own_pings: xr.Dataset | None,
+                 config: Config) -> tuple[xr.Dataset, xr.Dataset]:
+    """Fused cells of one section (``own``) and the moving window at each of its pings (``own_pings``).
+
+    ``cells`` and ``pings`` hold those of every section within ``section_halo_m`` (at least d_th), so each
+    window sees all of its cells and the values equal those of a fusion of the whole dive.
     """
-    from ..acoustic.process import open_section_pings
-    from ..pipeline import has_pings, neighbours
-    from ..visual.training import open_section_cells
-
-    sections = store.sections(dive)
-    near = neighbours(sections, float(sections.s_start_m[section]), float(sections.s_end_m[section]),
-                      config.section_halo_m)
-    cell_vars = ["class_code"]
-    ping_vars = ["hit_x", "hit_y", "hit_z", "footprint_class", "thickness_mm"]
-    near_cells = {j: open_section_cells(store, dive, j)[cell_vars].load() for j in near}
-    near_pings = {j: open_section_pings(store, dive, j)[ping_vars].load() for j in near if has_pings(store, dive, j)}
-    cells = xr.concat(list(near_cells.values()), dim="cell")
-    pings = xr.concat(list(near_pings.values()), dim="ping") if near_pings else None
-    own, own_pings = near_cells[section], near_pings.get(section)        # a section is its own neighbour
-    record = {"dive": dive, "section": section, **config.as_record()}
-    record["config"] = json.dumps(record["config"])
+    n_own_pings = 0 if own_pings is None else own_pings.sizes["ping"]
     if cells.sizes["cell"] == 0:
         values = {name: np.full(own.sizes["cell"], np.nan) for name in FUSED_ATTRS}
-        window_values = {name: np.full(0 if own_pings is None else own_pings.sizes["ping"], np.nan) for name in FUSED_ATTRS}
+        window_values = {name: np.full(n_own_pings, np.nan) for name in FUSED_ATTRS}
     else:
         grid, maps = fuse_cells(cells, pings, config)
         values = sample_grid(grid, maps, own.ix.values, own.iy.values)
         window_values = {name: np.empty(0) for name in FUSED_ATTRS}
         if own_pings is not None:
-            hx, hy = own_pings.hit_x.values, own_pings.hit_y.values
-            ok = np.isfinite(hx)
-            px, py = np.zeros(len(hx), np.int64), np.zeros(len(hx), np.int64)
-            px[ok], py[ok] = cell_index(hx[ok], hy[ok], config.cell_size_m)
-            sampled = sample_grid(grid, maps, px, py)
-            window_values = {name: np.where(ok, v, np.nan) for name, v in sampled.items()}
+            window_values = _sample_at_pings(grid, maps, own_pings, config)
     fused_cells = own.assign({name: ("cell", values[name], FUSED_ATTRS[name]) for name in FUSED_ATTRS})
-    fused_cells.attrs = dict(record)
-    if own_pings is None:
+    return fused_cells, _windows(own_pings, window_values)
+
+
+def _sample_at_pings(grid: CellGrid, maps: dict[str, np.ndarray], pings: xr.Dataset, config: Config) -> dict[str, np.ndarray]:
+    """The fused values at each ping's footprint cell (NaN for pings without a footprint)."""
+    hx, hy = pings.hit_x.values, pings.hit_y.values
+    ok = np.isfinite(hx)
+    px, py = np.zeros(len(hx), np.int64), np.zeros(len(hx), np.int64)
+    px[ok], py[ok] = cell_index(hx[ok], hy[ok], config.cell_size_m)
+    return {name: np.where(ok, v, np.nan) for name, v in sample_grid(grid, maps, px, py).items()}
+
+
+def _windows(pings: xr.Dataset | None, values: dict[str, np.ndarray]) -> xr.Dataset:
+    """The window series: the pings' own fields (thickness renamed ``ping_thickness_mm``) and the fused values."""
+    if pings is None:
         windows = xr.Dataset({name: ("ping", np.empty(0), FUSED_ATTRS[name]) for name in FUSED_ATTRS},
                              coords={"time": ("ping", np.empty(0))})
-        for name in ping_vars:
-            windows[name if name != "thickness_mm" else "ping_thickness_mm"] = ("ping", np.empty(0, np.int8 if name == "footprint_class" else float))
-    else:
-        windows = own_pings.rename({"thickness_mm": "ping_thickness_mm"}).assign(
-            {name: ("ping", window_values[name], FUSED_ATTRS[name]) for name in FUSED_ATTRS})
-        windows["ping_thickness_mm"].attrs = {"units": "mm", "long_name": "thickness measured by this ping"}
-    windows.attrs = dict(record)
-    return fused_cells, windows
+        for name in PING_VARS:
+            windows[name if name != "thickness_mm" else "ping_thickness_mm"] = (
+                "ping", np.empty(0, np.int8 if name == "footprint_class" else float))
+        return windows
+    windows = pings.rename({"thickness_mm": "ping_thickness_mm"}).assign(
+        {name: ("ping", values[name], FUSED_ATTRS[name]) for name in FUSED_ATTRS})
+    windows["ping_thickness_mm"].attrs = {"units": "mm", "long_name": "thickness measured by this ping"}
+    return windows

@@ -7,10 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..classes import CLASS_CODES, CLASS_NAMES, UNLABELLED
 from ..errors import InputError
-
-CLASS_CODES = {"crust": 0, "nodules": 1, "sediment": 2}
-INVALID, UNLABELLED = -1, -2
 
 
 @dataclass
@@ -21,9 +19,8 @@ class Labels:
     classes: np.ndarray  # (polygon,) int8 codes of CLASS_CODES
 
     def to_geojson(self) -> dict:
-        names = {v: k for k, v in CLASS_CODES.items()}
         return {"type": "FeatureCollection", "features": [
-            {"type": "Feature", "properties": {"class": names[int(c)]},
+            {"type": "Feature", "properties": {"class": CLASS_NAMES[int(c)]},
              "geometry": {"type": "Polygon", "coordinates": [ring.tolist() for ring in rings]}}
             for rings, c in zip(self.polygons, self.classes)]}
 

@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import InputError
+from .meta import project_lonlat
 
 HEADER_ROWS = 1  # file line of data row i is i + HEADER_ROWS + 1
 
@@ -60,8 +61,6 @@ def numeric_column(frame: pd.DataFrame, path: Path, column: str, *, required: bo
 
 def xy_columns(frame: pd.DataFrame, path: Path, crs) -> tuple[np.ndarray, np.ndarray]:
     """x/y in the CRS, from x/y or from lat/lon (WGS84 degrees)."""
-    from .meta import project_lonlat
-
     if {"x", "y"} <= set(frame.columns):
         return numeric_column(frame, path, "x"), numeric_column(frame, path, "y")
     if {"lat", "lon"} <= set(frame.columns):

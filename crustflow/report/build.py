@@ -4,15 +4,23 @@ from __future__ import annotations
 import datetime
 import html
 import json
-import os
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+import xarray as xr
 
 from .. import __version__
+from ..classes import CLASS_NAMES
+from ..config import Config
 from ..errors import CrustflowError
-from ..io.store import CruiseStore
+from ..products.summary import cruise_summary, write_summary
+from ..stages.acoustic import open_section_pings
+from ..stages.fusion import dive_results, open_fused
+from ..stages.training import load_model
+from ..store import CruiseStore, atomic_write_text, has_pings, is_done, processed_dives, read_record
+from . import figures
 
 CSS = """
 body { font-family: -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; margin: 2em auto; max-width: 1150px;
@@ -135,13 +143,11 @@ def samples_table(s: dict[str, Any], radius_m: float) -> str:
 
 def representative_sections(store: CruiseStore, dives: list[str]) -> list[tuple[str, str, int]]:
     """(label, dive, section): the section with most crust, the one closest to half crust, and one without."""
-    from ..pipeline import read_record
-
     rows = []
     for dive in dives:
-        for k in range(store.sections(dive).sizes["section"]):
+        for k in range(store.n_sections(dive)):
             rec = read_record(store, dive, "fusion", k)
-            if rec and rec["status"] == "done" and rec["summary"]["cells"] > 50:
+            if is_done(rec) and rec["summary"]["cells"] > 50:
                 rows.append((rec["summary"]["crust_cells"] / rec["summary"]["cells"], dive, k))
     if not rows:
         return []
@@ -155,101 +161,130 @@ def representative_sections(store: CruiseStore, dives: list[str]) -> list[tuple[
     return out
 
 
-def build_report(store: CruiseStore, out: str | Path, *, progress: Callable[[str], None] | None = None) -> Path:
-    """Write ``out/report.html`` and ``out/figures/*.png`` (300 dpi, each usable on its own)."""
-    from ..acoustic.process import open_section_pings
-    from ..fusion.estimates import cruise_summary, dive_results, maps_group
-    from ..pipeline import fusion_group, has_pings, processed_dives
-    from . import figures
+@dataclass
+class ReportData:
+    """What the report shows, read from the store once."""
 
+    dives: list[str]
+    config: Config
+    summary: dict[str, Any]
+    manifest: dict[str, Any]
+    maps: dict[str, xr.Dataset]
+    samples: xr.Dataset | None
+    windows: dict[str, xr.Dataset]
+    created: str = field(default_factory=lambda: datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))
+
+
+@dataclass
+class ReportFigures:
+    overview: list[tuple[str, Path]]
+    transects: Path
+    samples: Path | None
+    gallery: list[tuple[str, str, int, Path]]
+
+
+MAP_NAMES = ("cover_pct", "thickness_mm", "mass_kg_m2")
+
+
+def build_report(store: CruiseStore, out: str | Path, *, progress: Callable[[str], None] | None = None) -> Path:
+    """Write ``out/report.html``, ``out/figures/*.png`` (300 dpi, each usable on its own) and a copy of the
+    summary the tables show (``out/summary.json``)."""
     progress = progress or (lambda message: None)
     out = Path(out)
-    fig_dir = out / "figures"
-    fig_dir.mkdir(parents=True, exist_ok=True)
+    data = read_report_data(store)
+    drawn = draw_figures(store, data, out / "figures", progress)
+    target = out / "report.html"
+    atomic_write_text(target, render_page(store, data, drawn, out))
+    write_summary(data.summary, out / "summary.json")
+    return target
+
+
+def read_report_data(store: CruiseStore) -> ReportData:
+    """The summary, maps, samples and window series of every fully processed dive."""
     dives = processed_dives(store)
     if not dives:
         raise CrustflowError(f"{store.path}: no dive is fully processed yet; run `crustflow process` first")
-    config = store.config()
-    summary = cruise_summary(store, dives)
-    manifest = store.manifest()
-    crs = (manifest.get("cruise") or {}).get("crs") or ""
-    maps = {d: store.open_result(maps_group(d)).load() for d in dives}
     samples = store.samples()
-    samples = samples.load() if samples is not None else None
-    parts: list[str] = []
-    progress("overview maps")
-    overview = [figures.overview_map(maps, name, samples, crs, fig_dir / f"overview_{name}.png")
-                for name in ("cover_pct", "thickness_mm", "mass_kg_m2")]
-    progress("transects and simulated sampling")
-    transect_fig = figures.transects_and_sampling(summary, fig_dir / "transects_sampling.png")
-    windows = {d: dive_results(store, d)[1] for d in dives}
-    px = np.concatenate([w.hit_x.values for w in windows.values()])
-    py = np.concatenate([w.hit_y.values for w in windows.values()])
-    pt = np.concatenate([w.ping_thickness_mm.values for w in windows.values()])
-    progress("sample validation")
-    sample_fig = figures.sample_profiles(summary.get("samples", []), px, py, pt, config.sample_radius_m,
-                                         fig_dir / "samples.png")
-    gallery = []
-    for label, dive, k in representative_sections(store, dives):
-        progress(f"section {dive} s{k} ({label})")
-        sections = store.sections(dive)
-        points = store.points(dive, float(sections.t_start[k]), float(sections.t_end[k]))
-        points = None if points is None else points[["x", "y", "red", "green", "blue"]].load()
-        cells = store.open_result(fusion_group(dive, k, "cells")).load()
-        win = store.open_result(fusion_group(dive, k, "windows")).load()
-        frames = open_section_pings(store, dive, k, "frames").load() if has_pings(store, dive, k) else None
-        crust = float((cells.class_code.values == 0).sum() / max(1, (cells.class_code.values >= 0).sum()) * 100)
-        path = figures.section_panel(points, cells, win, frames, f"{dive} section {k}: {label} ({crust:.0f} % crust cells)",
-                                     fig_dir / f"section_{dive}_s{k:05d}.png")
-        gallery.append((label, dive, k, path))
+    return ReportData(dives=dives, config=store.config(), summary=cruise_summary(store, dives),
+                      manifest=store.manifest(), maps={d: store.open_maps(d).load() for d in dives},
+                      samples=samples.load() if samples is not None else None,
+                      windows={d: dive_results(store, d)[1] for d in dives})
 
-    # --- the page -------------------------------------------------------------------
-    now = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
-    cruise_id = (manifest.get("cruise") or {}).get("id") or store.path.stem
-    parts.append(f"<h1>Crust survey report: {html.escape(str(cruise_id))}</h1>")
-    parts.append(f'<p class="small">{len(dives)} transects, {_fmt(summary["area_m2"]["mean"])} m² mapped, written {now} by '
-                 f"crustflow {__version__} from <code>{html.escape(str(store.path))}</code>.</p>")
-    parts.append('<p id="figure-check" class="small" data-images="" data-broken="">figures not checked yet</p>')
-    parts.append("<h2>Cruise estimate (thesis Table 4.3)</h2>" + cruise_table(summary))
-    parts.append("<h2>Transects (thesis Table 4.4)</h2>" + transect_table(summary))
-    parts.append("<h2>Maps</h2><p>Each transect on the 0.5 m grid (the mean of the 0.1 m cells); where transects "
-                 "cross, the later one is drawn on top. Triangles: physical samples.</p>")
-    captions = {"cover_pct": "Percentage cover within d_th of each cell (thesis Fig. 4-9).",
+
+def draw_figures(store: CruiseStore, data: ReportData, fig_dir: Path, progress: Callable[[str], None]) -> ReportFigures:
+    """Every figure of the report: overview maps, transects and sampling, sample profiles, section gallery."""
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    crs = (data.manifest.get("cruise") or {}).get("crs") or ""
+    progress("overview maps")
+    overview = [(name, figures.overview_map(data.maps, name, data.samples, crs, fig_dir / f"overview_{name}.png"))
+                for name in MAP_NAMES]
+    progress("transects and simulated sampling")
+    transects = figures.transects_and_sampling(data.summary, fig_dir / "transects_sampling.png")
+    progress("sample validation")
+    px, py, pt = (np.concatenate([getattr(w, v).values for w in data.windows.values()])
+                  for v in ("hit_x", "hit_y", "ping_thickness_mm"))
+    samples = figures.sample_profiles(data.summary.get("samples", []), px, py, pt, data.config.sample_radius_m,
+                                      fig_dir / "samples.png")
+    gallery = []
+    for label, dive, k in representative_sections(store, data.dives):
+        progress(f"section {dive} s{k} ({label})")
+        gallery.append((label, dive, k, _section_figure(store, dive, k, label, fig_dir)))
+    return ReportFigures(overview, transects, samples, gallery)
+
+
+def _section_figure(store: CruiseStore, dive: str, k: int, label: str, fig_dir: Path) -> Path:
+    sections = store.sections(dive)
+    points = store.points(dive, float(sections.t_start[k]), float(sections.t_end[k]))
+    points = None if points is None else points[["x", "y", "red", "green", "blue"]].load()
+    cells = open_fused(store, dive, k, "cells").load()
+    win = open_fused(store, dive, k, "windows").load()
+    frames = open_section_pings(store, dive, k, "frames").load() if has_pings(store, dive, k) else None
+    crust = float((cells.class_code.values == 0).sum() / max(1, (cells.class_code.values >= 0).sum()) * 100)
+    return figures.section_panel(points, cells, win, frames, f"{dive} section {k}: {label} ({crust:.0f} % crust cells)",
+                                 fig_dir / f"section_{dive}_s{k:05d}.png")
+
+
+MAP_CAPTIONS = {"cover_pct": "Percentage cover within d_th of each cell (thesis Fig. 4-9).",
                 "thickness_mm": "Crust thickness extrapolated into crust cells (thesis Fig. 4-10).",
                 "mass_kg_m2": "Mass per unit area (thesis Fig. 4-11)."}
-    for path, name in zip(overview, ("cover_pct", "thickness_mm", "mass_kg_m2")):
-        parts.append(_figure(path, out, captions[name]))
+
+
+def render_page(store: CruiseStore, data: ReportData, drawn: ReportFigures, out: Path) -> str:
+    """The report's HTML, figures referenced relative to ``out``."""
+    summary, config = data.summary, data.config
+    cruise_id = (data.manifest.get("cruise") or {}).get("id") or store.path.stem
+    parts = [f"<h1>Crust survey report: {html.escape(str(cruise_id))}</h1>",
+             f'<p class="small">{len(data.dives)} transects, {_fmt(summary["area_m2"]["mean"])} m² mapped, written '
+             f"{data.created} by crustflow {__version__} from <code>{html.escape(str(store.path))}</code>.</p>",
+             '<p id="figure-check" class="small" data-images="" data-broken="">figures not checked yet</p>',
+             "<h2>Cruise estimate (thesis Table 4.3)</h2>" + cruise_table(summary),
+             "<h2>Transects (thesis Table 4.4)</h2>" + transect_table(summary),
+             "<h2>Maps</h2><p>Each transect on the 0.5 m grid (the mean of the 0.1 m cells); where transects "
+             "cross, the later one is drawn on top. Triangles: physical samples.</p>"]
+    parts += [_figure(path, out, MAP_CAPTIONS[name]) for name, path in drawn.overview]
     parts.append("<h2>Mass per transect and simulated sampling</h2>" +
-                 _figure(transect_fig, out, "Mass per unit area per transect (mean ± sd) and the estimate from k random "
-                                            "measurement points, 50 draws each (thesis Fig. 4-17)."))
+                 _figure(drawn.transects, out, "Mass per unit area per transect (mean ± sd) and the estimate from k "
+                                               "random measurement points, 50 draws each (thesis Fig. 4-17)."))
     parts.append("<h2>Validation against physical samples (thesis 4.4.1)</h2>" +
                  samples_table(summary, config.sample_radius_m) +
-                 _figure(sample_fig, out, f"Measured thickness within {config.sample_radius_m:g} m of each sample against "
-                                          "distance; the sample's thickness as a red line, the measured range shaded "
-                                          "(thesis Figs. 4-12 to 4-16)."))
+                 _figure(drawn.samples, out, f"Measured thickness within {config.sample_radius_m:g} m of each sample "
+                                             "against distance; the sample's thickness as a red line, the measured "
+                                             "range shaded (thesis Figs. 4-12 to 4-16)."))
     parts.append("<h2>Section gallery (thesis Figs. 4-4, 4-5)</h2>")
-    for label, dive, k, path in gallery:
-        parts.append(_figure(path, out, f"{dive} section {k}, {label}: top view with ping footprints, classes, "
-                                        "thickness, acoustic frame, and cover and mass along the trace."))
-    parts.append(classifier_card(store, dives))
-    parts.append(provenance(store, manifest, config, now))
-    page = (f'<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>crustflow report {html.escape(str(cruise_id))}'
-            f"</title><style>{CSS}</style></head><body>{''.join(parts)}<script>{CHECK_SCRIPT}</script></body></html>")
-    target = out / "report.html"
-    tmp = out / ".report.html.tmp"
-    tmp.write_text(page, encoding="utf-8")
-    os.replace(tmp, target)
-    (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
-    return target
+    parts += [_figure(path, out, f"{dive} section {k}, {label}: top view with ping footprints, classes, thickness, "
+                                 "acoustic frame, and cover and mass along the trace.")
+              for label, dive, k, path in drawn.gallery]
+    parts.append(classifier_card(store, data.dives))
+    parts.append(provenance(store, data.manifest, config, data.created))
+    return (f'<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>crustflow report '
+            f"{html.escape(str(cruise_id))}</title><style>{CSS}</style></head><body>{''.join(parts)}"
+            f"<script>{CHECK_SCRIPT}</script></body></html>")
 
 
 def classifier_card(store: CruiseStore, dives: list[str]) -> str:
     """Features, kernel, scores, confusion matrix, training dives and id of the model(s) used."""
-    from ..pipeline import read_record
-    from ..visual.training import load_model
-
     used = sorted({(read_record(store, d, "visual", k) or {}).get("model") or ""
-                   for d in dives for k in range(store.sections(d).sizes["section"])} - {""})
+                   for d in dives for k in range(store.n_sections(d))} - {""})
     parts = ["<h2>Classifier</h2>"]
     for model_id in used:
         name = model_id.split("@")[0]
@@ -272,10 +307,9 @@ def classifier_card(store: CruiseStore, dives: list[str]) -> str:
             parts.append(_table(["", "crust F1", "precision", "recall", "accuracy", "cells"], rows))
         confusion = cv.get("confusion") or test.get("confusion")
         if confusion:
-            names = ("crust", "nodules", "sediment")
-            rows = [[_label(f"true {n}")] + [f"<td>{_fmt(v, 0)}</td>" for v in row] for n, row in zip(names, confusion)]
+            rows = [[_label(f"true {n}")] + [f"<td>{_fmt(v, 0)}</td>" for v in row] for n, row in zip(CLASS_NAMES, confusion)]
             parts.append("<p class='small'>confusion matrix (" + ("cross-validation" if cv.get("confusion") else "test") +
-                         ")</p>" + _table([""] + [f"predicted {n}" for n in names], rows))
+                         ")</p>" + _table([""] + [f"predicted {n}" for n in CLASS_NAMES], rows))
     return "".join(parts)
 
 

@@ -11,6 +11,7 @@ import numpy as np
 
 from .. import geometry
 from ..io.labels import Labels
+from ..io.meta import check_id
 from ..io.nav import Nav
 from ..io.pings import PingFile
 from ..io.points import PointTile
@@ -224,8 +225,6 @@ def simulate_cruise(out: str | Path, cruise: str, *, dives: int = 2, minutes: fl
     two dives (training dive A and cross-validation dive B) get expert labels.
     Deterministic for a seed.
     """
-    from ..io.meta import check_id
-
     check_id(cruise, "--cruise", "cruise id")
     progress = progress or (lambda message: None)
     scene = scene or Scene(seed=seed)

@@ -6,6 +6,7 @@ import xarray as xr
 
 from ..config import Config
 from ..errors import CrustflowError
+from ..grid import cell_index
 from . import _kernels
 
 # (name, unit, definition) of f1..f13, in order
@@ -24,11 +25,6 @@ FEATURES = tuple(name for name, _, _ in FEATURE_SPECS)
 BATHYMETRIC = FEATURES[0:4]                                   # f1-f4
 IMAGE = FEATURES[4:13]                                        # f5-f13
 ZETA9 = tuple(FEATURES[i - 1] for i in (1, 3, 4, 6, 7, 8, 10, 11, 13))   # the thesis's classifier set
-
-
-def cell_index(x: np.ndarray, y: np.ndarray, cell_size_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Global grid: cell (i, j) holds points with floor(x / size) == i and floor(y / size) == j."""
-    return np.floor(np.asarray(x) / cell_size_m).astype(np.int64), np.floor(np.asarray(y) / cell_size_m).astype(np.int64)
 
 
 def cell_features(x, y, z, red, green, blue, *, cell_size: float | None = None, min_points: int | None = None,

@@ -4,11 +4,11 @@ import pytest
 
 from crustflow.acoustic import _kernels
 from crustflow.acoustic.csd import csd_envelope, first_echo, reference_kernel
-from crustflow.acoustic.process import dive_acoustic, section_acoustic
+from crustflow.stages.acoustic import dive_acoustic, section_acoustic
 from crustflow.config import Config
-from crustflow.io.ingest import ingest
+from crustflow.stages.ingest import ingest
 from crustflow.io.pings import default_pulse
-from crustflow.io.store import CruiseStore
+from crustflow.store import CruiseStore
 from crustflow.simulate import simulate_cruise
 from crustflow.simulate.truth import read_truth_table, truth_classifier
 from tests import naive

@@ -20,11 +20,11 @@ def test_convolution_fusion_matches_the_neighbour_search(weights):
 
 
 def test_thesis_weights_bias_thickness_low():
-    valid = np.ones((21, 21), bool)
     grid = rasterise(*np.indices((21, 21)).reshape(2, -1), np.zeros(441, int), [10, 12], [10, 10], [70.0, 70.0])
     normal, thesis = fuse(grid)["thickness_mm"], fuse(grid, weights="thesis")["thickness_mm"]
     assert np.nanmax(np.abs(normal[np.isfinite(normal)] - 70.0)) < 1e-9
-    assert np.nanmax(thesis) < 70.0 and valid.all()
+    known = np.isfinite(thesis)
+    assert known.sum() > 100 and np.all(thesis[known] < 70.0)     # every extrapolated cell is biased low
 
 
 def test_window_kernels_and_coarse_maps():

@@ -43,7 +43,8 @@ def test_sample_column_of_table_4_3():
 def test_samples_needed_is_the_smallest_n():
     for target in (6.1, 10.0, 37.8, 50.0):
         n = samples_needed(target)
-        assert 100 / np.sqrt(n) < target <= 100 / np.sqrt(n - 1) if n > 1 else True
+        assert 100 / np.sqrt(n) < target
+        assert n > 1 and 100 / np.sqrt(n - 1) >= target           # n - 1 samples would not do
 
 
 def test_bad_arguments():

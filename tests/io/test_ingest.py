@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from crustflow.errors import StoreLockedError
-from crustflow.io.ingest import ingest
+from crustflow.stages.ingest import ingest
 from crustflow.io.points import read_tile
-from crustflow.io.store import CruiseStore, StoreLock
+from crustflow.store import CruiseStore, StoreLock
 from crustflow.io.writers import write_nav_csv, write_pings_nc
-from crustflow.status import store_status
+from crustflow.products.status import store_status
 from tests.builders import T0, age, build_cruise, make_nav, make_pings
 
 TIME_KEYS = {"ingested_at", "at", "replaced_at", "crustflow_version"}

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from crustflow import geometry
-from crustflow.io.ingest import ingest
+from crustflow.stages.ingest import ingest
 from crustflow.io.labels import read_labels
 from crustflow.io.meta import read_dive_toml
 from crustflow.io.nav import read_nav

@@ -31,8 +31,13 @@ def test_random_clouds_match_the_numpy_reference():
     x = 520000 + rng.uniform(0, 0.5, n)
     y = 3510000 + rng.uniform(0, 0.3, n)
     z = -1450 + 0.2 * x - 0.1 * y + rng.normal(0, 0.003, n) - (0.2 * 520000 - 0.1 * 3510000)
-    ds = _compare(x, y, z, *_colours(rng, n), min_points=50)
-    assert ds.valid.sum() >= 10 and (~ds.valid).sum() >= 0
+    # and 12 points in a cell of their own, 1 m away: too few for a valid cell
+    x, y = np.r_[x, 520001.05 + rng.uniform(0, 0.04, 12)], np.r_[y, 3510000.05 + rng.uniform(0, 0.04, 12)]
+    z = np.r_[z, z[:12]]
+    ds = _compare(x, y, z, *_colours(rng, n + 12), min_points=50)
+    assert int(ds.n_points.sum()) == n + 12
+    assert int(ds.valid.sum()) == 15 and int((~ds.valid).sum()) == 1       # the 0.5 x 0.3 m patch is 15 cells
+    assert int(ds.n_points.values[~ds.valid.values][0]) == 12
 
 
 def test_sparse_cells_are_invalid():

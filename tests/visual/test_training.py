@@ -6,16 +6,18 @@ import pytest
 from typer.testing import CliRunner
 
 from crustflow.cli import app
-from crustflow.io.ingest import ingest
-from crustflow.io.store import CruiseStore
+from crustflow.stages.ingest import ingest
+from crustflow.store import CruiseStore
 from crustflow.simulate import simulate_cruise
-from crustflow.visual.cells import dive_cells, label_cells
+from crustflow.stages.visual import dive_cells, label_cells
 from crustflow.visual.classifier import fit_svm
 from crustflow.visual.features import ZETA9, feature_matrix
 from crustflow.visual.selection import make_split, select
-from crustflow.pipeline import process_section, process_store
-from crustflow.visual.training import (classify_cells, list_models, load_model, open_section_cells, percent_cover,
-                                       train_model)
+from crustflow.pipeline import process_section
+from crustflow.products.summary import process_cruise
+from crustflow.stages.training import list_models, load_model, train_model
+from crustflow.stages.visual import open_section_cells
+from crustflow.visual.classify import classify_cells, percent_cover
 from crustflow.config import Config
 
 
@@ -108,7 +110,7 @@ def test_process_writes_lazy_section_cells(store, trained):
 
 
 def test_cli_models_and_figures(store, trained, tmp_path):
-    from crustflow.visual.report import training_figures
+    from crustflow.products.training_figures import training_figures
 
     paths = training_figures(store, trained, tmp_path / "fig")
     assert all(p.exists() and p.stat().st_size > 10_000 for p in paths) and len(paths) == 4
@@ -131,7 +133,7 @@ def test_selection_runs_on_a_dask_cluster(store):
 
 
 def test_process_cli_runs_both_stages_and_frames_draws_them(store, trained, tmp_path):
-    from crustflow.acoustic.process import open_section_pings
+    from crustflow.stages.acoustic import open_section_pings
 
     runner = CliRunner()
     result = runner.invoke(app, ["process", "--store", str(store.path), "--dive", "TV-D01", "--model", "m-test"])
@@ -159,7 +161,7 @@ def test_full_search_enumerates_every_subset_of_each_family():
 
 
 def test_summary_after_process(store, trained):
-    process_store(store, model="m-test")
+    process_cruise(store, model="m-test")
     result = CliRunner().invoke(app, ["summary", "--store", str(store.path), "--json"])
     assert result.exit_code == 0, result.output
     facts = json.loads(result.output)

@@ -1,6 +1,6 @@
 """Safe, incremental ingestion of ship folders into cruise stores.
 
-Rules (issue #2, ``shared/spec/formats.md``):
+Rules (the README's ingest section and ``docs/formats.md``):
 
 * idempotent: files whose content (and inputs they depend on) the manifest
   already lists are skipped, and the manifest is only rewritten on a change;
@@ -27,14 +27,14 @@ from typing import Any, Callable
 import numpy as np
 
 from ..errors import InputError, StoreError
+from ..io.labels import read_labels
+from ..io.meta import DiveMeta, check_id, read_cruise_toml, read_dive_toml
+from ..io.nav import read_nav
+from ..io.pings import read_pings
+from ..io.points import read_tile
+from ..io.samples import read_samples
 from ..sections import section_table
-from .labels import read_labels
-from .meta import DiveMeta, check_id, read_cruise_toml, read_dive_toml
-from .nav import read_nav
-from .pings import read_pings
-from .points import read_tile
-from .samples import read_samples
-from .store import POINT_CHUNK, CruiseStore, StoreLock, atomic_write_text
+from ..store import POINT_CHUNK, CruiseStore, StoreLock, atomic_write_text, layout
 
 TILE_SUFFIXES = (".ply", ".las", ".laz")
 Progress = Callable[[str, str, str], None]   # (event, dive or "", file, detail) -> None
@@ -90,9 +90,7 @@ def _sha256(path: Path) -> str:
 
 def _part_name(dive: str | None, kind: str, name: str, sha: str, deps: dict[str, Any]) -> str:
     key = hashlib.sha256(f"{sha}|{json.dumps(deps, sort_keys=True)}".encode()).hexdigest()[:12]
-    stem = Path(name).name.replace(".", "_")
-    base = f"dives/{dive}/{kind}" if dive else f"cruise/{kind}"
-    return f"{base}/{stem}-{key}"
+    return layout.part(dive, kind, Path(name).name.replace(".", "_"), key)
 
 
 class _Pending(Exception):
@@ -107,7 +105,7 @@ class _CruiseIngest:
         self.progress = progress or (lambda *a: None)
         self.manifest = store.manifest()
         self.report = IngestReport(str(store.path))
-        self.cache_path = store.path / "_cache" / "stat.json"
+        self.cache_path = store.path / layout.STAT_CACHE
         try:
             self.stat_cache: dict[str, list] = json.loads(self.cache_path.read_text())
         except (FileNotFoundError, json.JSONDecodeError):
@@ -203,7 +201,7 @@ class _CruiseIngest:
 
     def _quarantine(self, dive: str | None, name: str, path: Path, sha: str, error: str) -> None:
         files, pending, quarantined = self._files_state(dive)
-        target = self.store.path / "quarantine" / (dive or "_cruise") / f"{name}.{sha[:12]}"
+        target = layout.quarantine_copy(self.store.path, dive, name, sha)
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(path, target)
         atomic_write_text(target.with_name(target.name + ".error.txt"), error + "\n")

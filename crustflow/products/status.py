@@ -3,13 +3,12 @@ from __future__ import annotations
 
 from typing import Any
 
-from .io.store import CruiseStore
+from ..store import CruiseStore, section_states
+from ..store.layout import STAGES
 
 
 def _processing(store: CruiseStore, dive: str, nav) -> dict[str, Any]:
     """Sections done / failed / pending per stage, and the failures with their errors."""
-    from .pipeline import STAGES, section_states
-
     if not nav:
         return {"stages": {}, "failed_sections": []}
     states = section_states(store, dive)

@@ -5,16 +5,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io.store import CruiseStore
-from . import figures
-from .classifier import SvmModel
-from .training import classify_cells, labelled_cells
+from ..stages.visual import labelled_cells, section_cells
+from ..store import CruiseStore
+from ..visual import figures
+from ..visual.classifier import SvmModel
+from ..visual.classify import classify_cells
 
 
 def training_figures(store: CruiseStore, model: SvmModel, folder: str | Path) -> list[Path]:
     """Confusion matrices before/after optimisation, feature distributions, feature-set search, a class map."""
-    from .cells import section_cells
-
     folder = Path(folder)
     m = model.metadata
     paths = [figures.confusion_matrices(m["before"]["cv"], m["scores"]["cv"], folder / "confusion.png",

@@ -2,30 +2,27 @@
 from __future__ import annotations
 
 import csv
-import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import xarray as xr
 
+from ..classes import code_name
 from ..errors import CrustflowError
-from ..plotting import CLASS_NAMES as _NAMES
-from .store import CruiseStore
-
-CLASS_NAMES = {-1: "invalid", **dict(enumerate(_NAMES))}
+from ..stages.acoustic import open_section_pings
+from ..stages.fusion import dive_results
+from ..store import CruiseStore, atomic_output, has_pings
 
 
 def _write_csv(path: Path, header: list[str], columns: list[np.ndarray], formats: list[str]) -> Path:
     """Write columns as CSV through a temporary file (a reader never sees half a table)."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", newline="") as stream:
+    with atomic_output(path) as tmp, open(tmp, "w", newline="") as stream:
         writer = csv.writer(stream)
         writer.writerow(header)
         for row in zip(*columns):
             writer.writerow(["" if isinstance(v, float) and not np.isfinite(v) else (f % v if f else v)
                              for v, f in zip(row, formats)])
-    os.replace(tmp, path)
     return path
 
 
@@ -41,25 +38,19 @@ def _raster(values: np.ndarray, x: np.ndarray, y: np.ndarray, crs: str, name: st
 
 
 def _write_raster(da: xr.DataArray, path: Path) -> Path:
-    tmp = path.with_name(f".{path.stem}.tmp.tif")
-    da.rio.to_raster(tmp, compress="DEFLATE")
-    os.replace(tmp, path)
+    with atomic_output(path) as tmp:
+        da.rio.to_raster(tmp, compress="DEFLATE")
     return path
 
 
 def export_dive(store: CruiseStore, dive: str, out: str | Path) -> dict[str, Any]:
     """Write ``pings.csv``, ``cells.csv``, ``windows.csv`` and the GeoTIFFs ``class_0.1m.tif``,
     ``cover_pct_0.5m.tif``, ``thickness_mm_0.5m.tif``, ``mass_kg_m2_0.5m.tif`` for one dive."""
-    from ..acoustic.process import open_section_pings
-    from ..fusion.estimates import dive_results, maps_group
-    from ..pipeline import has_pings
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     config = store.config()
     cells, windows = dive_results(store, dive)
-    n = store.sections(dive).sizes["section"]
-    pings = [open_section_pings(store, dive, k).load() for k in range(n) if has_pings(store, dive, k)]
+    pings = [open_section_pings(store, dive, k).load() for k in range(store.n_sections(dive)) if has_pings(store, dive, k)]
     crs = store.dive_crs(dive)
     if not crs:
         raise CrustflowError(f"{store.path}: dive {dive!r} has no CRS in dive.toml or cruise.toml")
@@ -70,11 +61,11 @@ def export_dive(store: CruiseStore, dive: str, out: str | Path) -> dict[str, Any
         written.append(_write_csv(out / "pings.csv",
                                   ["time", "x", "y", "z", "class", "thickness_mm", "quality", "buried_crust"],
                                   [p.time.values, p.hit_x.values, p.hit_y.values, p.hit_z.values,
-                                   [CLASS_NAMES.get(int(c), "unknown") if c >= 0 else "unknown" for c in cls],
+                                   [code_name(c, invalid="unknown") for c in cls],
                                    p.thickness_mm.values, p.quality.values, p.buried_crust.values.astype(int)],
                                   ["%.3f", "%.3f", "%.3f", "%.3f", "", "%.2f", "%.4f", ""]))
     written.append(_write_csv(out / "cells.csv", ["x", "y", "class", "thickness_mm", "cover_pct", "mass_kg_m2"],
-                              [cells.x.values, cells.y.values, [CLASS_NAMES[int(c)] for c in cells.class_code.values],
+                              [cells.x.values, cells.y.values, [code_name(c) for c in cells.class_code.values],
                                cells.thickness_mm.values, cells.cover_pct.values, cells.mass_kg_m2.values],
                               ["%.2f", "%.2f", "", "%.2f", "%.2f", "%.3f"]))
     written.append(_write_csv(out / "windows.csv",
@@ -93,7 +84,7 @@ def export_dive(store: CruiseStore, dive: str, out: str | Path) -> dict[str, Any
     y = (np.arange(grid.shape[1]) + j0 + 0.5) * size
     written.append(_write_raster(_raster(grid, x, y, crs, "class", "0 crust, 1 nodules, 2 sediment", -1),
                                  out / "class_0.1m.tif"))
-    maps = store.open_result(maps_group(dive)).load()
+    maps = store.open_maps(dive).load()
     tag = f"{config.map_cell_size_m:g}m"
     for name, units in (("cover_pct", "%"), ("thickness_mm", "mm"), ("mass_kg_m2", "kg m-2")):
         da = _raster(maps[name].values.astype(np.float32), maps.x.values, maps.y.values, crs, name, units, np.nan)

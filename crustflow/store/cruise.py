@@ -24,9 +24,7 @@ that no manifest lists are garbage, removed by the next ingest.
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -37,30 +35,16 @@ import zarr.codecs
 
 from .. import __version__
 from ..config import Config
-from ..errors import StoreError, StoreLockedError
+from ..errors import StoreError
+from . import layout
+from .atomic import atomic_write_text
+from .layout import LAYOUT, STAGES
 
-LAYOUT = "crustflow-store/1"
 POINT_CHUNK = 1 << 20          # ~1M points per chunk
-PART_KINDS = ("meta", "nav", "points", "pings", "labels")
 
 
 def _compressor():
     return zarr.codecs.ZstdCodec(level=3)
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` so that readers see the old or the new file, never a mix."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as stream:
-            stream.write(text)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def empty_manifest() -> dict[str, Any]:
@@ -80,9 +64,9 @@ class CruiseStore:
         if not (self.path / "zarr.json").exists():
             raise StoreError(f"{self.path}: not a crustflow store (no zarr.json); ingest into it first")
         root = zarr.open_group(str(self.path), mode="r", zarr_format=3)
-        layout = root.attrs.get("layout")
-        if layout != LAYOUT:
-            raise StoreError(f"{self.path}: expected store layout {LAYOUT!r}, got {layout!r}")
+        found = root.attrs.get("layout")
+        if found != LAYOUT:
+            raise StoreError(f"{self.path}: expected store layout {LAYOUT!r}, got {found!r}")
 
     @classmethod
     def create(cls, path: str | Path) -> "CruiseStore":
@@ -96,7 +80,7 @@ class CruiseStore:
     # --- manifest -----------------------------------------------------------
     @property
     def manifest_path(self) -> Path:
-        return self.path / "manifest.json"
+        return self.path / layout.MANIFEST
 
     def manifest(self) -> dict[str, Any]:
         try:
@@ -148,16 +132,50 @@ class CruiseStore:
     def open_result(self, group: str) -> xr.Dataset:
         return xr.open_zarr(str(self.path), group=group, zarr_format=3, consolidated=False)
 
+    def write_section_result(self, ds: xr.Dataset, dive: str, stage: str, section: int, what: str | None = None) -> str:
+        """Write a section's result of a stage (``layout.result``)."""
+        return self.write_result(ds, layout.result(dive, stage, section, what))
+
+    def open_section_result(self, dive: str, stage: str, section: int, what: str | None = None) -> xr.Dataset:
+        """A section's result of a stage, lazily."""
+        return self.open_result(layout.result(dive, stage, section, what))
+
+    def prepare_results(self, dives: list[str]) -> None:
+        """Create the parent groups of every section result before parallel writers add their own."""
+        root = zarr.open_group(str(self.path), mode="a", zarr_format=3)
+        for dive in dives:
+            for stage in STAGES:
+                root.require_group(layout.stage_results(dive, stage))
+
+    def write_maps(self, maps: xr.Dataset, dive: str) -> str:
+        return self.write_result(maps, layout.maps(dive))
+
+    def open_maps(self, dive: str) -> xr.Dataset:
+        return self.open_result(layout.maps(dive))
+
+    # --- files beside the groups -----------------------------------------
+    @property
+    def summary_path(self) -> Path:
+        return layout.summary(self.path)
+
+    @property
+    def models_path(self) -> Path:
+        return layout.models(self.path)
+
+    def model_path(self, name: str) -> Path:
+        return layout.model(self.path, name)
+
+    def write_text(self, path: Path, text: str) -> None:
+        """Write a file of the store atomically."""
+        atomic_write_text(path, text)
+
     def remove_part(self, part: str) -> None:
         shutil.rmtree(self.path / part, ignore_errors=True)
 
     def parts_on_disk(self) -> set[str]:
         found = set()
-        for kind in PART_KINDS:
-            for group in self.path.glob(f"dives/*/{kind}/*"):
-                found.add(group.relative_to(self.path).as_posix())
-        for group in self.path.glob("cruise/samples/*"):
-            found.add(group.relative_to(self.path).as_posix())
+        for pattern in layout.part_globs():
+            found |= {group.relative_to(self.path).as_posix() for group in self.path.glob(pattern)}
         return found
 
     def visible_parts(self, manifest: dict[str, Any] | None = None) -> set[str]:
@@ -195,28 +213,47 @@ class CruiseStore:
         """The dive's CRS (dive.toml), else the cruise's (cruise.toml)."""
         return self.dive_meta(dive).get("crs") or (self._view().get("cruise") or {}).get("crs")
 
-    def _entries(self, dive: str, kind: str) -> list[dict[str, Any]]:
+    def entries(self, dive: str, kind: str) -> list[dict[str, Any]]:
+        """Manifest entries of a dive's files of one kind, in time order."""
         entries = [e for e in self._dive(dive)["files"].values() if e["kind"] == kind]
         return sorted(entries, key=lambda e: (e.get("t_min", 0.0), e["part"]))
+
+    def parts(self, dive: str, kind: str, t0: float | None = None, t1: float | None = None) -> list[str]:
+        """Names of a dive's parts of one kind (overlapping [t0, t1] in time when given)."""
+        return sorted(e["part"] for e in self.entries(dive, kind)
+                      if t0 is None or (e.get("t_max", np.inf) >= t0 and e.get("t_min", -np.inf) <= t1))
+
+    def has_nav(self, dive: str) -> bool:
+        return bool(self.entries(dive, "nav"))
+
+    def track_length_m(self, dive: str) -> float:
+        """Length of the dive's logged track (from its navigation's manifest entry)."""
+        entries = self.entries(dive, "nav")
+        if not entries:
+            raise StoreError(f"{self.path}: dive {dive!r} has no navigation yet")
+        return float(entries[0]["track_length_m"])
+
+    def n_sections(self, dive: str) -> int:
+        return int(self.sections(dive).sizes["section"])
 
     def _open(self, part: str) -> xr.Dataset:
         return xr.open_zarr(str(self.path), group=part, zarr_format=3, consolidated=False)
 
     def nav(self, dive: str) -> xr.Dataset:
-        entries = self._entries(dive, "nav")
+        entries = self.entries(dive, "nav")
         if not entries:
             raise StoreError(f"{self.path}: dive {dive!r} has no navigation yet")
         return self._open(entries[0]["part"])[["time", "x", "y", "depth", "altitude", "roll", "pitch", "heading"]]
 
     def nav_track(self, dive: str) -> xr.Dataset:
         """The logged track (time, x, y, along_track_m), loaded."""
-        entries = self._entries(dive, "nav")
+        entries = self.entries(dive, "nav")
         if not entries:
             raise StoreError(f"{self.path}: dive {dive!r} has no navigation yet")
         return self._open(entries[0]["part"])[["time", "x", "y", "along_track_m"]].load()
 
     def sections(self, dive: str) -> xr.Dataset:
-        entries = self._entries(dive, "nav")
+        entries = self.entries(dive, "nav")
         if not entries:
             raise StoreError(f"{self.path}: dive {dive!r} has no navigation yet, so no sections")
         ds = self._open(entries[0]["part"])
@@ -225,7 +262,7 @@ class CruiseStore:
 
     def _concat(self, dive: str, kind: str, dim: str, t0: float | None, t1: float | None) -> xr.Dataset | None:
         pieces = []
-        for entry in self._entries(dive, kind):
+        for entry in self.entries(dive, kind):
             if t0 is not None and entry["t_max"] < t0:
                 continue
             if t1 is not None and entry["t_min"] >= t1:
@@ -263,14 +300,14 @@ class CruiseStore:
 
     def ping_part(self, dive: str, t: float | None = None) -> xr.Dataset:
         """The ping file's part holding time ``t`` (the first file when None), with its attributes and pulse."""
-        entries = self._entries(dive, "pings")
+        entries = self.entries(dive, "pings")
         if not entries:
             raise StoreError(f"{self.path}: dive {dive!r} has no ping files")
         chosen = next((e for e in entries if t is not None and e["t_min"] <= t <= e["t_max"]), entries[0])
         return self._open(chosen["part"])
 
     def labels_geojson(self, dive: str) -> dict | None:
-        entries = self._entries(dive, "labels")
+        entries = self.entries(dive, "labels")
         return None if not entries else self._open(entries[0]["part"]).attrs["geojson"]
 
     def samples(self) -> xr.Dataset | None:
@@ -279,44 +316,3 @@ class CruiseStore:
             return None
         ds = self._open(entry["part"])
         return ds.assign_coords(sample_id=("sample", ds.attrs["sample_id"]))
-
-
-class StoreLock:
-    """Exclusive lock of a store; a second holder waits ``wait_s`` then gets :class:`StoreLockedError`.
-
-    ``what`` names the lock: ``"ingest"`` (``.lock``, the writers of parts and the manifest) or
-    ``"process"`` (``.process.lock``, one ``crustflow process`` at a time). The operating system
-    releases a lock whose holder dies, so a killed run never blocks the next.
-    """
-
-    def __init__(self, path: Path, wait_s: float = 0.0, what: str = "ingest"):
-        from filelock import FileLock
-
-        self.path = Path(path)
-        self.path.mkdir(parents=True, exist_ok=True)
-        self.wait_s = wait_s
-        self.what = what
-        name = ".lock" if what == "ingest" else f".{what}.lock"
-        self._lock = FileLock(str(self.path / name))
-        self._info = self.path / f"{name}.info"
-
-    def __enter__(self) -> "StoreLock":
-        from filelock import Timeout
-
-        try:
-            self._lock.acquire(timeout=self.wait_s)
-        except Timeout:
-            holder = self._info.read_text().strip() if self._info.exists() else "unknown process"
-            raise StoreLockedError(
-                f"{self.path}: another {self.what} is using this store ({holder}); "
-                f"waited {self.wait_s:g} s. Wait for it to finish or pass a longer --wait.") from None
-        import datetime
-        import socket
-
-        self._info.write_text(f"pid {os.getpid()} on {socket.gethostname()} since "
-                              f"{datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')}")
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self._info.unlink(missing_ok=True)
-        self._lock.release()

@@ -1,16 +1,17 @@
 """The acoustic stage over the store: a section's pings in, thickness per ping and frames out."""
 from __future__ import annotations
 
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 import xarray as xr
 
+from ..acoustic.thickness import Pose, section_thickness
 from ..config import Config
+from ..grid import cell_classifier
 from ..io.pings import default_pulse
-from ..io.store import CruiseStore
-from ..visual.features import cell_index
-from .thickness import Pose, section_thickness
+from ..sections import overlapping, piece_range, section_table
+from ..store import CruiseStore
 
 
 def dive_pose(store: CruiseStore, dive: str) -> Pose:
@@ -20,24 +21,11 @@ def dive_pose(store: CruiseStore, dive: str) -> Pose:
                 tuple(meta["lever_arm_m"] or (0.0, 0.0, 0.0)), float(meta["water_m_s"]))
 
 
-def cell_classifier(ix: np.ndarray, iy: np.ndarray, codes: np.ndarray, cell_size_m: float) -> Callable:
-    """(x, y) -> class code of the cell holding each point (-1 where the cell is unknown)."""
-    lookup = dict(zip(zip(ix.tolist(), iy.tolist()), codes.tolist()))
-
-    def classify(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        cx, cy = cell_index(x, y, cell_size_m)
-        return np.array([lookup.get(key, -1) for key in zip(cx.tolist(), cy.tolist())], np.int8)
-
-    return classify
-
-
 def visual_classifier(store: CruiseStore, dive: str, sections: list[int] | None = None) -> Callable:
-    """Footprint classes from the classified cells of ``sections`` (default: all) of a dive
-    (results/<dive>/visual)."""
-    from ..visual.training import open_section_cells
-
-    sections = range(store.sections(dive).sizes["section"]) if sections is None else sections
-    parts = [open_section_cells(store, dive, k)[["class_code"]].load() for k in sections]
+    """Footprint classes from the classified cells of ``sections`` (default: all) of a dive (the visual
+    stage's results)."""
+    sections = range(store.n_sections(dive)) if sections is None else sections
+    parts = [store.open_section_result(dive, "visual", k)[["class_code"]].load() for k in sections]
     cells = xr.concat(parts, dim="cell")
     return cell_classifier(cells.ix.values, cells.iy.values, cells.class_code.values, store.config().cell_size_m)
 
@@ -46,18 +34,9 @@ def frame_table(store: CruiseStore, dive: str, config: Config | None = None):
     """The dive's acoustic frames: pieces of ``acoustic_frame_m`` along the logged track (thesis: the
     pings of one section form a frame). They are cut like sections but by their own length, so the
     frames, and hence every ping's thickness, stay the same whatever length the sections of work have."""
-    from ..sections import section_table
-
     config = config or store.config()
     nav = store.nav_track(dive)
     return section_table(dive, nav["time"].values, nav["along_track_m"].values, config.acoustic_frame_m)
-
-
-def _overlapping(t_start: np.ndarray, t_end: np.ndarray, t0: float, t1: float) -> np.ndarray:
-    """Indices of pieces [t_start, t_end) (the last one closed) that overlap [t0, t1)."""
-    end = t_end.astype(float).copy()
-    end[-1] = np.nextafter(end[-1], np.inf)
-    return np.flatnonzero((t_start < t1) & (end > t0))
 
 
 def range_acoustic(store: CruiseStore, dive: str, t0: float, t1: float, footprint_class: Callable, *,
@@ -86,16 +65,13 @@ def section_acoustic(store: CruiseStore, dive: str, section: int, footprint_clas
     """
     config = config or store.config()
     sections = store.sections(dive)
-    t0, t1 = float(sections.t_start[section]), float(sections.t_end[section])
-    if section == sections.sizes["section"] - 1:
-        t1 = np.nextafter(t1, np.inf)
+    t0, t1 = piece_range(sections.t_start.values, sections.t_end.values, section)
     frames = frames or frame_table(store, dive, config)
     pose = pose or dive_pose(store, dive)
     kept, first = [], None
-    for f in _overlapping(frames.t_start, frames.t_end, t0, t1):
-        f1 = float(frames.t_end[f]) if f < len(frames) - 1 else np.nextafter(float(frames.t_end[f]), np.inf)
-        out = range_acoustic(store, dive, float(frames.t_start[f]), f1, footprint_class, config=config, picker=picker,
-                             pose=pose)
+    for f in overlapping(frames.t_start, frames.t_end, t0, t1):
+        f0, f1 = piece_range(frames.t_start, frames.t_end, f)
+        out = range_acoustic(store, dive, f0, f1, footprint_class, config=config, picker=picker, pose=pose)
         if out is None:
             continue
         pings, frame = out
@@ -117,16 +93,30 @@ def dive_acoustic(store: CruiseStore, dive: str, footprint_class: Callable, *, p
     pose = dive_pose(store, dive)
     frames = frame_table(store, dive, config)
     parts = []
-    for k in range(store.sections(dive).sizes["section"]):
+    for k in range(store.n_sections(dive)):
         out = section_acoustic(store, dive, k, footprint_class, config=config, picker=picker, pose=pose, frames=frames)
         if out is not None:
             parts.append(out[0].assign(section=("ping", np.full(out[0].sizes["ping"], k))))
     return xr.concat(parts, dim="ping", combine_attrs="drop_conflicts")
 
 
-def results_group(dive: str, section: int, what: str = "pings") -> str:
-    return f"results/{dive}/acoustic/s{section:05d}/{what}"
-
-
 def open_section_pings(store: CruiseStore, dive: str, section: int, what: str = "pings") -> xr.Dataset:
-    return store.open_result(results_group(dive, section, what))
+    """A section's per-ping results (``pings``) or its first acoustic frame (``frames``), lazily."""
+    return store.open_section_result(dive, "acoustic", section, what)
+
+
+def run(store: CruiseStore, dive: str, section: int, config: Config, model, inputs: dict) -> dict[str, Any]:
+    """The acoustic stage of one section: thickness per ping over the classes of the neighbours' cells, written."""
+    if not store.dive_meta(dive).get("lever_arm_m"):
+        return {"pings": 0, "with_thickness": 0, "note": "no acoustic probe in dive.toml"}
+    classes = visual_classifier(store, dive, [int(j) for j in inputs["visual"]])
+    out = section_acoustic(store, dive, section, classes, config=config)
+    if out is None:
+        return {"pings": 0, "with_thickness": 0}
+    pings, frames = out
+    store.write_section_result(pings, dive, "acoustic", section, "pings")
+    store.write_section_result(frames, dive, "acoustic", section, "frames")
+    t = pings.thickness_mm.values
+    return {"pings": int(pings.sizes["ping"]), "with_thickness": int(np.isfinite(t).sum()),
+            "thickness_mm_mean": float(np.nanmean(t)) if np.isfinite(t).any() else None,
+            "flagged": int((pings.dropped | pings.saturated | pings.empty).sum())}

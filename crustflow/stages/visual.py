@@ -1,19 +1,28 @@
-"""Cells of a section, or of a whole dive, from the store; labels from labels.geojson."""
+"""The visual stage over the store: a section's points in, its classified cells out (thesis 3.2).
+
+Also the cells of a whole dive and their labels, for training.
+"""
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 import xarray as xr
+from scipy.spatial import cKDTree
 
+from ..classes import UNLABELLED
 from ..config import Config
-from ..io.labels import UNLABELLED, Labels
-from ..io.store import CruiseStore
-from .features import cell_features
+from ..errors import CrustflowError
+from ..io.labels import Labels, parse_labels
+from ..sections import piece_range
+from ..store import CruiseStore
+from ..visual.classifier import SvmModel
+from ..visual.classify import classify_cells, percent_cover
+from ..visual.features import cell_features
 
 
 def dive_track(store: CruiseStore, dive: str):
     """(k-d tree of the logged track's x/y, along-track distance of each fix), read once per dive."""
-    from scipy.spatial import cKDTree
-
     nav = store.nav_track(dive)
     return cKDTree(np.column_stack([nav["x"].values, nav["y"].values])), nav["along_track_m"].values
 
@@ -39,9 +48,8 @@ def section_cells(store: CruiseStore, dive: str, section: int, config: Config | 
     tree, along = track or dive_track(store, dive)
     _, nearest = tree.query(np.column_stack([cells.x.values, cells.y.values])) if cells.sizes["cell"] else (None, np.empty(0, int))
     s = along[nearest] if cells.sizes["cell"] else np.empty(0)
-    s_start, s_end = float(sections["s_start_m"][section]), float(sections["s_end_m"][section])
-    last = section == sections.sizes["section"] - 1
-    owned = (s >= s_start) & ((s < s_end) | last)
+    s_start, s_end = piece_range(sections["s_start_m"].values, sections["s_end_m"].values, section)
+    owned = (s >= s_start) & (s < s_end)
     cells = cells.isel(cell=np.flatnonzero(owned))
     cells = cells.assign_coords(along_track_m=("cell", s[owned]))
     cells.attrs.update({"dive": dive, "section_id": str(sections["section_id"].values[section]), **config.as_record()})
@@ -52,24 +60,39 @@ def section_cells(store: CruiseStore, dive: str, section: int, config: Config | 
 def dive_cells(store: CruiseStore, dive: str, config: Config | None = None) -> xr.Dataset:
     """All cells of a dive (the concatenation of its sections)."""
     config = config or store.config()
-    n = store.sections(dive).sizes["section"]
     track = dive_track(store, dive)
-    parts = [section_cells(store, dive, k, config, track) for k in range(n)]
+    parts = [section_cells(store, dive, k, config, track) for k in range(store.n_sections(dive))]
     out = xr.concat(parts, dim="cell", combine_attrs="drop_conflicts")
     out.attrs.pop("section_id", None)
     return out
 
 
 def label_cells(cells: xr.Dataset, labels: Labels | dict | None) -> np.ndarray:
-    """Label of the polygon holding each cell centre (UNLABELLED where none, formats.md)."""
+    """Label of the polygon holding each cell centre (UNLABELLED where none)."""
     if labels is None:
         return np.full(cells.sizes["cell"], UNLABELLED, np.int8)
     if isinstance(labels, dict):
-        labels = labels_from_geojson(labels)
+        labels = parse_labels(labels, "labels (store)")
     return labels.label_points(cells.x.values, cells.y.values)
 
 
-def labels_from_geojson(doc: dict) -> Labels:
-    from ..io.labels import parse_labels
+def labelled_cells(store: CruiseStore, dive: str) -> tuple[xr.Dataset, np.ndarray]:
+    """All cells of a labelled dive and their labels."""
+    doc = store.labels_geojson(dive)
+    if doc is None:
+        raise CrustflowError(f"{store.path}: dive {dive!r} has no labels.geojson; train on a labelled dive")
+    cells = dive_cells(store, dive)
+    return cells, label_cells(cells, doc)
 
-    return parse_labels(doc, "labels (store)")
+
+def open_section_cells(store: CruiseStore, dive: str, section: int) -> xr.Dataset:
+    """A section's classified cells (lazily)."""
+    return store.open_section_result(dive, "visual", section)
+
+
+def run(store: CruiseStore, dive: str, section: int, config: Config, model: SvmModel, inputs: dict) -> dict[str, Any]:
+    """The visual stage of one section: features, classes (with probabilities for calibrated models), written."""
+    cells = classify_cells(section_cells(store, dive, section, config), model,
+                           probabilities=model.calibration_coef is not None)     # models from `train` are calibrated
+    store.write_section_result(cells, dive, "visual", section)
+    return {"cells": int(cells.sizes["cell"]), "valid": int(cells.valid.sum()), "cover_pct": percent_cover(cells)}

@@ -1,4 +1,4 @@
-"""Train, store, list and apply seafloor classifiers (``crustflow train`` / ``models`` / ``process``)."""
+"""Train, store, list and find seafloor classifiers over the store (``crustflow train`` / ``models`` / ``process``)."""
 from __future__ import annotations
 
 import datetime
@@ -9,21 +9,12 @@ import numpy as np
 import xarray as xr
 
 from ..errors import CrustflowError
-from ..io.labels import INVALID
 from ..io.meta import check_id
-from ..io.store import CruiseStore
-from .cells import dive_cells, label_cells
-from .classifier import SvmModel, fit_svm, scores
-from .features import FEATURES, feature_matrix
-from .selection import make_split, select
-
-
-def labelled_cells(store: CruiseStore, dive: str):
-    doc = store.labels_geojson(dive)
-    if doc is None:
-        raise CrustflowError(f"{store.path}: dive {dive!r} has no labels.geojson; train on a labelled dive")
-    cells = dive_cells(store, dive)
-    return cells, label_cells(cells, doc)
+from ..store import CruiseStore
+from ..visual.classifier import SvmModel, fit_svm, scores
+from ..visual.features import FEATURES, feature_matrix
+from ..visual.selection import make_split, select
+from .visual import labelled_cells
 
 
 def train_model(store: CruiseStore, dive: str, *, cv_dive: str | None = None, cv_store: CruiseStore | None = None,
@@ -66,7 +57,7 @@ def train_model(store: CruiseStore, dive: str, *, cv_dive: str | None = None, cv
         "hyper_search": [_compact(r) for r in report["hyper_search"]],
         "store": str(store.path), **config.as_record(),
     })
-    model.save(store.path / "models" / name)
+    model.save(store.model_path(name))
     return model
 
 
@@ -81,7 +72,7 @@ def _compact(record: dict) -> dict:
 def list_models(store: CruiseStore) -> list[dict[str, Any]]:
     """Stored models, newest first, with their scores."""
     out = []
-    for path in sorted((store.path / "models").glob("*")):
+    for path in sorted(store.models_path.glob("*")):
         if path.name.startswith(".") or not (path / "zarr.json").exists():
             continue
         model = SvmModel.load(path)
@@ -95,56 +86,28 @@ def list_models(store: CruiseStore) -> list[dict[str, Any]]:
     return sorted(out, key=lambda r: r["created"] or "", reverse=True)
 
 
-def load_model(store: CruiseStore, name: str | None = None) -> SvmModel:
-    """The named model (a name in the store, or a path to a model from anywhere), else the newest."""
+def resolve_model(store: CruiseStore, name: str | None = None) -> str:
+    """The folder of the named model (a name in the store, or a path to a model from anywhere), else of the
+    newest model of the store."""
     if name is None:
         models = list_models(store)
         if not models:
             raise CrustflowError(f"{store.path}: no trained model; run `crustflow train` first")
-        return SvmModel.load(models[0]["path"])
+        return models[0]["path"]
     candidate = Path(name)
     if (candidate / "zarr.json").exists():
-        return SvmModel.load(candidate)
-    path = store.path / "models" / check_id(name, "--model", "model name")
+        return str(candidate)
+    path = store.model_path(check_id(name, "--model", "model name"))
     if not path.exists():
         raise CrustflowError(f"{store.path}: no model {name!r}; `crustflow models` lists them")
-    return SvmModel.load(path)
+    return str(path)
 
 
-def classify_cells(cells: xr.Dataset, model: SvmModel, *, probabilities: bool = False) -> xr.Dataset:
-    """Add ``class_code`` (0 crust, 1 nodules, 2 sediment, -1 invalid) and optionally ``probability`` (cell, class)."""
-    x = np.column_stack([cells[f].values for f in model.features]) if cells.sizes["cell"] else np.empty((0, len(model.features)))
-    ok = cells.valid.values & np.isfinite(x).all(1)
-    codes = np.full(cells.sizes["cell"], INVALID, np.int8)
-    if ok.any():
-        codes[ok] = model.predict(x[ok])
-    out = cells.assign(class_code=("cell", codes, {"flag_values": [-1, 0, 1, 2],
-                                                   "flag_meanings": "invalid crust nodules sediment"}))
-    if probabilities:
-        proba = np.full((cells.sizes["cell"], 3), np.nan)
-        if ok.any():
-            proba[ok] = model.predict_proba(x[ok])
-        out["probability"] = (("cell", "class"), proba)
-        out = out.assign_coords({"class": ["crust", "nodules", "sediment"]})
-    out.attrs["model"] = model.metadata.get("name", "")
-    return out
+def load_model(store: CruiseStore, name: str | None = None) -> SvmModel:
+    """The named model, else the newest (see :func:`resolve_model`)."""
+    return SvmModel.load(resolve_model(store, name))
 
 
-def percent_cover(cells: xr.Dataset) -> float:
-    """Crust cells as a percentage of classified (valid) cells."""
-    codes = cells.class_code.values
-    valid = codes >= 0
-    return float(100.0 * np.sum(codes == 0) / valid.sum()) if valid.any() else float("nan")
-
-
-def results_path(dive: str, section: int, stage: str = "visual") -> str:
-    return f"results/{dive}/{stage}/s{section:05d}"
-
-
-def write_section_cells(store: CruiseStore, cells: xr.Dataset, dive: str, section: int) -> str:
-    """Write a section's classified cells (opened lazily with ``open_section_cells``)."""
-    return store.write_result(cells, results_path(dive, section))
-
-
-def open_section_cells(store: CruiseStore, dive: str, section: int) -> xr.Dataset:
-    return store.open_result(results_path(dive, section))
+def model_id(model: SvmModel) -> str:
+    """What a result records of the model it was classified with: ``name@created``."""
+    return f"{model.metadata.get('name', '')}@{model.metadata.get('created', '')}"

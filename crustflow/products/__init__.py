@@ -1,0 +1,1 @@
+"""What people look at: the cruise summary, exports for GIS, the store's status, training figures."""

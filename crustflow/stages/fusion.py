@@ -1,0 +1,81 @@
+"""The fusion stage over the store: the classified cells and ping thicknesses of a section and its
+neighbours in, fused cells and the moving window at each ping out (thesis 3.4); and the dive's results."""
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from ..config import Config
+from ..errors import CrustflowError
+from ..fusion.estimates import dive_maps
+from ..fusion.maps import PING_VARS, fuse_section
+from ..sections import neighbours
+from ..store import CruiseStore, has_pings, is_done, read_record
+
+
+def section_neighbours(store: CruiseStore, dive: str, section: int, config: Config) -> list[int]:
+    """Sections within ``section_halo_m`` of a section along track (the section itself among them)."""
+    sections = store.sections(dive)
+    return neighbours(sections.s_start_m.values, sections.s_end_m.values, float(sections.s_start_m[section]),
+                      float(sections.s_end_m[section]), config.section_halo_m)
+
+
+def section_fusion(store: CruiseStore, dive: str, section: int, config: Config) -> tuple[xr.Dataset, xr.Dataset]:
+    """Fused cells of one section and the moving window at each of its pings, from the visual and
+    acoustic results of every section within the halo."""
+    near = section_neighbours(store, dive, section, config)
+    near_cells = {j: store.open_section_result(dive, "visual", j)[["class_code"]].load() for j in near}
+    near_pings = {j: store.open_section_result(dive, "acoustic", j, "pings")[list(PING_VARS)].load()
+                  for j in near if has_pings(store, dive, j)}
+    cells = xr.concat(list(near_cells.values()), dim="cell")
+    pings = xr.concat(list(near_pings.values()), dim="ping") if near_pings else None
+    fused_cells, windows = fuse_section(cells, pings, near_cells[section], near_pings.get(section), config)
+    record = {"dive": dive, "section": section, **config.as_record()}
+    record["config"] = json.dumps(record["config"])
+    fused_cells.attrs = dict(record)
+    windows.attrs = dict(record)
+    return fused_cells, windows
+
+
+def run(store: CruiseStore, dive: str, section: int, config: Config, model, inputs: dict) -> dict[str, Any]:
+    """The fusion stage of one section, written."""
+    cells, windows = section_fusion(store, dive, section, config)
+    store.write_section_result(cells, dive, "fusion", section, "cells")
+    store.write_section_result(windows, dive, "fusion", section, "windows")
+    crust = cells.class_code.values == 0
+    return {"cells": int(cells.sizes["cell"]), "windows": int(windows.sizes["ping"]),
+            "crust_cells": int(crust.sum()),
+            "cover_pct_mean": float(np.nanmean(windows.cover_pct.values)) if windows.sizes["ping"] else None}
+
+
+def open_fused(store: CruiseStore, dive: str, section: int, what: str) -> xr.Dataset:
+    """A section's fused ``cells`` or ``windows``, lazily."""
+    return store.open_section_result(dive, "fusion", section, what)
+
+
+def dive_results(store: CruiseStore, dive: str) -> tuple[xr.Dataset, xr.Dataset]:
+    """The fused cells and the window series of every section of a dive (after ``crustflow process``)."""
+    n = store.n_sections(dive)
+    missing = [k for k in range(n) if not is_done(read_record(store, dive, "fusion", k))]
+    if missing:
+        raise CrustflowError(f"{store.path}: dive {dive!r} is not fully processed ({len(missing)} of {n} sections "
+                             f"lack their fusion stage, first {missing[0]}); run `crustflow process`")
+    cells = xr.concat([open_fused(store, dive, k, "cells").load() for k in range(n)], dim="cell",
+                      combine_attrs="drop_conflicts")
+    windows = xr.concat([open_fused(store, dive, k, "windows").load() for k in range(n)], dim="ping",
+                        combine_attrs="drop_conflicts")
+    return cells, windows
+
+
+def write_dive_maps(store: CruiseStore, dive: str) -> xr.Dataset:
+    """The dive's 0.5 m maps, from its fused cells, written to the store."""
+    config = store.config()
+    cells, _ = dive_results(store, dive)
+    maps = dive_maps(cells, config)
+    maps.attrs.update({"dive": dive, "crs": store.dive_crs(dive),
+                       "config_hash": config.config_hash(), "config": json.dumps(config.values())})
+    store.write_maps(maps, dive)
+    return maps

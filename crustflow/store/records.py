@@ -1,0 +1,56 @@
+"""Stage records: ``records/<dive>/<stage>/s<k>.json``, written last and atomically by each stage of a
+section (see ``crustflow.pipeline``)."""
+from __future__ import annotations
+
+import json
+from typing import Any
+
+from . import layout
+from .atomic import atomic_write_text
+from .cruise import CruiseStore
+
+
+def read_record(store: CruiseStore, dive: str, stage: str, section: int) -> dict[str, Any] | None:
+    path = layout.record(store.path, dive, stage, section)
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        return None
+    except (OSError, json.JSONDecodeError):          # unreadable: as if never written
+        return None
+
+
+def write_record(store: CruiseStore, dive: str, stage: str, section: int, record: dict[str, Any]) -> None:
+    atomic_write_text(layout.record(store.path, dive, stage, section), json.dumps(record, indent=1, sort_keys=True))
+
+
+def is_done(record: dict[str, Any] | None) -> bool:
+    return bool(record) and record["status"] == "done"
+
+
+def section_states(store: CruiseStore, dive: str) -> list[dict[str, Any]]:
+    """Per section: the status of each stage (pending, done or failed with its error)."""
+    rows = []
+    for k in range(store.n_sections(dive)):
+        row: dict[str, Any] = {"section": k}
+        for stage in layout.STAGES:
+            rec = read_record(store, dive, stage, k)
+            row[stage] = "pending" if rec is None else rec["status"]
+            if rec and rec["status"] == "failed":
+                row.setdefault("errors", {})[stage] = rec["error"]
+        rows.append(row)
+    return rows
+
+
+def has_pings(store: CruiseStore, dive: str, section: int) -> bool:
+    """Whether the acoustic stage of a section is done and wrote pings."""
+    rec = read_record(store, dive, "acoustic", section)
+    return is_done(rec) and rec["summary"]["pings"] > 0
+
+
+def processed_dives(store: CruiseStore) -> list[str]:
+    """Dives whose every section has its fusion stage done."""
+    def done(dive: str) -> bool:
+        return all(is_done(read_record(store, dive, "fusion", k)) for k in range(store.n_sections(dive)))
+
+    return [d for d in store.dives() if store.has_nav(d) and done(d)]
