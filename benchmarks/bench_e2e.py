@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from crustflow.store import layout
+
 CRUISE = "BE"
 
 
@@ -70,12 +72,12 @@ def ingested(work: Path, folder: Path, name: str, model_from: Path | None = None
     if model_from is None:
         quick_model(CruiseStore(store), f"{CRUISE}-D01", "quick", n=3000)
     else:
-        shutil.copytree(model_from, store / "models" / "quick")
+        shutil.copytree(model_from, layout.model(store, "quick"))
     return store, seconds
 
 
 def _reset(store: Path) -> None:
-    for sub in ("records", "results"):
+    for sub in (layout.RECORDS, layout.RESULTS):
         shutil.rmtree(store / sub, ignore_errors=True)
 
 
@@ -85,7 +87,7 @@ def process_seconds(store: Path, repeats: int, *extra) -> tuple[float, list[dict
     for _ in range(repeats):
         _reset(store)
         times.append(_run(_cli("process", "--store", store, "--model", "quick", *extra), _env()))
-    records = [json.loads(p.read_text()) for p in (store / "records").rglob("*.json")]
+    records = [json.loads(p.read_text()) for p in layout.records(store).rglob("*.json")]
     return _median(times), records
 
 
@@ -212,7 +214,7 @@ def main(argv=None) -> dict:
         store, seconds = ingested(work, folder, "main.zarr", args.model if i == 0 else work / "model")
         if i == 0:
             shutil.rmtree(work / "model", ignore_errors=True)
-            shutil.copytree(store / "models" / "quick", work / "model")
+            shutil.copytree(layout.model(store, "quick"), work / "model")
         ingest_times.append(seconds)
     out["ingest"] = {"bytes": raw, "seconds": _median(ingest_times), "mb_s": raw / 1e6 / _median(ingest_times)}
     copy = copy_seconds(folder, work, args.repeats)

@@ -10,8 +10,6 @@ from prefect import flow, task
 
 from crustflow.stages.ingest import ingest as ingest_folder
 
-from .process import process, run_process
-
 
 @task(name="ingest-folder", retries=3, retry_delay_seconds=[2, 10, 30])
 def ingest_task(incoming: str, store: str, wait_s: float) -> list[dict[str, Any]]:
@@ -40,6 +38,8 @@ def watch(incoming: str, store: str, every_s: float, *, process_ready: bool = Tr
     """
     from prefect import serve
 
+    from .process import process     # here, not at the top: a served ingest run need not load the cluster code
+
     serve(ingest.to_deployment(name="ingest-every", interval=datetime.timedelta(seconds=every_s),
                                parameters={"incoming": incoming, "store": store, "process_ready": process_ready}),
           process.to_deployment(name="process-on-demand"), print_starting_message=False)
@@ -49,6 +49,8 @@ def watch_without_server(incoming: str, store: str, every_s: float, *, process_r
                          ticks: Optional[int] = None, say=print) -> None:
     """The same loop without a Prefect server: ingest, process what became ready, sleep, again."""
     import time
+
+    from .process import run_process
 
     tick = 0
     while ticks is None or tick < ticks:

@@ -33,14 +33,15 @@ def _cli(*args) -> list[str]:
     return [sys.executable, "-m", "crustflow.cli", *map(str, args)]
 
 
-def _wait(condition, timeout_s: float, what: str, poll_s: float = 0.5):
+def _wait(condition, timeout_s: float, what: str, poll_s: float = 0.5, log: Path | None = None):
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         value = condition()
         if value:
             return value
         time.sleep(poll_s)
-    raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
+    tail = log.read_text()[-3000:] if log is not None and log.exists() else ""
+    raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}" + (f"; its log ends:\n{tail}" if tail else ""))
 
 
 def _done_records(store) -> list[Path]:
@@ -164,18 +165,19 @@ def test_a_prefect_server_serves_the_ingest_deployment(tmp_path):
                 return False
 
         _wait(healthy, 120, "the Prefect server")
+        watch_log = open(tmp_path / "watch.log", "w")
         watch = subprocess.Popen(_cli("watch", cruise, "--store", store_path, "--every", "3s", "--no-process"),
-                                 env=env, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                 env=env, cwd=REPO, stdout=watch_log, stderr=subprocess.STDOUT,
                                  start_new_session=True)
 
         def manifest():
             try:
-                return json.loads((store_path / "manifest.json").read_text())
+                return json.loads((store_path / layout.MANIFEST).read_text())
             except (OSError, ValueError):
                 return None
 
         _wait(lambda: (m := manifest()) and len(m["dives"].get("W01-D01", {}).get("files", {})) >= 8, 120,
-              "the first scheduled ingest")
+              "the first scheduled ingest", log=tmp_path / "watch.log")
         dive = cruise / "W01-D01"
         from crustflow.io.writers import write_pings_nc, write_ply
 

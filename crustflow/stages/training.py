@@ -10,7 +10,7 @@ import xarray as xr
 
 from ..errors import CrustflowError
 from ..io.meta import check_id
-from ..store import CruiseStore
+from ..store import CruiseStore, atomic_directory
 from ..visual.classifier import SvmModel, fit_svm, scores
 from ..visual.features import FEATURES, feature_matrix
 from ..visual.selection import make_split, select
@@ -57,7 +57,8 @@ def train_model(store: CruiseStore, dive: str, *, cv_dive: str | None = None, cv
         "hyper_search": [_compact(r) for r in report["hyper_search"]],
         "store": str(store.path), **config.as_record(),
     })
-    model.save(store.model_path(name))
+    with atomic_directory(store.model_path(name)) as folder:
+        model.save(folder)
     return model
 
 

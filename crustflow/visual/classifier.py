@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import datetime
 import itertools
-import os
-import shutil
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,10 +20,10 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
+from ..classes import CLASS_NAMES
 from ..errors import CrustflowError
 from . import _kernels
 
-CLASSES = ("crust", "nodules", "sediment")
 KERNELS = ("poly", "rbf", "linear")
 MAX_ITER = 300_000     # libsvm iterations per fit (a few seconds at most)
 
@@ -145,13 +143,12 @@ class SvmModel:
               "calibration_coef", "calibration_intercept")
 
     def save(self, path: str | Path) -> Path:
-        """Write the model as a zarr v3 group of plain arrays plus JSON attrs, atomically (temp dir + rename)."""
+        """Write the model as a zarr v3 group of plain arrays plus JSON attrs (into an empty or new folder;
+        ``crustflow.stages.training`` makes the store's model appear atomically)."""
         import zarr
 
         path = Path(path)
-        tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-        shutil.rmtree(tmp, ignore_errors=True)
-        group = zarr.open_group(str(tmp), mode="w", zarr_format=3)
+        group = zarr.open_group(str(path), mode="w", zarr_format=3)
         for name in self.ARRAYS:
             value = getattr(self, name)
             if value is not None:
@@ -160,11 +157,7 @@ class SvmModel:
                                    fill_value=0)[...] = value
         group.attrs.update({"format": "crustflow-svm/1", "features": list(self.features), "kernel": self.kernel,
                             "C": self.C, "gamma": self.gamma, "coef0": self.coef0, "degree": self.degree,
-                            "classes": list(CLASSES), "metadata": self.metadata})
-        if path.exists():
-            shutil.rmtree(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        os.replace(tmp, path)
+                            "classes": list(CLASS_NAMES), "metadata": self.metadata})
         return path
 
     @classmethod
@@ -201,7 +194,7 @@ def fit_svm(x: np.ndarray, y: np.ndarray, features, *, kernel: str = "poly", C: 
         raise CrustflowError("training features must be finite (drop invalid cells first)")
     classes = np.unique(y)
     if not np.array_equal(classes, np.arange(3)):
-        raise CrustflowError(f"training needs cells of all three classes {CLASSES}, got classes {classes.tolist()}")
+        raise CrustflowError(f"training needs cells of all three classes {CLASS_NAMES}, got classes {classes.tolist()}")
     mean, scale = x.mean(0), x.std(0)
     scale[scale == 0] = 1.0
     z = (x - mean) / scale

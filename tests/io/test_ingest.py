@@ -13,7 +13,7 @@ import pytest
 from crustflow.errors import StoreLockedError
 from crustflow.stages.ingest import ingest
 from crustflow.io.points import read_tile
-from crustflow.store import CruiseStore, StoreLock
+from crustflow.store import CruiseStore, StoreLock, layout
 from crustflow.io.writers import write_nav_csv, write_pings_nc
 from crustflow.products.status import store_status
 from tests.builders import T0, age, build_cruise, make_nav, make_pings
@@ -86,23 +86,23 @@ def test_sections_are_10m_pieces_with_stable_ids(cruise, tmp_path):
 def test_rerun_changes_nothing(cruise, tmp_path):
     store_path = tmp_path / "store.zarr"
     ingest(cruise, store_path)
-    manifest_bytes = (store_path / "manifest.json").read_bytes()
-    listing = sorted(p.relative_to(store_path).as_posix() for p in store_path.rglob("*") if "_cache" not in p.parts)
+    manifest_bytes = (store_path / layout.MANIFEST).read_bytes()
+    listing = sorted(p.relative_to(store_path).as_posix() for p in store_path.rglob("*") if layout.STAT_CACHE.split("/")[0] not in p.parts)
     [report] = ingest(cruise, store_path)
     assert report.ingested == [] and report.unchanged == 9
-    assert (store_path / "manifest.json").read_bytes() == manifest_bytes
-    assert sorted(p.relative_to(store_path).as_posix() for p in store_path.rglob("*") if "_cache" not in p.parts) == listing
+    assert (store_path / layout.MANIFEST).read_bytes() == manifest_bytes
+    assert sorted(p.relative_to(store_path).as_posix() for p in store_path.rglob("*") if layout.STAT_CACHE.split("/")[0] not in p.parts) == listing
 
 
 def test_resent_same_content_is_a_noop(cruise, tmp_path):
     store_path = tmp_path / "store.zarr"
     ingest(cruise, store_path)
-    before = (store_path / "manifest.json").read_bytes()
+    before = (store_path / layout.MANIFEST).read_bytes()
     target = cruise / "D01" / "pings" / "pings_000.nc"
     target.write_bytes(target.read_bytes())  # re-sent: new mtime, same bytes
     age(cruise)
     [report] = ingest(cruise, store_path)
-    assert report.ingested == [] and (store_path / "manifest.json").read_bytes() == before
+    assert report.ingested == [] and (store_path / layout.MANIFEST).read_bytes() == before
 
 
 def test_corrected_file_replaces_old_and_keeps_history(cruise, tmp_path):
