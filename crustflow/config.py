@@ -94,6 +94,25 @@ class Config(BaseModel):
     sample_radius_m: float = Field(10.0, gt=0, le=1000)
     simulated_sampling_repeats: int = Field(50, ge=1, le=100000)
 
+    # --- block estimate (issue #19, beyond the thesis; defaults argued in README "Block estimate") ----------
+    block_cell_m: float = Field(5.0, gt=0, le=1000.0, description="block grid cell; multiple of map_cell_size_m")
+    block_min_support_pct: float = Field(10.0, gt=0, le=100,
+                                         description="share of a block cell the surveyed 0.5 m cells must cover "
+                                                     "for the cell to be a datum")
+    block_data_margin_m: float = Field(200.0, ge=0, le=1e5, description="data used up to this far outside the polygon")
+    block_variogram_model: Literal["auto", "exponential", "spherical", "gaussian"] = "auto"
+    block_max_lag_m: float = Field(150.0, gt=0, le=1e5, description="longest lag of the experimental variograms")
+    block_realisations: int = Field(200, ge=2, le=100000, description="conditional simulations of the block")
+    block_seed: int = Field(0, ge=0, description="seed of the conditional simulations")
+    block_nugget_in_cells: bool = Field(True, description="simulated cells carry the nugget as real variability")
+    block_class_rule: Literal["variance", "distance"] = "variance"
+    block_measured_max_rel_var: float = Field(0.5, gt=0, le=2, description="measured: kriging var / sill at most this")
+    block_indicated_max_rel_var: float = Field(0.8, gt=0, le=2, description="indicated: kriging var / sill at most this")
+    block_measured_max_range_frac: float = Field(0.33, gt=0, le=10,
+                                                 description="distance rule: measured within this share of the range")
+    block_indicated_max_range_frac: float = Field(1.0, gt=0, le=10,
+                                                  description="distance rule: indicated within this share of the range")
+
     @model_validator(mode="after")
     def _check_ranges(self) -> "Config":
         if self.csd_band_low_hz >= self.csd_band_high_hz:
@@ -106,6 +125,11 @@ class Config(BaseModel):
             raise ValueError("section_halo_m must be at least window_of_influence_m (d_th)")
         if self.map_cell_size_m < self.cell_size_m:
             raise ValueError("map_cell_size_m must not be finer than cell_size_m")
+        if abs(self.block_cell_m / self.map_cell_size_m - round(self.block_cell_m / self.map_cell_size_m)) > 1e-9:
+            raise ValueError("block_cell_m must be a whole multiple of map_cell_size_m")
+        if self.block_measured_max_rel_var > self.block_indicated_max_rel_var or \
+                self.block_measured_max_range_frac > self.block_indicated_max_range_frac:
+            raise ValueError("the measured thresholds must not exceed the indicated ones")
         return self
 
     # --- construction -------------------------------------------------------
