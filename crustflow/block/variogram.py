@@ -47,15 +47,13 @@ class VariogramModel:
 
     def structured(self):
         """The gstools model of the structured part (no nugget): the covariance of the field being estimated."""
-        import gstools as gs
-
-        cls = {"exponential": gs.Exponential, "spherical": gs.Spherical, "gaussian": gs.Gaussian}[self.name]
-        return cls(dim=2, var=max(self.sill - self.nugget, 1e-12), len_scale=self.len_scale_m)
+        return _gstools_class(self.name)(dim=2, var=max(self.sill - self.nugget, 1e-12), len_scale=self.len_scale_m)
 
     @property
     def range_m(self) -> float:
-        factor = {"exponential": 3.0, "spherical": 1.0, "gaussian": np.sqrt(3.0)}[self.name]
-        return float(self.len_scale_m * factor)
+        h = np.linspace(0.0, 10.0, 10001)
+        cor = _gstools_class(self.name)(dim=2).cor(h)
+        return float(self.len_scale_m * h[np.argmax(cor <= 0.05)])
 
     def gamma(self, lag_m: np.ndarray) -> np.ndarray:
         lag_m = np.asarray(lag_m, float)
@@ -105,28 +103,50 @@ def lag_bins(cell_m: float, max_lag_m: float, extent_m: float) -> np.ndarray:
     return np.arange(0.5 * cell_m, top + step / 2, step)
 
 
-def fit_model(exp: Experimental, model: str = "auto") -> VariogramModel | None:
-    """Nugget + structured model fitted to ``exp`` by gstools (weights: pairs per bin); with ``auto``, the model of
-    the best weighted r² among :data:`MODELS`. None when fewer than 3 lag bins have enough pairs."""
+def _gstools_class(name: str):
     import gstools as gs
 
+    return {"exponential": gs.Exponential, "spherical": gs.Spherical, "gaussian": gs.Gaussian}[name]
+
+
+def _fit_one(name: str, exp: Experimental) -> tuple[np.ndarray, float] | None:
+    """(nugget, structured sill, length scale) by weighted least squares on gstools' correlation function
+    (``cor(lag / len_scale)``), and the weighted r²; the length scale bounded by twice the longest lag (a
+    longer range cannot be told from a trend)."""
+    from scipy.optimize import least_squares
+
+    cor = _gstools_class(name)(dim=2).cor
+    lag, gamma, w = exp.lag_m, exp.gamma, np.sqrt(exp.pairs)
+    lag_max, gamma_max = float(lag.max()), float(gamma.max())
+
+    def residual(p):
+        return w * (p[0] + p[1] * (1.0 - cor(lag / p[2])) - gamma)
+
+    start = [0.1 * gamma_max, 0.9 * gamma_max, lag_max / 3]
+    fit = least_squares(residual, start, bounds=([0.0, 0.0, 1e-3 * lag_max], [gamma_max, 10 * gamma_max, 2 * lag_max]))
+    if not fit.success:
+        return None
+    mean = np.average(gamma, weights=exp.pairs)
+    r2 = 1.0 - float(np.sum(fit.fun ** 2) / np.sum(exp.pairs * (gamma - mean) ** 2))
+    return fit.x, r2
+
+
+def fit_model(exp: Experimental, model: str = "auto") -> VariogramModel | None:
+    """Nugget + structured model fitted to ``exp`` (weights: pairs per bin); with ``auto``, the model of the best
+    weighted r² among :data:`MODELS`. None when fewer than 3 lag bins have enough pairs."""
     if len(exp.lag_m) < 3 or not np.isfinite(exp.gamma).all():
         return None
-    classes = {"exponential": gs.Exponential, "spherical": gs.Spherical, "gaussian": gs.Gaussian}
-    names = MODELS if model == "auto" else (model,)
     fits, best = {}, None
-    for name in names:
-        m = classes[name](dim=2)
-        try:
-            _, _, r2 = m.fit_variogram(exp.lag_m, exp.gamma, nugget=True, weights=exp.pairs, return_r2=True)
-        except (RuntimeError, ValueError):
+    for name in (MODELS if model == "auto" else (model,)):
+        result = _fit_one(name, exp)
+        if result is None:
             continue
-        fits[name] = float(r2)
-        if best is None or r2 > best[1]:
-            best = (m, float(r2), name)
+        fits[name] = result[1]
+        if best is None or result[1] > best[2]:
+            best = (name, result[0], result[1])
     if best is None:
         return None
-    m, r2, name = best
-    fitted = m.variogram(exp.lag_m)                 # gstools' variogram holds the nugget
-    rmse = float(np.sqrt(np.average((fitted - exp.gamma) ** 2, weights=exp.pairs)))
-    return VariogramModel(name, float(m.nugget), float(m.var + m.nugget), float(m.len_scale), r2, rmse, fits)
+    name, (nugget, var, len_scale), r2 = best
+    out = VariogramModel(name, float(nugget), float(nugget + var), float(len_scale), r2, 0.0, fits)
+    out.rmse = float(np.sqrt(np.average((out.gamma(exp.lag_m) - exp.gamma) ** 2, weights=exp.pairs)))
+    return out
