@@ -59,16 +59,23 @@ def simulate(out: Path = typer.Argument(..., help="Folder to write <cruise>/ (sh
              decimate: int = typer.Option(1, min=1, max=64, help="Keep every K-th laser point across track."),
              labels: bool = typer.Option(False, "--labels", help="Write expert labels for the first two dives."),
              drift: float = typer.Option(0.0, min=0.0, help="Dead-reckoning drift of the logged track, m per hour."),
-             noise: float = typer.Option(60.0, min=0.0, help="Acoustic receiver noise, ADC counts (1 sigma).")) -> None:
+             noise: float = typer.Option(60.0, min=0.0, help="Acoustic receiver noise, ADC counts (1 sigma)."),
+             block_transects: int = typer.Option(0, "--block-transects", min=0, max=50,
+                                                 help="Fly N dives as parallel transects across a block (overrides --dives) and write "
+                                                      "its polygon and truth (0: the usual crossing dives)."),
+             block_spacing: float = typer.Option(20.0, "--block-spacing", min=1.0, help="Block transect spacing, m.")
+             ) -> None:
     """Write a simulated cruise in the ship formats, with ground truth beside it."""
     import time
 
     from .simulate import Acoustics, simulate_cruise
+    from .simulate.block import BlockPlan
 
     started = time.perf_counter()
+    plan = BlockPlan(transects=block_transects, spacing_m=block_spacing) if block_transects else None
     try:
-        folder = simulate_cruise(out, cruise, dives=dives, minutes=minutes, seed=seed, decimate=decimate, labels=labels,
-                                 drift_m_per_h=drift, acoustics=Acoustics(noise_counts=noise),
+        folder = simulate_cruise(out, cruise, dives=block_transects or dives, minutes=minutes, seed=seed, decimate=decimate, labels=labels,
+                                 drift_m_per_h=drift, acoustics=Acoustics(noise_counts=noise), block=plan,
                                  progress=lambda message: console.print(f"  {message}", highlight=False))
     except CrustflowError as exc:
         _fail(exc)

@@ -16,6 +16,7 @@ from .support import VARIABLES, BlockData, BlockGrid, block_grid, upscale_maps
 from .variogram import Experimental, VariogramModel, experimental, fit_model, lag_bins, transect_direction_deg
 
 MIN_DATA = 10
+CLIPPED_WARN_PCT = 25.0     # beyond, the Gaussian model of mass per unit area is doubtful
 
 
 @dataclass
@@ -155,7 +156,7 @@ def summarise(est: BlockEstimate, config: Config) -> dict[str, Any]:
     warnings = []
     if "across" not in est.variables["mass_kg_m2"].experimental:
         warnings.append("no across-transect variogram: too few pairs across the transects within the lags")
-    if est.totals.clipped_pct > 5:
+    if est.totals.clipped_pct > CLIPPED_WARN_PCT:
         warnings.append(f"{est.totals.clipped_pct:.1f} % of simulated cell values were negative and set to 0")
     if est.totals.negative_eigen_pct > 1:
         warnings.append(f"circulant embedding: {est.totals.negative_eigen_pct:.1f} % of the spectrum was negative")

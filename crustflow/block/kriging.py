@@ -1,7 +1,7 @@
 """Ordinary kriging with the nugget as data error, solved with numpy on the whole data set.
 
 The equations are gstools' ``krige.Ordinary(model, ..., exact=False, cond_err="nugget")`` (a test checks both
-agree); crustflow solves them itself because gstools' compiled loop builds the weights point by point
+agree; gstools' variance adds the nugget, that of a new datum); crustflow solves them itself because gstools' compiled loop builds the weights point by point
 (O(targets x data²) without BLAS: 9.5 s for 1,000 targets on 1,000 data on this machine), while one LU
 factorisation and matrix products do a 40,000-cell block in about a second.
 

@@ -18,6 +18,7 @@ from ..io.points import PointTile
 from ..io.writers import (write_cruise_toml, write_dive_toml, write_las, write_labels, write_nav_csv, write_pings_nc,
                           write_ply, write_samples_csv)
 from . import _kernels as K
+from .block import BlockPlan, block_track, write_block_truth
 from .scene import Scene
 from .vehicle import Track, gimbal_angles, plan_track
 
@@ -217,13 +218,14 @@ def _write_netcdf(path: Path, arrays: dict[str, np.ndarray], dim: str, attrs: di
 def simulate_cruise(out: str | Path, cruise: str, *, dives: int = 2, minutes: float = 5.0, seed: int = 0,
                     decimate: int = 1, labels: bool = False, drift_m_per_h: float = 0.0, las_every: int = 4,
                     acoustics: Acoustics = Acoustics(), scene: Scene | None = None,
-                    progress: Progress | None = None) -> Path:
+                    progress: Progress | None = None, block: BlockPlan | None = None) -> Path:
     """Write ``out/<cruise>/`` (the ship's delivery) and ``out/<cruise>-truth/`` (ground truth).
 
     Dives alternate AUV transects (all crossing the scene centre) with, every
     third dive, an ROV following the crust ridge.  With ``labels``, the first
     two dives (training dive A and cross-validation dive B) get expert labels.
-    Deterministic for a seed.
+    Deterministic for a seed. With ``block`` (:class:`crustflow.simulate.block.BlockPlan`) every dive is an
+    AUV transect of the block's parallel lines, and the block's polygon and truth are written too.
     """
     check_id(cruise, "--cruise", "cruise id")
     progress = progress or (lambda message: None)
@@ -235,14 +237,18 @@ def simulate_cruise(out: str | Path, cruise: str, *, dives: int = 2, minutes: fl
     write_cruise_toml(root / "cruise.toml", cruise, scene.crs)
     (truth_dir / "scene.json").write_text(json.dumps({"scene": scene.as_dict(), "acoustics": acoustics.__dict__,
                                                       "dives": dives, "minutes": minutes, "decimate": decimate,
-                                                      "drift_m_per_h": drift_m_per_h}, indent=1))
+                                                      "drift_m_per_h": drift_m_per_h,
+                                                      **({"block": block.__dict__} if block else {})}, indent=1))
     sample_rng = np.random.default_rng([seed, 999])
     tracks = []
     for d in range(dives):
         dive = f"{cruise}-D{d + 1:02d}"
-        kind = "rov" if d % 3 == 2 else "auv"
+        kind = "rov" if d % 3 == 2 and block is None else "auv"
         rng = np.random.default_rng([seed, d])
-        track = plan_track(scene, d, kind, minutes, CRUISE_START + d * 86400.0, rng, drift_m_per_h=drift_m_per_h)
+        if block is not None:
+            track = block_track(scene, block, d, minutes, CRUISE_START + d * 86400.0, rng, drift_m_per_h=drift_m_per_h)
+        else:
+            track = plan_track(scene, d, kind, minutes, CRUISE_START + d * 86400.0, rng, drift_m_per_h=drift_m_per_h)
         tracks.append(track)
         folder = root / dive
         (folder / "points").mkdir(parents=True, exist_ok=True)
@@ -278,6 +284,9 @@ def simulate_cruise(out: str | Path, cruise: str, *, dives: int = 2, minutes: fl
                       "fix")
         (folder / "COMPLETE").touch()
     _write_samples(root / "samples.csv", truth_dir / "samples_truth.json", scene, tracks, sample_rng)
+    if block is not None:
+        progress("block truth: polygon, 0.5 m maps and tonnes")
+        write_block_truth(truth_dir, scene, block, minutes)
     return root
 
 
