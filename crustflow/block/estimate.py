@@ -16,7 +16,7 @@ from .support import VARIABLES, BlockData, BlockGrid, block_grid, upscale_maps
 from .variogram import Experimental, VariogramModel, experimental, fit_model, lag_bins, transect_direction_deg
 
 MIN_DATA = 10
-CLIPPED_WARN_PCT = 25.0     # beyond, the Gaussian model of mass per unit area is doubtful
+NEGATIVE_WARN_PCT = 25.0    # beyond, the Gaussian model of mass per unit area is doubtful
 
 
 @dataclass
@@ -143,7 +143,7 @@ def _class_rows(est: BlockEstimate) -> dict[str, dict[str, Any]]:
         here = est.classes == code
         sims = est.totals.by_class_t[:, code]
         rows[name] = {"cells": int(here.sum()), "area_m2": float(area[here].sum()),
-                      "kriged_t": float(np.nansum(np.maximum(mass[here], 0) * area[here]) / 1000.0),
+                      "kriged_t": float(np.nansum(mass[here] * area[here]) / 1000.0),
                       **{k: v for k, v in distribution(sims).items() if k != "realisations"}}
     return rows
 
@@ -156,8 +156,9 @@ def summarise(est: BlockEstimate, config: Config) -> dict[str, Any]:
     warnings = []
     if "across" not in est.variables["mass_kg_m2"].experimental:
         warnings.append("no across-transect variogram: too few pairs across the transects within the lags")
-    if est.totals.clipped_pct > CLIPPED_WARN_PCT:
-        warnings.append(f"{est.totals.clipped_pct:.1f} % of simulated cell values were negative and set to 0")
+    if est.totals.negative_cell_pct > NEGATIVE_WARN_PCT:
+        warnings.append(f"{est.totals.negative_cell_pct:.1f} % of simulated cell values are below 0 kg/m²: the "
+                        f"Gaussian model fits this block poorly")
     if est.totals.negative_eigen_pct > 1:
         warnings.append(f"circulant embedding: {est.totals.negative_eigen_pct:.1f} % of the spectrum was negative")
     variables = {}
@@ -172,9 +173,9 @@ def summarise(est: BlockEstimate, config: Config) -> dict[str, Any]:
                  "support_pct_mean": float(est.data.support_pct.mean()),
                  "min_support_pct": config.block_min_support_pct},
         "variables": variables,
-        "kriged_total_t": float(np.nansum(np.maximum(mass, 0) * area) / 1000.0),
+        "kriged_total_t": float(np.nansum(mass * area) / 1000.0),
         "simulation": {**distribution(est.totals.total_t), "seed": config.block_seed,
-                       "clipped_pct": est.totals.clipped_pct, "negative_eigen_pct": est.totals.negative_eigen_pct},
+                       "negative_cell_pct": est.totals.negative_cell_pct, "negative_eigen_pct": est.totals.negative_eigen_pct},
         "class_rule": config.block_class_rule, "classes": _class_rows(est),
         "nearest_datum_m_max": float(np.nanmax(est.distance_m)),
         "warnings": warnings, **config.as_record(),

@@ -5,8 +5,9 @@ stationary Gaussian field from one FFT per two realisations; gstools' randomisat
 40,000-cell realisation here, 200 of them eleven minutes). Each is conditioned to the data by ordinary
 kriging of its residuals at the data cells (with the nugget added there as data error, as in the kriging):
 ``Z = Z*_ok + S - S*_ok``. Its mean over realisations is the kriged map and its variance the kriging
-variance (tested). Mass per unit area below 0 is set to 0 in each realisation (the Gaussian model knows no
-bound); the share of cells this touched is reported.
+variance (tested). The Gaussian model knows no bound: a realisation may hold cells below 0 kg/m². They are
+kept, because setting them to 0 biases every total upwards (by 4 % on a simulated block, where the truth
+then fell below P10); their share is reported, and a warning says when it is large.
 """
 from __future__ import annotations
 
@@ -21,11 +22,11 @@ from .support import BlockGrid
 
 @dataclass
 class Totals:
-    """Per realisation: the block total and the totals of each class (tonnes), and the clipped share."""
+    """Per realisation: the block total and the totals of each class (tonnes), and the share of cell values below 0."""
 
     total_t: np.ndarray                 # (realisation,)
     by_class_t: np.ndarray              # (realisation, class)
-    clipped_pct: float
+    negative_cell_pct: float
     negative_eigen_pct: float
 
 
@@ -82,7 +83,7 @@ def conditional_chunks(kriging: OrdinaryKriging, grid: BlockGrid, cells: tuple[n
 
 
 def simulate_totals(kriging: OrdinaryKriging, grid: BlockGrid, classes: np.ndarray, count: int, seed: int, *,
-                    n_classes: int = 3, lower: float | None = 0.0, nugget_in_cells: bool = True) -> Totals:
+                    n_classes: int = 3, nugget_in_cells: bool = True) -> Totals:
     """Block totals (t) of ``count`` conditional realisations of mass per unit area (kg/m²) over the cells
     inside the polygon (weighted by their share inside), in total and per class code ``classes`` (nx, ny).
 
@@ -95,21 +96,19 @@ def simulate_totals(kriging: OrdinaryKriging, grid: BlockGrid, classes: np.ndarr
     codes = classes[ci, cj]
     total = np.zeros(count)
     by_class = np.zeros((count, n_classes))
-    clipped = 0
+    negative = 0
     chunks = conditional_chunks(kriging, grid, (ci, cj), count, seed)
-    negative = next(chunks)
+    negative_eigen = next(chunks)
     noise = np.random.default_rng([seed, 1])
     for part, values in chunks:
         if nugget_in_cells:
             values = values + noise.normal(0.0, np.sqrt(kriging.model.nugget), values.shape)
-        if lower is not None:
-            clipped += int((values < lower).sum())
-            values = np.maximum(values, lower)
+        negative += int((values < 0).sum())
         tonnes = values * area_m2[part, None] / 1000.0
         total += tonnes.sum(axis=0)
         for c in range(n_classes):
             by_class[:, c] += tonnes[codes[part] == c].sum(axis=0)
-    return Totals(total, by_class, 100.0 * clipped / max(1, len(ci) * count), negative)
+    return Totals(total, by_class, 100.0 * negative / max(1, len(ci) * count), negative_eigen)
 
 
 def distribution(totals_t: np.ndarray) -> dict[str, float]:
