@@ -21,6 +21,7 @@ from ..stages.fusion import dive_results, open_fused
 from ..stages.training import load_model
 from ..store import CruiseStore, atomic_write_text, has_pings, is_done, processed_dives, read_record
 from . import figures
+from .block import block_section
 
 CSS = """
 body { font-family: -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; margin: 2em auto; max-width: 1150px;
@@ -265,6 +266,7 @@ def render_page(store: CruiseStore, data: ReportData, drawn: ReportFigures, out:
     parts.append("<h2>Mass per transect and simulated sampling</h2>" +
                  _figure(drawn.transects, out, "Mass per unit area per transect (mean ± sd) and the estimate from k "
                                                "random measurement points, 50 draws each (thesis Fig. 4-17)."))
+    parts.append(block_section(store, out))
     parts.append("<h2>Validation against physical samples (thesis 4.4.1)</h2>" +
                  samples_table(summary, config.sample_radius_m) +
                  _figure(drawn.samples, out, f"Measured thickness within {config.sample_radius_m:g} m of each sample "

@@ -12,6 +12,7 @@ from crustflow.errors import CrustflowError
 from crustflow.fusion.estimates import maps_group
 from crustflow.io.polygon import polygon_geojson
 from crustflow.io.store import CruiseStore
+from crustflow.report.block import block_section
 from crustflow.simulate.block import block_truth
 from crustflow.stages.block import run_block
 from tests.block.helpers import tiny_block
@@ -95,6 +96,16 @@ def test_stage_writes_cogs_csv_json_and_figures(tmp_path, block):
     assert written["simulation"] == s["simulation"] and written["config_hash"] == CONFIG.config_hash()
     for figure in ("variograms", "maps", "tonnage"):
         assert (out / "figures" / f"{figure}.png").stat().st_size > 10_000
+    report = tmp_path / "report"
+    section = block_section(store, report)
+    assert f'data-key="simulation.p50_t" data-digits="1">{s["simulation"]["p50_t"]:,.1f}<' in section
+    assert f'data-key="surveyed_area.mass_t" data-digits="2">12.50<' in section
+    assert (report / "figures" / "block_blk_tonnage.png").exists()
+
+
+def test_report_has_no_block_section_without_block_results(tmp_path, block):
+    store = _store(tmp_path, dict(list(block[0].items())[:1]))
+    assert block_section(store, tmp_path / "report") == ""
 
 
 def test_stage_names_a_dive_without_maps(tmp_path, block):
