@@ -10,7 +10,8 @@ import importlib
 __version__ = "0.1.0"
 
 # name at the top level -> module that defines it
-_PUBLIC = {"error_budget": "crustflow.fusion.uncertainty", "sample_estimate": "crustflow.fusion.uncertainty"}
+_PUBLIC = {"error_budget": "crustflow.fusion.uncertainty", "sample_estimate": "crustflow.fusion.uncertainty",
+           "block_estimate": "crustflow.stages.block"}
 
 __all__ = ["__version__", *_PUBLIC]
 

@@ -61,8 +61,8 @@ def simulate(out: Path = typer.Argument(..., help="Folder to write <cruise>/ (sh
              drift: float = typer.Option(0.0, min=0.0, help="Dead-reckoning drift of the logged track, m per hour."),
              noise: float = typer.Option(60.0, min=0.0, help="Acoustic receiver noise, ADC counts (1 sigma)."),
              block_transects: int = typer.Option(0, "--block-transects", min=0, max=50,
-                                                 help="Fly N dives as parallel transects across a block (overrides --dives) and write "
-                                                      "its polygon and truth (0: the usual crossing dives)."),
+                                                 help="Fly N dives as parallel transects across a block (overrides "
+                                                      "--dives); write its polygon and truth (0: crossing dives)."),
              block_spacing: float = typer.Option(20.0, "--block-spacing", min=1.0, help="Block transect spacing, m.")
              ) -> None:
     """Write a simulated cruise in the ship formats, with ground truth beside it."""
@@ -74,8 +74,8 @@ def simulate(out: Path = typer.Argument(..., help="Folder to write <cruise>/ (sh
     started = time.perf_counter()
     plan = BlockPlan(transects=block_transects, spacing_m=block_spacing) if block_transects else None
     try:
-        folder = simulate_cruise(out, cruise, dives=block_transects or dives, minutes=minutes, seed=seed, decimate=decimate, labels=labels,
-                                 drift_m_per_h=drift, acoustics=Acoustics(noise_counts=noise), block=plan,
+        folder = simulate_cruise(out, cruise, dives=block_transects or dives, minutes=minutes, seed=seed,
+                                 decimate=decimate, labels=labels, drift_m_per_h=drift, acoustics=Acoustics(noise_counts=noise), block=plan,
                                  progress=lambda message: console.print(f"  {message}", highlight=False))
     except CrustflowError as exc:
         _fail(exc)
@@ -457,6 +457,38 @@ def export(store: Path = typer.Option(..., "--store", help="The cruise store (af
     for w in written:
         console.print(f"{w['dive']} ({w['crs']}): " + ", ".join(Path(f).name for f in w["files"]) +
                       f" in {Path(w['files'][0]).parent}", highlight=False)
+
+
+@app.command()
+def block(store: Path = typer.Option(..., "--store", help="The cruise store (after `process`)."),
+          polygon: Path = typer.Option(..., "--polygon", help="GeoJSON of the block (one Polygon, cruise CRS)."),
+          cell: Optional[float] = typer.Option(None, "--cell", min=0.5, help="Block cell size, m (default 5)."),
+          realisations: Optional[int] = typer.Option(None, "--realisations", min=2,
+                                                     help="Conditional simulations (default 200)."),
+          out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default STORE/results/block/<polygon>)."),
+          as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON.")) -> None:
+    """Tonnes in a survey block between and around the transects: variograms, kriged maps, conditional
+    simulations (P10/P50/P90) and measured/indicated/inferred classes. Exit code 1 when the result carries
+    warnings."""
+    from .stages.block import run_block
+
+    s = _call(run_block, store, polygon, cell_m=cell, realisations=realisations, out=out)
+    if not _printed_json(s, as_json):
+        sim = s["simulation"]
+        console.print(f"block {s['polygon_area_m2']:,.0f} m² in {s['cells_inside']:,} cells of {s['cell_m']:g} m, "
+                      f"{s['data']['cells']:,} of them with data: kriged {s['kriged_total_t']:,.1f} t; "
+                      f"{sim['realisations']} simulations P10 {sim['p10_t']:,.1f} / P50 {sim['p50_t']:,.1f} / "
+                      f"P90 {sim['p90_t']:,.1f} t (mean {sim['mean_t']:,.1f} ± {sim['sd_t']:,.1f})", highlight=False)
+        for name, row in s["classes"].items():
+            console.print(f"  {name:>9}: {row['area_m2']:,.0f} m², {row['kriged_t']:,.1f} t", highlight=False)
+        if s.get("surveyed_area"):
+            console.print(f"  surveyed swaths alone (summary.json): {s['surveyed_area']['mass_t']:,.2f} t on "
+                          f"{s['surveyed_area']['area_m2']:,.0f} m²", highlight=False)
+        console.print(f"wrote {s['out']}", highlight=False)
+    for warning in s["warnings"]:
+        err_console.print(f"[yellow]warning:[/] {warning}", highlight=False)
+    if s["warnings"]:
+        raise typer.Exit(code=1)
 
 
 if __name__ == "__main__":

@@ -7,15 +7,13 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-from ..io.store import CruiseStore
-
-BLOCK_RESULTS = "results/block"
+from ..store import CruiseStore, layout
 
 
 def block_summaries(store: CruiseStore) -> list[tuple[Path, dict[str, Any]]]:
     """(folder, summary) of every block estimate stored under ``results/block/<name>/block.json``."""
     return [(path.parent, json.loads(path.read_text()))
-            for path in sorted((store.path / BLOCK_RESULTS).glob("*/block.json"))]
+            for path in sorted(layout.block(store.path).glob("*/block.json"))]
 
 
 def _n(value: Any, digits: int = 1) -> str:

@@ -12,55 +12,29 @@ Outputs in ``DIR`` (default ``STORE/results/block/<polygon name>``):
 """
 from __future__ import annotations
 
-import contextlib
 import csv
 import json
-import os
-import tempfile
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 import xarray as xr
 
 from ..block import confidence as C
-from ..block.estimate import BlockEstimate, block_estimate
+from ..block.estimate import BlockEstimate, block_estimate as estimate_arrays
 from ..config import Config
 from ..errors import CrustflowError
 from ..io.polygon import read_polygon
-from ..io.store import CruiseStore
-
-BLOCK_RESULTS = "results/block"
-
-
-@contextlib.contextmanager
-def _atomic(path: Path) -> Iterator[Path]:
-    """A temporary path beside ``path``, renamed onto it when the block succeeds."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}")
-    os.close(fd)
-    try:
-        yield Path(tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def block_dir(store: CruiseStore, name: str) -> Path:
-    return store.path / BLOCK_RESULTS / name
+from ..store import CruiseStore, atomic_output, layout
 
 
 def read_maps(store: CruiseStore, dives: list[str] | None = None) -> tuple[dict[str, xr.Dataset], str]:
     """Each dive's 0.5 m maps (loaded) and the CRS they share."""
-    from ..fusion.estimates import maps_group
-
     names = dives or store.dives()
     maps, crs = {}, set()
     for dive in names:
         try:
-            maps[dive] = store.open_result(maps_group(dive)).load()
+            maps[dive] = store.open_maps(dive).load()
         except (FileNotFoundError, KeyError, OSError) as exc:
             raise CrustflowError(f"{store.path}: dive {dive!r} has no 0.5 m maps ({type(exc).__name__}); "
                                  f"run `crustflow process` first") from None
@@ -72,7 +46,7 @@ def read_maps(store: CruiseStore, dives: list[str] | None = None) -> tuple[dict[
 
 def surveyed_total(store: CruiseStore) -> dict[str, Any] | None:
     """The surveyed-area estimate of the cruise summary (``results/summary.json``), if it exists."""
-    path = store.path / "results" / "summary.json"
+    path = store.summary_path
     if not path.exists():
         return None
     s = json.loads(path.read_text())
@@ -93,7 +67,7 @@ def write_cog(values: np.ndarray, est: BlockEstimate, crs: str | None, path: Pat
     transform = from_origin(grid.x[0] - grid.cell_m / 2, grid.y[-1] + grid.cell_m / 2, grid.cell_m, grid.cell_m)
     profile = {"driver": "GTiff", "width": image.shape[1], "height": image.shape[0], "count": 1,
                "dtype": image.dtype.name, "crs": crs, "transform": transform, "nodata": nodata}
-    with _atomic(path) as tmp, MemoryFile() as memory:
+    with atomic_output(path) as tmp, MemoryFile() as memory:
         with memory.open(**profile) as dataset:
             dataset.write(image, 1)
         with memory.open() as dataset:
@@ -104,7 +78,7 @@ def write_cog(values: np.ndarray, est: BlockEstimate, crs: str | None, path: Pat
 
 
 def write_realisations(est: BlockEstimate, path: Path) -> Path:
-    with _atomic(path) as tmp, open(tmp, "w", newline="") as stream:
+    with atomic_output(path) as tmp, open(tmp, "w", newline="") as stream:
         writer = csv.writer(stream)
         writer.writerow(["realisation", "total_t", *(f"{name}_t" for name in C.CLASS_NAMES)])
         for k, (total, by_class) in enumerate(zip(est.totals.total_t, est.totals.by_class_t)):
@@ -130,7 +104,7 @@ def write_outputs(est: BlockEstimate, rings: list[np.ndarray], crs: str | None, 
     files["tonnage_figure"] = figures.tonnage_figure(est, out / "figures" / "tonnage.png", surveyed_t=surveyed_t)
     summary = {**est.summary, **(source or {}), "crs": crs, "surveyed_area": surveyed,
                "files": {k: Path(v).relative_to(out).as_posix() for k, v in files.items()}}
-    with _atomic(out / "block.json") as tmp:
+    with atomic_output(out / "block.json") as tmp:
         tmp.write_text(json.dumps(summary, indent=1, default=float))
     return summary
 
@@ -138,14 +112,18 @@ def write_outputs(est: BlockEstimate, rings: list[np.ndarray], crs: str | None, 
 def run_block(store: CruiseStore | str | Path, polygon: str | Path, *, cell_m: float | None = None,
               realisations: int | None = None, out: str | Path | None = None,
               dives: list[str] | None = None) -> dict[str, Any]:
-    """The block estimate of ``polygon`` (GeoJSON, cruise CRS) from a processed store; returns the summary."""
+    """The block estimate of ``polygon`` (GeoJSON, cruise CRS) from a processed store: writes the products
+    (module docstring) and returns the summary. Also ``crustflow.block_estimate``."""
     store = store if isinstance(store, CruiseStore) else CruiseStore(store)
     config = store.config()
     if cell_m is not None:
         config = Config.from_mapping({**config.values(), "block_cell_m": cell_m}, source="--cell")
     rings = read_polygon(polygon)
     maps, crs = read_maps(store, dives)
-    est = block_estimate(maps, rings, config, realisations=realisations)
-    target = Path(out) if out else block_dir(store, Path(polygon).stem)
+    est = estimate_arrays(maps, rings, config, realisations=realisations)
+    target = Path(out) if out else layout.block(store.path, Path(polygon).stem)
     source = {"store": str(store.path), "polygon": str(polygon), "out": str(target)}
     return write_outputs(est, rings, crs, target, surveyed_total(store), source)
+
+
+block_estimate = run_block          # the public name: crustflow.block_estimate(store, polygon, ...)

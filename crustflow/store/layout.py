@@ -51,6 +51,12 @@ def maps(dive: str) -> str:
     return f"{RESULTS}/{dive}/maps"
 
 
+def block(root: Path, name: str | None = None) -> Path:
+    """Folder of the block estimates (``crustflow block``), or of the one named after its polygon."""
+    out = root / RESULTS / "block"
+    return out / name if name else out
+
+
 def summary(root: Path) -> Path:
     """The cruise summary (written by ``crustflow.products.summary`` only)."""
     return root / RESULTS / "summary.json"

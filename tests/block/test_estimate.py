@@ -9,9 +9,8 @@ from crustflow.block import confidence as C
 from crustflow.block.estimate import block_estimate
 from crustflow.config import Config
 from crustflow.errors import CrustflowError
-from crustflow.fusion.estimates import maps_group
 from crustflow.io.polygon import polygon_geojson
-from crustflow.io.store import CruiseStore
+from crustflow.store import CruiseStore
 from crustflow.report.block import block_section
 from crustflow.simulate.block import block_truth
 from crustflow.stages.block import run_block
@@ -65,14 +64,14 @@ def _store(tmp_path, maps):
                                                                     "config": {"block_cell_m": 2.0}},
                           "cruise_files": {}, "dives": {d: {"meta": {"crs": "EPSG:32654"}, "files": {}} for d in maps}})
     for dive, ds in maps.items():
-        store.write_result(ds.assign_attrs(crs="EPSG:32654", dive=dive), maps_group(dive))
+        store.write_maps(ds.assign_attrs(crs="EPSG:32654", dive=dive), dive)
     return store
 
 
 def test_stage_writes_cogs_csv_json_and_figures(tmp_path, block):
     maps, rings, _, _ = block
     store = _store(tmp_path, maps)
-    (store.path / "results" / "summary.json").write_text(json.dumps(
+    store.summary_path.write_text(json.dumps(
         {"area_m2": {"mean": 216.0}, "mass_t": {"value": 12.5, "uncertainty": 3.0}}))
     polygon = tmp_path / "blk.geojson"
     polygon.write_text(json.dumps(polygon_geojson(rings)))
@@ -118,3 +117,26 @@ def test_stage_names_a_dive_without_maps(tmp_path, block):
     polygon.write_text(json.dumps(polygon_geojson(rings)))
     with pytest.raises(CrustflowError, match="B-D09.*crustflow process"):
         run_block(store.path, polygon, realisations=4)
+
+
+def test_cli_flow_and_python_function_give_the_same_block(tmp_path, block):
+    from typer.testing import CliRunner
+
+    import crustflow
+    from crustflow.cli import app
+    from flows.block import block as block_flow
+
+    maps, rings, _, _ = block
+    store = _store(tmp_path, maps)
+    polygon = tmp_path / "blk.geojson"
+    polygon.write_text(json.dumps(polygon_geojson(rings)))
+    run = CliRunner().invoke(app, ["block", "--store", str(store.path), "--polygon", str(polygon), "--cell", "2",
+                                   "--realisations", "6", "--out", str(tmp_path / "cli"), "--json"])
+    assert run.exit_code in (0, 1), run.output
+    cli = json.loads((tmp_path / "cli" / "block.json").read_text())
+    assert (run.exit_code == 1) == bool(cli["warnings"])
+    flow = block_flow.fn(str(store.path), str(polygon), cell_m=2.0, realisations=6, out=str(tmp_path / "flow"))
+    python = crustflow.block_estimate(store.path, polygon, cell_m=2.0, realisations=6, out=tmp_path / "py")
+    assert cli["simulation"] == flow["simulation"] == python["simulation"]
+    bad = CliRunner().invoke(app, ["block", "--store", str(store.path), "--polygon", str(tmp_path / "none.geojson")])
+    assert bad.exit_code == 2 and "none.geojson" in bad.output
