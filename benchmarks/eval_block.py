@@ -41,7 +41,8 @@ def one_seed(seed: int, args) -> dict:
     from crustflow.simulate import Scene
     from crustflow.simulate.block import BlockPlan, block_track, block_truth, swath_truth_maps, transect_length_m
 
-    scene, plan = Scene(seed=seed), BlockPlan(transects=args.transects, spacing_m=args.spacing)
+    scene = Scene(seed=seed)
+    plan = BlockPlan(transects=args.transects, spacing_m=args.spacing, angle_deg=args.angle)
     maps = {f"S{seed}-D{d + 1:02d}": swath_truth_maps(scene, block_track(scene, plan, d, args.minutes, 0.0,
                                                                          np.random.default_rng([seed, d])))
             for d in range(plan.transects)}
@@ -118,6 +119,8 @@ def main(argv=None) -> dict:
     parser.add_argument("--spacing", type=float, default=25.0)
     parser.add_argument("--minutes", type=float, default=25.0)
     parser.add_argument("--cell", type=float, default=5.0)
+    parser.add_argument("--angle", type=float, default=150.0, help="transect direction, degrees east of north "
+                                                                    "(150: across the crust ridge; 60: along it)")
     parser.add_argument("--realisations", type=int, default=200)
     parser.add_argument("--figures-seed", type=int, default=1)
     args = parser.parse_args(argv)

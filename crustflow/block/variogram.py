@@ -13,6 +13,9 @@ from typing import Any
 import numpy as np
 
 MODELS = ("exponential", "spherical", "gaussian")
+# "auto" leaves the Gaussian model out: without a nugget it makes the field so smooth that a line of data
+# predicts it far away (a 40-realisation test block got a total sd of 0.7 %), a known pathology
+AUTO_MODELS = ("exponential", "spherical")
 MIN_PAIRS = 30          # a lag bin with fewer pairs is not shown nor fitted
 ANGLE_TOL_RAD = np.pi / 8
 
@@ -133,11 +136,11 @@ def _fit_one(name: str, exp: Experimental) -> tuple[np.ndarray, float] | None:
 
 def fit_model(exp: Experimental, model: str = "auto") -> VariogramModel | None:
     """Nugget + structured model fitted to ``exp`` (weights: pairs per bin); with ``auto``, the model of the best
-    weighted r² among :data:`MODELS`. None when fewer than 3 lag bins have enough pairs."""
+    weighted r² among :data:`AUTO_MODELS`. None when fewer than 3 lag bins have enough pairs."""
     if len(exp.lag_m) < 3 or not np.isfinite(exp.gamma).all():
         return None
     fits, best = {}, None
-    for name in (MODELS if model == "auto" else (model,)):
+    for name in (AUTO_MODELS if model == "auto" else (model,)):
         result = _fit_one(name, exp)
         if result is None:
             continue

@@ -27,7 +27,7 @@ class BlockPlan:
 
     transects: int = 4
     spacing_m: float = 20.0
-    angle_deg: float = 60.0
+    angle_deg: float = 150.0             # across the scene's crust ridge (which runs 60° east of north)
 
     def offsets_m(self) -> np.ndarray:
         return (np.arange(self.transects) - (self.transects - 1) / 2) * self.spacing_m

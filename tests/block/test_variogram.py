@@ -19,7 +19,8 @@ def test_fit_recovers_a_known_model_from_a_simulated_field():
     assert model.nugget == pytest.approx(4.0, abs=6.0)
     assert model.r2 > 0.8
     auto = fit_model(exp, "auto")
-    assert set(auto.fits) == {"exponential", "spherical", "gaussian"}
+    assert set(auto.fits) == {"exponential", "spherical"} and auto.name in auto.fits
+    assert fit_model(exp, "gaussian").name == "gaussian"
 
 
 def test_too_few_lag_bins_give_no_model():
