@@ -479,6 +479,10 @@ def block(store: Path = typer.Option(..., "--store", help="The cruise store (aft
                       f"{s['data']['cells']:,} of them with data: kriged {s['kriged_total_t']:,.1f} t; "
                       f"{sim['realisations']} simulations P10 {sim['p10_t']:,.1f} / P50 {sim['p50_t']:,.1f} / "
                       f"P90 {sim['p90_t']:,.1f} t (mean {sim['mean_t']:,.1f} ± {sim['sd_t']:,.1f})", highlight=False)
+        band = s.get("simulation_with_survey_errors")
+        if band:
+            console.print(f"  with the survey's ±{band['relative_pct']:.1f} % mass error (cover, thickness, density): "
+                          f"P10 {band['p10_t']:,.1f} / P90 {band['p90_t']:,.1f} t", highlight=False)
         for name, row in s["classes"].items():
             console.print(f"  {name:>9}: {row['area_m2']:,.0f} m², {row['kriged_t']:,.1f} t", highlight=False)
         if s.get("surveyed_area"):

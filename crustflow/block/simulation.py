@@ -116,3 +116,11 @@ def distribution(totals_t: np.ndarray) -> dict[str, float]:
     p10, p50, p90 = np.percentile(totals_t, [10, 50, 90])
     return {"p10_t": float(p10), "p50_t": float(p50), "p90_t": float(p90), "mean_t": float(np.mean(totals_t)),
             "sd_t": float(np.std(totals_t, ddof=1)), "realisations": int(len(totals_t))}
+
+
+def with_relative_error(totals_t: np.ndarray, relative_pct: float, seed: int) -> np.ndarray:
+    """The realisations' totals each scaled by (1 + e), e ~ N(0, relative_pct / 100): an error common to the
+    whole block, such as the survey's cover, thickness and density errors (the mass budget of ``summary.json``),
+    which the geostatistics cannot see because every datum carries it."""
+    e = np.random.default_rng([seed, 2]).normal(0.0, relative_pct / 100.0, len(totals_t))
+    return totals_t * (1.0 + e)

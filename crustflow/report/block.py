@@ -33,6 +33,12 @@ def block_table(s: dict[str, Any]) -> str:
               for k in ("p10", "p50", "p90")),
             _row("mean of the simulations (t)", "simulation.mean_t", sim["mean_t"]),
             _row("sd of the simulations (t)", "simulation.sd_t", sim["sd_t"])]
+    band = s.get("simulation_with_survey_errors")
+    if band:
+        rows.append(_row(f"P10 with the survey's ±{band['relative_pct']:.1f} % mass error (t)",
+                         "simulation_with_survey_errors.p10_t", band["p10_t"]))
+        rows.append(_row(f"P90 with the survey's ±{band['relative_pct']:.1f} % mass error (t)",
+                         "simulation_with_survey_errors.p90_t", band["p90_t"]))
     if s.get("surveyed_area"):
         rows.append(_row("surveyed swaths alone, summary.json (t)", "surveyed_area.mass_t", s["surveyed_area"]["mass_t"], 2))
     classes = "".join(

@@ -22,6 +22,7 @@ import xarray as xr
 
 from ..block import confidence as C
 from ..block.estimate import BlockEstimate, block_estimate as estimate_arrays
+from ..block.simulation import distribution, with_relative_error
 from ..config import Config
 from ..errors import CrustflowError
 from ..io.polygon import read_polygon
@@ -50,8 +51,20 @@ def surveyed_total(store: CruiseStore) -> dict[str, Any] | None:
     if not path.exists():
         return None
     s = json.loads(path.read_text())
+    rss = (s.get("budget_rss") or {}).get("mass_kg_m2") or {}
     return {"area_m2": s["area_m2"]["mean"], "mass_t": s["mass_t"]["value"],
-            "mass_t_uncertainty": s["mass_t"]["uncertainty"], "source": "results/summary.json"}
+            "mass_t_uncertainty": s["mass_t"]["uncertainty"], "source": "results/summary.json",
+            "mass_kg_m2_relative_pct_rss": rss.get("relative_pct")}
+
+
+def survey_error_band(est: BlockEstimate, surveyed: dict | None) -> dict[str, Any] | None:
+    """The simulations' distribution with the survey's mass-per-unit-area error (cover, thickness, density;
+    root-sum-square, from summary.json) applied to the whole block; None without a summary."""
+    rel = (surveyed or {}).get("mass_kg_m2_relative_pct_rss")
+    if rel is None:
+        return None
+    totals = with_relative_error(est.totals.total_t, rel, est.summary["simulation"]["seed"])
+    return {**distribution(totals), "relative_pct": rel}
 
 
 def write_cog(values: np.ndarray, est: BlockEstimate, crs: str | None, path: Path, nodata: float) -> Path:
@@ -103,6 +116,7 @@ def write_outputs(est: BlockEstimate, rings: list[np.ndarray], crs: str | None, 
     files["maps_figure"] = figures.maps_figure(est, out / "figures" / "maps.png", rings)
     files["tonnage_figure"] = figures.tonnage_figure(est, out / "figures" / "tonnage.png", surveyed_t=surveyed_t)
     summary = {**est.summary, **(source or {}), "crs": crs, "surveyed_area": surveyed,
+               "simulation_with_survey_errors": survey_error_band(est, surveyed),
                "files": {k: Path(v).relative_to(out).as_posix() for k, v in files.items()}}
     with atomic_output(out / "block.json") as tmp:
         tmp.write_text(json.dumps(summary, indent=1, default=float))

@@ -72,12 +72,16 @@ def test_stage_writes_cogs_csv_json_and_figures(tmp_path, block):
     maps, rings, _, _ = block
     store = _store(tmp_path, maps)
     store.summary_path.write_text(json.dumps(
-        {"area_m2": {"mean": 216.0}, "mass_t": {"value": 12.5, "uncertainty": 3.0}}))
+        {"area_m2": {"mean": 216.0}, "mass_t": {"value": 12.5, "uncertainty": 3.0},
+         "budget_rss": {"mass_kg_m2": {"relative_pct": 12.0}}}))
     polygon = tmp_path / "blk.geojson"
     polygon.write_text(json.dumps(polygon_geojson(rings)))
     s = run_block(store.path, polygon, realisations=12)
     out = store.path / "results" / "block" / "blk"
     assert s["out"] == str(out) and s["surveyed_area"]["mass_t"] == 12.5
+    band, sim = s["simulation_with_survey_errors"], s["simulation"]
+    assert band["relative_pct"] == 12.0 and band["sd_t"] > sim["sd_t"]
+    assert band["sd_t"] == pytest.approx(np.hypot(sim["sd_t"], 0.12 * sim["mean_t"]), rel=0.35)
     for name in ("mass_kg_m2_estimate", "mass_kg_m2_variance", "cover_pct_estimate", "thickness_mm_variance", "class"):
         path = out / s["files"][name]
         assert cog_validate(str(path))[0], name
