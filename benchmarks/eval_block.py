@@ -59,6 +59,7 @@ def one_seed(seed: int, args) -> dict:
         if nugget:
             out["kriged_t"] = est.summary["kriged_total_t"]
             out["cv"] = {k: v["cv_leave_one_transect_out"] for k, v in est.summary["variables"].items()}
+            out["cv_drift"] = {k: v["cv_leave_one_transect_out_linear_drift"] for k, v in est.summary["variables"].items()}
             out["models"] = {k: v["model"] for k, v in est.summary["variables"].items()}
             cell_truth = true_cell_means(truth_maps, est.grid)
             kriged = est.variables["mass_kg_m2"].estimate
@@ -101,6 +102,11 @@ def report(rows: list[dict]) -> list[str]:
         msse = np.mean([r["cv"][var]["msse"] for r in rows])
         lines.append(f"- leave-one-transect-out CV, {var}: RMSE {rmse:.2f}, mean error {me:+.2f}, "
                      f"mean squared standardised error {msse:.2f} (mean over seeds)")
+        if all("cv_drift" in r for r in rows):
+            d_rmse = np.mean([r["cv_drift"][var]["rmse"] for r in rows])
+            better = sum(r["cv_drift"][var]["rmse"] < r["cv"][var]["rmse"] for r in rows)
+            lines.append(f"  with a linear drift (the depth plane): RMSE {d_rmse:.2f}, lower than ordinary kriging "
+                         f"in {better} of {len(rows)} seeds")
     m = {k: [r["map_rmse"][k] for r in rows if r["map_rmse"][k] is not None]
          for k in ("all", "data_mean_all", "measured", "indicated", "inferred")}
     cells = {k: sum(r["map_rmse"][f"{k}_cells"] for r in rows) for k in ("measured", "indicated", "inferred")}

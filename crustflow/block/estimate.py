@@ -28,6 +28,7 @@ class VariableResult:
     estimate: np.ndarray
     variance: np.ndarray
     cv: dict[str, float]
+    cv_drift: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass
@@ -76,12 +77,14 @@ def krige_grid(kriging: OrdinaryKriging, grid: BlockGrid) -> tuple[np.ndarray, n
     return est, var
 
 
-def cross_validation(model: VariogramModel, data: BlockData, values: np.ndarray) -> dict[str, float]:
+def cross_validation(model: VariogramModel, data: BlockData, values: np.ndarray, *,
+                     drift: str = "none") -> dict[str, float]:
     """Leave-one-transect-out errors: mean error, RMSE, MAE and the mean squared standardised error (1 when the
-    kriging variance is right; nugget added, as a datum carries it)."""
+    kriging variance is right; nugget added, as a datum carries it); ``drift="linear"``: universal kriging
+    with a mean linear in x and y (the flank's depth plane as external drift; the stretch goal of #19)."""
     if len(np.unique(data.group)) < 2:
         return {"folds": 1, "n": 0, "me": float("nan"), "rmse": float("nan"), "mae": float("nan"), "msse": float("nan")}
-    pred, var = leave_group_out(model, data.x, data.y, values, data.group)
+    pred, var = leave_group_out(model, data.x, data.y, values, data.group, drift=drift)
     ok = np.isfinite(pred) & np.isfinite(values)
     err = pred[ok] - values[ok]
     return {"folds": int(len(np.unique(data.group))), "n": int(ok.sum()), "me": float(err.mean()),
@@ -122,7 +125,8 @@ def block_estimate(maps: Mapping[str, xr.Dataset], rings: list[np.ndarray], conf
         exp, model = variograms(data, values, config)
         kriging = OrdinaryKriging(model, data.x, data.y, values)
         est, var = krige_grid(kriging, grid)
-        results[name] = VariableResult(exp, model, est, var, cross_validation(model, data, values))
+        results[name] = VariableResult(exp, model, est, var, cross_validation(model, data, values),
+                                       cross_validation(model, data, values, drift="linear"))
     classes, distance = classify(grid, data, results["mass_kg_m2"], config)
     mass = results["mass_kg_m2"]
     kriging = OrdinaryKriging(mass.model, data.x, data.y, data.values["mass_kg_m2"])
@@ -164,6 +168,7 @@ def summarise(est: BlockEstimate, config: Config) -> dict[str, Any]:
     variables = {}
     for name, r in est.variables.items():
         variables[name] = {"model": r.model.as_dict(), "cv_leave_one_transect_out": r.cv,
+                           "cv_leave_one_transect_out_linear_drift": r.cv_drift,
                            "experimental": {k: e.as_dict() for k, e in r.experimental.items()},
                            "kriged_mean": float(np.nansum(r.estimate * area) / area[np.isfinite(r.estimate)].sum())}
     return {

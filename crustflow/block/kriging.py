@@ -21,9 +21,16 @@ CHUNK = 4096
 
 
 class OrdinaryKriging:
-    """Kriging system of ``values`` at (``x``, ``y``) under ``model``, factorised once."""
+    """Kriging system of ``values`` at (``x``, ``y``) under ``model``, factorised once.
 
-    def __init__(self, model: VariogramModel, x: np.ndarray, y: np.ndarray, values: np.ndarray):
+    With ``drift="linear"`` it is universal kriging with a mean linear in x and y (on a block of a
+    seamount flank the depth is close to a plane, so this is kriging with depth as external drift without
+    needing a bathymetry grid under the unsurveyed cells); the model is then applied to the residuals as
+    fitted to the raw variogram, an approximation.
+    """
+
+    def __init__(self, model: VariogramModel, x: np.ndarray, y: np.ndarray, values: np.ndarray, *,
+                 drift: str = "none"):
         ok = np.isfinite(values)
         if ok.sum() < 3:
             raise CrustflowError(f"kriging needs at least 3 data, got {int(ok.sum())}")
@@ -31,23 +38,37 @@ class OrdinaryKriging:
         self.cov = model.structured().covariance
         self.xy = np.column_stack([x[ok], y[ok]])
         self.values = np.asarray(values, float)[ok]
-        n = len(self.values)
-        system = np.ones((n + 1, n + 1))
+        self._centre, self._scale = self.xy.mean(axis=0), max(float(np.ptp(self.xy)), 1.0)
+        self._k = 1 if drift == "none" else 3
+        n, k = len(self.values), self._k
+        system = np.zeros((n + k, n + k))
         system[:n, :n] = self.cov(cdist(self.xy, self.xy)) + model.nugget * np.eye(n)
-        system[n, n] = 0.0
+        f = self._drift(self.xy[:, 0], self.xy[:, 1])
+        system[:n, n:], system[n:, :n] = f.T, f
         self._lu = lu_factor(system)
         self.c0 = float(self.cov(0.0))
 
+    def _drift(self, tx: np.ndarray, ty: np.ndarray) -> np.ndarray:
+        """(k, m) drift functions at the targets: 1, and with a linear drift the scaled x and y."""
+        ones = np.ones((1, len(tx)))
+        if self._k == 1:
+            return ones
+        return np.vstack([ones, (np.asarray(tx) - self._centre[0]) / self._scale,
+                          (np.asarray(ty) - self._centre[1]) / self._scale])
+
     def _rhs(self, tx: np.ndarray, ty: np.ndarray) -> np.ndarray:
-        rhs = np.ones((len(self.values) + 1, len(tx)))
-        rhs[:-1] = self.cov(cdist(self.xy, np.column_stack([tx, ty])))
+        n = len(self.values)
+        rhs = np.empty((n + self._k, len(tx)))
+        rhs[:n] = self.cov(cdist(self.xy, np.column_stack([tx, ty])))
+        rhs[n:] = self._drift(tx, ty)
         return rhs
 
     def weights(self, tx: np.ndarray, ty: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(n, m) data weights and the (m,) Lagrange multipliers for m targets."""
+        """(n, m) data weights and the (k, m) Lagrange multipliers for m targets."""
         rhs = self._rhs(tx, ty)
         solution = lu_solve(self._lu, rhs)
-        return solution[:-1], solution[-1]
+        n = len(self.values)
+        return solution[:n], solution[n:]
 
     def predict(self, tx: np.ndarray, ty: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Estimate and kriging variance at the targets (in chunks of CHUNK)."""
@@ -56,22 +77,21 @@ class OrdinaryKriging:
             part = slice(s, s + CHUNK)
             rhs = self._rhs(tx[part], ty[part])
             solution = lu_solve(self._lu, rhs)
-            est[part] = solution[:-1].T @ self.values
-            var[part] = self.c0 - np.einsum("ij,ij->j", solution[:-1], rhs[:-1]) - solution[-1]
+            est[part] = solution[:len(self.values)].T @ self.values
+            var[part] = self.c0 - np.einsum("ij,ij->j", solution, rhs)
         return est, np.maximum(var, 0.0)
 
     def total_weights(self, tx: np.ndarray, ty: np.ndarray, w: np.ndarray) -> np.ndarray:
         """(n,) data weights ``a`` with ``a @ values`` = Σ w·estimate over the targets (one solve)."""
-        rhs = np.zeros(len(self.values) + 1)
+        rhs = np.zeros(len(self.values) + self._k)
         for s in range(0, len(tx), CHUNK):
             part = slice(s, s + CHUNK)
-            rhs[:-1] += self._rhs(tx[part], ty[part])[:-1] @ w[part]
-        rhs[-1] = w.sum()
-        return lu_solve(self._lu, rhs)[:-1]
+            rhs += self._rhs(tx[part], ty[part]) @ w[part]
+        return lu_solve(self._lu, rhs)[:len(self.values)]
 
 
 def leave_group_out(model: VariogramModel, x: np.ndarray, y: np.ndarray, values: np.ndarray,
-                    group: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                    group: np.ndarray, *, drift: str = "none") -> tuple[np.ndarray, np.ndarray]:
     """Cross-validation by group (one transect at a time): each datum predicted from the other groups' data.
     Returns the predictions and their kriging variances (NaN where a datum is NaN or too few data remain)."""
     pred, var = np.full(len(x), np.nan), np.full(len(x), np.nan)
@@ -81,5 +101,6 @@ def leave_group_out(model: VariogramModel, x: np.ndarray, y: np.ndarray, values:
         train = (group != g) & ok
         if train.sum() < 3 or not held.any():
             continue
-        pred[held], var[held] = OrdinaryKriging(model, x[train], y[train], values[train]).predict(x[held], y[held])
+        kriging = OrdinaryKriging(model, x[train], y[train], values[train], drift=drift)
+        pred[held], var[held] = kriging.predict(x[held], y[held])
     return pred, var

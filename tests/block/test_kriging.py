@@ -42,3 +42,17 @@ def test_leave_group_out_never_uses_the_held_out_group():
     pred2, _ = leave_group_out(model, x, y, changed, group)
     np.testing.assert_allclose(pred[group == 0], pred2[group == 0])
     assert not np.allclose(pred[group == 1], pred2[group == 1])
+
+
+def test_a_linear_drift_reproduces_a_planar_mean_that_ordinary_kriging_flattens():
+    rng = np.random.default_rng(4)
+    x, y = rng.uniform(0, 40, 80), rng.uniform(0, 10, 80)            # data in a strip; targets beyond it
+    values = 50 + 0.8 * x - 1.5 * y
+    model = VariogramModel("exponential", nugget=0.01, sill=1.01, len_scale_m=3.0, r2=1.0, rmse=0.0)
+    tx, ty = np.array([20.0, 35.0]), np.array([30.0, 40.0])
+    truth = 50 + 0.8 * tx - 1.5 * ty
+    drift, drift_var = OrdinaryKriging(model, x, y, values, drift="linear").predict(tx, ty)
+    plain, _ = OrdinaryKriging(model, x, y, values).predict(tx, ty)
+    np.testing.assert_allclose(drift, truth, atol=0.05)
+    assert np.all(np.abs(plain - truth) > 10)
+    assert np.all(drift_var > 0)
