@@ -6,7 +6,7 @@ import os
 import platform
 from pathlib import Path
 
-from . import bench_e2e, bench_simulate, bench_visual, eval_acoustic
+from . import bench_e2e, bench_simulate, bench_visual, eval_acoustic, eval_block
 
 
 def e2e_lines(e: dict) -> list[str]:
@@ -64,6 +64,7 @@ def main() -> None:
     lines.append(f"- CSD kernel {c['kernel_pings_per_s']:,.0f} pings/s vs scipy.fft window peer "
                  f"{c['peer_pings_per_s']:,.0f} pings/s: {c['ratio']:.1f}x")
     lines += ["", "## End to end (issue #9), medians of 3 runs", ""] + e2e_lines(bench_e2e.main(["--repeats", "3"]))
+    lines += ["", "## Block estimate against truth (issue #19)", ""] + eval_block.main(["--seeds", "10"])["lines"]
     Path(__file__).with_name("RESULTS.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
