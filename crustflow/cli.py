@@ -11,7 +11,7 @@ from rich.console import Console
 from rich.table import Table
 
 from . import __version__
-from .errors import CrustflowError
+from .errors import CrustflowError, ExitCode, exit_code
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Maps and inventories of cobalt-rich manganese crust from AUV/ROV survey data.")
@@ -33,11 +33,11 @@ def main(version: bool = typer.Option(False, "--version", callback=_version, is_
 
 def _fail(exc: Exception) -> None:
     err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
-    raise typer.Exit(code=2)
+    raise typer.Exit(code=int(exit_code(exc)) if isinstance(exc, CrustflowError) else int(ExitCode.BAD_INPUT))
 
 
 def _call(fn, *args, **kwargs):
-    """Run a library call; a CrustflowError becomes a clear message and exit code 2."""
+    """Run a library call; a CrustflowError becomes a clear message and the exit code of its kind."""
     try:
         return fn(*args, **kwargs)
     except CrustflowError as exc:
@@ -155,6 +155,32 @@ def status(store: Path = typer.Option(Path("stores/cruise.zarr"), "--store", hel
             console.print(f"[red]failed[/] {d['dive']} section {f['section']} {f['stage']}: {f['error']}", highlight=False)
     for name, reason in {**facts["cruise_pending"], **facts["cruise_quarantined"]}.items():
         console.print(f"[red]cruise file[/] {name}: {reason}", highlight=False)
+    _print_watch_status(facts)
+
+
+def _print_watch_status(facts: dict) -> None:
+    """Is a watcher alive (its heartbeat), and the dives it waits on or failed."""
+    for d in facts["dives"]:
+        w = d.get("watch") or {}
+        if w.get("state") == "waiting for a model":
+            console.print(f"[yellow]waiting for a model[/] {d['dive']}: {w.get('reason', '')}", highlight=False)
+        elif w.get("state") in ("failed", "interrupted"):
+            retry = f" (attempt {w.get('attempts', 0)}, next try {_time(w['next_try'])} UTC)" if w.get("next_try") else ""
+            console.print(f"[red]{w['state']}[/] {d['dive']}: {w.get('error', 'stopped while processing')}{retry}",
+                          highlight=False)
+    if facts.get("training"):
+        console.print(f"[red]training failed[/]: {facts['training']['error']}", highlight=False)
+    beat = facts.get("watcher")
+    if beat is None:
+        console.print("watcher: none has run on this store", highlight=False)
+        return
+    seen = f"last beat {_time(beat['time'])} UTC ({beat['age_s']:.0f} s ago)"
+    if beat["alive"]:
+        console.print(f"watcher: [green]alive[/], pid {beat['pid']} on {beat['host']}, every {beat['every_s']:g} s, "
+                      f"{beat['state']}; {seen}", highlight=False)
+    else:
+        how = "stopped" if beat["state"] == "stopped" else f"[red]not running[/] (pid {beat['pid']} gone while {beat['state']})"
+        console.print(f"watcher: {how}; {seen}", highlight=False)
 
 
 @app.command()
@@ -262,13 +288,17 @@ def _quiet_dask() -> None:
         logging.getLogger(name).setLevel(logging.WARNING)
 
 
-def _quiet_prefect() -> None:
-    """Prefect logs every task run at INFO; the progress bar says the same in one line."""
+def _quiet_prefect(verbose: bool = False) -> None:
+    """Prefect logs every task run at INFO; the progress bar says the same in one line. A crustflow error
+    raised in a flow is printed once, by the CLI: Prefect's traceback of it is debug (``--verbose``) only."""
     import os
 
     os.environ.setdefault("PREFECT_LOGGING_LEVEL", "WARNING")
     os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")     # no network at sea
     os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "warning")
+    from flows.logs import demote_crustflow_errors
+
+    demote_crustflow_errors(show_debug=verbose)
 
 
 def _section_progress(store, dives):
@@ -312,7 +342,7 @@ def _report_process(result) -> None:
     if result["failures"]:
         err_console.print("the summary needs every section: fix the data and run `crustflow process` again "
                           "(`crustflow status` lists the failures)")
-        raise typer.Exit(code=1)
+        raise typer.Exit(code=int(ExitCode.SECTION_FAILED))
     s = result["summary"]
     console.print(f"cruise: {s['area_m2']['mean']:.1f} m2, cover {s['cover_pct']['mean']:.1f} %, thickness "
                   f"{s['thickness_mm']['mean']:.1f} mm, {s['mass_t']['value']:.2f} ± {s['mass_t']['uncertainty']:.2f} t "
@@ -416,28 +446,80 @@ def watch(incoming: Path = typer.Argument(..., help="The folder the ship copies 
           store: Path = typer.Option(..., "--store", help="The store (or folder of stores) to ingest into."),
           every: str = typer.Option("5m", "--every", help="Interval between ingests: 30s, 5m, 1h."),
           process_ready: bool = typer.Option(True, "--process/--no-process",
-                                             help="Process each dive when its COMPLETE marker arrives (default).")
+                                             help="Process each dive when its COMPLETE marker arrives (default)."),
+          model: Optional[str] = typer.Option(None, "--model", help="Model name or path (e.g. from an earlier "
+                                                                    "cruise's store); default: the store's newest."),
+          train_on: Optional[str] = typer.Option(None, "--train-on", help="Labelled dive to train on when it is "
+                                                                          "complete; then every dive uses that model."),
+          cv_dive: Optional[str] = typer.Option(None, "--cv-dive", help="Its cross-validation dive (same cruise)."),
+          search: str = typer.Option("quick", "--search", help="Model search of --train-on: quick or full."),
+          sequential: bool = typer.Option(False, "--sequential", help="Process in this process, section after "
+                                                                      "section, without Prefect or dask."),
+          log_file: Optional[Path] = typer.Option(None, "--log-file", help="Append the log here instead of stdout "
+                                                                           "(for nohup or systemd)."),
+          verbose: bool = typer.Option(False, "--verbose", "-v", help="Tracebacks of failures, and debug lines.")
           ) -> None:
     """Ingest new and re-sent files on an interval, and process each dive when it is complete.
 
-    With PREFECT_API_URL set, serves the `ingest` flow as a Prefect deployment on that interval (and
-    `process` on demand) on that server; without, runs the same loop in this process. Stop with Ctrl-C."""
+    A failed dive is logged in one line and retried when its files or the model change (else with
+    backoff); a complete dive without a model waits for one. Only Ctrl-C or SIGTERM stop it. With
+    PREFECT_API_URL set, serves the watcher's tick as a Prefect deployment on that interval (and `process`
+    on demand); without, runs the same loop in this process."""
     import os
 
     seconds = parse_duration(every)
-    _quiet_prefect()
+    settings = _watch_settings(incoming, model, train_on, cv_dive, search)
+    _watch_logging(log_file, verbose)
+    _quiet_prefect(verbose)
+    _quiet_dask()
+    log = __import__("logging").getLogger("crustflow.watch")
     if os.environ.get("PREFECT_API_URL"):
         from flows.ingest import watch as serve_watch
 
-        console.print(f"serving ingest every {seconds:g} s on {os.environ['PREFECT_API_URL']} "
-                      f"(deployments ingest/ingest-every, process/process-on-demand)", highlight=False)
-        serve_watch(str(incoming), str(store), seconds, process_ready=process_ready)
+        log.info("serving the watcher every %g s on %s (deployments watch/watch-every, process/process-on-demand)",
+                 seconds, os.environ["PREFECT_API_URL"])
+        _call(serve_watch, str(incoming), str(store), seconds, {**settings, "process_ready": process_ready})
     else:
         from flows.ingest import watch_without_server
 
-        console.print(f"no PREFECT_API_URL: ingesting every {seconds:g} s in this process", highlight=False)
-        watch_without_server(str(incoming), str(store), seconds, process_ready=process_ready,
-                             say=lambda m: console.print(m, highlight=False))
+        log.info("watching %s every %g s in this process (pid %d); Ctrl-C or SIGTERM stops", incoming, seconds,
+                 os.getpid())
+        _call(watch_without_server, str(incoming), str(store), seconds, {**settings, "process_ready": process_ready},
+              sequential=sequential)
+
+
+def _watch_settings(incoming: Path, model, train_on, cv_dive, search: str) -> dict:
+    """Check what can be checked before the first tick; the rest is per dive and never stops the watcher."""
+    import os
+
+    if not incoming.is_dir():
+        _fail(CrustflowError(f"{incoming}: no such folder (the ship's incoming folder, created before watching)"))
+    if model and train_on:
+        _fail(CrustflowError("--model and --train-on: give one (the model to use, or the dive to train it on)"))
+    if cv_dive and not train_on:
+        _fail(CrustflowError("--cv-dive needs --train-on"))
+    if search not in ("quick", "full"):
+        _fail(CrustflowError(f"--search must be quick or full, got {search!r}"))
+    if model and ("/" in model or os.sep in model) and not (Path(model) / "zarr.json").exists():
+        _fail(CrustflowError(f"--model {model}: not a crustflow model folder (no zarr.json)"))
+    return {"model": model, "train_on": train_on, "cv_dive": cv_dive, "search": search}
+
+
+def _watch_logging(log_file: Optional[Path], verbose: bool) -> None:
+    """One line per event, UTC time first, to stdout or appended to ``log_file``."""
+    import logging
+    import sys
+    import time
+
+    handler = logging.FileHandler(log_file, encoding="utf-8") if log_file else logging.StreamHandler(sys.stdout)
+    formatter = logging.Formatter("%(asctime)sZ %(levelname)-7s %(message)s", "%Y-%m-%dT%H:%M:%S")
+    formatter.converter = time.gmtime
+    handler.setFormatter(formatter)
+    for name in ("crustflow", "flows"):
+        logger = logging.getLogger(name)
+        logger.handlers[:] = [handler]
+        logger.setLevel(logging.DEBUG if verbose else logging.INFO)
+        logger.propagate = False
 
 
 @app.command()

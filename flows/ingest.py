@@ -1,14 +1,19 @@
 """Flow ``ingest``: a cruise folder (or a folder of cruises) into its store, and, when asked, a ``process``
 run for every dive that the ingest made ready (its COMPLETE marker appeared, or it got new files after
-it). ``watch`` serves it on an interval from the ship's incoming folder. Wiring only."""
+it), for work pools (``deploy/prefect.yaml``). ``watch`` serves the watcher's tick
+(``crustflow.products.watch``) on an interval from the ship's incoming folder. Wiring only."""
 from __future__ import annotations
 
 import datetime
+from pathlib import Path
 from typing import Any, Optional
 
 from prefect import flow, task
 
+from crustflow.products.watch import Watcher, WatchOptions, process_here, sigterm_stops, stop_children
+from crustflow.products.watch import run as run_watch
 from crustflow.stages.ingest import ingest as ingest_folder
+from crustflow.stages.ingest import is_cruise_folder
 
 
 @task(name="ingest-folder", retries=3, retry_delay_seconds=[2, 10, 30])
@@ -31,35 +36,66 @@ def ingest(incoming: str, store: str, process_ready: bool = False,
     return reports
 
 
-def watch(incoming: str, store: str, every_s: float, *, process_ready: bool = True) -> None:
-    """Serve ``ingest`` every ``every_s`` seconds and ``process`` on demand, until interrupted.
+def _process_on_dask(store: str, dives: list[str], model_path: str) -> dict[str, Any]:
+    """How the watcher processes a dive: the ``process`` flow's sections on a local (or the configured) cluster."""
+    from .process import run_process     # here, not at the top: a tick with nothing to process need not load it
 
-    Needs a Prefect server (``PREFECT_API_URL``): its scheduler makes the interval runs.
+    return run_process(store, dives, model=model_path)
+
+
+def _options(every_s: float, settings: dict[str, Any], pid: Optional[int] = None, claim: bool = True) -> WatchOptions:
+    return WatchOptions(every_s=every_s, pid=pid, claim=claim, **settings)
+
+
+@flow(name="watch")
+def watch_tick(incoming: str, store: str, every_s: float, settings: Optional[dict[str, Any]] = None,
+               watcher_pid: Optional[int] = None) -> list[dict[str, Any]]:
+    """One tick of the watcher (ingest, train, process what is due); a failed dive is recorded, never raised.
+    ``settings`` are :class:`crustflow.products.watch.WatchOptions` fields; ``watcher_pid`` the serving process."""
+    watcher = Watcher(incoming, store, _options(every_s, settings or {}, watcher_pid, claim=False),
+                      process=_process_on_dask)
+    return watcher.tick()
+
+
+def watch(incoming: str, store: str, every_s: float, settings: Optional[dict[str, Any]] = None) -> None:
+    """Serve ``watch`` every ``every_s`` seconds (one tick at a time: a tick still processing makes the next
+    one cancelled, not queued) and ``process`` on demand, until Ctrl-C or SIGTERM.
+
+    Needs a Prefect server (``PREFECT_API_URL``): its scheduler makes the interval runs. The state of each
+    dive lives in the store, so a failed run changes nothing for the next; this process holds the store's
+    watch lock and is the pid the heartbeat names.
     """
+    import os
+
     from prefect import serve
+    from prefect.client.schemas.objects import ConcurrencyLimitConfig, ConcurrencyLimitStrategy
 
-    from .process import process     # here, not at the top: a served ingest run need not load the cluster code
+    from .process import process
 
-    serve(ingest.to_deployment(name="ingest-every", interval=datetime.timedelta(seconds=every_s),
-                               parameters={"incoming": incoming, "store": store, "process_ready": process_ready}),
-          process.to_deployment(name="process-on-demand"), print_starting_message=False)
+    holder = Watcher(incoming, store, _options(every_s, settings or {}))
+    if is_cruise_folder(Path(incoming)):
+        holder.claim(Path(store))
+    one_at_a_time = ConcurrencyLimitConfig(limit=1, collision_strategy=ConcurrencyLimitStrategy.CANCEL_NEW)
+    try:
+        with sigterm_stops():
+            serve(watch_tick.to_deployment(name="watch-every", interval=datetime.timedelta(seconds=every_s),
+                                           concurrency_limit=one_at_a_time,
+                                           parameters={"incoming": incoming, "store": store, "every_s": every_s,
+                                                       "settings": settings or {}, "watcher_pid": os.getpid()}),
+                  process.to_deployment(name="process-on-demand"), print_starting_message=False)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        holder.close()
+        stop_children()
 
 
-def watch_without_server(incoming: str, store: str, every_s: float, *, process_ready: bool = True,
-                         ticks: Optional[int] = None, say=print) -> None:
-    """The same loop without a Prefect server: ingest, process what became ready, sleep, again."""
-    import time
-
-    from .process import run_process
-
-    tick = 0
-    while ticks is None or tick < ticks:
-        started = time.monotonic()
-        for report in ingest_folder(incoming, store, wait_s=60.0):
-            say(f"{datetime.datetime.now():%H:%M:%S} {report.store}: {len(report.ingested)} ingested, "
-                f"{len(report.pending)} pending, {len(report.quarantined)} quarantined")
-            if process_ready and report.ready_dives():
-                say(f"processing {', '.join(report.ready_dives())}")
-                run_process(report.store, report.ready_dives())
-        tick += 1
-        time.sleep(max(0.0, every_s - (time.monotonic() - started)))
+def watch_without_server(incoming: str, store: str, every_s: float, settings: Optional[dict[str, Any]] = None, *,
+                         sequential: bool = False, ticks: Optional[int] = None) -> None:
+    """The same ticks without a Prefect server, in this process: each dive's processing on a local dask
+    cluster (or, ``sequential``, here, section after section)."""
+    watcher = Watcher(incoming, store, _options(every_s, settings or {}),
+                      process=process_here if sequential else _process_on_dask)
+    if is_cruise_folder(Path(incoming)):
+        watcher.claim(Path(store))          # a second watcher of the store stops here, with the holder named
+    run_watch(watcher, ticks=ticks)

@@ -3,8 +3,10 @@ from __future__ import annotations
 
 from typing import Any
 
+from ..stages.training import list_models
 from ..store import CruiseStore, section_states
 from ..store.layout import STAGES
+from .watch_state import WAITING_FOR_MODEL, read_watch_state, watcher_status
 
 
 def _processing(store: CruiseStore, dive: str, nav) -> dict[str, Any]:
@@ -18,10 +20,22 @@ def _processing(store: CruiseStore, dive: str, nav) -> dict[str, Any]:
     return {"stages": stages, "failed_sections": failed}
 
 
+def _watch(entry: dict[str, Any] | None, complete: bool, stages: dict, has_model: bool) -> dict[str, Any] | None:
+    """The watcher's state of a dive; without one, a complete unprocessed dive of a store without a model
+    is waiting for a model too (what `process` would say)."""
+    if entry is not None:
+        return {k: entry[k] for k in ("state", "reason", "error", "attempts", "next_try", "at", "exit_code") if k in entry}
+    unprocessed = not stages or stages["fusion"]["done"] < sum(stages["fusion"].values())
+    if complete and unprocessed and not has_model:
+        return {"state": WAITING_FOR_MODEL, "reason": "no trained model in the store"}
+    return None
+
+
 def store_status(store: CruiseStore) -> dict[str, Any]:
     """Per dive: files ingested / pending / quarantined, counts, time span, track length, sections."""
     manifest = store.manifest()
     cruise = manifest.get("cruise") or {}
+    watch_state, has_model = read_watch_state(store), bool(list_models(store))
     dives = []
     for dive, info in sorted(manifest["dives"].items()):
         files = info["files"]
@@ -47,6 +61,7 @@ def store_status(store: CruiseStore) -> dict[str, Any]:
             "labels": "labels.geojson" in files,
             **_processing(store, dive, nav),
         })
+        dives[-1]["watch"] = _watch(watch_state["dives"].get(dive), info["complete"], dives[-1]["stages"], has_model)
     cruise_state = manifest.get("cruise_state", {"pending": {}, "quarantined": {}})
     return {
         "store": str(store.path),
@@ -57,4 +72,6 @@ def store_status(store: CruiseStore) -> dict[str, Any]:
         "cruise_pending": {k: v["reason"] for k, v in cruise_state["pending"].items()},
         "cruise_quarantined": {k: v["error"] for k, v in cruise_state["quarantined"].items()},
         "dives": dives,
+        "watcher": watcher_status(store),
+        "training": watch_state["training"],
     }

@@ -388,12 +388,18 @@ def ingest_cruise(cruise_dir: str | Path, store_path: str | Path, *, settle_s: f
         return report
 
 
-def ingest(incoming: str | Path, store: str | Path, **options) -> list[IngestReport]:
-    """Ingest a cruise folder into ``store``, or a folder of cruises into ``store/<cruise>.zarr`` each."""
+def cruise_stores(incoming: str | Path, store: str | Path) -> list[tuple[Path, Path]]:
+    """(cruise folder, its store): ``incoming`` into ``store``, or each cruise of a folder of cruises into
+    ``store/<cruise>.zarr``."""
     incoming = Path(incoming)
     cruises = find_cruises(incoming)
     if not cruises:
         raise InputError(incoming, "folder", "expected a cruise folder (cruise.toml or <dive>/dive.toml) or a folder of them")
     if cruises == [incoming]:
-        return [ingest_cruise(incoming, store, **options)]
-    return [ingest_cruise(c, Path(store) / f"{c.name}.zarr", **options) for c in cruises]
+        return [(incoming, Path(store))]
+    return [(c, Path(store) / f"{c.name}.zarr") for c in cruises]
+
+
+def ingest(incoming: str | Path, store: str | Path, **options) -> list[IngestReport]:
+    """Ingest a cruise folder into ``store``, or a folder of cruises into ``store/<cruise>.zarr`` each."""
+    return [ingest_cruise(cruise, path, **options) for cruise, path in cruise_stores(incoming, store)]

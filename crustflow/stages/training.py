@@ -8,7 +8,7 @@ from typing import Any, Callable
 import numpy as np
 import xarray as xr
 
-from ..errors import CrustflowError
+from ..errors import NoModelError
 from ..io.meta import check_id
 from ..store import CruiseStore, atomic_directory
 from ..visual.classifier import SvmModel, fit_svm, scores
@@ -93,14 +93,14 @@ def resolve_model(store: CruiseStore, name: str | None = None) -> str:
     if name is None:
         models = list_models(store)
         if not models:
-            raise CrustflowError(f"{store.path}: no trained model; run `crustflow train` first")
+            raise NoModelError(f"{store.path}: no trained model; run `crustflow train` first")
         return models[0]["path"]
     candidate = Path(name)
     if (candidate / "zarr.json").exists():
         return str(candidate)
     path = store.model_path(check_id(name, "--model", "model name"))
     if not path.exists():
-        raise CrustflowError(f"{store.path}: no model {name!r}; `crustflow models` lists them")
+        raise NoModelError(f"{store.path}: no model {name!r}; `crustflow models` lists them")
     return str(path)
 
 

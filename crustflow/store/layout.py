@@ -18,6 +18,7 @@ MODELS = "models"
 RESULTS = "results"
 RECORDS = "records"
 FIGURES = "figures"
+WATCH = "watch"
 
 
 def part(dive: str | None, kind: str, stem: str, key: str) -> str:
@@ -90,3 +91,13 @@ def model_figures(root: Path, name: str) -> Path:
 def lock(root: Path, what: str) -> Path:
     """Lock file of the ingest writers (``.lock``) or of another kind of run (``.<what>.lock``)."""
     return root / (".lock" if what == "ingest" else f".{what}.lock")
+
+
+def watch_heartbeat(root: Path) -> Path:
+    """The watcher's heartbeat: its pid, host and the time of its last tick (``crustflow status`` reads it)."""
+    return root / WATCH / "heartbeat.json"
+
+
+def watch_dives(root: Path) -> Path:
+    """The watcher's state of each complete dive: processed, waiting for a model, failed (with its retry)."""
+    return root / WATCH / "dives.json"
