@@ -1,0 +1,194 @@
+"""The watcher (``crustflow watch``): per-dive failures recorded and retried, a dive waiting for a model,
+--train-on, the heartbeat; then the command itself on a folder the ship fills in stages."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from crustflow.errors import CrustflowError, ExitCode
+from crustflow.products.status import store_status
+from crustflow.products.watch import Watcher, WatchOptions, trained_model_name
+from crustflow.products.watch_state import backoff_s, read_watch_state, watcher_status
+from crustflow.store import CruiseStore, StoreLock, layout
+from tests.builders import age, build_cruise
+
+REPO = Path(__file__).resolve().parents[1]
+EVERY_S = 10.0
+
+
+def synthetic_model(path: Path, name: str = "synthetic") -> Path:
+    """A poly-2 SVM on made-up, separable ζ9 features: enough to run the chain (the watcher is under test,
+    not the classifier), in a second instead of a labelled dive and a search."""
+    from crustflow.visual.classifier import fit_svm
+    from crustflow.visual.features import ZETA9
+
+    y = np.repeat(np.arange(3), 60).astype(np.int8)
+    x = np.random.default_rng(0).normal(size=(len(y), len(ZETA9))) + y[:, None]
+    return fit_svm(x, y, ZETA9, kernel="poly", C=2.0, metadata={"name": name}).save(path)
+
+
+class Clock:
+    def __init__(self):
+        self.now = 1.8e9
+
+    def __call__(self) -> float:
+        return self.now
+
+
+class FakeProcess:
+    """Stands in for the processing run: counts calls, fails as told."""
+
+    def __init__(self):
+        self.calls: list[tuple[str, str]] = []
+        self.fail: BaseException | None = None
+        self.section_failures = 0
+
+    def __call__(self, store: str, dives: list[str], model_path: str) -> dict:
+        self.calls += [(dive, Path(model_path).name) for dive in dives]
+        if self.fail is not None:
+            raise self.fail
+        failures = [{"dive": dives[0], "section": 0, "stage": "acoustic", "error": "no pings"}] * self.section_failures
+        return {"counts": {"done": 3, "skipped": 0, "failed": len(failures)}, "failures": failures, "sections": 1}
+
+
+@pytest.fixture()
+def ship(tmp_path):
+    """A cruise of two short dives, not complete yet."""
+    return build_cruise(tmp_path / "in", cruise="W01", dives=("W01-D01", "W01-D02"), complete=False, seconds=60,
+                        points_per_tile=500, ping_files=1)
+
+
+def _states(store_path: Path) -> dict:
+    return read_watch_state(CruiseStore(store_path))["dives"]
+
+
+def test_a_dive_without_a_model_waits_then_a_failure_backs_off_and_a_new_model_retries_at_once(ship, tmp_path):
+    store_path, clock, process = tmp_path / "W01.zarr", Clock(), FakeProcess()
+    watcher = Watcher(ship, store_path, WatchOptions(every_s=EVERY_S), process=process, clock=clock)
+    watcher.tick()
+    assert _states(store_path) == {} and process.calls == []                  # nothing complete yet
+    (ship / "W01-D01" / "COMPLETE").touch()
+    watcher.tick()
+    assert _states(store_path)["W01-D01"]["state"] == "waiting for a model" and process.calls == []
+    facts = store_status(CruiseStore(store_path))
+    assert facts["dives"][0]["watch"]["state"] == "waiting for a model" and facts["dives"][1]["watch"] is None
+    assert facts["watcher"]["alive"] and facts["watcher"]["pid"] == os.getpid()
+
+    synthetic_model(CruiseStore(store_path).model_path("m1"), "m1")          # a model arrives: processed next tick
+    process.fail = CrustflowError("W01-D01/nav.csv: row 3: expected increasing time")
+    watcher.tick()
+    first = _states(store_path)["W01-D01"]
+    assert process.calls == [("W01-D01", "m1")]
+    assert first["state"] == "failed" and first["attempts"] == 1 and "row 3" in first["error"]
+    assert first["exit_code"] == ExitCode.BAD_INPUT and first["next_try"] == clock.now + backoff_s(1, EVERY_S, 3600)
+    watcher.tick()                                                           # same inputs, same model: backoff
+    assert len(process.calls) == 1
+    clock.now = first["next_try"]
+    process.fail = RuntimeError("disk on fire")                              # not ours: recorded all the same
+    watcher.tick()
+    second = _states(store_path)["W01-D01"]
+    assert len(process.calls) == 2 and second["attempts"] == 2 and second["error"] == "unexpected RuntimeError: disk on fire"
+    assert second["next_try"] - clock.now == 4 * EVERY_S
+
+    process.fail = None
+    time.sleep(0.01)
+    synthetic_model(CruiseStore(store_path).model_path("m1"), "m1")          # the model rewritten: retried at once
+    watcher.tick()
+    assert len(process.calls) == 3 and _states(store_path)["W01-D01"]["state"] == "processed"
+    watcher.tick()
+    assert len(process.calls) == 3                                           # done: not again
+
+
+def test_failed_sections_are_a_failure_with_their_exit_code_and_new_files_retry(ship, tmp_path):
+    store_path, clock, process = tmp_path / "W01.zarr", Clock(), FakeProcess()
+    model = synthetic_model(tmp_path / "elsewhere" / "older-cruise")
+    watcher = Watcher(ship, store_path, WatchOptions(every_s=EVERY_S, model=str(model)), process=process, clock=clock)
+    (ship / "W01-D02" / "COMPLETE").touch()
+    process.section_failures = 2
+    watcher.tick()
+    state = _states(store_path)["W01-D02"]
+    assert state["state"] == "failed" and state["exit_code"] == ExitCode.SECTION_FAILED
+    assert state["error"].startswith("2 section stage(s) failed, first acoustic section 0: no pings")
+    process.section_failures = 0
+    from crustflow.io.writers import write_pings_nc
+    from tests.builders import T0, make_pings
+
+    write_pings_nc(ship / "W01-D02" / "pings" / "pings_009.nc", make_pings(T0 + 30, seed=9))   # a re-sent file
+    age(ship)
+    watcher.tick()
+    assert _states(store_path)["W01-D02"]["state"] == "processed" and len(process.calls) == 2
+
+
+def test_train_on_waits_for_its_dive_trains_once_and_processes_every_complete_dive(ship, tmp_path):
+    store_path, process, trained = tmp_path / "W01.zarr", FakeProcess(), []
+
+    def train(store, dive, cv_dive, name, search):
+        trained.append((dive, cv_dive, name, search))
+        return str(synthetic_model(store.model_path(name), name))
+
+    options = WatchOptions(every_s=EVERY_S, train_on="W01-D01", cv_dive="W01-D02")
+    watcher = Watcher(ship, store_path, options, process=process, train=train, clock=Clock())
+    (ship / "W01-D02" / "COMPLETE").touch()
+    watcher.tick()
+    waiting = _states(store_path)["W01-D02"]
+    assert waiting["state"] == "waiting for a model" and waiting["reason"] == "training on W01-D01 once W01-D01 is complete"
+    assert trained == [] and process.calls == []
+    (ship / "W01-D01" / "COMPLETE").touch()
+    watcher.tick()
+    name = trained_model_name("W01-D01")
+    assert trained == [("W01-D01", "W01-D02", name, "quick")]
+    assert sorted(process.calls) == [("W01-D01", name), ("W01-D02", name)]
+    again = Watcher(ship, store_path, options, process=process, train=train, clock=Clock())   # a restart
+    again.tick()
+    assert len(trained) == 1 and len(process.calls) == 2                     # the trained model is found again
+
+
+def test_a_failed_training_is_recorded_and_the_dives_keep_waiting(ship, tmp_path):
+    store_path, clock, process = tmp_path / "W01.zarr", Clock(), FakeProcess()
+
+    def train(store, dive, cv_dive, name, search):
+        raise CrustflowError(f"{store.path}: dive {dive!r} has no labels.geojson; train on a labelled dive")
+
+    watcher = Watcher(ship, store_path, WatchOptions(every_s=EVERY_S, train_on="W01-D01"), process=process,
+                      train=train, clock=clock)
+    (ship / "W01-D01" / "COMPLETE").touch()
+    watcher.tick()
+    facts = store_status(CruiseStore(store_path))
+    assert facts["training"]["attempts"] == 1 and "no labels.geojson" in facts["training"]["error"]
+    assert facts["dives"][0]["watch"]["state"] == "waiting for a model" and process.calls == []
+
+
+def test_one_watcher_per_store_and_a_stopped_watcher_is_not_alive(ship, tmp_path):
+    store_path = tmp_path / "W01.zarr"
+    first = Watcher(ship, store_path, WatchOptions(every_s=EVERY_S), process=FakeProcess())
+    first.claim(store_path)
+    first.tick()
+    second = Watcher(ship, store_path, WatchOptions(every_s=EVERY_S), process=FakeProcess())
+    with pytest.raises(CrustflowError, match="another watch is using this store"):
+        second.claim(store_path)
+    assert second.tick() == []                                               # a tick skips the held store
+    first.close()
+    beat = watcher_status(CruiseStore(store_path))
+    assert beat["state"] == "stopped" and not beat["alive"]
+    with StoreLock(store_path, what="watch"):                                # released
+        pass
+
+
+def test_a_heartbeat_whose_pid_is_gone_is_not_alive(ship, tmp_path):
+    store_path = tmp_path / "W01.zarr"
+    Watcher(ship, store_path, WatchOptions(every_s=EVERY_S), process=FakeProcess()).tick()
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    path = layout.watch_heartbeat(store_path)
+    path.write_text(json.dumps({**json.loads(path.read_text()), "pid": dead.pid}))
+    beat = watcher_status(CruiseStore(store_path))
+    assert beat["state"] == "sleeping" and not beat["alive"]
