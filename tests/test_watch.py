@@ -192,3 +192,112 @@ def test_a_heartbeat_whose_pid_is_gone_is_not_alive(ship, tmp_path):
     path.write_text(json.dumps({**json.loads(path.read_text()), "pid": dead.pid}))
     beat = watcher_status(CruiseStore(store_path))
     assert beat["state"] == "sleeping" and not beat["alive"]
+
+
+# --- the command, as the ship runs it ------------------------------------------------
+def _env(tmp_path: Path) -> dict:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PREFECT_")}
+    env.update(PREFECT_HOME=str(tmp_path / "prefect-home"), PREFECT_SERVER_ANALYTICS_ENABLED="false",
+               PYTHONPATH=str(REPO))
+    return env
+
+
+def _cli(*args) -> list[str]:
+    return [sys.executable, "-m", "crustflow.cli", *map(str, args)]
+
+
+def _wait(condition, timeout_s: float, what: str, proc: subprocess.Popen | None = None):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if proc is not None and proc.poll() is not None:
+            raise AssertionError(f"the watcher exited ({proc.returncode}) while waiting for {what}")
+        value = condition()
+        if value:
+            return value
+        time.sleep(0.3)
+    raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
+
+
+def _status(store_path: Path, env: dict) -> dict | None:
+    out = subprocess.run(_cli("status", "--store", store_path, "--json"), env=env, capture_output=True, text=True)
+    return json.loads(out.stdout) if out.returncode == 0 else None
+
+
+def _dive_watch(store_path: Path) -> dict:
+    try:
+        return json.loads(layout.watch_dives(store_path).read_text())["dives"].get("W01-D01") or {}
+    except (OSError, ValueError):
+        return {}
+
+
+def _stop(proc: subprocess.Popen, timeout_s: float = 60) -> int:
+    proc.send_signal(signal.SIGTERM)
+    return proc.wait(timeout=timeout_s)
+
+
+def _copy(src: Path, dst: Path, names: list[str]) -> None:
+    for name in names:
+        for path in sorted(src.glob(name)):
+            target = dst / path.relative_to(src)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(path, target)              # keeps the mtime: the copy is settled
+
+
+@pytest.mark.timeout(600)
+def test_watch_on_a_folder_the_ship_fills_waits_for_a_model_survives_and_stops_without_children(tmp_path):
+    import psutil
+
+    ship = build_cruise(tmp_path / "ship", cruise="W01", dives=("W01-D01",), complete=False, seconds=60,
+                        points_per_tile=500, ping_files=1)
+    incoming, store_path, env, log_file = tmp_path / "incoming" / "W01", tmp_path / "W01.zarr", _env(tmp_path), tmp_path / "watch.log"
+    incoming.mkdir(parents=True)
+    model = synthetic_model(tmp_path / "older-cruise" / "models" / "svm-older")
+    procs: list[subprocess.Popen] = []
+    try:
+        # 1. no model anywhere: the dive arrives in stages, waits, and the watcher stays up
+        _copy(ship, incoming, ["cruise.toml", "samples.csv", "W01-D01/dive.toml", "W01-D01/nav.csv", "W01-D01/points/*"])
+        procs.append(first := subprocess.Popen(_cli("watch", incoming, "--store", store_path, "--every", "1s",
+                                                    "--sequential", "--log-file", log_file), env=env, cwd=REPO))
+        _wait(lambda: (s := _status(store_path, env)) and s["dives"] and s["dives"][0]["files_ingested"] >= 5, 120,
+              "the first pieces in the store", first)
+        _copy(ship, incoming, ["W01-D01/pings/*", "W01-D01/labels.geojson"])
+        (incoming / "W01-D01" / "COMPLETE").touch()
+        _wait(lambda: _dive_watch(store_path).get("state") == "waiting for a model", 120, "waiting for a model", first)
+        time.sleep(2.5)                                                   # more ticks go by
+        assert first.poll() is None
+        text = subprocess.run(_cli("status", "--store", store_path), env=env, capture_output=True, text=True).stdout
+        assert "waiting for a model W01-D01" in text and "watcher: alive, pid " + str(first.pid) in text
+        assert _stop(first) == 0
+        assert "stopped" in subprocess.run(_cli("status", "--store", store_path), env=env, capture_output=True,
+                                           text=True).stdout.split("watcher:")[1]
+        lines = log_file.read_text().splitlines()
+        assert any("waiting for a model" in line for line in lines) and not any("Traceback" in line for line in lines)
+        assert any(" dives 0 processed (0 now), 1 waiting for a model, 0 failed" in line for line in lines)
+
+        # 2. restarted with an earlier cruise's model on Prefect and dask; SIGTERM mid-run leaves no child behind
+        procs.append(second := subprocess.Popen(_cli("watch", incoming, "--store", store_path, "--every", "1s",
+                                                     "--model", model), env=env, cwd=REPO, stdout=subprocess.DEVNULL,
+                                                stderr=subprocess.DEVNULL))
+        children = _wait(lambda: (kids := psutil.Process(second.pid).children(recursive=True)) and len(kids) >= 3 and kids,
+                         240, "the Prefect server and the dask workers", second)
+        assert _dive_watch(store_path).get("state") == "processing"
+        assert _stop(second) == 0
+        time.sleep(1.0)
+        left = [c.pid for c in children if c.is_running() and c.status() != psutil.STATUS_ZOMBIE]
+        assert left == [], f"children left running after SIGTERM: {left}"
+        assert _dive_watch(store_path)["state"] == "interrupted"
+
+        # 3. restarted again with the model: the dive is processed, status says so, SIGTERM is a clean stop
+        procs.append(third := subprocess.Popen(_cli("watch", incoming, "--store", store_path, "--every", "1s",
+                                                    "--model", model, "--sequential"), env=env, cwd=REPO,
+                                               stdout=subprocess.DEVNULL))
+        _wait(lambda: _dive_watch(store_path).get("state") == "processed", 240, "the dive processed", third)
+        facts = _status(store_path, env)
+        dive = facts["dives"][0]
+        assert dive["watch"]["state"] == "processed" and dive["stages"]["fusion"]["done"] == dive["sections"] >= 1
+        assert facts["watcher"]["alive"] and facts["watcher"]["pid"] == third.pid
+        assert _stop(third) == 0 and psutil.Process().children() == []
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()

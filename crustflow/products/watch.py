@@ -307,7 +307,7 @@ def sigterm_stops():
         signal.signal(signal.SIGTERM, previous)
 
 
-def stop_children(timeout_s: float = 10.0) -> list[int]:
+def stop_children(timeout_s: float = 5.0) -> list[int]:
     """Terminate (then kill) any child process still running (a Prefect server or dask worker whose owner
     could not stop it); returns their pids, so the log can say what was left over."""
     import psutil
