@@ -101,3 +101,14 @@ def quick_model(store, dive: str, name: str, *, n: int = 1500, seed: int = 0) ->
     pick = np.random.default_rng(seed).choice(ok, min(n, len(ok)), replace=False)
     model = fit_svm(x[pick], labels[pick], ZETA9, kernel="poly", C=2.0, metadata={"name": name})
     return model.save(store.model_path(name))
+
+
+def synthetic_model(path: Path, name: str = "synthetic") -> Path:
+    """A poly-2 SVM on made-up, separable ζ9 features: enough to run the chain (the watcher is under test,
+    not the classifier), in a second instead of a labelled dive and a search."""
+    from crustflow.visual.classifier import fit_svm
+    from crustflow.visual.features import ZETA9
+
+    y = np.repeat(np.arange(3), 60).astype(np.int8)
+    x = np.random.default_rng(0).normal(size=(len(y), len(ZETA9))) + y[:, None]
+    return fit_svm(x, y, ZETA9, kernel="poly", C=2.0, metadata={"name": name}).save(path)

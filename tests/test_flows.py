@@ -242,3 +242,19 @@ def test_deploy_files_load_and_point_at_real_flows():
     ports = {p["port"] for p in k8s["spec"]["scheduler"]["service"]["ports"]}
     assert 8786 in ports
     compile((REPO / "deploy" / "slurm_cluster.py").read_text(), "slurm_cluster.py", "exec")
+
+
+def test_a_crustflow_error_inside_the_flow_prints_once_with_its_exit_code(tmp_path):
+    from crustflow.store import CruiseStore, StoreLock
+    from tests.builders import synthetic_model
+
+    cruise = build_cruise(tmp_path / "in", cruise="E01", dives=("E01-D01",), seconds=60, points_per_tile=500,
+                          ping_files=1)
+    ingest(cruise, tmp_path / "E01.zarr")
+    synthetic_model(CruiseStore(tmp_path / "E01.zarr").model_path("m1"), "m1")
+    with StoreLock(tmp_path / "E01.zarr", what="process"):      # the flow's process_cruise cannot take the lock
+        out = subprocess.run(_cli("process", "--store", tmp_path / "E01.zarr"), env=_env(tmp_path), cwd=REPO,
+                             capture_output=True, text=True, timeout=600)
+    assert out.returncode == 2, out.stderr
+    assert out.stderr.count("another process is using this store") == 1, out.stderr
+    assert "Traceback" not in out.stderr + out.stdout and "Encountered exception" not in out.stderr + out.stdout

@@ -19,21 +19,10 @@ from crustflow.products.status import store_status
 from crustflow.products.watch import Watcher, WatchOptions, trained_model_name
 from crustflow.products.watch_state import backoff_s, read_watch_state, watcher_status
 from crustflow.store import CruiseStore, StoreLock, layout
-from tests.builders import age, build_cruise
+from tests.builders import age, build_cruise, synthetic_model
 
 REPO = Path(__file__).resolve().parents[1]
 EVERY_S = 10.0
-
-
-def synthetic_model(path: Path, name: str = "synthetic") -> Path:
-    """A poly-2 SVM on made-up, separable ζ9 features: enough to run the chain (the watcher is under test,
-    not the classifier), in a second instead of a labelled dive and a search."""
-    from crustflow.visual.classifier import fit_svm
-    from crustflow.visual.features import ZETA9
-
-    y = np.repeat(np.arange(3), 60).astype(np.int8)
-    x = np.random.default_rng(0).normal(size=(len(y), len(ZETA9))) + y[:, None]
-    return fit_svm(x, y, ZETA9, kernel="poly", C=2.0, metadata={"name": name}).save(path)
 
 
 class Clock:
