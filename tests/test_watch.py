@@ -290,3 +290,22 @@ def test_watch_on_a_folder_the_ship_fills_waits_for_a_model_survives_and_stops_w
         for proc in procs:
             if proc.poll() is None:
                 proc.kill()
+
+
+def test_the_sample_systemd_unit_runs_a_valid_watch_command():
+    import configparser
+    import shlex
+
+    import typer
+
+    from crustflow.cli import app
+
+    unit = configparser.ConfigParser(strict=False, interpolation=None)
+    unit.read_string((REPO / "deploy" / "crustflow-watch.service").read_text().replace("\\\n", " "))
+    args = shlex.split(unit["Service"]["ExecStart"])
+    assert Path(args[0]).name == "crustflow" and args[1] == "watch"
+    watch = typer.main.get_command(app).commands["watch"]
+    known = {opt for param in watch.params for opt in param.opts}
+    given = [a for a in args[2:] if a.startswith("--")]
+    assert given and set(given) <= known, set(given) - known
+    assert unit["Service"]["KillSignal"] == "SIGTERM" and unit["Service"]["Restart"] == "on-failure"
