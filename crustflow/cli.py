@@ -515,7 +515,8 @@ def _watch_logging(log_file: Optional[Path], verbose: bool) -> None:
     formatter = logging.Formatter("%(asctime)sZ %(levelname)-7s %(message)s", "%Y-%m-%dT%H:%M:%S")
     formatter.converter = time.gmtime
     handler.setFormatter(formatter)
-    for name in ("crustflow", "flows"):
+    logging.captureWarnings(True)           # numpy's warnings of a dive land in the log, not on a lost terminal
+    for name in ("crustflow", "flows", "py.warnings"):
         logger = logging.getLogger(name)
         logger.handlers[:] = [handler]
         logger.setLevel(logging.DEBUG if verbose else logging.INFO)

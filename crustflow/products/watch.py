@@ -110,15 +110,23 @@ class Watcher:
         self.ticks += 1
         try:
             pairs = cruise_stores(self.incoming, self.store)
-        except CrustflowError as exc:           # the incoming folder is unreadable or empty for now
+        except Exception as exc:                # noqa: BLE001 - the incoming folder is unreadable or empty for now
             _log_failure(f"{self.incoming}", exc)
             return []
-        return [line for cruise_dir, store_path in pairs
-                if (line := self._tick_store(cruise_dir, store_path)) is not None]
+        lines = []
+        for cruise_dir, store_path in pairs:
+            if not self._claim(store_path):
+                continue
+            try:
+                line = self._tick_store(cruise_dir, store_path)
+            except Exception as exc:            # noqa: BLE001 - e.g. a --model that is no model name, a full disk
+                _log_failure(f"{store_path.name}: tick failed", exc)
+                continue
+            if line is not None:
+                lines.append(line)
+        return lines
 
     def _tick_store(self, cruise_dir: Path, store_path: Path) -> dict[str, Any] | None:
-        if not self._claim(store_path):
-            return None
         files = {"ingested": 0, "pending": 0, "quarantined": 0}
         try:
             report = ingest_cruise(cruise_dir, store_path, settle_s=self.options.settle_s,
@@ -298,7 +306,7 @@ def sigterm_stops():
         return
 
     def interrupt(signum, frame):
-        raise KeyboardInterrupt(f"signal {signum}")
+        raise KeyboardInterrupt("SIGTERM")
 
     previous = signal.signal(signal.SIGTERM, interrupt)
     try:
@@ -331,8 +339,8 @@ def run(watcher: Watcher, *, ticks: int | None = None, sleep: Callable[[float], 
                 started = time.monotonic()
                 watcher.tick()
                 sleep(max(0.0, watcher.options.every_s - (time.monotonic() - started)))
-        except KeyboardInterrupt:
-            log.info("stopping (interrupted)")
+        except KeyboardInterrupt as exc:
+            log.info("stopping (%s)", str(exc) or "Ctrl-C")
         finally:
             watcher.close()
             left = stop_children()
