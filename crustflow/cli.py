@@ -478,7 +478,8 @@ def watch(incoming: Path = typer.Argument(..., help="The folder the ship copies 
 
         log.info("serving the watcher every %g s on %s (deployments watch/watch-every, process/process-on-demand)",
                  seconds, os.environ["PREFECT_API_URL"])
-        _call(serve_watch, str(incoming), str(store), seconds, {**settings, "process_ready": process_ready})
+        _call(serve_watch, str(incoming), str(store), seconds,
+              {**settings, "process_ready": process_ready, "sequential": sequential})
     else:
         from flows.ingest import watch_without_server
 

@@ -51,9 +51,11 @@ def _options(every_s: float, settings: dict[str, Any], pid: Optional[int] = None
 def watch_tick(incoming: str, store: str, every_s: float, settings: Optional[dict[str, Any]] = None,
                watcher_pid: Optional[int] = None) -> list[dict[str, Any]]:
     """One tick of the watcher (ingest, train, process what is due); a failed dive is recorded, never raised.
-    ``settings`` are :class:`crustflow.products.watch.WatchOptions` fields; ``watcher_pid`` the serving process."""
-    watcher = Watcher(incoming, store, _options(every_s, settings or {}, watcher_pid, claim=False),
-                      process=_process_on_dask)
+    ``settings`` are :class:`crustflow.products.watch.WatchOptions` fields, and ``sequential`` (process in the
+    tick's run, section after section); ``watcher_pid`` is the serving process."""
+    settings = dict(settings or {})
+    process_run = process_here if settings.pop("sequential", False) else _process_on_dask
+    watcher = Watcher(incoming, store, _options(every_s, settings, watcher_pid, claim=False), process=process_run)
     return watcher.tick()
 
 
@@ -72,7 +74,8 @@ def watch(incoming: str, store: str, every_s: float, settings: Optional[dict[str
 
     from .process import process
 
-    holder = Watcher(incoming, store, _options(every_s, settings or {}))
+    options = {k: v for k, v in (settings or {}).items() if k != "sequential"}
+    holder = Watcher(incoming, store, _options(every_s, options))
     if is_cruise_folder(Path(incoming)):
         holder.claim(Path(store))
     one_at_a_time = ConcurrencyLimitConfig(limit=1, collision_strategy=ConcurrencyLimitStrategy.CANCEL_NEW)

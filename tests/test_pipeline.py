@@ -205,4 +205,4 @@ def test_export_writes_tables_and_georeferenced_rasters(ten, tmp_path):
 def test_process_names_a_missing_model_clearly(tmp_path, cruise):
     store, _ = _store(cruise, tmp_path, "nomodel")
     result = CliRunner().invoke(app, ["process", "--store", str(store.path)])
-    assert result.exit_code == 2 and "no trained model" in result.output
+    assert result.exit_code == 3 and "no trained model" in result.output      # ExitCode.INCOMPLETE

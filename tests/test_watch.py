@@ -2,6 +2,7 @@
 --train-on, the heartbeat; then the command itself on a folder the ship fills in stages."""
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -11,7 +12,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from crustflow.errors import CrustflowError, ExitCode
@@ -309,3 +309,56 @@ def test_the_sample_systemd_unit_runs_a_valid_watch_command():
     given = [a for a in args[2:] if a.startswith("--")]
     assert given and set(given) <= known, set(given) - known
     assert unit["Service"]["KillSignal"] == "SIGTERM" and unit["Service"]["Restart"] == "on-failure"
+
+
+@pytest.mark.timeout(900)
+def test_served_watch_records_a_failed_process_run_and_goes_on(tmp_path):
+    """With PREFECT_API_URL: the tick runs as a served deployment (its dive processed inside the tick's flow run,
+    ``--sequential``); a processing run that fails (the store's process lock held) is a recorded failure, the
+    next ticks go on and the retry succeeds."""
+    import socket
+    import urllib.request
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = {**_env(tmp_path), "PREFECT_API_URL": f"http://127.0.0.1:{port}/api", "PREFECT_LOGGING_LEVEL": "WARNING"}
+    cruise = build_cruise(tmp_path / "incoming", cruise="W01", dives=("W01-D01",), seconds=60, points_per_tile=500,
+                          ping_files=1)
+    store_path = tmp_path / "W01.zarr"
+    model = synthetic_model(tmp_path / "older-cruise" / "svm-older")
+    prefect = str(Path(sys.executable).with_name("prefect"))
+    server = subprocess.Popen([prefect, "server", "start", "--host", "127.0.0.1", "--port", str(port)], env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    watch = None
+    lock = StoreLock(store_path, what="process")
+    try:
+        def healthy():
+            try:
+                return urllib.request.urlopen(f"{env['PREFECT_API_URL']}/health", timeout=2).status == 200
+            except OSError:
+                return False
+
+        _wait(healthy, 180, "the Prefect server")
+        lock.__enter__()                                                  # the first process run cannot start
+        watch = subprocess.Popen(_cli("watch", cruise, "--store", store_path, "--every", "2s", "--model", model,
+                                      "--sequential"),
+                                 env=env, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        failed = _wait(lambda: (w := _dive_watch(store_path)).get("state") == "failed" and w, 300,
+                       "the failed process run recorded", watch)
+        assert "another process is using this store" in failed["error"] and failed["exit_code"] == ExitCode.BAD_INPUT
+        lock.__exit__(None, None, None)
+        _wait(lambda: _dive_watch(store_path).get("state") == "processed", 300, "the retry processed", watch)
+        beat = watcher_status(CruiseStore(store_path))
+        assert beat["alive"] and beat["pid"] == watch.pid
+        assert _stop(watch) == 0
+    finally:
+        with contextlib.suppress(Exception):
+            lock.__exit__(None, None, None)
+        for proc in (watch, server):
+            if proc is not None and proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGTERM) if proc is server else proc.send_signal(signal.SIGTERM)
+                try:
+                    proc.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
