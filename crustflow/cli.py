@@ -465,6 +465,7 @@ def watch(incoming: Path = typer.Argument(..., help="The folder the ship copies 
     backoff); a complete dive without a model waits for one. Only Ctrl-C or SIGTERM stop it. With
     PREFECT_API_URL set, serves the watcher's tick as a Prefect deployment on that interval (and `process`
     on demand); without, runs the same loop in this process."""
+    import logging
     import os
 
     seconds = parse_duration(every)
@@ -472,7 +473,7 @@ def watch(incoming: Path = typer.Argument(..., help="The folder the ship copies 
     _watch_logging(log_file, verbose)
     _quiet_prefect(verbose)
     _quiet_dask()
-    log = __import__("logging").getLogger("crustflow.watch")
+    log = logging.getLogger("crustflow.watch")
     if os.environ.get("PREFECT_API_URL"):
         from flows.ingest import watch as serve_watch
 
