@@ -80,14 +80,15 @@ def watch(incoming: str, store: str, every_s: float, settings: Optional[dict[str
         holder.claim(Path(store))
     one_at_a_time = ConcurrencyLimitConfig(limit=1, collision_strategy=ConcurrencyLimitStrategy.CANCEL_NEW)
     try:
-        with sigterm_stops():
+        with sigterm_stops() as stop:
             serve(watch_tick.to_deployment(name="watch-every", interval=datetime.timedelta(seconds=every_s),
                                            concurrency_limit=one_at_a_time,
                                            parameters={"incoming": incoming, "store": store, "every_s": every_s,
                                                        "settings": settings or {}, "watcher_pid": os.getpid()}),
                   process.to_deployment(name="process-on-demand"), print_starting_message=False)
-    except KeyboardInterrupt:
-        pass
+    except BaseException as exc:                # Ctrl-C, SIGTERM, or what serve raised for them
+        if not stop.stops(exc):
+            raise
     finally:
         holder.close()
         stop_children()

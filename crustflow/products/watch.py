@@ -16,6 +16,7 @@ import contextlib
 import logging
 import os
 import signal
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -297,20 +298,38 @@ class Watcher:
 
 
 # --- the loop ---------------------------------------------------------------------
+@dataclass
+class StopRequest:
+    """Set by SIGTERM; :meth:`stops` says whether an exception is the end of the loop rather than a bug."""
+    requested: bool = False
+    why: str = "Ctrl-C"
+
+    def stops(self, exc: BaseException) -> bool:
+        return isinstance(exc, KeyboardInterrupt) or self.requested or getattr(exc, "signal", None) == signal.SIGTERM
+
+
 @contextlib.contextmanager
 def sigterm_stops():
     """SIGTERM (systemd's stop, ``kill``) ends the loop as Ctrl-C does: a KeyboardInterrupt in the main thread,
-    so every ``finally`` (the Prefect server, the dask cluster, the heartbeat) runs."""
+    so every ``finally`` (the Prefect server, the dask cluster, the heartbeat) runs. Yields the
+    :class:`StopRequest`.
+
+    Not while an exception is already unwinding: Prefect turns a SIGTERM inside a flow run into its own
+    exception and sends the signal again on the way out; a KeyboardInterrupt raised then would cut short the
+    cleanup of the dask cluster. The request is only noted, and the exception in flight ends the loop."""
+    stop = StopRequest()
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield stop
         return
 
     def interrupt(signum, frame):
-        raise KeyboardInterrupt("SIGTERM")
+        stop.requested, stop.why = True, "SIGTERM"
+        if sys.exc_info()[1] is None:
+            raise KeyboardInterrupt("SIGTERM")
 
     previous = signal.signal(signal.SIGTERM, interrupt)
     try:
-        yield
+        yield stop
     finally:
         signal.signal(signal.SIGTERM, previous)
 
@@ -333,14 +352,19 @@ def stop_children(timeout_s: float = 5.0) -> list[int]:
 
 def run(watcher: Watcher, *, ticks: int | None = None, sleep: Callable[[float], None] = time.sleep) -> None:
     """Tick every ``every_s`` until Ctrl-C or SIGTERM (or ``ticks`` ticks), then stop cleanly."""
-    with sigterm_stops():
+    with sigterm_stops() as stop:
         try:
-            while ticks is None or watcher.ticks < ticks:
+            while (ticks is None or watcher.ticks < ticks) and not stop.requested:
                 started = time.monotonic()
                 watcher.tick()
-                sleep(max(0.0, watcher.options.every_s - (time.monotonic() - started)))
-        except KeyboardInterrupt as exc:
-            log.info("stopping (%s)", str(exc) or "Ctrl-C")
+                if not stop.requested:
+                    sleep(max(0.0, watcher.options.every_s - (time.monotonic() - started)))
+            if stop.requested:
+                log.info("stopping (%s)", stop.why)
+        except BaseException as exc:            # Ctrl-C, SIGTERM, or what a run raised for them
+            if not stop.stops(exc):
+                raise
+            log.info("stopping (%s)", stop.why)
         finally:
             watcher.close()
             left = stop_children()
