@@ -59,7 +59,10 @@ def simulate(out: Path = typer.Argument(..., help="Folder to write <cruise>/ (sh
              decimate: int = typer.Option(1, min=1, max=64, help="Keep every K-th laser point across track."),
              labels: bool = typer.Option(False, "--labels", help="Write expert labels for the first two dives."),
              drift: float = typer.Option(0.0, min=0.0, help="Dead-reckoning drift of the logged track, m per hour."),
-             noise: float = typer.Option(60.0, min=0.0, help="Acoustic receiver noise, ADC counts (1 sigma)."),
+             noise: float = typer.Option(None, min=0.0, help="Acoustic receiver noise, ADC counts (1 sigma); "
+                                                             "default: the scenario's (60, hard 120)."),
+             scenario: str = typer.Option("default", help="Simulation scenario: 'default' or 'hard' (steep, noisy, "
+                                                           "thick crust with a weak interface, pose faults)."),
              block_transects: int = typer.Option(0, "--block-transects", min=0, max=50,
                                                  help="Fly N dives as parallel transects across a block (overrides "
                                                       "--dives); write its polygon and truth (0: crossing dives)."),
@@ -68,14 +71,17 @@ def simulate(out: Path = typer.Argument(..., help="Folder to write <cruise>/ (sh
     """Write a simulated cruise in the ship formats, with ground truth beside it."""
     import time
 
-    from .simulate import Acoustics, simulate_cruise
+    from .simulate import scenario as named_scenario
+    from .simulate import simulate_cruise
     from .simulate.block import BlockPlan
 
     started = time.perf_counter()
     plan = BlockPlan(transects=block_transects, spacing_m=block_spacing) if block_transects else None
     try:
+        _, _, acoustics = named_scenario(scenario, seed=seed, noise_counts=noise)
         folder = simulate_cruise(out, cruise, dives=block_transects or dives, minutes=minutes, seed=seed,
-                                 decimate=decimate, labels=labels, drift_m_per_h=drift, acoustics=Acoustics(noise_counts=noise), block=plan,
+                                 decimate=decimate, labels=labels, drift_m_per_h=drift, acoustics=acoustics, block=plan,
+                                 scenario=scenario,
                                  progress=lambda message: console.print(f"  {message}", highlight=False))
     except CrustflowError as exc:
         _fail(exc)

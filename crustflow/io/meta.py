@@ -14,6 +14,7 @@ from pyproj.exceptions import CRSError
 from ..config import Config
 from ..errors import ConfigError, InputError
 
+GIMBAL_RANGE_DEG = (15.0, 45.0)     # default stops of the gimbal (roll, pitch), formats.md
 ID_PATTERN = re.compile(r"^[A-Za-z0-9_.-]+$")
 
 
@@ -84,6 +85,8 @@ class DiveMeta:
     lever_arm_m: tuple[float, float, float] | None
     water_m_s: float
     extra: dict[str, Any] = field(default_factory=dict)
+    # [probe] gimbal_roll_range_deg / gimbal_pitch_range_deg: the gimbal's stops (formats.md: +-15, +-45)
+    gimbal_range_deg: tuple[float, float] = GIMBAL_RANGE_DEG
 
     @property
     def has_probe(self) -> bool:
@@ -93,14 +96,15 @@ class DiveMeta:
         return {
             "id": self.id, "cruise": self.cruise, "vehicle": self.vehicle, "kind": self.kind,
             "crs": self.crs, "lever_arm_m": list(self.lever_arm_m) if self.lever_arm_m else None,
-            "water_m_s": self.water_m_s,
+            "water_m_s": self.water_m_s, "gimbal_range_deg": list(self.gimbal_range_deg),
         }
 
     @classmethod
     def from_attrs(cls, attrs: dict[str, Any]) -> "DiveMeta":
         arm = attrs.get("lever_arm_m")
         return cls(attrs["id"], attrs["cruise"], attrs["vehicle"], attrs["kind"], attrs["crs"],
-                   tuple(arm) if arm else None, float(attrs["water_m_s"]))
+                   tuple(arm) if arm else None, float(attrs["water_m_s"]),
+                   gimbal_range_deg=tuple(attrs.get("gimbal_range_deg") or GIMBAL_RANGE_DEG))
 
 
 def read_dive_toml(path: str | Path, *, folder_name: str | None = None) -> DiveMeta:
@@ -131,12 +135,17 @@ def read_dive_toml(path: str | Path, *, folder_name: str | None = None) -> DiveM
                 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in arm)):
             raise InputError(path, "[probe].lever_arm_m", f"expected 3 numbers (forward, starboard, down) in m, got {arm!r}")
         lever_arm = tuple(float(v) for v in arm)
+    gimbal_range = tuple(_number(probe, f"gimbal_{axis}_range_deg", path, "[probe]", default=default)
+                         for axis, default in zip(("roll", "pitch"), GIMBAL_RANGE_DEG))
+    for axis, value in zip(("roll", "pitch"), gimbal_range):
+        if not 0 < value <= 90:
+            raise InputError(path, f"[probe].gimbal_{axis}_range_deg", f"expected a stop in (0, 90] degrees, got {value}")
     sound = _table(doc, "sound", path, required=False)
     water = _number(sound, "water_m_s", path, "[sound]", default=1500.0)
     if not 1400.0 <= water <= 1600.0:
         raise InputError(path, "[sound].water_m_s", f"expected a sound speed in sea water (1400-1600 m/s), got {water}")
     extra = {k: v for k, v in doc.items() if k not in {"dive", "probe", "sound"}}
-    return DiveMeta(dive_id, cruise, vehicle, kind, crs.to_string(), lever_arm, water, extra)
+    return DiveMeta(dive_id, cruise, vehicle, kind, crs.to_string(), lever_arm, water, extra, gimbal_range)
 
 
 @dataclass(frozen=True)

@@ -10,8 +10,6 @@ from ..config import Config
 from ..errors import InputError
 from .tables import check_increasing
 
-GIMBAL_LIMITS_DEG = {"gimbal_roll": 15.0, "gimbal_pitch": 45.0}
-
 
 def default_pulse(sample_rate_hz: float, frequency_hz: float, length_s: float = 20e-6, decay_s: float = 4e-6) -> np.ndarray:
     """The reference waveform when a file has no ``pulse``: ``exp(-t/4us) sin(2 pi f t)``, 0 <= t < 20 us."""
@@ -95,16 +93,13 @@ def read_pings(path: str | Path, config: Config | None = None) -> PingFile:
         raise InputError(path, "attribute 'pulse_frequency_hz'", f"expected a frequency below Nyquist ({rate / 2:g} Hz), got {frequency:g}")
     if delay < 0:
         raise InputError(path, "attribute 'record_delay_s'", f"expected a delay >= 0 s, got {delay}")
-    for name in ("time", "gimbal_roll", "gimbal_pitch"):
-        bad = ~np.isfinite(arrays[name])
-        if bad.any():
-            raise InputError(path, f"variable {name!r}, ping {int(np.argmax(bad))}", "expected a finite value (NaN in a required field)")
+    bad = ~np.isfinite(arrays["time"])
+    if bad.any():
+        raise InputError(path, f"variable 'time', ping {int(np.argmax(bad))}", "expected a finite value (NaN in a required field)")
     check_increasing(arrays["time"], path, "variable 'time'", row_offset=0, unit="ping")
-    for name, limit in GIMBAL_LIMITS_DEG.items():
-        bad = np.abs(arrays[name]) > limit + 1e-3
-        if bad.any():
-            i = int(np.argmax(bad))
-            raise InputError(path, f"variable {name!r}, ping {i}", f"expected degrees within ±{limit:g}, got {arrays[name][i]}")
+    # Gimbal angles are kept as recorded, also when not finite or past the stops: a bad angle is a fault of
+    # that ping, not of the file. The acoustic stage checks them against the dive's probe range
+    # (dive.toml [probe]; crustflow.acoustic.pose), clips those just past a stop and flags the others.
     return PingFile(time=arrays["time"], amplitude=arrays["amplitude"], gimbal_roll=arrays["gimbal_roll"],
                     gimbal_pitch=arrays["gimbal_pitch"], sample_rate_hz=rate, record_delay_s=delay,
                     pulse_frequency_hz=frequency, pulse=pulse)

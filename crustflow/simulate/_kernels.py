@@ -18,8 +18,8 @@ from .._numba import njit
 P_SEED, P_DEPTH0, P_GX, P_GY, P_RELIEF_M, P_RELIEF_L, P_MESO_M, P_MESO_L = 0, 1, 2, 3, 4, 5, 6, 7
 P_LEDGE_H, P_LEDGE_SPACING, P_LEDGE_L, P_CRUST_T, P_CRUST_L, P_COVER_T, P_NODULE_T, P_PATCH_L = 8, 9, 10, 11, 12, 13, 14, 15
 P_RIDGE_A, P_RIDGE_W, P_RIDGE_H, P_THK_MEAN, P_THK_SD, P_THK_L, P_V_CRUST, P_V_SD = 16, 17, 18, 19, 20, 21, 22, 23
-P_NODULE_MAX = 24
-N_PARAMS = 25
+P_NODULE_MAX, P_THK_MIN, P_THK_MAX, P_THK_GX, P_THK_GY = 24, 25, 26, 27, 28
+N_PARAMS = 29
 
 CRUST, NODULES, SEDIMENT, BURIED = 0, 1, 2, 3
 
@@ -296,7 +296,7 @@ def truth_cells(cx, cy, p, cls, thickness_m, v_crust):
 
 @njit
 def crust_thickness(x, y, p):
-    """Spatially correlated thickness, thicker on steeper and deeper ground, clipped to 40-114 mm."""
+    """Spatially correlated thickness, thicker on steeper and deeper ground, clipped (default 40-114 mm)."""
     seed = np.int64(p[P_SEED])
     h = 0.5
     gx = (large_elevation(x + h, y, p) - large_elevation(x - h, y, p)) / (2 * h)
@@ -305,7 +305,8 @@ def crust_thickness(x, y, p):
     depth = -large_elevation(x, y, p)
     t = p[P_THK_MEAN] + p[P_THK_SD] * fbm(x, y, p[P_THK_L], seed + 41, 3)
     t += 0.0006 * (slope_deg - 15.0) + 0.00008 * (depth - p[P_DEPTH0])
-    return min(0.114, max(0.040, t))
+    t += p[P_THK_GX] * x + p[P_THK_GY] * y           # a regional trend (0 by default)
+    return min(p[P_THK_MAX], max(p[P_THK_MIN], t))
 
 
 @njit
@@ -352,13 +353,14 @@ def add_pulse(trace, delay_samples, amplitude, pulse_f_per_sample, decay_samples
 
 @njit(parallel=True)
 def echo_traces(tau0_samples, tau1_samples, cls, thickness_m, amp0, amp1, hit_x, hit_y, scatter_seed,
-                pulse_f_per_sample, decay_samples, length_samples, traces):
+                pulse_f_per_sample, decay_samples, length_samples, inclusion_gain, inclusion_attenuated, traces):
     """Echoes of each ping into ``traces`` (ping, sample), float32, without noise.
 
     Seafloor echo at tau0, crust/substrate (or buried crust top) at tau1 with
     amplitude amp1 (attenuation already applied), volume scatter and coherent
     inclusions inside crust, diffuse scatter under sediment and nodules, and a
-    weak surface multiple at 2 tau0.
+    weak surface multiple at 2 tau0. Inclusions have ``inclusion_gain`` x the seafloor amplitude, attenuated
+    with their depth like the interface when ``inclusion_attenuated``.
     """
     n, n_samples = traces.shape
     for i in prange(n):
@@ -386,7 +388,10 @@ def echo_traces(tau0_samples, tau1_samples, cls, thickness_m, amp0, amp1, hit_x,
             ix, iy = np.int64(math.floor(hit_x[i] / 0.05)), np.int64(math.floor(hit_y[i] / 0.05))
             if _hash01(ix, iy, scatter_seed + 5) < 0.12:
                 frac = 0.15 + 0.7 * _hash01(ix, iy, scatter_seed + 6)
-                add_pulse(trace, tau0_samples[i] + frac * gap, 0.05 * amp0[i], pulse_f_per_sample, decay_samples, length_samples)
+                gain = inclusion_gain
+                if inclusion_attenuated:
+                    gain *= 10.0 ** (-2.0 * 1.266 * frac * thickness_m[i] * 100.0 / 20.0)
+                add_pulse(trace, tau0_samples[i] + frac * gap, gain * amp0[i], pulse_f_per_sample, decay_samples, length_samples)
         elif c == BURIED:
             add_pulse(trace, tau1_samples[i], amp1[i], pulse_f_per_sample, decay_samples, length_samples)
         if c != CRUST:   # diffuse scatter under sediment and nodules, decaying over ~4 cm
@@ -418,3 +423,10 @@ def sediment_cover(x, y, p, lo, hi, out):
     for i in prange(len(x)):
         f = 0.5 * (1.0 + max(-1.0, min(1.0, fbm(x[i], y[i], 5.0, np.int64(p[P_SEED]) + 61, 2))))
         out[i] = lo + (hi - lo) * f
+
+
+@njit(parallel=True)
+def smooth_field(x, y, p, wavelength_m, seed_offset, out):
+    """A smooth field in [0, 1] of the given wavelength at local positions (e.g. interface strength)."""
+    for i in prange(len(x)):
+        out[i] = 0.5 * (1.0 + max(-1.0, min(1.0, fbm(x[i], y[i], wavelength_m, np.int64(p[P_SEED]) + seed_offset, 2))))

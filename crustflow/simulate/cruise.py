@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -19,6 +18,7 @@ from ..io.writers import (write_cruise_toml, write_dive_toml, write_las, write_l
                           write_ply, write_samples_csv)
 from . import _kernels as K
 from .block import BlockPlan, block_track, write_block_truth
+from .scenario import Acoustics, Scenario, scenario as named_scenario
 from .scene import Scene
 from .vehicle import Track, gimbal_angles, plan_track
 
@@ -37,17 +37,6 @@ N_SAMPLES = 8192
 PULSE_HZ = 2.0e5
 ATTENUATION_DB_CM = 1.266
 Progress = Callable[[str], None]
-
-
-@dataclass(frozen=True)
-class Acoustics:
-    """Acoustic instrument settings of the simulation."""
-
-    noise_counts: float = 60.0      # 1 sigma of the receiver noise
-    gain_counts: float = 9000.0     # seafloor echo of flat crust at normal incidence
-    spike_rate: float = 0.3         # shot-noise spikes per ping
-    drop_rate: float = 0.002        # dropped pings (all zeros)
-    saturate_rate: float = 0.003    # saturated pings (clipped)
 
 
 def _tile_times(start: float, stop: float, rate: float) -> np.ndarray:
@@ -81,12 +70,12 @@ def simulate_points(scene: Scene, track: Track, t0: float, t1: float, *, decimat
 
 
 def simulate_pings(scene: Scene, track: Track, t0: float, t1: float, rng: np.random.Generator, acoustics: Acoustics,
-                   scatter_seed: int) -> tuple[PingFile, dict[str, np.ndarray]]:
+                   scatter_seed: int, *, gimbal_sweep_deg: float = 9.0) -> tuple[PingFile, dict[str, np.ndarray]]:
     """Pings transmitted in [t0, t1) and their per-ping truth."""
     times = _tile_times(t0, t1, PING_RATE_HZ)
     n = len(times)
     pose = track.pose(times)
-    gimbal_roll, gimbal_pitch = gimbal_angles(scene, pose, LEVER_ARM_M, times - track.time[0], rng)
+    gimbal_roll, gimbal_pitch = gimbal_angles(scene, pose, LEVER_ARM_M, times - track.time[0], rng, sweep_deg=gimbal_sweep_deg)
     gimbal_roll, gimbal_pitch = gimbal_roll.astype(np.float32), gimbal_pitch.astype(np.float32)   # as recorded
     gr, gp = gimbal_roll.astype(float), gimbal_pitch.astype(float)
     probe = geometry.probe_ned(pose["x"], pose["y"], pose["depth"], pose["roll"], pose["pitch"], pose["heading"], LEVER_ARM_M)
@@ -119,7 +108,11 @@ def simulate_pings(scene: Scene, track: Track, t0: float, t1: float, rng: np.ran
     crust_delay = 2 * thickness / v_crust
     tau1 = np.where(cls == K.CRUST, tau0 + crust_delay, np.where(cls == K.BURIED, tau0 + 2 * sediment_m / scene.v_sediment_m_s, np.nan))
     attenuation = 10 ** (-2 * ATTENUATION_DB_CM * thickness * 100 / 20)     # two-way, 1.266 dB/cm
-    amp1 = np.where(cls == K.CRUST, amp0 * 0.35 * rng.lognormal(0.0, 0.2, n) * attenuation,
+    strength = np.ones(n)
+    if acoustics.interface_min < 1.0:       # a smooth field of interface reflectivity, down to interface_min
+        K.smooth_field(hit[:, 0] - scene.origin_x, hit[:, 1] - scene.origin_y, scene.params(), 12.0, 71, strength)
+        strength = acoustics.interface_min + (1.0 - acoustics.interface_min) * strength
+    amp1 = np.where(cls == K.CRUST, amp0 * 0.35 * strength * rng.lognormal(0.0, 0.2, n) * attenuation,
                     np.where(cls == K.BURIED, amp0 * 0.45 * rng.lognormal(0.0, 0.2, n), 0.0))
     dropped = rng.random(n) < acoustics.drop_rate
     saturated = ~dropped & (rng.random(n) < acoustics.saturate_rate)
@@ -129,23 +122,51 @@ def simulate_pings(scene: Scene, track: Track, t0: float, t1: float, rng: np.ran
     fs = SAMPLE_RATE_HZ
     K.echo_traces(tau0 * fs, np.nan_to_num(tau1 * fs, nan=0.0), cls.astype(np.int64), thickness, amp0, amp1,
                   hit[:, 0] - scene.origin_x, hit[:, 1] - scene.origin_y, scatter_seed,
-                  PULSE_HZ / fs, 4e-6 * fs, 20e-6 * fs, traces)
+                  PULSE_HZ / fs, 4e-6 * fs, 20e-6 * fs, acoustics.inclusion_gain, acoustics.inclusion_attenuated, traces)
     traces += rng.normal(0.0, acoustics.noise_counts, traces.shape).astype(np.float32)
+    _add_ringing(traces, acoustics, rng)
     spikes = rng.poisson(acoustics.spike_rate, n)
     rows = np.repeat(np.arange(n), spikes)
     traces[rows, rng.integers(0, N_SAMPLES, len(rows))] += rng.choice([-1, 1], len(rows)) * rng.uniform(3000, 20000, len(rows))
     traces[dropped] = 0.0
     amplitude = np.clip(np.rint(traces), -32768, 32767).astype(np.int16)
-    pings = PingFile(time=times, amplitude=amplitude, gimbal_roll=np.degrees(gr).astype(np.float32),
-                     gimbal_pitch=np.degrees(gp).astype(np.float32), sample_rate_hz=fs, record_delay_s=0.0,
+    read_roll, read_pitch, glitch = _gimbal_readings(np.degrees(gr), np.degrees(gp), acoustics, rng)
+    pings = PingFile(time=times, amplitude=amplitude, gimbal_roll=read_roll.astype(np.float32),
+                     gimbal_pitch=read_pitch.astype(np.float32), sample_rate_hz=fs, record_delay_s=0.0,
                      pulse_frequency_hz=PULSE_HZ)
     visual_class = np.where(cls == K.BURIED, K.SEDIMENT, cls).astype(np.int8)
     truth = {"time": times, "hit_x": hit[:, 0], "hit_y": hit[:, 1], "hit_z": hit[:, 2], "class": visual_class,
              "buried_crust": cls == K.BURIED, "thickness_mm": np.where(cls == K.CRUST, thickness * 1000, np.nan),
              "buried_depth_mm": np.where(cls == K.BURIED, sediment_m * 1000, np.nan),
              "v_crust_m_s": v_crust, "tau0_s": tau0, "tau1_s": tau1, "dropped": dropped | missing, "saturated": saturated,
-             "range_m": ranges}
+             "range_m": ranges, "gimbal_glitch": glitch, "interface_strength": np.where(cls == K.CRUST, strength, np.nan)}
     return pings, truth
+
+
+def _add_ringing(traces: np.ndarray, acoustics: Acoustics, rng: np.random.Generator) -> None:
+    """Transmit ringing (the transducer's decaying 200 kHz tail) and reverberation at the start of each record."""
+    if acoustics.ringing_counts <= 0 and acoustics.reverb_counts <= 0:
+        return
+    n = len(traces)
+    k = np.arange(1200)
+    ring = np.exp(-k / 200.0) * np.sin(2 * np.pi * PULSE_HZ / SAMPLE_RATE_HZ * k)     # ~100 us decay
+    traces[:, :len(k)] += (acoustics.ringing_counts * rng.uniform(0.7, 1.3, n))[:, None] * ring[None, :]
+    envelope = np.exp(-k / 400.0)
+    traces[:, :len(k)] += (acoustics.reverb_counts * envelope[None, :] * rng.standard_normal((n, len(k)))).astype(np.float32)
+
+
+def _gimbal_readings(roll_deg: np.ndarray, pitch_deg: np.ndarray, acoustics: Acoustics, rng: np.random.Generator):
+    """What the encoders record: the true angles plus a reading error (so a gimbal at its stop reads a
+    fraction of a degree past it), and ``gimbal_glitches_per_file`` readings far out of range or NaN."""
+    read_roll = roll_deg + acoustics.gimbal_read_sd_deg * rng.standard_normal(len(roll_deg))
+    read_pitch = pitch_deg + acoustics.gimbal_read_sd_deg * rng.standard_normal(len(pitch_deg))
+    glitch = np.zeros(len(roll_deg), bool)
+    if acoustics.gimbal_glitches_per_file and len(roll_deg):
+        where = rng.choice(len(roll_deg), min(len(roll_deg), acoustics.gimbal_glitches_per_file), replace=False)
+        glitch[where] = True
+        read_roll[where[::2]] = -(15.0 + rng.uniform(1.0, 5.0, len(where[::2])))
+        read_pitch[where[1::2]] = np.nan
+    return read_roll, read_pitch, glitch
 
 
 def swath_cells(scene: Scene, track: Track, cell_size_m: float = 0.1) -> dict[str, np.ndarray]:
@@ -217,7 +238,7 @@ def _write_netcdf(path: Path, arrays: dict[str, np.ndarray], dim: str, attrs: di
 
 def simulate_cruise(out: str | Path, cruise: str, *, dives: int = 2, minutes: float = 5.0, seed: int = 0,
                     decimate: int = 1, labels: bool = False, drift_m_per_h: float = 0.0, las_every: int = 4,
-                    acoustics: Acoustics = Acoustics(), scene: Scene | None = None,
+                    acoustics: Acoustics | None = None, scene: Scene | None = None, scenario: str = "default",
                     progress: Progress | None = None, block: BlockPlan | None = None) -> Path:
     """Write ``out/<cruise>/`` (the ship's delivery) and ``out/<cruise>-truth/`` (ground truth).
 
@@ -226,10 +247,14 @@ def simulate_cruise(out: str | Path, cruise: str, *, dives: int = 2, minutes: fl
     two dives (training dive A and cross-validation dive B) get expert labels.
     Deterministic for a seed. With ``block`` (:class:`crustflow.simulate.block.BlockPlan`) every dive is an
     AUV transect of the block's parallel lines, and the block's polygon and truth are written too.
+    ``scenario`` (``default`` or ``hard``, see :mod:`.scenario`) sets the scene, the attitude and the
+    acoustics; ``acoustics`` and ``scene``, when given, replace the scenario's.
     """
     check_id(cruise, "--cruise", "cruise id")
     progress = progress or (lambda message: None)
-    scene = scene or Scene(seed=seed)
+    chosen, scenario_scene, scenario_acoustics = named_scenario(scenario, seed=seed)
+    scene = scene or scenario_scene
+    acoustics = acoustics or scenario_acoustics
     root = Path(out) / cruise
     truth_dir = Path(out) / f"{cruise}-truth"
     root.mkdir(parents=True, exist_ok=True)
@@ -237,7 +262,7 @@ def simulate_cruise(out: str | Path, cruise: str, *, dives: int = 2, minutes: fl
     write_cruise_toml(root / "cruise.toml", cruise, scene.crs)
     (truth_dir / "scene.json").write_text(json.dumps({"scene": scene.as_dict(), "acoustics": acoustics.__dict__,
                                                       "dives": dives, "minutes": minutes, "decimate": decimate,
-                                                      "drift_m_per_h": drift_m_per_h,
+                                                      "scenario": chosen.name, "drift_m_per_h": drift_m_per_h,
                                                       **({"block": block.__dict__} if block else {})}, indent=1))
     sample_rng = np.random.default_rng([seed, 999])
     tracks = []
@@ -248,7 +273,8 @@ def simulate_cruise(out: str | Path, cruise: str, *, dives: int = 2, minutes: fl
         if block is not None:
             track = block_track(scene, block, d, minutes, CRUISE_START + d * 86400.0, rng, drift_m_per_h=drift_m_per_h)
         else:
-            track = plan_track(scene, d, kind, minutes, CRUISE_START + d * 86400.0, rng, drift_m_per_h=drift_m_per_h)
+            track = plan_track(scene, d, kind, minutes, CRUISE_START + d * 86400.0, rng, drift_m_per_h=drift_m_per_h,
+                               roll_scale=chosen.roll_scale)
         tracks.append(track)
         folder = root / dive
         (folder / "points").mkdir(parents=True, exist_ok=True)
@@ -268,7 +294,7 @@ def simulate_cruise(out: str | Path, cruise: str, *, dives: int = 2, minutes: fl
                 else:
                     write_ply(folder / "points" / f"tile_{k:04d}.ply", tile)
             pings, truth = simulate_pings(scene, track, t0, t1, np.random.default_rng([seed, d, k]), acoustics,
-                                          scatter_seed=seed * 7919 + d * 104729 + k)
+                                          scatter_seed=seed * 7919 + d * 104729 + k, gimbal_sweep_deg=chosen.gimbal_sweep_deg)
             if len(pings):
                 write_pings_nc(folder / "pings" / f"pings_{k:04d}.nc", pings, compression=None)
                 ping_truth.append(truth)

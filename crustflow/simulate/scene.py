@@ -35,6 +35,9 @@ class Scene:
     ridge_height_m: float = 1.5
     thickness_mean_m: float = 0.070       # crust thickness field (clipped to 40-114 mm)
     thickness_sd_m: float = 0.016
+    thickness_min_m: float = 0.040
+    thickness_max_m: float = 0.114
+    thickness_trend: tuple[float, float] = (0.0, 0.0)     # regional thickness gradient (m per m east, north)
     thickness_wavelength_m: float = 15.0
     v_crust_m_s: float = 2932.0           # sound speed in crust, +-6 %
     v_crust_rel_sd: float = 0.06 / 1.6
@@ -57,6 +60,8 @@ class Scene:
         p[K.P_THK_MEAN], p[K.P_THK_SD], p[K.P_THK_L] = self.thickness_mean_m, self.thickness_sd_m, self.thickness_wavelength_m
         p[K.P_V_CRUST], p[K.P_V_SD] = self.v_crust_m_s, self.v_crust_rel_sd
         p[K.P_NODULE_MAX] = self.nodule_max_m
+        p[K.P_THK_MIN], p[K.P_THK_MAX] = self.thickness_min_m, self.thickness_max_m
+        p[K.P_THK_GX], p[K.P_THK_GY] = self.thickness_trend
         return p
 
     def palette_array(self) -> np.ndarray:

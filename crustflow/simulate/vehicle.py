@@ -43,7 +43,7 @@ def _smooth_noise(rng: np.random.Generator, t: np.ndarray, amplitude: float, per
 
 
 def plan_track(scene: Scene, index: int, kind: str, minutes: float, start_time: float, rng: np.random.Generator,
-               *, drift_m_per_h: float = 0.0) -> Track:
+               *, drift_m_per_h: float = 0.0, roll_scale: float = 1.0) -> Track:
     """A dive of ``minutes`` through the scene centre (so dives cross), AUV or ROV."""
     speed = 0.10 if kind == "auv" else 0.15
     n = int(round(minutes * 60 * NAV_RATE_HZ))
@@ -66,8 +66,8 @@ def plan_track(scene: Scene, index: int, kind: str, minutes: float, start_time: 
     heading_path = np.degrees(np.arctan2(np.gradient(x), np.gradient(y))) if n > 1 else np.zeros(n)
     rough = 1.0 if kind == "auv" else 2.5
     heading = np.mod(heading_path + _smooth_noise(rng, t, 2.0 * rough), 360.0)
-    roll = _smooth_noise(rng, t, 1.2 * rough, (4.0, 9.0, 23.0))
-    pitch = _smooth_noise(rng, t, 1.5 * rough, (5.0, 13.0, 29.0))
+    roll = _smooth_noise(rng, t, 1.2 * rough * roll_scale, (4.0, 9.0, 23.0))
+    pitch = _smooth_noise(rng, t, 1.5 * rough * roll_scale, (5.0, 13.0, 29.0))
     floor = scene.elevation(x, y, large=True)
     window = int(3 * NAV_RATE_HZ)                          # the vehicle follows the terrain smoothed over ~3 s
     kernel = np.ones(window) / window
@@ -84,7 +84,7 @@ def plan_track(scene: Scene, index: int, kind: str, minutes: float, start_time: 
 
 
 def gimbal_angles(scene: Scene, pose: dict[str, np.ndarray], lever_arm_m, t: np.ndarray, rng: np.random.Generator,
-                  ) -> tuple[np.ndarray, np.ndarray]:
+                  *, sweep_deg: float = 9.0) -> tuple[np.ndarray, np.ndarray]:
     """Gimbal roll/pitch (rad) that point the beam at the local seafloor normal, plus the servo's sweep.
 
     The controller aims at the normal of the terrain below the probe, smoothed
@@ -102,6 +102,6 @@ def gimbal_angles(scene: Scene, pose: dict[str, np.ndarray], lever_arm_m, t: np.
     beam = np.stack([-up[:, 1], -up[:, 0], up[:, 2]], -1)          # NED, into the seafloor
     gimbal_roll, gimbal_pitch = geometry.gimbal_for_beam(pose["roll"], pose["pitch"], pose["heading"], beam)
     phase = rng.uniform(0, 2 * np.pi, 2)
-    gimbal_roll = gimbal_roll + np.radians(9.0) * np.sin(2 * np.pi * 0.15 * t + phase[0]) + np.radians(0.3) * rng.standard_normal(len(t))
+    gimbal_roll = gimbal_roll + np.radians(sweep_deg) * np.sin(2 * np.pi * 0.15 * t + phase[0]) + np.radians(0.3) * rng.standard_normal(len(t))
     gimbal_pitch = gimbal_pitch + np.radians(4.0) * np.sin(2 * np.pi * 0.09 * t + phase[1]) + np.radians(0.3) * rng.standard_normal(len(t))
     return np.clip(gimbal_roll, -np.radians(15), np.radians(15)), np.clip(gimbal_pitch, -np.radians(45), np.radians(45))
