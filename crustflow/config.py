@@ -87,6 +87,12 @@ class Config(BaseModel):
     viterbi_penalty: float = Field(0.05, ge=0, le=100, description="continuity penalty per pixel of depth change")
     buried_min_fraction: float = Field(0.3, ge=0, le=1, description="share of a non-crust run with a second layer to flag it")
     buried_min_quality: float = Field(0.2, ge=0, le=10, description="secondary / primary amplitude of a buried layer")
+    # issue 14: pose faults per ping, silence where the interface track has no support, refraction at the seafloor
+    record_blank_s: float = Field(0.5e-3, ge=0, le=1.0, description="start of each record skipped (ringing); 0.375 m of range")
+    pose_clip_tolerance_deg: float = Field(0.5, ge=0, le=10, description="a gimbal reading this far past its stop is the stop")
+    track_support_m: float = Field(0.5, gt=0, le=100, description="trace length over which the interface track's support is counted")
+    min_track_support: float = Field(0.0, ge=0, le=1, description="share of crust columns near a pick that must have one too")
+    refraction: bool = Field(True, description="thickness normal to the seafloor after Snell refraction (needs the terrain)")
 
     # --- §4-6 fusion, uncertainty, validation -------------------------------
     fusion_weights: Literal["normalised", "thesis"] = "normalised"

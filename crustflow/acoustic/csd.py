@@ -31,16 +31,20 @@ def first_echo(amplitude: np.ndarray, pulse_samples: int, noise_samples: int = 1
 
     The rectified record is despiked (3-sample median: shot noise is one
     sample wide) and averaged over half a pulse; the onset is the first sample
-    above a quarter of the strongest level. ``noise_samples``: the first
-    samples (1000 = 0.375 m of range at 2 MHz) hold no echo and set the noise level.
+    above a quarter of the strongest level. The first ``record_blank_s`` of the record (transmit ringing,
+    reverberation) are skipped; the ``noise_samples`` after them (1000 = 0.375 m of range at 2 MHz) hold
+    no echo and set the noise level.
     """
     config = config or Config()
-    amplitude = np.ascontiguousarray(amplitude)
     n = len(amplitude)
+    # transmit ringing and reverberation fill the first samples of a record: the search starts after them
+    blank = min(int(round(config.record_blank_s * config.sample_rate_hz)), max(0, amplitude.shape[1] - 2 * pulse_samples))
     onset = np.empty(n, np.int64)
     peak = np.empty(n)
     noise = np.empty(n)
-    _kernels.first_echo(amplitude, max(2, pulse_samples // 2), noise_samples, 0.25, onset, peak, noise)
+    _kernels.first_echo(np.ascontiguousarray(amplitude[:, blank:]), max(2, pulse_samples // 2), noise_samples, 0.25,
+                        onset, peak, noise)
+    onset += blank
     a_max = np.abs(amplitude).max(axis=1) if n else np.empty(0)
     dropped = a_max == 0
     saturated = (np.abs(amplitude) >= config.saturation_counts).sum(axis=1) >= SATURATED_SAMPLES

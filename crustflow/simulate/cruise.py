@@ -105,13 +105,17 @@ def simulate_pings(scene: Scene, track: Track, t0: float, t1: float, rng: np.ran
     cover = np.empty(n)
     K.sediment_cover(hit[:, 0] - scene.origin_x, hit[:, 1] - scene.origin_y, scene.params(), *scene.sediment_cover_m, cover)
     sediment_m = np.where(cls == K.BURIED, cover, 0.0)        # a smooth layer: neighbouring pings agree
-    crust_delay = 2 * thickness / v_crust
+    # the wave enters the crust refracted (Snell) against the seafloor's normal: the interface
+    # echo comes 2 T / (v cos theta_c) after the seafloor's, with T the thickness normal to the seafloor
+    cos_c = _refracted_cosine(scene, hit, beam, v_crust)
+    crust_delay = 2 * thickness / (v_crust * np.where(np.isfinite(cos_c), cos_c, 1.0))
     tau1 = np.where(cls == K.CRUST, tau0 + crust_delay, np.where(cls == K.BURIED, tau0 + 2 * sediment_m / scene.v_sediment_m_s, np.nan))
     attenuation = 10 ** (-2 * ATTENUATION_DB_CM * thickness * 100 / 20)     # two-way, 1.266 dB/cm
     strength = np.ones(n)
     if acoustics.interface_min < 1.0:       # a smooth field of interface reflectivity, down to interface_min
         K.smooth_field(hit[:, 0] - scene.origin_x, hit[:, 1] - scene.origin_y, scene.params(), 12.0, 71, strength)
         strength = acoustics.interface_min + (1.0 - acoustics.interface_min) * strength
+    strength = np.where(np.isfinite(cos_c), strength, 0.0)          # beyond the critical angle: no interface echo
     amp1 = np.where(cls == K.CRUST, amp0 * 0.35 * strength * rng.lognormal(0.0, 0.2, n) * attenuation,
                     np.where(cls == K.BURIED, amp0 * 0.45 * rng.lognormal(0.0, 0.2, n), 0.0))
     dropped = rng.random(n) < acoustics.drop_rate
@@ -139,8 +143,23 @@ def simulate_pings(scene: Scene, track: Track, t0: float, t1: float, rng: np.ran
              "buried_crust": cls == K.BURIED, "thickness_mm": np.where(cls == K.CRUST, thickness * 1000, np.nan),
              "buried_depth_mm": np.where(cls == K.BURIED, sediment_m * 1000, np.nan),
              "v_crust_m_s": v_crust, "tau0_s": tau0, "tau1_s": tau1, "dropped": dropped | missing, "saturated": saturated,
-             "range_m": ranges, "gimbal_glitch": glitch, "interface_strength": np.where(cls == K.CRUST, strength, np.nan)}
+             "range_m": ranges, "gimbal_glitch": glitch, "interface_strength": np.where(cls == K.CRUST, strength, np.nan),
+             "cos_refracted": cos_c}
     return pings, truth
+
+
+def _refracted_cosine(scene: Scene, hit: np.ndarray, beam_ned: np.ndarray, v_crust: np.ndarray) -> np.ndarray:
+    """cos of the refracted angle in crust against the seafloor normal at the hits, over +-0.15 m (slabs and
+    ledges included, cm-scale roughness averaged out); NaN beyond the critical angle."""
+    h = 0.15
+    z = scene.elevation(np.concatenate([hit[:, 0] + h, hit[:, 0] - h, hit[:, 0], hit[:, 0]]),
+                        np.concatenate([hit[:, 1], hit[:, 1], hit[:, 1] + h, hit[:, 1] - h]))
+    zx1, zx0, zy1, zy0 = np.split(z, 4)
+    up = np.stack([-(zx1 - zx0) / (2 * h), -(zy1 - zy0) / (2 * h), np.ones(len(hit))], -1)
+    up /= np.linalg.norm(up, axis=-1, keepdims=True)
+    cos_w = np.clip(np.abs(beam_ned[:, 1] * up[:, 0] + beam_ned[:, 0] * up[:, 1] - beam_ned[:, 2] * up[:, 2]), 0.0, 1.0)
+    sin_c = v_crust / WATER_M_S * np.sqrt(1.0 - cos_w ** 2)
+    return np.where(sin_c < 1.0, np.sqrt(1.0 - np.minimum(sin_c, 1.0) ** 2), np.nan)
 
 
 def _add_ringing(traces: np.ndarray, acoustics: Acoustics, rng: np.random.Generator) -> None:

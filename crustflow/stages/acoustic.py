@@ -6,9 +6,11 @@ from typing import Any, Callable
 import numpy as np
 import xarray as xr
 
+from ..acoustic.footprint import Terrain, terrain_from_points
 from ..acoustic.thickness import Pose, section_thickness
 from ..config import Config
 from ..grid import cell_classifier
+from ..io.meta import GIMBAL_RANGE_DEG
 from ..io.pings import default_pulse
 from ..sections import overlapping, piece_range, section_table
 from ..store import CruiseStore
@@ -18,7 +20,8 @@ def dive_pose(store: CruiseStore, dive: str) -> Pose:
     nav = store.nav(dive).load()
     meta = store.dive_meta(dive)
     return Pose(nav["time"].values, {k: nav[k].values for k in ("x", "y", "depth", "roll", "pitch", "heading")},
-                tuple(meta["lever_arm_m"] or (0.0, 0.0, 0.0)), float(meta["water_m_s"]))
+                tuple(meta["lever_arm_m"] or (0.0, 0.0, 0.0)), float(meta["water_m_s"]),
+                tuple(meta.get("gimbal_range_deg") or GIMBAL_RANGE_DEG))
 
 
 def visual_classifier(store: CruiseStore, dive: str, sections: list[int] | None = None) -> Callable:
@@ -28,6 +31,16 @@ def visual_classifier(store: CruiseStore, dive: str, sections: list[int] | None 
     parts = [store.open_section_result(dive, "visual", k)[["class_code"]].load() for k in sections]
     cells = xr.concat(parts, dim="cell")
     return cell_classifier(cells.ix.values, cells.iy.values, cells.class_code.values, store.config().cell_size_m)
+
+
+def range_terrain(store: CruiseStore, dive: str, t0: float, t1: float, config: Config) -> Terrain | None:
+    """The seafloor of the point cloud around pings in [t0, t1): mean elevation per cell of the points
+    recorded within ``section_margin_s`` of that range (the swath the footprints fall in)."""
+    points = store.points(dive, t0 - config.section_margin_s, t1 + config.section_margin_s)
+    if points is None or points.sizes["point"] == 0:
+        return None
+    points = points[["x", "y", "z"]].load()
+    return terrain_from_points(points.x.values, points.y.values, points.z.values, config.cell_size_m)
 
 
 def frame_table(store: CruiseStore, dive: str, config: Config | None = None):
@@ -52,7 +65,8 @@ def range_acoustic(store: CruiseStore, dive: str, t0: float, t1: float, footprin
     pings = pings.load()
     return section_thickness(pings.amplitude.values, pings.time.values, pings.gimbal_roll.values,
                              pings.gimbal_pitch.values, pulse, fs, float(part.attrs["record_delay_s"]),
-                             pose or dive_pose(store, dive), footprint_class, config, picker=picker)
+                             pose or dive_pose(store, dive), footprint_class, config, picker=picker,
+                             terrain=range_terrain(store, dive, t0, t1, config))
 
 
 def section_acoustic(store: CruiseStore, dive: str, section: int, footprint_class: Callable, *,

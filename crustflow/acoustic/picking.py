@@ -1,0 +1,133 @@
+"""The secondary reflection: depth peaks, the frame's pickers, and each ping's own pick (method.md §3.5-3.6)."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..config import Config
+from . import _kernels
+
+# why a crust ping has no thickness (``no_thickness_reason``); 0: it has one
+REASONS = {0: "measured", 1: "not crust", 2: "no seafloor echo", 3: "bad pose", 4: "no interface on the track",
+           5: "interface too weak", 6: "beyond the critical angle"}
+
+
+def subpixel(column: np.ndarray, r: int) -> float:
+    """Parabolic refinement of a peak at row r."""
+    if 0 < r < len(column) - 1:
+        a, b, c = column[r - 1], column[r], column[r + 1]
+        denom = a - 2 * b + c
+        if denom < 0:
+            return r + 0.5 * (a - c) / denom
+    return float(r)
+
+
+def peak_map(values: np.ndarray, allowed: np.ndarray, prominence_rows: int) -> np.ndarray:
+    """Local maxima along depth (rows) within the allowed rows, valued by their prominence over the higher of
+    the two flank minima within ``prominence_rows`` (a bump on the seafloor echo's decaying tail is a maximum
+    too, but barely prominent; the thesis values a peak by its height)."""
+    is_max = np.zeros_like(values, bool)
+    is_max[1:-1] = (values[1:-1] > values[:-2]) & (values[1:-1] >= values[2:])
+    k = prominence_rows
+    padded = np.pad(values, ((k, k), (0, 0)), mode="edge")
+    rows = len(values)
+    above_min = np.min([padded[k - j:k - j + rows] for j in range(1, k + 1)], axis=0)    # min of v[r-k:r]
+    below_min = np.min([padded[k + j:k + j + rows] for j in range(1, k + 1)], axis=0)    # min of v[r+1:r+k+1]
+    prominence = values - np.maximum(above_min, below_min)
+    return np.where(is_max & allowed[:, None], np.maximum(prominence, 0.0), 0.0)
+
+
+def pick_frame(peaks: np.ndarray, allowed: np.ndarray, picker: str, config: Config) -> np.ndarray:
+    """Row of the secondary reflection per column of the spatial frame (-1 where none)."""
+    cols = peaks.shape[1]
+    if cols == 0 or not peaks.any():
+        return np.full(cols, -1)
+    rows_allowed = np.flatnonzero(allowed)
+    lo, hi = rows_allowed[0], rows_allowed[-1] + 1
+    if picker == "viterbi":
+        return _viterbi(peaks, lo, hi, config)
+    return _hough(peaks, lo, hi, config)
+
+
+def _viterbi(peaks: np.ndarray, lo: int, hi: int, config: Config) -> np.ndarray:
+    """A dynamic-programming track through the peak map with a continuity penalty; each column's pick is its
+    strongest peak within ``peak_search_px`` of the track."""
+    w = config.peak_search_px
+    out = np.full(peaks.shape[1], -1)
+    score = np.where(peaks > 0, np.log1p(peaks / np.median(peaks[peaks > 0])), 0.0)
+    track = _kernels.viterbi_track(np.ascontiguousarray(score), config.viterbi_penalty, lo, hi)
+    for c in np.flatnonzero(peaks.any(axis=0)):
+        start = max(track[c] - w, 0)
+        window = peaks[start:track[c] + w + 1, c]
+        if window.max() > 0:
+            out[c] = start + int(np.argmax(window))
+    return out
+
+
+def _hough(peaks: np.ndarray, lo: int, hi: int, config: Config) -> np.ndarray:
+    """The thesis: progressive probabilistic Hough for candidate depths, the cost of eq. 3.14 for the frame's
+    mean depth tau, each column's strongest peak within +-w rows of tau (eq. 3.15)."""
+    from skimage.transform import probabilistic_hough_line
+
+    out = np.full(peaks.shape[1], -1)
+    w = config.peak_search_px
+    lines = probabilistic_hough_line(peaks > 0, threshold=10,
+                                     line_length=max(2, int(round(config.hough_min_length_m / config.trace_step_m))),
+                                     line_gap=int(round(config.hough_max_gap_m / config.trace_step_m)), rng=0)
+    candidates = sorted({r for (c0, r0), (c1, r1) in lines for r in range(min(r0, r1), max(r0, r1) + 1) if lo <= r < hi})
+    if not candidates:
+        return out
+    padded = np.pad(peaks, ((w, w), (0, 0)))
+    costs = [-padded[tau:tau + 2 * w + 1].max(axis=0).sum() for tau in candidates]      # eq. 3.14
+    tau = candidates[int(np.argmin(costs))]
+    window = padded[tau:tau + 2 * w + 1]
+    best = window.argmax(axis=0)
+    has = window.max(axis=0) > 0
+    out[has] = tau - w + best[has]                                                      # eq. 3.15
+    return out
+
+
+def track_support(col_rows: np.ndarray, columns: np.ndarray, config: Config) -> np.ndarray:
+    """Per column: the share of the columns within ``track_support_m`` that have a pick (the track is there).
+
+    A weak interface under scatterers leaves a track that jumps between isolated peaks; where few columns
+    around have a pick at all, the track is not an interface, and its depth is not reported.
+    """
+    has = (col_rows >= 0) & columns
+    half = max(1, int(round(config.track_support_m / config.trace_step_m / 2)))
+    kernel = np.ones(2 * half + 1)
+    counted = np.convolve(columns.astype(float), kernel, mode="same")
+    return np.convolve(has.astype(float), kernel, mode="same") / np.maximum(counted, 1.0)
+
+
+def refine_pings(col_rows: np.ndarray, column_of_ping: np.ndarray, candidates: np.ndarray, own_peaks: np.ndarray,
+                 profile: np.ndarray, corrected: np.ndarray, noise_floor: np.ndarray, lead_rows: int, v_res_m: float,
+                 config: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Each candidate ping's pick: its column's row refined within +-``peak_search_px`` on its own profile.
+
+    Returns (depth below the seafloor peak in mm along the beam, interface SNR over the ping's noise floor,
+    secondary / primary amplitude ratio, reason code: 0 picked, 4 no pick near the track, 5 too weak).
+    """
+    n = profile.shape[1]
+    depth_mm = np.full(n, np.nan)
+    snr = np.full(n, np.nan)
+    ratio = np.full(n, np.nan)
+    reason = np.zeros(n, np.int8)
+    w = config.peak_search_px
+    for p in np.flatnonzero(candidates):
+        r = col_rows[column_of_ping[p]]
+        if r < 0:
+            reason[p] = 4
+            continue
+        lo = max(r - w, 0)
+        window = own_peaks[lo:r + w + 1, p]
+        if window.max() <= 0:
+            reason[p] = 4
+            continue
+        row = lo + int(np.argmax(window))
+        snr[p] = profile[row, p] / noise_floor[p]
+        if snr[p] < config.min_echo_snr:
+            reason[p] = 5                                     # too weak to tell from noise
+            continue
+        depth_mm[p] = (subpixel(corrected[:, p], row) - lead_rows) * v_res_m * 1000
+        ratio[p] = profile[row, p] / max(profile[lead_rows, p], 1e-9)
+    return depth_mm, snr, ratio, reason
