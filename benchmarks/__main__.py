@@ -55,9 +55,9 @@ def main() -> None:
     for key, s in a.items():
         if key == "csd":
             continue
-        noise, picker = key
-        lines.append(f"- thickness, noise {noise:g} counts, {picker}: within ±3 mm {100 * s['within_3mm']:.1f} % of "
-                     f"{s['crust_pings']} crust pings, median |error| {s['median_abs_error_mm']:.2f} mm, detection "
+        scenario, picker = key
+        lines.append(f"- thickness, {scenario} scenario, {picker}: within ±3 mm {100 * s['within_3mm']:.1f} % of "
+                     f"{s['crust_pings']} crust pings, MAE {s['mae_mm']:.2f} mm, median |error| {s['median_abs_error_mm']:.2f} mm, detection "
                      f"{100 * s['detection']:.1f} %, false thickness {100 * s['false_thickness_non_crust']:.2f} %, "
                      f"{s['pings_per_s']:.0f} pings/s")
     c = a["csd"]

@@ -1,6 +1,7 @@
-"""Acoustic stage against the simulator's truth, both pickers, two noise levels; throughput; CSD vs a numpy/scipy peer.
+"""Acoustic stage against the simulator's truth: both scenarios (default, hard), both pickers; throughput;
+footprints, cover, buried crust, pose faults; CSD vs a numpy/scipy peer.
 
-    python -m benchmarks.eval_acoustic [--minutes 10] [--noise 60 150]
+    python -m benchmarks.eval_acoustic [--minutes 10] [--scenario default hard] [--picker viterbi hough]
 """
 from __future__ import annotations
 
@@ -19,19 +20,97 @@ def _truth(truth_dir: Path, dive: str):
     return truth_classifier(truth_dir, dive), read_truth_table(truth_dir, dive, "pings")
 
 
-def scores(result, truth) -> dict:
-    ok = ~(result.dropped.values | result.saturated.values | result.empty.values)
+QUALITY_BANDS = (0.0, 6.0, 10.0, 20.0, 40.0, np.inf)
+
+
+def scores(result, truth, track=None, cells=None, *, window_m: float = 1.0, noise_counts: float | None = None) -> dict:
+    """Thickness, detection, quality bands, footprints, cover and buried-crust flags against the truth."""
+    ok = ~(result.dropped.values | result.saturated.values | result.empty.values | result.bad_pose.values)
     crust = (truth["class"] == 0) & ok
     est = result.thickness_mm.values
     error = est[crust] - truth["thickness_mm"][crust]
-    return {"crust_pings": int(crust.sum()), "detection": float(np.isfinite(est[crust]).mean()),
-            "median_abs_error_mm": float(np.nanmedian(np.abs(error))),
-            "within_3mm": float(np.mean(np.abs(error) <= 3.0)),
-            "false_thickness_non_crust": float(np.isfinite(est[(truth["class"] != 0) & ok]).mean())
-            if ((truth["class"] != 0) & ok).any() else float("nan"),
-            "non_crust_pings": int(((truth["class"] != 0) & ok).sum()),
-            # what no picker can remove: V_res assumes 2932 m/s, the crust's own speed varies +-6 %
-            "speed_bias_over_3mm": float(np.mean(np.abs(truth["thickness_mm"][crust] * (2932.0 / truth["v_crust_m_s"][crust] - 1)) > 3.0))}
+    # the thickness the picker can reach: the true travel time read at V_res (2932 m/s), i.e. without the
+    # crust's own sound-speed spread, which no single-channel picker can see
+    nominal = truth["thickness_mm"] * 2932.0 / truth["v_crust_m_s"]
+    picker_error = est[crust] - nominal[crust]
+    non_crust = (truth["class"] != 0) & ok
+    out = {"crust_pings": int(crust.sum()), "detection": float(np.isfinite(est[crust]).mean()),
+           "median_abs_error_mm": float(np.nanmedian(np.abs(error))), "mae_mm": float(np.nanmean(np.abs(error))),
+           "within_3mm": float(np.mean(np.abs(error) <= 3.0)),
+           "within_3mm_of_detected": float(np.mean(np.abs(error[np.isfinite(error)]) <= 3.0)),
+           "within_3mm_nominal_speed": float(np.mean(np.abs(picker_error) <= 3.0)),
+           "mae_nominal_speed_mm": float(np.nanmean(np.abs(picker_error))),
+           "false_thickness_non_crust": float(np.isfinite(est[non_crust]).mean()) if non_crust.any() else float("nan"),
+           "non_crust_pings": int(non_crust.sum()),
+           "speed_bias_over_3mm": float(np.mean(np.abs(nominal[crust] - truth["thickness_mm"][crust]) > 3.0)),
+           "bad_pose": int(result.bad_pose.values.sum()), "pose_clipped": int(result.pose_clipped.values.sum()),
+           "gimbal_glitches": int(truth.get("gimbal_glitch", np.zeros(1)).sum()), "pings": int(result.sizes["ping"])}
+    quality = result.quality.values[crust]
+    error = np.where(np.isfinite(error), error, np.nan)
+    bands = []
+    for lo, hi in zip(QUALITY_BANDS[:-1], QUALITY_BANDS[1:]):
+        inside = (quality >= lo) & (quality < hi)
+        if inside.any():
+            bands.append((lo, hi, int(inside.sum()), float(np.mean(np.abs(picker_error[inside]))),
+                          float(np.mean(np.abs(error[inside]))), float(np.mean(np.abs(error[inside]) <= 3.0))))
+    out["quality_bands"] = bands
+    good_pose = ~(result.dropped.values | result.bad_pose.values)
+    source = result.footprint_source.values
+    out["footprint_share"] = float(np.isfinite(result.hit_x.values[good_pose]).mean())
+    out["footprint_share_echo_only"] = float((source[good_pose] == 1).mean())
+    out["footprint_share_non_crust_echo_only"] = float((source[good_pose & (truth["class"] != 0)] == 1).mean())
+    if track is not None:
+        out["worst_2m_bias_mm"] = _worst_stretch_bias(result.time.values[crust], error, track)
+        out["worst_2m_bias_nominal_mm"] = _worst_stretch_bias(result.time.values[crust], picker_error, track)
+    # what the echoes allow: crust pings whose beam enters the crust (below the critical angle) and whose
+    # interface echo stands over the receiver noise in a single ping (amplitude / noise sigma bands)
+    entering = np.isfinite(truth["cos_refracted"][crust])
+    out["beyond_critical"] = float(1 - entering.mean())
+    out["detection_below_critical"] = float(np.isfinite(est[crust][entering]).mean())
+    if noise_counts:
+        ratio = truth["interface_counts"][crust] / noise_counts
+        out["detection_by_interface_snr"] = [
+            (lo, hi, int(((ratio >= lo) & (ratio < hi) & entering).sum()),
+             float(np.isfinite(est[crust][(ratio >= lo) & (ratio < hi) & entering]).mean()),
+             float(np.mean(np.abs(picker_error[(ratio >= lo) & (ratio < hi) & entering]) <= 3.0)))
+            for lo, hi in ((0, 0.5), (0.5, 1), (1, 2), (2, 4), (4, np.inf)) if ((ratio >= lo) & (ratio < hi) & entering).any()]
+    if cells is not None:
+        out.update(_cover(result, cells, window_m))
+    buried = truth["buried_crust"].astype(bool) & ok
+    other = (truth["class"] != 0) & ~truth["buried_crust"].astype(bool) & ok
+    out["buried_pings"] = int(buried.sum())
+    out["buried_flagged"] = float(result.buried_crust.values[buried].mean()) if buried.any() else float("nan")
+    out["buried_false"] = float(result.buried_crust.values[other].mean()) if other.any() else float("nan")
+    return out
+
+
+def _worst_stretch_bias(time: np.ndarray, error: np.ndarray, track: dict, stretch_m: float = 2.0) -> float:
+    """Largest |median error| over 2 m stretches of the true track (stretches with at least 10 thicknesses)."""
+    along = np.r_[0.0, np.cumsum(np.hypot(np.diff(track["x"]), np.diff(track["y"])))]
+    s = np.interp(time, track["time"], along)
+    k = np.floor(s / stretch_m).astype(int)
+    worst = 0.0
+    for stretch in np.unique(k):
+        e = error[(k == stretch) & np.isfinite(error)]
+        if len(e) >= 10:
+            worst = max(worst, abs(float(np.median(e))))
+    return worst
+
+
+def _cover(result, cells: dict, window_m: float) -> dict:
+    """Cover of the dive as the moving windows see it (true cell classes within ``window_m`` of each footprint),
+    with every footprint and with echo footprints only, against the true cover of the swath's cells."""
+    from scipy.spatial import cKDTree
+
+    xy = np.column_stack([(cells["ix"] + 0.5) * 0.1, (cells["iy"] + 0.5) * 0.1])
+    crust = cells["class"] == 0
+    tree = cKDTree(xy)
+    hit = np.column_stack([result.hit_x.values, result.hit_y.values])
+    out = {"cover_true_pct": 100 * float(crust.mean())}
+    for name, keep in (("all", np.isfinite(hit[:, 0])), ("echo_only", result.footprint_source.values == 1)):
+        near = tree.query_ball_point(hit[keep], window_m)
+        out[f"cover_windows_{name}_pct"] = 100 * float(np.mean([crust[n].mean() for n in near if len(n)]))
+    return out
 
 
 def csd_peer(amplitude: np.ndarray, roi_start: np.ndarray, pulse: np.ndarray, n_out: int, window: int, fs: float) -> np.ndarray:
@@ -78,43 +157,71 @@ def csd_comparison(amplitude: np.ndarray, repeats: int = 1) -> dict:
 
 
 def main(argv=None) -> dict:
+    from crustflow.simulate import scenario, simulate_cruise
+    from crustflow.simulate.truth import read_truth_table
     from crustflow.stages.acoustic import dive_acoustic
     from crustflow.stages.ingest import ingest
     from crustflow.store import CruiseStore
-    from crustflow.simulate import Acoustics, simulate_cruise
 
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--minutes", type=float, default=10.0)
-    parser.add_argument("--noise", type=float, nargs="+", default=[60.0, 150.0])
+    parser.add_argument("--scenario", nargs="+", default=["default", "hard"])
+    parser.add_argument("--picker", nargs="+", default=["stacked", "viterbi", "hough"])
+    parser.add_argument("--seed", type=int, default=5)
     args = parser.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="crustflow-eval-acoustic-"))
     results = {}
     try:
-        for noise in args.noise:
-            root = simulate_cruise(work / f"n{noise:g}", "EA", dives=1, minutes=args.minutes, seed=5, decimate=32,
-                                   acoustics=Acoustics(noise_counts=noise))
-            ingest(root, work / f"n{noise:g}.zarr")
-            store = CruiseStore(work / f"n{noise:g}.zarr")
+        for name in args.scenario:
+            _, _, acoustics = scenario(name, seed=args.seed)
+            root = simulate_cruise(work / name, "EA", dives=1, minutes=args.minutes, seed=args.seed, decimate=32,
+                                   scenario=name)
+            ingest(root, work / f"{name}.zarr")
+            store = CruiseStore(work / f"{name}.zarr")
             classes, truth = _truth(root.parent / "EA-truth", "EA-D01")
-            for picker in ("viterbi", "hough"):
+            track = read_truth_table(root.parent / "EA-truth", "EA-D01", "track")
+            cells = read_truth_table(root.parent / "EA-truth", "EA-D01", "cells")
+            for picker in args.picker:
                 dive_acoustic(store, "EA-D01", classes, picker=picker)              # compile, warm caches
                 started = time.perf_counter()
                 result = dive_acoustic(store, "EA-D01", classes, picker=picker)
                 seconds = time.perf_counter() - started
-                s = scores(result, truth)
+                s = scores(result, truth, track, cells, noise_counts=acoustics.noise_counts)
                 s["pings_per_s"] = result.sizes["ping"] / seconds
-                results[(noise, picker)] = s
-                print(f"noise {noise:g} counts, {picker:>7}: median |error| {s['median_abs_error_mm']:.2f} mm, "
-                      f"within ±3 mm {100 * s['within_3mm']:.1f} % of {s['crust_pings']} crust pings, detection "
-                      f"{100 * s['detection']:.1f} %, false thickness {100 * s['false_thickness_non_crust']:.2f} % of "
-                      f"{s['non_crust_pings']} non-crust pings; whole stage {s['pings_per_s']:.0f} pings/s; "
-                      f"sound-speed bias alone > 3 mm on {100 * s['speed_bias_over_3mm']:.1f} % of crust pings")
+                results[(name, picker)] = s
+                _print(name, acoustics.noise_counts, picker, s)
         # the CSD kernel alone against the peer, same pings
         amplitude = store.pings("EA-D01").isel(ping=slice(0, 2400)).load().amplitude.values
         results["csd"] = csd_comparison(amplitude)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return results
+
+
+def _print(name: str, noise: float, picker: str, s: dict) -> None:
+    print(f"{name} (noise {noise:g} counts), {picker}: within ±3 mm {100 * s['within_3mm']:.1f} % of {s['crust_pings']} "
+          f"crust pings (of the detected {100 * s['within_3mm_of_detected']:.1f} %; against the truth at 2932 m/s "
+          f"{100 * s['within_3mm_nominal_speed']:.1f} %, MAE {s['mae_nominal_speed_mm']:.2f} mm), MAE {s['mae_mm']:.2f} mm, "
+          f"median |error| {s['median_abs_error_mm']:.2f} mm, worst 2 m median bias {s.get('worst_2m_bias_mm', np.nan):.1f} mm, "
+          f"detection {100 * s['detection']:.1f} %, false thickness {100 * s['false_thickness_non_crust']:.2f} % of "
+          f"{s['non_crust_pings']} non-crust pings; whole stage {s['pings_per_s']:.0f} pings/s; sound-speed spread alone "
+          f"> 3 mm on {100 * s['speed_bias_over_3mm']:.1f} % of crust pings")
+    print(f"  footprints: {100 * s['footprint_share']:.1f} % of pings with a pose (echo only: "
+          f"{100 * s['footprint_share_echo_only']:.1f} %; non-crust echo only {100 * s['footprint_share_non_crust_echo_only']:.1f} %); "
+          f"cover from windows {s.get('cover_windows_all_pct', np.nan):.1f} % (echo footprints only "
+          f"{s.get('cover_windows_echo_only_pct', np.nan):.1f} %), true {s.get('cover_true_pct', np.nan):.1f} %")
+    print(f"  buried crust flagged on {100 * s['buried_flagged']:.1f} % of {s['buried_pings']} pings over it, "
+          f"{100 * s['buried_false']:.2f} % elsewhere; pose: {s['bad_pose']} bad (glitches {s['gimbal_glitches']}), "
+          f"{s['pose_clipped']} clipped, {s['pings']} pings kept")
+    print(f"  beyond the critical angle: {100 * s['beyond_critical']:.1f} % of crust pings (no interface echo); detection "
+          f"below it {100 * s['detection_below_critical']:.1f} %; worst 2 m median bias at 2932 m/s "
+          f"{s.get('worst_2m_bias_nominal_mm', np.nan):.1f} mm")
+    for lo, hi, count, detected, within in s.get("detection_by_interface_snr", []):
+        print(f"  interface echo {lo:g}-{hi:g} x noise sigma (one ping): {count} pings, detection {100 * detected:.0f} %, "
+              f"within ±3 mm at 2932 m/s {100 * within:.0f} %")
+    for lo, hi, count, picker_mae, mae, within in s["quality_bands"]:
+        print(f"  quality {lo:g}-{hi:g}: {count} pings, mean |error| {mae:.2f} mm ({picker_mae:.2f} mm at 2932 m/s), "
+              f"within ±3 mm {100 * within:.0f} %")
 
 
 if __name__ == "__main__":

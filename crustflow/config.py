@@ -83,7 +83,8 @@ class Config(BaseModel):
     saturation_counts: int = Field(32000, ge=1, le=32767, description="|ADC counts| at which a sample is clipped")
     prominence_rows: int = Field(4, ge=1, le=100, description="flank over which a depth peak's prominence is measured")
     min_echo_snr: float = Field(2.0, ge=0, le=1000, description="secondary echo over the ping's noise floor to count")
-    picker: Literal["hough", "viterbi"] = "viterbi"   # beyond the thesis; "hough" is eq. 3.14-3.15 as printed
+    # "stacked" (default, issue 14) and "viterbi" go beyond the thesis; "hough" is eq. 3.14-3.15 as printed
+    picker: Literal["hough", "viterbi", "stacked"] = "stacked"
     viterbi_penalty: float = Field(0.05, ge=0, le=100, description="continuity penalty per pixel of depth change")
     buried_min_fraction: float = Field(0.3, ge=0, le=1, description="share of a non-crust run with a second layer to flag it")
     buried_min_quality: float = Field(0.2, ge=0, le=10, description="secondary / primary amplitude of a buried layer")
@@ -92,6 +93,10 @@ class Config(BaseModel):
     pose_clip_tolerance_deg: float = Field(0.5, ge=0, le=10, description="a gimbal reading this far past its stop is the stop")
     track_support_m: float = Field(0.5, gt=0, le=100, description="trace length over which the interface track's support is counted")
     min_track_support: float = Field(0.0, ge=0, le=1, description="share of crust columns near a pick that must have one too")
+    despike_ratio: float = Field(4.0, ge=0, le=1000, description="a sample this many times both neighbours is a spike (0: off)")
+    despike_floor_counts: float = Field(1000.0, ge=0, le=32767, description="and at least this many counts")
+    stack_m: float = Field(0.2, gt=0, le=10, description="trace over which the stacked picker averages the spatial frame")
+    min_interface_snr: float = Field(6.0, ge=0, le=1000, description="stacked picker: interface peak in noise sigmas to count")
     refraction: bool = Field(True, description="thickness normal to the seafloor after Snell refraction (needs the terrain)")
 
     # --- §4-6 fusion, uncertainty, validation -------------------------------

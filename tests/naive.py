@@ -127,3 +127,13 @@ def fuse(valid, crust, measured_mm, d_th=1.0, cell=0.1, density=1920.0, weights=
         known = [(a, b) for a, b in J if np.isfinite(thickness[a, b])]
         out["mass_kg_m2"][i, j] = density * sum(thickness[a, b] / 1000 for a, b in known) / len(known) if known else np.nan
     return out
+
+
+def despike(amplitude: np.ndarray, ratio: float, floor: float) -> np.ndarray:
+    """One-sample spikes -> mean of the neighbours (the definition the numba kernel follows)."""
+    a = np.asarray(amplitude, float)
+    out = a.copy()
+    mid = np.abs(a[:, 1:-1])
+    spike = (mid > floor) & (mid > ratio * np.abs(a[:, :-2])) & (mid > ratio * np.abs(a[:, 2:]))
+    out[:, 1:-1] = np.where(spike, 0.5 * (a[:, :-2] + a[:, 2:]), a[:, 1:-1])
+    return out

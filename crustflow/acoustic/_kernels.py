@@ -149,3 +149,24 @@ def first_echo(amplitude, width, noise_samples, fraction, onset, peak_level, noi
             if level[k] >= fraction * best:
                 onset[p] = k                      # the echo has begun by k (within one averaging width)
                 break
+
+
+@njit(parallel=True)
+def despike(amplitude, ratio, floor, out):
+    """Shot-noise spikes (one sample wide) replaced by the mean of their neighbours.
+
+    A sample is a spike when its magnitude exceeds ``ratio`` times both neighbours' and ``floor`` (counts);
+    a 200 kHz echo sampled at 2 MHz changes by at most ~60 % from one sample to the next, so echoes stay.
+    """
+    n, m = amplitude.shape
+    for p in prange(n):
+        out[p, 0] = amplitude[p, 0]
+        out[p, m - 1] = amplitude[p, m - 1]
+        for k in range(1, m - 1):
+            a = float(amplitude[p, k - 1])
+            b = float(amplitude[p, k])
+            c = float(amplitude[p, k + 1])
+            if abs(b) > floor and abs(b) > ratio * abs(a) and abs(b) > ratio * abs(c):
+                out[p, k] = 0.5 * (a + c)
+            else:
+                out[p, k] = b

@@ -131,3 +131,61 @@ def refine_pings(col_rows: np.ndarray, column_of_ping: np.ndarray, candidates: n
         depth_mm[p] = (subpixel(corrected[:, p], row) - lead_rows) * v_res_m * 1000
         ratio[p] = profile[row, p] / max(profile[lead_rows, p], 1e-9)
     return depth_mm, snr, ratio, reason
+
+
+def stack_columns(frame: np.ndarray, columns: int) -> np.ndarray:
+    """Mean of each column with its neighbours within ``columns // 2`` along the trace (incoherent stacking:
+    the interface lies at the same depth below the seafloor in neighbouring pings, noise does not)."""
+    from scipy.ndimage import uniform_filter1d
+
+    return uniform_filter1d(frame, max(1, columns), axis=1, mode="nearest") if frame.size else frame
+
+
+def stacked_interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.ndarray, classes: np.ndarray,
+                      profiles: dict, candidates: np.ndarray, config: Config) -> dict[str, np.ndarray]:
+    """The ``stacked`` picker (issue 14): right or silent on a weak interface.
+
+    1. The spatial frame is stacked over ``stack_m`` of trace and turned into a matched-filter SNR: the
+       excess of the stacked envelope over the noise it would have without echo (the stacked pre-echo rows of
+       the same pings), in units of that noise's standard deviation.
+    2. Depth peaks in SNR units (prominence) within the thickness range; a Viterbi track through the crust
+       columns (and separately the non-crust columns, for buried layers).
+    3. Each ping takes the track's peak in its own column of the stacked frame (sub-pixel); its quality is
+       the SNR there. Below ``min_interface_snr``, or where the track has no support around the ping, the
+       ping gets no thickness and a reason.
+    """
+    n = len(classes)
+    depth_m = profiles["depth_m"]
+    v_res_m = depth_m[1] - depth_m[0]
+    out = {"depth_mm": np.full(n, np.nan), "snr": np.full(n, np.nan), "ratio": np.full(n, np.nan),
+           "reason": np.where(candidates, 4, 0).astype(np.int8), "picked_row": np.full(len(column_ping), -1)}
+    if len(column_ping) == 0:
+        return {**out, "spatial": spatial}
+    cols = max(1, int(round(config.stack_m / config.trace_step_m)))
+    stacked = stack_columns(spatial, cols)
+    quiet = stack_columns(profiles["quiet"][column_ping].T, cols)             # (quiet row, column)
+    mu = np.median(quiet, axis=0)
+    sigma = stack_columns(np.std(quiet, axis=0)[None, :], 5 * cols)[0] + 1e-9
+    snr = (stacked - mu[None, :]) / sigma[None, :]
+    allowed = (depth_m >= config.thickness_min_mm / 1000) & (depth_m <= config.thickness_max_mm / 1000)
+    peaks = peak_map(snr, allowed, config.prominence_rows)
+    peaks = np.where(snr >= config.min_interface_snr, peaks, 0.0)
+    col_class = classes[column_ping]
+    crust_cols = col_class == 0
+    crust_rows = pick_frame(peaks * crust_cols[None, :], allowed, "viterbi", config)
+    other_rows = pick_frame(peaks * (~crust_cols & (col_class > 0))[None, :], allowed, "viterbi", config)
+    support = track_support(crust_rows, crust_cols, config)
+    crust_rows = np.where(support >= config.min_track_support, crust_rows, -1)
+    col_rows = np.where(crust_cols, crust_rows, other_rows)
+    column_of = np.clip(np.rint(np.nan_to_num(trace) / config.trace_step_m).astype(np.int64), 0, len(column_ping) - 1)
+    lead = profiles["lead_rows"]
+    for p in np.flatnonzero(candidates):
+        c = column_of[p]
+        r = col_rows[c]
+        if r < 0:
+            continue
+        out["snr"][p] = snr[r, c]
+        out["depth_mm"][p] = (subpixel(stacked[:, c], r) - lead) * v_res_m * 1000
+        out["ratio"][p] = stacked[r, c] / max(stacked[lead, c], 1e-9)
+        out["reason"][p] = 0
+    return {**out, "picked_row": np.where(crust_cols, crust_rows, -1), "spatial": snr}

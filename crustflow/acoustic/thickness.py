@@ -51,9 +51,14 @@ class Region:
 
 
 def band_filter(amplitude: np.ndarray, pulse: np.ndarray, fs: float, config: Config) -> Echoes:
-    """Step 1: first strong echo, region of interest, CSD envelope (method.md §3.1)."""
+    """Step 1: first strong echo, region of interest, one-sample spikes removed (not in method.md: a spike's
+    CSD response looks like an echo), CSD envelope (method.md §3.1)."""
     onset, dropped, saturated, empty = first_echo(amplitude, max(2, len(pulse)), config=config)
     roi_start = np.maximum(onset - config.roi_lead_samples, 0)
+    if config.despike_ratio > 0:
+        clean = np.empty(amplitude.shape, np.float32)
+        _kernels.despike(np.ascontiguousarray(amplitude), config.despike_ratio, config.despike_floor_counts, clean)
+        amplitude = clean
     csd = csd_envelope(amplitude, roi_start, pulse, config, fs)
     v_res_m = config.csd_x_shift * config.sound_speed_crust_m_s / (2 * fs)                 # eq. 3.12
     return Echoes(roi_start, (onset - roi_start) // config.csd_x_shift, csd, dropped, saturated, empty, v_res_m)
@@ -79,8 +84,10 @@ def signal_region(echoes: Echoes, usable: np.ndarray, fs: float, record_delay_s:
     window_rows = config.csd_window_samples // config.csd_x_shift
     peak_row = np.full(n, -1)
     peak_sub = np.full(n, np.nan)
-    for p in np.flatnonzero(top >= 0):
-        start = max(top[p], echoes.onset_row[p] - window_rows)
+    # A weak echo (sediment beside crust) can stay under the frame's Otsu level: where the record has a first
+    # strong echo (not ``empty``) but no signal region, the peak is searched from that echo.
+    for p in np.flatnonzero(usable):
+        start = max(top[p] if top[p] >= 0 else 0, echoes.onset_row[p] - window_rows)
         peak_row[p] = start + int(np.argmax(csd[p, start:start + search_rows]))
         peak_sub[p] = picking.subpixel(csd[p], peak_row[p])
     twt = (echoes.roi_start + peak_sub * config.csd_x_shift) / fs + record_delay_s
@@ -139,7 +146,7 @@ def depth_profiles(echoes: Echoes, region: Region, echo: np.ndarray, config: Con
     return {"depth_m": depth_m, "lead_rows": lead_rows, "raw": profiles, "filtered": filtered,
             "top_m": np.where(echo, (region.top - peak) * v_res_m, 0.0),
             "bottom_m": np.where(echo, (region.bottom - peak) * v_res_m, 0.0),
-            "noise_floor": np.median(csd[:, :quiet_rows], axis=1) + 1e-9}
+            "noise_floor": np.median(csd[:, :quiet_rows], axis=1) + 1e-9, "quiet": csd[:, :quiet_rows]}
 
 
 def attenuation_corrected(values: np.ndarray, columns: np.ndarray, profiles: dict, config: Config) -> np.ndarray:
@@ -150,9 +157,11 @@ def attenuation_corrected(values: np.ndarray, columns: np.ndarray, profiles: dic
     return np.where(inside, values * 10 ** (2 * config.attenuation_db_cm * (depth - top) * 100 / 20), values)
 
 
-def spatial_frame(hit: np.ndarray, echo: np.ndarray, profiles: dict, config: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def spatial_frame(hit: np.ndarray, echo: np.ndarray, profiles: dict, config: Config, *, corrected: bool = True
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Step 3 (second half): the trace of the echo hit points resampled every ``trace_step_m`` by nearest
-    neighbour, giving (spatial frame (depth, trace), ping of each column, trace distance of each ping)."""
+    neighbour, giving (spatial frame (depth, trace), ping of each column, trace distance of each ping); with
+    ``corrected``, attenuation-corrected (eq. 3.13)."""
     from scipy import ndimage
     from scipy.spatial import cKDTree
 
@@ -169,13 +178,15 @@ def spatial_frame(hit: np.ndarray, echo: np.ndarray, profiles: dict, config: Con
         size_rows = max(1, int(round(config.median_filter_mm / 1000 / (profiles["depth_m"][1] - profiles["depth_m"][0]))) | 1)
         size_cols = max(1, int(round(config.median_filter_mm / 1000 / config.trace_step_m)) | 1)
         raw = ndimage.median_filter(raw, size=(size_rows, size_cols))
-    return attenuation_corrected(raw, column_ping, profiles, config), column_ping, trace
+    return (attenuation_corrected(raw, column_ping, profiles, config) if corrected else raw), column_ping, trace
 
 
 def interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.ndarray, classes: np.ndarray, profiles: dict,
               candidates: np.ndarray, picker: str, config: Config) -> dict[str, np.ndarray]:
     """Step 5: depth peaks, the frame's track of the interface (crust columns, and separately the second layer
     under non-crust ground), each ping's pick refined on its own profile; silent where the track has no support."""
+    if picker == "stacked":
+        return picking.stacked_interface(spatial, column_ping, trace, classes, profiles, candidates, config)
     depth_m = profiles["depth_m"]
     allowed = (depth_m >= config.thickness_min_mm / 1000) & (depth_m <= config.thickness_max_mm / 1000)
     # Unlike method.md §3.6 the candidates may lie below the Otsu bottom boundary (which often ends above a weak,
@@ -239,7 +250,7 @@ def section_thickness(amplitude: np.ndarray, ping_time: np.ndarray, gimbal_roll_
     if at.any():
         classes[at] = footprint_class(feet["hit"][at, 0], feet["hit"][at, 1])
     profiles = depth_profiles(echoes, region, feet["echo"], config)
-    spatial, column_ping, trace = spatial_frame(feet["hit"], feet["echo"], profiles, config)
+    spatial, column_ping, trace = spatial_frame(feet["hit"], feet["echo"], profiles, config, corrected=picker != "stacked")
     picks = interface(spatial, column_ping, trace, classes, profiles, feet["echo"] & (classes >= 0), picker, config)
     pings = ping_table(ping_time, echoes, region, feet, classes, picks, picker, config)
     frames = xr.Dataset(   # kept for the figures; single precision halves what each section writes

@@ -144,7 +144,7 @@ def simulate_pings(scene: Scene, track: Track, t0: float, t1: float, rng: np.ran
              "buried_depth_mm": np.where(cls == K.BURIED, sediment_m * 1000, np.nan),
              "v_crust_m_s": v_crust, "tau0_s": tau0, "tau1_s": tau1, "dropped": dropped | missing, "saturated": saturated,
              "range_m": ranges, "gimbal_glitch": glitch, "interface_strength": np.where(cls == K.CRUST, strength, np.nan),
-             "cos_refracted": cos_c}
+             "cos_refracted": cos_c, "interface_counts": np.where(cls == K.CRUST, amp1, np.nan)}
     return pings, truth
 
 

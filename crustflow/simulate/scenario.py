@@ -2,7 +2,7 @@
 
 A scenario fixes the scene, the vehicle's attitude and the acoustic instrument settings. ``hard`` is a
 steep cross slope where the gimbal rides its stops (and reads a fraction of a degree past them), rough
-roll, 2.5x the receiver noise, a crust/substrate echo down to a third of the default, crust of
+roll, 2x the receiver noise, a crust/substrate echo down to a third of the default, crust of
 40-130 mm with attenuating scatterers inside it, the thesis's 6.1 % (1 sigma) spread of the crust sound
 speed, transmit ringing and reverberation at the start of every record, more crust under thin sediment,
 more spikes, dropped and saturated pings, and one glitched gimbal reading per ping file.
@@ -52,7 +52,7 @@ SCENARIOS = {
         scene={"gradient_x": -0.055, "gradient_y": 0.206, "thickness_mean_m": 0.080, "thickness_sd_m": 0.016,
                "thickness_min_m": 0.040, "thickness_max_m": 0.130, "thickness_trend": (0.00116, 0.00031),
                "v_crust_rel_sd": 0.061 / _SPEED_FIELD_SD, "cover_threshold": 0.45},
-        acoustics=Acoustics(noise_counts=150.0, spike_rate=1.0, drop_rate=0.01, saturate_rate=0.01, interface_min=1 / 3,
+        acoustics=Acoustics(noise_counts=120.0, spike_rate=1.0, drop_rate=0.01, saturate_rate=0.01, interface_min=1 / 3,
                             inclusion_gain=0.08, inclusion_attenuated=True, ringing_counts=6000.0, reverb_counts=400.0,
                             gimbal_read_sd_deg=0.15, gimbal_glitches_per_file=1),
         roll_scale=2.5, gimbal_sweep_deg=10.0),

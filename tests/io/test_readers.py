@@ -314,13 +314,14 @@ def test_pings_non_increasing_time(tmp_path):
         read_pings(path)
 
 
-def test_pings_nan_gimbal(tmp_path):
+def test_pings_nan_gimbal_is_kept_for_the_ping_check(tmp_path):
+    # a bad gimbal value is a fault of its ping (crustflow.acoustic.pose flags it), not of the file (#14)
     pings = make_pings(1.5e9)
     pings.gimbal_pitch[3] = np.nan
     path = tmp_path / "p.nc"
     write_pings_nc(path, pings)
-    with raises_naming(path, "variable 'gimbal_pitch', ping 3", "finite"):
-        read_pings(path)
+    back = read_pings(path)
+    assert len(back) == len(pings) and np.isnan(back.gimbal_pitch[3]) and np.isfinite(np.delete(back.gimbal_pitch, 3)).all()
 
 
 def test_pings_wrong_dtype(tmp_path):
@@ -346,13 +347,13 @@ def test_pings_missing_variable_and_record_length(tmp_path):
         read_pings(path)
 
 
-def test_pings_gimbal_out_of_range(tmp_path):
+def test_pings_gimbal_out_of_range_is_kept_for_the_ping_check(tmp_path):
     pings = make_pings(1.5e9)
     pings.gimbal_roll[2] = 20.0
     path = tmp_path / "p.nc"
     write_pings_nc(path, pings)
-    with raises_naming(path, "variable 'gimbal_roll', ping 2", "±15"):
-        read_pings(path)
+    back = read_pings(path)
+    assert len(back) == len(pings) and back.gimbal_roll[2] == 20.0
 
 
 # --- labels and samples ---------------------------------------------------------
