@@ -97,6 +97,7 @@ class Config(BaseModel):
     despike_floor_counts: float = Field(1000.0, ge=0, le=32767, description="and at least this many counts")
     stack_m: float = Field(0.2, gt=0, le=10, description="trace over which the stacked picker averages the spatial frame")
     min_interface_snr: float = Field(6.0, ge=0, le=1000, description="stacked picker: interface peak in noise sigmas to count")
+    own_pick_snr: float = Field(4.0, ge=0, le=1000, description="stacked picker: a ping's own peak this far over its noise floor sets its depth")
     refraction: bool = Field(True, description="thickness normal to the seafloor after Snell refraction (needs the terrain)")
 
     # --- §4-6 fusion, uncertainty, validation -------------------------------

@@ -142,7 +142,8 @@ def stack_columns(frame: np.ndarray, columns: int) -> np.ndarray:
 
 
 def stacked_interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.ndarray, classes: np.ndarray,
-                      profiles: dict, candidates: np.ndarray, config: Config) -> dict[str, np.ndarray]:
+                      profiles: dict, candidates: np.ndarray, config: Config, *, own: tuple[np.ndarray, np.ndarray]
+                      ) -> dict[str, np.ndarray]:
     """The ``stacked`` picker (issue 14): right or silent on a weak interface.
 
     1. The spatial frame is stacked over ``stack_m`` of trace and turned into a matched-filter SNR: the
@@ -150,9 +151,12 @@ def stacked_interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.nd
        the same pings), in units of that noise's standard deviation.
     2. Depth peaks in SNR units (prominence) within the thickness range; a Viterbi track through the crust
        columns (and separately the non-crust columns, for buried layers).
-    3. Each ping takes the track's peak in its own column of the stacked frame (sub-pixel); its quality is
-       the SNR there. Below ``min_interface_snr``, or where the track has no support around the ping, the
-       ping gets no thickness and a reason.
+    3. Each ping's depth: where its own (attenuation-corrected) profile has a peak within ``peak_search_px``
+       of the track that stands ``own_pick_snr`` over its noise floor, that peak (eq. 3.15, sub-pixel);
+       else the track's peak in its column of the stacked frame. Its quality is the stacked SNR there. Below
+       ``min_interface_snr``, or where the track has no support around the ping, it gets no thickness and a reason.
+
+    ``own`` : (attenuation-corrected profiles (depth, ping), their peak map)
     """
     n = len(classes)
     depth_m = profiles["depth_m"]
@@ -179,13 +183,22 @@ def stacked_interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.nd
     col_rows = np.where(crust_cols, crust_rows, other_rows)
     column_of = np.clip(np.rint(np.nan_to_num(trace) / config.trace_step_m).astype(np.int64), 0, len(column_ping) - 1)
     lead = profiles["lead_rows"]
+    corrected, own_peaks = own
+    w = config.peak_search_px
     for p in np.flatnonzero(candidates):
         c = column_of[p]
         r = col_rows[c]
         if r < 0:
             continue
         out["snr"][p] = snr[r, c]
-        out["depth_mm"][p] = (subpixel(stacked[:, c], r) - lead) * v_res_m * 1000
-        out["ratio"][p] = stacked[r, c] / max(stacked[lead, c], 1e-9)
         out["reason"][p] = 0
+        lo = max(r - w, 0)
+        window = own_peaks[lo:r + w + 1, p]
+        row = lo + int(np.argmax(window)) if window.size and window.max() > 0 else -1
+        if row >= 0 and profiles["filtered"][row, p] >= config.own_pick_snr * profiles["noise_floor"][p]:
+            out["depth_mm"][p] = (subpixel(corrected[:, p], row) - lead) * v_res_m * 1000
+            out["ratio"][p] = profiles["filtered"][row, p] / max(profiles["filtered"][lead, p], 1e-9)
+        else:
+            out["depth_mm"][p] = (subpixel(stacked[:, c], r) - lead) * v_res_m * 1000
+            out["ratio"][p] = stacked[r, c] / max(stacked[lead, c], 1e-9)
     return {**out, "picked_row": np.where(crust_cols, crust_rows, -1), "spatial": snr}

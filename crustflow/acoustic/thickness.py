@@ -185,10 +185,14 @@ def interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.ndarray, c
               candidates: np.ndarray, picker: str, config: Config) -> dict[str, np.ndarray]:
     """Step 5: depth peaks, the frame's track of the interface (crust columns, and separately the second layer
     under non-crust ground), each ping's pick refined on its own profile; silent where the track has no support."""
-    if picker == "stacked":
-        return picking.stacked_interface(spatial, column_ping, trace, classes, profiles, candidates, config)
     depth_m = profiles["depth_m"]
     allowed = (depth_m >= config.thickness_min_mm / 1000) & (depth_m <= config.thickness_max_mm / 1000)
+    n = len(classes)
+    corrected = attenuation_corrected(profiles["filtered"], np.arange(n), profiles, config)
+    own_peaks = picking.peak_map(corrected, allowed, config.prominence_rows)
+    if picker == "stacked":
+        return picking.stacked_interface(spatial, column_ping, trace, classes, profiles, candidates, config,
+                                         own=(corrected, own_peaks))
     # Unlike method.md §3.6 the candidates may lie below the Otsu bottom boundary (which often ends above a weak,
     # attenuated interface); only the attenuation correction stops there.
     col_class = classes[column_ping]
@@ -199,14 +203,11 @@ def interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.ndarray, c
     support = picking.track_support(crust_rows, crust_cols, config)
     crust_rows = np.where(support >= config.min_track_support, crust_rows, -1)
     col_rows = np.where(crust_cols, crust_rows, other_rows)
-    n = len(classes)
     if len(column_ping) == 0:
         empty = np.full(n, np.nan)
         return {"depth_mm": empty, "snr": empty.copy(), "ratio": empty.copy(), "reason": np.where(candidates, 4, 0).astype(np.int8),
                 "picked_row": np.empty(0, int), "spatial": spatial}
     column_of = np.clip(np.rint(np.nan_to_num(trace) / config.trace_step_m).astype(np.int64), 0, len(column_ping) - 1)
-    corrected = attenuation_corrected(profiles["filtered"], np.arange(n), profiles, config)
-    own_peaks = picking.peak_map(corrected, allowed, config.prominence_rows)
     depth_mm, snr, ratio, reason = picking.refine_pings(col_rows, column_of, candidates, own_peaks, profiles["filtered"],
                                                         corrected, profiles["noise_floor"], profiles["lead_rows"],
                                                         depth_m[1] - depth_m[0], config)

@@ -82,7 +82,7 @@ def dive(tmp_path_factory):
     return CruiseStore(root / "AT.zarr"), truth_classifier(truth_dir, "AT-D01"), read_truth_table(truth_dir, "AT-D01", "pings")
 
 
-@pytest.mark.parametrize("picker,within_3mm", [("viterbi", 0.9), ("hough", 0.75)])   # issue #5 target: 90 %
+@pytest.mark.parametrize("picker,within_3mm", [("stacked", 0.9), ("viterbi", 0.9), ("hough", 0.75)])   # issue #5: 90 %
 def test_thickness_against_truth(dive, picker, within_3mm):
     store, classes, truth = dive
     result = dive_acoustic(store, "AT-D01", classes, picker=picker)

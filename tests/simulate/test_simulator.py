@@ -97,8 +97,12 @@ def test_echo_delays_match_the_truth_thickness(sim):
     amplitude = np.concatenate([read_pings(p).amplitude for p in sorted((dive / "pings").iterdir())]).astype(float)
     crust = (truth["class"] == 0) & ~truth["dropped"].astype(bool) & ~truth["saturated"].astype(bool)
     assert crust.sum() > 100
-    expected = 2 * truth["thickness_mm"][crust] / 1000 / truth["v_crust_m_s"][crust]
+    # the interface echo comes after the path along the refracted beam, 2 T / (v cos theta_c) (issue 14)
+    cos_c = truth["cos_refracted"][crust]
+    expected = 2 * truth["thickness_mm"][crust] / 1000 / (truth["v_crust_m_s"][crust] * np.where(np.isfinite(cos_c), cos_c, 1.0))
     assert np.allclose(truth["tau1_s"][crust] - truth["tau0_s"][crust], expected)
+    assert 0.8 < np.nanmin(cos_c) and np.nanmedian(cos_c) < 1.0       # the beam is mostly near the normal
+    crust &= np.isfinite(truth["cos_refracted"])                   # beyond the critical angle: no interface echo
     pulse = default_pulse(2e6, 2e5)
     first_error, second_found = [], []
     for i in np.flatnonzero(crust)[:300]:
