@@ -4,13 +4,13 @@ import pytest
 
 from crustflow.acoustic import _kernels, footprint
 from crustflow.acoustic.pose import check_pose
-from crustflow.acoustic.process import dive_acoustic
+from crustflow.stages.acoustic import dive_acoustic
 from crustflow.acoustic.thickness import Pose, section_thickness
 from crustflow.config import Config
-from crustflow.io.ingest import ingest
+from crustflow.stages.ingest import ingest
 from crustflow.io.meta import read_dive_toml
 from crustflow.io.pings import default_pulse, read_pings
-from crustflow.io.store import CruiseStore
+from crustflow.store import CruiseStore
 from crustflow.io.writers import write_pings_nc
 from crustflow.simulate import Acoustics, Scene, simulate_cruise, simulate_pings, simulate_points
 from crustflow.simulate.cruise import LEVER_ARM_M, WATER_M_S
