@@ -67,6 +67,7 @@ def scores(result, truth, track=None, cells=None, *, window_m: float = 1.0, nois
     entering = np.isfinite(truth["cos_refracted"][crust])
     out["beyond_critical"] = float(1 - entering.mean())
     out["detection_below_critical"] = float(np.isfinite(est[crust][entering]).mean())
+    out["within_3mm_below_critical"] = float(np.mean(np.abs(error[entering]) <= 3.0))
     if noise_counts:
         ratio = truth["interface_counts"][crust] / noise_counts
         out["detection_by_interface_snr"] = [
@@ -214,7 +215,7 @@ def _print(name: str, noise: float, picker: str, s: dict) -> None:
           f"{100 * s['buried_false']:.2f} % elsewhere; pose: {s['bad_pose']} bad (glitches {s['gimbal_glitches']}), "
           f"{s['pose_clipped']} clipped, {s['pings']} pings kept")
     print(f"  beyond the critical angle: {100 * s['beyond_critical']:.1f} % of crust pings (no interface echo); detection "
-          f"below it {100 * s['detection_below_critical']:.1f} %; worst 2 m median bias at 2932 m/s "
+          f"below it {100 * s['detection_below_critical']:.1f} %, within ±3 mm {100 * s['within_3mm_below_critical']:.1f} %; worst 2 m median bias at 2932 m/s "
           f"{s.get('worst_2m_bias_nominal_mm', np.nan):.1f} mm")
     for lo, hi, count, detected, within in s.get("detection_by_interface_snr", []):
         print(f"  interface echo {lo:g}-{hi:g} x noise sigma (one ping): {count} pings, detection {100 * detected:.0f} %, "
