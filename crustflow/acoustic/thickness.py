@@ -56,10 +56,16 @@ def band_filter(amplitude: np.ndarray, pulse: np.ndarray, fs: float, config: Con
     onset, dropped, saturated, empty = first_echo(amplitude, max(2, len(pulse)), config=config)
     roi_start = np.maximum(onset - config.roi_lead_samples, 0)
     if config.despike_ratio > 0:
-        clean = np.empty(amplitude.shape, np.float32)
-        _kernels.despike(np.ascontiguousarray(amplitude), config.despike_ratio, config.despike_floor_counts, clean)
-        amplitude = clean
-    csd = csd_envelope(amplitude, roi_start, pulse, config, fs)
+        # only the region of interest (and the window past it) reaches the CSD: despike that piece
+        span = config.roi_samples + config.csd_window_samples + 1
+        index = roi_start[:, None] - 1 + np.arange(span)[None, :]
+        inside = (index >= 0) & (index < amplitude.shape[1])
+        piece = np.where(inside, amplitude[np.arange(len(amplitude))[:, None], np.clip(index, 0, amplitude.shape[1] - 1)], 0)
+        clean = np.empty(piece.shape, np.float32)
+        _kernels.despike(np.ascontiguousarray(piece), config.despike_ratio, config.despike_floor_counts, clean)
+        csd = csd_envelope(clean, np.ones(len(amplitude), np.int64), pulse, config, fs)
+    else:
+        csd = csd_envelope(amplitude, roi_start, pulse, config, fs)
     v_res_m = config.csd_x_shift * config.sound_speed_crust_m_s / (2 * fs)                 # eq. 3.12
     return Echoes(roi_start, (onset - roi_start) // config.csd_x_shift, csd, dropped, saturated, empty, v_res_m)
 
