@@ -44,7 +44,8 @@ def spatial_frame(frames: xr.Dataset, pings: xr.Dataset, path: str | Path, *, tr
         ax.legend(loc="lower right", fontsize=8)
     ax.set_xlabel("trace distance (m)")
     ax.set_ylabel("depth below seafloor echo (mm)")
-    ax.set_title("spatial frame, attenuation corrected")
+    stacked = pings.attrs.get("picker") == "stacked"
+    ax.set_title("spatial frame, stacked over 0.2 m" if stacked else "spatial frame, attenuation corrected")
     t = pings.thickness_mm.values
     ax2.plot(np.arange(len(t)), t, ".", markersize=2, color="tab:red", label="crustflow")
     if truth_mm is not None:

@@ -201,4 +201,4 @@ def stacked_interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.nd
         else:
             out["depth_mm"][p] = (subpixel(stacked[:, c], r) - lead) * v_res_m * 1000
             out["ratio"][p] = stacked[r, c] / max(stacked[lead, c], 1e-9)
-    return {**out, "picked_row": np.where(crust_cols, crust_rows, -1), "spatial": snr}
+    return {**out, "picked_row": np.where(crust_cols, crust_rows, -1), "spatial": stacked}
