@@ -102,9 +102,27 @@ class Config(BaseModel):
 
     # --- §4-6 fusion, uncertainty, validation -------------------------------
     fusion_weights: Literal["normalised", "thesis"] = "normalised"
+    window_centres: Literal["pings", "thickness_pings"] = Field(
+        "pings", description="moving-window positions: every ping footprint (default), or only pings with a thickness "
+                             "(thesis 3.4 as printed; biases cover upwards)")
     error_combine: Literal["linear", "rss"] = "linear"
-    sample_radius_m: float = Field(10.0, gt=0, le=1000)
+    sample_radius_m: float = Field(1.0, gt=0, le=1000,
+                                   description="pings within this distance validate a sample (thesis 4.4.1: 10 m)")
+    sample_thickness_sd_mm: float = Field(5.0, gt=0, le=500, description="1 sigma of a sample's own thickness; not in "
+                                                                          "the thesis")
+    sample_min_pings: int = Field(3, ge=1, le=100000, description="fewer measured pings near a sample: no verdict")
     simulated_sampling_repeats: int = Field(50, ge=1, le=100000)
+    # --- #16 uncertainty from the data ----------------------------------------
+    cover_correction: Literal["confusion", "none"] = Field(
+        "confusion", description="correct the cover for the classifier's held-out confusion matrix (not in the thesis)")
+    cover_draws: int = Field(4000, ge=100, le=1000000, description="Dirichlet draws over the confusion counts")
+    bootstrap_resamples: int = Field(2000, ge=100, le=1000000, description="block-bootstrap replicates of the total")
+    bootstrap_block_factor: float = Field(1.0, gt=0, le=100,
+                                          description="block length = this x the mass series' practical range")
+    bootstrap_min_block_m: float = Field(2.0, gt=0, le=10000, description="shortest block (a window spans 2 d_th)")
+    picking_error_mm: float = Field(1.5, ge=0, le=100, description="per-ping picking error where the pings carry none "
+                                                                   "(about one depth pixel, V_res)")
+    slope_error_deg: float = Field(2.0, ge=0, le=45, description="1 sigma of the slope used by a refraction correction")
 
     # --- block estimate (issue #19, beyond the thesis; defaults argued in README "Block estimate") ----------
     block_cell_m: float = Field(5.0, gt=0, le=1000.0, description="block grid cell; multiple of map_cell_size_m")

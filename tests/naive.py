@@ -116,7 +116,7 @@ def fuse(valid, crust, measured_mm, d_th=1.0, cell=0.1, density=1920.0, weights=
         # window of influence over all cells (valid or not) holding a measurement
         w = [1 - np.hypot(a - i, b - j) * cell / d_th for a, b in js]
         if not js:
-            thickness[i, j] = np.nan
+            thickness[i, j] = np.nan if weights == "normalised" else 0.0      # eq. 3.16: 0 otherwise
         else:
             num = sum(wk * measured_mm[a, b] for wk, (a, b) in zip(w, js))
             thickness[i, j] = num / (sum(w) if weights == "normalised" else len(js))

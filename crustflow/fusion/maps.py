@@ -80,7 +80,8 @@ def fuse(grid: CellGrid, config: Config | None = None, *, weights: str | None = 
         else:                                        # eq. 3.16 as printed: the weighted sum over the count
             thickness = _conv(t_meas, cone) / _conv(measured, disc)
         thickness = np.where(grid.crust, thickness, 0.0)
-        thickness[grid.crust & ~np.isfinite(thickness)] = np.nan
+        # no measured cell near: unknown (skipped from the mass sums); eq. 3.16 sets such a crust cell to 0
+        thickness[grid.crust & ~np.isfinite(thickness)] = np.nan if weights == "normalised" else 0.0
         n_j = _conv(grid.valid, disc)
         cover = np.where(grid.valid, 100.0 * _conv(grid.crust, disc) / n_j, np.nan)
         known = grid.valid & np.isfinite(thickness)    # unknown crust is skipped from both sums

@@ -33,3 +33,13 @@ def test_window_kernels_and_coarse_maps():
     fine = np.arange(100.0).reshape(10, 10)
     fine[0, 0] = np.nan
     assert coarse(fine, 5)[0, 0] == pytest.approx(np.nanmean(fine[:5, :5]))
+
+
+def test_thesis_weights_give_zero_where_no_measurement_is_near():
+    ix, iy = np.indices((40, 5)).reshape(2, -1)
+    grid = rasterise(ix, iy, np.zeros(200, int), [2], [2], [70.0])       # one measurement at one end
+    normal, thesis = fuse(grid)["thickness_mm"], fuse(grid, weights="thesis")["thickness_mm"]
+    far = (ix.reshape(40, 5) > 20)
+    assert np.isnan(normal[far]).all()                                   # crustflow: unknown
+    assert (thesis[far] == 0.0).all()                                    # eq. 3.16: 0 otherwise
+    assert np.isfinite(fuse(grid, weights="thesis")["mass_kg_m2"][far]).all()

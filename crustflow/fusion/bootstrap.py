@@ -1,0 +1,188 @@
+"""A tonnage interval from the data: spatial block bootstrap of the window series along the transects (#16).
+
+Neighbouring windows share most of their cells and the crust comes in patches,
+so the window series of mass per unit area is strongly correlated along track
+and a bootstrap of single windows would be far too narrow. The series is cut
+into blocks of along-track length longer than its correlation length, and the
+blocks are resampled with replacement within each transect (a stratified
+moving-block bootstrap without overlap, Kunsch 1989). The correlation length
+comes from the series' empirical semivariogram along track, fitted with an
+exponential model (gstools); its practical range (correlation 5 %, three
+length scales) times ``bootstrap_block_factor`` is the block length.
+
+A replicate total is the pooled mean of the resampled windows times the mapped
+area, as the estimate itself, times independent draws of the systematic
+factors that no resampling can see (the crust sound speed for thickness, the
+density); the interval is the percentile interval of the replicates.
+"""
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..errors import CrustflowError
+
+
+def along_track_m(x, y) -> np.ndarray:
+    """Cumulative along-track distance (m) of positions in ping order; a position without x/y keeps the
+    distance of the previous one."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    step = np.zeros(len(x))
+    idx = np.flatnonzero(ok)
+    if len(idx) > 1:
+        step[idx[1:]] = np.hypot(np.diff(x[idx]), np.diff(y[idx]))
+    return np.cumsum(step)
+
+
+def thin_series(s_m, values, step_m: float) -> np.ndarray:
+    """Mean of the finite values in consecutive ``step_m`` bins of along-track distance (NaN where none)."""
+    s_m, values = np.asarray(s_m, float), np.asarray(values, float)
+    if len(s_m) == 0:
+        return np.empty(0)
+    b = np.floor((s_m - s_m[0]) / step_m).astype(np.int64)
+    ok = np.isfinite(values)
+    total = np.bincount(b[ok], weights=values[ok], minlength=b[-1] + 1)
+    count = np.bincount(b[ok], minlength=b[-1] + 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, total / count, np.nan)
+
+
+def semivariogram(series: Sequence[np.ndarray], step_m: float, max_lag_m: float) -> tuple[np.ndarray, ...]:
+    """Empirical semivariogram pooled over transects of regularly thinned series: lags (m), gamma, pairs.
+    Pairs never span two transects."""
+    lags = np.arange(1, max(2, int(max_lag_m / step_m) + 1))
+    gamma, pairs = np.zeros(len(lags)), np.zeros(len(lags))
+    for z in series:
+        for k, h in enumerate(lags):
+            if h >= len(z):
+                break
+            d = z[h:] - z[:-h]
+            d = d[np.isfinite(d)]
+            gamma[k] += 0.5 * np.sum(d * d)
+            pairs[k] += len(d)
+    keep = pairs > 0
+    return lags[keep] * step_m, gamma[keep] / pairs[keep], pairs[keep]
+
+
+def correlation_length(series_s_m: Sequence[np.ndarray], series_values: Sequence[np.ndarray], *,
+                       step_m: float = 0.1, max_lag_m: float | None = None) -> dict[str, Any]:
+    """Fit an exponential semivariogram (with nugget) to the along-track series; the length scale, the
+    practical range (3 length scales, correlation 5 %), sill and nugget, and the empirical points."""
+    import gstools as gs
+
+    thinned = [thin_series(s, v, step_m) for s, v in zip(series_s_m, series_values)]
+    longest = max((len(z) for z in thinned), default=0) * step_m
+    max_lag_m = max_lag_m or max(3 * step_m, longest / 2)
+    lags, gamma, pairs = semivariogram(thinned, step_m, max_lag_m)
+    out: dict[str, Any] = {"step_m": step_m, "max_lag_m": float(max_lag_m), "lags_m": lags.tolist(),
+                           "gamma": gamma.tolist(), "pairs": pairs.astype(int).tolist()}
+    if len(lags) < 3 or not np.isfinite(gamma).all() or gamma.max() <= 0:
+        return {**out, "len_scale_m": float("nan"), "practical_range_m": float("nan"), "sill": float("nan"),
+                "nugget": float("nan"), "fitted": False}
+    model = gs.Exponential(dim=1)
+    fitted = False
+    for weights in (pairs / pairs.max(), None):          # lags with more pairs count more; unweighted if that fails
+        try:
+            model.fit_variogram(lags, gamma, nugget=True, weights=weights)
+        except (RuntimeError, ValueError):
+            continue
+        fitted = bool(np.isfinite(model.len_scale) and model.len_scale > 0)
+        break
+    # no convergence: the caller falls back to the longest transect as one block
+    scale = float(model.len_scale) if fitted else float("nan")
+    return {**out, "len_scale_m": scale, "practical_range_m": 3.0 * scale, "sill": float(model.var + model.nugget),
+            "nugget": float(model.nugget), "fitted": fitted}
+
+
+def block_index(s_m, block_m: float) -> np.ndarray:
+    """Block number of each position: consecutive ``block_m`` pieces of along-track distance from the start."""
+    s_m = np.asarray(s_m, float)
+    if block_m <= 0:
+        raise CrustflowError(f"block_index: block length must be positive, got {block_m!r}")
+    return np.floor((s_m - (s_m[0] if len(s_m) else 0.0)) / block_m).astype(np.int64)
+
+
+def _block_sums(s_m, values, block_m) -> tuple[np.ndarray, np.ndarray]:
+    values = np.asarray(values, float)
+    b = block_index(s_m, block_m)
+    ok = np.isfinite(values)
+    if not ok.any():
+        return np.empty(0), np.empty(0)
+    sums = np.bincount(b[ok], weights=values[ok])
+    counts = np.bincount(b[ok]).astype(float)
+    keep = counts > 0
+    return sums[keep], counts[keep]
+
+
+def block_bootstrap_total(series_s_m: Sequence[np.ndarray], series_mass_kg_m2: Sequence[np.ndarray], area_m2: float,
+                          *, block_m: float, resamples: int = 2000, level: float = 0.90, seed: int = 0,
+                          systematic_rel_sd: Sequence[float] = (), extra_factors: np.ndarray | None = None,
+                          len_scale_m: float | None = None) -> dict[str, Any]:
+    """Replicates of the total mass (t) = pooled mean mass per unit area of block-resampled windows x area x
+    systematic factors ~ N(1, sd) for each of ``systematic_rel_sd`` (x ``extra_factors`` drawn with
+    replacement, e.g. the cover correction's draws); the percentile interval at ``level``. The resampled
+    part is widened by :func:`small_sample_expansion` (``len_scale_m``: the fitted length scale)."""
+    if not 0 < level < 1:
+        raise CrustflowError(f"block_bootstrap_total: level must be in (0, 1), got {level!r}")
+    if not np.isfinite(area_m2) or area_m2 < 0:
+        raise CrustflowError(f"block_bootstrap_total: area must be finite and >= 0, got {area_m2!r}")
+    rng = np.random.default_rng(seed)
+    blocks = [_block_sums(s, m, block_m) for s, m in zip(series_s_m, series_mass_kg_m2)]
+    blocks = [(s, c) for s, c in blocks if len(s)]
+    if not blocks:
+        raise CrustflowError("block_bootstrap_total: no window with a mass per unit area")
+    total_sum, total_count = np.zeros(resamples), np.zeros(resamples)
+    for sums, counts in blocks:                          # stratified: each transect keeps its number of blocks
+        pick = rng.integers(0, len(sums), size=(resamples, len(sums)))
+        total_sum += sums[pick].sum(axis=1)
+        total_count += counts[pick].sum(axis=1)
+    point = sum(s.sum() for s, _ in blocks) / sum(c.sum() for _, c in blocks) * area_m2 / 1000.0
+    n_blocks = int(sum(len(s) for s, _ in blocks))
+    expansion = small_sample_expansion(n_blocks, len(blocks), level, block_m=block_m, len_scale_m=len_scale_m)
+    replicate = point + expansion * (total_sum / total_count * area_m2 / 1000.0 - point)
+    for sd in systematic_rel_sd:
+        replicate = replicate * rng.normal(1.0, sd, resamples)
+    if extra_factors is not None:
+        factors = np.asarray(extra_factors, float)
+        factors = factors[np.isfinite(factors)]
+        if len(factors) == 0:
+            raise CrustflowError("block_bootstrap_total: extra_factors holds no finite value")
+        replicate = replicate * rng.choice(factors, size=resamples, replace=True)
+    tail = (1 - level) / 2 * 100
+    return {"total_t": float(point), "median_t": float(np.median(replicate)), "sd_t": float(np.std(replicate, ddof=1)),
+            "interval_t": [float(np.percentile(replicate, tail)), float(np.percentile(replicate, 100 - tail))],
+            "level": level, "block_m": float(block_m), "blocks": n_blocks, "resamples": int(resamples),
+            "few_blocks": n_blocks < 10, "expansion": float(expansion)}
+
+
+def small_sample_expansion(n_blocks: int, strata: int, level: float, *, block_m: float,
+                           len_scale_m: float | None = None) -> float:
+    """Factor on the bootstrap deviations for what a few blocks cannot show.
+
+    * Few blocks: the bootstrap variance of a mean of B blocks in S strata is (B - S) / B of the usual
+      estimate and its quantiles are normal ones; the factor ``t_{B-S} / z * sqrt(B / (B - S))`` gives the
+      Student-t interval instead.
+    * Cut correlation: resampled blocks lose the covariance across their ends; for an exponential
+      correlation of length scale l the variance of a block mean is low by about ``l / b`` (b the block
+      length), so the deviations are scaled by ``1 / sqrt(1 - l / b)`` (l / b capped at 1/2).
+    Both are 1 for many long blocks. These corrections are crustflow's; a plain percentile interval of
+    the blocks undercovers on short transects (measured in ``tests/fusion/test_bootstrap.py``).
+    """
+    from scipy import stats
+
+    df = max(1, n_blocks - strata)
+    q = 0.5 + level / 2
+    factor = float(stats.t.ppf(q, df) / stats.norm.ppf(q) * np.sqrt(n_blocks / df))
+    if len_scale_m is not None and np.isfinite(len_scale_m) and len_scale_m > 0:
+        factor /= float(np.sqrt(1.0 - min(0.5, len_scale_m / block_m)))
+    return factor
+
+
+def block_length_m(correlation: dict[str, Any], *, factor: float, minimum_m: float, longest_m: float) -> float:
+    """``factor`` x the practical range, at least ``minimum_m``; the longest transect when no fit."""
+    rng_m = correlation.get("practical_range_m", float("nan"))
+    if not np.isfinite(rng_m):
+        return float(max(minimum_m, longest_m))
+    return float(max(minimum_m, factor * rng_m))
