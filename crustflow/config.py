@@ -59,6 +59,9 @@ class Config(BaseModel):
     crust_class_weight: float = Field(2.0, gt=0, le=100.0)
     train_cells: int = Field(5000, ge=10)
     test_cells: int = Field(5000, ge=10)
+    selection_split: Literal["test", "cv"] = Field(
+        "test", description="split that chooses the feature set (hyper-parameters: always the test split); 'cv' is "
+                            "the thesis, and makes the CV score optimistic")
 
     # --- §3 thickness ---------------------------------------------------------
     acoustic_frame_m: float = Field(10.0, ge=1.0, le=1000.0,

@@ -49,7 +49,7 @@ def train_model(store: CruiseStore, dive: str, *, cv_dive: str | None = None, cv
     model.metadata.update({
         "name": name, "training_dive": dive, "cv_dive": cv_dive, "cv_is_test_split": split.cv_is_test,
         "cv_store": str((cv_store or store).path) if cv_dive else None,
-        "split": split.note, "search": search, "seed": seed, "scores": final,
+        "split": split.note, "search": search, "seed": seed, "scores": final, "selection": report["selection"],
         "before": {"features": report["baseline_zeta9"]["features"], "cv": report["baseline_zeta9"]["cv"],
                    "test": report["baseline_zeta9"]["test"]},
         "zeta9_tuned": {"cv": report["zeta9_tuned"]["cv"], "test": report["zeta9_tuned"]["test"]},

@@ -1,4 +1,10 @@
-"""Model selection as in the thesis (method.md §2): data split, feature-set search, hyper-parameter search.
+"""Model selection (method.md §2): data split, feature-set search, hyper-parameter search.
+
+The scores reported for a model must come from cells that did not choose it.
+Hyper-parameters are tuned on the test split of the training dive, and by
+default the feature set is chosen there too, so the cross-validation dive only
+scores (issue #16). ``selection_split = "cv"`` chooses the feature set on the CV
+dive, as the thesis did; its CV score is then optimistic, and the model says so.
 
 Every candidate fit is one dask task; ``compute`` runs them on local
 processes by default (scikit-learn's libsvm holds the GIL, so threads would
@@ -148,7 +154,7 @@ def hyperparameter_search(split: Split, names, mode: str, crust_weight: float, r
         random_results = compute([dask.delayed(evaluate)(split, names, p, crust_weight, ("test", "cv")) for p in draws])
         for r in random_results:
             r["stage"] = "random"
-        best = max(random_results, key=_rank)
+        best = max(random_results, key=lambda r: _rank(r, "test"))    # the grid centres on the test split's best
         factors = np.logspace(-0.5, 0.5, s["grid"])
         grid = []
         for fc in factors:
@@ -164,14 +170,15 @@ def hyperparameter_search(split: Split, names, mode: str, crust_weight: float, r
     return records
 
 
-def _rank(record: dict, which: str = "cv") -> tuple:
+def _rank(record: dict, which: str) -> tuple:
     """Crust F1 decides (method.md §2); within 0.005 of F1, overall accuracy, then fewer features."""
     s = record[which]
     return (round(s["crust_f1"] / 0.005), s["accuracy"], -len(record["features"]))
 
 
-def best_feature_set(records: list[dict]) -> dict:
-    return max((r for r in records if "cv" in r), key=_rank)
+def best_feature_set(records: list[dict], on: str = "test") -> dict:
+    """The winning feature set by crust F1 on ``on``: the test split, or the CV set (the thesis)."""
+    return max((r for r in records if on in r), key=lambda r: _rank(r, on))
 
 
 def select(split: Split, mode: str = "quick", *, config: Config | None = None, seed: int = 0,
@@ -192,13 +199,21 @@ def select(split: Split, mode: str = "quick", *, config: Config | None = None, s
     baseline = evaluate(split, ZETA9, DEFAULT_PARAMS, weight)
     progress(f"zeta-9 with default parameters: CV crust F1 {baseline['cv']['crust_f1']:.3f}")
     feature_records = feature_set_search(split, mode, weight, compute)
-    winner_set = best_feature_set(feature_records)
-    progress(f"best feature set ({winner_set['family']}, {len(winner_set['features'])}): "
+    on = config.selection_split
+    winner_set = best_feature_set(feature_records, on)
+    if "cv" not in winner_set:                  # chosen on the test split; score it on CV for the record only
+        winner_set["cv"] = evaluate(split, winner_set["features"], DEFAULT_PARAMS, weight, ("cv",))["cv"]
+    progress(f"best feature set on the {on} split ({winner_set['family']}, {len(winner_set['features'])}): "
              f"CV crust F1 {winner_set['cv']['crust_f1']:.3f}")
     hyper_records = hyperparameter_search(split, winner_set["features"], mode, weight, rng, compute)
-    best = max(hyper_records, key=_rank)
+    best = max(hyper_records, key=lambda r: _rank(r, "test"))     # tuned on the test split; CV only scores
     progress(f"best parameters: {best['kernel']} C={best['C']:.3g} gamma={best['gamma']:.3g}: CV crust F1 {best['cv']['crust_f1']:.3f}")
-    best_poly = max((r for r in hyper_records if r["kernel"] == "poly"), key=_rank)
+    best_poly = max((r for r in hyper_records if r["kernel"] == "poly"), key=lambda r: _rank(r, "test"))
     zeta9_tuned = evaluate(split, ZETA9, {k: best_poly[k] for k in ("kernel", "C", "gamma", "coef0")}, weight)
+    honest = on == "test" and not split.cv_is_test
+    selection = {"feature_set_on": on, "hyper_parameters_on": "test", "cv_scores_only": honest,
+                 "note": ("feature set and hyper-parameters chosen on the test split; the CV dive only scores" if honest
+                          else "the CV score is optimistic: " + ("the test split stands in for CV" if split.cv_is_test
+                                                                 else "the feature set was chosen on the CV dive"))}
     return {"baseline_zeta9": baseline, "zeta9_tuned": zeta9_tuned, "feature_search": feature_records,
-            "winner_feature_set": winner_set, "hyper_search": hyper_records, "winner": best}
+            "winner_feature_set": winner_set, "hyper_search": hyper_records, "winner": best, "selection": selection}
