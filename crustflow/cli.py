@@ -416,11 +416,39 @@ def summary(store: Path = typer.Option(..., "--store", help="The cruise store (a
         if s:
             console.print(f"{s['n']} samples; {s['samples_needed']} would bring the statistical error under the "
                           f"thickness error", highlight=False)
+    _print_intervals(facts)
     for v in facts.get("samples", []):
-        where = (f"{v['n']} measured within {store_radius(facts):g} m: {v['min_mm']:.1f}-{v['max_mm']:.1f} mm "
-                 f"(mean {v['mean_mm']:.1f}), {'inside' if v['inside_range'] else 'outside'} the range") if v["n"] else \
-            ("no measurement within range" + (f"; nearest {v['nearest_m']:.1f} m away: {v['nearest_mm']:.1f} mm" if v["nearest_m"] is not None else ""))
-        console.print(f"sample {v['sample_id']} ({v['thickness_mm']:.1f} mm): {where}", highlight=False)
+        console.print(sample_line(v, store_radius(facts)), highlight=False)
+
+
+def _print_intervals(facts: dict) -> None:
+    """The total with its three intervals, the cover corrected for the classifier, the crossings rule."""
+    m, boot = facts["mass_t"], facts.get("bootstrap") or {}
+    line = f"total {m['value']:.2f} t: ± {m['uncertainty']:.2f} (linear), ± {m['uncertainty_rss']:.2f} (rss)"
+    if boot.get("interval_t"):
+        line += (f", 90 % {boot['interval_t'][0]:.2f}-{boot['interval_t'][1]:.2f} t (block bootstrap, blocks of "
+                 f"{boot['block_m']:.1f} m)")
+    console.print(line, highlight=False)
+    c = facts.get("cover_corrected") or {}
+    if c.get("correctable"):
+        console.print(f"cover corrected for the classifier: {c['corrected_pct']:.1f} % (90 % {c['interval_pct'][0]:.1f}-"
+                      f"{c['interval_pct'][1]:.1f}) against {c['raw_pct']:.1f} % as classified"
+                      + (f"; total {facts['total_corrected']['total_t']:.2f} t" if "total_corrected" in facts else ""),
+                      highlight=False)
+    x = facts.get("crossings")
+    if x:
+        console.print(f"transect totals add up to {x['transect_sum_t']:.2f} t; the cruise total counts each cell once "
+                      "where transects cross", highlight=False)
+
+
+def sample_line(v: dict, radius_m: float) -> str:
+    head = f"sample {v['sample_id']} ({v['thickness_mm']:.1f} mm): {v['verdict']}"
+    if v["verdict"] in ("agrees", "disagrees"):
+        return (head + f"; {v['n']} pings within {radius_m:g} m, estimate {v['estimate_mm']:.1f} ± {v['se_mm']:.1f} mm, "
+                f"difference {v['difference_mm']:+.1f} mm, z {v['z']:+.1f}")
+    if v["verdict"] == "too few pings":
+        return head + f" ({v['n']} measured within {radius_m:g} m)"
+    return head + (f" (nearest ping {v['nearest_ping_m']:.1f} m away)" if v.get("nearest_ping_m") is not None else "")
 
 
 @app.command()

@@ -6,9 +6,10 @@ and a bootstrap of single windows would be far too narrow. The series is cut
 into blocks of along-track length longer than its correlation length, and the
 blocks are resampled with replacement within each transect (a stratified
 moving-block bootstrap without overlap, Kunsch 1989). The correlation length
-comes from the series' empirical semivariogram along track, fitted with an
-exponential model (gstools); its practical range (correlation 5 %, three
-length scales) times ``bootstrap_block_factor`` is the block length.
+comes from the series' empirical semivariogram along track, fitted with a
+stable model (gstools); its practical range (correlation down to 5 %) times
+``bootstrap_block_factor`` is the block length; a range longer than a transect
+makes the transect one block.
 
 A replicate total is the pooled mean of the resampled windows times the mapped
 area, as the estimate itself, times independent draws of the systematic
@@ -68,32 +69,32 @@ def semivariogram(series: Sequence[np.ndarray], step_m: float, max_lag_m: float)
 
 def correlation_length(series_s_m: Sequence[np.ndarray], series_values: Sequence[np.ndarray], *,
                        step_m: float = 0.1, max_lag_m: float | None = None) -> dict[str, Any]:
-    """Fit an exponential semivariogram (with nugget) to the along-track series; the length scale, the
-    practical range (3 length scales, correlation 5 %), sill and nugget, and the empirical points."""
+    """Fit a stable semivariogram model (with nugget; exponential at alpha = 1, Gaussian at 2: the window
+    series are 1 m averages, smooth at the origin) to the along-track series. Returns the integral scale
+    (``len_scale_m``), the practical range (correlation down to 5 %), sill, nugget and the empirical points."""
     import gstools as gs
 
     thinned = [thin_series(s, v, step_m) for s, v in zip(series_s_m, series_values)]
     longest = max((len(z) for z in thinned), default=0) * step_m
-    max_lag_m = max_lag_m or max(3 * step_m, longest / 2)
+    max_lag_m = max_lag_m or max(3 * step_m, longest / 3)       # beyond a third of a transect, few pairs
     lags, gamma, pairs = semivariogram(thinned, step_m, max_lag_m)
     out: dict[str, Any] = {"step_m": step_m, "max_lag_m": float(max_lag_m), "lags_m": lags.tolist(),
                            "gamma": gamma.tolist(), "pairs": pairs.astype(int).tolist()}
+    nan = float("nan")
+    failed = {**out, "len_scale_m": nan, "practical_range_m": nan, "sill": nan, "nugget": nan, "fitted": False}
     if len(lags) < 3 or not np.isfinite(gamma).all() or gamma.max() <= 0:
-        return {**out, "len_scale_m": float("nan"), "practical_range_m": float("nan"), "sill": float("nan"),
-                "nugget": float("nan"), "fitted": False}
-    model = gs.Exponential(dim=1)
-    fitted = False
+        return failed
+    model = gs.Stable(dim=1)
     for weights in (pairs / pairs.max(), None):          # lags with more pairs count more; unweighted if that fails
         try:
-            model.fit_variogram(lags, gamma, nugget=True, weights=weights)
+            model.fit_variogram(lags, gamma, nugget=True, weights=weights, max_eval=20000)
         except (RuntimeError, ValueError):
             continue
-        fitted = bool(np.isfinite(model.len_scale) and model.len_scale > 0)
-        break
-    # no convergence: the caller falls back to the longest transect as one block
-    scale = float(model.len_scale) if fitted else float("nan")
-    return {**out, "len_scale_m": scale, "practical_range_m": 3.0 * scale, "sill": float(model.var + model.nugget),
-            "nugget": float(model.nugget), "fitted": fitted}
+        if np.isfinite(model.len_scale) and model.len_scale > 0:
+            return {**out, "len_scale_m": float(model.integral_scale),
+                    "practical_range_m": float(model.percentile_scale(0.95)), "sill": float(model.var + model.nugget),
+                    "nugget": float(model.nugget), "alpha": float(model.alpha), "fitted": True}
+    return failed                                        # the caller falls back to one block per transect
 
 
 def block_index(s_m, block_m: float) -> np.ndarray:

@@ -10,7 +10,10 @@ from ..classes import CLASS_NAMES, CRUST
 from ..config import Config
 from ..errors import CrustflowError
 from .maps import FUSED_ATTRS
+from .defensible import defensible_estimates
+from .intervals import Transect
 from .uncertainty import error_budget, sample_estimate
+from .windows import window_positions
 
 
 def _sd(values: np.ndarray) -> float:
@@ -30,8 +33,10 @@ def transect_estimate(dive: str, cells: xr.Dataset, windows: xr.Dataset, length_
     codes = cells.class_code.values
     valid = codes >= 0
     thickness = windows.ping_thickness_mm.values
+    keep = window_positions(thickness, config.window_centres)       # thesis 3.4 reading as an option (#16)
     thickness = thickness[np.isfinite(thickness)]
-    cover_series, mass_series = windows.cover_pct.values, windows.mass_kg_m2.values
+    cover_series = np.where(keep, windows.cover_pct.values, np.nan)
+    mass_series = np.where(keep, windows.mass_kg_m2.values, np.nan)
     area = float(valid.sum() * size * size)
     mass_mean = _mean(mass_series)
     row = {"dive": dive, "length_m": float(length_m),
@@ -85,34 +90,12 @@ def dive_maps(cells: xr.Dataset, config: Config) -> xr.Dataset:
                       attrs={"map_cell_size_m": step})
 
 
-def validate_samples(samples: xr.Dataset, ping_x: np.ndarray, ping_y: np.ndarray, thickness_mm: np.ndarray,
-                     radius_m: float) -> list[dict[str, Any]]:
-    """For each sample, the measured thicknesses within ``radius_m``: count, min, mean, max, the nearest
-    one's distance and value, and whether the sample's thickness lies within their range (thesis 4.4.1)."""
-    from scipy.spatial import cKDTree
-
-    ok = np.isfinite(thickness_mm) & np.isfinite(ping_x)
-    x, y, t = ping_x[ok], ping_y[ok], thickness_mm[ok]
-    tree = cKDTree(np.column_stack([x, y])) if len(t) else None
-    rows = []
-    for sid, sx, sy, st in zip(samples.sample_id.values, samples.x.values, samples.y.values, samples.thickness_mm.values):
-        row = {"sample_id": str(sid), "x": float(sx), "y": float(sy), "thickness_mm": float(st), "n": 0,
-               "min_mm": None, "mean_mm": None, "max_mm": None, "nearest_m": None, "nearest_mm": None, "inside_range": False}
-        if tree is not None:
-            near = tree.query_ball_point([sx, sy], radius_m)
-            distance, nearest = tree.query([sx, sy])
-            row.update(nearest_m=float(distance), nearest_mm=float(t[nearest]))
-            if near:
-                values = t[near]
-                row.update(n=len(near), min_mm=float(values.min()), mean_mm=float(values.mean()), max_mm=float(values.max()),
-                           inside_range=bool(values.min() <= st <= values.max()))
-        rows.append(row)
-    return rows
-
-
-def cruise_estimate(per_dive: list[dict[str, Any]], samples: xr.Dataset | None, config: Config) -> dict[str, Any]:
+def cruise_estimate(per_dive: list[dict[str, Any]], samples: xr.Dataset | None, config: Config, *,
+                    confusion: dict[str, Any] | None = None) -> dict[str, Any]:
     """Per-transect rows (``transect_estimate`` of each dive), the cruise estimate with its uncertainty budget
-    (linear and rss), cell and ping counts, the sample-based estimate and the validation against each sample.
+    (linear and rss), cell and ping counts, the sample-based estimate, the validation against each sample
+    and the uncertainty from the data (:mod:`crustflow.fusion.defensible`; ``confusion``: the classifier's
+    held-out ``{"confusion": 3x3, ...}`` with where it comes from, or None).
 
     The cruise area counts each cell once, also where transects cross.
     """
@@ -152,14 +135,25 @@ def cruise_estimate(per_dive: list[dict[str, Any]], samples: xr.Dataset | None, 
     out["pings"] = {k: int(sum(e["ping_counts"][k] for e in per_dive)) for k in ("total", "on_crust", "with_thickness")}
     if samples is not None and samples.sizes["sample"] >= 2:
         out["samples_estimate"] = sample_estimate(samples.thickness_mm.values, cover_b, area, config=config)
-        px = np.concatenate([e["ping_x"] for e in per_dive])
-        py = np.concatenate([e["ping_y"] for e in per_dive])
-        pt = np.concatenate([e["ping_thickness"] for e in per_dive])
-        out["samples"] = validate_samples(samples, px, py, pt, config.sample_radius_m)
+    out.update(_from_the_data(out, per_dive, samples, config, confusion))
     has_mass = any(np.isfinite(e["mass_series"]).any() for e in per_dive)
     out["simulated_sampling"] = simulated_sampling([e["mass_series"] for e in per_dive],
                                                    repeats=config.simulated_sampling_repeats) if has_mass else []
     return out
+
+
+def _from_the_data(out: dict[str, Any], per_dive: list[dict[str, Any]], samples: xr.Dataset | None, config: Config,
+                   confusion: dict[str, Any] | None) -> dict[str, Any]:
+    transects = [Transect(e["ping_x"], e["ping_y"], e["mass_series"], e["ping_thickness"], e.get("ping_sigma"))
+                 for e in per_dive]
+    arrays = None
+    if samples is not None and samples.sizes["sample"]:
+        arrays = {"sample_id": [str(v) for v in samples.sample_id.values], "x": samples.x.values,
+                  "y": samples.y.values, "thickness_mm": samples.thickness_mm.values}
+    extra = defensible_estimates(out, transects, confusion["confusion"] if confusion else None, arrays, config)
+    if confusion:
+        extra["cover_corrected"].update({k: v for k, v in confusion.items() if k != "confusion"})
+    return extra
 
 
 def simulated_sampling(mass_series_per_dive: list[np.ndarray], ks=(5, 10, 20, 50, 100, 200, 500), *,

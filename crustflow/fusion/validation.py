@@ -28,6 +28,10 @@ import numpy as np
 from ..errors import CrustflowError
 
 VERDICTS = ("agrees", "disagrees", "too few pings", "too far")
+EMPTY_ROW: dict[str, Any] = {"nearest_ping_m": None, "n": 0, "cells": 0, "median_mm": None, "estimate_mm": None,
+                             "se_mm": None, "n_eff": None, "difference_mm": None, "z": None, "min_mm": None,
+                             "mean_mm": None, "max_mm": None, "nearest_m": None, "nearest_mm": None,
+                             "inside_range": False}
 
 
 def _cell_means(x, y, t, sigma, cell_m: float) -> tuple[np.ndarray, ...]:
@@ -64,10 +68,7 @@ def validate_sample(sx: float, sy: float, st: float, ping_x, ping_y, ping_thickn
     t, sig = np.asarray(ping_thickness_mm, float), np.asarray(ping_sigma_mm, float)
     located = np.isfinite(px) & np.isfinite(py)
     d_all = np.hypot(px[located] - sx, py[located] - sy)
-    row: dict[str, Any] = {"nearest_ping_m": float(d_all.min()) if len(d_all) else None, "n": 0, "cells": 0,
-                           "median_mm": None, "estimate_mm": None, "se_mm": None, "difference_mm": None, "z": None,
-                           "min_mm": None, "mean_mm": None, "max_mm": None, "nearest_m": None, "nearest_mm": None,
-                           "inside_range": False}
+    row = {**EMPTY_ROW, "nearest_ping_m": float(d_all.min()) if len(d_all) else None}
     if not len(d_all) or d_all.min() > radius_m:
         return {**row, "verdict": "too far"}
     measured = located & np.isfinite(t)
@@ -105,7 +106,7 @@ def validate_samples(sample_id, sample_x, sample_y, sample_thickness_mm, ping_x,
     for sid, sx, sy, st in zip(sample_id, sample_x, sample_y, sample_thickness_mm):
         base = {"sample_id": str(sid), "x": float(sx), "y": float(sy), "thickness_mm": float(st)}
         if not (np.isfinite(sx) and np.isfinite(sy) and np.isfinite(st)):
-            rows.append({**base, "verdict": "too far", "reason": "sample without position or thickness"})
+            rows.append({**base, **EMPTY_ROW, "verdict": "too far", "reason": "sample without position or thickness"})
             continue
         rows.append({**base, **validate_sample(float(sx), float(sy), float(st), ping_x, ping_y, ping_thickness_mm,
                                                ping_sigma_mm, radius_m=radius_m, sample_sd_mm=sample_sd_mm,

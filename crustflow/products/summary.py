@@ -6,10 +6,12 @@ import json
 from pathlib import Path
 from typing import Any, Callable
 
+from ..errors import CrustflowError
 from ..fusion.estimates import cruise_estimate, transect_estimate
 from ..pipeline import run_waves
 from ..stages.fusion import dive_results
-from ..store import CruiseStore, StoreLock, atomic_write_text, processed_dives
+from ..stages.training import load_model
+from ..store import CruiseStore, StoreLock, atomic_write_text, processed_dives, read_record
 
 
 def cruise_summary(store: CruiseStore, dives: list[str] | None = None) -> dict[str, Any]:
@@ -20,7 +22,30 @@ def cruise_summary(store: CruiseStore, dives: list[str] | None = None) -> dict[s
         cells, windows = dive_results(store, dive)
         per_dive.append(transect_estimate(dive, cells, windows, store.track_length_m(dive), config))
     samples = store.samples()
-    return cruise_estimate(per_dive, None if samples is None else samples.load(), config)
+    return cruise_estimate(per_dive, None if samples is None else samples.load(), config,
+                           confusion=model_confusion(store, dives or store.dives()))
+
+
+def model_confusion(store: CruiseStore, dives: list[str]) -> dict[str, Any] | None:
+    """The held-out confusion matrix of the model that classified the dives (its CV dive's, else its test
+    split's), with where it comes from; None when the sections used several models or the model is gone."""
+    used = {(read_record(store, d, "visual", k) or {}).get("model") or ""
+            for d in dives for k in range(store.sections(d).sizes["section"])} - {""}
+    if len(used) != 1:
+        return None
+    model_id = used.pop()
+    try:
+        meta = load_model(store, model_id.split("@")[0]).metadata
+    except CrustflowError:
+        return None
+    scores = meta.get("scores") or {}
+    which = "cv" if (scores.get("cv") or {}).get("confusion") and not meta.get("cv_is_test_split") else "test"
+    confusion = (scores.get(which) or {}).get("confusion")
+    if not confusion:
+        return None
+    return {"confusion": confusion, "model": model_id,
+            "validated_on": meta.get("cv_dive") if which == "cv" else f"test split of {meta.get('training_dive')}",
+            "selection": (meta.get("selection") or {}).get("note")}
 
 
 def write_summary(facts: dict[str, Any], path: Path) -> Path:

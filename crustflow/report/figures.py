@@ -70,6 +70,8 @@ def overview_map(maps: dict[str, xr.Dataset], name: str, samples: xr.Dataset | N
     if samples is not None and samples.sizes["sample"]:
         ax.scatter(samples.x.values, samples.y.values, marker="^", s=60, facecolor="white", edgecolor="black",
                    linewidths=1.0, label="physical samples", zorder=5)
+        for sid, sx, sy in zip(samples.sample_id.values, samples.x.values, samples.y.values):
+            ax.annotate(str(sid), (sx, sy), xytext=(5, -3), textcoords="offset points", fontsize=7, zorder=6)
         ax.legend(loc="upper right", fontsize=8)
     fig.colorbar(art, ax=ax, label=label, shrink=0.8)
     ax.set_xlabel(f"easting (m, {crs})")
@@ -115,7 +117,7 @@ def sample_profiles(rows: list[dict], ping_x: np.ndarray, ping_y: np.ndarray, th
                     radius_m: float, path: Path) -> Path | None:
     """For each sample with measurements nearby: their thickness against distance, the sample's as a line
     (thesis Figs. 4-12 to 4-16)."""
-    near = [r for r in rows if r["n"]]
+    near = [r for r in rows if r.get("n")]
     if not near:
         return None
     plt = pyplot()
@@ -129,10 +131,14 @@ def sample_profiles(rows: list[dict], ping_x: np.ndarray, ping_y: np.ndarray, th
         ax.plot(d[inside], thickness_mm[ok][inside], ".", markersize=2, color="tab:blue", label="measured (pings)")
         ax.axhspan(r["min_mm"], r["max_mm"], color="tab:blue", alpha=0.08)
         ax.axhline(r["thickness_mm"], color="tab:red", linewidth=1.5, label=f"sample {r['thickness_mm']:.1f} mm")
+        if r.get("estimate_mm") is not None:
+            ax.axhspan(r["estimate_mm"] - 2 * r["se_mm"], r["estimate_mm"] + 2 * r["se_mm"], color="tab:orange", alpha=0.2,
+                       label=f"estimate {r['estimate_mm']:.1f} ± 2 se")
         ax.set_xlim(0, radius_m)
         ax.set_xlabel("distance from the sample (m)")
         ax.set_ylabel("thickness (mm)")
-        ax.set_title(f"{r['sample_id']}: {'inside' if r['inside_range'] else 'outside'} the measured range", fontsize=9)
+        z = f", z = {r['z']:+.1f}" if r.get("z") is not None else ""
+        ax.set_title(f"{r['sample_id']}: {r.get('verdict', '')}{z}", fontsize=9)
         ax.legend(fontsize=7, loc="upper right")
     for ax in axes.ravel()[len(near):]:
         ax.set_visible(False)
@@ -202,8 +208,13 @@ def section_panel(points: xr.Dataset | None, cells: xr.Dataset, windows: xr.Data
     ax_cls.set_title("classification (SVM)")
     thickness = cells.thickness_mm.values
     crust = codes == 0
-    art = cell_image(ax_thk, np.where(crust, thickness, np.nan), cmap="magma_r")
-    fig.colorbar(art, cax=ax_thk.inset_axes([1.01, 0.0, 0.012, 1.0]), label="thickness (mm)")
+    shown = np.where(crust, thickness, np.nan)
+    if np.isfinite(shown).any():
+        art = cell_image(ax_thk, shown, cmap="magma_r")
+        fig.colorbar(art, cax=ax_thk.inset_axes([1.01, 0.0, 0.012, 1.0]), label="thickness (mm)")
+    else:                                         # an empty map with a -0.1..0.1 colour bar says nothing
+        ax_thk.text(0.5, 0.5, "no crust in this section" if not crust.any() else "no crust thickness measured nearby",
+                    ha="center", va="center", transform=ax_thk.transAxes)
     ax_thk.set_title("crust thickness, extrapolated into crust cells")
     for ax in (ax_top, ax_cls, ax_thk):
         ax.set_xlim(u0, u1)

@@ -173,14 +173,17 @@ def test_summary_after_process(store, trained):
     assert lin["mass_kg_m2"]["value"] == pytest.approx(1920 * cruise["thickness_mm_mean"] / 1000 * cruise["cover_pct_mean"] / 100)
     assert lin["total_t"]["relative_pct"] == pytest.approx(27.17) and facts["budget_rss"]["total_t"]["relative_pct"] < 27.17
     assert facts["samples_estimate"]["n"] >= 7 and facts["samples_estimate"]["samples_needed"] == 269
-    for key in ("area_m2", "cover_pct", "thickness_mm", "mass_kg_m2"):
+    for key in ("area_m2", "cover_pct", "thickness_mm"):
         assert set(facts[key]) == {"mean", "sd", "uncertainty"}
+    assert set(facts["mass_kg_m2"]) == {"mean", "sd", "uncertainty", "uncertainty_rss"}
     assert facts["mass_t"]["value"] == pytest.approx(cruise["total_t"])
     assert facts["cells"]["total"] == sum(facts["cells"][k] for k in ("crust", "nodules", "sediment", "invalid"))
     assert facts["pings"]["with_thickness"] <= facts["pings"]["on_crust"] <= facts["pings"]["total"]
     validation = facts["samples"]
-    assert len(validation) == facts["samples_estimate"]["n"] and all(v["nearest_m"] is not None for v in validation)
-    near = [v for v in validation if v["n"]]
-    assert near and all(v["min_mm"] <= v["mean_mm"] <= v["max_mm"] for v in near)
+    assert len(validation) == facts["samples_estimate"]["n"] and all(v["verdict"] for v in validation)
+    assert all(v["nearest_ping_m"] > facts["config"]["sample_radius_m"] for v in validation if v["verdict"] == "too far")
+    judged = [v for v in validation if v["verdict"] in ("agrees", "disagrees")]
+    assert all(v["min_mm"] <= v["median_mm"] <= v["max_mm"] and v["se_mm"] > 0 for v in judged)
+    assert sum(facts["sample_bias"]["verdicts"].values()) == len(validation)
     table = CliRunner().invoke(app, ["summary", "--store", str(store.path)])
     assert table.exit_code == 0 and "Table 4.3" in table.output

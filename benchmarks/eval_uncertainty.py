@@ -1,0 +1,164 @@
+"""Uncertainty from the data against the simulator's truth, over many small simulated cruises (issue #16).
+
+    python -m benchmarks.eval_uncertainty --seeds 20 --minutes 2 --out /tmp/eval_uncertainty
+
+One classifier (ζ9, poly-2, trained on the labels of dive D02 of a cruise of
+its own seed, 4, 4-minute dives; its held-out confusion matrix from that cruise's D01) is
+used on every cruise, as a model trained on one cruise is used on the next.
+Each seed is a cruise of two crossing dives of ``--minutes`` minutes, points
+decimated 8x; it is simulated, ingested, processed and summarised, and
+compared with the truth of its surveyed cells:
+
+* bootstrap coverage: how often the true tonnes lie inside the 90 % interval
+  (raw total, and the cover-corrected total with its own interval);
+* the cover correction: bias of the cover and the total against truth, before
+  and after;
+* sample validation: each verdict against whether the estimate near the sample
+  is really within 10 mm of the sample's true thickness.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+
+MODEL_SEED = 4             # its two 4-minute dives hold labels of all three classes
+
+
+def train_model(root: Path) -> Path:
+    """A ζ9 poly-2 SVM on D02's labels, with the scores of D01's labelled cells as its CV (the held-out
+    confusion matrix); saved outside any store."""
+    from crustflow.io.ingest import ingest
+    from crustflow.io.store import CruiseStore
+    from crustflow.simulate import simulate_cruise
+    from crustflow.visual.classifier import fit_svm, scores
+    from crustflow.visual.features import ZETA9, feature_matrix
+    from crustflow.visual.training import labelled_cells
+
+    cruise = simulate_cruise(root / "model-in", "BM", dives=2, minutes=4, seed=MODEL_SEED, decimate=8, labels=True)
+    ingest(cruise, root / "BM.zarr")
+    store = CruiseStore(root / "BM.zarr")
+
+    def labelled(dive):
+        cells, labels = labelled_cells(store, dive)
+        x = feature_matrix(cells, ZETA9)
+        ok = cells.valid.values & (labels >= 0) & np.isfinite(x).all(1)
+        return x[ok], labels[ok]
+
+    x, y = labelled("BM-D02")
+    pick = np.random.default_rng(0).choice(len(y), min(3000, len(y)), replace=False)
+    model = fit_svm(x[pick], y[pick], ZETA9, kernel="poly", C=2.0, metadata={"name": "bench"})
+    x_cv, y_cv = labelled("BM-D01")
+    model.metadata.update({"training_dive": "BM-D02", "cv_dive": "BM-D01", "cv_is_test_split": False,
+                           "scores": {"cv": scores(y_cv, model.predict(x_cv))}})
+    return model.save(root / "bench-model")
+
+
+def truth_of(store, truth_dir: Path, config) -> dict:
+    """True cover and tonnes of the surveyed (valid) cells, and the samples' true thicknesses."""
+    from crustflow.simulate.truth import read_truth_table
+    from crustflow.visual.training import open_section_cells
+
+    surveyed = set()
+    for dive in store.dives():
+        for k in range(store.sections(dive).sizes["section"]):
+            cells = open_section_cells(store, dive, k)[["class_code"]].load()
+            ok = cells.class_code.values >= 0
+            surveyed |= set(zip(cells.ix.values[ok].tolist(), cells.iy.values[ok].tolist()))
+    table = {}
+    for dive in store.dives():
+        t = read_truth_table(truth_dir, dive, "cells")
+        table.update(zip(zip(t["ix"].tolist(), t["iy"].tolist()), zip(t["class"].tolist(), t["thickness_mm"].tolist())))
+    rows = np.array([table[c] for c in surveyed if c in table])
+    crust = rows[:, 0] == 0
+    samples = json.loads((truth_dir / "samples_truth.json").read_text())
+    return {"cover_pct": 100 * crust.mean(),
+            "mass_t": float(config.density_kg_m3 * np.nansum(rows[crust, 1]) / 1000 * config.cell_size_m ** 2 / 1000),
+            "samples": dict(zip(samples["sample_id"], samples["thickness_mm_true"]))}
+
+
+def run_seed(seed: int, root: Path, model: Path, minutes: float) -> dict:
+    from crustflow.fusion.estimates import cruise_summary
+    from crustflow.io.ingest import ingest
+    from crustflow.io.store import CruiseStore
+    from crustflow.pipeline import process_store
+    from crustflow.simulate import simulate_cruise
+
+    name = f"U{seed:02d}"
+    cruise = simulate_cruise(root / name, name, dives=2, minutes=minutes, seed=seed, decimate=8)
+    ingest(cruise, root / f"{name}.zarr")
+    store = CruiseStore(root / f"{name}.zarr")
+    shutil.copytree(model, store.path / "models" / "bench")
+    process_store(store, model="bench")
+    facts = cruise_summary(store)
+    truth = truth_of(store, root / name / f"{name}-truth", store.config())
+    shutil.rmtree(root / name)
+    shutil.rmtree(store.path)
+    return {"seed": seed, "facts": facts, "truth": truth}
+
+
+def score(runs: list[dict]) -> dict:
+    """Coverage, bias before/after and the sample verdicts against truth over the runs."""
+    inside, inside_corr, inside_lin, inside_rss = [], [], [], []
+    bias = {"cover_raw": [], "cover_corrected": [], "total_raw": [], "total_corrected": []}
+    verdicts = {"agrees": [0, 0], "disagrees": [0, 0], "too few pings": 0, "too far": 0}
+    for r in runs:
+        f, t = r["facts"], r["truth"]
+        lo, hi = f["bootstrap"]["interval_t"]
+        inside.append(lo <= t["mass_t"] <= hi)
+        m = f["mass_t"]
+        inside_lin.append(abs(m["value"] - t["mass_t"]) <= m["uncertainty"])
+        inside_rss.append(abs(m["value"] - t["mass_t"]) <= m["uncertainty_rss"])
+        bias["cover_raw"].append(f["cover_pct"]["mean"] - t["cover_pct"])
+        bias["total_raw"].append(100 * (m["value"] / t["mass_t"] - 1))
+        if "total_corrected" in f:
+            c = f["total_corrected"]
+            inside_corr.append(c["interval_t"][0] <= t["mass_t"] <= c["interval_t"][1])
+            bias["cover_corrected"].append(f["cover_corrected"]["corrected_pct"] - t["cover_pct"])
+            bias["total_corrected"].append(100 * (c["total_t"] / t["mass_t"] - 1))
+        for v in f.get("samples", []):
+            if v["verdict"] in ("agrees", "disagrees"):
+                right = abs(v["estimate_mm"] - t["samples"][v["sample_id"]]) <= 10.0
+                verdicts[v["verdict"]][0 if right else 1] += 1
+            else:
+                verdicts[v["verdict"]] += 1
+    mean = lambda v: float(np.mean(v)) if v else float("nan")  # noqa: E731
+    return {"runs": len(runs), "coverage_bootstrap": mean(inside), "coverage_corrected": mean(inside_corr),
+            "coverage_linear_1sigma": mean(inside_lin), "coverage_rss_1sigma": mean(inside_rss),
+            "bias": {k: {"mean": mean(v), "sd": float(np.std(v, ddof=1)) if len(v) > 1 else float("nan")}
+                     for k, v in bias.items()},
+            "verdicts": verdicts}
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--minutes", type=float, default=2.0)
+    parser.add_argument("--out", type=Path, default=Path("/tmp/eval_uncertainty"))
+    args = parser.parse_args(argv)
+    if args.out.exists():
+        shutil.rmtree(args.out)
+    args.out.mkdir(parents=True)
+    start = time.perf_counter()
+    model = train_model(args.out)
+    runs = []
+    for seed in range(1, args.seeds + 1):
+        runs.append(run_seed(seed, args.out, model, args.minutes))
+        print(f"seed {seed}: {time.perf_counter() - start:.0f} s", flush=True)
+    result = score(runs)
+    result["seconds"] = time.perf_counter() - start
+    (args.out / "result.json").write_text(json.dumps({"score": result, "runs": [
+        {"seed": r["seed"], "truth": {k: v for k, v in r["truth"].items() if k != "samples"},
+         "total_t": r["facts"]["mass_t"], "bootstrap": r["facts"]["bootstrap"],
+         "cover": r["facts"]["cover_corrected"], "total_corrected": r["facts"].get("total_corrected")}
+        for r in runs]}, indent=1, default=float))
+    print(json.dumps(result, indent=1, default=float))
+    return result
+
+
+if __name__ == "__main__":
+    main()
