@@ -38,3 +38,21 @@ def test_without_a_confusion_matrix_nothing_is_corrected():
     rng = np.random.default_rng(1)
     out = cruise_intervals(_transects(rng), 100.0, 60.0, None, Config(bootstrap_resamples=200))
     assert out["cover_corrected"]["correctable"] is False and "total_corrected" not in out
+
+
+def test_a_cruise_without_a_valid_window_still_gets_its_blocks():
+    from crustflow.fusion.defensible import defensible_estimates
+    from crustflow.fusion.uncertainty import error_budget
+
+    x = np.arange(100) * 0.02
+    t = [Transect(x, np.zeros(100), np.full(100, np.nan), np.full(100, np.nan))]
+    nan = float("nan")
+    summary = {"budget_linear": error_budget(1.0, 0.0, 0.0), "budget_rss": error_budget(1.0, 0.0, 0.0, combine="rss"),
+               "area_m2": {"mean": 1.0}, "cover_pct": {"mean": nan, "sd": nan}, "thickness_mm": {"mean": nan, "sd": None},
+               "mass_kg_m2": {"mean": nan, "sd": nan, "uncertainty": nan}, "mass_t": {"value": nan, "uncertainty": nan},
+               "transects": [{"total_t": nan}]}
+    samples = {"sample_id": ["S1"], "x": np.array([0.5]), "y": np.array([0.1]), "thickness_mm": np.array([60.0])}
+    out = defensible_estimates(summary, t, [[9, 1, 0], [1, 9, 0], [0, 0, 0]], samples, Config(bootstrap_resamples=200))
+    assert "note" in out["bootstrap"] and out["mass_t"]["interval_90_bootstrap"] is None
+    assert out["samples"][0]["verdict"] == "too few pings" and out["sample_bias"]["n"] == 0
+    assert out["cover_corrected"]["correctable"] is False
