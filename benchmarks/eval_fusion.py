@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 
 import numpy as np
 
@@ -47,7 +48,23 @@ def main(argv=None) -> dict:
         print(f"{key:>12}: estimated {value:.2f} ± {e['uncertainty']:.2f}, true {true[key]:.2f} "
               f"({'inside' if inside else 'OUTSIDE'} the uncertainty)")
     print(f"{len(rows)} surveyed cells with truth of {len(surveyed)}")
-    return {"true": true, "estimated": est}
+    from pathlib import Path
+
+    from .eval_uncertainty import score
+
+    samples = json.loads((Path(args.truth) / "samples_truth.json").read_text())
+    truth = {**true, "samples": dict(zip(samples["sample_id"], samples["thickness_mm_true"]))}
+    data = score([{"facts": facts, "truth": truth}])            # #16: intervals and verdicts against truth
+    boot, cover = facts["bootstrap"], facts["cover_corrected"]
+    print(f"90 % bootstrap interval {boot['interval_t'][0]:.2f}-{boot['interval_t'][1]:.2f} t "
+          f"({boot['blocks']} blocks of {boot['block_m']:.1f} m): {'holds' if data['coverage_bootstrap'] else 'MISSES'} "
+          f"the true {true['mass_t']:.2f} t")
+    if cover.get("correctable"):
+        print(f"cover corrected for the classifier {cover['corrected_pct']:.1f} % (raw {cover['raw_pct']:.1f} %, true "
+              f"{true['cover_pct']:.1f} %); total {facts['total_corrected']['total_t']:.2f} t")
+    print(f"sample verdicts [right, wrong] (right: estimate within 10 mm of the sample's true thickness): "
+          f"{data['verdicts']}")
+    return {"true": true, "estimated": est, "uncertainty": data}
 
 
 if __name__ == "__main__":

@@ -14,7 +14,8 @@ compared with the truth of its surveyed cells:
 * the cover correction: bias of the cover and the total against truth, before
   and after;
 * sample validation: each verdict against whether the estimate near the sample
-  is really within 10 mm of the sample's true thickness.
+  is really within 10 mm of the sample's true thickness, at the default 1 m radius
+  and at the thesis's 10 m (with the thesis's range check beside it).
 """
 from __future__ import annotations
 
@@ -81,6 +82,21 @@ def truth_of(store, truth_dir: Path, config) -> dict:
             "samples": dict(zip(samples["sample_id"], samples["thickness_mm_true"]))}
 
 
+def thesis_radius_rows(store) -> list[dict]:
+    """The same validation with the thesis's 10 m radius, for comparison."""
+    from crustflow.fusion.defensible import validation_rows
+    from crustflow.fusion.estimates import dive_estimate
+    from crustflow.fusion.intervals import Transect
+
+    config = store.config().model_copy(update={"sample_radius_m": 10.0})
+    samples = store.samples().load()
+    arrays = {"sample_id": [str(v) for v in samples.sample_id.values], "x": samples.x.values, "y": samples.y.values,
+              "thickness_mm": samples.thickness_mm.values}
+    per_dive = [dive_estimate(store, d, config) for d in store.dives()]
+    transects = [Transect(e["ping_x"], e["ping_y"], e["mass_series"], e["ping_thickness"]) for e in per_dive]
+    return validation_rows(arrays, transects, config)[0]
+
+
 def run_seed(seed: int, root: Path, model: Path, minutes: float) -> dict:
     from crustflow.fusion.estimates import cruise_summary
     from crustflow.io.ingest import ingest
@@ -96,6 +112,7 @@ def run_seed(seed: int, root: Path, model: Path, minutes: float) -> dict:
     process_store(store, model="bench")
     facts = cruise_summary(store)
     truth = truth_of(store, root / name / f"{name}-truth", store.config())
+    facts["samples_thesis_radius"] = thesis_radius_rows(store)
     shutil.rmtree(root / name)
     shutil.rmtree(store.path)
     return {"seed": seed, "facts": facts, "truth": truth}
@@ -106,6 +123,7 @@ def score(runs: list[dict]) -> dict:
     inside, inside_corr, inside_lin, inside_rss = [], [], [], []
     bias = {"cover_raw": [], "cover_corrected": [], "total_raw": [], "total_corrected": []}
     verdicts = {"agrees": [0, 0], "disagrees": [0, 0], "too few pings": 0, "too far": 0}
+    thesis = {"agrees": [0, 0], "disagrees": [0, 0], "too few pings": 0, "too far": 0, "inside_range": [0, 0]}
     for r in runs:
         f, t = r["facts"], r["truth"]
         lo, hi = f["bootstrap"]["interval_t"]
@@ -120,18 +138,21 @@ def score(runs: list[dict]) -> dict:
             inside_corr.append(c["interval_t"][0] <= t["mass_t"] <= c["interval_t"][1])
             bias["cover_corrected"].append(f["cover_corrected"]["corrected_pct"] - t["cover_pct"])
             bias["total_corrected"].append(100 * (c["total_t"] / t["mass_t"] - 1))
-        for v in f.get("samples", []):
-            if v["verdict"] in ("agrees", "disagrees"):
-                right = abs(v["estimate_mm"] - t["samples"][v["sample_id"]]) <= 10.0
-                verdicts[v["verdict"]][0 if right else 1] += 1
-            else:
-                verdicts[v["verdict"]] += 1
+        for rows, counts in ((f.get("samples", []), verdicts), (f.get("samples_thesis_radius", []), thesis)):
+            for v in rows:
+                if v["verdict"] in ("agrees", "disagrees"):
+                    right = abs(v["estimate_mm"] - t["samples"][v["sample_id"]]) <= 10.0
+                    counts[v["verdict"]][0 if right else 1] += 1
+                    if "inside_range" in counts:
+                        counts["inside_range"][0 if v["inside_range"] else 1] += 1
+                else:
+                    counts[v["verdict"]] += 1
     mean = lambda v: float(np.mean(v)) if v else float("nan")  # noqa: E731
     return {"runs": len(runs), "coverage_bootstrap": mean(inside), "coverage_corrected": mean(inside_corr),
             "coverage_linear_1sigma": mean(inside_lin), "coverage_rss_1sigma": mean(inside_rss),
             "bias": {k: {"mean": mean(v), "sd": float(np.std(v, ddof=1)) if len(v) > 1 else float("nan")}
                      for k, v in bias.items()},
-            "verdicts": verdicts}
+            "verdicts": verdicts, "verdicts_10m": thesis}
 
 
 def main(argv=None) -> dict:

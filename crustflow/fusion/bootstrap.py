@@ -25,15 +25,21 @@ import numpy as np
 from ..errors import CrustflowError
 
 
-def along_track_m(x, y) -> np.ndarray:
+def along_track_m(x, y, *, smooth: int = 1) -> np.ndarray:
     """Cumulative along-track distance (m) of positions in ping order; a position without x/y keeps the
-    distance of the previous one."""
+    distance of the previous one. ``smooth`` > 1 first takes the running mean of that many positions: the
+    gimbal sweeps the footprints across the track, and their zigzag is 2-3 times longer than the track."""
+    from scipy.ndimage import uniform_filter1d
+
     x, y = np.asarray(x, float), np.asarray(y, float)
     ok = np.isfinite(x) & np.isfinite(y)
     step = np.zeros(len(x))
     idx = np.flatnonzero(ok)
     if len(idx) > 1:
-        step[idx[1:]] = np.hypot(np.diff(x[idx]), np.diff(y[idx]))
+        px, py = x[idx], y[idx]
+        if smooth > 1:
+            px, py = uniform_filter1d(px, smooth, mode="nearest"), uniform_filter1d(py, smooth, mode="nearest")
+        step[idx[1:]] = np.hypot(np.diff(px), np.diff(py))
     return np.cumsum(step)
 
 

@@ -37,9 +37,10 @@ class Transect:
     mass_kg_m2: np.ndarray
     thickness_mm: np.ndarray                      # NaN where a ping has none
     picking_sigma_mm: np.ndarray | None = None    # per ping, from the acoustic stage; None: config.picking_error_mm
+    smooth_pings: int = 200                        # footprints averaged over 10 s at 20 Hz: the vehicle's track
 
     def along_track(self) -> np.ndarray:
-        return along_track_m(self.x, self.y)
+        return along_track_m(self.x, self.y, smooth=self.smooth_pings)
 
 
 def _public(cover: dict[str, Any]) -> dict[str, Any]:

@@ -21,6 +21,9 @@ def test_along_track_distance_and_blocks():
     s = along_track_m([0, 3, np.nan, 3, 6], [0, 4, np.nan, 8, 8])
     np.testing.assert_allclose(s, [0, 5, 5, 9, 12])
     np.testing.assert_array_equal(block_index(s, 5.0), [0, 1, 1, 1, 2])
+    t = np.arange(2000) * 0.005                                  # a zigzag of +-0.25 m across a straight track
+    zig = along_track_m(t, 0.25 * np.sin(2 * np.pi * t / 0.7), smooth=281)
+    assert zig[-1] == pytest.approx(t[-1], rel=0.05) and along_track_m(t, 0.25 * np.sin(2 * np.pi * t / 0.7))[-1] > 1.5 * t[-1]
     np.testing.assert_allclose(thin_series([0, 0.05, 0.1, 0.35], [1, 3, np.nan, 7], 0.1), [2, np.nan, np.nan, 7])
 
 
