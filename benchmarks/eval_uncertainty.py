@@ -33,12 +33,12 @@ MODEL_SEED = 4             # its two 4-minute dives hold labels of all three cla
 def train_model(root: Path) -> Path:
     """A ζ9 poly-2 SVM on D02's labels, with the scores of D01's labelled cells as its CV (the held-out
     confusion matrix); saved outside any store."""
-    from crustflow.io.ingest import ingest
-    from crustflow.io.store import CruiseStore
+    from crustflow.stages.ingest import ingest
+    from crustflow.store import CruiseStore
     from crustflow.simulate import simulate_cruise
     from crustflow.visual.classifier import fit_svm, scores
     from crustflow.visual.features import ZETA9, feature_matrix
-    from crustflow.visual.training import labelled_cells
+    from crustflow.stages.visual import labelled_cells
 
     cruise = simulate_cruise(root / "model-in", "BM", dives=2, minutes=4, seed=MODEL_SEED, decimate=8, labels=True)
     ingest(cruise, root / "BM.zarr")
@@ -62,7 +62,7 @@ def train_model(root: Path) -> Path:
 def truth_of(store, truth_dir: Path, config) -> dict:
     """True cover and tonnes of the surveyed (valid) cells, and the samples' true thicknesses."""
     from crustflow.simulate.truth import read_truth_table
-    from crustflow.visual.training import open_section_cells
+    from crustflow.stages.visual import open_section_cells
 
     surveyed = set()
     for dive in store.dives():
@@ -85,23 +85,23 @@ def truth_of(store, truth_dir: Path, config) -> dict:
 def thesis_radius_rows(store) -> list[dict]:
     """The same validation with the thesis's 10 m radius, for comparison."""
     from crustflow.fusion.defensible import validation_rows
-    from crustflow.fusion.estimates import dive_estimate
+    from crustflow.fusion.estimates import transect_estimate
     from crustflow.fusion.intervals import Transect
+    from crustflow.stages.fusion import dive_results
 
     config = store.config().model_copy(update={"sample_radius_m": 10.0})
     samples = store.samples().load()
     arrays = {"sample_id": [str(v) for v in samples.sample_id.values], "x": samples.x.values, "y": samples.y.values,
               "thickness_mm": samples.thickness_mm.values}
-    per_dive = [dive_estimate(store, d, config) for d in store.dives()]
+    per_dive = [transect_estimate(d, *dive_results(store, d), store.track_length_m(d), config) for d in store.dives()]
     transects = [Transect(e["ping_x"], e["ping_y"], e["mass_series"], e["ping_thickness"]) for e in per_dive]
     return validation_rows(arrays, transects, config)[0]
 
 
 def run_seed(seed: int, root: Path, model: Path, minutes: float) -> dict:
-    from crustflow.fusion.estimates import cruise_summary
-    from crustflow.io.ingest import ingest
-    from crustflow.io.store import CruiseStore
-    from crustflow.pipeline import process_store
+    from crustflow.products.summary import cruise_summary, process_cruise
+    from crustflow.stages.ingest import ingest
+    from crustflow.store import CruiseStore
     from crustflow.simulate import simulate_cruise
 
     name = f"U{seed:02d}"
@@ -109,7 +109,7 @@ def run_seed(seed: int, root: Path, model: Path, minutes: float) -> dict:
     ingest(cruise, root / f"{name}.zarr")
     store = CruiseStore(root / f"{name}.zarr")
     shutil.copytree(model, store.path / "models" / "bench")
-    process_store(store, model="bench")
+    process_cruise(store, model="bench")
     facts = cruise_summary(store)
     truth = truth_of(store, root / name / f"{name}-truth", store.config())
     facts["samples_thesis_radius"] = thesis_radius_rows(store)

@@ -30,7 +30,7 @@ def model_confusion(store: CruiseStore, dives: list[str]) -> dict[str, Any] | No
     """The held-out confusion matrix of the model that classified the dives (its CV dive's, else its test
     split's), with where it comes from; None when the sections used several models or the model is gone."""
     used = {(read_record(store, d, "visual", k) or {}).get("model") or ""
-            for d in dives for k in range(store.sections(d).sizes["section"])} - {""}
+            for d in dives for k in range(store.n_sections(d))} - {""}
     if len(used) != 1:
         return None
     model_id = used.pop()
