@@ -1,6 +1,6 @@
 """Uncertainty from the data against the simulator's truth, over many small simulated cruises (issue #16).
 
-    python -m benchmarks.eval_uncertainty --seeds 20 --minutes 2 --out /tmp/eval_uncertainty
+    python -m benchmarks.eval_uncertainty --seeds 20 --minutes 3 --out /tmp/eval_uncertainty
 
 One classifier (ζ9, poly-2, trained on the labels of dive D02 of a cruise of
 its own seed, 4, 4-minute dives; its held-out confusion matrix from that cruise's D01) is
@@ -155,10 +155,22 @@ def score(runs: list[dict]) -> dict:
             "verdicts": verdicts, "verdicts_10m": thesis}
 
 
+def write_result(runs: list[dict], out: Path, seconds: float) -> dict:
+    """Score the runs so far and write ``out/result.json`` (after every seed: an interrupted run keeps them)."""
+    result = {**score(runs), "seconds": seconds}
+    (out / "result.json").write_text(json.dumps({"score": result, "runs": [
+        {"seed": r["seed"], "truth": {k: v for k, v in r["truth"].items() if k != "samples"},
+         "total_t": r["facts"]["mass_t"], "bootstrap": r["facts"]["bootstrap"],
+         "cover": r["facts"]["cover_corrected"], "total_corrected": r["facts"].get("total_corrected"),
+         "samples": r["facts"].get("samples"), "samples_10m": r["facts"].get("samples_thesis_radius"),
+         "samples_truth": r["truth"]["samples"]} for r in runs]}, indent=1, default=float))
+    return result
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, default=20)
-    parser.add_argument("--minutes", type=float, default=2.0)
+    parser.add_argument("--minutes", type=float, default=3.0)
     parser.add_argument("--out", type=Path, default=Path("/tmp/eval_uncertainty"))
     args = parser.parse_args(argv)
     if args.out.exists():
@@ -169,14 +181,8 @@ def main(argv=None) -> dict:
     runs = []
     for seed in range(1, args.seeds + 1):
         runs.append(run_seed(seed, args.out, model, args.minutes))
-        print(f"seed {seed}: {time.perf_counter() - start:.0f} s", flush=True)
-    result = score(runs)
-    result["seconds"] = time.perf_counter() - start
-    (args.out / "result.json").write_text(json.dumps({"score": result, "runs": [
-        {"seed": r["seed"], "truth": {k: v for k, v in r["truth"].items() if k != "samples"},
-         "total_t": r["facts"]["mass_t"], "bootstrap": r["facts"]["bootstrap"],
-         "cover": r["facts"]["cover_corrected"], "total_corrected": r["facts"].get("total_corrected")}
-        for r in runs]}, indent=1, default=float))
+        result = write_result(runs, args.out, time.perf_counter() - start)
+        print(f"seed {seed}: {result['seconds']:.0f} s", flush=True)
     print(json.dumps(result, indent=1, default=float))
     return result
 
