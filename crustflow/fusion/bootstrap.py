@@ -140,8 +140,13 @@ def block_bootstrap_total(series_s_m: Sequence[np.ndarray], series_mass_kg_m2: S
     blocks = [(s, c) for s, c in blocks if len(s)]
     if not blocks:
         raise CrustflowError("block_bootstrap_total: no window with a mass per unit area")
+    # stratified, each transect keeping its number of blocks; a transect of one block has nothing to resample,
+    # so then the blocks of all transects are pooled (between-transect spread counts, the interval widens)
+    stratified = all(len(sums) >= 2 for sums, _ in blocks)
+    if not stratified:
+        blocks = [(np.concatenate([b[0] for b in blocks]), np.concatenate([b[1] for b in blocks]))]
     total_sum, total_count = np.zeros(resamples), np.zeros(resamples)
-    for sums, counts in blocks:                          # stratified: each transect keeps its number of blocks
+    for sums, counts in blocks:
         pick = rng.integers(0, len(sums), size=(resamples, len(sums)))
         total_sum += sums[pick].sum(axis=1)
         total_count += counts[pick].sum(axis=1)
@@ -161,7 +166,7 @@ def block_bootstrap_total(series_s_m: Sequence[np.ndarray], series_mass_kg_m2: S
     return {"total_t": float(point), "median_t": float(np.median(replicate)), "sd_t": float(np.std(replicate, ddof=1)),
             "interval_t": [float(np.percentile(replicate, tail)), float(np.percentile(replicate, 100 - tail))],
             "level": level, "block_m": float(block_m), "blocks": n_blocks, "resamples": int(resamples),
-            "few_blocks": n_blocks < 10, "expansion": float(expansion)}
+            "few_blocks": n_blocks < 10, "expansion": float(expansion), "stratified": stratified}
 
 
 def small_sample_expansion(n_blocks: int, strata: int, level: float, *, block_m: float,

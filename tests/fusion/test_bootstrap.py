@@ -68,3 +68,12 @@ def test_systematic_factors_widen_the_interval_and_bad_input_is_named():
     assert wide["sd_t"] > plain["sd_t"] and wide["median_t"] < plain["median_t"]
     with pytest.raises(CrustflowError, match="no window"):
         block_bootstrap_total([np.arange(3.0)], [np.full(3, np.nan)], 1.0, block_m=1.0)
+
+
+def test_one_block_per_transect_pools_the_transects_instead_of_pretending_certainty():
+    rng = np.random.default_rng(5)
+    s = [np.arange(300) * 0.1, np.arange(300) * 0.1]
+    m = [_ou(rng, 300, 0.1, 1.0, mean=40.0), _ou(rng, 300, 0.1, 1.0, mean=80.0)]    # two unlike transects
+    b = block_bootstrap_total(s, m, 100.0, block_m=50.0, resamples=500)             # each transect one block
+    assert not b["stratified"] and b["blocks"] == 2
+    assert b["interval_t"][1] - b["interval_t"][0] > 0.5 * b["total_t"]
