@@ -117,6 +117,8 @@ def cruise_notes(s: dict[str, Any]) -> str:
                  else "no correlation length could be fitted, so each transect is one block")
         parts.append(f"The 90 % interval of the total is a block bootstrap along the transects ({boot['blocks']} blocks "
                      f"of {boot['block_m']:.1f} m; {scale}), with the sound-speed and density errors drawn in."
+                     + ("" if boot.get("stratified", True) else " A transect held a single block, so the blocks of "
+                        "all transects were resampled together.")
                      + (" <b>Few blocks: the interval rests on little independent data.</b>" if boot.get("few_blocks") else ""))
     if cover.get("correctable"):
         parts.append(f"The corrected cover uses the classifier's crust recall {cover['tpr']:.3f} and false-crust rate "
