@@ -408,10 +408,14 @@ def summary(store: Path = typer.Option(..., "--store", help="The cruise store (a
         sample_cells = {"thickness_mm": f"{s['thickness_mean_mm']:.1f} ± {s['thickness_mean_uncertainty_mm']:.1f}" if s else "-",
                         "mass_kg_m2": f"{s['mass_kg_m2']:.1f} ± {s['mass_uncertainty_kg_m2']:.1f}" if s else "-",
                         "total_t": f"{s['total_t']:.2f} ± {s['total_uncertainty_t']:.2f}" if s else "-"}
+        # mass rows: the one estimate (mean of the window series), not the thesis's product of means
+        values = {"mass_kg_m2": facts["mass_kg_m2"]["mean"], "total_t": facts["mass_t"]["value"]}
         for key in ("area_m2", "cover_pct", "thickness_mm", "mass_kg_m2", "total_t"):
             lin, rss = facts["budget_linear"][key], facts["budget_rss"][key]
-            budget.add_row(key, f"{lin['value']:.2f}", f"± {lin['uncertainty']:.2f} ({lin['relative_pct']:.1f} %)",
-                           f"± {rss['uncertainty']:.2f} ({rss['relative_pct']:.1f} %)", sample_cells.get(key, "-"))
+            value = values.get(key, lin["value"])
+            budget.add_row(key, f"{value:.2f}", f"± {value * lin['relative_pct'] / 100:.2f} ({lin['relative_pct']:.1f} %)",
+                           f"± {value * rss['relative_pct'] / 100:.2f} ({rss['relative_pct']:.1f} %)",
+                           sample_cells.get(key, "-"))
         Console(width=max(console.width, 140)).print(budget)
         if s:
             console.print(f"{s['n']} samples; {s['samples_needed']} would bring the statistical error under the "
