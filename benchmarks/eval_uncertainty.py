@@ -108,7 +108,7 @@ def run_seed(seed: int, root: Path, model: Path, minutes: float) -> dict:
     cruise = simulate_cruise(root / name, name, dives=2, minutes=minutes, seed=seed, decimate=8)
     ingest(cruise, root / f"{name}.zarr")
     store = CruiseStore(root / f"{name}.zarr")
-    shutil.copytree(model, store.path / "models" / "bench")
+    shutil.copytree(model, store.model_path("bench"))
     process_cruise(store, model="bench")
     facts = cruise_summary(store)
     truth = truth_of(store, root / name / f"{name}-truth", store.config())
