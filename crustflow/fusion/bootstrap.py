@@ -162,6 +162,7 @@ def block_bootstrap_total(series_s_m: Sequence[np.ndarray], series_mass_kg_m2: S
         if len(factors) == 0:
             raise CrustflowError("block_bootstrap_total: extra_factors holds no finite value")
         replicate = replicate * rng.choice(factors, size=resamples, replace=True)
+    replicate = np.clip(replicate, 0.0, None)           # widened deviations must not make a negative tonnage
     tail = (1 - level) / 2 * 100
     return {"total_t": float(point), "median_t": float(np.median(replicate)), "sd_t": float(np.std(replicate, ddof=1)),
             "interval_t": [float(np.percentile(replicate, tail)), float(np.percentile(replicate, 100 - tail))],

@@ -76,4 +76,4 @@ def test_one_block_per_transect_pools_the_transects_instead_of_pretending_certai
     m = [_ou(rng, 300, 0.1, 1.0, mean=40.0), _ou(rng, 300, 0.1, 1.0, mean=80.0)]    # two unlike transects
     b = block_bootstrap_total(s, m, 100.0, block_m=50.0, resamples=500)             # each transect one block
     assert not b["stratified"] and b["blocks"] == 2
-    assert b["interval_t"][1] - b["interval_t"][0] > 0.5 * b["total_t"]
+    assert b["interval_t"][1] - b["interval_t"][0] > 0.5 * b["total_t"] and b["interval_t"][0] >= 0.0
