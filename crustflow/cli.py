@@ -63,7 +63,9 @@ def simulate(out: Path = typer.Argument(..., help="Folder to write <cruise>/ (sh
              block_transects: int = typer.Option(0, "--block-transects", min=0, max=50,
                                                  help="Fly N dives as parallel transects across a block (overrides "
                                                       "--dives); write its polygon and truth (0: crossing dives)."),
-             block_spacing: float = typer.Option(20.0, "--block-spacing", min=1.0, help="Block transect spacing, m.")
+             block_spacing: float = typer.Option(20.0, "--block-spacing", min=1.0, help="Block transect spacing, m."),
+             ping_format: str = typer.Option("netcdf", "--ping-format", help="Ping files as netcdf (pings/*.nc) or segy "
+                                                                            "(pings/*.sgy, with [pings.segy] in dive.toml).")
              ) -> None:
     """Write a simulated cruise in the ship formats, with ground truth beside it."""
     import time
@@ -76,6 +78,7 @@ def simulate(out: Path = typer.Argument(..., help="Folder to write <cruise>/ (sh
     try:
         folder = simulate_cruise(out, cruise, dives=block_transects or dives, minutes=minutes, seed=seed,
                                  decimate=decimate, labels=labels, drift_m_per_h=drift, acoustics=Acoustics(noise_counts=noise), block=plan,
+                                 ping_format=ping_format,
                                  progress=lambda message: console.print(f"  {message}", highlight=False))
     except CrustflowError as exc:
         _fail(exc)

@@ -84,6 +84,7 @@ class DiveMeta:
     lever_arm_m: tuple[float, float, float] | None
     water_m_s: float
     extra: dict[str, Any] = field(default_factory=dict)
+    segy: dict[str, Any] | None = None      # the [pings.segy] mapping, defaults filled in (crustflow.io.segy)
 
     @property
     def has_probe(self) -> bool:
@@ -94,13 +95,14 @@ class DiveMeta:
             "id": self.id, "cruise": self.cruise, "vehicle": self.vehicle, "kind": self.kind,
             "crs": self.crs, "lever_arm_m": list(self.lever_arm_m) if self.lever_arm_m else None,
             "water_m_s": self.water_m_s,
+            **({"segy": self.segy} if self.segy is not None else {}),
         }
 
     @classmethod
     def from_attrs(cls, attrs: dict[str, Any]) -> "DiveMeta":
         arm = attrs.get("lever_arm_m")
         return cls(attrs["id"], attrs["cruise"], attrs["vehicle"], attrs["kind"], attrs["crs"],
-                   tuple(arm) if arm else None, float(attrs["water_m_s"]))
+                   tuple(arm) if arm else None, float(attrs["water_m_s"]), segy=attrs.get("segy"))
 
 
 def read_dive_toml(path: str | Path, *, folder_name: str | None = None) -> DiveMeta:
@@ -136,7 +138,16 @@ def read_dive_toml(path: str | Path, *, folder_name: str | None = None) -> DiveM
     if not 1400.0 <= water <= 1600.0:
         raise InputError(path, "[sound].water_m_s", f"expected a sound speed in sea water (1400-1600 m/s), got {water}")
     extra = {k: v for k, v in doc.items() if k not in {"dive", "probe", "sound"}}
-    return DiveMeta(dive_id, cruise, vehicle, kind, crs.to_string(), lever_arm, water, extra)
+    segy = None
+    if "pings" in doc:
+        from .segy import parse_mapping
+
+        pings = _table(doc, "pings", path)
+        unknown = sorted(set(pings) - {"segy"})
+        if unknown:
+            raise InputError(path, f"[pings].{unknown[0]}", "expected only the table [pings.segy]")
+        segy = parse_mapping(pings.get("segy"), path) if "segy" in pings else None
+    return DiveMeta(dive_id, cruise, vehicle, kind, crs.to_string(), lever_arm, water, extra, segy)
 
 
 @dataclass(frozen=True)

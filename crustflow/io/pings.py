@@ -85,26 +85,40 @@ def read_pings(path: str | Path, config: Config | None = None) -> PingFile:
     except (OSError, ValueError, KeyError, RuntimeError) as exc:  # truncated datasets fail on read
         raise InputError(path, "file", f"expected a complete NetCDF4/HDF5 file ({type(exc).__name__}: {exc})") from None
 
+    pings = PingFile(time=arrays["time"], amplitude=arrays["amplitude"], gimbal_roll=arrays["gimbal_roll"],
+                     gimbal_pitch=arrays["gimbal_pitch"], sample_rate_hz=rate, record_delay_s=delay,
+                     pulse_frequency_hz=frequency, pulse=pulse)
+    return check_pings(path, pings, config)
+
+
+def check_pings(path: Path, pings: PingFile, config: Config, *, names: dict[str, str] | None = None) -> PingFile:
+    """The rules every ping file obeys, whatever its format (NetCDF, SEG-Y); ``names`` say where a field
+    came from in the file (``{"time": "variable 'time'", ...}``) so that errors name it."""
+    names = {"time": "variable 'time'", "gimbal_roll": "variable 'gimbal_roll'", "gimbal_pitch": "variable 'gimbal_pitch'",
+             "sample_rate_hz": "attribute 'sample_rate_hz'", "sample": "dimension 'sample'", "ping": "dimension 'ping'",
+             "pulse_frequency_hz": "attribute 'pulse_frequency_hz'", "record_delay_s": "attribute 'record_delay_s'",
+             **(names or {})}
+    rate, delay, frequency = pings.sample_rate_hz, pings.record_delay_s, pings.pulse_frequency_hz
+    arrays = {"time": pings.time, "amplitude": pings.amplitude, "gimbal_roll": pings.gimbal_roll,
+              "gimbal_pitch": pings.gimbal_pitch}
     if abs(rate - config.sample_rate_hz) > 1e-6 * config.sample_rate_hz:
-        raise InputError(path, "attribute 'sample_rate_hz'", f"expected {config.sample_rate_hz:g} Hz (the dive's), got {rate:g}")
+        raise InputError(path, names["sample_rate_hz"], f"expected {config.sample_rate_hz:g} Hz (the dive's), got {rate:g}")
     if arrays["amplitude"].shape[1] != config.samples_per_ping:
-        raise InputError(path, "dimension 'sample'", f"expected {config.samples_per_ping} samples per ping, got {arrays['amplitude'].shape[1]}")
+        raise InputError(path, names["sample"], f"expected {config.samples_per_ping} samples per ping, got {arrays['amplitude'].shape[1]}")
     if len(arrays["time"]) == 0:
-        raise InputError(path, "dimension 'ping'", "expected at least one ping, got none")
+        raise InputError(path, names["ping"], "expected at least one ping, got none")
     if not 0 < frequency < rate / 2:
-        raise InputError(path, "attribute 'pulse_frequency_hz'", f"expected a frequency below Nyquist ({rate / 2:g} Hz), got {frequency:g}")
+        raise InputError(path, names["pulse_frequency_hz"], f"expected a frequency below Nyquist ({rate / 2:g} Hz), got {frequency:g}")
     if delay < 0:
-        raise InputError(path, "attribute 'record_delay_s'", f"expected a delay >= 0 s, got {delay}")
+        raise InputError(path, names["record_delay_s"], f"expected a delay >= 0 s, got {delay}")
     for name in ("time", "gimbal_roll", "gimbal_pitch"):
         bad = ~np.isfinite(arrays[name])
         if bad.any():
-            raise InputError(path, f"variable {name!r}, ping {int(np.argmax(bad))}", "expected a finite value (NaN in a required field)")
-    check_increasing(arrays["time"], path, "variable 'time'", row_offset=0, unit="ping")
+            raise InputError(path, f"{names[name]}, ping {int(np.argmax(bad))}", "expected a finite value (NaN in a required field)")
+    check_increasing(arrays["time"], path, names["time"], row_offset=0, unit="ping")
     for name, limit in GIMBAL_LIMITS_DEG.items():
         bad = np.abs(arrays[name]) > limit + 1e-3
         if bad.any():
             i = int(np.argmax(bad))
-            raise InputError(path, f"variable {name!r}, ping {i}", f"expected degrees within ±{limit:g}, got {arrays[name][i]}")
-    return PingFile(time=arrays["time"], amplitude=arrays["amplitude"], gimbal_roll=arrays["gimbal_roll"],
-                    gimbal_pitch=arrays["gimbal_pitch"], sample_rate_hz=rate, record_delay_s=delay,
-                    pulse_frequency_hz=frequency, pulse=pulse)
+            raise InputError(path, f"{names[name]}, ping {i}", f"expected degrees within ±{limit:g}, got {arrays[name][i]}")
+    return pings

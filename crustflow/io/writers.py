@@ -20,12 +20,22 @@ def write_cruise_toml(path: Path, cruise_id: str, crs: str | None = None, consta
 
 
 def write_dive_toml(path: Path, dive_id: str, cruise_id: str, *, crs: str, kind: str = "auv", vehicle: str = "Boss-A",
-                    lever_arm_m: tuple[float, float, float] | None = (0.40, 0.0, 0.35), water_m_s: float = 1500.0) -> None:
+                    lever_arm_m: tuple[float, float, float] | None = (0.40, 0.0, 0.35), water_m_s: float = 1500.0,
+                    segy: dict | None = None) -> None:
+    """``segy``: the ``[pings.segy]`` table to write (``{key: {"byte": N, "scale": S}}`` or numbers)."""
     lines = ["[dive]", f'id = "{dive_id}"', f'cruise = "{cruise_id}"', f'vehicle = "{vehicle}"', f'kind = "{kind}"',
              f'crs = "{crs}"']
     if lever_arm_m is not None:
         lines += ["", "[probe]", f"lever_arm_m = [{', '.join(f'{v:.3f}' for v in lever_arm_m)}]"]
     lines += ["", "[sound]", f"water_m_s = {water_m_s:.1f}"]
+    if segy:
+        lines += ["", "[pings.segy]"]
+        for key, value in segy.items():
+            if isinstance(value, dict):
+                text = "{ " + ", ".join(f"{k} = {v!r}" for k, v in value.items()) + " }"
+            else:
+                text = json.dumps(value)
+            lines.append(f"{key} = {text}")
     Path(path).write_text("\n".join(lines) + "\n")
 
 

@@ -1,4 +1,4 @@
-"""Write a simulated cruise folder (shared/spec/formats.md) and its ground truth beside it."""
+"""Write a simulated cruise folder (docs/formats.md) and its ground truth beside it."""
 from __future__ import annotations
 
 import json
@@ -10,11 +10,13 @@ from typing import Callable
 import numpy as np
 
 from .. import geometry
+from ..errors import InputError
 from ..io.labels import Labels
 from ..io.meta import check_id
 from ..io.nav import Nav
 from ..io.pings import PingFile
 from ..io.points import PointTile
+from ..io.segy import parse_mapping, write_segy_pings
 from ..io.writers import (write_cruise_toml, write_dive_toml, write_las, write_labels, write_nav_csv, write_pings_nc,
                           write_ply, write_samples_csv)
 from . import _kernels as K
@@ -36,6 +38,12 @@ SAMPLE_RATE_HZ = 2.0e6
 N_SAMPLES = 8192
 PULSE_HZ = 2.0e5
 ATTENUATION_DB_CM = 1.266
+GIMBAL_STEP_DEG = 1e-4             # the gimbal encoders' resolution, as recorded (fits a SEG-Y header field)
+# where the simulator's SEG-Y ping files keep each ping field (written into dive.toml [pings.segy])
+SEGY_MAPPING = {"time_fraction": {"byte": 225, "scale": 1e-6}, "sample_interval": {"byte": 117, "scale": 1e-9},
+                "gimbal_roll": {"byte": 233, "scale": GIMBAL_STEP_DEG}, "gimbal_pitch": {"byte": 237, "scale": GIMBAL_STEP_DEG},
+                "pulse_frequency_hz": PULSE_HZ}
+PING_FORMATS = ("netcdf", "segy")
 Progress = Callable[[str], None]
 
 
@@ -136,9 +144,8 @@ def simulate_pings(scene: Scene, track: Track, t0: float, t1: float, rng: np.ran
     traces[rows, rng.integers(0, N_SAMPLES, len(rows))] += rng.choice([-1, 1], len(rows)) * rng.uniform(3000, 20000, len(rows))
     traces[dropped] = 0.0
     amplitude = np.clip(np.rint(traces), -32768, 32767).astype(np.int16)
-    pings = PingFile(time=times, amplitude=amplitude, gimbal_roll=np.degrees(gr).astype(np.float32),
-                     gimbal_pitch=np.degrees(gp).astype(np.float32), sample_rate_hz=fs, record_delay_s=0.0,
-                     pulse_frequency_hz=PULSE_HZ)
+    pings = PingFile(time=times, amplitude=amplitude, gimbal_roll=_encoder(gr), gimbal_pitch=_encoder(gp),
+                     sample_rate_hz=fs, record_delay_s=0.0, pulse_frequency_hz=PULSE_HZ)
     visual_class = np.where(cls == K.BURIED, K.SEDIMENT, cls).astype(np.int8)
     truth = {"time": times, "hit_x": hit[:, 0], "hit_y": hit[:, 1], "hit_z": hit[:, 2], "class": visual_class,
              "buried_crust": cls == K.BURIED, "thickness_mm": np.where(cls == K.CRUST, thickness * 1000, np.nan),
@@ -146,6 +153,11 @@ def simulate_pings(scene: Scene, track: Track, t0: float, t1: float, rng: np.ran
              "v_crust_m_s": v_crust, "tau0_s": tau0, "tau1_s": tau1, "dropped": dropped | missing, "saturated": saturated,
              "range_m": ranges}
     return pings, truth
+
+
+def _encoder(angle_rad: np.ndarray) -> np.ndarray:
+    """A gimbal angle as recorded: degrees at the encoder's resolution, float32."""
+    return (np.rint(np.degrees(angle_rad) / GIMBAL_STEP_DEG) * GIMBAL_STEP_DEG).astype(np.float32)
 
 
 def swath_cells(scene: Scene, track: Track, cell_size_m: float = 0.1) -> dict[str, np.ndarray]:
@@ -218,7 +230,8 @@ def _write_netcdf(path: Path, arrays: dict[str, np.ndarray], dim: str, attrs: di
 def simulate_cruise(out: str | Path, cruise: str, *, dives: int = 2, minutes: float = 5.0, seed: int = 0,
                     decimate: int = 1, labels: bool = False, drift_m_per_h: float = 0.0, las_every: int = 4,
                     acoustics: Acoustics = Acoustics(), scene: Scene | None = None,
-                    progress: Progress | None = None, block: BlockPlan | None = None) -> Path:
+                    progress: Progress | None = None, block: BlockPlan | None = None,
+                    ping_format: str = "netcdf") -> Path:
     """Write ``out/<cruise>/`` (the ship's delivery) and ``out/<cruise>-truth/`` (ground truth).
 
     Dives alternate AUV transects (all crossing the scene centre) with, every
@@ -226,8 +239,12 @@ def simulate_cruise(out: str | Path, cruise: str, *, dives: int = 2, minutes: fl
     two dives (training dive A and cross-validation dive B) get expert labels.
     Deterministic for a seed. With ``block`` (:class:`crustflow.simulate.block.BlockPlan`) every dive is an
     AUV transect of the block's parallel lines, and the block's polygon and truth are written too.
+    ``ping_format`` ``"segy"`` writes the ping files as SEG-Y (with the ``[pings.segy]`` table in
+    ``dive.toml``) instead of NetCDF; the pings are the same.
     """
     check_id(cruise, "--cruise", "cruise id")
+    if ping_format not in PING_FORMATS:
+        raise InputError("--ping-format", "value", f"expected one of {list(PING_FORMATS)}, got {ping_format!r}")
     progress = progress or (lambda message: None)
     scene = scene or Scene(seed=seed)
     root = Path(out) / cruise
@@ -254,7 +271,8 @@ def simulate_cruise(out: str | Path, cruise: str, *, dives: int = 2, minutes: fl
         (folder / "points").mkdir(parents=True, exist_ok=True)
         (folder / "pings").mkdir(exist_ok=True)
         write_dive_toml(folder / "dive.toml", dive, cruise, crs=scene.crs, kind=kind,
-                        vehicle="Boss-A" if kind == "auv" else "Hyper-Dolphin", lever_arm_m=LEVER_ARM_M, water_m_s=WATER_M_S)
+                        vehicle="Boss-A" if kind == "auv" else "Hyper-Dolphin", lever_arm_m=LEVER_ARM_M, water_m_s=WATER_M_S,
+                        segy=SEGY_MAPPING if ping_format == "segy" else None)
         write_nav_csv(folder / "nav.csv", Nav(track.time, track.x_logged, track.y_logged, track.depth, track.altitude,
                                               track.roll, track.pitch, track.heading))
         starts = np.arange(track.time[0], track.time[-1], TILE_S)
@@ -270,7 +288,10 @@ def simulate_cruise(out: str | Path, cruise: str, *, dives: int = 2, minutes: fl
             pings, truth = simulate_pings(scene, track, t0, t1, np.random.default_rng([seed, d, k]), acoustics,
                                           scatter_seed=seed * 7919 + d * 104729 + k)
             if len(pings):
-                write_pings_nc(folder / "pings" / f"pings_{k:04d}.nc", pings, compression=None)
+                if ping_format == "segy":
+                    write_segy_pings(folder / "pings" / f"pings_{k:04d}.sgy", pings, parse_mapping(SEGY_MAPPING, "simulator"))
+                else:
+                    write_pings_nc(folder / "pings" / f"pings_{k:04d}.nc", pings, compression=None)
                 ping_truth.append(truth)
             progress(f"{dive}: minute {k + 1}/{len(starts)}: {len(tile):,} points, {len(pings):,} pings")
         cells = swath_cells(scene, track)

@@ -33,10 +33,13 @@ from ..io.nav import read_nav
 from ..io.pings import read_pings
 from ..io.points import read_tile
 from ..io.samples import read_samples
+from ..io.segy import read_segy_pings
 from ..sections import section_table
 from ..store import POINT_CHUNK, CruiseStore, StoreLock, atomic_write_text, layout
 
 TILE_SUFFIXES = (".ply", ".las", ".laz")
+PING_SUFFIXES = (".nc", ".sgy", ".segy")
+SEGY_SUFFIXES = (".sgy", ".segy")
 Progress = Callable[[str, str, str], None]   # (event, dive or "", file, detail) -> None
 
 
@@ -155,7 +158,8 @@ class _CruiseIngest:
                 pending.pop(name, None)
                 self.report.unchanged += 1
                 return False
-            if name in quarantined and quarantined[name]["sha256"] == sha:
+            if name in quarantined and quarantined[name]["sha256"] == sha \
+                    and quarantined[name].get("deps", {}) == (deps_before or {}):
                 self.report.quarantined[label] = quarantined[name]["error"]
                 return False
             try:
@@ -163,7 +167,7 @@ class _CruiseIngest:
             except InputError as exc:
                 if not complete:
                     raise _Pending(f"does not parse yet: {exc}") from None
-                self._quarantine(dive, name, path, sha, str(exc))
+                self._quarantine(dive, name, path, sha, str(exc), deps_before)
                 return True
             after = path.stat()
             if (after.st_size, after.st_mtime_ns) != (stat.st_size, stat.st_mtime_ns):
@@ -199,14 +203,15 @@ class _CruiseIngest:
             return nav is not None and nav["sha256"] == deps["nav"]
         return True
 
-    def _quarantine(self, dive: str | None, name: str, path: Path, sha: str, error: str) -> None:
+    def _quarantine(self, dive: str | None, name: str, path: Path, sha: str, error: str,
+                    deps: dict[str, Any] | None = None) -> None:
         files, pending, quarantined = self._files_state(dive)
         target = layout.quarantine_copy(self.store.path, dive, name, sha)
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(path, target)
         atomic_write_text(target.with_name(target.name + ".error.txt"), error + "\n")
         quarantined[name] = {"sha256": sha, "error": error, "copy": target.relative_to(self.store.path).as_posix(),
-                             "at": _now()}
+                             "at": _now(), **({"deps": deps} if deps else {})}
         pending.pop(name, None)
         self._commit()
         self.report.quarantined[self._label(dive, name)] = error
@@ -285,7 +290,7 @@ class _CruiseIngest:
             self._handle(dive, "nav.csv", nav_path, "nav", complete, lambda p: self._build_nav(p, dive, meta, deps), deps)
         else:
             self._mark_pending(dive, "nav.csv", "waiting for nav.csv")
-        for sub, kind, suffixes in (("points", "points", TILE_SUFFIXES), ("pings", "pings", (".nc",))):
+        for sub, kind, suffixes in (("points", "points", TILE_SUFFIXES), ("pings", "pings", PING_SUFFIXES)):
             folder = dive_dir / sub
             if not folder.is_dir():
                 continue
@@ -293,6 +298,12 @@ class _CruiseIngest:
                 if path.name.startswith(".") or path.suffix.lower() not in suffixes or not path.is_file():
                     continue
                 name = f"{sub}/{path.name}"
+                if kind == "pings" and path.suffix.lower() in SEGY_SUFFIXES:
+                    # the [pings.segy] mapping of dive.toml is an input: a changed mapping re-reads the file
+                    deps = {"segy": meta.segy}
+                    self._handle(dive, name, path, kind, complete,
+                                 lambda p, d=deps: self._build_pings(p, dive, meta.segy, d), deps)
+                    continue
                 builder = self._build_points if kind == "points" else self._build_pings
                 self._handle(dive, name, path, kind, complete, lambda p, b=builder: b(p, dive))
         labels = dive_dir / "labels.geojson"
@@ -348,8 +359,11 @@ class _CruiseIngest:
         attrs = {"source": path.name, "units": {"x": "m", "y": "m", "z": "m", "time": "s"}}
         return arrays, attrs, facts, deps
 
-    def _build_pings(self, path: Path, dive: str):
-        pings = read_pings(path, self.config)
+    def _build_pings(self, path: Path, dive: str, segy: dict | None = None, deps: dict | None = None):
+        if path.suffix.lower() in SEGY_SUFFIXES:
+            pings = read_segy_pings(path, segy, self.config)
+        else:
+            pings = read_pings(path, self.config)
         n, n_samples = pings.amplitude.shape
         arrays = {"time": (pings.time, ("ping",), None),
                   "amplitude": (pings.amplitude, ("ping", "sample"), (n, n_samples)),
@@ -361,7 +375,7 @@ class _CruiseIngest:
                  "pulse_frequency_hz": pings.pulse_frequency_hz, "has_pulse": pings.pulse is not None,
                  "units": {"time": "s", "amplitude": "ADC counts", "gimbal_roll": "deg", "gimbal_pitch": "deg"}}
         facts = {"n": n, "t_min": float(pings.time[0]), "t_max": float(pings.time[-1])}
-        return arrays, attrs, facts, {}
+        return arrays, attrs, facts, deps or {}
 
     def _build_labels(self, path: Path):
         labels = read_labels(path)
