@@ -98,7 +98,7 @@ def ingest(incoming: Path = typer.Argument(..., help="A cruise folder, or a fold
 
     def progress(event: str, dive: str, name: str, detail: str) -> None:
         if not as_json:
-            colour = {"ingested": "green", "pending": "yellow", "quarantined": "red"}[event]
+            colour = {"ingested": "green", "pending": "yellow", "quarantined": "red", "warning": "yellow"}[event]
             console.print(f"[{colour}]{event:>11}[/] {dive + '/' if dive else ''}{name}  {detail}", highlight=False)
 
     try:

@@ -57,20 +57,24 @@ def write_ply(path: Path, tile: PointTile) -> None:
     PlyData([PlyElement.describe(vertex, "vertex")], text=False, byte_order="<").write(str(path))
 
 
-def write_las(path: Path, tile: PointTile, *, colour_16bit: bool = True) -> None:
-    """LAS 1.4 point format 7; times as adjusted standard GPS time (or week time when the tile has none)."""
+def write_las(path: Path, tile: PointTile, *, colour_16bit: bool = True, point_format: int = 7) -> None:
+    """LAS 1.4 in ``point_format`` (0-10, default 7); times as adjusted standard GPS time (or week time when
+    the tile has none), where the format has GPS time; colour where it has colour."""
     import laspy
 
-    header = laspy.LasHeader(point_format=7, version="1.4")
+    header = laspy.LasHeader(point_format=point_format, version="1.4")
     header.scales = np.array([1e-4, 1e-4, 1e-4])
     header.offsets = np.array([np.floor(tile.x.min()), np.floor(tile.y.min()), np.floor(tile.z.min())])
-    if tile.time is not None:
+    dimensions = set(header.point_format.dimension_names)
+    if tile.time is not None and "gps_time" in dimensions:
         header.global_encoding.gps_time_type = laspy.header.GpsTimeType.STANDARD
     las = laspy.LasData(header)
     las.x, las.y, las.z = tile.x, tile.y, tile.z
-    scale = 257 if colour_16bit else 1
-    las.red, las.green, las.blue = (getattr(tile, c).astype(np.uint16) * scale for c in ("red", "green", "blue"))
-    las.gps_time = (tile.time - GPS_ADJUSTED_TO_UNIX_S) if tile.time is not None else np.zeros(len(tile))
+    if "red" in dimensions and tile.has_colour:
+        scale = 257 if colour_16bit else 1
+        las.red, las.green, las.blue = (getattr(tile, c).astype(np.uint16) * scale for c in ("red", "green", "blue"))
+    if "gps_time" in dimensions:
+        las.gps_time = (tile.time - GPS_ADJUSTED_TO_UNIX_S) if tile.time is not None else np.zeros(len(tile))
     las.write(str(path))
 
 

@@ -31,7 +31,7 @@ from ..io.labels import read_labels
 from ..io.meta import DiveMeta, check_id, read_cruise_toml, read_dive_toml
 from ..io.nav import read_nav
 from ..io.pings import read_pings
-from ..io.points import read_tile
+from ..io.points import NO_COLOUR_MESSAGE, read_tile
 from ..io.samples import read_samples
 from ..io.segy import read_segy_pings
 from ..sections import section_table
@@ -72,6 +72,7 @@ class IngestReport:
     garbage_removed: list[str] = field(default_factory=list)
     completed: list[str] = field(default_factory=list)      # dives whose COMPLETE marker appeared in this run
     complete: list[str] = field(default_factory=list)       # every dive with its marker, after this run
+    warnings: dict[str, str] = field(default_factory=dict)  # ingested, but with something the later stages lack
 
     def as_dict(self) -> dict[str, Any]:
         return self.__dict__.copy()
@@ -351,12 +352,17 @@ class _CruiseIngest:
             time = nav["time"].values[nearest]
             deps = {"nav": nav_entry["sha256"]}
         order = np.argsort(time, kind="stable")
-        arrays = {name: (getattr(tile, name)[order], ("point",), (POINT_CHUNK,))
-                  for name in ("x", "y", "z", "red", "green", "blue")}
+        columns = {name: getattr(tile, name) for name in ("x", "y", "z", "red", "green", "blue")}
+        if not tile.has_colour:                       # zeros in the store; the part and manifest say it has none
+            columns.update({c: np.zeros(len(tile), np.uint8) for c in ("red", "green", "blue")})
+            self.report.warnings[f"{dive}/points/{path.name}"] = NO_COLOUR_MESSAGE
+            self.progress("warning", dive, f"points/{path.name}", NO_COLOUR_MESSAGE)
+        arrays = {name: (values[order], ("point",), (POINT_CHUNK,)) for name, values in columns.items()}
         arrays["time"] = (time[order], ("point",), (POINT_CHUNK,))
         facts = {"n": len(tile), "t_min": float(time[order[0]]), "t_max": float(time[order[-1]]),
-                 "time_source": "file" if not deps else "nav"}
-        attrs = {"source": path.name, "units": {"x": "m", "y": "m", "z": "m", "time": "s"}}
+                 "time_source": "file" if not deps else "nav", **({} if tile.has_colour else {"colour": False})}
+        attrs = {"source": path.name, "units": {"x": "m", "y": "m", "z": "m", "time": "s"},
+                 **({} if tile.has_colour else {"has_colour": False})}
         return arrays, attrs, facts, deps
 
     def _build_pings(self, path: Path, dive: str, segy: dict | None = None, deps: dict | None = None):

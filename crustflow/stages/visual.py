@@ -52,8 +52,34 @@ def section_cells(store: CruiseStore, dive: str, section: int, config: Config | 
     owned = (s >= s_start) & (s < s_end)
     cells = cells.isel(cell=np.flatnonzero(owned))
     cells = cells.assign_coords(along_track_m=("cell", s[owned]))
+    cells = _flag_colourless(cells, points, store.colourless_spans(dive), config)
     cells.attrs.update({"dive": dive, "section_id": str(sections["section_id"].values[section]), **config.as_record()})
     cells.attrs["config"] = dict(cells.attrs["config"])
+    return cells
+
+
+def _flag_colourless(cells: xr.Dataset, points, spans: list[tuple[float, float]], config: Config) -> xr.Dataset:
+    """Colour features (f5-f13) NaN in every cell holding points of a tile without colour: its stored colour is
+    zeros, not a measurement; such cells cannot be classified by a model that needs colour (docs/formats.md)."""
+    if not spans or points is None or points.sizes["point"] == 0:
+        return cells
+    from .features import IMAGE, cell_index
+
+    time = points["time"].values
+    colourless = np.zeros(len(time), bool)
+    for t_min, t_max in spans:
+        colourless |= (time >= t_min) & (time <= t_max)
+    if not colourless.any():
+        return cells
+    ix, iy = cell_index(points["x"].values[colourless], points["y"].values[colourless], config.cell_size_m)
+    hit = np.isin(cells.ix.values.astype(np.int64) * (1 << 32) + cells.iy.values.astype(np.int64),
+                  ix.astype(np.int64) * (1 << 32) + iy.astype(np.int64))
+    cells = cells.copy()
+    for name in IMAGE:
+        cells[name] = cells[name].where(~xr.DataArray(hit, dims="cell"))
+    cells.attrs["colour_unavailable_cells"] = int(hit.sum())
+    cells.attrs["colour_note"] = (f"{int(hit.sum())} cells hold points of tiles without colour: their colour features "
+                                  "(f5-f13) are unavailable, and a model that uses them leaves these cells unclassified")
     return cells
 
 

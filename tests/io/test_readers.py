@@ -210,7 +210,7 @@ def test_ply_wrong_property_type(tmp_path, tile):
     from plyfile import PlyData, PlyElement
 
     path = tmp_path / "t.ply"
-    vertex = np.empty(10, dtype=[("x", "f4"), ("y", "f8"), ("z", "f8"), ("red", "u1"), ("green", "u1"), ("blue", "u1")])
+    vertex = np.empty(10, dtype=[("x", "i4"), ("y", "f8"), ("z", "f8"), ("red", "u1"), ("green", "u1"), ("blue", "u1")])
     PlyData([PlyElement.describe(vertex, "vertex")], byte_order="<").write(str(path))
     with raises_naming(path, "vertex property 'x'", "expected double"):
         read_ply(path)
@@ -257,15 +257,15 @@ def test_las_week_time_is_no_time(tmp_path, tile):
     assert read_las(path).time is None
 
 
-def test_las_wrong_point_format(tmp_path, tile):
+def test_las_point_format_without_colour_is_read_without_colour(tmp_path, tile):
     import laspy
 
     path = tmp_path / "t.las"
     las = laspy.LasData(laspy.LasHeader(point_format=1, version="1.4"))
     las.x, las.y, las.z = tile.x, tile.y, tile.z
     las.write(str(path))
-    with raises_naming(path, "point format", "7 or 8"):
-        read_las(path)
+    read = read_las(path)          # every point format 0-10 is read (tests/io/test_point_formats.py)
+    assert not read.has_colour and read.time is None and len(read) == len(tile)
 
 
 def test_las_truncated(tmp_path, tile):
