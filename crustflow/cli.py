@@ -447,14 +447,21 @@ def watch(incoming: Path = typer.Argument(..., help="The folder the ship copies 
 def export(store: Path = typer.Option(..., "--store", help="The cruise store (after `process`)."),
            dive: list[str] = typer.Option(..., "--dive", help="Dive(s) to export."),
            out: Path = typer.Option(..., "--out", help="Folder to write into (one sub-folder per dive when several)."),
+           formats: str = typer.Option("cog,gpkg,csv", "--format", help="Comma-separated: cog (Cloud-Optimized "
+                                       "GeoTIFFs), gpkg (a GeoPackage per dive), csv (tables with a .prj)."),
+           compress: str = typer.Option("deflate", "--compress", help="COG compression: deflate or zstd."),
            as_json: bool = typer.Option(False, "--json", help="Print what was written as JSON.")) -> None:
-    """pings.csv, cells.csv, windows.csv, and GeoTIFFs in the dive CRS: class at 0.1 m; cover, thickness and
-    mass per unit area at 0.5 m."""
-    from .products.export import export_dive
+    """For GIS: COGs in the dive CRS (class at 0.1 m; cover, thickness and mass per unit area at 0.5 m), a
+    GeoPackage (pings, windows, track, samples, labels, outline) and CSV tables with ISO-8601 UTC times."""
+    from .products.export import export_dive, parse_formats
     from .store import CruiseStore
 
+    chosen = _call(parse_formats, formats)
+    if compress not in ("deflate", "zstd"):
+        _fail(CrustflowError(f"--compress: expected deflate or zstd, got {compress!r}"))
     cruise_store = _call(CruiseStore, store)
-    written = [_call(export_dive, cruise_store, d, out if len(dive) == 1 else out / d) for d in dive]
+    written = [_call(export_dive, cruise_store, d, out if len(dive) == 1 else out / d, formats=chosen, compress=compress)
+               for d in dive]
     if _printed_json(written, as_json):
         return
     for w in written:

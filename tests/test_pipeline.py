@@ -176,32 +176,6 @@ def test_maps_on_the_coarse_grid_are_block_means(ten):
             assert (np.isnan(got) and len(values) == 0) or got == pytest.approx(values.mean(), rel=1e-12)
 
 
-def test_export_writes_tables_and_georeferenced_rasters(ten, tmp_path):
-    import rasterio
-
-    store, _ = ten
-    dive = f"{CRUISE}-D01"
-    result = CliRunner().invoke(app, ["export", "--store", str(store.path), "--dive", dive, "--out", str(tmp_path)])
-    assert result.exit_code == 0, result.output
-    cells, windows = dive_results(store, dive)
-    lines = (tmp_path / "cells.csv").read_text().splitlines()
-    assert lines[0] == "x,y,class,thickness_mm,cover_pct,mass_kg_m2" and len(lines) == cells.sizes["cell"] + 1
-    assert (tmp_path / "pings.csv").read_text().splitlines()[0] == "time,x,y,z,class,thickness_mm,quality,buried_crust"
-    assert len((tmp_path / "windows.csv").read_text().splitlines()) == windows.sizes["ping"] + 1
-    with rasterio.open(tmp_path / "class_0.1m.tif") as raster:
-        assert raster.crs.to_string() == store.dive_meta(dive)["crs"] and raster.res == pytest.approx((0.1, 0.1))
-        values = raster.read(1)
-        assert (values == 0).sum() == (cells.class_code.values == 0).sum()
-        # the pixel holding a cell centre has the cell's class
-        row, col = raster.index(float(cells.x.values[0]), float(cells.y.values[0]))
-        assert values[row, col] == cells.class_code.values[0]
-    maps = store.open_result(f"results/{dive}/maps").load()
-    with rasterio.open(tmp_path / "cover_pct_0.5m.tif") as raster:
-        assert raster.res == pytest.approx((0.5, 0.5))
-        grid = raster.read(1)
-        assert np.nanmean(grid) == pytest.approx(float(np.nanmean(maps.cover_pct.values)), rel=1e-5)
-
-
 def test_process_names_a_missing_model_clearly(tmp_path, cruise):
     store, _ = _store(cruise, tmp_path, "nomodel")
     result = CliRunner().invoke(app, ["process", "--store", str(store.path)])

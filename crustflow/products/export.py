@@ -1,4 +1,13 @@
-"""``crustflow export``: a dive's results as CSV tables and GeoTIFF rasters in the dive CRS (for QGIS)."""
+"""``crustflow export``: a dive's results for GIS and spreadsheets, in the dive CRS.
+
+* ``cog``: Cloud-Optimized GeoTIFFs, the class per 0.1 m cell (colour table, category names) and
+  the 0.5 m maps of cover, thickness and mass per unit area (band units and descriptions), with
+  affine transforms built from the grid's integer origin and cell size;
+* ``gpkg``: one GeoPackage per dive, layers ``pings``, ``windows``, ``track``, ``samples``,
+  ``labels`` and ``outline``;
+* ``csv``: ``pings.csv``, ``cells.csv``, ``windows.csv`` with ISO-8601 UTC times, units in the
+  column names, depth positive down, and a ``.prj`` sidecar with the CRS.
+"""
 from __future__ import annotations
 
 import csv
@@ -8,15 +17,38 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from ..classes import code_name
+from ..classes import CLASS_COLOURS, CLASS_NAMES, code_name
 from ..errors import CrustflowError
 from ..stages.acoustic import open_section_pings
 from ..stages.fusion import dive_results
-from ..store import CruiseStore, atomic_output, has_pings
+from ..store import CruiseStore, atomic_output, atomic_write_text, has_pings
+from .cog import grid_transform, write_cog
+from .gpkg import linestring_wkb, multipolygon_wkb, points_wkb, polygon_wkb, write_layer
+FORMATS = ("cog", "gpkg", "csv")
+CLASS_NODATA = 255                     # the class raster's "no valid cell"
+# per-ping variables as exported: store name -> (column name with its unit, how to convert)
+PING_COLUMNS = {"hit_x": "x_m", "hit_y": "y_m", "thickness_mm": "thickness_mm", "ping_thickness_mm": "ping_thickness_mm",
+                "quality": "quality_ratio", "seafloor_twt_s": "seafloor_twt_s", "cover_pct": "cover_pct",
+                "mass_kg_m2": "mass_kg_m2"}
+FLAGS = ("buried_crust", "dropped", "saturated", "empty")
 
 
-def _write_csv(path: Path, header: list[str], columns: list[np.ndarray], formats: list[str]) -> Path:
-    """Write columns as CSV through a temporary file (a reader never sees half a table)."""
+def parse_formats(text: str) -> tuple[str, ...]:
+    """``"cog,gpkg"`` -> ("cog", "gpkg"); an unknown name is an error naming the choices."""
+    names = tuple(dict.fromkeys(n.strip().lower() for n in text.split(",") if n.strip()))
+    unknown = [n for n in names if n not in FORMATS]
+    if unknown or not names:
+        raise CrustflowError(f"--format: expected a comma-separated list of {', '.join(FORMATS)}, got {text!r}")
+    return names
+
+
+def iso_utc(time_s: np.ndarray) -> np.ndarray:
+    """Seconds since the epoch as ISO-8601 UTC text to the millisecond (``2017-07-20T00:00:01.250Z``)."""
+    moment = np.round(np.asarray(time_s, float) * 1e3).astype("datetime64[ms]")
+    return np.char.add(np.datetime_as_string(moment, unit="ms"), "Z")
+
+
+def _atomic_csv(path: Path, header: list[str], columns: list, formats: list[str]) -> Path:
     with atomic_output(path) as tmp, open(tmp, "w", newline="") as stream:
         writer = csv.writer(stream)
         writer.writerow(header)
@@ -26,67 +58,191 @@ def _write_csv(path: Path, header: list[str], columns: list[np.ndarray], formats
     return path
 
 
-def _raster(values: np.ndarray, x: np.ndarray, y: np.ndarray, crs: str, name: str, units: str,
-            nodata: float | int) -> xr.DataArray:
-    """A (x, y) grid of cell-centre coordinates as a north-up raster (rows from north to south)."""
-    import rioxarray  # noqa: F401  (registers the .rio accessor)
+def _prj(path: Path, crs: str) -> Path:
+    """The ESRI-style ``.prj`` sidecar that GIS tools read beside a table."""
+    import pyproj
 
-    da = xr.DataArray(values.T[::-1], dims=("y", "x"), coords={"y": y[::-1], "x": x}, name=name,
-                      attrs={"units": units, "long_name": name})
-    da = da.rio.write_crs(crs).rio.write_nodata(nodata, encoded=False)
-    return da
+    prj = path.with_suffix(".prj")
+    atomic_write_text(prj, pyproj.CRS.from_user_input(crs).to_wkt(pyproj.enums.WktVersion.WKT1_ESRI) + "\n")
+    return prj
 
 
-def _write_raster(da: xr.DataArray, path: Path) -> Path:
-    with atomic_output(path) as tmp:
-        da.rio.to_raster(tmp, compress="DEFLATE")
-    return path
+def _class_name(codes: np.ndarray, invalid: str) -> list[str]:
+    return [code_name(c, invalid=invalid) for c in codes]
 
 
-def export_dive(store: CruiseStore, dive: str, out: str | Path) -> dict[str, Any]:
-    """Write ``pings.csv``, ``cells.csv``, ``windows.csv`` and the GeoTIFFs ``class_0.1m.tif``,
-    ``cover_pct_0.5m.tif``, ``thickness_mm_0.5m.tif``, ``mass_kg_m2_0.5m.tif`` for one dive."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    config = store.config()
-    cells, windows = dive_results(store, dive)
-    pings = [open_section_pings(store, dive, k).load() for k in range(store.n_sections(dive)) if has_pings(store, dive, k)]
+def _load(store: CruiseStore, dive: str) -> dict[str, Any]:
     crs = store.dive_crs(dive)
     if not crs:
         raise CrustflowError(f"{store.path}: dive {dive!r} has no CRS in dive.toml or cruise.toml")
+    cells, windows = dive_results(store, dive)
+    pings = [open_section_pings(store, dive, k).load() for k in range(store.n_sections(dive)) if has_pings(store, dive, k)]
+    return {"crs": crs, "config": store.config(), "cells": cells, "windows": windows,
+            "pings": xr.concat(pings, dim="ping", combine_attrs="drop_conflicts") if pings else None,
+            "maps": store.open_maps(dive).load()}
+
+
+# --- CSV ----------------------------------------------------------------------------------------------
+def _ping_table(ds: xr.Dataset, with_flags: bool) -> tuple[list[str], list, list[str]]:
+    header, columns, formats = ["time_utc", "x_m", "y_m", "depth_m", "class"], [], []
+    columns += [iso_utc(ds.time.values), ds.hit_x.values, ds.hit_y.values, -ds.hit_z.values,
+                _class_name(ds.footprint_class.values, "unknown")]
+    formats += ["", "%.3f", "%.3f", "%.3f", ""]
+    for name in ("ping_thickness_mm", "thickness_mm", "quality", "cover_pct", "mass_kg_m2"):
+        if name in ds:
+            header.append(PING_COLUMNS[name])
+            columns.append(ds[name].values)
+            formats.append("%.4f" if name == "quality" else "%.2f" if name != "mass_kg_m2" else "%.3f")
+    for flag in FLAGS if with_flags else ():
+        if flag in ds:
+            header.append(flag)
+            columns.append(ds[flag].values.astype(int))
+            formats.append("")
+    return header, columns, formats
+
+
+def export_csv(data: dict[str, Any], out: Path) -> list[Path]:
+    """pings.csv, cells.csv and windows.csv, each with a ``.prj``. Depth is positive down, as in nav.csv."""
     written = []
-    if pings:
-        p = xr.concat(pings, dim="ping", combine_attrs="drop_conflicts")
-        cls = p.footprint_class.values
-        written.append(_write_csv(out / "pings.csv",
-                                  ["time", "x", "y", "z", "class", "thickness_mm", "quality", "buried_crust"],
-                                  [p.time.values, p.hit_x.values, p.hit_y.values, p.hit_z.values,
-                                   [code_name(c, invalid="unknown") for c in cls],
-                                   p.thickness_mm.values, p.quality.values, p.buried_crust.values.astype(int)],
-                                  ["%.3f", "%.3f", "%.3f", "%.3f", "", "%.2f", "%.4f", ""]))
-    written.append(_write_csv(out / "cells.csv", ["x", "y", "class", "thickness_mm", "cover_pct", "mass_kg_m2"],
-                              [cells.x.values, cells.y.values, [code_name(c) for c in cells.class_code.values],
-                               cells.thickness_mm.values, cells.cover_pct.values, cells.mass_kg_m2.values],
-                              ["%.2f", "%.2f", "", "%.2f", "%.2f", "%.3f"]))
-    written.append(_write_csv(out / "windows.csv",
-                              ["time", "x", "y", "ping_thickness_mm", "thickness_mm", "cover_pct", "mass_kg_m2"],
-                              [windows.time.values, windows.hit_x.values, windows.hit_y.values,
-                               windows.ping_thickness_mm.values, windows.thickness_mm.values, windows.cover_pct.values,
-                               windows.mass_kg_m2.values],
-                              ["%.3f", "%.3f", "%.3f", "%.2f", "%.2f", "%.2f", "%.3f"]))
-    # class at 0.1 m: -1 where no valid cell (also no data)
-    size = config.cell_size_m
-    ix, iy = cells.ix.values, cells.iy.values
-    i0, j0 = int(ix.min()), int(iy.min())
-    grid = np.full((int(ix.max()) - i0 + 1, int(iy.max()) - j0 + 1), -1, np.int8)
-    grid[ix - i0, iy - j0] = cells.class_code.values
-    x = (np.arange(grid.shape[0]) + i0 + 0.5) * size
-    y = (np.arange(grid.shape[1]) + j0 + 0.5) * size
-    written.append(_write_raster(_raster(grid, x, y, crs, "class", "0 crust, 1 nodules, 2 sediment", -1),
-                                 out / "class_0.1m.tif"))
-    maps = store.open_maps(dive).load()
-    tag = f"{config.map_cell_size_m:g}m"
+    if data["pings"] is not None:
+        written.append(_atomic_csv(out / "pings.csv", *_ping_table(data["pings"], with_flags=True)))
+    cells = data["cells"]
+    written.append(_atomic_csv(out / "cells.csv", ["x_m", "y_m", "class", "thickness_mm", "cover_pct", "mass_kg_m2"],
+                               [cells.x.values, cells.y.values, _class_name(cells.class_code.values, "invalid"),
+                                cells.thickness_mm.values, cells.cover_pct.values, cells.mass_kg_m2.values],
+                               ["%.2f", "%.2f", "", "%.2f", "%.2f", "%.3f"]))
+    written.append(_atomic_csv(out / "windows.csv", *_ping_table(data["windows"], with_flags=False)))
+    return written + [_prj(p, data["crs"]) for p in list(written)]
+
+
+# --- COG ----------------------------------------------------------------------------------------------
+def class_grid(cells: xr.Dataset) -> tuple[np.ndarray, int, int]:
+    """The class per 0.1 m cell, north-up (rows north to south), CLASS_NODATA where no valid cell, with the
+    grid indices (i0, j_top) of its west and north edges."""
+    ix, iy = cells.ix.values.astype(np.int64), cells.iy.values.astype(np.int64)
+    codes = cells.class_code.values
+    i0, j0, j1 = int(ix.min()), int(iy.min()), int(iy.max())
+    grid = np.full((j1 - j0 + 1, int(ix.max()) - i0 + 1), CLASS_NODATA, np.uint8)
+    ok = codes >= 0
+    grid[j1 - iy[ok], ix[ok] - i0] = codes[ok]
+    return grid, i0, j1 + 1
+
+
+def _rgba(colour: str) -> tuple[int, int, int, int]:
+    colour = colour.lstrip("#")
+    return tuple(int(colour[k:k + 2], 16) for k in (0, 2, 4)) + (255,)
+
+
+def export_cog(data: dict[str, Any], out: Path, compress: str) -> list[Path]:
+    config, crs, written = data["config"], data["crs"], []
+    if data["cells"].sizes["cell"]:
+        grid, i0, j_top = class_grid(data["cells"])
+        colours = {code: _rgba(CLASS_COLOURS[code]) for code in range(len(CLASS_NAMES))}
+        written += write_cog(out / f"class_{config.cell_size_m:g}m.tif", grid,
+                             transform=grid_transform(i0, j_top, config.cell_size_m), crs=crs, nodata=CLASS_NODATA,
+                             description="seafloor class per cell: 0 crust, 1 nodules, 2 sediment; 255 no valid cell",
+                             units="class code", tags={f"CLASS_{k}": v for k, v in enumerate(CLASS_NAMES)},
+                             colormap={**colours, CLASS_NODATA: (0, 0, 0, 0)}, categories=list(CLASS_NAMES),
+                             compress=compress, resampling="nearest")
+    maps, size = data["maps"], config.map_cell_size_m
+    if maps.sizes["x"] == 0:
+        return written
+    i0 = int(round(float(maps.x.values[0]) / size - 0.5))          # map x, y are cell centres, (i + 0.5) * size
+    j_top = int(round(float(maps.y.values[-1]) / size - 0.5)) + 1
     for name, units in (("cover_pct", "%"), ("thickness_mm", "mm"), ("mass_kg_m2", "kg m-2")):
-        da = _raster(maps[name].values.astype(np.float32), maps.x.values, maps.y.values, crs, name, units, np.nan)
-        written.append(_write_raster(da, out / f"{name}_{tag}.tif"))
-    return {"dive": dive, "crs": crs, "files": [str(p) for p in written]}
+        values = maps[name].values.T[::-1].astype(np.float32)      # (x, y) -> rows from north to south
+        written += write_cog(out / f"{name}_{size:g}m.tif", values, transform=grid_transform(i0, j_top, size),
+                             crs=crs, nodata=float("nan"), units=units,
+                             description=maps[name].attrs.get("long_name", name) + f" on the {size:g} m grid",
+                             compress=compress)
+    return written
+
+
+# --- GeoPackage ---------------------------------------------------------------------------------------
+def _ping_fields(ds: xr.Dataset) -> dict[str, np.ndarray]:
+    fields = {"time_utc": np.round(ds.time.values * 1e3).astype("datetime64[ms]"), "time_s": ds.time.values,
+              "depth_m": -ds.hit_z.values, "class_code": ds.footprint_class.values.astype(np.int16),
+              "class": np.asarray(_class_name(ds.footprint_class.values, "unknown"), dtype=object)}
+    for name, column in PING_COLUMNS.items():
+        if name in ds and name not in ("hit_x", "hit_y"):
+            fields[column] = ds[name].values.astype(np.float64)
+    for flag in FLAGS:
+        if flag in ds:
+            fields[flag] = ds[flag].values.astype(bool)
+    return fields
+
+
+def _outline(data: dict[str, Any]) -> bytes | None:
+    """The surveyed area: the union of the valid 0.1 m cells, as polygons (with holes) in the dive CRS."""
+    from rasterio.features import shapes
+
+    if not data["cells"].sizes["cell"]:
+        return None
+    grid, i0, j_top = class_grid(data["cells"])
+    mask = grid != CLASS_NODATA
+    transform = grid_transform(i0, j_top, data["config"].cell_size_m)
+    polygons = [[np.asarray(ring) for ring in geometry["coordinates"]]
+                for geometry, _ in shapes(mask.astype(np.uint8), mask=mask, transform=transform)]
+    return multipolygon_wkb(polygons)
+
+
+def export_gpkg(store: CruiseStore, dive: str, data: dict[str, Any], out: Path) -> list[Path]:
+    """``<dive>.gpkg``: pings, windows, track (one line per section), samples, labels, outline."""
+    path = out / f"{dive}.gpkg"
+    with atomic_output(path) as tmp:
+        tmp.unlink()                                   # the GeoPackage driver creates the file itself
+        _gpkg_layers(store, dive, data, tmp)
+    return [path]
+
+
+def _gpkg_layers(store: CruiseStore, dive: str, data: dict[str, Any], tmp: Path) -> None:
+    crs = data["crs"]
+    for name, ds in (("pings", data["pings"]), ("windows", data["windows"])):
+        if ds is not None and ds.sizes["ping"]:
+            write_layer(tmp, name, points_wkb(ds.hit_x.values, ds.hit_y.values), "Point", _ping_fields(ds), crs,
+                        description=f"{name} of dive {dive}: seafloor hit point of each ping")
+    track, sections = store.nav_track(dive), store.sections(dive).load()
+    lines, times, along = [], track.time.values, track.along_track_m.values
+    for k in range(sections.sizes["section"]):
+        inside = (times >= float(sections.t_start[k])) & (times <= float(sections.t_end[k]))
+        lines.append(linestring_wkb(np.column_stack([track.x.values[inside], track.y.values[inside]])))
+    write_layer(tmp, "track", np.asarray(lines, dtype=object), "LineString",
+                {"section_id": np.asarray(sections.section_id.values.astype(str), dtype=object),
+                 "t_start_utc": np.round(sections.t_start.values * 1e3).astype("datetime64[ms]"),
+                 "t_end_utc": np.round(sections.t_end.values * 1e3).astype("datetime64[ms]"),
+                 "s_start_m": sections.s_start_m.values, "s_end_m": sections.s_end_m.values}, crs,
+                description=f"logged navigation track of dive {dive}, one line per section (length {along[-1]:.1f} m)")
+    samples = store.samples()
+    if samples is not None and samples.sizes["sample"]:
+        write_layer(tmp, "samples", points_wkb(samples.x.values, samples.y.values), "Point",
+                    {"sample_id": np.asarray(samples.sample_id.values.astype(str), dtype=object),
+                     "depth_m": samples.depth.values, "thickness_mm": samples.thickness_mm.values,
+                     "weight_kg": samples.weight_kg.values}, crs, description="physical samples of the cruise")
+    labels = store.labels_geojson(dive)
+    if labels and labels["features"]:
+        write_layer(tmp, "labels", np.asarray([polygon_wkb([np.asarray(r) for r in f["geometry"]["coordinates"]])
+                                               for f in labels["features"]], dtype=object), "Polygon",
+                    {"class": np.asarray([f["properties"]["class"] for f in labels["features"]], dtype=object)}, crs,
+                    description="expert-labelled polygons (training data)")
+    outline = _outline(data)
+    if outline is not None:
+        write_layer(tmp, "outline", np.asarray([outline], dtype=object), "MultiPolygon",
+                    {"dive": np.asarray([dive], dtype=object),
+                     "area_m2": np.asarray([float((data["cells"].class_code.values >= 0).sum()) * data["config"].cell_size_m ** 2])},
+                    crs, description="surveyed area: the union of the 0.1 m cells with points")
+
+
+def export_dive(store: CruiseStore, dive: str, out: str | Path, *, formats: tuple[str, ...] = FORMATS,
+                compress: str = "deflate") -> dict[str, Any]:
+    """Write a dive's exports in ``formats`` (any of ``cog``, ``gpkg``, ``csv``) into ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    data = _load(store, dive)
+    written: list[Path] = []
+    if "csv" in formats:
+        written += export_csv(data, out)
+    if "cog" in formats:
+        written += export_cog(data, out, compress)
+    if "gpkg" in formats:
+        written += export_gpkg(store, dive, data, out)
+    return {"dive": dive, "crs": data["crs"], "formats": list(formats), "files": [str(p) for p in written]}

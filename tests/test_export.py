@@ -1,0 +1,129 @@
+"""crustflow export: valid COGs with exact transforms, a GeoPackage that reads back, CSVs with UTC times and a .prj."""
+import csv
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from crustflow import pipeline
+from crustflow.cli import app
+from crustflow.fusion.estimates import dive_results
+from tests.conftest import SIM_CRUISE, fresh_store
+
+DIVE = f"{SIM_CRUISE}-D01"
+
+
+@pytest.fixture(scope="module")
+def exported(sim_cruise, sim_model, tmp_path_factory):
+    root = tmp_path_factory.mktemp("export")
+    store, _ = fresh_store(sim_cruise, root, "e")
+    pipeline.process_store(store, [DIVE], model=str(sim_model))
+    out = root / "out"
+    result = CliRunner().invoke(app, ["export", "--store", str(store.path), "--dive", DIVE, "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    return store, out
+
+
+def test_cogs_are_valid_with_exact_transforms_units_and_a_class_colour_table(exported):
+    import rasterio
+    from rio_cogeo.cogeo import cog_validate
+
+    store, out = exported
+    cells, _ = dive_results(store, DIVE)
+    for name in ("class_0.1m", "cover_pct_0.5m", "thickness_mm_0.5m", "mass_kg_m2_0.5m"):
+        valid, errors, warnings = cog_validate(out / f"{name}.tif", quiet=True)
+        assert valid and not errors and not warnings, (name, errors, warnings)
+    with rasterio.open(out / "class_0.1m.tif") as raster:
+        assert raster.crs.to_string() == store.dive_crs(DIVE)
+        assert raster.transform.a == 0.1 and raster.transform.e == -0.1        # exactly the cell size
+        assert raster.transform.c == int(cells.ix.values.min()) * 0.1           # west edge on the global grid
+        assert raster.block_shapes == [(256, 256)] and raster.overviews(1)
+        assert raster.compression.name == "deflate" and raster.nodata == 255
+        assert raster.colormap(1)[0] == (214, 39, 40, 255)                      # crust red
+        assert raster.tags(1)["CLASS_0"] == "crust" and "crust" in raster.descriptions[0]
+        values = raster.read(1)
+        codes = cells.class_code.values
+        assert (values == 0).sum() == (codes == 0).sum() and (values != 255).sum() == (codes >= 0).sum()
+        for k in np.flatnonzero(codes >= 0)[::97]:                              # pixel under a cell centre
+            row, col = raster.index(float(cells.x.values[k]), float(cells.y.values[k]))
+            assert values[row, col] == codes[k]
+    names = [c.text for c in ET.parse(out / "class_0.1m.tif.aux.xml").iter("Category")]
+    assert names == ["crust", "nodules", "sediment"]
+    maps = store.open_result(f"results/{DIVE}/maps").load()
+    with rasterio.open(out / "thickness_mm_0.5m.tif") as raster:
+        assert raster.units == ("mm",) and raster.transform.a == 0.5 and raster.overviews(1)
+        grid = raster.read(1)
+        # north-up: the first row is the northernmost map row
+        np.testing.assert_array_equal(grid, maps.thickness_mm.values.T[::-1].astype(np.float32))
+        x, y = raster.xy(0, 0)
+        assert (x, y) == (pytest.approx(float(maps.x.values[0])), pytest.approx(float(maps.y.values[-1])))
+
+
+def test_geopackage_reads_back_with_every_layer_and_the_crs(exported):
+    import pyogrio
+
+    store, out = exported
+    path = out / f"{DIVE}.gpkg"
+    layers = dict(pyogrio.list_layers(path))
+    assert set(layers) == {"pings", "windows", "track", "samples", "labels", "outline"}
+    assert layers["pings"] == "Point" and layers["track"] == "LineString" and layers["outline"] == "MultiPolygon"
+    info = pyogrio.read_info(path, layer="pings")
+    assert pyogrio.read_info(path, layer="track")["crs"] == info["crs"] == store.dive_crs(DIVE)
+    meta, _, geometry, fields = pyogrio.raw.read(path, layer="pings")
+    pings = xr_pings(store)
+    assert len(geometry) == pings.sizes["ping"]
+    columns = dict(zip(meta["fields"], fields))
+    for name in ("time_utc", "depth_m", "class", "thickness_mm", "quality_ratio", "buried_crust", "dropped",
+                 "saturated", "empty"):
+        assert name in columns, name
+    np.testing.assert_allclose(columns["time_s"], pings.time.values)
+    np.testing.assert_allclose(columns["depth_m"], -pings.hit_z.values)
+    np.testing.assert_array_equal(columns["dropped"].astype(bool), pings.dropped.values)
+    _, _, track, track_fields = pyogrio.raw.read(path, layer="track")
+    assert len(track) == store.sections(DIVE).sizes["section"]
+    samples = pyogrio.raw.read(path, layer="samples")
+    assert len(samples[2]) == store.samples().sizes["sample"]
+
+
+def xr_pings(store):
+    import xarray as xr
+
+    from crustflow.acoustic.process import open_section_pings
+
+    n = store.sections(DIVE).sizes["section"]
+    return xr.concat([open_section_pings(store, DIVE, k).load() for k in range(n) if pipeline.has_pings(store, DIVE, k)],
+                     dim="ping")
+
+
+def test_csvs_have_utc_times_units_positive_depth_and_a_prj(exported):
+    import pyproj
+
+    store, out = exported
+    with open(out / "pings.csv") as stream:
+        rows = list(csv.DictReader(stream))
+    assert list(rows[0])[:5] == ["time_utc", "x_m", "y_m", "depth_m", "class"]
+    pings = xr_pings(store)
+    assert len(rows) == pings.sizes["ping"]
+    assert rows[0]["time_utc"].endswith("Z") and rows[0]["time_utc"].startswith("2017-07-20T")
+    k = int(np.flatnonzero(np.isfinite(pings.hit_z.values))[0])          # pings without a hit have no depth
+    assert rows[k]["depth_m"] and float(rows[k]["depth_m"]) == pytest.approx(-float(pings.hit_z.values[k]), abs=1e-3)
+    assert float(rows[k]["depth_m"]) > 1000                                  # positive down, as in nav.csv
+    cells_header = (out / "cells.csv").read_text().splitlines()[0]
+    assert cells_header == "x_m,y_m,class,thickness_mm,cover_pct,mass_kg_m2"
+    for name in ("pings", "cells", "windows"):
+        assert pyproj.CRS.from_wkt((out / f"{name}.prj").read_text()).equals(pyproj.CRS(store.dive_crs(DIVE)))
+
+
+def test_export_format_choice_is_validated_and_zstd_is_written(exported, tmp_path):
+    from rio_cogeo.cogeo import cog_validate
+
+    store, _ = exported
+    bad = CliRunner().invoke(app, ["export", "--store", str(store.path), "--dive", DIVE, "--out", str(tmp_path),
+                                   "--format", "cog,shp"])
+    assert bad.exit_code == 2 and "cog, gpkg, csv" in bad.output
+    ok = CliRunner().invoke(app, ["export", "--store", str(store.path), "--dive", DIVE, "--out", str(tmp_path),
+                                  "--format", "cog", "--compress", "zstd"])
+    assert ok.exit_code == 0, ok.output
+    assert not (tmp_path / "pings.csv").exists() and not (tmp_path / f"{DIVE}.gpkg").exists()
+    assert cog_validate(tmp_path / "cover_pct_0.5m.tif", quiet=True)[0]
