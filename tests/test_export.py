@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from crustflow import pipeline
+from crustflow.products.summary import process_cruise
 from crustflow.cli import app
-from crustflow.fusion.estimates import dive_results
+from crustflow.stages.fusion import dive_results
 from tests.conftest import SIM_CRUISE, fresh_store
 
 DIVE = f"{SIM_CRUISE}-D01"
@@ -18,7 +18,7 @@ DIVE = f"{SIM_CRUISE}-D01"
 def exported(sim_cruise, sim_model, tmp_path_factory):
     root = tmp_path_factory.mktemp("export")
     store, _ = fresh_store(sim_cruise, root, "e")
-    pipeline.process_store(store, [DIVE], model=str(sim_model))
+    process_cruise(store, [DIVE], model=str(sim_model))
     out = root / "out"
     result = CliRunner().invoke(app, ["export", "--store", str(store.path), "--dive", DIVE, "--out", str(out)])
     assert result.exit_code == 0, result.output
@@ -50,7 +50,7 @@ def test_cogs_are_valid_with_exact_transforms_units_and_a_class_colour_table(exp
             assert values[row, col] == codes[k]
     names = [c.text for c in ET.parse(out / "class_0.1m.tif.aux.xml").iter("Category")]
     assert names == ["crust", "nodules", "sediment"]
-    maps = store.open_result(f"results/{DIVE}/maps").load()
+    maps = store.open_maps(DIVE).load()
     with rasterio.open(out / "thickness_mm_0.5m.tif") as raster:
         assert raster.units == ("mm",) and raster.transform.a == 0.5 and raster.overviews(1)
         grid = raster.read(1)
@@ -89,10 +89,11 @@ def test_geopackage_reads_back_with_every_layer_and_the_crs(exported):
 def xr_pings(store):
     import xarray as xr
 
-    from crustflow.acoustic.process import open_section_pings
+    from crustflow.stages.acoustic import open_section_pings
+    from crustflow.store import has_pings
 
     n = store.sections(DIVE).sizes["section"]
-    return xr.concat([open_section_pings(store, DIVE, k).load() for k in range(n) if pipeline.has_pings(store, DIVE, k)],
+    return xr.concat([open_section_pings(store, DIVE, k).load() for k in range(n) if has_pings(store, DIVE, k)],
                      dim="ping")
 
 

@@ -63,7 +63,8 @@ def _flag_colourless(cells: xr.Dataset, points, spans: list[tuple[float, float]]
     zeros, not a measurement; such cells cannot be classified by a model that needs colour (docs/formats.md)."""
     if not spans or points is None or points.sizes["point"] == 0:
         return cells
-    from .features import IMAGE, cell_index
+    from ..grid import cell_index
+    from ..visual.features import IMAGE
 
     time = points["time"].values
     colourless = np.zeros(len(time), bool)

@@ -295,7 +295,7 @@ class CruiseStore:
 
     def colourless_spans(self, dive: str) -> list[tuple[float, float]]:
         """(t_min, t_max) of the dive's point tiles that have no colour (LAS point formats 0, 1, 4, 6, 9)."""
-        return [(e["t_min"], e["t_max"]) for e in self._entries(dive, "points") if e.get("colour") is False]
+        return [(e["t_min"], e["t_max"]) for e in self.entries(dive, "points") if e.get("colour") is False]
 
     def pings(self, dive: str, t0: float | None = None, t1: float | None = None) -> xr.Dataset | None:
         """Pings of a dive (optionally with ``t0 <= time < t1``), lazily."""

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from crustflow.io.store import CruiseStore
+from crustflow.store import CruiseStore
 
 SCRIPT = Path(__file__).resolve().parents[2] / "docs" / "examples" / "own_cruise.py"
 pytestmark = pytest.mark.timeout(1200)

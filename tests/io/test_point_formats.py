@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from crustflow.io.ingest import ingest
+from crustflow.stages.ingest import ingest
 from crustflow.io.points import NO_COLOUR_MESSAGE, read_las, read_ply
-from crustflow.io.store import CruiseStore
+from crustflow.store import CruiseStore
 from crustflow.io.writers import write_las, write_ply
 from tests.builders import age, build_cruise, make_nav, make_tile
 from tests.io.test_readers import raises_naming
@@ -69,7 +69,7 @@ def test_ply_float32_kept_within_1_mm_and_rejected_beyond(tmp_path):
 
 
 def test_colourless_tile_is_ingested_flagged_and_its_cells_lose_colour_features(tmp_path):
-    from crustflow.visual.cells import section_cells
+    from crustflow.stages.visual import section_cells
     from crustflow.visual.features import BATHYMETRIC, IMAGE
 
     folder = build_cruise(tmp_path, points_per_tile=60000)

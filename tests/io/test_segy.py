@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from crustflow.errors import InputError
-from crustflow.io.ingest import ingest
+from crustflow.stages.ingest import ingest
 from crustflow.io.meta import read_dive_toml
 from crustflow.io.segy import parse_mapping, read_segy_pings, write_segy_pings
-from crustflow.io.store import CruiseStore
+from crustflow.store import CruiseStore
 from crustflow.io.writers import write_dive_toml
 from crustflow.simulate import simulate_cruise
 from crustflow.simulate.cruise import SEGY_MAPPING
