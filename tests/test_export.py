@@ -128,3 +128,37 @@ def test_export_format_choice_is_validated_and_zstd_is_written(exported, tmp_pat
     assert ok.exit_code == 0, ok.output
     assert not (tmp_path / "pings.csv").exists() and not (tmp_path / f"{DIVE}.gpkg").exists()
     assert cog_validate(tmp_path / "cover_pct_0.5m.tif", quiet=True)[0]
+
+
+def test_processed_store_opens_with_plain_zarr_and_xarray(exported):
+    """Other programs see the whole store: every group listed, consolidated metadata, CF attributes, times
+    decoded by xarray, class codes with flag attributes instead of strings."""
+    import xarray as xr
+    import zarr
+
+    store, _ = exported
+    root = zarr.open_group(str(store.path), mode="r")
+    assert {"dives", "cruise", "models", "results"} <= {name for name, _ in root.groups()}
+    for name in ("dives", "cruise", "models", "results"):
+        assert zarr.open_group(str(store.path), path=name, mode="r").metadata.consolidated_metadata is not None, name
+    assert set(root["dives"].group_keys()) == set(store.dives())
+    assert {"meta", "nav", "points", "pings", "labels"} <= set(root[f"dives/{DIVE}"].group_keys())
+    strings = [path for path, array in root.arrays() if array.dtype.kind in "SUO"]
+    assert not strings
+    for path in root["results"].members(max_depth=None):
+        node = path[1]
+        if isinstance(node, zarr.Array):
+            assert node.dtype.kind not in "SUO", path[0]
+
+    tree = xr.open_datatree(str(store.path), engine="zarr")
+    pings = tree[f"results/{DIVE}/acoustic/s00000/pings"].to_dataset()
+    assert pings.attrs["Conventions"] == "CF-1.10"
+    assert np.issubdtype(pings.time.dtype, np.datetime64) and str(pings.time.values[0]).startswith("2017-07-20")
+    cells = xr.open_zarr(str(store.path), group=f"results/{DIVE}/visual/s00000")
+    if "probability" in cells:                                     # a calibrated model's class axis: codes
+        assert cells["class"].attrs["flag_meanings"] == "crust nodules sediment" and cells["class"].dtype.kind == "i"
+    assert cells.class_code.attrs["flag_meanings"].split()[1:] == ["crust", "nodules", "sediment"]
+    maps = xr.open_zarr(str(store.path), group=f"results/{DIVE}/maps")
+    assert maps.thickness_mm.attrs["grid_mapping"] == "spatial_ref" and maps.thickness_mm.attrs["units"] == "mm"
+    assert "UTM zone 54N" in maps.spatial_ref.attrs["crs_wkt"]
+    assert maps.x.attrs["standard_name"] == "projection_x_coordinate"

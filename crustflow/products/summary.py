@@ -45,4 +45,5 @@ def process_cruise(store: CruiseStore, dives: list[str] | None = None, *, model:
         result = run_waves(store, dives, model=model, rerun_failed=rerun_failed, progress=progress,
                            run_stage=run_stage)
         result["summary"] = summarise_store(store) if not result["failures"] else None
+        store.consolidate()                           # other readers see this run's results
     return result

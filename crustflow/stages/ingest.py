@@ -405,6 +405,8 @@ def ingest_cruise(cruise_dir: str | Path, store_path: str | Path, *, settle_s: f
         garbage = store.collect_garbage()
         report = _CruiseIngest(cruise_dir, store, settle_s=settle_s, progress=progress).run()
         report.garbage_removed = garbage + store.collect_garbage()
+        if report.ingested or report.quarantined or report.garbage_removed or not (store.path / "dives" / "zarr.json").exists():
+            store.consolidate()                       # a rerun that changes nothing writes nothing
         return report
 
 

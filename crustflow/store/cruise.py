@@ -51,6 +51,33 @@ def empty_manifest() -> dict[str, Any]:
     return {"layout": LAYOUT, "cruise": None, "cruise_files": {}, "dives": {}}
 
 
+CF_TIME_UNITS = "seconds since 1970-01-01T00:00:00Z"
+
+
+def cf_attributes(ds: xr.Dataset) -> xr.Dataset:
+    """CF-1.10 attributes on a result: ``Conventions``, CF time units on the ``time`` variables (float
+    seconds since the epoch, so xarray decodes them to datetimes), and for a dataset with a ``crs`` attribute
+    and x/y coordinates a ``spatial_ref`` grid-mapping variable that every gridded variable points to."""
+    ds.attrs["Conventions"] = "CF-1.10"
+    for name in ds.variables:
+        if name == "time" and ds[name].dtype.kind == "f":
+            ds[name].attrs.update({"units": CF_TIME_UNITS, "calendar": "standard", "standard_name": "time",
+                                   "long_name": ds[name].attrs.get("long_name", "time (UTC)")})
+    crs = ds.attrs.get("crs")
+    if crs and {"x", "y"} <= set(ds.dims):
+        import pyproj
+
+        wkt = pyproj.CRS.from_user_input(crs).to_wkt()
+        ds["spatial_ref"] = xr.DataArray(np.int32(0), attrs={"crs_wkt": wkt, "spatial_ref": wkt})
+        for axis in ("x", "y"):
+            ds[axis].attrs.update({"standard_name": f"projection_{axis}_coordinate", "units": "m",
+                                   "long_name": f"{'easting' if axis == 'x' else 'northing'} of the cell centre"})
+        for name, var in ds.data_vars.items():
+            if {"x", "y"} <= set(var.dims):
+                var.attrs["grid_mapping"] = "spatial_ref"
+    return ds
+
+
 class CruiseStore:
     """A cruise store on the local filesystem.
 
@@ -109,6 +136,9 @@ class CruiseStore:
     def write_part(self, part: str, arrays: dict[str, tuple[np.ndarray, tuple[str, ...], tuple[int, ...] | None]],
                    attrs: dict[str, Any] | None = None) -> None:
         """Write one immutable group; ``arrays`` maps name -> (values, dimension names, chunks)."""
+        from .hierarchy import require_group
+
+        require_group(self.path, part.rsplit("/", 1)[0])          # dives/<dive>/<kind> are groups too
         group = zarr.open_group(str(self.path / part), mode="w", zarr_format=3)
         for name, (values, dims, chunks) in arrays.items():
             values = np.ascontiguousarray(values)
@@ -122,15 +152,17 @@ class CruiseStore:
         group.attrs.update(attrs or {})
 
     def write_result(self, ds: xr.Dataset, group: str) -> str:
-        """Write a result Dataset as a zarr group (the config values become one JSON attribute)."""
-        ds = ds.copy()
+        """Write a result Dataset as a zarr group (the config values become one JSON attribute), with CF
+        attributes so that plain xarray decodes it (``cf_attributes``)."""
+        ds = cf_attributes(ds.copy())
         if "config" in ds.attrs:
             ds.attrs["config_values"] = json.dumps(ds.attrs.pop("config"))
         ds.to_zarr(str(self.path), group=group, mode="w", zarr_format=3, consolidated=False)
         return group
 
     def open_result(self, group: str) -> xr.Dataset:
-        return xr.open_zarr(str(self.path), group=group, zarr_format=3, consolidated=False)
+        """A result as crustflow computes with it: times stay float seconds since the epoch."""
+        return xr.open_zarr(str(self.path), group=group, zarr_format=3, consolidated=False, decode_times=False)
 
     def write_section_result(self, ds: xr.Dataset, dive: str, stage: str, section: int, what: str | None = None) -> str:
         """Write a section's result of a stage (``layout.result``)."""
@@ -139,6 +171,13 @@ class CruiseStore:
     def open_section_result(self, dive: str, stage: str, section: int, what: str | None = None) -> xr.Dataset:
         """A section's result of a stage, lazily."""
         return self.open_result(layout.result(dive, stage, section, what))
+
+    def consolidate(self) -> list[str]:
+        """Group metadata on every group and consolidated metadata under each top-level group, so other zarr
+        and xarray readers see the whole hierarchy (``crustflow.store.hierarchy``)."""
+        from .hierarchy import consolidate
+
+        return consolidate(self.path, self.visible_parts())
 
     def prepare_results(self, dives: list[str]) -> None:
         """Create the parent groups of every section result before parallel writers add their own."""

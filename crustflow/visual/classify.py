@@ -21,7 +21,10 @@ def classify_cells(cells: xr.Dataset, model: SvmModel, *, probabilities: bool = 
         if ok.any():
             proba[ok] = model.predict_proba(x[ok])
         out["probability"] = (("cell", "class"), proba)
-        out = out.assign_coords({"class": list(CLASS_NAMES)})
+        # class codes with CF flag attributes rather than strings (zarr v3 has no stable string type)
+        out = out.assign_coords({"class": ("class", np.arange(len(CLASS_NAMES), dtype=np.int8),
+                                           {"flag_values": list(range(len(CLASS_NAMES))),
+                                            "flag_meanings": " ".join(CLASS_NAMES)})})
     out.attrs["model"] = model.metadata.get("name", "")
     return out
 
