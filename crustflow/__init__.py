@@ -11,7 +11,8 @@ __version__ = "0.1.0"
 
 # name at the top level -> module that defines it
 _PUBLIC = {"error_budget": "crustflow.fusion.uncertainty", "sample_estimate": "crustflow.fusion.uncertainty",
-           "block_estimate": "crustflow.stages.block"}
+           "block_estimate": "crustflow.stages.block",
+           **{name: "crustflow.products.api" for name in ("ingest", "train", "process", "summary", "open_results")}}
 
 __all__ = ["__version__", *_PUBLIC]
 

@@ -6,12 +6,21 @@ import json
 from pathlib import Path
 from typing import Optional
 
+import enum
+
 import typer
 from rich.console import Console
 from rich.table import Table
 
 from . import __version__
-from .errors import CrustflowError
+from .errors import CrustflowError, IncompleteError
+
+# exit codes (README, "Command line"): bad input or usage, incomplete data, a section that failed
+EXIT_BAD_INPUT, EXIT_INCOMPLETE, EXIT_SECTION_FAILED = 2, 3, 4
+LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
+LogLevel = enum.Enum("LogLevel", {name: name for name in LOG_LEVELS}, type=str)
+Search = enum.Enum("Search", {"quick": "quick", "full": "full"}, type=str)
+_log = {"level": "WARNING", "chosen": False}
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Maps and inventories of cobalt-rich manganese crust from AUV/ROV survey data.")
@@ -27,13 +36,45 @@ def _version(value: bool) -> None:
 
 @app.callback()
 def main(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
-                                      help="Print the version and exit.")) -> None:
-    """crustflow: ingest ship data, classify the seafloor, measure crust thickness, estimate tonnes."""
+                                      help="Print the version and exit."),
+         log_level: Optional[LogLevel] = typer.Option(None, "--log-level", case_sensitive=False,
+                                                      help="Level of crustflow's, Prefect's and dask's logs (default WARNING)."),
+         verbose: bool = typer.Option(False, "-v", "--verbose", help="Log at INFO (Prefect's task runs, the cluster)."),
+         quiet: bool = typer.Option(False, "-q", "--quiet", help="Print only errors (and --json output).")) -> None:
+    """crustflow: ingest ship data, classify the seafloor, measure crust thickness, estimate tonnes.
+
+    Exit codes: 0 done, 2 bad input or usage, 3 incomplete data (a dive not fully processed, files
+    quarantined), 4 a section failed."""
+    import logging
+    import os
+
+    level = (log_level.value if log_level else ("INFO" if verbose else "ERROR" if quiet else "WARNING")).upper()
+    _log.update(level=level, chosen=bool(log_level or verbose or quiet))
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger().setLevel(level)
+    if _log["chosen"]:
+        os.environ["PREFECT_LOGGING_LEVEL"] = level            # Prefect reads it when it starts
+    console.quiet = quiet
 
 
-def _fail(exc: Exception) -> None:
+def _fail(exc: Exception, code: int | None = None) -> None:
     err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
-    raise typer.Exit(code=2)
+    raise typer.Exit(code=code or (EXIT_INCOMPLETE if isinstance(exc, IncompleteError) else EXIT_BAD_INPUT))
+
+
+def _check_scheduler(address: str | None, timeout_s: float = 10.0) -> None:
+    """A ``tcp://HOST:PORT`` scheduler must answer within ``timeout_s``, before any data is read."""
+    import socket
+    from urllib.parse import urlparse
+
+    if not address or "://" not in address:
+        return
+    url = urlparse(address)
+    try:
+        with socket.create_connection((url.hostname, url.port or 8786), timeout=timeout_s):
+            pass
+    except (OSError, ValueError) as exc:
+        _fail(CrustflowError(f"--scheduler {address}: no dask scheduler answers there within {timeout_s:g} s ({exc})"))
 
 
 def _call(fn, *args, **kwargs):
@@ -45,8 +86,10 @@ def _call(fn, *args, **kwargs):
 
 
 def _printed_json(facts, as_json: bool) -> bool:
-    if as_json:
-        console.print_json(json.dumps(facts))
+    if as_json:                                       # printed also with -q: it is the output asked for
+        quiet, console.quiet = console.quiet, False
+        console.print_json(json.dumps(facts, default=str))
+        console.quiet = quiet
     return as_json
 
 
@@ -105,12 +148,14 @@ def ingest(incoming: Path = typer.Argument(..., help="A cruise folder, or a fold
         reports = run_ingest(incoming, store, settle_s=settle, wait_s=wait, progress=progress)
     except CrustflowError as exc:
         _fail(exc)
-    if as_json:
-        console.print_json(json.dumps([r.as_dict() for r in reports]))
-        return
-    for r in reports:
-        console.print(f"{r.store}: {len(r.ingested)} ingested ({len(r.replaced)} replaced), {r.unchanged} unchanged, "
-                      f"{len(r.pending)} pending, {len(r.quarantined)} quarantined", highlight=False)
+    if not _printed_json([r.as_dict() for r in reports], as_json):
+        for r in reports:
+            console.print(f"{r.store}: {len(r.ingested)} ingested ({len(r.replaced)} replaced), {r.unchanged} unchanged, "
+                          f"{len(r.pending)} pending, {len(r.quarantined)} quarantined", highlight=False)
+    quarantined = sum(len(r.quarantined) for r in reports)
+    if quarantined:                                   # the store holds less than the ship sent: say so in the code
+        err_console.print(f"{quarantined} file(s) quarantined: `crustflow status` lists them", highlight=False)
+        raise typer.Exit(code=EXIT_INCOMPLETE)
 
 
 def _time(t: float | None) -> str:
@@ -166,24 +211,32 @@ def train(store: Path = typer.Option(..., "--store", help="The cruise store."),
           cv_dive: Optional[str] = typer.Option(None, "--cv-dive", help="Labelled dive B for cross-validation."),
           cv_store: Optional[Path] = typer.Option(None, "--cv-store", help="Store holding dive B, if another cruise's."),
           name: Optional[str] = typer.Option(None, "--name", help="Model name (default: a dated id)."),
-          search: str = typer.Option("quick", "--search", help="quick (minutes on 2 cores) or full (the thesis's exhaustive search)."),
+          search: Search = typer.Option("quick", "--search", help="quick (minutes on 2 cores) or full (the thesis's exhaustive search)."),
           seed: int = typer.Option(0, help="Seed of the split and the random search."),
           scheduler: str = typer.Option("processes", help="Dask scheduler: processes, threads, or a tcp:// address."),
-          figures: Optional[Path] = typer.Option(None, help="Folder for the figures (default: STORE/figures/models/NAME).")) -> None:
+          figures: Optional[Path] = typer.Option(None, help="Folder for the figures (default: STORE/figures/models/NAME)."),
+          as_json: bool = typer.Option(False, "--json", help="Print the model's metadata and figures as JSON.")) -> None:
     """Select features and hyper-parameters, train the SVM on dive A, score it, store it as a model."""
     from .products.training_figures import training_figures
     from .stages.training import train_model
     from .store import CruiseStore, layout
 
+    _check_scheduler(scheduler)
+    if as_json:
+        console.quiet = True                          # progress lines would break the JSON
     try:
         cruise_store = CruiseStore(store)
-        model = train_model(cruise_store, dive, cv_dive=cv_dive, cv_store=CruiseStore(cv_store) if cv_store else None, name=name, search=search, seed=seed, scheduler=scheduler,
+        model = train_model(cruise_store, dive, cv_dive=cv_dive, cv_store=CruiseStore(cv_store) if cv_store else None, name=name, search=search.value, seed=seed, scheduler=scheduler,
                             progress=lambda message: console.print(f"  {message}", highlight=False))
         folder = figures or layout.model_figures(cruise_store.path, model.metadata["name"])
         paths = training_figures(cruise_store, model, folder)
     except CrustflowError as exc:
         _fail(exc)
     m = model.metadata
+    if as_json:
+        console.quiet = False
+        _printed_json({"model": m, "figures": [str(p) for p in paths]}, True)
+        return
     console.print(f"model {m['name']}: {model.kernel}, C={model.C:.3g}, gamma={model.gamma:.3g}, "
                   f"features {', '.join(model.features)}", highlight=False)
     if m["cv_is_test_split"]:
@@ -230,7 +283,8 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
                                               help="Retry sections whose last run failed (default), or leave them."),
             sequential: bool = typer.Option(False, "--sequential",
                                             help="Run the sections one after another in this process, without "
-                                                 "Prefect or dask (for debugging).")) -> None:
+                                                 "Prefect or dask (for debugging)."),
+            as_json: bool = typer.Option(False, "--json", help="Print the run's counts, failures and summary as JSON.")) -> None:
     """Per section: cells and classes (visual), thickness per ping (acoustic), thickness, cover and mass
     maps (fusion); then the dives' 0.5 m maps and the cruise summary. Runs the Prefect flow `process` on
     dask; sections already done with the same inputs, config and model are skipped."""
@@ -238,8 +292,11 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
     from .products.summary import process_cruise
     from .stages.training import resolve_model
 
+    _check_scheduler(scheduler)                                    # fail fast, before any data is read
     cruise_store = _call(CruiseStore, store)
     _call(resolve_model, cruise_store, model)                      # fail fast, before any cluster starts
+    if as_json:
+        console.quiet = True
     with _section_progress(cruise_store, dive or None) as advance:
         if sequential:
             result = _call(process_cruise, cruise_store, dive or None, model=model, rerun_failed=rerun_failed,
@@ -252,6 +309,12 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
 
             result = _call(run_process, str(store), dive or None, model=model, scheduler=scheduler, workers=workers,
                            rerun_failed=rerun_failed, progress=advance)
+    if as_json:
+        console.quiet = False
+        _printed_json({k: result.get(k) for k in ("sections", "counts", "failures", "summary")}, True)
+        if result["failures"]:
+            raise typer.Exit(code=EXIT_SECTION_FAILED)
+        return
     _report_process(result)
 
 
@@ -260,9 +323,10 @@ def _quiet_dask() -> None:
     are not news."""
     import logging
 
+    level = _log["level"] if _log["chosen"] else "WARNING"           # --log-level, -v and -q decide when given
     for name in ("distributed", "distributed.scheduler", "distributed.nanny", "distributed.core",
                  "distributed.http.proxy", "distributed.worker"):
-        logging.getLogger(name).setLevel(logging.WARNING)
+        logging.getLogger(name).setLevel(level)
 
 
 def _quiet_prefect() -> None:
@@ -315,7 +379,7 @@ def _report_process(result) -> None:
     if result["failures"]:
         err_console.print("the summary needs every section: fix the data and run `crustflow process` again "
                           "(`crustflow status` lists the failures)")
-        raise typer.Exit(code=1)
+        raise typer.Exit(code=EXIT_SECTION_FAILED)
     s = result["summary"]
     console.print(f"cruise: {s['area_m2']['mean']:.1f} m2, cover {s['cover_pct']['mean']:.1f} %, thickness "
                   f"{s['thickness_mm']['mean']:.1f} mm, {s['mass_t']['value']:.2f} ± {s['mass_t']['uncertainty']:.2f} t "
@@ -392,14 +456,18 @@ def summary(store: Path = typer.Option(..., "--store", help="The cruise store (a
 
 @app.command()
 def report(store: Path = typer.Option(..., "--store", help="The cruise store (after `process`)."),
-           out: Path = typer.Option(..., "--out", help="Folder for report.html and its figures/.")) -> None:
+           out: Path = typer.Option(..., "--out", help="Folder for report.html and its figures/."),
+           as_json: bool = typer.Option(False, "--json", help="Print what was written as JSON.")) -> None:
     """The survey report: maps, Tables 4.3 and 4.4, sampling, sample validation, a section gallery, the
     classifier and the provenance, as one HTML file that opens from disk, with its figures."""
     from .store import CruiseStore
     from .report import build_report
 
     path = _call(build_report, _call(CruiseStore, store), out,
-                 progress=lambda m: console.print(f"  drawing {m}", highlight=False))
+                 progress=lambda m: None if as_json else console.print(f"  drawing {m}", highlight=False))
+    if _printed_json({"report": str(path), "figures": str(path.parent / "figures"),
+                      "summary": str(path.parent / "summary.json")}, as_json):
+        return
     console.print(f"wrote {path} (figures in {path.parent / 'figures'})", highlight=False)
 
 

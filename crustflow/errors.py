@@ -25,6 +25,11 @@ class InputError(CrustflowError):
         super().__init__(f"{self.path}: {where}: {expected}")
 
 
+class IncompleteError(CrustflowError):
+    """Data that is not all there: a dive not fully processed, files still pending or quarantined.
+    The command line exits with code 3 for it (2 is bad input, 4 a failed section)."""
+
+
 class ConfigError(CrustflowError):
     """A configuration value that is unknown or out of range."""
 

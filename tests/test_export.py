@@ -162,3 +162,20 @@ def test_processed_store_opens_with_plain_zarr_and_xarray(exported):
     assert maps.thickness_mm.attrs["grid_mapping"] == "spatial_ref" and maps.thickness_mm.attrs["units"] == "mm"
     assert "UTM zone 54N" in maps.spatial_ref.attrs["crs_wkt"]
     assert maps.x.attrs["standard_name"] == "projection_x_coordinate"
+
+
+def test_python_api_at_the_package_top(exported):
+    import json
+
+    import crustflow
+
+    store, _ = exported
+    tree = crustflow.open_results(store.path, DIVE)
+    cells, windows = dive_results(store, DIVE)
+    assert set(tree.children) == {"cells", "windows", "pings", "maps"}
+    assert tree["cells"].to_dataset().sizes["cell"] == cells.sizes["cell"]
+    assert tree["windows"].to_dataset().sizes["ping"] == windows.sizes["ping"] == tree["pings"].to_dataset().sizes["ping"]
+    facts = crustflow.summary(store.path, [DIVE])
+    stored = json.loads(store.summary_path.read_text())
+    assert facts["area_m2"] == stored["area_m2"] and facts["mass_t"] == stored["mass_t"]
+    assert callable(crustflow.ingest) and callable(crustflow.train) and callable(crustflow.process)

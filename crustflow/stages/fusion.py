@@ -9,7 +9,7 @@ import numpy as np
 import xarray as xr
 
 from ..config import Config
-from ..errors import CrustflowError
+from ..errors import CrustflowError, IncompleteError
 from ..fusion.estimates import dive_maps
 from ..fusion.maps import PING_VARS, fuse_section
 from ..sections import neighbours
@@ -61,7 +61,7 @@ def dive_results(store: CruiseStore, dive: str) -> tuple[xr.Dataset, xr.Dataset]
     n = store.n_sections(dive)
     missing = [k for k in range(n) if not is_done(read_record(store, dive, "fusion", k))]
     if missing:
-        raise CrustflowError(f"{store.path}: dive {dive!r} is not fully processed ({len(missing)} of {n} sections "
+        raise IncompleteError(f"{store.path}: dive {dive!r} is not fully processed ({len(missing)} of {n} sections "
                              f"lack their fusion stage, first {missing[0]}); run `crustflow process`")
     cells = xr.concat([open_fused(store, dive, k, "cells").load() for k in range(n)], dim="cell",
                       combine_attrs="drop_conflicts")

@@ -1,0 +1,55 @@
+"""Command-line conventions: validated choices before any data is read, an unreachable scheduler in one line,
+distinct exit codes (0 ok, 2 bad input, 3 incomplete data, 4 a section failed), -q and --log-level."""
+import time
+
+import pytest
+import typer
+from typer.testing import CliRunner
+
+from crustflow.cli import EXIT_INCOMPLETE, EXIT_SECTION_FAILED, _report_process, app
+from tests.builders import age, build_cruise
+
+runner = CliRunner()
+
+
+def test_search_is_a_choice_checked_before_any_data_is_read(tmp_path):
+    result = runner.invoke(app, ["train", "--store", str(tmp_path / "none.zarr"), "--dive", "D", "--search", "fast"])
+    assert result.exit_code == 2 and "fast" in result.output and "quick" in result.output
+    assert "not a crustflow store" not in result.output
+
+
+def test_unreachable_scheduler_fails_in_one_line_within_10_s(tmp_path):
+    started = time.monotonic()
+    result = runner.invoke(app, ["process", "--store", str(tmp_path / "none.zarr"), "--scheduler", "tcp://127.0.0.1:9"])
+    assert time.monotonic() - started < 10.5
+    assert result.exit_code == 2 and "no dask scheduler answers there" in result.output
+    assert len(result.output.strip().splitlines()) == 1
+
+
+def test_quarantined_files_give_exit_code_3_and_quiet_prints_nothing(tmp_path):
+    cruise = build_cruise(tmp_path / "in")
+    (cruise / "D01" / "pings" / "pings_000.nc").write_bytes(b"not netcdf")
+    age(cruise)
+    result = CliRunner().invoke(app, ["-q", "ingest", str(cruise), "--store", str(tmp_path / "s.zarr")])
+    assert result.exit_code == EXIT_INCOMPLETE == 3
+    assert result.stdout == "" and "quarantined" in result.stderr
+
+
+def test_summary_of_an_unprocessed_store_is_incomplete_data(tmp_path):
+    cruise = build_cruise(tmp_path / "in")
+    assert runner.invoke(app, ["ingest", str(cruise), "--store", str(tmp_path / "s.zarr")]).exit_code == 0
+    result = runner.invoke(app, ["summary", "--store", str(tmp_path / "s.zarr")])
+    assert result.exit_code == 3 and "not fully processed" in result.output
+
+
+def test_a_failed_section_exits_4():
+    with pytest.raises(typer.Exit) as stopped:
+        _report_process({"sections": 1, "counts": {"done": 2, "skipped": 0, "failed": 1},
+                         "failures": [{"dive": "D01", "section": 0, "stage": "acoustic", "error": "bad ping file"}]})
+    assert stopped.value.exit_code == EXIT_SECTION_FAILED == 4
+
+
+def test_log_level_is_a_choice():
+    result = runner.invoke(app, ["--log-level", "LOUD", "status", "--help"])
+    assert result.exit_code == 2 and "LOUD" in result.output
+    assert runner.invoke(app, ["--log-level", "debug", "status", "--help"]).exit_code == 0
