@@ -17,7 +17,7 @@ spec:
         - name: worker
           image: ghcr.io/example/crustflow:0.1.0
           imagePullPolicy: IfNotPresent
-          args: [dask-worker, --name, $(DASK_WORKER_NAME), --nthreads, "1", --memory-limit, 4GiB,
+          args: [dask, worker, --name, $(DASK_WORKER_NAME), --nthreads, "1", --memory-limit, 4GiB,
                  --dashboard, --dashboard-address, "8788"]
           ports:
             - {name: http-dashboard, containerPort: 8788, protocol: TCP}
@@ -35,7 +35,7 @@ spec:
         - name: scheduler
           image: ghcr.io/example/crustflow:0.1.0
           imagePullPolicy: IfNotPresent
-          args: [dask-scheduler]
+          args: [dask, scheduler]
           ports:
             - {name: tcp-comm, containerPort: 8786, protocol: TCP}
             - {name: http-dashboard, containerPort: 8787, protocol: TCP}
