@@ -159,6 +159,9 @@ def test_processed_store_opens_with_plain_zarr_and_xarray(exported):
         assert cells["class"].attrs["flag_meanings"] == "crust nodules sediment" and cells["class"].dtype.kind == "i"
     assert cells.class_code.attrs["flag_meanings"].split()[1:] == ["crust", "nodules", "sediment"]
     maps = xr.open_zarr(str(store.path), group=f"results/{DIVE}/maps")
+    assert maps.thickness_mm.dims == ("y", "x") and bool((maps.y.diff("y") < 0).all())      # north up
+    ours = store.open_maps(DIVE)
+    np.testing.assert_array_equal(maps.thickness_mm.values, ours.thickness_mm.values.T[::-1])
     assert maps.thickness_mm.attrs["grid_mapping"] == "spatial_ref" and maps.thickness_mm.attrs["units"] == "mm"
     assert "UTM zone 54N" in maps.spatial_ref.attrs["crs_wkt"]
     assert maps.x.attrs["standard_name"] == "projection_x_coordinate"

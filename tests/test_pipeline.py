@@ -161,7 +161,7 @@ def test_maps_on_the_coarse_grid_are_block_means(ten):
     store, _ = ten
     dive = f"{CRUISE}-D01"
     cells, _ = dive_results(store, dive)
-    maps = store.open_result(f"results/{dive}/maps").load()
+    maps = store.open_maps(dive).load()
     expected = dive_maps(cells, store.config())
     assert np.array_equal(maps.cover_pct.values, expected.cover_pct.values, equal_nan=True)
     # the naive way: every 0.5 m cell is the mean of the finite 0.1 m values whose centres it holds

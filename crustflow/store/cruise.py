@@ -187,10 +187,14 @@ class CruiseStore:
                 root.require_group(layout.stage_results(dive, stage))
 
     def write_maps(self, maps: xr.Dataset, dive: str) -> str:
-        return self.write_result(maps, layout.maps(dive))
+        """A dive's maps, stored as GIS tools expect them: dimensions (y, x), north up (y descending)."""
+        north_up = maps.transpose("y", "x", ...).isel(y=slice(None, None, -1))
+        return self.write_result(north_up, layout.maps(dive))
 
     def open_maps(self, dive: str) -> xr.Dataset:
-        return self.open_result(layout.maps(dive))
+        """A dive's maps as crustflow computes with them: dimensions (x, y), both ascending."""
+        maps = self.open_result(layout.maps(dive))
+        return maps.isel(y=slice(None, None, -1)).transpose("x", "y", ...)
 
     # --- files beside the groups -----------------------------------------
     @property
@@ -214,7 +218,8 @@ class CruiseStore:
     def parts_on_disk(self) -> set[str]:
         found = set()
         for pattern in layout.part_globs():
-            found |= {group.relative_to(self.path).as_posix() for group in self.path.glob(pattern)}
+            # parts are folders; the zarr.json beside them is the group metadata of their kind
+            found |= {group.relative_to(self.path).as_posix() for group in self.path.glob(pattern) if group.is_dir()}
         return found
 
     def visible_parts(self, manifest: dict[str, Any] | None = None) -> set[str]:
