@@ -1,6 +1,6 @@
 """Every constant of the method in one typed, validated, hashable object.
 
-The defaults are those of ``shared/spec/method.md`` (§0 and the stage
+The defaults are those of ``docs/method.md`` (§0 and the stage
 sections); a cruise overrides them in the ``[constants]`` table of its
 ``cruise.toml``.  Every result written by crustflow carries
 :meth:`Config.as_record` (the values and their hash).

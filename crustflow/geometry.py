@@ -1,4 +1,4 @@
-"""Vehicle pose and acoustic beam geometry, exactly as ``shared/spec/formats.md`` defines it.
+"""Vehicle pose and acoustic beam geometry, exactly as ``docs/formats.md`` defines it.
 
 One implementation used by every stage (simulator, acoustic stage, fusion).
 Frames: body FRD; navigation NED with north = nav ``y``, east = nav ``x``,

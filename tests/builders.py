@@ -1,4 +1,4 @@
-"""Build small cruise folders by hand, in the formats of shared/spec/formats.md."""
+"""Build small cruise folders by hand, in the formats of docs/formats.md."""
 from __future__ import annotations
 
 import os

@@ -16,7 +16,7 @@ MIN_RATE_HZ = 1.0
 
 @dataclass
 class Nav:
-    """Navigation fixes; angles in degrees as in the file (``shared/spec/formats.md``)."""
+    """Navigation fixes; angles in degrees as in the file (``docs/formats.md``)."""
 
     time: np.ndarray
     x: np.ndarray
