@@ -238,7 +238,7 @@ def test_deploy_files_load_and_point_at_real_flows():
     k8s = yaml.safe_load((REPO / "deploy" / "dask-kubernetes.yaml").read_text())
     assert k8s["apiVersion"] == "kubernetes.dask.org/v1" and k8s["kind"] == "DaskCluster"
     worker = k8s["spec"]["worker"]["spec"]["containers"][0]
-    assert worker["args"][0] == "dask-worker" and "--nthreads" in worker["args"]
+    assert worker["args"][:2] == ["dask", "worker"] and "--nthreads" in worker["args"]   # tests/test_deploy.py checks the options
     ports = {p["port"] for p in k8s["spec"]["scheduler"]["service"]["ports"]}
     assert 8786 in ports
     compile((REPO / "deploy" / "slurm_cluster.py").read_text(), "slurm_cluster.py", "exec")
