@@ -6,12 +6,19 @@ import json
 from pathlib import Path
 from typing import Optional
 
+import enum
+
 import typer
 from rich.console import Console
 from rich.table import Table
 
 from . import __version__
 from .errors import CrustflowError, ExitCode, exit_code
+
+LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
+LogLevel = enum.Enum("LogLevel", {name: name for name in LOG_LEVELS}, type=str)
+Search = enum.Enum("Search", {"quick": "quick", "full": "full"}, type=str)
+_log = {"level": "WARNING", "chosen": False}
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Maps and inventories of cobalt-rich manganese crust from AUV/ROV survey data.")
@@ -27,13 +34,45 @@ def _version(value: bool) -> None:
 
 @app.callback()
 def main(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
-                                      help="Print the version and exit.")) -> None:
-    """crustflow: ingest ship data, classify the seafloor, measure crust thickness, estimate tonnes."""
+                                      help="Print the version and exit."),
+         log_level: Optional[LogLevel] = typer.Option(None, "--log-level", case_sensitive=False,
+                                                      help="Level of crustflow's, Prefect's and dask's logs (default WARNING)."),
+         verbose: bool = typer.Option(False, "-v", "--verbose", help="Log at INFO (Prefect's task runs, the cluster)."),
+         quiet: bool = typer.Option(False, "-q", "--quiet", help="Print only errors (and --json output).")) -> None:
+    """crustflow: ingest ship data, classify the seafloor, measure crust thickness, estimate tonnes.
+
+    Exit codes: 0 done, 2 bad input or usage, 3 incomplete data (a dive not fully processed, files
+    quarantined), 4 a section failed."""
+    import logging
+    import os
+
+    level = (log_level.value if log_level else ("INFO" if verbose else "ERROR" if quiet else "WARNING")).upper()
+    _log.update(level=level, chosen=bool(log_level or verbose or quiet))
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger().setLevel(level)
+    if _log["chosen"]:
+        os.environ["PREFECT_LOGGING_LEVEL"] = level            # Prefect reads it when it starts
+    console.quiet = quiet
 
 
-def _fail(exc: Exception) -> None:
+def _fail(exc: Exception, code: int | None = None) -> None:
     err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
-    raise typer.Exit(code=int(exit_code(exc)) if isinstance(exc, CrustflowError) else int(ExitCode.BAD_INPUT))
+    raise typer.Exit(code=int(code or (exit_code(exc) if isinstance(exc, CrustflowError) else ExitCode.BAD_INPUT)))
+
+
+def _check_scheduler(address: str | None, timeout_s: float = 10.0) -> None:
+    """A ``tcp://HOST:PORT`` scheduler must answer within ``timeout_s``, before any data is read."""
+    import socket
+    from urllib.parse import urlparse
+
+    if not address or "://" not in address:
+        return
+    url = urlparse(address)
+    try:
+        with socket.create_connection((url.hostname, url.port or 8786), timeout=timeout_s):
+            pass
+    except (OSError, ValueError) as exc:
+        _fail(CrustflowError(f"--scheduler {address}: no dask scheduler answers there within {timeout_s:g} s ({exc})"))
 
 
 def _call(fn, *args, **kwargs):
@@ -45,8 +84,10 @@ def _call(fn, *args, **kwargs):
 
 
 def _printed_json(facts, as_json: bool) -> bool:
-    if as_json:
-        console.print_json(json.dumps(facts))
+    if as_json:                                       # printed also with -q: it is the output asked for
+        quiet, console.quiet = console.quiet, False
+        console.print_json(json.dumps(facts, default=str))
+        console.quiet = quiet
     return as_json
 
 
@@ -66,7 +107,9 @@ def simulate(out: Path = typer.Argument(..., help="Folder to write <cruise>/ (sh
              block_transects: int = typer.Option(0, "--block-transects", min=0, max=50,
                                                  help="Fly N dives as parallel transects across a block (overrides "
                                                       "--dives); write its polygon and truth (0: crossing dives)."),
-             block_spacing: float = typer.Option(20.0, "--block-spacing", min=1.0, help="Block transect spacing, m.")
+             block_spacing: float = typer.Option(20.0, "--block-spacing", min=1.0, help="Block transect spacing, m."),
+             ping_format: str = typer.Option("netcdf", "--ping-format", help="Ping files as netcdf (pings/*.nc) or segy "
+                                                                            "(pings/*.sgy, with [pings.segy] in dive.toml).")
              ) -> None:
     """Write a simulated cruise in the ship formats, with ground truth beside it."""
     import time
@@ -81,7 +124,7 @@ def simulate(out: Path = typer.Argument(..., help="Folder to write <cruise>/ (sh
         _, _, acoustics = named_scenario(scenario, seed=seed, noise_counts=noise)
         folder = simulate_cruise(out, cruise, dives=block_transects or dives, minutes=minutes, seed=seed,
                                  decimate=decimate, labels=labels, drift_m_per_h=drift, acoustics=acoustics, block=plan,
-                                 scenario=scenario,
+                                 scenario=scenario, ping_format=ping_format,
                                  progress=lambda message: console.print(f"  {message}", highlight=False))
     except CrustflowError as exc:
         _fail(exc)
@@ -101,19 +144,21 @@ def ingest(incoming: Path = typer.Argument(..., help="A cruise folder, or a fold
 
     def progress(event: str, dive: str, name: str, detail: str) -> None:
         if not as_json:
-            colour = {"ingested": "green", "pending": "yellow", "quarantined": "red"}[event]
+            colour = {"ingested": "green", "pending": "yellow", "quarantined": "red", "warning": "yellow"}[event]
             console.print(f"[{colour}]{event:>11}[/] {dive + '/' if dive else ''}{name}  {detail}", highlight=False)
 
     try:
         reports = run_ingest(incoming, store, settle_s=settle, wait_s=wait, progress=progress)
     except CrustflowError as exc:
         _fail(exc)
-    if as_json:
-        console.print_json(json.dumps([r.as_dict() for r in reports]))
-        return
-    for r in reports:
-        console.print(f"{r.store}: {len(r.ingested)} ingested ({len(r.replaced)} replaced), {r.unchanged} unchanged, "
-                      f"{len(r.pending)} pending, {len(r.quarantined)} quarantined", highlight=False)
+    if not _printed_json([r.as_dict() for r in reports], as_json):
+        for r in reports:
+            console.print(f"{r.store}: {len(r.ingested)} ingested ({len(r.replaced)} replaced), {r.unchanged} unchanged, "
+                          f"{len(r.pending)} pending, {len(r.quarantined)} quarantined", highlight=False)
+    quarantined = sum(len(r.quarantined) for r in reports)
+    if quarantined:                                   # the store holds less than the ship sent: say so in the code
+        err_console.print(f"{quarantined} file(s) quarantined: `crustflow status` lists them", highlight=False)
+        raise typer.Exit(code=int(ExitCode.INCOMPLETE))
 
 
 def _time(t: float | None) -> str:
@@ -195,24 +240,32 @@ def train(store: Path = typer.Option(..., "--store", help="The cruise store."),
           cv_dive: Optional[str] = typer.Option(None, "--cv-dive", help="Labelled dive B for cross-validation."),
           cv_store: Optional[Path] = typer.Option(None, "--cv-store", help="Store holding dive B, if another cruise's."),
           name: Optional[str] = typer.Option(None, "--name", help="Model name (default: a dated id)."),
-          search: str = typer.Option("quick", "--search", help="quick (minutes on 2 cores) or full (the thesis's exhaustive search)."),
+          search: Search = typer.Option("quick", "--search", help="quick (minutes on 2 cores) or full (the thesis's exhaustive search)."),
           seed: int = typer.Option(0, help="Seed of the split and the random search."),
           scheduler: str = typer.Option("processes", help="Dask scheduler: processes, threads, or a tcp:// address."),
-          figures: Optional[Path] = typer.Option(None, help="Folder for the figures (default: STORE/figures/models/NAME).")) -> None:
+          figures: Optional[Path] = typer.Option(None, help="Folder for the figures (default: STORE/figures/models/NAME)."),
+          as_json: bool = typer.Option(False, "--json", help="Print the model's metadata and figures as JSON.")) -> None:
     """Select features and hyper-parameters, train the SVM on dive A, score it, store it as a model."""
     from .products.training_figures import training_figures
     from .stages.training import train_model
     from .store import CruiseStore, layout
 
+    _check_scheduler(scheduler)
+    if as_json:
+        console.quiet = True                          # progress lines would break the JSON
     try:
         cruise_store = CruiseStore(store)
-        model = train_model(cruise_store, dive, cv_dive=cv_dive, cv_store=CruiseStore(cv_store) if cv_store else None, name=name, search=search, seed=seed, scheduler=scheduler,
+        model = train_model(cruise_store, dive, cv_dive=cv_dive, cv_store=CruiseStore(cv_store) if cv_store else None, name=name, search=search.value, seed=seed, scheduler=scheduler,
                             progress=lambda message: console.print(f"  {message}", highlight=False))
         folder = figures or layout.model_figures(cruise_store.path, model.metadata["name"])
         paths = training_figures(cruise_store, model, folder)
     except CrustflowError as exc:
         _fail(exc)
     m = model.metadata
+    if as_json:
+        console.quiet = False
+        _printed_json({"model": m, "figures": [str(p) for p in paths]}, True)
+        return
     console.print(f"model {m['name']}: {model.kernel}, C={model.C:.3g}, gamma={model.gamma:.3g}, "
                   f"features {', '.join(model.features)}", highlight=False)
     if m["cv_is_test_split"]:
@@ -259,7 +312,8 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
                                               help="Retry sections whose last run failed (default), or leave them."),
             sequential: bool = typer.Option(False, "--sequential",
                                             help="Run the sections one after another in this process, without "
-                                                 "Prefect or dask (for debugging).")) -> None:
+                                                 "Prefect or dask (for debugging)."),
+            as_json: bool = typer.Option(False, "--json", help="Print the run's counts, failures and summary as JSON.")) -> None:
     """Per section: cells and classes (visual), thickness per ping (acoustic), thickness, cover and mass
     maps (fusion); then the dives' 0.5 m maps and the cruise summary. Runs the Prefect flow `process` on
     dask; sections already done with the same inputs, config and model are skipped."""
@@ -267,8 +321,11 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
     from .products.summary import process_cruise
     from .stages.training import resolve_model
 
+    _check_scheduler(scheduler)                                    # fail fast, before any data is read
     cruise_store = _call(CruiseStore, store)
     _call(resolve_model, cruise_store, model)                      # fail fast, before any cluster starts
+    if as_json:
+        console.quiet = True
     with _section_progress(cruise_store, dive or None) as advance:
         if sequential:
             result = _call(process_cruise, cruise_store, dive or None, model=model, rerun_failed=rerun_failed,
@@ -281,6 +338,12 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
 
             result = _call(run_process, str(store), dive or None, model=model, scheduler=scheduler, workers=workers,
                            rerun_failed=rerun_failed, progress=advance)
+    if as_json:
+        console.quiet = False
+        _printed_json({k: result.get(k) for k in ("sections", "counts", "failures", "summary")}, True)
+        if result["failures"]:
+            raise typer.Exit(code=int(ExitCode.SECTION_FAILED))
+        return
     _report_process(result)
 
 
@@ -289,9 +352,10 @@ def _quiet_dask() -> None:
     are not news."""
     import logging
 
+    level = _log["level"] if _log["chosen"] else "WARNING"           # --log-level, -v and -q decide when given
     for name in ("distributed", "distributed.scheduler", "distributed.nanny", "distributed.core",
                  "distributed.http.proxy", "distributed.worker"):
-        logging.getLogger(name).setLevel(logging.WARNING)
+        logging.getLogger(name).setLevel(level)
 
 
 def _quiet_prefect(verbose: bool = False) -> None:
@@ -457,14 +521,18 @@ def sample_line(v: dict, radius_m: float) -> str:
 
 @app.command()
 def report(store: Path = typer.Option(..., "--store", help="The cruise store (after `process`)."),
-           out: Path = typer.Option(..., "--out", help="Folder for report.html and its figures/.")) -> None:
+           out: Path = typer.Option(..., "--out", help="Folder for report.html and its figures/."),
+           as_json: bool = typer.Option(False, "--json", help="Print what was written as JSON.")) -> None:
     """The survey report: maps, Tables 4.3 and 4.4, sampling, sample validation, a section gallery, the
     classifier and the provenance, as one HTML file that opens from disk, with its figures."""
     from .store import CruiseStore
     from .report import build_report
 
     path = _call(build_report, _call(CruiseStore, store), out,
-                 progress=lambda m: console.print(f"  drawing {m}", highlight=False))
+                 progress=lambda m: None if as_json else console.print(f"  drawing {m}", highlight=False))
+    if _printed_json({"report": str(path), "figures": str(path.parent / "figures"),
+                      "summary": str(path.parent / "summary.json")}, as_json):
+        return
     console.print(f"wrote {path} (figures in {path.parent / 'figures'})", highlight=False)
 
 
@@ -567,14 +635,21 @@ def _watch_logging(log_file: Optional[Path], verbose: bool) -> None:
 def export(store: Path = typer.Option(..., "--store", help="The cruise store (after `process`)."),
            dive: list[str] = typer.Option(..., "--dive", help="Dive(s) to export."),
            out: Path = typer.Option(..., "--out", help="Folder to write into (one sub-folder per dive when several)."),
+           formats: str = typer.Option("cog,gpkg,csv", "--format", help="Comma-separated: cog (Cloud-Optimized "
+                                       "GeoTIFFs), gpkg (a GeoPackage per dive), csv (tables with a .prj)."),
+           compress: str = typer.Option("deflate", "--compress", help="COG compression: deflate or zstd."),
            as_json: bool = typer.Option(False, "--json", help="Print what was written as JSON.")) -> None:
-    """pings.csv, cells.csv, windows.csv, and GeoTIFFs in the dive CRS: class at 0.1 m; cover, thickness and
-    mass per unit area at 0.5 m."""
-    from .products.export import export_dive
+    """For GIS: COGs in the dive CRS (class at 0.1 m; cover, thickness and mass per unit area at 0.5 m), a
+    GeoPackage (pings, windows, track, samples, labels, outline) and CSV tables with ISO-8601 UTC times."""
+    from .products.export import export_dive, parse_formats
     from .store import CruiseStore
 
+    chosen = _call(parse_formats, formats)
+    if compress not in ("deflate", "zstd"):
+        _fail(CrustflowError(f"--compress: expected deflate or zstd, got {compress!r}"))
     cruise_store = _call(CruiseStore, store)
-    written = [_call(export_dive, cruise_store, d, out if len(dive) == 1 else out / d) for d in dive]
+    written = [_call(export_dive, cruise_store, d, out if len(dive) == 1 else out / d, formats=chosen, compress=compress)
+               for d in dive]
     if _printed_json(written, as_json):
         return
     for w in written:

@@ -54,7 +54,8 @@ class StoreLockedError(StoreError):
 
 
 class IncompleteDataError(CrustflowError):
-    """What a step needs is not in the store yet (a model, a fully processed dive)."""
+    """What a step needs is not in the store yet (a model, a fully processed dive, files still pending or
+    quarantined)."""
 
     exit_code = ExitCode.INCOMPLETE
 
