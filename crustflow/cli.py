@@ -8,6 +8,7 @@ from typing import Optional
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from . import __version__
@@ -32,21 +33,26 @@ def main(version: bool = typer.Option(False, "--version", callback=_version, is_
 
 
 def _fail(exc: Exception) -> None:
-    err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+    err_console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)   # [dive] is text
     raise typer.Exit(code=int(exit_code(exc)) if isinstance(exc, CrustflowError) else int(ExitCode.BAD_INPUT))
 
 
 def _call(fn, *args, **kwargs):
-    """Run a library call; a CrustflowError becomes a clear message and the exit code of its kind."""
+    """Run a library call; a CrustflowError (or a file system's OSError) becomes a clear message and the exit
+    code of its kind."""
     try:
         return fn(*args, **kwargs)
     except CrustflowError as exc:
         _fail(exc)
+    except OSError as exc:       # a store on a read-only or full file system: one line, not a traceback
+        _fail(CrustflowError(f"{exc.filename or 'store'}: {exc.strerror or exc}"))
 
 
 def _printed_json(facts, as_json: bool) -> bool:
+    from .products.completeness import dumps_strict
+
     if as_json:
-        console.print_json(json.dumps(facts))
+        console.print_json(dumps_strict(facts))          # strict JSON: null, never a bare NaN
     return as_json
 
 
@@ -95,17 +101,21 @@ def ingest(incoming: Path = typer.Argument(..., help="A cruise folder, or a fold
                                       help="Store of the cruise (for a folder of cruises: folder of stores <cruise>.zarr)."),
            settle: float = typer.Option(2.0, help="Seconds a file must be unmodified before it is read (dives without COMPLETE)."),
            wait: float = typer.Option(0.0, help="Seconds to wait for another ingest holding the store's lock."),
+           follow_symlinks: bool = typer.Option(False, "--follow-symlinks",
+                                                help="Read what symbolic links point to (regular files only)."),
            as_json: bool = typer.Option(False, "--json", help="Print the report as JSON.")) -> None:
     """Ingest new and corrected ship files into the cruise store (safe to rerun, safe to kill)."""
     from .stages.ingest import ingest as run_ingest
 
     def progress(event: str, dive: str, name: str, detail: str) -> None:
         if not as_json:
-            colour = {"ingested": "green", "pending": "yellow", "quarantined": "red"}[event]
-            console.print(f"[{colour}]{event:>11}[/] {dive + '/' if dive else ''}{name}  {detail}", highlight=False)
+            colour = {"ingested": "green", "pending": "yellow", "quarantined": "red"}.get(event, "yellow")
+            console.print(f"[{colour}]{event:>11}[/] {escape(dive + '/' if dive else '')}{escape(name)}  {escape(detail)}",
+                          highlight=False)
 
     try:
-        reports = run_ingest(incoming, store, settle_s=settle, wait_s=wait, progress=progress)
+        reports = run_ingest(incoming, store, settle_s=settle, wait_s=wait, progress=progress,
+                             follow_symlinks=follow_symlinks)
     except CrustflowError as exc:
         _fail(exc)
     if as_json:
@@ -113,7 +123,8 @@ def ingest(incoming: Path = typer.Argument(..., help="A cruise folder, or a fold
         return
     for r in reports:
         console.print(f"{r.store}: {len(r.ingested)} ingested ({len(r.replaced)} replaced), {r.unchanged} unchanged, "
-                      f"{len(r.pending)} pending, {len(r.quarantined)} quarantined", highlight=False)
+                      f"{len(r.pending)} pending, {len(r.quarantined)} quarantined, {len(r.skipped)} skipped, "
+                      f"{len(r.duplicates)} duplicates", highlight=False)
 
 
 def _time(t: float | None) -> str:
@@ -154,13 +165,19 @@ def status(store: Path = typer.Option(Path("stores/cruise.zarr"), "--store", hel
     Console(width=max(console.width, 140)).print(table)   # a table is unreadable squeezed into 80 columns
     for d in facts["dives"]:
         for name, reason in d["pending"].items():
-            console.print(f"[yellow]pending[/] {d['dive']}/{name}: {reason}", highlight=False)
+            console.print(f"[yellow]pending[/] {escape(d['dive'])}/{escape(name)}: {escape(reason)}", highlight=False)
         for name, reason in d["quarantined"].items():
-            console.print(f"[red]quarantined[/] {d['dive']}/{name}: {reason}", highlight=False)
+            console.print(f"[red]quarantined[/] {escape(d['dive'])}/{escape(name)}: {escape(reason)}", highlight=False)
+        for name, reason in d.get("skipped", {}).items():
+            console.print(f"[yellow]skipped[/] {escape(d['dive'])}/{escape(name)}: {escape(reason)}", highlight=False)
+        for name, original in d.get("duplicates", {}).items():
+            console.print(f"[yellow]duplicate[/] {escape(d['dive'])}/{escape(name)}: same content as {escape(original)}",
+                          highlight=False)
         for f in d["failed_sections"]:
-            console.print(f"[red]failed[/] {d['dive']} section {f['section']} {f['stage']}: {f['error']}", highlight=False)
+            console.print(f"[red]failed[/] {escape(d['dive'])} section {f['section']} {f['stage']}: {escape(f['error'])}",
+                          highlight=False)
     for name, reason in {**facts["cruise_pending"], **facts["cruise_quarantined"]}.items():
-        console.print(f"[red]cruise file[/] {name}: {reason}", highlight=False)
+        console.print(f"[red]cruise file[/] {escape(name)}: {escape(reason)}", highlight=False)
     _print_watch_status(facts)
 
 
@@ -169,13 +186,13 @@ def _print_watch_status(facts: dict) -> None:
     for d in facts["dives"]:
         w = d.get("watch") or {}
         if w.get("state") == "waiting for a model":
-            console.print(f"[yellow]waiting for a model[/] {d['dive']}: {w.get('reason', '')}", highlight=False)
+            console.print(f"[yellow]waiting for a model[/] {d['dive']}: {escape(str(w.get('reason', '')))}", highlight=False)
         elif w.get("state") in ("failed", "interrupted"):
             retry = f" (attempt {w.get('attempts', 0)}, next try {_time(w['next_try'])} UTC)" if w.get("next_try") else ""
-            console.print(f"[red]{w['state']}[/] {d['dive']}: {w.get('error', 'stopped while processing')}{retry}",
+            console.print(f"[red]{w['state']}[/] {d['dive']}: {escape(str(w.get('error', 'stopped while processing')))}{retry}",
                           highlight=False)
     if facts.get("training"):
-        console.print(f"[red]training failed[/]: {facts['training']['error']}", highlight=False)
+        console.print(f"[red]training failed[/]: {escape(str(facts['training']['error']))}", highlight=False)
     beat = facts.get("watcher")
     if beat is None:
         console.print("watcher: none has run on this store", highlight=False)
@@ -344,7 +361,7 @@ def _report_process(result) -> None:
     console.print(f"{result['sections']} sections x 3 stages: {c['done']} computed, {c['skipped']} already done, "
                   f"{c['failed']} failed", highlight=False)
     for f in result["failures"]:
-        err_console.print(f"[red]failed[/] {f['dive']} section {f['section']} {f['stage']}: {f['error']}", highlight=False)
+        err_console.print(f"[red]failed[/] {escape(f['dive'])} section {f['section']} {f['stage']}: {escape(f['error'])}", highlight=False)
     if result["failures"]:
         err_console.print("the summary needs every section: fix the data and run `crustflow process` again "
                           "(`crustflow status` lists the failures)")

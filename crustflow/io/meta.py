@@ -1,6 +1,7 @@
 """``cruise.toml`` and ``dive.toml``: metadata, CRS and constants."""
 from __future__ import annotations
 
+import difflib
 import re
 import tomllib
 from dataclasses import dataclass, field
@@ -13,9 +14,17 @@ from pyproj.exceptions import CRSError
 
 from ..config import Config
 from ..errors import ConfigError, InputError
+from .files import MAX_TOML_BYTES, read_bounded_text
 
 GIMBAL_RANGE_DEG = (15.0, 45.0)     # default stops of the gimbal (roll, pitch), formats.md
 ID_PATTERN = re.compile(r"^[A-Za-z0-9_.-]+$")
+# what each TOML may hold (formats.md); anything else is an error, a near miss gets a suggestion
+# (the gimbal stops are read by the acoustic stage's pose checks, issue #14; [pings.segy] by crustflow.io.segy, #17)
+DIVE_TOML_KEYS = {"dive": {"id", "cruise", "vehicle", "kind", "crs"},
+                  "probe": {"lever_arm_m", "gimbal_roll_range_deg", "gimbal_pitch_range_deg"},
+                  "sound": {"water_m_s"}, "pings": None}
+CRUISE_TOML_KEYS = {"cruise": {"id", "crs"}, "constants": None}     # constants: checked by Config
+MAX_LEVER_ARM_M = 5.0        # the probe sits on the vehicle: an arm of hundreds of "metres" is millimetres
 
 
 def check_id(value: Any, path: str | Path, field_name: str) -> str:
@@ -50,11 +59,27 @@ def project_lonlat(lon_deg: np.ndarray, lat_deg: np.ndarray, crs: pyproj.CRS) ->
 
 def _read_toml(path: Path) -> dict[str, Any]:
     try:
-        return tomllib.loads(path.read_text())
-    except UnicodeDecodeError as exc:
-        raise InputError(path, "file", f"expected UTF-8 TOML ({exc})") from None
-    except tomllib.TOMLDecodeError as exc:
+        return tomllib.loads(read_bounded_text(path, MAX_TOML_BYTES))
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
         raise InputError(path, "file", f"expected valid TOML ({exc})") from None
+
+
+def _near(name: str, known) -> str:
+    close = difflib.get_close_matches(name, sorted(known), n=1)
+    return f"; did you mean {close[0]!r}?" if close else f"; expected one of {sorted(known)}"
+
+
+def check_known_keys(doc: dict, allowed: dict[str, set[str] | None], path: Path) -> None:
+    """Unknown tables and keys are errors naming them (``water_ms`` -> did you mean ``water_m_s``?)."""
+    for name, value in doc.items():
+        if name not in allowed:
+            raise InputError(path, f"[{name}]", "unknown table" + _near(name, allowed))
+        keys = allowed[name]
+        if keys is None or not isinstance(value, dict):
+            continue
+        for key in value:
+            if key not in keys:
+                raise InputError(path, f"[{name}].{key}", "unknown key" + _near(key, keys))
 
 
 def _table(doc: dict, name: str, path: Path, required: bool = True) -> dict:
@@ -115,6 +140,7 @@ def read_dive_toml(path: str | Path, *, folder_name: str | None = None) -> DiveM
     """
     path = Path(path)
     doc = _read_toml(path)
+    check_known_keys(doc, DIVE_TOML_KEYS, path)
     dive = _table(doc, "dive", path)
     dive_id = check_id(dive.get("id"), path, "[dive].id")
     if folder_name is not None and folder_name != dive_id:
@@ -135,6 +161,9 @@ def read_dive_toml(path: str | Path, *, folder_name: str | None = None) -> DiveM
                 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in arm)):
             raise InputError(path, "[probe].lever_arm_m", f"expected 3 numbers (forward, starboard, down) in m, got {arm!r}")
         lever_arm = tuple(float(v) for v in arm)
+        if not all(np.isfinite(v) and abs(v) <= MAX_LEVER_ARM_M for v in lever_arm):
+            raise InputError(path, "[probe].lever_arm_m", f"expected each component within ±{MAX_LEVER_ARM_M:g} m of "
+                             f"the vehicle's reference point (metres, not millimetres), got {list(lever_arm)}")
     gimbal_range = tuple(_number(probe, f"gimbal_{axis}_range_deg", path, "[probe]", default=default)
                          for axis, default in zip(("roll", "pitch"), GIMBAL_RANGE_DEG))
     for axis, value in zip(("roll", "pitch"), gimbal_range):
@@ -144,8 +173,7 @@ def read_dive_toml(path: str | Path, *, folder_name: str | None = None) -> DiveM
     water = _number(sound, "water_m_s", path, "[sound]", default=1500.0)
     if not 1400.0 <= water <= 1600.0:
         raise InputError(path, "[sound].water_m_s", f"expected a sound speed in sea water (1400-1600 m/s), got {water}")
-    extra = {k: v for k, v in doc.items() if k not in {"dive", "probe", "sound"}}
-    return DiveMeta(dive_id, cruise, vehicle, kind, crs.to_string(), lever_arm, water, extra, gimbal_range)
+    return DiveMeta(dive_id, cruise, vehicle, kind, crs.to_string(), lever_arm, water, {}, gimbal_range)
 
 
 @dataclass(frozen=True)
@@ -161,11 +189,15 @@ def read_cruise_toml(path: str | Path | None, *, folder_name: str) -> CruiseMeta
         return CruiseMeta(check_id(folder_name, folder_name, "cruise folder name"), None, Config())
     path = Path(path)
     doc = _read_toml(path)
+    check_known_keys(doc, CRUISE_TOML_KEYS, path)
     cruise = _table(doc, "cruise", path, required=False)
     cruise_id = check_id(cruise.get("id", folder_name), path, "[cruise].id")
     crs = cruise.get("crs")
     crs_text = projected_crs(crs, path, "[cruise].crs").to_string() if crs is not None else None
     constants = _table(doc, "constants", path, required=False)
+    for key in constants:
+        if key not in Config.model_fields:
+            raise InputError(path, f"[constants].{key}", "unknown constant" + _near(key, Config.model_fields))
     try:
         config = Config.from_mapping(constants, source=f"{path} [constants]")
     except ConfigError as exc:

@@ -12,6 +12,7 @@ from .tables import HEADER_ROWS, check_increasing, numeric_column, read_csv_text
 
 NAV_FIELDS = ("time", "x", "y", "depth", "altitude", "roll", "pitch", "heading")
 MIN_RATE_HZ = 1.0
+MAX_SPEED_M_S = 5.0      # an AUV or ROV flies at 0.1-2 m/s: a fix implying more is a jump, not a track
 
 
 @dataclass
@@ -57,6 +58,20 @@ def read_nav(path: str | Path, crs: str) -> Nav:
         bad = np.abs(cols[name]) > limit
         if bad.any():
             i = int(np.argmax(bad))
-            raise InputError(path, f"row {i + HEADER_ROWS + 1}, column {name!r}", f"expected degrees within ±{limit:g}, got {cols[name][i]}")
+            raise InputError(path, f"row {i + HEADER_ROWS + 1}, column {name!r}", f"expected degrees within ±{limit:g}, got {float(cols[name][i])}")
+    check_speed(cols["time"], np.asarray(x, float), np.asarray(y, float), path)
     return Nav(time=cols["time"], x=np.asarray(x, float), y=np.asarray(y, float), depth=cols["depth"],
                altitude=cols["altitude"], roll=cols["roll"], pitch=cols["pitch"], heading=cols["heading"])
+
+
+def check_speed(time: np.ndarray, x: np.ndarray, y: np.ndarray, path: Path) -> None:
+    """A fix that implies more than :data:`MAX_SPEED_M_S` from the one before is an error naming its row."""
+    if len(time) < 2:
+        return
+    speed = np.hypot(np.diff(x), np.diff(y)) / np.diff(time)
+    bad = ~(speed <= MAX_SPEED_M_S)
+    if bad.any():
+        i = int(np.argmax(bad)) + 1
+        raise InputError(path, f"row {i + HEADER_ROWS + 1}, columns 'x', 'y'",
+                         f"expected a vehicle speed of at most {MAX_SPEED_M_S:g} m/s, got a jump of "
+                         f"{float(np.hypot(x[i] - x[i - 1], y[i] - y[i - 1])):.1f} m in {float(time[i] - time[i - 1]):.3f} s")

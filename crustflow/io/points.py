@@ -11,6 +11,7 @@ from ..errors import InputError
 # GPS epoch (1980-01-06) to Unix epoch, less the 18 leap seconds; adjusted
 # standard GPS time is GPS seconds minus 1e9 (formats.md).
 GPS_ADJUSTED_TO_UNIX_S = 1e9 + 315964800.0 - 18.0
+MAX_COORDINATE_M = 4.1e7    # no projected CRS in metres reaches farther than the Earth's circumference
 
 
 @dataclass
@@ -37,7 +38,7 @@ def _check_values(path: Path, tile: PointTile) -> PointTile:
         bad = ~np.isfinite(values)
         if bad.any():
             i = int(np.argmax(bad))
-            raise InputError(path, f"point {i}, field {name!r}", f"expected a finite number, got {values[i]}")
+            raise InputError(path, f"point {i}, field {name!r}", f"expected a finite number, got {float(values[i])}")
     return tile
 
 
@@ -49,8 +50,16 @@ def read_ply(path: str | Path) -> PointTile:
     try:
         with open(path, "rb") as stream:
             ply = PlyData.read(stream)
-    except (PlyParseError, ValueError, EOFError, IndexError, OSError) as exc:
+            body_end = stream.tell()                  # binary elements leave the stream at their end
+            trailing = stream.seek(0, 2) - body_end
+    except (PlyParseError, ValueError, EOFError, IndexError, OSError, TypeError, KeyError, MemoryError) as exc:
         raise InputError(path, "file", f"expected a complete binary PLY ({type(exc).__name__}: {exc})") from None
+    if trailing > 0 and "vertex" in ply and not ply.text:
+        # the header's count is short of the body: points would be dropped without a word
+        record = ply["vertex"].data.dtype.itemsize
+        raise InputError(path, "element 'vertex' count",
+                         f"expected a body of {ply['vertex'].count} vertices as the header says, got {trailing:,} more "
+                         f"bytes (about {trailing // max(record, 1):,} more vertices)")
     if ply.text or ply.byte_order != "<":
         raise InputError(path, "format", "expected binary_little_endian PLY")
     if "vertex" not in ply:
@@ -83,6 +92,7 @@ def read_las(path: str | Path) -> PointTile:
         las = laspy.read(path)
     except (LaspyException, ValueError, EOFError, OSError) as exc:
         raise InputError(path, "file", f"expected a complete LAS/LAZ file ({type(exc).__name__}: {exc})") from None
+    _check_las_header(path, las.header)
     fmt = las.header.point_format.id
     if fmt not in (7, 8):
         raise InputError(path, "header point format", f"expected point format 7 or 8 (RGB, GPS time), got {fmt}")
@@ -98,6 +108,16 @@ def read_las(path: str | Path) -> PointTile:
     time = np.asarray(las.gps_time, dtype=float) + GPS_ADJUSTED_TO_UNIX_S if adjusted else None
     tile = PointTile(np.asarray(las.x, float), np.asarray(las.y, float), np.asarray(las.z, float), *colour, time=time)
     return _check_values(path, tile)
+
+
+def _check_las_header(path: Path, header) -> None:
+    """Scales must be positive and offsets inside any projected CRS, or every coordinate is wrong."""
+    for axis, scale, offset in zip("xyz", header.scales, header.offsets):
+        if not (np.isfinite(scale) and scale > 0):
+            raise InputError(path, f"header {axis} scale", f"expected a positive scale, got {float(scale)}")
+        if not (np.isfinite(offset) and abs(offset) <= MAX_COORDINATE_M):
+            raise InputError(path, f"header {axis} offset", f"expected an offset within ±{MAX_COORDINATE_M:g} m "
+                             f"(the bounds of a projected CRS), got {float(offset)}")
 
 
 def read_tile(path: str | Path) -> PointTile:

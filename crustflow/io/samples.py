@@ -47,7 +47,7 @@ def read_samples(path: str | Path, crs) -> Samples:
     bad = (thickness < 0) | (thickness > 1000)
     if bad.any():
         i = int(np.argmax(bad))
-        raise InputError(path, f"row {i + HEADER_ROWS + 1}, column 'thickness_mm'", f"expected 0-1000 mm, got {thickness[i]}")
+        raise InputError(path, f"row {i + HEADER_ROWS + 1}, column 'thickness_mm'", f"expected 0-1000 mm, got {float(thickness[i])}")
     collected = [""] * len(frame)
     if "collected" in frame.columns:
         text = frame["collected"].astype(str).str.strip()

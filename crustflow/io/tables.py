@@ -2,12 +2,14 @@
 from __future__ import annotations
 
 import csv
+import io
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from ..errors import InputError
+from .files import MAX_CSV_BYTES, read_bounded_text
 from .meta import project_lonlat
 
 HEADER_ROWS = 1  # file line of data row i is i + HEADER_ROWS + 1
@@ -15,18 +17,22 @@ HEADER_ROWS = 1  # file line of data row i is i + HEADER_ROWS + 1
 
 def read_csv_text(path: Path) -> pd.DataFrame:
     """All cells as text, so that type errors can be reported with their row."""
+    text = read_bounded_text(path, MAX_CSV_BYTES)
     try:
-        frame = pd.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
+        frame = pd.read_csv(io.StringIO(text), dtype=str, keep_default_na=False, skipinitialspace=True)
     except pd.errors.EmptyDataError:
         raise InputError(path, "file", "expected a header row and data rows, got an empty file") from None
-    except (pd.errors.ParserError, UnicodeDecodeError, csv.Error) as exc:
+    except (pd.errors.ParserError, csv.Error, ValueError, OverflowError) as exc:
         raise InputError(path, "file", f"expected comma-separated values ({exc})") from None
     frame.columns = [str(c).strip() for c in frame.columns]
-    with open(path, newline="") as stream:
-        for line_no, row in enumerate(csv.reader(stream), start=1):
+    line_no = 0
+    try:
+        for line_no, row in enumerate(csv.reader(io.StringIO(text, newline="")), start=1):
             if row and len(row) != len(frame.columns):
                 raise InputError(path, f"row {line_no}", f"expected {len(frame.columns)} fields as in the header, "
                                  f"got {len(row)} (truncated or malformed row)")
+    except csv.Error as exc:      # e.g. a field longer than the csv module's limit (131,072 characters)
+        raise InputError(path, f"row {line_no + 1}", f"expected comma-separated values ({exc})") from None
     duplicated = [c for c in frame.columns if list(frame.columns).count(c) > 1]
     if duplicated:
         raise InputError(path, f"column {duplicated[0]!r}", "expected each column once")
@@ -71,7 +77,7 @@ def xy_columns(frame: pd.DataFrame, path: Path, crs) -> tuple[np.ndarray, np.nda
             if bad.any():
                 i = int(np.argmax(bad))
                 raise InputError(path, f"row {i + HEADER_ROWS + 1}, column {name!r}",
-                                 f"expected degrees within ±{limit:g}, got {values[i]}")
+                                 f"expected degrees within ±{limit:g}, got {float(values[i])}")
         if crs is None:
             raise InputError(path, "columns 'lat', 'lon'", "expected a projected CRS to convert to (none is known for this file)")
         return project_lonlat(lon, lat, crs)
@@ -84,4 +90,4 @@ def check_increasing(values: np.ndarray, path: Path, column: str, *, row_offset:
     if bad.any():
         i = int(np.argmax(bad)) + 1
         raise InputError(path, f"{unit} {i + row_offset}, {column}",
-                         f"expected strictly increasing values, got {values[i]!r} after {values[i - 1]!r}")
+                         f"expected strictly increasing values, got {float(values[i])!r} after {float(values[i - 1])!r}")

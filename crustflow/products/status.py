@@ -50,6 +50,8 @@ def store_status(store: CruiseStore) -> dict[str, Any]:
             "files_quarantined": len(info["quarantined"]),
             "pending": {name: p["reason"] for name, p in sorted(info["pending"].items())},
             "quarantined": {name: q["error"] for name, q in sorted(info["quarantined"].items())},
+            "skipped": dict(sorted(info.get("skipped", {}).items())),
+            "duplicates": {name: d["of"] for name, d in sorted(info.get("duplicates", {}).items())},
             "point_tiles": len(by_kind("points")),
             "points": sum(e["n"] for e in by_kind("points")),
             "ping_files": len(by_kind("pings")),

@@ -11,7 +11,12 @@ Rules (the README's ingest section and ``docs/formats.md``):
 * re-sent files with the same content are no-ops, corrected files replace
   the old part and the manifest keeps the old hash in ``history``;
 * crash-safe: each file becomes an immutable part under a fresh name and
-  the manifest entry that makes it visible is written last (atomically).
+  the manifest entry that makes it visible is written last (atomically);
+* honest (issue #15): only regular files are read (symbolic links only with
+  ``follow_symlinks``), a file with the content of another file of the same
+  dive and kind is a duplicate, part names are unique per file path, parts
+  are removed only when no entry uses them, lost parts are re-ingested, and
+  files that parse but cannot be right (``plausibility``) are quarantined.
 """
 from __future__ import annotations
 
@@ -27,10 +32,12 @@ from typing import Any, Callable
 import numpy as np
 
 from ..errors import InputError, StoreError
+from ..io.files import is_dir_here, refusal
 from ..io.labels import read_labels
 from ..io.meta import DiveMeta, check_id, read_cruise_toml, read_dive_toml
 from ..io.nav import read_nav
 from ..io.pings import read_pings
+from ..io.plausibility import check_in_nav_time, check_near_track, check_probe, check_same_crs, items_held
 from ..io.points import read_tile
 from ..io.samples import read_samples
 from ..sections import section_table
@@ -45,7 +52,8 @@ def _now() -> str:
 
 
 def is_cruise_folder(path: Path) -> bool:
-    return (path / "cruise.toml").exists() or any((d / "dive.toml").exists() for d in path.iterdir() if d.is_dir())
+    return (path / "cruise.toml").exists() or any((d / "dive.toml").exists() for d in path.iterdir()
+                                                  if d.is_dir() and not d.is_symlink())
 
 
 def find_cruises(incoming: Path) -> list[Path]:
@@ -67,6 +75,9 @@ class IngestReport:
     pending: dict[str, str] = field(default_factory=dict)
     quarantined: dict[str, str] = field(default_factory=dict)
     garbage_removed: list[str] = field(default_factory=list)
+    skipped: dict[str, str] = field(default_factory=dict)       # files not read (links, FIFOs, devices) and why
+    duplicates: dict[str, str] = field(default_factory=dict)    # file -> the ingested file with the same content
+    repaired: list[str] = field(default_factory=list)          # entries whose part was missing, dropped to re-ingest
     completed: list[str] = field(default_factory=list)      # dives whose COMPLETE marker appeared in this run
     complete: list[str] = field(default_factory=list)       # every dive with its marker, after this run
 
@@ -80,16 +91,25 @@ class IngestReport:
         return sorted(set(self.completed) | (changed & set(self.complete)))
 
 
-def _sha256(path: Path) -> str:
+def _sha256(path: Path, size: int) -> str:
+    """SHA-256 of the first ``size`` bytes (the size seen by ``stat``); a file that holds more is still growing."""
     digest = hashlib.sha256()
+    left = size
     with open(path, "rb") as stream:
-        for block in iter(lambda: stream.read(1 << 22), b""):
+        while left > 0:
+            block = stream.read(min(left, 1 << 22))
+            if not block:
+                raise _Pending("changed while being read (shorter than its size)")
             digest.update(block)
+            left -= len(block)
+        if stream.read(1):
+            raise _Pending("changed while being read (grew)")
     return digest.hexdigest()
 
 
 def _part_name(dive: str | None, kind: str, name: str, sha: str, deps: dict[str, Any]) -> str:
-    key = hashlib.sha256(f"{sha}|{json.dumps(deps, sort_keys=True)}".encode()).hexdigest()[:12]
+    # the file's name is in the key: two names never share a part (tile_0.ply and tile.0.ply have one stem)
+    key = hashlib.sha256(f"{name}|{sha}|{json.dumps(deps, sort_keys=True)}".encode()).hexdigest()[:12]
     return layout.part(dive, kind, Path(name).name.replace(".", "_"), key)
 
 
@@ -98,10 +118,13 @@ class _Pending(Exception):
 
 
 class _CruiseIngest:
-    def __init__(self, cruise_dir: Path, store: CruiseStore, *, settle_s: float, progress: Progress | None):
+    def __init__(self, cruise_dir: Path, store: CruiseStore, *, settle_s: float, progress: Progress | None,
+                 follow_symlinks: bool = False):
         self.cruise_dir = cruise_dir
         self.store = store
         self.settle_s = settle_s
+        self.follow_symlinks = follow_symlinks
+        self._tracks: dict[str, tuple[str, np.ndarray, np.ndarray, np.ndarray]] = {}
         self.progress = progress or (lambda *a: None)
         self.manifest = store.manifest()
         self.report = IngestReport(str(store.path))
@@ -116,20 +139,48 @@ class _CruiseIngest:
         self.store.write_manifest(self.manifest)
 
     def _hash(self, path: Path, stat) -> str:
+        """The file's SHA-256, from the cache when size, mtime, ctime and inode are all unchanged: restoring
+        an mtime (touch -r, rsync -t) changes the ctime, so a same-size correction is always re-read."""
         key = str(path.resolve())
+        facts = [stat.st_size, stat.st_mtime_ns, stat.st_ctime_ns, stat.st_ino]
         cached = self.stat_cache.get(key)
-        if cached and cached[0] == stat.st_size and cached[1] == stat.st_mtime_ns:
-            return cached[2]
-        sha = _sha256(path)
-        self.stat_cache[key] = [stat.st_size, stat.st_mtime_ns, sha]
+        if cached and cached[:-1] == facts:
+            return cached[-1]
+        sha = _sha256(path, stat.st_size)
+        self.stat_cache[key] = [*facts, sha]
         return sha
 
     def _settled_stat(self, path: Path, complete: bool):
+        """The file's stat once it has not changed for ``settle_s``. Before ``COMPLETE`` a fresh file stays
+        pending; after it, ingest waits out the rest of the settle time (a file may still be arriving)."""
         stat = path.stat()
-        age = _time.time() - stat.st_mtime
-        if not complete and age < self.settle_s:
-            raise _Pending(f"still being written (modified {age:.1f} s ago)")
-        return stat
+        for _ in range(3):
+            age = _time.time() - stat.st_mtime
+            if age >= self.settle_s:
+                return stat
+            if not complete:
+                break
+            _time.sleep(min(self.settle_s - age, self.settle_s))
+            stat = path.stat()
+        raise _Pending(f"still being written (modified {_time.time() - stat.st_mtime:.1f} s ago)")
+
+    def _extra_state(self, dive: str | None, what: str) -> dict:
+        """``skipped`` or ``duplicates`` of a dive (or of the cruise), created on first use."""
+        holder = self.manifest.setdefault("cruise_state", {"pending": {}, "quarantined": {}}) if dive is None \
+            else self.manifest["dives"][dive]
+        return holder.setdefault(what, {})
+
+    def _skip(self, dive: str | None, name: str, why: str) -> None:
+        skipped = self._extra_state(dive, "skipped")
+        if skipped.get(name) != why:
+            skipped[name] = why
+            self._commit()
+        self.report.skipped[self._label(dive, name)] = why
+        self.progress("skipped", dive or "", name, why)
+
+    def _duplicate_of(self, files: dict, name: str, kind: str, sha: str) -> str | None:
+        return next((other for other, e in sorted(files.items())
+                     if other != name and e["kind"] == kind and e["sha256"] == sha), None)
 
     def _files_state(self, dive: str | None) -> tuple[dict, dict, dict]:
         if dive is None:
@@ -146,10 +197,24 @@ class _CruiseIngest:
         """Ingest one file. ``build(path)`` -> (arrays, attrs, entry facts, deps). Returns True if it changed the store."""
         files, pending, quarantined = self._files_state(dive)
         label = self._label(dive, name)
+        why = refusal(path, follow_symlinks=self.follow_symlinks)
+        if why is not None:
+            pending.pop(name, None)
+            self._skip(dive, name, why)
+            return False
+        if self._extra_state(dive, "skipped").pop(name, None) is not None:
+            self._commit()
+        duplicates = self._extra_state(dive, "duplicates")
         try:
             stat = self._settled_stat(path, complete)
             sha = self._hash(path, stat)
             old = files.get(name)
+            original = None if old and old["sha256"] == sha else self._duplicate_of(files, name, kind, sha)
+            if original is not None:
+                self._mark_duplicate(dive, name, original, sha, old)
+                return old is not None
+            if duplicates.pop(name, None) is not None:
+                self._commit()
             if old and old["sha256"] == sha and (deps_before is None or old.get("deps", {}) == deps_before) \
                     and self._deps_current(old):
                 pending.pop(name, None)
@@ -163,13 +228,18 @@ class _CruiseIngest:
             except InputError as exc:
                 if not complete:
                     raise _Pending(f"does not parse yet: {exc}") from None
-                self._quarantine(dive, name, path, sha, str(exc))
+                self._quarantine(dive, name, path, sha, str(exc), kind)
                 return True
             after = path.stat()
             if (after.st_size, after.st_mtime_ns) != (stat.st_size, stat.st_mtime_ns):
                 raise _Pending("changed while being read")
         except _Pending as why:
             self._mark_pending(dive, name, str(why))
+            return False
+        except OSError as exc:          # a ship file we may not read (permissions, a vanished file)
+            if str(exc.filename or "").startswith(str(self.store.path)):
+                raise                   # the store's own: a one-line StoreError from ingest_cruise
+            self._mark_pending(dive, name, f"cannot be read ({exc.strerror or exc})")
             return False
         part = _part_name(dive, kind, name, sha, deps)
         self.store.write_part(part, arrays, attrs)
@@ -185,11 +255,27 @@ class _CruiseIngest:
         pending.pop(name, None)
         quarantined.pop(name, None)
         self._commit()                                  # the part becomes visible here
-        if old and old["part"] != part:
+        if old and old["part"] != part and old["part"] not in self.store.visible_parts(self.manifest):
             self.store.remove_part(old["part"])
         self.report.ingested.append(label)
         self.progress("ingested", dive or "", name, ", ".join(f"{k}={v}" for k, v in facts.items() if k in ("n", "time_source")))
         return True
+
+    def _mark_duplicate(self, dive: str | None, name: str, original: str, sha: str, old: dict | None) -> None:
+        """Same bytes as an ingested file of the same dive and kind: listed, not ingested (counted once)."""
+        files, pending, quarantined = self._files_state(dive)
+        duplicates = self._extra_state(dive, "duplicates")
+        record = {"sha256": sha, "of": original}
+        changed = duplicates.get(name) != record or old is not None or name in pending or name in quarantined
+        duplicates[name] = record
+        for holder in (files, pending, quarantined):
+            holder.pop(name, None)
+        if changed:
+            self._commit()
+        if old and old["part"] not in self.store.visible_parts(self.manifest):
+            self.store.remove_part(old["part"])
+        self.report.duplicates[self._label(dive, name)] = original
+        self.progress("duplicate", dive or "", name, f"same content as {original}")
 
     def _deps_current(self, entry: dict) -> bool:
         deps = entry.get("deps", {})
@@ -199,14 +285,14 @@ class _CruiseIngest:
             return nav is not None and nav["sha256"] == deps["nav"]
         return True
 
-    def _quarantine(self, dive: str | None, name: str, path: Path, sha: str, error: str) -> None:
+    def _quarantine(self, dive: str | None, name: str, path: Path, sha: str, error: str, kind: str) -> None:
         files, pending, quarantined = self._files_state(dive)
         target = layout.quarantine_copy(self.store.path, dive, name, sha)
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(path, target)
         atomic_write_text(target.with_name(target.name + ".error.txt"), error + "\n")
         quarantined[name] = {"sha256": sha, "error": error, "copy": target.relative_to(self.store.path).as_posix(),
-                             "at": _now()}
+                             "at": _now(), "kind": kind, "held": items_held(path, kind)}
         pending.pop(name, None)
         self._commit()
         self.report.quarantined[self._label(dive, name)] = error
@@ -215,6 +301,9 @@ class _CruiseIngest:
     # --- cruise -------------------------------------------------------------
     def run(self) -> IngestReport:
         toml = self.cruise_dir / "cruise.toml"
+        why = refusal(toml, follow_symlinks=self.follow_symlinks) if toml.is_symlink() or toml.exists() else None
+        if why is not None:
+            raise InputError(toml, "file", f"expected a regular file, got a {why}")
         try:
             meta = read_cruise_toml(toml if toml.exists() else None, folder_name=self.cruise_dir.name)
         except InputError as exc:
@@ -227,10 +316,14 @@ class _CruiseIngest:
             self.manifest["cruise"] = record
             self._commit()
         self.config = meta.config
-        for dive_dir in sorted(d for d in self.cruise_dir.iterdir() if d.is_dir() and not d.name.startswith(".")):
-            self._dive(dive_dir)
+        for dive_dir in sorted(d for d in self.cruise_dir.iterdir() if not d.name.startswith(".")):
+            if is_dir_here(dive_dir, follow_symlinks=self.follow_symlinks):
+                self._dive(dive_dir)
+            elif dive_dir.is_symlink() and dive_dir.is_dir():
+                self.report.skipped[dive_dir.name] = "symbolic link to a folder (pass --follow-symlinks to read it)"
+                self.progress("skipped", dive_dir.name, "", self.report.skipped[dive_dir.name])
         samples = self.cruise_dir / "samples.csv"
-        if samples.exists():
+        if samples.exists() or samples.is_symlink():
             crs = meta.crs or next((d["meta"]["crs"] for _, d in sorted(self.manifest["dives"].items()) if d.get("meta")), None)
             self._handle(None, "samples.csv", samples, "samples", True, lambda p: self._build_samples(p, crs),
                          {"crs": crs})
@@ -250,6 +343,7 @@ class _CruiseIngest:
             return
         info = self.manifest["dives"].setdefault(dive, {"meta": None, "complete": False, "files": {},
                                                          "pending": {}, "quarantined": {}})
+        self._tracks.pop(dive, None)
         complete = (dive_dir / "COMPLETE").exists()
         if complete != info["complete"]:
             info["complete"] = complete
@@ -259,7 +353,7 @@ class _CruiseIngest:
         if complete:
             self.report.complete.append(dive)
         toml = dive_dir / "dive.toml"
-        if not toml.exists():
+        if not (toml.exists() or toml.is_symlink()):
             self._mark_pending(dive, "dive.toml", "waiting for dive.toml")
             return
         meta_holder: dict[str, DiveMeta] = {}
@@ -268,6 +362,7 @@ class _CruiseIngest:
             meta = read_dive_toml(path, folder_name=dive)
             if meta.cruise != self.manifest["cruise"]["id"]:
                 raise InputError(path, "[dive].cruise", f"expected the cruise id {self.manifest['cruise']['id']!r}, got {meta.cruise!r}")
+            check_same_crs(path, meta.crs, self.manifest["cruise"].get("crs"))
             meta_holder["meta"] = meta
             return {}, meta.to_attrs(), {"meta": meta.to_attrs()}, {}
 
@@ -280,23 +375,25 @@ class _CruiseIngest:
             self._commit()
         meta = DiveMeta.from_attrs(info["meta"])
         nav_path = dive_dir / "nav.csv"
-        if nav_path.exists():
+        if nav_path.exists() or nav_path.is_symlink():
             deps = {"section_length_m": self.config.section_length_m, "crs": meta.crs}
             self._handle(dive, "nav.csv", nav_path, "nav", complete, lambda p: self._build_nav(p, dive, meta, deps), deps)
         else:
             self._mark_pending(dive, "nav.csv", "waiting for nav.csv")
         for sub, kind, suffixes in (("points", "points", TILE_SUFFIXES), ("pings", "pings", (".nc",))):
             folder = dive_dir / sub
-            if not folder.is_dir():
+            if not is_dir_here(folder, follow_symlinks=self.follow_symlinks):
+                if folder.is_symlink():
+                    self._skip(dive, sub + "/", "symbolic link to a folder (pass --follow-symlinks to read it)")
                 continue
             for path in sorted(folder.iterdir()):
-                if path.name.startswith(".") or path.suffix.lower() not in suffixes or not path.is_file():
+                if path.name.startswith(".") or path.suffix.lower() not in suffixes:
                     continue
                 name = f"{sub}/{path.name}"
                 builder = self._build_points if kind == "points" else self._build_pings
                 self._handle(dive, name, path, kind, complete, lambda p, b=builder: b(p, dive))
         labels = dive_dir / "labels.geojson"
-        if labels.exists():
+        if labels.exists() or labels.is_symlink():
             self._handle(dive, "labels.geojson", labels, "labels", complete, self._build_labels)
 
     def _mark_pending(self, dive: str | None, name: str, reason: str) -> None:
@@ -324,21 +421,32 @@ class _CruiseIngest:
                  "track_length_m": round(float(s[-1]), 3), "n_sections": len(table)}
         return arrays, attrs, facts, deps
 
+    def _track(self, dive: str, what: str) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
+        """The dive's ingested navigation (sha, time, x, y), read once per run; tiles and pings wait for it."""
+        nav_entry = self.manifest["dives"][dive]["files"].get("nav.csv")
+        if nav_entry is None:
+            raise _Pending(f"waits for nav.csv ({what} are checked against the track)")
+        cached = self._tracks.get(dive)
+        if cached is None or cached[0] != nav_entry["sha256"]:
+            nav = self.store.nav_track(dive)
+            cached = (nav_entry["sha256"], nav["time"].values, nav["x"].values, nav["y"].values)
+            self._tracks[dive] = cached
+        return cached
+
     def _build_points(self, path: Path, dive: str):
         tile = read_tile(path)
         deps: dict[str, Any] = {}
         time = tile.time
+        nav_sha, nav_time, nav_x, nav_y = self._track(dive, "point times and positions")
+        check_near_track(path, tile.x, tile.y, nav_x, nav_y)
         if time is None:
-            nav_entry = self.manifest["dives"][dive]["files"].get("nav.csv")
-            if nav_entry is None:
-                raise _Pending("has no point times and waits for nav.csv to assign them")
             from scipy.spatial import cKDTree
 
-            nav = self.store.nav(dive)
-            tree = cKDTree(np.column_stack([nav["x"].values, nav["y"].values]))
-            _, nearest = tree.query(np.column_stack([tile.x, tile.y]))
-            time = nav["time"].values[nearest]
-            deps = {"nav": nav_entry["sha256"]}
+            _, nearest = cKDTree(np.column_stack([nav_x, nav_y])).query(np.column_stack([tile.x, tile.y]))
+            time = nav_time[nearest]
+            deps = {"nav": nav_sha}
+        else:
+            check_in_nav_time(path, "point", float(time.min()), float(time.max()), nav_time[0], nav_time[-1])
         order = np.argsort(time, kind="stable")
         arrays = {name: (getattr(tile, name)[order], ("point",), (POINT_CHUNK,))
                   for name in ("x", "y", "z", "red", "green", "blue")}
@@ -350,6 +458,10 @@ class _CruiseIngest:
 
     def _build_pings(self, path: Path, dive: str):
         pings = read_pings(path, self.config)
+        check_probe(path, record_delay_s=pings.record_delay_s, pulse_frequency_hz=pings.pulse_frequency_hz,
+                    pulse=pings.pulse, config=self.config)
+        _, nav_time, _, _ = self._track(dive, "ping times")
+        check_in_nav_time(path, "ping", float(pings.time[0]), float(pings.time[-1]), nav_time[0], nav_time[-1])
         n, n_samples = pings.amplitude.shape
         arrays = {"time": (pings.time, ("ping",), None),
                   "amplitude": (pings.amplitude, ("ping", "sample"), (n, n_samples)),
@@ -365,7 +477,8 @@ class _CruiseIngest:
 
     def _build_labels(self, path: Path):
         labels = read_labels(path)
-        return {}, {"geojson": labels.to_geojson()}, {"n": len(labels.classes)}, {}
+        facts = {"n": len(labels.classes), **({"repaired": labels.repairs} if labels.repairs else {})}
+        return {}, {"geojson": labels.to_geojson()}, facts, {}
 
     def _build_samples(self, path: Path, crs):
         samples = read_samples(path, crs)
@@ -375,17 +488,28 @@ class _CruiseIngest:
 
 
 def ingest_cruise(cruise_dir: str | Path, store_path: str | Path, *, settle_s: float = 2.0, wait_s: float = 0.0,
-                  progress: Progress | None = None) -> IngestReport:
-    """Ingest one cruise folder into its store (created if needed), under the store's write lock."""
+                  progress: Progress | None = None, follow_symlinks: bool = False) -> IngestReport:
+    """Ingest one cruise folder into its store (created if needed), under the store's write lock.
+
+    A store that cannot be written (read-only file system, full disk, no permission) is a
+    :class:`StoreError` of one line.
+    """
     cruise_dir, store_path = Path(cruise_dir), Path(store_path)
-    with StoreLock(store_path, wait_s=wait_s):
-        store = CruiseStore.create(store_path)
-        for leftover in store.path.glob(".manifest.json.*.tmp"):
-            leftover.unlink(missing_ok=True)
-        garbage = store.collect_garbage()
-        report = _CruiseIngest(cruise_dir, store, settle_s=settle_s, progress=progress).run()
-        report.garbage_removed = garbage + store.collect_garbage()
-        return report
+    try:
+        with StoreLock(store_path, wait_s=wait_s):
+            store = CruiseStore.create(store_path)
+            for leftover in store.path.glob(".manifest.json.*.tmp"):
+                leftover.unlink(missing_ok=True)
+            garbage = store.collect_garbage()
+            repaired = store.drop_lost_parts()
+            run = _CruiseIngest(cruise_dir, store, settle_s=settle_s, progress=progress, follow_symlinks=follow_symlinks)
+            report = run.run()
+            report.repaired = repaired
+            report.garbage_removed = garbage + store.collect_garbage()
+            return report
+    except OSError as exc:
+        raise StoreError(f"{store_path}: cannot write the store ({exc.strerror or exc}"
+                         f"{': ' + exc.filename if getattr(exc, 'filename', None) else ''})") from None
 
 
 def cruise_stores(incoming: str | Path, store: str | Path) -> list[tuple[Path, Path]]:

@@ -12,7 +12,7 @@ Layout (documented for users in ``stores/README.md``)::
       dives/<dive>/pings/<part>/   one ping file (ping x sample)
       dives/<dive>/labels/<part>/  labels.geojson (as attrs)
       quarantine/<dive>/<file>.<sha>  copies of rejected files
-      _cache/stat.json             size/mtime -> sha256 cache (not content)
+      _cache/stat.json             size/mtime/ctime/inode -> sha256 cache (not content)
       .lock                        ingest write lock
 
 Every part is immutable and written under a name nothing refers to yet
@@ -184,6 +184,23 @@ class CruiseStore:
         for dive in manifest["dives"].values():
             parts |= {e["part"] for e in dive["files"].values() if e.get("part")}
         return parts
+
+    def drop_lost_parts(self) -> list[str]:
+        """Manifest entries whose part is gone from disk are dropped (their files become pending, so this
+        ingest reads them again from the ship folder); returns the files so repaired."""
+        manifest = self.manifest()
+        lost = []
+        holders = [(None, manifest["cruise_files"], manifest.setdefault("cruise_state", {"pending": {}, "quarantined": {}}))]
+        holders += [(dive, info["files"], info) for dive, info in sorted(manifest["dives"].items())]
+        for dive, files, state in holders:
+            for name, entry in sorted(files.items()):
+                if entry.get("part") and not (self.path / entry["part"] / "zarr.json").exists():
+                    del files[name]
+                    state["pending"][name] = {"reason": "its store part was missing; read again from the ship file"}
+                    lost.append(f"{dive}/{name}" if dive else name)
+        if lost:
+            self.write_manifest(manifest)
+        return lost
 
     def collect_garbage(self) -> list[str]:
         """Remove parts that no manifest entry lists (left by a crash or a replaced file)."""

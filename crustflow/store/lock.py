@@ -8,7 +8,7 @@ from pathlib import Path
 
 from filelock import FileLock, Timeout
 
-from ..errors import StoreLockedError
+from ..errors import StoreError, StoreLockedError
 from . import layout
 
 
@@ -22,7 +22,10 @@ class StoreLock:
 
     def __init__(self, path: Path, wait_s: float = 0.0, what: str = "ingest"):
         self.path = Path(path)
-        self.path.mkdir(parents=True, exist_ok=True)
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise StoreError(f"{self.path}: cannot create the store folder ({exc.strerror or exc})") from None
         self.wait_s = wait_s
         self.what = what
         lock_file = layout.lock(self.path, what)
@@ -37,6 +40,9 @@ class StoreLock:
             raise StoreLockedError(
                 f"{self.path}: another {self.what} is using this store ({holder}); "
                 f"waited {self.wait_s:g} s. Wait for it to finish or pass a longer --wait.") from None
+        except OSError as exc:       # a read-only file system or a folder we may not write (after Timeout: its base)
+            raise StoreError(f"{self.path}: cannot take the {self.what} lock, the store is not writable "
+                             f"({exc.strerror or exc})") from None
         self._info.write_text(f"pid {os.getpid()} on {socket.gethostname()} since "
                               f"{datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')}")
         return self

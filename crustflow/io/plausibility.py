@@ -1,0 +1,103 @@
+"""Plausibility of ship files that parse but cannot be right (issue #15).
+
+A file can be well formed and still be wrong: a record delay that puts the seafloor
+hundreds of kilometres away, a pulse of zeros, a tile or ping file from another day or
+another place. Each check here raises an :class:`~crustflow.errors.InputError` naming the
+file and the field, so the file is quarantined and said, instead of being processed into
+a wrong (or unbounded) result.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..config import Config
+from ..errors import InputError
+
+MAX_PROBE_RANGE_M = 20.0       # the probe flies 1.5 m over the seafloor; 20 m is far beyond any echo it can hear
+SLOWEST_WATER_M_S = 1400.0
+MAX_RECORD_DELAY_S = 2 * MAX_PROBE_RANGE_M / SLOWEST_WATER_M_S     # 28.6 ms
+MAX_OUTSIDE_NAV_S = 10.0       # a tile or ping file may run this far past the navigation's ends
+MAX_TRACK_DISTANCE_M = 25.0    # points lie within the swath (1.5 m) of the track; 25 m allows for drift
+TRACK_SAMPLE = 4096            # points of a tile checked against the track (a spread sample, not every point)
+
+
+def check_probe(path: Path, *, record_delay_s: float, pulse_frequency_hz: float, pulse: np.ndarray | None,
+                config: Config) -> None:
+    """Record delay within the probe's range, pulse frequency within the CSD band, a pulse with energy."""
+    if not 0.0 <= record_delay_s <= MAX_RECORD_DELAY_S:
+        raise InputError(path, "attribute 'record_delay_s'",
+                         f"expected 0 to {MAX_RECORD_DELAY_S * 1e3:.1f} ms (an echo within {MAX_PROBE_RANGE_M:g} m "
+                         f"of the probe), got {float(record_delay_s):g} s")
+    low, high = config.csd_band_low_hz, config.csd_band_high_hz
+    if not low <= pulse_frequency_hz <= high:
+        raise InputError(path, "attribute 'pulse_frequency_hz'",
+                         f"expected a frequency inside the processing band ({low:g}-{high:g} Hz), got {float(pulse_frequency_hz):g}")
+    if pulse is not None:
+        energy = float(np.sum(np.square(pulse, dtype=np.float64)))
+        if not energy > 0.0:
+            raise InputError(path, "variable 'pulse'", "expected a reference waveform with energy, got all zeros")
+
+
+def check_in_nav_time(path: Path, what: str, t_min: float, t_max: float, nav_t0: float, nav_t1: float) -> None:
+    """The file's time span lies within the navigation's (give or take :data:`MAX_OUTSIDE_NAV_S`)."""
+    if t_min < nav_t0 - MAX_OUTSIDE_NAV_S or t_max > nav_t1 + MAX_OUTSIDE_NAV_S:
+        raise InputError(path, f"{what} times", f"expected times within the navigation's {nav_t0:.1f}-{nav_t1:.1f} s "
+                         f"(± {MAX_OUTSIDE_NAV_S:g} s), got {float(t_min):.1f}-{float(t_max):.1f} s "
+                         f"({_offset(t_min, t_max, nav_t0, nav_t1)})")
+
+
+def _offset(t_min: float, t_max: float, nav_t0: float, nav_t1: float) -> str:
+    off = max(nav_t0 - t_min, t_max - nav_t1)
+    return f"{off / 3600:.1f} h outside" if off > 3600 else f"{off:.0f} s outside"
+
+
+def check_near_track(path: Path, x: np.ndarray, y: np.ndarray, nav_x: np.ndarray, nav_y: np.ndarray) -> None:
+    """A spread sample of the tile's points lies within :data:`MAX_TRACK_DISTANCE_M` of the logged track."""
+    from scipy.spatial import cKDTree
+
+    step = max(1, len(x) // TRACK_SAMPLE)
+    sample = np.column_stack([x[::step], y[::step]])
+    distance, _ = cKDTree(np.column_stack([nav_x, nav_y])).query(sample)
+    far = distance > MAX_TRACK_DISTANCE_M
+    if far.any():
+        i = int(np.argmax(far)) * step
+        raise InputError(path, f"point {i}", f"expected points within {MAX_TRACK_DISTANCE_M:g} m of the dive's track, "
+                         f"got one {float(distance.max()):,.0f} m away ({int(far.sum())} of {len(far)} checked points)")
+
+
+def check_same_crs(path: Path, dive_crs: str, cruise_crs: str | None) -> None:
+    """A dive's CRS equals the cruise's when the cruise names one."""
+    if cruise_crs is None:
+        return
+    import pyproj
+
+    if not pyproj.CRS.from_user_input(dive_crs).equals(pyproj.CRS.from_user_input(cruise_crs)):
+        raise InputError(path, "[dive].crs", f"expected the cruise's CRS {cruise_crs!r} (cruise.toml), got {dive_crs!r}")
+
+
+def items_held(path: Path, kind: str) -> int | None:
+    """How many pings or points a rejected file holds, as far as its header says; None when even that is
+    unreadable. Said with the file in the summary's ``missing`` list, so a reader sees what was lost."""
+    try:
+        if kind == "pings":
+            import h5netcdf
+
+            with h5netcdf.File(path, "r") as nc:
+                return int(nc.dimensions["ping"].size)
+        if kind == "points" and path.suffix.lower() == ".ply":
+            with open(path, "rb") as stream:
+                head = stream.read(1 << 16)
+            for line in head.split(b"end_header")[0].splitlines():
+                words = line.split()
+                if words[:2] == [b"element", b"vertex"] and len(words) == 3:
+                    return int(words[2])
+        if kind == "points":
+            import laspy
+
+            with laspy.open(path) as las:
+                return int(las.header.point_count)
+    except Exception:  # noqa: BLE001 - a best-effort count of a file already known to be broken
+        return None
+    return None

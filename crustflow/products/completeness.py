@@ -1,0 +1,143 @@
+"""What a summary stands on (issue #15): complete or not, what is missing, and the area the pings saw.
+
+A cruise estimate is *complete* when every dive has its ``COMPLETE`` marker, no file is
+pending, quarantined or skipped, and every section's three stages are done with the store's
+current inputs. Everything else is listed in ``missing`` (what, which file or section, why,
+and the pings or points a rejected file held), and the commands exit with
+:data:`EXIT_PARTIAL` unless told ``--allow-partial``.
+
+Lost pings must not inflate a total: a dive's area is the area of the valid cells within the
+window of influence (``window_of_influence_m``, d_th) along track of a ping that survived, the
+stretch of track whose mass the moving windows measure, not the area of every cell the camera
+saw. On a complete dive (pings every few millimetres of track) that is every valid cell.
+"""
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import numpy as np
+
+from ..io.store import CruiseStore
+
+EXIT_PARTIAL = 3          # the estimate stands on incomplete data (0 = complete, 2 = an error)
+STAGES = ("visual", "acoustic", "fusion")
+
+
+def _file_entries(dive: str | None, state: dict[str, Any]) -> list[dict[str, Any]]:
+    out = []
+    for name, q in sorted(state.get("quarantined", {}).items()):
+        out.append({"dive": dive, "file": name, "what": "quarantined", "reason": q["error"],
+                    "kind": q.get("kind"), "held": q.get("held")})
+    for name, p in sorted(state.get("pending", {}).items()):
+        out.append({"dive": dive, "file": name, "what": "pending", "reason": p["reason"]})
+    for name, why in sorted(state.get("skipped", {}).items()):
+        out.append({"dive": dive, "file": name, "what": "skipped", "reason": why})
+    return out
+
+
+def _section_entries(store: CruiseStore, dive: str) -> list[dict[str, Any]]:
+    """Sections whose stages are not done, failed, or done with inputs that have changed since."""
+    from ..pipeline import current_key, read_record
+
+    out = []
+    n = store.sections(dive).sizes["section"]
+    for k in range(n):
+        for stage in STAGES:
+            rec = read_record(store, dive, stage, k)
+            if rec is None:
+                what, reason = "section not processed", f"{stage} stage not run"
+            elif rec["status"] != "done":
+                what, reason = "section failed", f"{stage}: {rec.get('error')}"
+            elif rec.get("key") != current_key(store, dive, k, stage, rec.get("model")):
+                what, reason = "section stale", f"{stage}: its inputs changed after it was processed"
+            else:
+                continue
+            out.append({"dive": dive, "section": k, "what": what, "reason": reason})
+            break                                   # the later stages of that section stand on it
+    return out
+
+
+def dive_completeness(store: CruiseStore, dive: str) -> dict[str, Any]:
+    """``{"complete": bool, "missing": [...]}`` of one dive."""
+    info = store.manifest()["dives"][dive]
+    missing = []
+    if not info.get("complete"):
+        missing.append({"dive": dive, "what": "dive not complete", "reason": "no COMPLETE marker in the dive folder"})
+    missing += _file_entries(dive, info)
+    if "nav.csv" in info["files"]:
+        missing += _section_entries(store, dive)
+    else:
+        missing.append({"dive": dive, "file": "nav.csv", "what": "no navigation", "reason": "nav.csv not ingested"})
+    return {"complete": not missing, "missing": missing}
+
+
+def cruise_completeness(store: CruiseStore, dives: list[str] | None = None) -> dict[str, Any]:
+    """Per dive and for the cruise: ``complete`` and ``missing`` (cruise files such as samples.csv too)."""
+    manifest = store.manifest()
+    names = dives or sorted(manifest["dives"])
+    per_dive = {d: dive_completeness(store, d) for d in names}
+    missing = _file_entries(None, manifest.get("cruise_state", {}))
+    for d in names:
+        missing += per_dive[d]["missing"]
+    return {"complete": not missing, "missing": missing, "dives": per_dive}
+
+
+def exit_code(facts: dict[str, Any], *, allow_partial: bool) -> int:
+    """0 for a complete estimate, :data:`EXIT_PARTIAL` for one on incomplete data (unless allowed)."""
+    return 0 if facts.get("complete", False) or allow_partial else EXIT_PARTIAL
+
+
+def covered_by_pings(cell_along_m: np.ndarray, ping_along_m: np.ndarray, *, radius_m: float) -> np.ndarray:
+    """Which cells lie within ``radius_m`` along track of a ping that survived.
+
+    ``cell_along_m`` is each cell's along-track distance (that of its nearest navigation fix) and
+    ``ping_along_m`` the vehicle's along-track distance at each ping in the store. Pings come every
+    few millimetres of track, so a complete dive covers every cell; a lost ping file leaves a gap of
+    track whose cells, beyond ``radius_m`` of the pings on either side, no window measured.
+    """
+    pings = np.sort(np.asarray(ping_along_m, float)[np.isfinite(ping_along_m)])
+    cells = np.asarray(cell_along_m, float)
+    if len(pings) == 0:
+        return np.zeros(len(cells), bool)
+    right = np.clip(np.searchsorted(pings, cells), 0, len(pings) - 1)
+    left = np.clip(right - 1, 0, len(pings) - 1)
+    nearest = np.minimum(np.abs(pings[right] - cells), np.abs(pings[left] - cells))
+    return nearest <= radius_m
+
+
+def far_samples(sample_x: np.ndarray, sample_y: np.ndarray, tracks: list[tuple[np.ndarray, np.ndarray]], *,
+                radius_m: float) -> np.ndarray:
+    """True for each sample farther than ``radius_m`` from every transect's logged track (listed, not used)."""
+    from scipy.spatial import cKDTree
+
+    far = np.ones(len(sample_x), bool)
+    points = np.column_stack([sample_x, sample_y])
+    for x, y in tracks:
+        if len(x):
+            distance, _ = cKDTree(np.column_stack([x, y])).query(points)
+            far &= distance > radius_m
+    return far
+
+
+def strict(value: Any) -> Any:
+    """``value`` with every NaN or infinite float (numpy's too) replaced by None: JSON without bare NaN."""
+    if isinstance(value, dict):
+        return {k: strict(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [strict(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return strict(value.tolist())
+    if isinstance(value, (np.floating, float)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
+
+
+def dumps_strict(value: Any, **options) -> str:
+    """Strict JSON (RFC 8259): NaN and infinities become null; anything else unrepresentable is an error."""
+    return json.dumps(strict(value), allow_nan=False, **options)

@@ -1,0 +1,30 @@
+"""Issue #15 at the command line: messages keep their [brackets], links are followed only when asked."""
+from typer.testing import CliRunner
+
+from crustflow.cli import app
+from tests.builders import age, build_cruise
+
+runner = CliRunner()
+
+
+def test_error_messages_keep_bracketed_names(tmp_path):
+    cruise = build_cruise(tmp_path / "in")
+    (cruise / "cruise.toml").write_text('[cruise]\nid = "TEST01"\n[constantz]\nx = 1\n')
+    result = runner.invoke(app, ["ingest", str(cruise), "--store", str(tmp_path / "s.zarr")])
+    assert result.exit_code == 2
+    assert "[constantz]: unknown table; did you mean 'constants'?" in result.output
+
+
+def test_skipped_links_are_said_and_followed_on_request(tmp_path):
+    cruise = build_cruise(tmp_path / "in")
+    outside = tmp_path / "tile_x.ply"
+    (cruise / "D01" / "points" / "tile_000.ply").rename(outside)
+    (cruise / "D01" / "points" / "tile_000.ply").symlink_to(outside)
+    age(cruise)
+    store = tmp_path / "s.zarr"
+    result = runner.invoke(app, ["ingest", str(cruise), "--store", str(store), "--settle", "0"])
+    assert result.exit_code == 0 and "1 skipped" in result.output
+    status = runner.invoke(app, ["status", "--store", str(store)])
+    assert "skipped D01/points/tile_000.ply: symbolic link" in status.output
+    result = runner.invoke(app, ["ingest", str(cruise), "--store", str(store), "--follow-symlinks"])
+    assert result.exit_code == 0 and "1 ingested" in result.output and "0 skipped" in result.output

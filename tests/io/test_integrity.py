@@ -1,0 +1,199 @@
+"""Issue #15 at ingest: duplicates by content, part names, lost parts, change detection, what files are read,
+settle time after COMPLETE, store errors and file modes. Each case on a one-minute decimated simulated dive."""
+import errno
+import os
+import shutil
+import signal
+import stat
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from crustflow.errors import StoreError
+from crustflow.io.ingest import ingest
+from crustflow.io.store import CruiseStore
+from crustflow.simulate import simulate_cruise
+from tests.builders import age
+
+DIVE = "IG-D01"
+
+
+@pytest.fixture(scope="module")
+def sim_dive(tmp_path_factory):
+    root = tmp_path_factory.mktemp("integrity")
+    folder = simulate_cruise(root / "in", "IG", dives=1, minutes=1, seed=5, decimate=8, labels=True)
+    age(folder)
+    return folder
+
+
+@pytest.fixture
+def cruise(sim_dive, tmp_path):
+    folder = tmp_path / "IG"
+    shutil.copytree(sim_dive, folder, symlinks=True)
+    return folder
+
+
+def _ingest(cruise, tmp_path, **options):
+    [report] = ingest(cruise, tmp_path / "store.zarr", settle_s=0.0, **options)
+    return report, CruiseStore(tmp_path / "store.zarr")
+
+
+def _alarm(seconds):
+    """Fail instead of hanging (a FIFO or a device that is read would block forever)."""
+    def handler(*_):
+        raise TimeoutError(f"ingest hung for {seconds} s")
+    signal.signal(signal.SIGALRM, handler)
+    signal.alarm(seconds)
+
+
+# --- duplicates by content ---------------------------------------------------
+def test_same_tile_under_a_second_name_is_a_duplicate_counted_once(cruise, tmp_path):
+    report, store = _ingest(cruise, tmp_path)
+    n_points, n_pings = store.points(DIVE).sizes["point"], store.pings(DIVE).sizes["ping"]
+    points = cruise / DIVE / "points"
+    shutil.copyfile(points / "tile_0000.ply", points / "tile_0000_copy.ply")
+    pings = cruise / DIVE / "pings"
+    for k in range(4):
+        shutil.copyfile(pings / "pings_0000.nc", pings / f"again_{k}.nc")
+    age(cruise)
+    report, store = _ingest(cruise, tmp_path)
+    assert report.duplicates == {f"{DIVE}/points/tile_0000_copy.ply": "points/tile_0000.ply",
+                                 **{f"{DIVE}/pings/again_{k}.nc": "pings/pings_0000.nc" for k in range(4)}}
+    assert report.ingested == []
+    assert store.points(DIVE).sizes["point"] == n_points
+    assert store.pings(DIVE).sizes["ping"] == n_pings
+    assert sum(e["n"] for e in store.manifest()["dives"][DIVE]["files"].values() if e["kind"] == "pings") == n_pings
+    again, _ = _ingest(cruise, tmp_path)                       # a rerun changes nothing and says the same
+    assert again.duplicates == report.duplicates and not again.ingested
+
+
+# --- part names and lost parts ---------------------------------------------
+def test_names_with_one_stem_get_their_own_parts_and_a_correction_keeps_the_other(cruise, tmp_path):
+    from crustflow.io.points import read_ply
+    from crustflow.io.writers import write_ply
+
+    points = cruise / DIVE / "points"
+    tile = read_ply(points / "tile_0000.ply")
+    half = len(tile) // 2
+    part_a = type(tile)(*(getattr(tile, n)[:half] for n in ("x", "y", "z", "red", "green", "blue")), time=tile.time[:half])
+    part_b = type(tile)(*(getattr(tile, n)[half:] for n in ("x", "y", "z", "red", "green", "blue")), time=tile.time[half:])
+    (points / "tile_0000.ply").unlink()
+    write_ply(points / "tile_0000.ply", part_a)
+    write_ply(points / "tile.0000.ply", part_b)
+    age(cruise)
+    _, store = _ingest(cruise, tmp_path)
+    files = store.manifest()["dives"][DIVE]["files"]
+    assert files["points/tile_0000.ply"]["part"] != files["points/tile.0000.ply"]["part"]
+    part_a.z[0] += 0.001                                        # a correction of one of them
+    write_ply(points / "tile_0000.ply", part_a)
+    age(cruise)
+    report, store = _ingest(cruise, tmp_path)
+    assert report.replaced == [f"{DIVE}/points/tile_0000.ply"]
+    assert store.points(DIVE).sizes["point"] == len(tile)       # both parts readable: the other one was kept
+    for entry in store.manifest()["dives"][DIVE]["files"].values():
+        assert (store.path / entry["part"] / "zarr.json").exists()
+
+
+def test_a_lost_part_is_read_again_from_the_ship_file(cruise, tmp_path):
+    _, store = _ingest(cruise, tmp_path)
+    n_pings = store.pings(DIVE).sizes["ping"]
+    entry = store.manifest()["dives"][DIVE]["files"]["pings/pings_0000.nc"]
+    shutil.rmtree(store.path / entry["part"])
+    report, store = _ingest(cruise, tmp_path)
+    assert report.repaired == [f"{DIVE}/pings/pings_0000.nc"] and report.ingested == [f"{DIVE}/pings/pings_0000.nc"]
+    assert store.pings(DIVE).sizes["ping"] == n_pings and not store.manifest()["dives"][DIVE]["pending"]
+
+
+def test_same_size_correction_with_restored_mtime_is_read_again(cruise, tmp_path):
+    _ingest(cruise, tmp_path)
+    nav = cruise / DIVE / "nav.csv"
+    before = os.stat(nav)
+    text = nav.read_text()
+    lines = text.splitlines()
+    row = lines[5].split(",")
+    row[3] = f"{float(row[3]) + 0.001:.3f}"[: len(row[3])].ljust(len(row[3]), "0")   # depth, same width
+    lines[5] = ",".join(row)
+    nav.write_text("\n".join(lines) + "\n")
+    assert os.stat(nav).st_size == before.st_size
+    os.utime(nav, ns=(before.st_atime_ns, before.st_mtime_ns))       # the mtime restored, as rsync -t would
+    report, _ = _ingest(cruise, tmp_path)
+    assert f"{DIVE}/nav.csv" in report.replaced
+
+
+# --- which files are read -----------------------------------------------------
+def test_symlinks_are_refused_unless_followed(cruise, tmp_path):
+    outside = tmp_path / "elsewhere"
+    outside.mkdir()
+    shutil.move(cruise / DIVE / "points" / "tile_0000.ply", outside / "tile_0000.ply")
+    (cruise / DIVE / "points" / "tile_0000.ply").symlink_to(outside / "tile_0000.ply")
+    (cruise / DIVE / "points" / "passwd.ply").symlink_to("/etc/passwd")
+    report, store = _ingest(cruise, tmp_path)
+    assert "symbolic link" in report.skipped[f"{DIVE}/points/tile_0000.ply"]
+    assert "symbolic link" in report.skipped[f"{DIVE}/points/passwd.ply"]
+    assert not report.quarantined and not (store.path / "quarantine").exists()
+    assert store.points(DIVE) is None
+    assert "points/passwd.ply" in store.manifest()["dives"][DIVE]["skipped"]
+    report, store = _ingest(cruise, tmp_path, follow_symlinks=True)
+    assert report.ingested == [f"{DIVE}/points/tile_0000.ply"]
+    assert f"{DIVE}/points/passwd.ply" in report.quarantined      # followed, read, and rejected as no PLY
+
+
+def test_fifos_and_devices_are_never_opened(cruise, tmp_path):
+    os.mkfifo(cruise / DIVE / "pings" / "pipe.nc")
+    (cruise / DIVE / "points" / "zero.ply").symlink_to("/dev/zero")
+    _alarm(60)
+    try:
+        report, _ = _ingest(cruise, tmp_path, follow_symlinks=True)
+    finally:
+        signal.alarm(0)
+    assert "not a regular file (FIFO)" in report.skipped[f"{DIVE}/pings/pipe.nc"]
+    assert "not a regular file (character device)" in report.skipped[f"{DIVE}/points/zero.ply"]
+
+
+def test_a_file_still_arriving_after_complete_waits_for_the_settle_time(cruise, tmp_path):
+    ping = cruise / DIVE / "pings" / "pings_0000.nc"
+    data = ping.read_bytes()
+    ping.write_bytes(data[: len(data) // 3])                  # the copy is under way when ingest starts
+
+    def finish_copy():
+        time.sleep(2.0)                                      # after ingest reached it, before it settled
+        ping.write_bytes(data)
+    copier = threading.Thread(target=finish_copy)
+    copier.start()
+    [report] = ingest(cruise, tmp_path / "store.zarr", settle_s=3.0)
+    copier.join()
+    assert f"{DIVE}/pings/pings_0000.nc" in report.ingested and not report.quarantined
+
+
+# --- store errors and modes -------------------------------------------------
+def test_read_only_store_is_a_one_line_error(cruise, tmp_path, monkeypatch):
+    from filelock import FileLock
+
+    def read_only(self, *a, **k):
+        raise OSError(errno.EROFS, "Read-only file system", str(tmp_path / "store.zarr" / ".lock"))
+    monkeypatch.setattr(FileLock, "acquire", read_only)
+    with pytest.raises(StoreError, match="not writable .Read-only file system") as info:
+        ingest(cruise, tmp_path / "store.zarr")
+    assert "\n" not in str(info.value)
+
+
+def test_full_disk_is_a_one_line_error(cruise, tmp_path, monkeypatch):
+    def full(self, *a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device")
+    monkeypatch.setattr(CruiseStore, "write_part", full)
+    with pytest.raises(StoreError, match="cannot write the store .No space left on device") as info:
+        ingest(cruise, tmp_path / "store.zarr", settle_s=0.0)
+    assert "\n" not in str(info.value)
+
+
+def test_store_files_are_readable_by_others(cruise, tmp_path):
+    old = os.umask(0o022)
+    try:
+        _, store = _ingest(cruise, tmp_path)
+    finally:
+        os.umask(old)
+    for path in (store.manifest_path, store.path / "_cache" / "stat.json"):
+        assert stat.S_IMODE(path.stat().st_mode) == 0o644, path
+    assert np.isfinite(store.points(DIVE)["x"].values).all()

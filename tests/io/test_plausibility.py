@@ -1,0 +1,237 @@
+"""Issue #15: files that parse but cannot be right are quarantined (or rejected) with an error naming the field.
+Each case edits one file of a one-minute decimated simulated dive."""
+import json
+import re
+import shutil
+import struct
+
+import h5netcdf
+import numpy as np
+import pytest
+
+from crustflow.errors import InputError
+from crustflow.io.ingest import ingest
+from crustflow.io.labels import read_labels
+from crustflow.io.meta import read_cruise_toml, read_dive_toml
+from crustflow.io.points import read_las, read_ply
+from crustflow.io.samples import read_samples
+from crustflow.io.store import CruiseStore
+from crustflow.io.writers import write_las, write_nav_csv, write_ply
+from crustflow.simulate import simulate_cruise
+from tests.builders import age
+
+DIVE = "PZ-D01"
+
+
+@pytest.fixture(scope="module")
+def sim_dive(tmp_path_factory):
+    root = tmp_path_factory.mktemp("plausible")
+    folder = simulate_cruise(root / "in", "PZ", dives=1, minutes=1, seed=6, decimate=8, labels=True)
+    age(folder)
+    return folder
+
+
+@pytest.fixture
+def cruise(sim_dive, tmp_path):
+    folder = tmp_path / "PZ"
+    shutil.copytree(sim_dive, folder)
+    return folder
+
+
+def _quarantined(cruise, tmp_path, name):
+    age(cruise)
+    [report] = ingest(cruise, tmp_path / "store.zarr", settle_s=0.0)
+    return report.quarantined.get(f"{DIVE}/{name}") or report.quarantined.get(name), report
+
+
+def _set_attr(path, name, value):
+    with h5netcdf.File(path, "a") as nc:
+        nc.attrs[name] = value
+
+
+# --- ping files ----------------------------------------------------------------
+@pytest.mark.parametrize("name, value, expected", [
+    ("record_delay_s", 1000.0, r"record_delay_s.*expected 0 to 28.6 ms"),
+    ("pulse_frequency_hz", 1.0, r"pulse_frequency_hz.*inside the processing band"),
+])
+def test_implausible_probe_attributes(cruise, tmp_path, name, value, expected):
+    _set_attr(cruise / DIVE / "pings" / "pings_0000.nc", name, value)
+    error, _ = _quarantined(cruise, tmp_path, "pings/pings_0000.nc")
+    assert error is not None and re.search(expected, error), error
+
+
+def test_pulse_of_zeros(cruise, tmp_path):
+    path = cruise / DIVE / "pings" / "pings_0000.nc"
+    with h5netcdf.File(path, "a") as nc:
+        if "pulse" not in nc.variables:
+            nc.dimensions["pulse_sample"] = 40
+            nc.create_variable("pulse", ("pulse_sample",), data=np.zeros(40, "f4"))
+        else:
+            nc.variables["pulse"][...] = 0
+    error, _ = _quarantined(cruise, tmp_path, "pings/pings_0000.nc")
+    assert "variable 'pulse'" in error and "all zeros" in error
+
+
+def test_ping_file_days_outside_the_navigation(cruise, tmp_path):
+    path = cruise / DIVE / "pings" / "pings_0000.nc"
+    with h5netcdf.File(path, "a") as nc:
+        nc.variables["time"][...] = nc.variables["time"][...] + 3 * 86400
+    error, _ = _quarantined(cruise, tmp_path, "pings/pings_0000.nc")
+    assert "ping times" in error and "72.0 h outside" in error
+
+
+# --- tiles -------------------------------------------------------------------
+def _tile(cruise):
+    return cruise / DIVE / "points" / "tile_0000.ply"
+
+
+def test_tile_far_from_the_track(cruise, tmp_path):
+    tile = read_ply(_tile(cruise))
+    tile.x += 10_000
+    write_ply(_tile(cruise), tile)
+    error, _ = _quarantined(cruise, tmp_path, "points/tile_0000.ply")
+    assert "within 25 m of the dive's track" in error and "10,0" in error
+
+
+def test_tile_times_two_days_off(cruise, tmp_path):
+    tile = read_ply(_tile(cruise))
+    tile.time += 2 * 86400
+    write_ply(_tile(cruise), tile)
+    error, _ = _quarantined(cruise, tmp_path, "points/tile_0000.ply")
+    assert "point times" in error and "48.0 h outside" in error
+
+
+def test_ply_header_count_half_its_body(cruise, tmp_path):
+    data = _tile(cruise).read_bytes()
+    tile = read_ply(_tile(cruise))
+    n = len(tile)
+    _tile(cruise).write_bytes(data.replace(f"element vertex {n}\n".encode(), f"element vertex {n // 2}\n".encode(), 1))
+    with pytest.raises(InputError, match=rf"element 'vertex' count.*{n // 2} vertices as the header says"):
+        read_ply(_tile(cruise))
+    error, _ = _quarantined(cruise, tmp_path, "points/tile_0000.ply")
+    assert "as the header says" in error
+
+
+@pytest.mark.parametrize("offset, value, expected", [
+    (131, 0.0, "header x scale: expected a positive scale, got 0.0"),
+    (131, -1e-4, "header x scale: expected a positive scale"),
+    (155, 1e12, "header x offset: expected an offset within"),
+])
+def test_las_scale_and_offset(cruise, tmp_path, offset, value, expected):
+    path = tmp_path / "tile.las"
+    write_las(path, read_ply(_tile(cruise)))
+    data = bytearray(path.read_bytes())
+    data[offset:offset + 8] = struct.pack("<d", value)
+    path.write_bytes(bytes(data))
+    with pytest.raises(InputError, match=expected):
+        read_las(path)
+
+
+# --- navigation, metadata ---------------------------------------------------
+def test_one_nav_fix_10km_off(cruise, tmp_path):
+    from crustflow.io.nav import read_nav
+
+    path = cruise / DIVE / "nav.csv"
+    nav = read_nav(path, "EPSG:32654")
+    nav.x = nav.x.copy()
+    nav.x[300] += 10_000
+    write_nav_csv(path, nav)
+    error, report = _quarantined(cruise, tmp_path, "nav.csv")
+    assert "row 302, columns 'x', 'y'" in error and "at most 5 m/s" in error
+    assert "np.float64" not in error
+
+
+def _dive_toml(cruise):
+    return cruise / DIVE / "dive.toml"
+
+
+def test_lever_arm_in_millimetres(cruise, tmp_path):
+    text = _dive_toml(cruise).read_text()
+    start = text.index("lever_arm_m")
+    end = text.index("\n", start)
+    _dive_toml(cruise).write_text(text[:start] + "lever_arm_m = [400, 0, 350]" + text[end:])
+    with pytest.raises(InputError, match=r"\[probe\]\.lever_arm_m.*within ±5 m.*not millimetres"):
+        read_dive_toml(_dive_toml(cruise))
+
+
+def test_dive_crs_differs_from_the_cruise(cruise, tmp_path):
+    text = _dive_toml(cruise).read_text()
+    crs = text.split('crs = "')[1].split('"')[0]
+    _dive_toml(cruise).write_text(text.replace(crs, "EPSG:32655"))
+    error, report = _quarantined(cruise, tmp_path, "dive.toml")
+    assert "[dive].crs" in error and f"the cruise's CRS '{crs}'" in error
+    assert report.ingested == ["samples.csv"]
+
+
+def test_unknown_keys_and_tables_with_a_suggestion(cruise, tmp_path):
+    text = _dive_toml(cruise).read_text()
+    _dive_toml(cruise).write_text(text.replace("water_m_s", "water_ms"))
+    with pytest.raises(InputError, match=r"\[sound\]\.water_ms: unknown key; did you mean 'water_m_s'\?"):
+        read_dive_toml(_dive_toml(cruise))
+    _dive_toml(cruise).write_text(text + "\n[probes]\nx = 1\n")
+    with pytest.raises(InputError, match=r"\[probes\]: unknown table; did you mean 'probe'\?"):
+        read_dive_toml(_dive_toml(cruise))
+    toml = cruise / "cruise.toml"
+    toml.write_text(toml.read_text() + "\n[constantz]\ndensity_kg_m3 = 1950\n")
+    with pytest.raises(InputError, match=r"\[constantz\]: unknown table; did you mean 'constants'\?"):
+        read_cruise_toml(toml, folder_name="PZ")
+    toml.write_text(toml.read_text().replace("[constantz]", "[constants]").replace("density_kg_m3", "density_kg"))
+    with pytest.raises(InputError, match=r"\[constants\]\.density_kg: unknown constant; did you mean 'density_kg_m3'\?"):
+        read_cruise_toml(toml, folder_name="PZ")
+
+
+# --- labels -------------------------------------------------------------------
+def _labels(cruise):
+    return cruise / DIVE / "labels.geojson"
+
+
+def test_self_intersecting_ring_is_rejected_and_unclosed_is_repaired(cruise, tmp_path):
+    doc = json.loads(_labels(cruise).read_text())
+    ring = doc["features"][0]["geometry"]["coordinates"][0]
+    x0, y0 = ring[0]
+    doc["features"][0]["geometry"]["coordinates"][0] = [[x0, y0], [x0 + 2, y0 + 2], [x0 + 2, y0], [x0, y0 + 2], [x0, y0]]
+    _labels(cruise).write_text(json.dumps(doc))
+    with pytest.raises(InputError, match=r"feature 0, polygon 0, ring 0.*cross.*rejected, not repaired"):
+        read_labels(_labels(cruise))
+    doc["features"][0]["geometry"]["coordinates"][0] = [[x0, y0], [x0 + 2, y0], [x0 + 2, y0 + 2], [x0, y0 + 2]]
+    _labels(cruise).write_text(json.dumps(doc))
+    labels = read_labels(_labels(cruise))
+    assert labels.repairs == ["feature 0, polygon 0, ring 0: unclosed ring closed"]
+    assert np.array_equal(labels.polygons[0][0][-1], [x0, y0])
+    age(cruise)
+    [report] = ingest(cruise, tmp_path / "store.zarr", settle_s=0.0)
+    entry = CruiseStore(tmp_path / "store.zarr").manifest()["dives"][DIVE]["files"]["labels.geojson"]
+    assert entry["repaired"] == labels.repairs
+
+
+def test_simulated_labels_pass_the_ring_checks(sim_dive):
+    labels = read_labels(sim_dive / DIVE / "labels.geojson")
+    assert len(labels.classes) > 0 and labels.repairs == []
+
+
+@pytest.mark.parametrize("feature, where", [
+    ({"type": "Feature", "properties": ["crust"], "geometry": None}, "feature 0, properties"),
+    ({"type": "Feature", "properties": {"class": "crust"}, "geometry": "POLYGON ((0 0, 1 0, 1 1, 0 0))"}, "feature 0, geometry"),
+    ({"type": "Feature", "properties": {"class": ["crust"]}, "geometry": None}, "feature 0, properties.class"),
+])
+def test_labels_of_the_wrong_structure_then_samples_still_ingested(cruise, tmp_path, feature, where):
+    _labels(cruise).write_text(json.dumps({"type": "FeatureCollection", "features": [feature]}))
+    error, report = _quarantined(cruise, tmp_path, "labels.geojson")
+    assert where in error
+    assert "samples.csv" in report.ingested
+
+
+def test_deeply_nested_labels(cruise, tmp_path):
+    _labels(cruise).write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(InputError, match="nested"):
+        read_labels(_labels(cruise))
+
+
+# --- tables -------------------------------------------------------------------
+def test_csv_cell_longer_than_the_csv_module_takes(cruise, tmp_path):
+    path = cruise / "samples.csv"
+    lines = path.read_text().splitlines()
+    lines[1] = "x" * 200_000 + lines[1][lines[1].index(","):]
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputError, match=r"samples.csv: row 2"):
+        read_samples(path, "EPSG:32654")

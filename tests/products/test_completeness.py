@@ -1,0 +1,70 @@
+"""Issue #15: what a summary stands on: complete, missing, the area the surviving pings saw, strict JSON."""
+import json
+
+import numpy as np
+
+from crustflow.io.ingest import ingest
+from crustflow.io.store import CruiseStore
+from crustflow.products.completeness import (EXIT_PARTIAL, covered_by_pings, cruise_completeness, dumps_strict,
+                                             exit_code, far_samples, strict)
+from tests.builders import age, build_cruise
+
+
+def test_cells_covered_are_those_within_the_window_of_a_surviving_ping():
+    cell_s = np.linspace(0.0, 20.0, 2001)
+    ping_s = np.arange(0.0, 20.0, 0.005)                     # 20 pings/s at 0.1 m/s
+    assert covered_by_pings(cell_s, ping_s, radius_m=1.0).all()
+    lost = ping_s[(ping_s < 5.0) | (ping_s >= 11.0)]          # one ping file (6 m of track) lost
+    covered = covered_by_pings(cell_s, lost, radius_m=1.0)
+    naive = np.array([np.abs(lost - s).min() <= 1.0 for s in cell_s])
+    assert np.array_equal(covered, naive)
+    assert not covered[(cell_s > 6.0) & (cell_s < 10.0)].any() and covered[cell_s <= 5.9].all()
+    assert not covered_by_pings(cell_s, np.array([np.nan]), radius_m=1.0).any()
+
+
+def test_samples_far_from_every_track_are_flagged():
+    tracks = [(np.array([0.0, 10.0]), np.array([0.0, 0.0])), (np.array([500.0]), np.array([500.0]))]
+    far = far_samples(np.array([5.0, 505.0, 100_000.0]), np.array([1.0, 500.0, 0.0]), tracks, radius_m=10.0)
+    assert far.tolist() == [False, False, True]
+
+
+def test_strict_json_has_null_for_nan():
+    facts = {"a": float("nan"), "b": [np.float64("inf"), 1.5, np.int64(3)], "c": {"d": np.nan}, "e": np.bool_(True)}
+    text = dumps_strict(facts)
+    assert json.loads(text) == {"a": None, "b": [None, 1.5, 3], "c": {"d": None}, "e": True}
+    assert "NaN" not in text and "Infinity" not in text
+    assert strict(np.array([1.0, np.nan])) == [1.0, None]
+
+
+def test_exit_code():
+    assert exit_code({"complete": True}, allow_partial=False) == 0
+    assert exit_code({"complete": False}, allow_partial=False) == EXIT_PARTIAL == 3
+    assert exit_code({"complete": False}, allow_partial=True) == 0
+
+
+def test_missing_lists_quarantined_pending_skipped_and_unprocessed(tmp_path):
+    cruise = build_cruise(tmp_path / "in", dives=("D01", "D02"))
+    bad = cruise / "D01" / "pings" / "pings_001.nc"
+    bad.write_bytes(bad.read_bytes()[: 9000])
+    (cruise / "D02" / "COMPLETE").unlink()
+    (cruise / "D02" / "points" / "link.ply").symlink_to(cruise / "D01" / "points" / "tile_000.ply")
+    age(cruise)
+    ingest(cruise, tmp_path / "s.zarr", settle_s=0.0)
+    facts = cruise_completeness(CruiseStore(tmp_path / "s.zarr"))
+    assert facts["complete"] is False
+    d1 = facts["dives"]["D01"]["missing"]
+    [q] = [m for m in d1 if m["what"] == "quarantined"]
+    assert q["file"] == "pings/pings_001.nc" and q["kind"] == "pings" and q["held"] in (20, None)
+    assert {m["what"] for m in d1} == {"quarantined", "section not processed"}
+    d2 = {m["what"] for m in facts["dives"]["D02"]["missing"]}
+    assert {"dive not complete", "skipped", "section not processed"} <= d2
+    assert len(facts["missing"]) == len(d1) + len(facts["dives"]["D02"]["missing"])
+
+
+def test_a_store_with_nothing_missing_but_unprocessed_sections_is_not_complete(tmp_path):
+    cruise = build_cruise(tmp_path / "in")
+    ingest(cruise, tmp_path / "s.zarr", settle_s=0.0)
+    facts = cruise_completeness(CruiseStore(tmp_path / "s.zarr"))
+    assert not facts["complete"]
+    assert {m["what"] for m in facts["missing"]} == {"section not processed"}
+    assert len(facts["missing"]) == CruiseStore(tmp_path / "s.zarr").sections("D01").sizes["section"]

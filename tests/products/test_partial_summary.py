@@ -1,0 +1,60 @@
+"""Issue #15 end to end: a dive that lost a ping file gets a summary that says so (complete false, the file in
+``missing``, exit 3 unless --allow-partial), its area is the stretch the surviving pings saw, and the JSON is
+strict. One dive of the session's simulated cruise, processed once."""
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from crustflow import pipeline
+from crustflow.cli import app
+from tests.builders import age
+from tests.conftest import SIM_CRUISE, fresh_store
+
+DIVE = f"{SIM_CRUISE}-D01"
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def partial(sim_cruise, sim_model, tmp_path_factory):
+    """The simulated cruise with D01's second ping file truncated on the ship (so quarantined); D01 processed."""
+    root = tmp_path_factory.mktemp("partial")
+    store, folder = fresh_store(sim_cruise, root, "p")
+    bad = folder / DIVE / "pings" / "pings_0001.nc"
+    bad.write_bytes(bad.read_bytes()[:20000])
+    age(folder)
+    from crustflow.io.ingest import ingest
+
+    [report] = ingest(folder, store.path, settle_s=0.0)
+    assert f"{DIVE}/pings/pings_0001.nc" in report.quarantined
+    pipeline.process_store(store, [DIVE], model=str(sim_model))
+    return store
+
+
+def test_summary_of_a_dive_with_a_lost_ping_file_says_so_and_exits_3(partial):
+    result = runner.invoke(app, ["summary", "--store", str(partial.path), "--json"])
+    assert result.exit_code == 3, result.output
+    facts = json.loads(result.output)                          # strict JSON: json.loads would take NaN, so check
+    assert "NaN" not in result.output
+    assert facts["complete"] is False
+    [lost] = [m for m in facts["missing"] if m.get("file") == "pings/pings_0001.nc"]
+    assert lost["what"] == "quarantined" and lost["dive"] == DIVE
+    allowed = runner.invoke(app, ["summary", "--store", str(partial.path), "--allow-partial"])
+    assert allowed.exit_code == 0 and "incomplete" in allowed.output
+
+
+def test_area_is_what_the_surviving_pings_saw(partial):
+    from crustflow.products.summary import cruise_summary
+
+    facts = cruise_summary(partial, [DIVE])
+    [row] = facts["transects"]
+    pings = partial.pings(DIVE)
+    kept = pings.sizes["ping"]
+    lost = 1198                                                  # a one-minute ping file at 20 Hz
+    # the covered area drops with the lost minute of track (of four), not the whole camera's area
+    assert row["area_m2"] < row["area_m2_all_cells"] * 0.85
+    assert row["area_m2"] == pytest.approx(row["area_m2_all_cells"] * kept / (kept + lost), rel=0.15)
+    assert row["total_t"] == pytest.approx(row["mass_kg_m2_mean"] * row["area_m2"] / 1000)
+    assert facts["cruise"]["area_m2"] == pytest.approx(row["area_m2"])
+    assert np.isfinite(row["mass_kg_m2_mean"])
