@@ -11,6 +11,7 @@ from ..errors import InputError
 # GPS epoch (1980-01-06) to Unix epoch, less the 18 leap seconds; adjusted
 # standard GPS time is GPS seconds minus 1e9 (formats.md).
 GPS_ADJUSTED_TO_UNIX_S = 1e9 + 315964800.0 - 18.0
+MAX_LAZ_RATIO = 50         # LAZ compresses points about 5-10 times
 MAX_COORDINATE_M = 4.1e7    # no projected CRS in metres reaches farther than the Earth's circumference
 
 
@@ -89,10 +90,11 @@ def read_las(path: str | Path) -> PointTile:
 
     path = Path(path)
     try:
-        las = laspy.read(path)
-    except (LaspyException, ValueError, EOFError, OSError) as exc:
+        with laspy.open(path) as reader:
+            _check_las_header(path, reader.header)       # before the points are allocated from its count
+            las = reader.read()
+    except (LaspyException, ValueError, EOFError, OSError, MemoryError, TypeError) as exc:
         raise InputError(path, "file", f"expected a complete LAS/LAZ file ({type(exc).__name__}: {exc})") from None
-    _check_las_header(path, las.header)
     fmt = las.header.point_format.id
     if fmt not in (7, 8):
         raise InputError(path, "header point format", f"expected point format 7 or 8 (RGB, GPS time), got {fmt}")
@@ -111,7 +113,13 @@ def read_las(path: str | Path) -> PointTile:
 
 
 def _check_las_header(path: Path, header) -> None:
-    """Scales must be positive and offsets inside any projected CRS, or every coordinate is wrong."""
+    """Scales must be positive and offsets inside any projected CRS, or every coordinate is wrong; the point
+    count must fit the file (a LAZ may be compressed, but not beyond ``MAX_LAZ_RATIO``)."""
+    size = path.stat().st_size
+    need = int(header.point_count) * header.point_format.size
+    if need > size * (MAX_LAZ_RATIO if header.are_points_compressed else 1):
+        raise InputError(path, "header point count", f"expected points that fit the file's {size:,} bytes, "
+                         f"got a count of {int(header.point_count):,}")
     for axis, scale, offset in zip("xyz", header.scales, header.offsets):
         if not (np.isfinite(scale) and scale > 0):
             raise InputError(path, f"header {axis} scale", f"expected a positive scale, got {float(scale)}")

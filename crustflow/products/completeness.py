@@ -19,10 +19,11 @@ from typing import Any
 
 import numpy as np
 
-from ..io.store import CruiseStore
+from ..pipeline import current_key
+from ..store import CruiseStore, read_record
+from ..store.layout import STAGES
 
 EXIT_PARTIAL = 3          # the estimate stands on incomplete data (0 = complete, 2 = an error)
-STAGES = ("visual", "acoustic", "fusion")
 
 
 def _file_entries(dive: str | None, state: dict[str, Any]) -> list[dict[str, Any]]:
@@ -39,10 +40,8 @@ def _file_entries(dive: str | None, state: dict[str, Any]) -> list[dict[str, Any
 
 def _section_entries(store: CruiseStore, dive: str) -> list[dict[str, Any]]:
     """Sections whose stages are not done, failed, or done with inputs that have changed since."""
-    from ..pipeline import current_key, read_record
-
     out = []
-    n = store.sections(dive).sizes["section"]
+    n = store.n_sections(dive)
     for k in range(n):
         for stage in STAGES:
             rec = read_record(store, dive, stage, k)

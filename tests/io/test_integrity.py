@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from crustflow.errors import StoreError
-from crustflow.io.ingest import ingest
-from crustflow.io.store import CruiseStore
+from crustflow.stages.ingest import ingest
+from crustflow.store import CruiseStore
 from crustflow.simulate import simulate_cruise
 from tests.builders import age
 

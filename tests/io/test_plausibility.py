@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from crustflow.errors import InputError
-from crustflow.io.ingest import ingest
+from crustflow.stages.ingest import ingest
 from crustflow.io.labels import read_labels
 from crustflow.io.meta import read_cruise_toml, read_dive_toml
 from crustflow.io.points import read_las, read_ply
 from crustflow.io.samples import read_samples
-from crustflow.io.store import CruiseStore
+from crustflow.store import CruiseStore
 from crustflow.io.writers import write_las, write_nav_csv, write_ply
 from crustflow.simulate import simulate_cruise
 from tests.builders import age

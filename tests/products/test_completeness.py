@@ -3,8 +3,8 @@ import json
 
 import numpy as np
 
-from crustflow.io.ingest import ingest
-from crustflow.io.store import CruiseStore
+from crustflow.stages.ingest import ingest
+from crustflow.store import CruiseStore
 from crustflow.products.completeness import (EXIT_PARTIAL, covered_by_pings, cruise_completeness, dumps_strict,
                                              exit_code, far_samples, strict)
 from tests.builders import age, build_cruise

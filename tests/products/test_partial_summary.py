@@ -24,7 +24,7 @@ def partial(sim_cruise, sim_model, tmp_path_factory):
     bad = folder / DIVE / "pings" / "pings_0001.nc"
     bad.write_bytes(bad.read_bytes()[:20000])
     age(folder)
-    from crustflow.io.ingest import ingest
+    from crustflow.stages.ingest import ingest
 
     [report] = ingest(folder, store.path, settle_s=0.0)
     assert f"{DIVE}/pings/pings_0001.nc" in report.quarantined
