@@ -276,7 +276,9 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
                                               help="Retry sections whose last run failed (default), or leave them."),
             sequential: bool = typer.Option(False, "--sequential",
                                             help="Run the sections one after another in this process, without "
-                                                 "Prefect or dask (for debugging).")) -> None:
+                                                 "Prefect or dask (for debugging)."),
+            allow_partial: bool = typer.Option(False, "--allow-partial",
+                                               help="Exit 0 even when the summary stands on incomplete data.")) -> None:
     """Per section: cells and classes (visual), thickness per ping (acoustic), thickness, cover and mass
     maps (fusion); then the dives' 0.5 m maps and the cruise summary. Runs the Prefect flow `process` on
     dask; sections already done with the same inputs, config and model are skipped."""
@@ -299,6 +301,7 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
             result = _call(run_process, str(store), dive or None, model=model, scheduler=scheduler, workers=workers,
                            rerun_failed=rerun_failed, progress=advance)
     _report_process(result)
+    _exit_if_partial(result["summary"], allow_partial)
 
 
 def _quiet_dask() -> None:
@@ -356,6 +359,26 @@ def _section_progress(store, dives):
     return bar()
 
 
+def _exit_if_partial(facts: dict, allow_partial: bool, *, quiet: bool = False) -> None:
+    """Say what an incomplete summary stands on, and exit 3 unless ``--allow-partial`` (issue #15)."""
+    from .products.completeness import exit_code
+
+    if facts.get("complete", False):
+        return
+    if not quiet:
+        missing = facts.get("missing", [])
+        err_console.print(f"[bold yellow]incomplete:[/] this estimate stands on partial data ({len(missing)} missing); "
+                          "`crustflow status` says more", highlight=False)
+        for m in missing[:20]:
+            where = m.get("file") or (f"section {m['section']}" if "section" in m else "")
+            held = f" ({m['held']:,} {m.get('kind') or 'items'})" if m.get("held") else ""
+            err_console.print(f"  {escape(str(m.get('dive') or 'cruise'))} {escape(where)}: {escape(m['what'])}{held}: "
+                              f"{escape(str(m['reason']))}", highlight=False)
+    code = exit_code(facts, allow_partial=allow_partial)
+    if code:
+        raise typer.Exit(code=code)
+
+
 def _report_process(result) -> None:
     c = result["counts"]
     console.print(f"{result['sections']} sections x 3 stages: {c['done']} computed, {c['skipped']} already done, "
@@ -401,13 +424,23 @@ def store_radius(facts: dict) -> float:
 @app.command()
 def summary(store: Path = typer.Option(..., "--store", help="The cruise store (after `process`)."),
             dive: Optional[list[str]] = typer.Option(None, "--dive", help="Dive(s) (default: all)."),
-            as_json: bool = typer.Option(False, "--json", help="Print as JSON.")) -> None:
-    """Per-transect and cruise estimates (thesis Tables 4.4 and 4.3) with the uncertainty budget."""
+            as_json: bool = typer.Option(False, "--json", help="Print as JSON."),
+            allow_partial: bool = typer.Option(False, "--allow-partial",
+                                               help="Exit 0 even when the estimate stands on incomplete data.")) -> None:
+    """Per-transect and cruise estimates (thesis Tables 4.4 and 4.3) with the uncertainty budget, of the
+    processed dives (or --dive). Exits 3 when the estimate stands on incomplete data (a file quarantined,
+    pending or skipped, a dive without COMPLETE, a section not done), unless --allow-partial."""
     from .products.summary import cruise_summary
-    from .store import CruiseStore
+    from .store import CruiseStore, processed_dives
 
-    facts = _call(lambda: cruise_summary(CruiseStore(store), dive or None))
+    def facts_of(cruise_store):
+        # without --dive: the processed dives, judged complete over every dive of the store (issue #15)
+        chosen = dive or processed_dives(cruise_store) or None
+        return cruise_summary(cruise_store, chosen, scope=dive or cruise_store.dives())
+
+    facts = _call(lambda: facts_of(CruiseStore(store)))
     if _printed_json(facts, as_json):
+        _exit_if_partial(facts, allow_partial, quiet=True)
         return
     table = Table(title="transects (thesis Table 4.4): mean ± variability (1 sd)")
     for column in ("dive", "length m", "area m2", "thickness mm", "cover %", "mass kg/m2", "total t"):
@@ -440,6 +473,10 @@ def summary(store: Path = typer.Option(..., "--store", help="The cruise store (a
     _print_intervals(facts)
     for v in facts.get("samples", []):
         console.print(sample_line(v, store_radius(facts)), highlight=False)
+    for f in facts.get("samples_far", []):
+        console.print(f"sample {escape(f['sample_id'])}: farther than {store_radius(facts):g} m from every transect, "
+                      "listed, not used", highlight=False)
+    _exit_if_partial(facts, allow_partial)
 
 
 def _print_intervals(facts: dict) -> None:

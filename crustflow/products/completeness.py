@@ -140,3 +140,22 @@ def strict(value: Any) -> Any:
 def dumps_strict(value: Any, **options) -> str:
     """Strict JSON (RFC 8259): NaN and infinities become null; anything else unrepresentable is an error."""
     return json.dumps(strict(value), allow_nan=False, **options)
+
+
+def banner_html(facts: dict[str, Any], limit: int = 30) -> str:
+    """The report's banner over an estimate on incomplete data ("" for a complete one): what is missing."""
+    import html
+
+    if facts.get("complete", False):
+        return ""
+    missing = facts.get("missing", [])
+    rows = []
+    for m in missing[:limit]:
+        where = m.get("file") or (f"section {m['section']}" if "section" in m else "")
+        held = f" ({m['held']:,} {m.get('kind') or 'items'})" if m.get("held") else ""
+        rows.append(f"<li>{html.escape(str(m.get('dive') or 'cruise'))} {html.escape(where)}: "
+                    f"{html.escape(m['what'])}{html.escape(held)}: {html.escape(str(m['reason']))}</li>")
+    more = f"<li>and {len(missing) - limit} more</li>" if len(missing) > limit else ""
+    return ('<div class="partial" id="partial-banner" style="border:2px solid #c60;background:#fff4e5;padding:0.5em 1em">'
+            f"<strong>Incomplete data.</strong> This estimate stands on partial data: {len(missing)} item(s) "
+            f"missing. Totals cover the area the surviving pings saw.<ul>{''.join(rows)}{more}</ul></div>")

@@ -2,28 +2,67 @@
 one function (``crustflow process`` after its last wave, ``crustflow summary``, the report)."""
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
+import xarray as xr
+
+from ..config import Config
 from ..errors import CrustflowError
 from ..fusion.estimates import cruise_estimate, transect_estimate
 from ..pipeline import run_waves
 from ..stages.fusion import dive_results
 from ..stages.training import load_model
 from ..store import CruiseStore, StoreLock, atomic_write_text, processed_dives, read_record
+from .completeness import covered_by_pings, cruise_completeness, dumps_strict, far_samples
 
 
-def cruise_summary(store: CruiseStore, dives: list[str] | None = None) -> dict[str, Any]:
-    """Per-transect rows and the cruise estimate of ``dives`` (default: all) from their fused results."""
+def cruise_summary(store: CruiseStore, dives: list[str] | None = None, *,
+                   scope: list[str] | None = None) -> dict[str, Any]:
+    """Per-transect rows and the cruise estimate of ``dives`` (default: all) from their fused results, with
+    what they stand on (issue #15): ``complete`` and ``missing`` over the dives of ``scope`` (default: the
+    same dives), the area the surviving pings saw, and the samples too far from every transect to be used."""
     config = store.config()
+    names = dives or store.dives()
     per_dive = []
-    for dive in dives or store.dives():
+    for dive in names:
         cells, windows = dive_results(store, dive)
-        per_dive.append(transect_estimate(dive, cells, windows, store.track_length_m(dive), config))
+        seen, all_cells_m2 = _cells_the_pings_saw(store, dive, cells, windows, config)
+        estimate = transect_estimate(dive, seen, windows, store.track_length_m(dive), config)
+        estimate["row"]["area_m2_all_cells"] = all_cells_m2
+        per_dive.append(estimate)
+    samples, far = _samples_near_transects(store, names, config)
+    facts = cruise_estimate(per_dive, samples, config, confusion=model_confusion(store, names))
+    state = cruise_completeness(store, scope or names)
+    for row in facts["transects"]:
+        row["complete"] = state["dives"][row["dive"]]["complete"] if row["dive"] in state["dives"] else None
+    facts.update(complete=state["complete"], missing=state["missing"], samples_far=far)
+    return facts
+
+
+def _cells_the_pings_saw(store: CruiseStore, dive: str, cells: xr.Dataset, windows: xr.Dataset,
+                         config: Config) -> tuple[xr.Dataset, float]:
+    """The cells within d_th along track of a ping in the store (all of them on a complete dive), and the
+    area of every valid cell; a lost ping file takes its stretch of track out of the area (completeness)."""
+    track = store.nav_track(dive)
+    ping_along = np.interp(windows["time"].values, track["time"].values, track["along_track_m"].values)
+    seen = covered_by_pings(cells["along_track_m"].values, ping_along, radius_m=config.window_of_influence_m)
+    all_cells_m2 = float((cells.class_code.values >= 0).sum() * config.cell_size_m ** 2)
+    return (cells if seen.all() else cells.isel(cell=np.flatnonzero(seen))), all_cells_m2
+
+
+def _samples_near_transects(store: CruiseStore, dives: list[str], config: Config):
+    """The samples within ``sample_radius_m`` of a transect's track (used), and the others (listed, not used)."""
     samples = store.samples()
-    return cruise_estimate(per_dive, None if samples is None else samples.load(), config,
-                           confusion=model_confusion(store, dives or store.dives()))
+    if samples is None:
+        return None, []
+    samples = samples.load()
+    tracks = [(t["x"].values, t["y"].values) for t in (store.nav_track(d) for d in dives)]
+    far = far_samples(samples.x.values, samples.y.values, tracks, radius_m=config.sample_radius_m)
+    listed = [{"sample_id": str(samples.sample_id.values[i]), "x": float(samples.x.values[i]),
+               "y": float(samples.y.values[i])} for i in np.flatnonzero(far)]
+    return samples.isel(sample=np.flatnonzero(~far)), listed
 
 
 def model_confusion(store: CruiseStore, dives: list[str]) -> dict[str, Any] | None:
@@ -49,14 +88,16 @@ def model_confusion(store: CruiseStore, dives: list[str]) -> dict[str, Any] | No
 
 
 def write_summary(facts: dict[str, Any], path: Path) -> Path:
-    """The one writer of a ``summary.json`` (the store's, or a copy beside a report)."""
-    atomic_write_text(Path(path), json.dumps(facts, indent=1, default=float))
+    """The one writer of a ``summary.json`` (the store's, or a copy beside a report): strict JSON, null for
+    what is not known (never a bare NaN)."""
+    atomic_write_text(Path(path), dumps_strict(facts, indent=1))
     return Path(path)
 
 
 def summarise_store(store: CruiseStore) -> dict[str, Any]:
-    """The summary of every fully processed dive, written to the store's ``summary.json``."""
-    facts = cruise_summary(store, processed_dives(store))
+    """The summary of every fully processed dive, written to the store's ``summary.json``; whether it is
+    complete is judged over every dive of the store (a dive not processed yet is missing)."""
+    facts = cruise_summary(store, processed_dives(store), scope=store.dives())
     write_summary(facts, store.summary_path)
     return facts
 

@@ -15,6 +15,7 @@ from .. import __version__
 from ..classes import CLASS_NAMES
 from ..config import Config
 from ..errors import CrustflowError
+from ..products.completeness import banner_html
 from ..products.summary import cruise_summary, write_summary
 from ..stages.acoustic import open_section_pings
 from ..stages.fusion import dive_results, open_fused
@@ -123,7 +124,7 @@ def read_report_data(store: CruiseStore) -> ReportData:
     if not dives:
         raise CrustflowError(f"{store.path}: no dive is fully processed yet; run `crustflow process` first")
     samples = store.samples()
-    return ReportData(dives=dives, config=store.config(), summary=cruise_summary(store, dives),
+    return ReportData(dives=dives, config=store.config(), summary=cruise_summary(store, dives, scope=store.dives()),
                       manifest=store.manifest(), maps={d: store.open_maps(d).load() for d in dives},
                       samples=samples.load() if samples is not None else None,
                       windows={d: dive_results(store, d)[1] for d in dives})
@@ -171,7 +172,7 @@ def render_page(store: CruiseStore, data: ReportData, drawn: ReportFigures, out:
     """The report's HTML, figures referenced relative to ``out``."""
     summary, config = data.summary, data.config
     cruise_id = (data.manifest.get("cruise") or {}).get("id") or store.path.stem
-    parts = [f"<h1>Crust survey report: {html.escape(str(cruise_id))}</h1>",
+    parts = [f"<h1>Crust survey report: {html.escape(str(cruise_id))}</h1>", banner_html(summary),
              f'<p class="small">{len(data.dives)} transects, {_fmt(summary["area_m2"]["mean"])} m² mapped, written '
              f"{data.created} by crustflow {__version__} from <code>{html.escape(str(store.path))}</code>.</p>",
              '<p id="figure-check" class="small" data-images="" data-broken="">figures not checked yet</p>',

@@ -2,15 +2,18 @@
 ``missing``, exit 3 unless --allow-partial), its area is the stretch the surviving pings saw, and the JSON is
 strict. One dive of the session's simulated cruise, processed once."""
 import json
+import shutil
 
 import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from crustflow import pipeline
 from crustflow.cli import app
+from crustflow.products.summary import process_cruise
+from crustflow.stages.ingest import ingest
+from crustflow.store import CruiseStore
 from tests.builders import age
-from tests.conftest import SIM_CRUISE, fresh_store
+from tests.conftest import SIM_CRUISE
 
 DIVE = f"{SIM_CRUISE}-D01"
 runner = CliRunner()
@@ -20,15 +23,15 @@ runner = CliRunner()
 def partial(sim_cruise, sim_model, tmp_path_factory):
     """The simulated cruise with D01's second ping file truncated on the ship (so quarantined); D01 processed."""
     root = tmp_path_factory.mktemp("partial")
-    store, folder = fresh_store(sim_cruise, root, "p")
+    folder = root / SIM_CRUISE
+    shutil.copytree(sim_cruise, folder)
     bad = folder / DIVE / "pings" / "pings_0001.nc"
     bad.write_bytes(bad.read_bytes()[:20000])
     age(folder)
-    from crustflow.stages.ingest import ingest
-
-    [report] = ingest(folder, store.path, settle_s=0.0)
+    [report] = ingest(folder, root / "store.zarr", settle_s=0.0)
     assert f"{DIVE}/pings/pings_0001.nc" in report.quarantined
-    pipeline.process_store(store, [DIVE], model=str(sim_model))
+    store = CruiseStore(root / "store.zarr")
+    process_cruise(store, [DIVE], model=str(sim_model))
     return store
 
 
@@ -58,3 +61,14 @@ def test_area_is_what_the_surviving_pings_saw(partial):
     assert row["total_t"] == pytest.approx(row["mass_kg_m2_mean"] * row["area_m2"] / 1000)
     assert facts["cruise"]["area_m2"] == pytest.approx(row["area_m2"])
     assert np.isfinite(row["mass_kg_m2_mean"])
+
+
+def test_the_report_banner_names_what_is_missing(partial):
+    from crustflow.products.completeness import banner_html
+    from crustflow.products.summary import cruise_summary
+
+    facts = cruise_summary(partial, [DIVE], scope=partial.dives())
+    banner = banner_html(facts)
+    assert "Incomplete data" in banner and "pings/pings_0001.nc" in banner
+    assert f"{SIM_CRUISE}-D02" in banner                       # the other dive was never processed
+    assert banner_html({**facts, "complete": True}) == ""
