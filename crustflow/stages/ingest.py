@@ -29,19 +29,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
-
 from ..errors import InputError, StoreError
 from ..io.files import is_dir_here, refusal
-from ..io.labels import read_labels
 from ..io.meta import DiveMeta, check_id, read_cruise_toml, read_dive_toml
-from ..io.nav import read_nav
-from ..io.pings import read_pings
-from ..io.plausibility import check_in_nav_time, check_near_track, check_probe, check_same_crs, items_held
-from ..io.points import read_tile
-from ..io.samples import read_samples
-from ..sections import section_table
-from ..store import POINT_CHUNK, CruiseStore, StoreLock, atomic_write_text, layout
+from ..io.plausibility import check_same_crs, items_held
+from ..store import CruiseStore, StoreLock, atomic_write_text, layout
+from .ingest_parts import Track, labels_part, nav_part, pings_part, points_part, samples_part
 
 TILE_SUFFIXES = (".ply", ".las", ".laz")
 Progress = Callable[[str, str, str], None]   # (event, dive or "", file, detail) -> None
@@ -124,7 +117,7 @@ class _CruiseIngest:
         self.store = store
         self.settle_s = settle_s
         self.follow_symlinks = follow_symlinks
-        self._tracks: dict[str, tuple[str, np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._tracks: dict[str, Track] = {}
         self.progress = progress or (lambda *a: None)
         self.manifest = store.manifest()
         self.report = IngestReport(str(store.path))
@@ -325,7 +318,7 @@ class _CruiseIngest:
         samples = self.cruise_dir / "samples.csv"
         if samples.exists() or samples.is_symlink():
             crs = meta.crs or next((d["meta"]["crs"] for _, d in sorted(self.manifest["dives"].items()) if d.get("meta")), None)
-            self._handle(None, "samples.csv", samples, "samples", True, lambda p: self._build_samples(p, crs),
+            self._handle(None, "samples.csv", samples, "samples", True, lambda p: samples_part(p, crs),
                          {"crs": crs})
         self._save_cache()
         return self.report
@@ -377,7 +370,7 @@ class _CruiseIngest:
         nav_path = dive_dir / "nav.csv"
         if nav_path.exists() or nav_path.is_symlink():
             deps = {"section_length_m": self.config.section_length_m, "crs": meta.crs}
-            self._handle(dive, "nav.csv", nav_path, "nav", complete, lambda p: self._build_nav(p, dive, meta, deps), deps)
+            self._handle(dive, "nav.csv", nav_path, "nav", complete, lambda p: nav_part(p, dive, meta, self.config, deps), deps)
         else:
             self._mark_pending(dive, "nav.csv", "waiting for nav.csv")
         for sub, kind, suffixes in (("points", "points", TILE_SUFFIXES), ("pings", "pings", (".nc",))):
@@ -394,7 +387,7 @@ class _CruiseIngest:
                 self._handle(dive, name, path, kind, complete, lambda p, b=builder: b(p, dive))
         labels = dive_dir / "labels.geojson"
         if labels.exists() or labels.is_symlink():
-            self._handle(dive, "labels.geojson", labels, "labels", complete, self._build_labels)
+            self._handle(dive, "labels.geojson", labels, "labels", complete, labels_part)
 
     def _mark_pending(self, dive: str | None, name: str, reason: str) -> None:
         pending = self._files_state(dive)[1]
@@ -404,24 +397,8 @@ class _CruiseIngest:
         self.report.pending[self._label(dive, name)] = reason
         self.progress("pending", dive or "", name, reason)
 
-    # --- builders: file -> (arrays, attrs, facts, deps) ----------------------
-    def _build_nav(self, path: Path, dive: str, meta: DiveMeta, deps: dict):
-        nav = read_nav(path, meta.crs)
-        s = nav.along_track_m()
-        table = section_table(dive, nav.time, s, self.config.section_length_m)
-        arrays = {name: (values, ("fix",), None) for name, values in nav.arrays().items()}
-        arrays["along_track_m"] = (s, ("fix",), None)
-        arrays["section_index"] = (table.index, ("section",), None)
-        for name in ("t_start", "t_end", "s_start_m", "s_end_m"):
-            arrays[name] = (getattr(table, name), ("section",), None)
-        attrs = {"section_ids": table.ids, "section_length_m": self.config.section_length_m, "crs": meta.crs,
-                 "units": {"time": "s", "x": "m", "y": "m", "depth": "m", "altitude": "m",
-                           "roll": "deg", "pitch": "deg", "heading": "deg"}}
-        facts = {"n": len(nav), "t_min": float(nav.time[0]), "t_max": float(nav.time[-1]),
-                 "track_length_m": round(float(s[-1]), 3), "n_sections": len(table)}
-        return arrays, attrs, facts, deps
-
-    def _track(self, dive: str, what: str) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
+    # --- what each file becomes (crustflow.stages.ingest_parts) ----------------
+    def _track(self, dive: str, what: str) -> Track:
         """The dive's ingested navigation (sha, time, x, y), read once per run; tiles and pings wait for it."""
         nav_entry = self.manifest["dives"][dive]["files"].get("nav.csv")
         if nav_entry is None:
@@ -434,57 +411,10 @@ class _CruiseIngest:
         return cached
 
     def _build_points(self, path: Path, dive: str):
-        tile = read_tile(path)
-        deps: dict[str, Any] = {}
-        time = tile.time
-        nav_sha, nav_time, nav_x, nav_y = self._track(dive, "point times and positions")
-        check_near_track(path, tile.x, tile.y, nav_x, nav_y)
-        if time is None:
-            from scipy.spatial import cKDTree
-
-            _, nearest = cKDTree(np.column_stack([nav_x, nav_y])).query(np.column_stack([tile.x, tile.y]))
-            time = nav_time[nearest]
-            deps = {"nav": nav_sha}
-        else:
-            check_in_nav_time(path, "point", float(time.min()), float(time.max()), nav_time[0], nav_time[-1])
-        order = np.argsort(time, kind="stable")
-        arrays = {name: (getattr(tile, name)[order], ("point",), (POINT_CHUNK,))
-                  for name in ("x", "y", "z", "red", "green", "blue")}
-        arrays["time"] = (time[order], ("point",), (POINT_CHUNK,))
-        facts = {"n": len(tile), "t_min": float(time[order[0]]), "t_max": float(time[order[-1]]),
-                 "time_source": "file" if not deps else "nav"}
-        attrs = {"source": path.name, "units": {"x": "m", "y": "m", "z": "m", "time": "s"}}
-        return arrays, attrs, facts, deps
+        return points_part(path, self._track(dive, "point times and positions"))
 
     def _build_pings(self, path: Path, dive: str):
-        pings = read_pings(path, self.config)
-        check_probe(path, record_delay_s=pings.record_delay_s, pulse_frequency_hz=pings.pulse_frequency_hz,
-                    pulse=pings.pulse, config=self.config)
-        _, nav_time, _, _ = self._track(dive, "ping times")
-        check_in_nav_time(path, "ping", float(pings.time[0]), float(pings.time[-1]), nav_time[0], nav_time[-1])
-        n, n_samples = pings.amplitude.shape
-        arrays = {"time": (pings.time, ("ping",), None),
-                  "amplitude": (pings.amplitude, ("ping", "sample"), (n, n_samples)),
-                  "gimbal_roll": (pings.gimbal_roll, ("ping",), None),
-                  "gimbal_pitch": (pings.gimbal_pitch, ("ping",), None)}
-        if pings.pulse is not None:
-            arrays["pulse"] = (pings.pulse, ("pulse_sample",), None)
-        attrs = {"source": path.name, "sample_rate_hz": pings.sample_rate_hz, "record_delay_s": pings.record_delay_s,
-                 "pulse_frequency_hz": pings.pulse_frequency_hz, "has_pulse": pings.pulse is not None,
-                 "units": {"time": "s", "amplitude": "ADC counts", "gimbal_roll": "deg", "gimbal_pitch": "deg"}}
-        facts = {"n": n, "t_min": float(pings.time[0]), "t_max": float(pings.time[-1])}
-        return arrays, attrs, facts, {}
-
-    def _build_labels(self, path: Path):
-        labels = read_labels(path)
-        facts = {"n": len(labels.classes), **({"repaired": labels.repairs} if labels.repairs else {})}
-        return {}, {"geojson": labels.to_geojson()}, facts, {}
-
-    def _build_samples(self, path: Path, crs):
-        samples = read_samples(path, crs)
-        arrays = {name: (getattr(samples, name), ("sample",), None)
-                  for name in ("x", "y", "depth", "thickness_mm", "weight_kg")}
-        return arrays, {**samples.to_attrs(), "crs": crs}, {"n": len(samples)}, {"crs": crs}
+        return pings_part(path, self.config, self._track(dive, "ping times"))
 
 
 def ingest_cruise(cruise_dir: str | Path, store_path: str | Path, *, settle_s: float = 2.0, wait_s: float = 0.0,

@@ -1,0 +1,100 @@
+"""Ship file -> store part: what ingest writes for each kind of file (arrays, attributes, manifest facts,
+inputs it depends on). The rules of when a file is read live in :mod:`crustflow.stages.ingest`."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..config import Config
+from ..io.labels import read_labels
+from ..io.meta import DiveMeta
+from ..io.nav import read_nav
+from ..io.pings import read_pings
+from ..io.plausibility import check_in_nav_time, check_near_track, check_probe
+from ..io.points import read_tile
+from ..io.samples import read_samples
+from ..sections import section_table
+from ..store import POINT_CHUNK
+
+Part = tuple[dict, dict, dict, dict]      # arrays (name -> values, dims, chunks), attrs, facts, deps
+Track = tuple[str, np.ndarray, np.ndarray, np.ndarray]   # the ingested nav's sha256, time, x, y
+
+
+def nav_part(path: Path, dive: str, meta: DiveMeta, config: Config, deps: dict) -> Part:
+    """The fixes and the dive's section table."""
+    nav = read_nav(path, meta.crs)
+    s = nav.along_track_m()
+    table = section_table(dive, nav.time, s, config.section_length_m)
+    arrays = {name: (values, ("fix",), None) for name, values in nav.arrays().items()}
+    arrays["along_track_m"] = (s, ("fix",), None)
+    arrays["section_index"] = (table.index, ("section",), None)
+    for name in ("t_start", "t_end", "s_start_m", "s_end_m"):
+        arrays[name] = (getattr(table, name), ("section",), None)
+    attrs = {"section_ids": table.ids, "section_length_m": config.section_length_m, "crs": meta.crs,
+             "units": {"time": "s", "x": "m", "y": "m", "depth": "m", "altitude": "m",
+                       "roll": "deg", "pitch": "deg", "heading": "deg"}}
+    facts = {"n": len(nav), "t_min": float(nav.time[0]), "t_max": float(nav.time[-1]),
+             "track_length_m": round(float(s[-1]), 3), "n_sections": len(table)}
+    return arrays, attrs, facts, deps
+
+
+def points_part(path: Path, track: Track) -> Part:
+    """A tile sorted by time, checked against the track; points without time get the nearest fix's."""
+    tile = read_tile(path)
+    deps: dict[str, Any] = {}
+    time = tile.time
+    nav_sha, nav_time, nav_x, nav_y = track
+    check_near_track(path, tile.x, tile.y, nav_x, nav_y)
+    if time is None:
+        from scipy.spatial import cKDTree
+
+        _, nearest = cKDTree(np.column_stack([nav_x, nav_y])).query(np.column_stack([tile.x, tile.y]))
+        time = nav_time[nearest]
+        deps = {"nav": nav_sha}
+    else:
+        check_in_nav_time(path, "point", float(time.min()), float(time.max()), nav_time[0], nav_time[-1])
+    order = np.argsort(time, kind="stable")
+    arrays = {name: (getattr(tile, name)[order], ("point",), (POINT_CHUNK,))
+              for name in ("x", "y", "z", "red", "green", "blue")}
+    arrays["time"] = (time[order], ("point",), (POINT_CHUNK,))
+    facts = {"n": len(tile), "t_min": float(time[order[0]]), "t_max": float(time[order[-1]]),
+             "time_source": "file" if not deps else "nav"}
+    attrs = {"source": path.name, "units": {"x": "m", "y": "m", "z": "m", "time": "s"}}
+    return arrays, attrs, facts, deps
+
+
+def pings_part(path: Path, config: Config, track: Track) -> Part:
+    """A ping file, its probe settings checked, its times within the navigation's."""
+    pings = read_pings(path, config)
+    check_probe(path, record_delay_s=pings.record_delay_s, pulse_frequency_hz=pings.pulse_frequency_hz,
+                pulse=pings.pulse, config=config)
+    nav_time = track[1]
+    check_in_nav_time(path, "ping", float(pings.time[0]), float(pings.time[-1]), nav_time[0], nav_time[-1])
+    n, n_samples = pings.amplitude.shape
+    arrays = {"time": (pings.time, ("ping",), None),
+              "amplitude": (pings.amplitude, ("ping", "sample"), (n, n_samples)),
+              "gimbal_roll": (pings.gimbal_roll, ("ping",), None),
+              "gimbal_pitch": (pings.gimbal_pitch, ("ping",), None)}
+    if pings.pulse is not None:
+        arrays["pulse"] = (pings.pulse, ("pulse_sample",), None)
+    attrs = {"source": path.name, "sample_rate_hz": pings.sample_rate_hz, "record_delay_s": pings.record_delay_s,
+             "pulse_frequency_hz": pings.pulse_frequency_hz, "has_pulse": pings.pulse is not None,
+             "units": {"time": "s", "amplitude": "ADC counts", "gimbal_roll": "deg", "gimbal_pitch": "deg"}}
+    facts = {"n": n, "t_min": float(pings.time[0]), "t_max": float(pings.time[-1])}
+    return arrays, attrs, facts, {}
+
+
+def labels_part(path: Path) -> Part:
+    """The label polygons as GeoJSON attributes; what the reader repaired is said in the facts."""
+    labels = read_labels(path)
+    facts = {"n": len(labels.classes), **({"repaired": labels.repairs} if labels.repairs else {})}
+    return {}, {"geojson": labels.to_geojson()}, facts, {}
+
+
+def samples_part(path: Path, crs: str | None) -> Part:
+    samples = read_samples(path, crs)
+    arrays = {name: (getattr(samples, name), ("sample",), None)
+              for name in ("x", "y", "depth", "thickness_mm", "weight_kg")}
+    return arrays, {**samples.to_attrs(), "crs": crs}, {"n": len(samples)}, {"crs": crs}
