@@ -53,13 +53,20 @@ def _offset(t_min: float, t_max: float, nav_t0: float, nav_t1: float) -> str:
     return f"{off / 3600:.1f} h outside" if off > 3600 else f"{off:.0f} s outside"
 
 
-def check_near_track(path: Path, x: np.ndarray, y: np.ndarray, nav_x: np.ndarray, nav_y: np.ndarray) -> None:
-    """A spread sample of the tile's points lies within :data:`MAX_TRACK_DISTANCE_M` of the logged track."""
-    from scipy.spatial import cKDTree
-
+def check_near_track(path: Path, x: np.ndarray, y: np.ndarray, nav_x: np.ndarray, nav_y: np.ndarray, *,
+                     time: np.ndarray | None = None, nav_time: np.ndarray | None = None) -> None:
+    """A spread sample of the tile's points lies within :data:`MAX_TRACK_DISTANCE_M` of the logged track:
+    of the vehicle's position at each point's time when the points have times (position and time must
+    agree), else of the nearest fix."""
     step = max(1, len(x) // TRACK_SAMPLE)
-    sample = np.column_stack([x[::step], y[::step]])
-    distance, _ = cKDTree(np.column_stack([nav_x, nav_y])).query(sample)
+    xs, ys = x[::step], y[::step]
+    if time is not None and nav_time is not None:
+        ts = time[::step]
+        distance = np.hypot(xs - np.interp(ts, nav_time, nav_x), ys - np.interp(ts, nav_time, nav_y))
+    else:
+        from scipy.spatial import cKDTree
+
+        distance, _ = cKDTree(np.column_stack([nav_x, nav_y])).query(np.column_stack([xs, ys]))
     far = distance > MAX_TRACK_DISTANCE_M
     if far.any():
         i = int(np.argmax(far)) * step

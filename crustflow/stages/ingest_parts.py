@@ -46,15 +46,15 @@ def points_part(path: Path, track: Track) -> Part:
     deps: dict[str, Any] = {}
     time = tile.time
     nav_sha, nav_time, nav_x, nav_y = track
-    check_near_track(path, tile.x, tile.y, nav_x, nav_y)
+    if time is not None:                  # times first: a position at a time outside the track means nothing
+        check_in_nav_time(path, "point", float(time.min()), float(time.max()), nav_time[0], nav_time[-1])
+    check_near_track(path, tile.x, tile.y, nav_x, nav_y, time=time, nav_time=nav_time)
     if time is None:
         from scipy.spatial import cKDTree
 
         _, nearest = cKDTree(np.column_stack([nav_x, nav_y])).query(np.column_stack([tile.x, tile.y]))
         time = nav_time[nearest]
         deps = {"nav": nav_sha}
-    else:
-        check_in_nav_time(path, "point", float(time.min()), float(time.max()), nav_time[0], nav_time[-1])
     order = np.argsort(time, kind="stable")
     arrays = {name: (getattr(tile, name)[order], ("point",), (POINT_CHUNK,))
               for name in ("x", "y", "z", "red", "green", "blue")}
