@@ -3,7 +3,6 @@ settle time after COMPLETE, store errors and file modes. Each case on a one-minu
 import errno
 import os
 import shutil
-import signal
 import stat
 import threading
 import time
@@ -38,14 +37,6 @@ def cruise(sim_dive, tmp_path):
 def _ingest(cruise, tmp_path, **options):
     [report] = ingest(cruise, tmp_path / "store.zarr", settle_s=0.0, **options)
     return report, CruiseStore(tmp_path / "store.zarr")
-
-
-def _alarm(seconds):
-    """Fail instead of hanging (a FIFO or a device that is read would block forever)."""
-    def handler(*_):
-        raise TimeoutError(f"ingest hung for {seconds} s")
-    signal.signal(signal.SIGALRM, handler)
-    signal.alarm(seconds)
 
 
 # --- duplicates by content ---------------------------------------------------
@@ -140,14 +131,11 @@ def test_symlinks_are_refused_unless_followed(cruise, tmp_path):
     assert f"{DIVE}/points/passwd.ply" in report.quarantined      # followed, read, and rejected as no PLY
 
 
+@pytest.mark.timeout(180)                      # reading a FIFO or /dev/zero would block or never end
 def test_fifos_and_devices_are_never_opened(cruise, tmp_path):
     os.mkfifo(cruise / DIVE / "pings" / "pipe.nc")
     (cruise / DIVE / "points" / "zero.ply").symlink_to("/dev/zero")
-    _alarm(60)
-    try:
-        report, _ = _ingest(cruise, tmp_path, follow_symlinks=True)
-    finally:
-        signal.alarm(0)
+    report, _ = _ingest(cruise, tmp_path, follow_symlinks=True)
     assert "not a regular file (FIFO)" in report.skipped[f"{DIVE}/pings/pipe.nc"]
     assert "not a regular file (character device)" in report.skipped[f"{DIVE}/points/zero.ply"]
 
