@@ -40,8 +40,10 @@ class Labels:
         return out
 
 
-def _ring(coords, path: Path, where: str, repairs: list[str]) -> np.ndarray:
-    """A closed ring of finite positions that does not cross itself; an unclosed ring is closed (and said)."""
+def _ring(coords, path: Path, where: str, repairs: list[str] | None = None) -> np.ndarray:
+    """A closed ring of finite positions that does not cross itself; an unclosed ring is closed (and said in
+    ``repairs``, when given). Also the block polygon's reader (``crustflow.io.polygon``)."""
+    repairs = [] if repairs is None else repairs
     try:
         ring = np.asarray(coords, dtype=float)
     except (TypeError, ValueError, RecursionError):
