@@ -301,7 +301,7 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
             result = _call(run_process, str(store), dive or None, model=model, scheduler=scheduler, workers=workers,
                            rerun_failed=rerun_failed, progress=advance)
     _report_process(result)
-    _exit_if_partial(result["summary"], allow_partial)
+    _exit_if_partial(result["summary"] or {}, allow_partial)
 
 
 def _quiet_dask() -> None:

@@ -19,11 +19,12 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import ExitCode
 from ..pipeline import current_key
 from ..store import CruiseStore, read_record
 from ..store.layout import STAGES
 
-EXIT_PARTIAL = 3          # the estimate stands on incomplete data (0 = complete, 2 = an error)
+EXIT_PARTIAL = int(ExitCode.INCOMPLETE)    # 3: the estimate stands on incomplete data (crustflow.errors.ExitCode)
 
 
 def _file_entries(dive: str | None, state: dict[str, Any]) -> list[dict[str, Any]]:
