@@ -405,8 +405,8 @@ class _CruiseIngest:
             raise _Pending(f"waits for nav.csv ({what} are checked against the track)")
         cached = self._tracks.get(dive)
         if cached is None or cached[0] != nav_entry["sha256"]:
-            nav = self.store.nav_track(dive)
-            cached = (nav_entry["sha256"], nav["time"].values, nav["x"].values, nav["y"].values)
+            nav = self.store.nav_arrays(dive)
+            cached = (nav_entry["sha256"], nav["time"], nav["x"], nav["y"])
             self._tracks[dive] = cached
         return cached
 

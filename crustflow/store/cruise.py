@@ -269,6 +269,14 @@ class CruiseStore:
             raise StoreError(f"{self.path}: dive {dive!r} has no navigation yet")
         return self._open(entries[0]["part"])[["time", "x", "y", "along_track_m"]].load()
 
+    def nav_arrays(self, dive: str, names: tuple[str, ...] = ("time", "x", "y")) -> dict[str, np.ndarray]:
+        """Arrays of the dive's navigation part read with zarr alone (ingest's checks: no xarray or dask)."""
+        entries = self.entries(dive, "nav")
+        if not entries:
+            raise StoreError(f"{self.path}: dive {dive!r} has no navigation yet")
+        group = zarr.open_group(str(self.path / entries[0]["part"]), mode="r", zarr_format=3)
+        return {name: np.asarray(group[name][...]) for name in names}
+
     def sections(self, dive: str) -> xr.Dataset:
         entries = self.entries(dive, "nav")
         if not entries:
