@@ -10,6 +10,7 @@ import enum
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from . import __version__
@@ -56,7 +57,7 @@ def main(version: bool = typer.Option(False, "--version", callback=_version, is_
 
 
 def _fail(exc: Exception, code: int | None = None) -> None:
-    err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+    err_console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)   # [dive] is text
     raise typer.Exit(code=int(code or (exit_code(exc) if isinstance(exc, CrustflowError) else ExitCode.BAD_INPUT)))
 
 
@@ -76,17 +77,22 @@ def _check_scheduler(address: str | None, timeout_s: float = 10.0) -> None:
 
 
 def _call(fn, *args, **kwargs):
-    """Run a library call; a CrustflowError becomes a clear message and the exit code of its kind."""
+    """Run a library call; a CrustflowError (or a file system's OSError) becomes a clear message and the exit
+    code of its kind."""
     try:
         return fn(*args, **kwargs)
     except CrustflowError as exc:
         _fail(exc)
+    except OSError as exc:       # a store on a read-only or full file system: one line, not a traceback
+        _fail(CrustflowError(f"{exc.filename or 'store'}: {exc.strerror or exc}"))
 
 
 def _printed_json(facts, as_json: bool) -> bool:
+    from .products.completeness import dumps_strict
+
     if as_json:                                       # printed also with -q: it is the output asked for
         quiet, console.quiet = console.quiet, False
-        console.print_json(json.dumps(facts, default=str))
+        console.print_json(dumps_strict(facts))       # strict JSON: null, never a bare NaN
         console.quiet = quiet
     return as_json
 
@@ -138,23 +144,28 @@ def ingest(incoming: Path = typer.Argument(..., help="A cruise folder, or a fold
                                       help="Store of the cruise (for a folder of cruises: folder of stores <cruise>.zarr)."),
            settle: float = typer.Option(2.0, help="Seconds a file must be unmodified before it is read (dives without COMPLETE)."),
            wait: float = typer.Option(0.0, help="Seconds to wait for another ingest holding the store's lock."),
+           follow_symlinks: bool = typer.Option(False, "--follow-symlinks",
+                                                help="Read what symbolic links point to (regular files only)."),
            as_json: bool = typer.Option(False, "--json", help="Print the report as JSON.")) -> None:
     """Ingest new and corrected ship files into the cruise store (safe to rerun, safe to kill)."""
     from .stages.ingest import ingest as run_ingest
 
     def progress(event: str, dive: str, name: str, detail: str) -> None:
         if not as_json:
-            colour = {"ingested": "green", "pending": "yellow", "quarantined": "red", "warning": "yellow"}[event]
-            console.print(f"[{colour}]{event:>11}[/] {dive + '/' if dive else ''}{name}  {detail}", highlight=False)
+            colour = {"ingested": "green", "pending": "yellow", "quarantined": "red"}.get(event, "yellow")
+            console.print(f"[{colour}]{event:>11}[/] {escape(dive + '/' if dive else '')}{escape(name)}  {escape(detail)}",
+                          highlight=False)
 
     try:
-        reports = run_ingest(incoming, store, settle_s=settle, wait_s=wait, progress=progress)
+        reports = run_ingest(incoming, store, settle_s=settle, wait_s=wait, progress=progress,
+                             follow_symlinks=follow_symlinks)
     except CrustflowError as exc:
         _fail(exc)
     if not _printed_json([r.as_dict() for r in reports], as_json):
         for r in reports:
             console.print(f"{r.store}: {len(r.ingested)} ingested ({len(r.replaced)} replaced), {r.unchanged} unchanged, "
-                          f"{len(r.pending)} pending, {len(r.quarantined)} quarantined", highlight=False)
+                          f"{len(r.pending)} pending, {len(r.quarantined)} quarantined, {len(r.skipped)} skipped, "
+                          f"{len(r.duplicates)} duplicates", highlight=False)
     quarantined = sum(len(r.quarantined) for r in reports)
     if quarantined:                                   # the store holds less than the ship sent: say so in the code
         err_console.print(f"{quarantined} file(s) quarantined: `crustflow status` lists them", highlight=False)
@@ -199,13 +210,19 @@ def status(store: Path = typer.Option(Path("stores/cruise.zarr"), "--store", hel
     Console(width=max(console.width, 140)).print(table)   # a table is unreadable squeezed into 80 columns
     for d in facts["dives"]:
         for name, reason in d["pending"].items():
-            console.print(f"[yellow]pending[/] {d['dive']}/{name}: {reason}", highlight=False)
+            console.print(f"[yellow]pending[/] {escape(d['dive'])}/{escape(name)}: {escape(reason)}", highlight=False)
         for name, reason in d["quarantined"].items():
-            console.print(f"[red]quarantined[/] {d['dive']}/{name}: {reason}", highlight=False)
+            console.print(f"[red]quarantined[/] {escape(d['dive'])}/{escape(name)}: {escape(reason)}", highlight=False)
+        for name, reason in d.get("skipped", {}).items():
+            console.print(f"[yellow]skipped[/] {escape(d['dive'])}/{escape(name)}: {escape(reason)}", highlight=False)
+        for name, original in d.get("duplicates", {}).items():
+            console.print(f"[yellow]duplicate[/] {escape(d['dive'])}/{escape(name)}: same content as {escape(original)}",
+                          highlight=False)
         for f in d["failed_sections"]:
-            console.print(f"[red]failed[/] {d['dive']} section {f['section']} {f['stage']}: {f['error']}", highlight=False)
+            console.print(f"[red]failed[/] {escape(d['dive'])} section {f['section']} {f['stage']}: {escape(f['error'])}",
+                          highlight=False)
     for name, reason in {**facts["cruise_pending"], **facts["cruise_quarantined"]}.items():
-        console.print(f"[red]cruise file[/] {name}: {reason}", highlight=False)
+        console.print(f"[red]cruise file[/] {escape(name)}: {escape(reason)}", highlight=False)
     _print_watch_status(facts)
 
 
@@ -214,13 +231,13 @@ def _print_watch_status(facts: dict) -> None:
     for d in facts["dives"]:
         w = d.get("watch") or {}
         if w.get("state") == "waiting for a model":
-            console.print(f"[yellow]waiting for a model[/] {d['dive']}: {w.get('reason', '')}", highlight=False)
+            console.print(f"[yellow]waiting for a model[/] {d['dive']}: {escape(str(w.get('reason', '')))}", highlight=False)
         elif w.get("state") in ("failed", "interrupted"):
             retry = f" (attempt {w.get('attempts', 0)}, next try {_time(w['next_try'])} UTC)" if w.get("next_try") else ""
-            console.print(f"[red]{w['state']}[/] {d['dive']}: {w.get('error', 'stopped while processing')}{retry}",
+            console.print(f"[red]{w['state']}[/] {d['dive']}: {escape(str(w.get('error', 'stopped while processing')))}{retry}",
                           highlight=False)
     if facts.get("training"):
-        console.print(f"[red]training failed[/]: {facts['training']['error']}", highlight=False)
+        console.print(f"[red]training failed[/]: {escape(str(facts['training']['error']))}", highlight=False)
     beat = facts.get("watcher")
     if beat is None:
         console.print("watcher: none has run on this store", highlight=False)
@@ -313,7 +330,9 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
             sequential: bool = typer.Option(False, "--sequential",
                                             help="Run the sections one after another in this process, without "
                                                  "Prefect or dask (for debugging)."),
-            as_json: bool = typer.Option(False, "--json", help="Print the run's counts, failures and summary as JSON.")) -> None:
+            as_json: bool = typer.Option(False, "--json", help="Print the run's counts, failures and summary as JSON."),
+            allow_partial: bool = typer.Option(False, "--allow-partial",
+                                               help="Exit 0 even when the summary stands on incomplete data.")) -> None:
     """Per section: cells and classes (visual), thickness per ping (acoustic), thickness, cover and mass
     maps (fusion); then the dives' 0.5 m maps and the cruise summary. Runs the Prefect flow `process` on
     dask; sections already done with the same inputs, config and model are skipped."""
@@ -343,8 +362,10 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
         _printed_json({k: result.get(k) for k in ("sections", "counts", "failures", "summary")}, True)
         if result["failures"]:
             raise typer.Exit(code=int(ExitCode.SECTION_FAILED))
+        _exit_if_partial(result["summary"] or {}, allow_partial, quiet=True)
         return
     _report_process(result)
+    _exit_if_partial(result["summary"] or {}, allow_partial)
 
 
 def _quiet_dask() -> None:
@@ -403,12 +424,32 @@ def _section_progress(store, dives):
     return bar()
 
 
+def _exit_if_partial(facts: dict, allow_partial: bool, *, quiet: bool = False) -> None:
+    """Say what an incomplete summary stands on, and exit 3 unless ``--allow-partial`` (issue #15)."""
+    from .products.completeness import exit_code
+
+    if facts.get("complete", False):
+        return
+    if not quiet:
+        missing = facts.get("missing", [])
+        err_console.print(f"[bold yellow]incomplete:[/] this estimate stands on partial data ({len(missing)} missing); "
+                          "`crustflow status` says more", highlight=False)
+        for m in missing[:20]:
+            where = m.get("file") or (f"section {m['section']}" if "section" in m else "")
+            held = f" ({m['held']:,} {m.get('kind') or 'items'})" if m.get("held") else ""
+            err_console.print(f"  {escape(str(m.get('dive') or 'cruise'))} {escape(where)}: {escape(m['what'])}{held}: "
+                              f"{escape(str(m['reason']))}", highlight=False)
+    code = exit_code(facts, allow_partial=allow_partial)
+    if code:
+        raise typer.Exit(code=code)
+
+
 def _report_process(result) -> None:
     c = result["counts"]
     console.print(f"{result['sections']} sections x 3 stages: {c['done']} computed, {c['skipped']} already done, "
                   f"{c['failed']} failed", highlight=False)
     for f in result["failures"]:
-        err_console.print(f"[red]failed[/] {f['dive']} section {f['section']} {f['stage']}: {f['error']}", highlight=False)
+        err_console.print(f"[red]failed[/] {escape(f['dive'])} section {f['section']} {f['stage']}: {escape(f['error'])}", highlight=False)
     if result["failures"]:
         err_console.print("the summary needs every section: fix the data and run `crustflow process` again "
                           "(`crustflow status` lists the failures)")
@@ -448,13 +489,23 @@ def store_radius(facts: dict) -> float:
 @app.command()
 def summary(store: Path = typer.Option(..., "--store", help="The cruise store (after `process`)."),
             dive: Optional[list[str]] = typer.Option(None, "--dive", help="Dive(s) (default: all)."),
-            as_json: bool = typer.Option(False, "--json", help="Print as JSON.")) -> None:
-    """Per-transect and cruise estimates (thesis Tables 4.4 and 4.3) with the uncertainty budget."""
+            as_json: bool = typer.Option(False, "--json", help="Print as JSON."),
+            allow_partial: bool = typer.Option(False, "--allow-partial",
+                                               help="Exit 0 even when the estimate stands on incomplete data.")) -> None:
+    """Per-transect and cruise estimates (thesis Tables 4.4 and 4.3) with the uncertainty budget, of the
+    processed dives (or --dive). Exits 3 when the estimate stands on incomplete data (a file quarantined,
+    pending or skipped, a dive without COMPLETE, a section not done), unless --allow-partial."""
     from .products.summary import cruise_summary
-    from .store import CruiseStore
+    from .store import CruiseStore, processed_dives
 
-    facts = _call(lambda: cruise_summary(CruiseStore(store), dive or None))
+    def facts_of(cruise_store):
+        # without --dive: the processed dives, judged complete over every dive of the store (issue #15)
+        chosen = dive or processed_dives(cruise_store) or None
+        return cruise_summary(cruise_store, chosen, scope=dive or cruise_store.dives())
+
+    facts = _call(lambda: facts_of(CruiseStore(store)))
     if _printed_json(facts, as_json):
+        _exit_if_partial(facts, allow_partial, quiet=True)
         return
     table = Table(title="transects (thesis Table 4.4): mean ± variability (1 sd)")
     for column in ("dive", "length m", "area m2", "thickness mm", "cover %", "mass kg/m2", "total t"):
@@ -487,6 +538,10 @@ def summary(store: Path = typer.Option(..., "--store", help="The cruise store (a
     _print_intervals(facts)
     for v in facts.get("samples", []):
         console.print(sample_line(v, store_radius(facts)), highlight=False)
+    for f in facts.get("samples_far", []):
+        console.print(f"sample {escape(f['sample_id'])}: farther than {store_radius(facts):g} m from every transect, "
+                      "listed, not used", highlight=False)
+    _exit_if_partial(facts, allow_partial)
 
 
 def _print_intervals(facts: dict) -> None:

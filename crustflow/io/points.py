@@ -18,6 +18,8 @@ LAS_POINT_FORMATS = range(0, 11)
 FLOAT32_MAX_ERROR_M = 1e-3
 NO_COLOUR_MESSAGE = ("has no colour: the colour features f5-f13 are unavailable for its points, and the classifier "
                      "needs them, so its cells cannot be classified")
+MAX_LAZ_RATIO = 50         # LAZ compresses points about 5-10 times
+MAX_COORDINATE_M = 4.1e7    # no projected CRS in metres reaches farther than the Earth's circumference
 
 
 @dataclass
@@ -49,7 +51,7 @@ def _check_values(path: Path, tile: PointTile) -> PointTile:
         bad = ~np.isfinite(values)
         if bad.any():
             i = int(np.argmax(bad))
-            raise InputError(path, f"point {i}, field {name!r}", f"expected a finite number, got {values[i]}")
+            raise InputError(path, f"point {i}, field {name!r}", f"expected a finite number, got {float(values[i])}")
     return tile
 
 
@@ -62,8 +64,16 @@ def read_ply(path: str | Path) -> PointTile:
     try:
         with open(path, "rb") as stream:
             ply = PlyData.read(stream)
-    except (PlyParseError, ValueError, EOFError, IndexError, OSError) as exc:
+            body_end = stream.tell()                  # binary elements leave the stream at their end
+            trailing = stream.seek(0, 2) - body_end
+    except (PlyParseError, ValueError, EOFError, IndexError, OSError, TypeError, KeyError, MemoryError) as exc:
         raise InputError(path, "file", f"expected a complete binary PLY ({type(exc).__name__}: {exc})") from None
+    if trailing > 0 and "vertex" in ply and not ply.text:
+        # the header's count is short of the body: points would be dropped without a word
+        record = ply["vertex"].data.dtype.itemsize
+        raise InputError(path, "element 'vertex' count",
+                         f"expected a body of {ply['vertex'].count} vertices as the header says, got {trailing:,} more "
+                         f"bytes (about {trailing // max(record, 1):,} more vertices)")
     if ply.text or ply.byte_order != "<":
         raise InputError(path, "format", "expected binary_little_endian PLY")
     if "vertex" not in ply:
@@ -110,8 +120,10 @@ def read_las(path: str | Path) -> PointTile:
 
     path = Path(path)
     try:
-        las = laspy.read(path)
-    except (LaspyException, ValueError, EOFError, OSError) as exc:
+        with laspy.open(path) as reader:
+            _check_las_header(path, reader.header)       # before the points are allocated from its count
+            las = reader.read()
+    except (LaspyException, ValueError, EOFError, OSError, MemoryError, TypeError) as exc:
         raise InputError(path, "file", f"expected a complete LAS/LAZ file ({type(exc).__name__}: {exc})") from None
     fmt = las.header.point_format.id
     if fmt not in LAS_POINT_FORMATS:
@@ -136,6 +148,22 @@ def _las_colour(las) -> list[np.ndarray]:
         # 16-bit colour: 65535 maps to 255 (docs/formats.md)
         return [np.round(c / 257.0).astype(np.uint8) for c in colour]
     return [c.astype(np.uint8) for c in colour]
+
+
+def _check_las_header(path: Path, header) -> None:
+    """Scales must be positive and offsets inside any projected CRS, or every coordinate is wrong; the point
+    count must fit the file (a LAZ may be compressed, but not beyond ``MAX_LAZ_RATIO``)."""
+    size = path.stat().st_size
+    need = int(header.point_count) * header.point_format.size
+    if need > size * (MAX_LAZ_RATIO if header.are_points_compressed else 1):
+        raise InputError(path, "header point count", f"expected points that fit the file's {size:,} bytes, "
+                         f"got a count of {int(header.point_count):,}")
+    for axis, scale, offset in zip("xyz", header.scales, header.offsets):
+        if not (np.isfinite(scale) and scale > 0):
+            raise InputError(path, f"header {axis} scale", f"expected a positive scale, got {float(scale)}")
+        if not (np.isfinite(offset) and abs(offset) <= MAX_COORDINATE_M):
+            raise InputError(path, f"header {axis} offset", f"expected an offset within ±{MAX_COORDINATE_M:g} m "
+                             f"(the bounds of a projected CRS), got {float(offset)}")
 
 
 def read_tile(path: str | Path) -> PointTile:
