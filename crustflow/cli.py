@@ -259,16 +259,22 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
                                               help="Retry sections whose last run failed (default), or leave them."),
             sequential: bool = typer.Option(False, "--sequential",
                                             help="Run the sections one after another in this process, without "
-                                                 "Prefect or dask (for debugging).")) -> None:
+                                                 "Prefect or dask (for debugging)."),
+            prefect: Optional[bool] = typer.Option(None, "--prefect/--no-prefect",
+                                                   help="Run as the Prefect flow `process` (default when "
+                                                        "PREFECT_API_URL names a server; without one, a temporary "
+                                                        "server for the run), or straight on dask.")) -> None:
     """Per section: cells and classes (visual), thickness per ping (acoustic), thickness, cover and mass
-    maps (fusion); then the dives' 0.5 m maps and the cruise summary. Runs the Prefect flow `process` on
-    dask; sections already done with the same inputs, config and model are skipped."""
-    from .store import CruiseStore
+    maps (fusion); then the dives' 0.5 m maps and the cruise summary, on a dask cluster (as the Prefect flow
+    `process` when a Prefect server is configured). Sections already done with the same inputs, config and
+    model are skipped; when nothing is left to do, no cluster is started."""
+    from .pipeline import pending
     from .products.summary import process_cruise
-    from .stages.training import resolve_model
+    from .store import CruiseStore
 
     cruise_store = _call(CruiseStore, store)
-    _call(resolve_model, cruise_store, model)                      # fail fast, before any cluster starts
+    # fail fast on a bad model, and decide from the records alone whether a cluster is needed at all
+    sequential = sequential or _call(pending, cruise_store, dive or None, model) == 0
     with _section_progress(cruise_store, dive or None) as advance:
         if sequential:
             result = _call(process_cruise, cruise_store, dive or None, model=model, rerun_failed=rerun_failed,
@@ -280,7 +286,7 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
             _quiet_dask()
 
             result = _call(run_process, str(store), dive or None, model=model, scheduler=scheduler, workers=workers,
-                           rerun_failed=rerun_failed, progress=advance)
+                           rerun_failed=rerun_failed, progress=advance, prefect=prefect)
     _report_process(result)
 
 

@@ -21,6 +21,7 @@ redoes exactly the affected sections.
 from __future__ import annotations
 
 import hashlib
+import importlib
 import json
 import resource
 import time
@@ -29,13 +30,15 @@ from pathlib import Path
 from typing import Any, Callable
 
 import dask
+import numpy as np
 
 from . import __version__
 from .errors import CrustflowError
 from .sections import neighbours, overlapping, piece_range
-from .stages import acoustic, fusion, visual
+from .stages import acoustic, fusion
 from .stages.training import load_model, model_id, resolve_model
-from .store import CruiseStore, read_record, write_record
+from .store import (CruiseStore, processed_dives, read_product_record, read_record, write_product_record,
+                    write_record)
 from .store.layout import STAGES
 
 
@@ -84,7 +87,18 @@ def _key(inputs: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()[:20]
 
 
-RUNNERS: dict[str, Callable] = {"visual": visual.run, "acoustic": acoustic.run, "fusion": fusion.run}
+class _Runners(dict):
+    """Stage -> its ``run``, each stage's module (and its science) imported on first use: deciding from the
+    records what to do needs none of it."""
+
+    def __missing__(self, stage: str) -> Callable:
+        if stage not in STAGES:
+            raise KeyError(stage)
+        run = self[stage] = importlib.import_module(f"{__package__}.stages.{stage}").run
+        return run
+
+
+RUNNERS: dict[str, Callable] = _Runners()
 
 
 def current_key(store: CruiseStore, dive: str, section: int, stage: str, model_ref: str | None = None) -> str | None:
@@ -93,6 +107,13 @@ def current_key(store: CruiseStore, dive: str, section: int, stage: str, model_r
         return _key(stage_inputs(store, dive, section, stage, model_ref if stage == "visual" else None))
     except CrustflowError:
         return None
+
+
+def _model(store: CruiseStore, model: str | None):
+    """The model, loaded once per process (a model saved again under the same name is a new folder)."""
+    path = Path(resolve_model(store, model))
+    st = (path / "zarr.json").stat()
+    return store.memo(("model", str(path.resolve()), st.st_ino, st.st_mtime_ns), lambda: load_model(store, str(path)))
 
 
 def peak_rss_mib() -> float:
@@ -118,13 +139,13 @@ def process_section(store: CruiseStore | str | Path, dive: str, section: int, st
 def _process_section(store: CruiseStore | str | Path, dive: str, section: int, stage: str, *,
                      model: str | None = None, force: bool = False) -> dict[str, Any]:
     store = store if isinstance(store, CruiseStore) else CruiseStore(store)
-    if stage not in RUNNERS:
+    if stage not in STAGES:
         raise CrustflowError(f"unknown stage {stage!r}; stages are {STAGES}")
     started = time.time()
     base = {"dive": dive, "section": section, "stage": stage, "crustflow": __version__}
     try:
         config = store.config()
-        loaded = load_model(store, model) if stage == "visual" else None
+        loaded = _model(store, model) if stage == "visual" else None
         inputs = stage_inputs(store, dive, section, stage, model_id(loaded) if loaded is not None else None)
         key = _key(inputs)
         old = read_record(store, dive, stage, section)
@@ -151,14 +172,97 @@ def plan(store: CruiseStore, dives: list[str] | None = None) -> list[tuple[str, 
     return [(dive, k) for dive in dives or store.dives() for k in range(store.n_sections(dive))]
 
 
+def process_sections(store: CruiseStore | str | Path, dive: str, sections: list[int], stage: str, *,
+                     model: str | None = None) -> list[dict[str, Any]]:
+    """:func:`process_section` for each of ``sections`` (a batch, see :func:`batches`), in order, in this process."""
+    store = store if isinstance(store, CruiseStore) else CruiseStore(store)
+    return [process_section(store, dive, k, stage, model=model) for k in sections]
+
+
+def batches(store: CruiseStore, work: list[tuple[str, int]]) -> list[tuple[str, list[int]]]:
+    """``work`` cut into batches of a dive's consecutive sections that start in the same acoustic frame: one
+    task of a cluster each. A frame is then processed once however short the sections (a worker keeps the
+    last frames it computed), and a task's fixed cost (scheduling, opening the dive) is paid once per frame
+    rather than once per section. Sections as long as the frames or longer are batches of one."""
+    frame_m = store.config().acoustic_frame_m
+    out: list[tuple[str, list[int]]] = []
+    last = None
+    for dive, k in work:
+        starts = store.sections(dive).s_start_m.values
+        frame = (dive, int(np.floor(float(starts[k]) / frame_m)))
+        if frame == last and out[-1][1][-1] == k - 1:
+            out[-1][1].append(k)
+        else:
+            out.append((dive, [k]))
+        last = frame
+    return out
+
+
 def sequential(store: CruiseStore) -> Callable:
     """Run a stage's sections one after another in this process (what ``run_waves`` does by default;
-    the Prefect flow passes a function that maps them over a dask cluster instead)."""
+    the flows pass a function that maps :func:`batches` over a dask cluster instead)."""
     def run(stage: str, work: list[tuple[str, int]], model_path: str):
         for dive, k in work:
             yield process_section(store, dive, k, stage, model=model_path)
 
     return run
+
+
+def on_dask(client, store: str) -> Callable:
+    """Run a stage's batches as tasks of a dask ``distributed.Client`` (without Prefect); yields the records
+    as batches finish. A task that fails on the store's IO (``OSError``) is retried three times."""
+    def run(stage: str, work: list[tuple[str, int]], model_path: str):
+        from distributed import as_completed
+
+        futures = [client.submit(process_sections, store, dive, ks, stage, model=model_path, retries=3,
+                                 key=f"{stage}-{dive}-s{ks[0]:05d}-{len(ks)}-{time.time_ns()}", pure=False)
+                   for dive, ks in batches(CruiseStore(store), work)]
+        for future in as_completed(futures):
+            yield from future.result()
+
+    return run
+
+
+# --- what is left to do, decided from the records alone -----------------------------
+def pending(store: CruiseStore, dives: list[str] | None = None, model: str | None = None) -> int:
+    """How many stages of sections, dive maps and the summary a run would compute now: 0 when the cruise is
+    finished with these inputs (then ``crustflow process`` starts no server and no cluster). Counted wave by
+    wave as ``run_waves`` would, stopping at the first wave with work (what follows depends on it)."""
+    dives = dives or store.dives()
+    model_ref = model_id(_model(store, model))
+    work = plan(store, dives)
+    for stage in STAGES:
+        todo = sum(1 for dive, k in work if not _up_to_date(store, dive, k, stage, model_ref))
+        if todo:
+            return todo
+    maps = sum(1 for dive in dives if read_product_record(store, "maps", dive) != maps_key(store, dive))
+    return maps + (read_product_record(store, "summary") != summary_key(store))
+
+
+def _up_to_date(store: CruiseStore, dive: str, k: int, stage: str, model_ref: str) -> bool:
+    old = read_record(store, dive, stage, k)
+    return bool(old) and old["status"] == "done" and old["key"] == current_key(store, dive, k, stage, model_ref)
+
+
+def maps_key(store: CruiseStore, dive: str) -> dict[str, Any] | None:
+    """The record the dive's maps are written under: the keys of its sections' fusion records (None while any
+    is not done)."""
+    keys = []
+    for k in range(store.n_sections(dive)):
+        rec = read_record(store, dive, "fusion", k)
+        if not rec or rec["status"] != "done":
+            return None
+        keys.append(rec["key"])
+    return {"status": "done", "key": _key({"fusion": keys, "crustflow": __version__})}
+
+
+def summary_key(store: CruiseStore) -> dict[str, Any]:
+    """The record the cruise summary is written under: the fused sections of every fully processed dive, the
+    samples and the config (what ``crustflow.products.summary`` computes it from)."""
+    dives = {d: maps_key(store, d) for d in processed_dives(store)}
+    inputs = {"fusion": dives, "samples": store.samples_part(), "config_hash": store.config().config_hash(),
+              "crustflow": __version__}
+    return {"status": "done", "key": _key(inputs)}
 
 
 def run_waves(store: CruiseStore, dives: list[str] | None = None, *, model: str | None = None,
@@ -196,8 +300,11 @@ def run_waves(store: CruiseStore, dives: list[str] | None = None, *, model: str 
             if progress:
                 progress(record)
     if not failures:
-        for dive in dives:
-            fusion.write_dive_maps(store, dive)
+        for dive in dives:              # maps again only when a section's fusion changed since they were written
+            key = maps_key(store, dive)
+            if key is not None and read_product_record(store, "maps", dive) != key:
+                fusion.write_dive_maps(store, dive)
+                write_product_record(store, "maps", dive, key)
     return {"counts": counts, "failures": failures, "sections": len(work)}
 
 

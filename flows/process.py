@@ -15,18 +15,20 @@ from typing import Any, Callable, Optional
 from prefect import flow
 from prefect.futures import as_completed
 
+from crustflow.pipeline import batches, on_dask
 from crustflow.products.summary import process_cruise
 from crustflow.store import CruiseStore
 
 from . import listeners
-from .tasks import section_task
+from .tasks import sections_task
 
 
 def _on_dask(store: str) -> Callable:
     def run(stage: str, work: list[tuple[str, int]], model_path: str):
-        futures = [section_task.submit(store, dive, k, stage, model_path) for dive, k in work]
+        futures = [sections_task.submit(store, dive, ks, stage, model_path)
+                   for dive, ks in batches(CruiseStore(store), work)]
         for future in as_completed(futures):
-            yield future.result()
+            yield from future.result()
 
     return run
 
@@ -63,8 +65,17 @@ def process(store: str, dives: Optional[list[str]] = None, model: Optional[str] 
 
 def run_process(store: str, dives: Optional[list[str]] = None, *, model: Optional[str] = None,
                 scheduler: Optional[str] = None, workers: Optional[int] = None, rerun_failed: bool = True,
-                progress: Optional[Callable[[dict[str, Any]], None]] = None) -> dict[str, Any]:
-    """Run the sections flow on the chosen cluster, with ``progress`` called for every section record."""
+                progress: Optional[Callable[[dict[str, Any]], None]] = None,
+                prefect: Optional[bool] = None) -> dict[str, Any]:
+    """Run the sections on the chosen cluster, with ``progress`` called for every section record: as the Prefect
+    flow when a Prefect server is configured (``PREFECT_API_URL``) or ``prefect`` is true (then, without a server,
+    a temporary one for the run), else the same waves straight on dask, without the seconds a temporary
+    Prefect server takes to start (issue #18)."""
+    if prefect is None:
+        prefect = bool(os.environ.get("PREFECT_API_URL"))
+    if not prefect:
+        return run_on_dask(store, dives, model=model, scheduler=scheduler, workers=workers,
+                           rerun_failed=rerun_failed, progress=progress)
     if progress:
         listeners.LISTENERS.append(progress)
     try:
@@ -74,6 +85,24 @@ def run_process(store: str, dives: Optional[list[str]] = None, *, model: Optiona
     finally:
         if progress:
             listeners.LISTENERS.remove(progress)
+
+
+def run_on_dask(store: str, dives: Optional[list[str]] = None, *, model: Optional[str] = None,
+                scheduler: Optional[str] = None, workers: Optional[int] = None, rerun_failed: bool = True,
+                progress: Optional[Callable[[dict[str, Any]], None]] = None) -> dict[str, Any]:
+    """The waves on a dask cluster without Prefect: the one at ``scheduler``, else a local one sized like
+    :func:`task_runner`'s (a worker process per core, single-threaded)."""
+    from distributed import Client, LocalCluster
+
+    with contextlib.ExitStack() as stack:
+        if scheduler:
+            client = stack.enter_context(Client(scheduler))
+        else:
+            cluster = stack.enter_context(LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                                                       processes=True, dashboard_address=":0", host="127.0.0.1"))
+            client = stack.enter_context(Client(cluster))
+        return process_cruise(CruiseStore(store), dives or None, model=model, rerun_failed=rerun_failed,
+                              progress=progress, run_stage=on_dask(client, str(store)))
 
 
 # Prefect's default (20 s) is too short for a loaded 2-core machine; a run that cannot start its server fails

@@ -65,10 +65,11 @@ def _same_results(a, b) -> None:
 
 @pytest.fixture(scope="module")
 def local_run(sim_cruise, sim_model, tmp_path_factory):
-    """The reference: `crustflow process` on the default local dask cluster, uninterrupted."""
+    """The reference: `crustflow process` as the Prefect flow (a temporary server) on the default local dask
+    cluster, uninterrupted; the other runs here go straight on dask, without Prefect (no PREFECT_API_URL)."""
     root = tmp_path_factory.mktemp("local")
     store, _ = fresh_store(sim_cruise, root, "local")
-    run = subprocess.run(_cli("process", "--store", store.path, "--model", sim_model), env=_env(root),
+    run = subprocess.run(_cli("process", "--store", store.path, "--model", sim_model, "--prefect"), env=_env(root),
                          capture_output=True, text=True, timeout=600, cwd=REPO)
     assert run.returncode == 0, run.stdout + run.stderr
     assert "0 failed" in run.stdout and "0 already done" in run.stdout

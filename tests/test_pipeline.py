@@ -121,6 +121,44 @@ def test_a_rerun_skips_everything_and_a_corrected_ping_file_redoes_only_its_sect
     assert result["counts"]["failed"] == 0
 
 
+def test_a_finished_cruise_is_decided_from_the_records_and_starts_no_cluster(ten, model_path, tmp_path, monkeypatch):
+    import flows.process
+
+    source, _ = ten
+    shutil.copytree(source.path, tmp_path / "copy.zarr")
+    store = CruiseStore(tmp_path / "copy.zarr")
+    assert pipeline.pending(store, model=str(model_path)) == 0
+    summary = store.summary_path.stat().st_mtime_ns
+    monkeypatch.setattr(flows.process, "run_process", lambda *a, **k: pytest.fail("a cluster was started"))
+    rerun = CliRunner().invoke(app, ["process", "--store", str(store.path), "--model", str(model_path)])
+    assert rerun.exit_code == 0, rerun.output
+    assert f"0 computed, {3 * len(pipeline.plan(store))} already done, 0 failed" in rerun.output
+    assert store.summary_path.stat().st_mtime_ns == summary                # nothing new: not even written again
+    dive = f"{CRUISE}-D01"
+    layout.record(store.path, dive, "fusion", 1).unlink()                   # one stage to do: that is all
+    assert pipeline.pending(store, model=str(model_path)) == 1
+    pipeline.process_section(store, dive, 1, "fusion", model=str(model_path))
+    assert pipeline.pending(store, model=str(model_path)) == 0              # the same key: maps and summary stand
+    store.summary_path.unlink()
+    layout.product_record(store.path, "summary").unlink()
+    assert pipeline.pending(store, model=str(model_path)) == 1
+    again = process_cruise(store, model=str(model_path))
+    assert again["counts"]["done"] == 0 and store.summary_path.exists() and again["summary"] is not None
+    assert pipeline.pending(store, model=str(model_path)) == 0
+
+
+def test_batches_are_the_consecutive_sections_of_one_acoustic_frame(cruise, tmp_path):
+    store, _ = _store(cruise, tmp_path, "three", {"section_length_m": 3.0})
+    work = pipeline.plan(store)
+    batches = pipeline.batches(store, work)
+    assert [(d, k) for d, ks in batches for k in ks] == work                # all of it, in order, once
+    frame_m = store.config().acoustic_frame_m
+    for dive, ks in batches:
+        starts = store.sections(dive).s_start_m.values[ks]
+        assert len(set(np.floor(starts / frame_m))) == 1 and list(ks) == list(range(ks[0], ks[-1] + 1))
+    assert max(len(ks) for _, ks in batches) == 4 and len(batches) < len(work)       # 0, 3, 6, 9 m in frame 0
+
+
 def test_a_failing_section_is_recorded_and_the_others_go_on(ten, model_path, tmp_path, monkeypatch):
     source, _ = ten
     shutil.copytree(source.path, tmp_path / "copy.zarr")

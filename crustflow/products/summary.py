@@ -8,10 +8,11 @@ from typing import Any, Callable
 
 from ..errors import CrustflowError
 from ..fusion.estimates import cruise_estimate, transect_estimate
-from ..pipeline import run_waves
+from ..pipeline import run_waves, summary_key
 from ..stages.fusion import dive_results
 from ..stages.training import load_model
-from ..store import CruiseStore, StoreLock, atomic_write_text, processed_dives, read_record
+from ..store import (CruiseStore, StoreLock, atomic_write_text, processed_dives, read_product_record, read_record,
+                     write_product_record)
 
 
 def cruise_summary(store: CruiseStore, dives: list[str] | None = None) -> dict[str, Any]:
@@ -69,5 +70,15 @@ def process_cruise(store: CruiseStore, dives: list[str] | None = None, *, model:
     with StoreLock(store.path, what="process"):
         result = run_waves(store, dives, model=model, rerun_failed=rerun_failed, progress=progress,
                            run_stage=run_stage)
-        result["summary"] = summarise_store(store) if not result["failures"] else None
+        result["summary"] = None if result["failures"] else _summary_once(store)
     return result
+
+
+def _summary_once(store: CruiseStore) -> dict[str, Any]:
+    """The store's summary, computed again only when what it is made from changed since it was written."""
+    key = summary_key(store)
+    if read_product_record(store, "summary") == key and store.summary_path.exists():
+        return json.loads(store.summary_path.read_text())
+    facts = summarise_store(store)
+    write_product_record(store, "summary", None, key)
+    return facts

@@ -1,13 +1,14 @@
 """The acoustic stage over the store: a section's pings in, thickness per ping and frames out."""
 from __future__ import annotations
 
-from typing import Any, Callable
+import json
+from collections import OrderedDict
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 import xarray as xr
 
 from ..acoustic.footprint import Terrain, terrain_from_points
-from ..acoustic.thickness import Pose, section_thickness
 from ..config import Config
 from ..grid import cell_classifier
 from ..io.meta import GIMBAL_RANGE_DEG
@@ -15,20 +16,30 @@ from ..io.pings import default_pulse
 from ..sections import overlapping, piece_range, section_table
 from ..store import CruiseStore
 
+if TYPE_CHECKING:
+    from ..acoustic.thickness import Pose
+
 
 def dive_pose(store: CruiseStore, dive: str) -> Pose:
-    nav = store.nav(dive).load()
-    meta = store.dive_meta(dive)
-    return Pose(nav["time"].values, {k: nav[k].values for k in ("x", "y", "depth", "roll", "pitch", "heading")},
-                tuple(meta["lever_arm_m"] or (0.0, 0.0, 0.0)), float(meta["water_m_s"]),
-                tuple(meta.get("gimbal_range_deg") or GIMBAL_RANGE_DEG))
+    """The vehicle's pose along the dive (read once per process and dive's nav and meta parts)."""
+    from ..acoustic.thickness import Pose       # the science is imported when used: checking keys needs none of it
+
+    def read() -> Pose:
+        nav = store.nav(dive).load()
+        meta = store.dive_meta(dive)
+        return Pose(nav["time"].values, {k: nav[k].values for k in ("x", "y", "depth", "roll", "pitch", "heading")},
+                    tuple(meta["lever_arm_m"] or (0.0, 0.0, 0.0)), float(meta["water_m_s"]),
+                    tuple(meta.get("gimbal_range_deg") or GIMBAL_RANGE_DEG))
+
+    return store.memo(("pose", store.nav_part(dive), *store.parts(dive, "meta")), read)
 
 
-def visual_classifier(store: CruiseStore, dive: str, sections: list[int] | None = None) -> Callable:
+def visual_classifier(store: CruiseStore, dive: str, sections: list[int] | dict[str, str] | None = None) -> Callable:
     """Footprint classes from the classified cells of ``sections`` (default: all) of a dive (the visual
-    stage's results)."""
+    stage's results); given as {section: record key}, each section's cells are read once per process."""
     sections = range(store.n_sections(dive)) if sections is None else sections
-    parts = [store.open_section_result(dive, "visual", k)[["class_code"]].load() for k in sections]
+    keys = sections if isinstance(sections, dict) else {}
+    parts = [store.section_result(dive, "visual", int(k), ["class_code"], keys.get(k)) for k in sections]
     cells = xr.concat(parts, dim="cell")
     return cell_classifier(cells.ix.values, cells.iy.values, cells.class_code.values, store.config().cell_size_m)
 
@@ -48,8 +59,12 @@ def frame_table(store: CruiseStore, dive: str, config: Config | None = None):
     pings of one section form a frame). They are cut like sections but by their own length, so the
     frames, and hence every ping's thickness, stay the same whatever length the sections of work have."""
     config = config or store.config()
-    nav = store.nav_track(dive)
-    return section_table(dive, nav["time"].values, nav["along_track_m"].values, config.acoustic_frame_m)
+
+    def cut():
+        nav = store.nav_track(dive)
+        return section_table(dive, nav["time"].values, nav["along_track_m"].values, config.acoustic_frame_m)
+
+    return store.memo(("frames", store.nav_part(dive), config.acoustic_frame_m), cut)
 
 
 def range_acoustic(store: CruiseStore, dive: str, t0: float, t1: float, footprint_class: Callable, *,
@@ -62,6 +77,8 @@ def range_acoustic(store: CruiseStore, dive: str, t0: float, t1: float, footprin
     fs = float(part.attrs["sample_rate_hz"])
     pulse = part["pulse"].values if "pulse" in part else default_pulse(fs, float(part.attrs["pulse_frequency_hz"]),
                                                                       config.pulse_length_s)
+    from ..acoustic.thickness import section_thickness
+
     pings = pings.load()
     return section_thickness(pings.amplitude.values, pings.time.values, pings.gimbal_roll.values,
                              pings.gimbal_pitch.values, pulse, fs, float(part.attrs["record_delay_s"]),
@@ -69,13 +86,33 @@ def range_acoustic(store: CruiseStore, dive: str, t0: float, t1: float, footprin
                              terrain=range_terrain(store, dive, t0, t1, config))
 
 
+# The last frames this process computed, for the next sections of the same frame (sections shorter than a
+# frame share it; ``pipeline.batches`` gives them to one worker in a row). Frames are big: only a few kept.
+FRAMES_KEPT = 2
+_FRAMES: OrderedDict = OrderedDict()
+
+
+def _frame_once(key: tuple | None, compute: Callable):
+    if key is None:
+        return compute()
+    if key in _FRAMES:
+        _FRAMES.move_to_end(key)
+        return _FRAMES[key]
+    value = _FRAMES[key] = compute()
+    while len(_FRAMES) > FRAMES_KEPT:
+        _FRAMES.popitem(last=False)
+    return value
+
+
 def section_acoustic(store: CruiseStore, dive: str, section: int, footprint_class: Callable, *,
                      config: Config | None = None, picker: str | None = None, pose: Pose | None = None,
-                     frames=None) -> tuple[xr.Dataset, xr.Dataset] | None:
+                     frames=None, inputs_key: str | None = None) -> tuple[xr.Dataset, xr.Dataset] | None:
     """Thickness of the pings transmitted during a section (None when the section has no pings).
 
     Each acoustic frame that overlaps the section is processed whole and the section keeps its own
-    pings; the frames returned are those of the first overlapping frame (for the figures).
+    pings; the frames returned are those of the first overlapping frame (for the figures). With
+    ``inputs_key`` (naming the pings, the classified cells behind ``footprint_class`` and the config), a frame
+    computed for the section before is reused.
     """
     config = config or store.config()
     sections = store.sections(dive)
@@ -85,7 +122,9 @@ def section_acoustic(store: CruiseStore, dive: str, section: int, footprint_clas
     kept, first = [], None
     for f in overlapping(frames.t_start, frames.t_end, t0, t1):
         f0, f1 = piece_range(frames.t_start, frames.t_end, f)
-        out = range_acoustic(store, dive, f0, f1, footprint_class, config=config, picker=picker, pose=pose)
+        key = None if inputs_key is None else (store.path.resolve(), dive, inputs_key, picker, f0, f1)
+        out = _frame_once(key, lambda: range_acoustic(store, dive, f0, f1, footprint_class, config=config,
+                                                      picker=picker, pose=pose))
         if out is None:
             continue
         pings, frame = out
@@ -123,8 +162,10 @@ def run(store: CruiseStore, dive: str, section: int, config: Config, model, inpu
     """The acoustic stage of one section: thickness per ping over the classes of the neighbours' cells, written."""
     if not store.dive_meta(dive).get("lever_arm_m"):
         return {"pings": 0, "with_thickness": 0, "note": "no acoustic probe in dive.toml"}
-    classes = visual_classifier(store, dive, [int(j) for j in inputs["visual"]])
-    out = section_acoustic(store, dive, section, classes, config=config)
+    classes = visual_classifier(store, dive, inputs["visual"])
+    # what a frame is computed from: the same for every section in it (all but the section's own range)
+    frame_inputs = json.dumps({k: v for k, v in inputs.items() if k != "section"}, sort_keys=True)
+    out = section_acoustic(store, dive, section, classes, config=config, inputs_key=frame_inputs)
     if out is None:
         return {"pings": 0, "with_thickness": 0}
     pings, frames = out

@@ -10,8 +10,6 @@ import xarray as xr
 
 from ..config import Config
 from ..errors import CrustflowError
-from ..fusion.estimates import dive_maps
-from ..fusion.maps import PING_VARS, fuse_section
 from ..sections import neighbours
 from ..store import CruiseStore, has_pings, is_done, read_record
 
@@ -23,12 +21,18 @@ def section_neighbours(store: CruiseStore, dive: str, section: int, config: Conf
                       float(sections.s_end_m[section]), config.section_halo_m)
 
 
-def section_fusion(store: CruiseStore, dive: str, section: int, config: Config) -> tuple[xr.Dataset, xr.Dataset]:
+def section_fusion(store: CruiseStore, dive: str, section: int, config: Config,
+                   keys: dict[str, dict[str, str]] | None = None) -> tuple[xr.Dataset, xr.Dataset]:
     """Fused cells of one section and the moving window at each of its pings, from the visual and
-    acoustic results of every section within the halo."""
+    acoustic results of every section within the halo (given their records' ``keys`` per stage and
+    section, each neighbour's results are read once per process)."""
+    from ..fusion.maps import PING_VARS, fuse_section      # the science is imported when used
+
     near = section_neighbours(store, dive, section, config)
-    near_cells = {j: store.open_section_result(dive, "visual", j)[["class_code"]].load() for j in near}
-    near_pings = {j: store.open_section_result(dive, "acoustic", j, "pings")[list(PING_VARS)].load()
+    keys = keys or {}
+    visual_keys, acoustic_keys = keys.get("visual", {}), keys.get("acoustic", {})
+    near_cells = {j: store.section_result(dive, "visual", j, ["class_code"], visual_keys.get(str(j))) for j in near}
+    near_pings = {j: store.section_result(dive, "acoustic", j, list(PING_VARS), acoustic_keys.get(str(j)), "pings")
                   for j in near if has_pings(store, dive, j)}
     cells = xr.concat(list(near_cells.values()), dim="cell")
     pings = xr.concat(list(near_pings.values()), dim="ping") if near_pings else None
@@ -42,7 +46,7 @@ def section_fusion(store: CruiseStore, dive: str, section: int, config: Config) 
 
 def run(store: CruiseStore, dive: str, section: int, config: Config, model, inputs: dict) -> dict[str, Any]:
     """The fusion stage of one section, written."""
-    cells, windows = section_fusion(store, dive, section, config)
+    cells, windows = section_fusion(store, dive, section, config, {s: inputs[s] for s in ("visual", "acoustic")})
     store.write_section_result(cells, dive, "fusion", section, "cells")
     store.write_section_result(windows, dive, "fusion", section, "windows")
     crust = cells.class_code.values == 0
@@ -72,6 +76,8 @@ def dive_results(store: CruiseStore, dive: str) -> tuple[xr.Dataset, xr.Dataset]
 
 def write_dive_maps(store: CruiseStore, dive: str) -> xr.Dataset:
     """The dive's 0.5 m maps, from its fused cells, written to the store."""
+    from ..fusion.estimates import dive_maps
+
     config = store.config()
     cells, _ = dive_results(store, dive)
     maps = dive_maps(cells, config)

@@ -22,9 +22,12 @@ from ..visual.features import cell_features
 
 
 def dive_track(store: CruiseStore, dive: str):
-    """(k-d tree of the logged track's x/y, along-track distance of each fix), read once per dive."""
-    nav = store.nav_track(dive)
-    return cKDTree(np.column_stack([nav["x"].values, nav["y"].values])), nav["along_track_m"].values
+    """(k-d tree of the logged track's x/y, along-track distance of each fix), built once per dive and process."""
+    def build():
+        nav = store.nav_track(dive)
+        return cKDTree(np.column_stack([nav["x"].values, nav["y"].values])), nav["along_track_m"].values
+
+    return store.memo(("track-tree", store.nav_part(dive)), build)
 
 
 def section_cells(store: CruiseStore, dive: str, section: int, config: Config | None = None,

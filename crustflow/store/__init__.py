@@ -3,7 +3,9 @@ from . import layout
 from .atomic import atomic_directory, atomic_output, atomic_write_text
 from .cruise import POINT_CHUNK, CruiseStore, empty_manifest
 from .lock import StoreLock
-from .records import has_pings, is_done, processed_dives, read_record, section_states, write_record
+from .records import (has_pings, is_done, processed_dives, read_product_record, read_record, section_states,
+                      write_product_record, write_record)
 
 __all__ = ["layout", "atomic_directory", "atomic_output", "atomic_write_text", "POINT_CHUNK", "CruiseStore", "empty_manifest", "StoreLock",
-           "has_pings", "is_done", "processed_dives", "read_record", "section_states", "write_record"]
+           "has_pings", "is_done", "processed_dives", "read_product_record", "read_record", "section_states",
+           "write_product_record", "write_record"]

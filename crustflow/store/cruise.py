@@ -25,13 +25,15 @@ from __future__ import annotations
 
 import json
 import shutil
+from collections import OrderedDict
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import xarray as xr
 import zarr
 import zarr.codecs
+import zarr.storage
 
 from .. import __version__
 from ..config import Config
@@ -41,6 +43,18 @@ from .atomic import atomic_write_text
 from .layout import LAYOUT, STAGES
 
 POINT_CHUNK = 1 << 20          # ~1M points per chunk
+
+# What this process has read of immutable things, keyed by the store and a name that fixes the content (an input
+# part's name hashes its file, a result is named with the key of its record): opened parts, their time axes, the
+# section table of a nav part, a section's loaded results. A dask worker runs many sections of the same dive, so
+# each of these is read once per worker instead of once per section and stage (issue #18).
+MEMO_ENTRIES = 512
+_MEMO: OrderedDict = OrderedDict()
+
+
+def clear_memo() -> None:
+    """Forget what this process has read (tests; nothing else needs it: every key names immutable content)."""
+    _MEMO.clear()
 
 
 def _compressor():
@@ -61,10 +75,14 @@ class CruiseStore:
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
-        if not (self.path / "zarr.json").exists():
-            raise StoreError(f"{self.path}: not a crustflow store (no zarr.json); ingest into it first")
-        root = zarr.open_group(str(self.path), mode="r", zarr_format=3)
-        found = root.attrs.get("layout")
+        try:
+            root = self.path / "zarr.json"
+            found = json.loads(root.read_text()).get("attributes", {}).get("layout")
+            self._identity = (str(self.path.resolve()), root.stat().st_ino)    # a store made again anew is another
+        except (FileNotFoundError, NotADirectoryError):
+            raise StoreError(f"{self.path}: not a crustflow store (no zarr.json); ingest into it first") from None
+        except (OSError, json.JSONDecodeError) as exc:
+            raise StoreError(f"{self.path}: unreadable zarr.json ({exc})") from None
         if found != LAYOUT:
             raise StoreError(f"{self.path}: expected store layout {LAYOUT!r}, got {found!r}")
 
@@ -76,6 +94,20 @@ class CruiseStore:
             root = zarr.open_group(str(path), mode="a", zarr_format=3)
             root.attrs.update({"layout": LAYOUT, "crustflow_version": __version__})
         return cls(path)
+
+    def memo(self, key: tuple, compute: Callable[[], Any]) -> Any:
+        """``compute()``, once per process for this store and ``key``; ``key`` must name immutable content
+        (a part name, a record key). The oldest of ``MEMO_ENTRIES`` values are forgotten."""
+        full = (self._identity, *key)
+        try:
+            _MEMO.move_to_end(full)
+            return _MEMO[full]
+        except KeyError:
+            pass
+        value = _MEMO[full] = compute()
+        while len(_MEMO) > MEMO_ENTRIES:
+            _MEMO.popitem(last=False)
+        return value
 
     # --- manifest -----------------------------------------------------------
     @property
@@ -126,7 +158,19 @@ class CruiseStore:
         ds = ds.copy()
         if "config" in ds.attrs:
             ds.attrs["config_values"] = json.dumps(ds.attrs.pop("config"))
-        ds.to_zarr(str(self.path), group=group, mode="w", zarr_format=3, consolidated=False)
+        # xarray encodes the group into memory, and its files are written here, in this thread: the same bytes
+        # as ``to_zarr`` on the store, without zarr's file IO (a round trip to its IO threads per file) (#18)
+        files: dict[str, Any] = {}
+        ds.to_zarr(zarr.storage.MemoryStore(store_dict=files), group=group, mode="w", zarr_format=3,
+                   consolidated=False)
+        shutil.rmtree(self.path / group, ignore_errors=True)            # mode "w": the group replaced whole
+        prefix = group.strip("/") + "/"
+        for key, buffer in files.items():
+            path = self.path / key
+            if not key.startswith(prefix) and path.exists():
+                continue                         # a parent group (the root's attributes among them) stays as it is
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_bytes(buffer.to_bytes())
         return group
 
     def open_result(self, group: str) -> xr.Dataset:
@@ -139,6 +183,20 @@ class CruiseStore:
     def open_section_result(self, dive: str, stage: str, section: int, what: str | None = None) -> xr.Dataset:
         """A section's result of a stage, lazily."""
         return self.open_result(layout.result(dive, stage, section, what))
+
+    def section_result(self, dive: str, stage: str, section: int, names: list[str], key: str | None = None,
+                       what: str | None = None) -> xr.Dataset:
+        """Variables ``names`` of a section's result of a stage, loaded. With the ``key`` of the record that
+        result was written under, read once per process (a neighbour's result serves every section of its halo)."""
+        group = layout.result(dive, stage, section, what)
+
+        def load() -> xr.Dataset:
+            return xr.open_zarr(str(self.path), group=group, zarr_format=3, consolidated=False,
+                                chunks=None)[list(names)].load()
+
+        if key is None:
+            return load()
+        return self.memo(("result", group, key, tuple(names)), load).copy(deep=False)
 
     def prepare_results(self, dives: list[str]) -> None:
         """Create the parent groups of every section result before parallel writers add their own."""
@@ -237,28 +295,53 @@ class CruiseStore:
         return int(self.sections(dive).sizes["section"])
 
     def _open(self, part: str) -> xr.Dataset:
-        return xr.open_zarr(str(self.path), group=part, zarr_format=3, consolidated=False)
+        """An input part, lazily (opened once per process: parts are immutable). A shallow copy, so that a
+        caller's ``load()`` does not pin the arrays in the memo."""
+        ds = self.memo(("part", part), lambda: xr.open_zarr(str(self.path), group=part, zarr_format=3,
+                                                            consolidated=False))
+        return ds.copy(deep=False)
+
+    def _open_plain(self, part: str) -> xr.Dataset:
+        """An input part with lazily indexed arrays, not dask's (for the small reads of one process: no task
+        graph to build, and dask's scheduler machinery is not even imported)."""
+        ds = self.memo(("plain", part), lambda: xr.open_zarr(str(self.path), group=part, zarr_format=3,
+                                                             consolidated=False, chunks=None))
+        return ds.copy(deep=False)
+
+    def _times(self, part: str) -> np.ndarray:
+        """The time axis of an input part (read once per process)."""
+        return self.memo(("time", part), lambda: self._open_plain(part)["time"].values)
+
+    def nav_part(self, dive: str) -> str:
+        """Name of the dive's navigation part (it also holds the section table)."""
+        entries = self.entries(dive, "nav")
+        if not entries:
+            raise StoreError(f"{self.path}: dive {dive!r} has no navigation yet")
+        return entries[0]["part"]
 
     def nav(self, dive: str) -> xr.Dataset:
-        entries = self.entries(dive, "nav")
-        if not entries:
-            raise StoreError(f"{self.path}: dive {dive!r} has no navigation yet")
-        return self._open(entries[0]["part"])[["time", "x", "y", "depth", "altitude", "roll", "pitch", "heading"]]
+        return self._open_plain(self.nav_part(dive))[["time", "x", "y", "depth", "altitude", "roll", "pitch",
+                                                       "heading"]]
 
     def nav_track(self, dive: str) -> xr.Dataset:
-        """The logged track (time, x, y, along_track_m), loaded."""
-        entries = self.entries(dive, "nav")
-        if not entries:
-            raise StoreError(f"{self.path}: dive {dive!r} has no navigation yet")
-        return self._open(entries[0]["part"])[["time", "x", "y", "along_track_m"]].load()
+        """The logged track (time, x, y, along_track_m), loaded (once per process)."""
+        part = self.nav_part(dive)
+        track = self.memo(("track", part), lambda: self._open_plain(part)[["time", "x", "y", "along_track_m"]].load())
+        return track.copy(deep=False)
 
     def sections(self, dive: str) -> xr.Dataset:
-        entries = self.entries(dive, "nav")
-        if not entries:
-            raise StoreError(f"{self.path}: dive {dive!r} has no navigation yet, so no sections")
-        ds = self._open(entries[0]["part"])
-        table = ds[["section_index", "t_start", "t_end", "s_start_m", "s_end_m"]]
-        return table.assign_coords(section_id=("section", ds.attrs["section_ids"]))
+        """The dive's section table, loaded (once per process)."""
+        try:
+            part = self.nav_part(dive)
+        except StoreError:
+            raise StoreError(f"{self.path}: dive {dive!r} has no navigation yet, so no sections") from None
+
+        def table() -> xr.Dataset:
+            ds = self._open_plain(part)
+            out = ds[["section_index", "t_start", "t_end", "s_start_m", "s_end_m"]].load()
+            return out.assign_coords(section_id=("section", ds.attrs["section_ids"]))
+
+        return self.memo(("sections", part), table).copy(deep=False)
 
     def _concat(self, dive: str, kind: str, dim: str, t0: float | None, t1: float | None) -> xr.Dataset | None:
         pieces = []
@@ -267,9 +350,12 @@ class CruiseStore:
                 continue
             if t1 is not None and entry["t_min"] >= t1:
                 continue
-            ds = self._open(entry["part"])
-            if t0 is not None or t1 is not None:
-                time = ds["time"].values
+            bounded = t0 is not None or t1 is not None
+            # a time range (a section's read) is read by this process straight from zarr, without a dask graph
+            # per array; a whole dive stays lazy on dask
+            ds = self._open_plain(entry["part"]) if bounded else self._open(entry["part"])
+            if bounded:
+                time = self._times(entry["part"])
                 if len(time) < 2 or bool(np.all(time[1:] >= time[:-1])):
                     # parts are sorted by time (points at ingest): a slice, which a lazy read takes chunk by
                     # chunk, where an index list would make dask shuffle the whole part
@@ -290,7 +376,8 @@ class CruiseStore:
                          combine_attrs="drop") if len(pieces) > 1 else pieces[0]
 
     def points(self, dive: str, t0: float | None = None, t1: float | None = None) -> xr.Dataset | None:
-        """Points of a dive (optionally with ``t0 <= time < t1``), lazily, in time order per tile."""
+        """Points of a dive (optionally with ``t0 <= time < t1``), lazily, in time order per tile (a time range
+        spread over several parts is read when they are concatenated; a whole dive stays lazy, on dask)."""
         return self._concat(dive, "points", "point", t0, t1)
 
     def pings(self, dive: str, t0: float | None = None, t1: float | None = None) -> xr.Dataset | None:
@@ -304,11 +391,16 @@ class CruiseStore:
         if not entries:
             raise StoreError(f"{self.path}: dive {dive!r} has no ping files")
         chosen = next((e for e in entries if t is not None and e["t_min"] <= t <= e["t_max"]), entries[0])
-        return self._open(chosen["part"])
+        return self._open_plain(chosen["part"])
 
     def labels_geojson(self, dive: str) -> dict | None:
         entries = self.entries(dive, "labels")
         return None if not entries else self._open(entries[0]["part"]).attrs["geojson"]
+
+    def samples_part(self) -> str | None:
+        """Name of the cruise's samples part (None without samples.csv)."""
+        entry = self._view()["cruise_files"].get("samples.csv")
+        return entry.get("part") if entry else None
 
     def samples(self) -> xr.Dataset | None:
         entry = self._view()["cruise_files"].get("samples.csv")

@@ -63,6 +63,12 @@ def summary(root: Path) -> Path:
     return root / RESULTS / "summary.json"
 
 
+def product_record(root: Path, what: str, dive: str | None = None) -> Path:
+    """Record of a product made from the section results (a dive's ``maps``, the cruise ``summary``): the key
+    of what it was made from, so that a rerun with nothing new leaves it as it is."""
+    return root / RESULTS / (dive or ".") / f"{what}.record.json"
+
+
 def record(root: Path, dive: str, stage: str, section: int) -> Path:
     return root / RECORDS / dive / stage / f"s{section:05d}.json"
 

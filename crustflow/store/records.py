@@ -24,6 +24,18 @@ def write_record(store: CruiseStore, dive: str, stage: str, section: int, record
     atomic_write_text(layout.record(store.path, dive, stage, section), json.dumps(record, indent=1, sort_keys=True))
 
 
+def read_product_record(store: CruiseStore, what: str, dive: str | None = None) -> dict[str, Any] | None:
+    """The record a dive's maps or the summary was last written under (``layout.product_record``)."""
+    try:
+        return json.loads(layout.product_record(store.path, what, dive).read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def write_product_record(store: CruiseStore, what: str, dive: str | None, record: dict[str, Any]) -> None:
+    atomic_write_text(layout.product_record(store.path, what, dive), json.dumps(record, sort_keys=True))
+
+
 def is_done(record: dict[str, Any] | None) -> bool:
     return bool(record) and record["status"] == "done"
 

@@ -1,0 +1,105 @@
+"""Fixed costs of `crustflow process` (issue #18): per section and stage, per run, and of a rerun.
+
+- section length: the demo cruise (three 6-minute dives, decimated by 8) cut into 10 m and into 1 m sections,
+  the same points and pings, processed from scratch with ``--sequential`` and in the default mode (a local
+  dask cluster); the extra time of the 1 m run over its extra sections and stages is the fixed cost of one;
+- a rerun on the finished cruise (everything up to date), which starts no cluster;
+- the fixed cost of a run: the default mode against ``--sequential`` on a cruise of a few nearly empty sections.
+
+    python -m benchmarks.bench_sections [--repeats 1] [--work benchmarks/work]
+
+Ratios are of figures measured in this run.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+from pathlib import Path
+
+from .bench_e2e import _cli, _env, _median, _reset, _run
+
+CRUISE = "DEMO01"
+
+
+def demo_stores(work: Path) -> dict[float, Path]:
+    """The demo cruise ingested twice, with 10 m and with 1 m sections, and a quick model in each."""
+    from crustflow.simulate import simulate_cruise
+    from crustflow.stages.ingest import ingest
+    from crustflow.store import CruiseStore
+    from tests.builders import quick_model
+
+    folder = work / "demo-in" / CRUISE
+    if not (folder / "cruise.toml").exists():
+        shutil.rmtree(folder.parent, ignore_errors=True)
+        simulate_cruise(folder.parent, CRUISE, dives=3, minutes=6, seed=1, decimate=8, labels=True)
+    stores = {}
+    for length in (10.0, 1.0):
+        store = work / f"demo-{length:g}m.zarr"
+        if not (store / "models" / "quick").exists():
+            copy = work / f"demo-{length:g}m-in" / CRUISE
+            shutil.rmtree(copy.parent, ignore_errors=True)
+            shutil.copytree(folder, copy)
+            with open(copy / "cruise.toml", "a") as stream:
+                stream.write(f"\n[constants]\nsection_length_m = {length}\n")
+            shutil.rmtree(store, ignore_errors=True)
+            ingest(copy, store)
+            quick_model(CruiseStore(store), f"{CRUISE}-D02", "quick", n=3000)
+        stores[length] = store
+    return stores
+
+
+def process_times(store: Path, repeats: int, *extra) -> tuple[float, int, float]:
+    """(median seconds from scratch, number of section stages, seconds of a rerun on the finished cruise)."""
+    times = []
+    for _ in range(repeats):
+        _reset(store)
+        times.append(_run(_cli("process", "--store", store, "--model", "quick", *extra), _env()))
+    stages = sum(1 for p in (store / "records").rglob("s*.json") if json.loads(p.read_text())["status"] == "done")
+    rerun = _median([_run(_cli("process", "--store", store, "--model", "quick", *extra), _env())
+                     for _ in range(repeats)])
+    return _median(times), stages, rerun
+
+
+def run_fixed_cost(work: Path, repeats: int) -> dict:
+    """The default mode against ``--sequential`` on a cruise of a few nearly empty sections."""
+    from benchmarks.bench_e2e import ingested
+    from tests.builders import build_cruise
+
+    root = work / "tiny"
+    if not (root / "TI01.zarr" / "models" / "quick").exists():
+        shutil.rmtree(root, ignore_errors=True)
+        folder = build_cruise(root, cruise="TI01", dives=("TI01-D01",), seconds=300.0, points_per_tile=600)
+        ingested(root, folder, "TI01.zarr", model_from=work / "demo-10m.zarr" / "models" / "quick")
+    store = root / "TI01.zarr"
+    default, stages, _ = process_times(store, repeats)
+    sequential, _, _ = process_times(store, repeats, "--sequential")
+    return {"stages": stages, "default_s": default, "sequential_s": sequential, "per_run_s": default - sequential}
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--work", type=Path, default=Path("benchmarks/work"))
+    args = parser.parse_args(argv)
+    work = args.work.resolve()
+    work.mkdir(parents=True, exist_ok=True)
+    stores = demo_stores(work)
+    out: dict = {"repeats": args.repeats, "modes": {}}
+    for mode, extra in (("sequential", ("--sequential",)), ("default", ())):
+        runs = {}
+        for length, store in stores.items():
+            seconds, stages, rerun = process_times(store, args.repeats, *extra)
+            runs[length] = {"seconds": seconds, "section_stages": stages, "rerun_s": rerun}
+        fine, coarse = runs[1.0], runs[10.0]
+        extra_stages = fine["section_stages"] - coarse["section_stages"]
+        out["modes"][mode] = {"runs": runs, "ratio": fine["seconds"] / coarse["seconds"],
+                              "per_section_stage_s": (fine["seconds"] - coarse["seconds"]) / max(1, extra_stages)}
+        print(json.dumps({mode: out["modes"][mode]}, indent=1), flush=True)
+    out["run"] = run_fixed_cost(work, args.repeats)
+    print(json.dumps(out, indent=1, default=float))
+    return out
+
+
+if __name__ == "__main__":
+    main()
