@@ -6,7 +6,7 @@ import os
 import platform
 from pathlib import Path
 
-from . import bench_e2e, bench_simulate, bench_visual, eval_acoustic, eval_block
+from . import bench_e2e, bench_sections, bench_simulate, bench_visual, eval_acoustic, eval_block
 
 
 def e2e_lines(e: dict) -> list[str]:
@@ -27,13 +27,29 @@ def e2e_lines(e: dict) -> list[str]:
                    f"dive-hour, {r['section_work_s']:.1f} s inside sections, peak {r['peak_rss_mib']:.0f} MiB per worker")
     out.append(f"- scaling, log-log slope of wall time against dive length {sc['loglog_slope']:.2f}, of the time "
                f"inside sections {sc['loglog_slope_section_work']:.2f} (target 0.9-1.1)")
-    out.append(f"- Prefect + dask overhead: {o['tasks']} nearly empty section tasks, flow {o['flow_s']:.1f} s vs the "
-               f"same calls in one process {o['sequential_s']:.1f} s: {o['per_task_s'] * 1000:.0f} ms per task "
-               f"(start-up of the temporary server and the cluster included)")
+    out.append(f"- rerun on the finished cruise: {p['rerun_seconds']:.1f} s (target <= 3 s)")
+    out.append(f"- fixed cost of a run: {o['tasks']} nearly empty section stages, default mode (local dask cluster) "
+               f"{o['flow_s']:.1f} s vs the same in one process (`--sequential`) {o['sequential_s']:.1f} s: "
+               f"{o['per_run_s']:.1f} s per run (target <= 3 s); as the Prefect flow with a temporary server "
+               f"(`--prefect`) {o['prefect_s']:.1f} s, the server {o['prefect_server_s']:.1f} s more")
     out.append(f"- peers on {pe['points']:,} points: cell features {pe['features_vs_pandas']:.0f}x a pandas groupby "
                f"({pe['features_s']:.2f} s vs {pe['pandas_s']:.1f} s); folded inference "
                f"{pe['inference_vs_sklearn']:.0f}x scikit-learn predict; CSD {pe['csd_vs_scipy']:.1f}x the scipy.fft "
                f"window peer (targets >= 10x)")
+    return out
+
+
+def sections_lines(b: dict) -> list[str]:
+    out = []
+    for mode, m in b["modes"].items():
+        coarse, fine = m["runs"][10.0], m["runs"][1.0]
+        out.append(f"- demo cruise, `{mode}`: 10 m sections {coarse['seconds']:.1f} s ({coarse['section_stages']} section "
+                   f"stages), 1 m sections {fine['seconds']:.1f} s ({fine['section_stages']}): {m['ratio']:.2f}x (target "
+                   f"<= 1.5x), {1000 * m['per_section_stage_s']:.0f} ms per extra section stage (target <= 50 ms); "
+                   f"reruns {coarse['rerun_s']:.1f} s and {fine['rerun_s']:.1f} s (target <= 3 s)")
+    r = b["run"]
+    out.append(f"- fixed cost of a run: {r['stages']} nearly empty section stages, default {r['default_s']:.1f} s vs "
+               f"`--sequential` {r['sequential_s']:.1f} s: {r['per_run_s']:.1f} s (target <= 3 s)")
     return out
 
 
@@ -63,7 +79,8 @@ def main() -> None:
     c = a["csd"]
     lines.append(f"- CSD kernel {c['kernel_pings_per_s']:,.0f} pings/s vs scipy.fft window peer "
                  f"{c['peer_pings_per_s']:,.0f} pings/s: {c['ratio']:.1f}x")
-    lines += ["", "## End to end (issue #9), medians of 3 runs", ""] + e2e_lines(bench_e2e.main(["--repeats", "3"]))
+    lines += ["", "## End to end (issues #9, #18), medians of 3 runs", ""] + e2e_lines(bench_e2e.main(["--repeats", "3"]))
+    lines += ["", "## Fixed costs (issue #18)", ""] + sections_lines(bench_sections.main(["--repeats", "3"]))
     lines += ["", "## Block estimate against truth (issue #19)", ""] + eval_block.main(["--seeds", "10"])["lines"]
     Path(__file__).with_name("RESULTS.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -1,6 +1,7 @@
-"""End to end on this machine (issue #9): `crustflow process` on a simulated full-rate dive against the floor
-(reading the dive's arrays once), scaling with dive length and with workers, ingest against a plain copy,
-peak memory per worker, the Prefect + dask overhead per section, and the peers of the three kernels.
+"""End to end on this machine (issues #9, #18): `crustflow process` on a simulated full-rate dive against the floor
+(reading the dive's arrays once), a rerun on the finished cruise, scaling with dive length and with workers,
+ingest against a plain copy, peak memory per worker, the fixed cost of a run (the local cluster; a temporary
+Prefect server with ``--prefect``), and the peers of the three kernels.
 
     python -m benchmarks.bench_e2e [--minutes 60] [--repeats 3] [--work benchmarks/work]
 
@@ -138,7 +139,14 @@ def overhead_per_section(work: Path, model: Path, repeats: int) -> dict:
     n = CruiseStore(store).sections("EM01-D01").sizes["section"] * 3
     flow, _ = process_seconds(store, repeats)
     sequential, _ = process_seconds(store, repeats, "--sequential")
-    return {"tasks": n, "flow_s": flow, "sequential_s": sequential, "per_task_s": (flow - sequential) / n}
+    prefect, _ = process_seconds(store, repeats, "--prefect")
+    return {"tasks": n, "flow_s": flow, "sequential_s": sequential, "per_task_s": (flow - sequential) / n,
+            "per_run_s": flow - sequential, "prefect_s": prefect, "prefect_server_s": prefect - flow}
+
+
+def rerun_seconds(store: Path, repeats: int) -> float:
+    """`crustflow process` again on the finished cruise (everything up to date: decided from the records)."""
+    return _median([_run(_cli("process", "--store", store, "--model", "quick"), _env()) for _ in range(repeats)])
 
 
 def peers(minutes: float, repeats: int, store: Path) -> dict:
@@ -221,11 +229,12 @@ def main(argv=None) -> dict:
     out["ingest"].update(copy_seconds=copy, copy_mb_s=raw / 1e6 / copy, vs_copy=_median(ingest_times) / copy)
 
     wall, records = process_seconds(store, args.repeats)
+    rerun = rerun_seconds(store, args.repeats)
     floor = floor_seconds(store, args.repeats)
     section_s = {st: sum(r["seconds"] for r in records if r["stage"] == st) for st in ("visual", "acoustic", "fusion")}
     out["process"] = {"seconds": wall, "realtime_factor": args.minutes * 60 / wall, "floor_seconds": floor,
                       "vs_floor": wall / floor, "peak_rss_mib_per_worker": max(r["peak_rss_mib"] for r in records),
-                      "stage_seconds": section_s, "sections": len(records) // 3}
+                      "stage_seconds": section_s, "sections": len(records) // 3, "rerun_seconds": rerun}
     print(json.dumps(out["process"], indent=1))
 
     one, _ = process_seconds(store, args.repeats, "--workers", "1")

@@ -22,29 +22,30 @@ from .bench_e2e import _cli, _env, _median, _reset, _run
 CRUISE = "DEMO01"
 
 
-def demo_stores(work: Path) -> dict[float, Path]:
+def demo_stores(work: Path, dives: int = 3, minutes: float = 6, decimate: int = 8) -> dict[float, Path]:
     """The demo cruise ingested twice, with 10 m and with 1 m sections, and a quick model in each."""
     from crustflow.simulate import simulate_cruise
     from crustflow.stages.ingest import ingest
     from crustflow.store import CruiseStore
     from tests.builders import quick_model
 
-    folder = work / "demo-in" / CRUISE
+    name = f"demo-{dives}x{minutes:g}min-d{decimate}"
+    folder = work / name / CRUISE
     if not (folder / "cruise.toml").exists():
         shutil.rmtree(folder.parent, ignore_errors=True)
-        simulate_cruise(folder.parent, CRUISE, dives=3, minutes=6, seed=1, decimate=8, labels=True)
+        simulate_cruise(folder.parent, CRUISE, dives=dives, minutes=minutes, seed=1, decimate=decimate, labels=True)
     stores = {}
     for length in (10.0, 1.0):
-        store = work / f"demo-{length:g}m.zarr"
+        store = work / f"{name}-{length:g}m.zarr"
         if not (store / "models" / "quick").exists():
-            copy = work / f"demo-{length:g}m-in" / CRUISE
+            copy = work / f"{name}-{length:g}m-in" / CRUISE
             shutil.rmtree(copy.parent, ignore_errors=True)
             shutil.copytree(folder, copy)
             with open(copy / "cruise.toml", "a") as stream:
                 stream.write(f"\n[constants]\nsection_length_m = {length}\n")
             shutil.rmtree(store, ignore_errors=True)
             ingest(copy, store)
-            quick_model(CruiseStore(store), f"{CRUISE}-D02", "quick", n=3000)
+            quick_model(CruiseStore(store), f"{CRUISE}-D{min(dives, 2):02d}", "quick", n=3000)
         stores[length] = store
     return stores
 
@@ -61,7 +62,7 @@ def process_times(store: Path, repeats: int, *extra) -> tuple[float, int, float]
     return _median(times), stages, rerun
 
 
-def run_fixed_cost(work: Path, repeats: int) -> dict:
+def run_fixed_cost(work: Path, repeats: int, model: Path) -> dict:
     """The default mode against ``--sequential`` on a cruise of a few nearly empty sections."""
     from benchmarks.bench_e2e import ingested
     from tests.builders import build_cruise
@@ -70,7 +71,7 @@ def run_fixed_cost(work: Path, repeats: int) -> dict:
     if not (root / "TI01.zarr" / "models" / "quick").exists():
         shutil.rmtree(root, ignore_errors=True)
         folder = build_cruise(root, cruise="TI01", dives=("TI01-D01",), seconds=300.0, points_per_tile=600)
-        ingested(root, folder, "TI01.zarr", model_from=work / "demo-10m.zarr" / "models" / "quick")
+        ingested(root, folder, "TI01.zarr", model_from=model)
     store = root / "TI01.zarr"
     default, stages, _ = process_times(store, repeats)
     sequential, _, _ = process_times(store, repeats, "--sequential")
@@ -81,10 +82,13 @@ def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--work", type=Path, default=Path("benchmarks/work"))
+    parser.add_argument("--dives", type=int, default=3, help="of the demo cruise")
+    parser.add_argument("--minutes", type=float, default=6.0, help="per dive")
+    parser.add_argument("--decimate", type=int, default=8)
     args = parser.parse_args(argv)
     work = args.work.resolve()
     work.mkdir(parents=True, exist_ok=True)
-    stores = demo_stores(work)
+    stores = demo_stores(work, args.dives, args.minutes, args.decimate)
     out: dict = {"repeats": args.repeats, "modes": {}}
     for mode, extra in (("sequential", ("--sequential",)), ("default", ())):
         runs = {}
@@ -96,7 +100,7 @@ def main(argv=None) -> dict:
         out["modes"][mode] = {"runs": runs, "ratio": fine["seconds"] / coarse["seconds"],
                               "per_section_stage_s": (fine["seconds"] - coarse["seconds"]) / max(1, extra_stages)}
         print(json.dumps({mode: out["modes"][mode]}, indent=1), flush=True)
-    out["run"] = run_fixed_cost(work, args.repeats)
+    out["run"] = run_fixed_cost(work, args.repeats, stores[10.0] / "models" / "quick")
     print(json.dumps(out, indent=1, default=float))
     return out
 

@@ -225,9 +225,11 @@ def on_dask(client, store: str) -> Callable:
 
 # --- what is left to do, decided from the records alone -----------------------------
 def pending(store: CruiseStore, dives: list[str] | None = None, model: str | None = None) -> int:
-    """How many stages of sections, dive maps and the summary a run would compute now: 0 when the cruise is
-    finished with these inputs (then ``crustflow process`` starts no server and no cluster). Counted wave by
-    wave as ``run_waves`` would, stopping at the first wave with work (what follows depends on it)."""
+    """How many stages of sections a run would compute now, decided from the records alone: 0 when every
+    section is done with these inputs (then ``crustflow process`` starts no server and no cluster; the dives'
+    maps and the summary, made in the calling process anyway, are remade only when their records are stale).
+    Counted wave by wave as ``run_waves`` would, stopping at the first wave with work (what follows depends
+    on it)."""
     dives = dives or store.dives()
     model_ref = model_id(_model(store, model))
     work = plan(store, dives)
@@ -235,8 +237,13 @@ def pending(store: CruiseStore, dives: list[str] | None = None, model: str | Non
         todo = sum(1 for dive, k in work if not _up_to_date(store, dive, k, stage, model_ref))
         if todo:
             return todo
-    maps = sum(1 for dive in dives if read_product_record(store, "maps", dive) != maps_key(store, dive))
-    return maps + (read_product_record(store, "summary") != summary_key(store))
+    return 0
+
+
+def products_stale(store: CruiseStore, dives: list[str] | None = None) -> list[str]:
+    """Which of the dives' maps and the summary are not up to date with the sections' records."""
+    stale = [f"{d} maps" for d in dives or store.dives() if read_product_record(store, "maps", d) != maps_key(store, d)]
+    return stale + (["summary"] if read_product_record(store, "summary") != summary_key(store) else [])
 
 
 def _up_to_date(store: CruiseStore, dive: str, k: int, stage: str, model_ref: str) -> bool:

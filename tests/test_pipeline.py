@@ -138,13 +138,14 @@ def test_a_finished_cruise_is_decided_from_the_records_and_starts_no_cluster(ten
     layout.record(store.path, dive, "fusion", 1).unlink()                   # one stage to do: that is all
     assert pipeline.pending(store, model=str(model_path)) == 1
     pipeline.process_section(store, dive, 1, "fusion", model=str(model_path))
-    assert pipeline.pending(store, model=str(model_path)) == 0              # the same key: maps and summary stand
+    assert pipeline.pending(store, model=str(model_path)) == 0
+    assert pipeline.products_stale(store) == []                             # the same key: maps and summary stand
     store.summary_path.unlink()
     layout.product_record(store.path, "summary").unlink()
-    assert pipeline.pending(store, model=str(model_path)) == 1
+    assert pipeline.products_stale(store) == ["summary"]
     again = process_cruise(store, model=str(model_path))
     assert again["counts"]["done"] == 0 and store.summary_path.exists() and again["summary"] is not None
-    assert pipeline.pending(store, model=str(model_path)) == 0
+    assert pipeline.products_stale(store) == []
 
 
 def test_batches_are_the_consecutive_sections_of_one_acoustic_frame(cruise, tmp_path):
