@@ -22,8 +22,10 @@ from .bench_e2e import _cli, _env, _median, _reset, _run
 CRUISE = "DEMO01"
 
 
-def demo_stores(work: Path, dives: int = 3, minutes: float = 6, decimate: int = 8) -> dict[float, Path]:
-    """The demo cruise ingested twice, with 10 m and with 1 m sections, and a quick model in each."""
+def demo_stores(work: Path, dives: int = 3, minutes: float = 6, decimate: int = 8,
+                model: Path | None = None) -> dict[float, Path]:
+    """The demo cruise ingested twice, with 10 m and with 1 m sections, and a quick model in each (a copy of
+    ``model`` when given)."""
     from crustflow.simulate import simulate_cruise
     from crustflow.stages.ingest import ingest
     from crustflow.store import CruiseStore
@@ -45,7 +47,10 @@ def demo_stores(work: Path, dives: int = 3, minutes: float = 6, decimate: int = 
                 stream.write(f"\n[constants]\nsection_length_m = {length}\n")
             shutil.rmtree(store, ignore_errors=True)
             ingest(copy, store)
-            quick_model(CruiseStore(store), f"{CRUISE}-D{min(dives, 2):02d}", "quick", n=3000)
+            if model is None:
+                quick_model(CruiseStore(store), f"{CRUISE}-D{min(dives, 2):02d}", "quick", n=3000)
+            else:
+                shutil.copytree(model, store / "models" / "quick")
         stores[length] = store
     return stores
 
@@ -85,10 +90,11 @@ def main(argv=None) -> dict:
     parser.add_argument("--dives", type=int, default=3, help="of the demo cruise")
     parser.add_argument("--minutes", type=float, default=6.0, help="per dive")
     parser.add_argument("--decimate", type=int, default=8)
+    parser.add_argument("--model", type=Path, default=None, help="a model folder to use (default: fit a quick one)")
     args = parser.parse_args(argv)
     work = args.work.resolve()
     work.mkdir(parents=True, exist_ok=True)
-    stores = demo_stores(work, args.dives, args.minutes, args.decimate)
+    stores = demo_stores(work, args.dives, args.minutes, args.decimate, args.model)
     out: dict = {"repeats": args.repeats, "modes": {}}
     for mode, extra in (("sequential", ("--sequential",)), ("default", ())):
         runs = {}

@@ -20,10 +20,11 @@ def test_the_end_to_end_suite_runs_on_a_tiny_dive(sim_model, tmp_path):
     assert peers["features_vs_pandas"] > 1 and peers["inference_vs_sklearn"] > 1 and peers["csd_vs_scipy"] > 1
 
 
-def test_the_fixed_cost_suite_runs_on_a_tiny_cruise(tmp_path):
+def test_the_fixed_cost_suite_runs_on_a_tiny_cruise(sim_model, tmp_path):
     from benchmarks import bench_sections
 
-    out = bench_sections.main(["--dives", "1", "--minutes", "1", "--decimate", "16", "--work", str(tmp_path)])
+    out = bench_sections.main(["--dives", "1", "--minutes", "1", "--decimate", "16", "--work", str(tmp_path),
+                               "--model", str(sim_model)])
     for mode in ("sequential", "default"):
         runs = out["modes"][mode]["runs"]
         assert runs[1.0]["section_stages"] > runs[10.0]["section_stages"] >= 3
