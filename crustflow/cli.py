@@ -332,17 +332,23 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
                                                  "Prefect or dask (for debugging)."),
             as_json: bool = typer.Option(False, "--json", help="Print the run's counts, failures and summary as JSON."),
             allow_partial: bool = typer.Option(False, "--allow-partial",
-                                               help="Exit 0 even when the summary stands on incomplete data.")) -> None:
+                                               help="Exit 0 even when the summary stands on incomplete data."),
+            prefect: Optional[bool] = typer.Option(None, "--prefect/--no-prefect",
+                                                   help="Run as the Prefect flow `process` (default when "
+                                                        "PREFECT_API_URL names a server; without one, a temporary "
+                                                        "server for the run), or straight on dask.")) -> None:
     """Per section: cells and classes (visual), thickness per ping (acoustic), thickness, cover and mass
-    maps (fusion); then the dives' 0.5 m maps and the cruise summary. Runs the Prefect flow `process` on
-    dask; sections already done with the same inputs, config and model are skipped."""
-    from .store import CruiseStore
+    maps (fusion); then the dives' 0.5 m maps and the cruise summary, on a dask cluster (as the Prefect flow
+    `process` when a Prefect server is configured). Sections already done with the same inputs, config and
+    model are skipped; when nothing is left to do, no cluster is started."""
+    from .pipeline import pending
     from .products.summary import process_cruise
-    from .stages.training import resolve_model
+    from .store import CruiseStore
 
     _check_scheduler(scheduler)                                    # fail fast, before any data is read
     cruise_store = _call(CruiseStore, store)
-    _call(resolve_model, cruise_store, model)                      # fail fast, before any cluster starts
+    # fail fast on a bad model, and decide from the records alone whether a cluster is needed at all
+    sequential = sequential or _call(pending, cruise_store, dive or None, model) == 0
     if as_json:
         console.quiet = True
     with _section_progress(cruise_store, dive or None) as advance:
@@ -356,7 +362,7 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
             _quiet_dask()
 
             result = _call(run_process, str(store), dive or None, model=model, scheduler=scheduler, workers=workers,
-                           rerun_failed=rerun_failed, progress=advance)
+                           rerun_failed=rerun_failed, progress=advance, prefect=prefect)
     if as_json:
         console.quiet = False
         _printed_json({k: result.get(k) for k in ("sections", "counts", "failures", "summary")}, True)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
+from ..errors import CrustflowError
 from .scene import Scene
 
 # the crust sound-speed field is fbm of ~0.54 standard deviation: this gives 6.1 % (1 sigma, thesis 3.5)
@@ -62,8 +63,6 @@ SCENARIOS = {
 def scenario(name: str, *, seed: int = 0, noise_counts: float | None = None) -> tuple[Scenario, Scene, Acoustics]:
     """The named scenario, its scene for ``seed`` and its acoustics (``noise_counts`` overrides the noise)."""
     if name not in SCENARIOS:
-        from ..errors import CrustflowError
-
         raise CrustflowError(f"unknown scenario {name!r}: expected one of {sorted(SCENARIOS)}")
     chosen = SCENARIOS[name]
     acoustics = chosen.acoustics if noise_counts is None else replace(chosen.acoustics, noise_counts=noise_counts)

@@ -13,18 +13,22 @@ from scipy.spatial import cKDTree
 from ..classes import UNLABELLED
 from ..config import Config
 from ..errors import CrustflowError
+from ..grid import cell_index
 from ..io.labels import Labels, parse_labels
 from ..sections import piece_range
 from ..store import CruiseStore
 from ..visual.classifier import SvmModel
 from ..visual.classify import classify_cells, percent_cover
-from ..visual.features import cell_features
+from ..visual.features import IMAGE, cell_features
 
 
 def dive_track(store: CruiseStore, dive: str):
-    """(k-d tree of the logged track's x/y, along-track distance of each fix), read once per dive."""
-    nav = store.nav_track(dive)
-    return cKDTree(np.column_stack([nav["x"].values, nav["y"].values])), nav["along_track_m"].values
+    """(k-d tree of the logged track's x/y, along-track distance of each fix), built once per dive and process."""
+    def build():
+        nav = store.nav_track(dive)
+        return cKDTree(np.column_stack([nav["x"].values, nav["y"].values])), nav["along_track_m"].values
+
+    return store.memo(("track-tree", store.nav_part(dive)), build)
 
 
 def section_cells(store: CruiseStore, dive: str, section: int, config: Config | None = None,
@@ -63,9 +67,6 @@ def _flag_colourless(cells: xr.Dataset, points, spans: list[tuple[float, float]]
     zeros, not a measurement; such cells cannot be classified by a model that needs colour (docs/formats.md)."""
     if not spans or points is None or points.sizes["point"] == 0:
         return cells
-    from ..grid import cell_index
-    from ..visual.features import IMAGE
-
     time = points["time"].values
     colourless = np.zeros(len(time), bool)
     for t_min, t_max in spans:
