@@ -6,7 +6,8 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
-from crustflow.cli import EXIT_INCOMPLETE, EXIT_SECTION_FAILED, _report_process, app
+from crustflow.cli import _report_process, app
+from crustflow.errors import ExitCode
 from tests.builders import age, build_cruise
 
 runner = CliRunner()
@@ -31,7 +32,7 @@ def test_quarantined_files_give_exit_code_3_and_quiet_prints_nothing(tmp_path):
     (cruise / "D01" / "pings" / "pings_000.nc").write_bytes(b"not netcdf")
     age(cruise)
     result = CliRunner().invoke(app, ["-q", "ingest", str(cruise), "--store", str(tmp_path / "s.zarr")])
-    assert result.exit_code == EXIT_INCOMPLETE == 3
+    assert result.exit_code == ExitCode.INCOMPLETE == 3
     assert result.stdout == "" and "quarantined" in result.stderr
 
 
@@ -46,7 +47,7 @@ def test_a_failed_section_exits_4():
     with pytest.raises(typer.Exit) as stopped:
         _report_process({"sections": 1, "counts": {"done": 2, "skipped": 0, "failed": 1},
                          "failures": [{"dive": "D01", "section": 0, "stage": "acoustic", "error": "bad ping file"}]})
-    assert stopped.value.exit_code == EXIT_SECTION_FAILED == 4
+    assert stopped.value.exit_code == ExitCode.SECTION_FAILED == 4
 
 
 def test_log_level_is_a_choice():

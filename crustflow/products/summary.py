@@ -2,6 +2,7 @@
 one function (``crustflow process`` after its last wave, ``crustflow summary``, the report)."""
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any, Callable
 

@@ -9,7 +9,7 @@ import numpy as np
 import xarray as xr
 
 from ..config import Config
-from ..errors import CrustflowError, IncompleteDataError
+from ..errors import IncompleteDataError
 from ..fusion.estimates import dive_maps
 from ..fusion.maps import PING_VARS, fuse_section
 from ..sections import neighbours

@@ -6,7 +6,6 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
-import xarray as xr
 
 from ..errors import NoModelError
 from ..io.meta import check_id

@@ -80,10 +80,10 @@ def test_segy_rules_as_netcdf(tmp_path):
         read_segy_pings(path, dict(MAPPING, sample_interval={"byte": 117, "scale": 1e-6, "offset": 0.0}))
     with raises_naming(path, "time_fraction", "strictly increasing"):
         read_segy_pings(path, dict(MAPPING, time_fraction=None))
-    pings.gimbal_pitch[3] = 50.0
+    pings.gimbal_pitch[3] = 50.0          # past the stop: a fault of that ping, kept for the acoustic stage (#14)
     write_segy_pings(path, pings, MAPPING)
-    with raises_naming(path, r"header byte 237 \(gimbal_pitch\), ping 3", "±45"):
-        read_segy_pings(path, MAPPING)
+    back = read_segy_pings(path, MAPPING)
+    assert len(back.time) == 20 and back.gimbal_pitch[3] == pytest.approx(50.0)
     short = make_pings(1.5e9, n=5)
     short.amplitude = short.amplitude[:, :4096]
     write_segy_pings(path, short, MAPPING)
