@@ -136,12 +136,16 @@ def test_process_cli_runs_both_stages_and_frames_draws_them(store, trained, tmp_
     from crustflow.stages.acoustic import open_section_pings
 
     runner = CliRunner()
-    result = runner.invoke(app, ["process", "--store", str(store.path), "--dive", "TV-D01", "--model", "m-test"])
+    # one dive of two: the summary stands on part of the cruise, which exits 3 unless --allow-partial (#15)
+    partial = runner.invoke(app, ["process", "--store", str(store.path), "--dive", "TV-D01", "--model", "m-test"])
+    assert partial.exit_code == 3, partial.output
+    result = runner.invoke(app, ["process", "--store", str(store.path), "--dive", "TV-D01", "--model", "m-test",
+                                 "--allow-partial"])
     assert result.exit_code == 0, result.output
     assert "0 failed" in result.output and "cruise:" in result.output
     pings = open_section_pings(store, "TV-D01", 0)
     assert {"thickness_mm", "footprint_class", "quality", "buried_crust", "hit_x"} <= set(pings.data_vars)
-    assert pings.attrs["picker"] == "viterbi" and "config_hash" in pings.attrs
+    assert pings.attrs["picker"] == store.config().picker == "stacked" and "config_hash" in pings.attrs
     classified = open_section_cells(store, "TV-D01", 0)
     crust_share = float((classified.class_code == 0).sum() / (classified.class_code >= 0).sum())
     measured = np.isfinite(pings.thickness_mm.values)
