@@ -176,7 +176,9 @@ def test_summary_after_process(store, trained):
     lin = facts["budget_linear"]
     assert lin["mass_kg_m2"]["value"] == pytest.approx(1920 * cruise["thickness_mm_mean"] / 1000 * cruise["cover_pct_mean"] / 100)
     assert lin["total_t"]["relative_pct"] == pytest.approx(27.17) and facts["budget_rss"]["total_t"]["relative_pct"] < 27.17
-    assert facts["samples_estimate"]["n"] >= 7 and facts["samples_estimate"]["samples_needed"] == 269
+    # samples farther than sample_radius_m from every transect are listed, not used (#15, #16)
+    assert facts["samples_estimate"]["n"] >= 2 and facts["samples_estimate"]["samples_needed"] == 269
+    assert facts["samples_estimate"]["n"] + len(facts["samples_far"]) >= 7
     for key in ("area_m2", "cover_pct", "thickness_mm"):
         assert set(facts[key]) == {"mean", "sd", "uncertainty"}
     assert set(facts["mass_kg_m2"]) == {"mean", "sd", "uncertainty", "uncertainty_rss"}
