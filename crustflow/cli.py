@@ -460,9 +460,13 @@ def _report_process(result) -> None:
                           "(`crustflow status` lists the failures)")
         raise typer.Exit(code=int(ExitCode.SECTION_FAILED))
     s = result["summary"]
-    console.print(f"cruise: {s['area_m2']['mean']:.1f} m2, cover {s['cover_pct']['mean']:.1f} %, thickness "
-                  f"{s['thickness_mm']['mean']:.1f} mm, {s['mass_t']['value']:.2f} ± {s['mass_t']['uncertainty']:.2f} t "
-                  f"(`crustflow summary` for the tables)", highlight=False)
+
+    def num(value, digits: int) -> str:               # unknown values are null in the strict summary
+        return "–" if value is None or value != value else f"{value:.{digits}f}"
+
+    console.print(f"cruise: {num(s['area_m2']['mean'], 1)} m2, cover {num(s['cover_pct']['mean'], 1)} %, thickness "
+                  f"{num(s['thickness_mm']['mean'], 1)} mm, {num(s['mass_t']['value'], 2)} ± "
+                  f"{num(s['mass_t']['uncertainty'], 2)} t (`crustflow summary` for the tables)", highlight=False)
 
 
 @app.command()
