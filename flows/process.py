@@ -17,7 +17,7 @@ from prefect.futures import as_completed
 
 from crustflow.pipeline import batches, on_dask
 from crustflow.products.summary import process_cruise
-from crustflow.store import CruiseStore
+from crustflow.store import CruiseStore, StoreLock
 
 from . import listeners
 from .tasks import sections_task
@@ -76,6 +76,8 @@ def run_process(store: str, dives: Optional[list[str]] = None, *, model: Optiona
     if not prefect:
         return run_on_dask(store, dives, model=model, scheduler=scheduler, workers=workers,
                            rerun_failed=rerun_failed, progress=progress)
+    with StoreLock(store, what="process"):        # a store in use fails here, before a server or a cluster starts
+        pass
     if progress:
         listeners.LISTENERS.append(progress)
     try:
@@ -94,15 +96,19 @@ def run_on_dask(store: str, dives: Optional[list[str]] = None, *, model: Optiona
     :func:`task_runner`'s (a worker process per core, single-threaded)."""
     from distributed import Client, LocalCluster
 
-    with contextlib.ExitStack() as stack:
-        if scheduler:
-            client = stack.enter_context(Client(scheduler))
-        else:
-            cluster = stack.enter_context(LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                                       processes=True, dashboard_address=":0", host="127.0.0.1"))
-            client = stack.enter_context(Client(cluster))
-        return process_cruise(CruiseStore(store), dives or None, model=model, rerun_failed=rerun_failed,
-                              progress=progress, run_stage=on_dask(client, str(store)))
+    @contextlib.contextmanager
+    def cluster():                        # started by process_cruise once it holds the store's process lock
+        with contextlib.ExitStack() as stack:
+            if scheduler:
+                client = stack.enter_context(Client(scheduler))
+            else:
+                local = stack.enter_context(LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                                                         processes=True, dashboard_address=":0", host="127.0.0.1"))
+                client = stack.enter_context(Client(local))
+            yield on_dask(client, str(store))
+
+    return process_cruise(CruiseStore(store), dives or None, model=model, rerun_failed=rerun_failed,
+                          progress=progress, runner=cluster)
 
 
 # Prefect's default (20 s) is too short for a loaded 2-core machine; a run that cannot start its server fails

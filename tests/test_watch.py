@@ -183,6 +183,28 @@ def test_a_heartbeat_whose_pid_is_gone_is_not_alive(ship, tmp_path):
     assert beat["state"] == "sleeping" and not beat["alive"]
 
 
+def test_a_long_processing_run_keeps_beating(ship, tmp_path, monkeypatch):
+    """The heartbeat is refreshed while a dive is processed, not only between ticks."""
+    import crustflow.products.watch as watch
+
+    monkeypatch.setattr(watch, "BEAT_DURING_RUN_S", 0.05)
+    store_path, clock = tmp_path / "W01.zarr", Clock()
+    (ship / "W01-D01" / "COMPLETE").touch()
+    beats = []
+
+    def slow_process(store, dives, model_path):
+        for _ in range(5):                                      # the run's clock moves on as it works
+            time.sleep(0.1)
+            clock.now += 10.0
+            beats.append(watcher_status(CruiseStore(store_path))["time"])
+        return FakeProcess()(store, dives, model_path)
+
+    model = synthetic_model(tmp_path / "older" / "svm-older")
+    Watcher(ship, store_path, WatchOptions(every_s=EVERY_S, model=str(model)), process=slow_process, clock=clock).tick()
+    assert _states(store_path)["W01-D01"]["state"] == "processed"
+    assert len(set(beats)) >= 3 and beats[-1] > beats[0], beats     # beats with the run's later times
+
+
 # --- the command, as the ship runs it ------------------------------------------------
 def _env(tmp_path: Path) -> dict:
     env = {k: v for k, v in os.environ.items() if not k.startswith("PREFECT_")}

@@ -92,11 +92,14 @@ def track_support(col_rows: np.ndarray, columns: np.ndarray, config: Config) -> 
     A weak interface under scatterers leaves a track that jumps between isolated peaks; where few columns
     around have a pick at all, the track is not an interface, and its depth is not reported.
     """
+    from scipy.ndimage import convolve1d
+
     has = (col_rows >= 0) & columns
     half = max(1, int(round(config.track_support_m / config.trace_step_m / 2)))
     kernel = np.ones(2 * half + 1)
-    counted = np.convolve(columns.astype(float), kernel, mode="same")
-    return np.convolve(has.astype(float), kernel, mode="same") / np.maximum(counted, 1.0)
+    # convolve1d keeps the frame's length also when the frame is shorter than the window (np.convolve does not)
+    counted = convolve1d(columns.astype(float), kernel, mode="constant")
+    return convolve1d(has.astype(float), kernel, mode="constant") / np.maximum(counted, 1.0)
 
 
 def refine_pings(col_rows: np.ndarray, column_of_ping: np.ndarray, candidates: np.ndarray, own_peaks: np.ndarray,

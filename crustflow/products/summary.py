@@ -2,9 +2,10 @@
 one function (``crustflow process`` after its last wave, ``crustflow summary``, the report)."""
 from __future__ import annotations
 
+import contextlib
 import json
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, ContextManager
 
 import numpy as np
 import xarray as xr
@@ -106,10 +107,15 @@ def summarise_store(store: CruiseStore) -> dict[str, Any]:
 
 def process_cruise(store: CruiseStore, dives: list[str] | None = None, *, model: str | None = None,
                    rerun_failed: bool = True, progress: Callable[[dict[str, Any]], None] | None = None,
-                   run_stage: Callable | None = None) -> dict[str, Any]:
+                   run_stage: Callable | None = None,
+                   runner: Callable[[], ContextManager[Callable]] | None = None) -> dict[str, Any]:
     """Every stage of every section and the dives' maps (``crustflow.pipeline.run_waves``), then the
-    cruise summary when no section failed (None otherwise). One run at a time per store (the process lock)."""
-    with StoreLock(store.path, what="process"):
+    cruise summary when no section failed (None otherwise). One run at a time per store (the process lock).
+
+    The stages run with ``run_stage``, or with the one ``runner()`` yields: a context (a dask cluster, say)
+    entered only once the lock is held, so that a store in use fails before any cluster is started."""
+    with StoreLock(store.path, what="process"), \
+            (runner() if runner else contextlib.nullcontext(run_stage)) as run_stage:
         result = run_waves(store, dives, model=model, rerun_failed=rerun_failed, progress=progress,
                            run_stage=run_stage)
         result["summary"] = None if result["failures"] else _summary_once(store)

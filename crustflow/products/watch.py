@@ -34,6 +34,8 @@ from .watch_state import (FAILED, INTERRUPTED, PROCESSED, PROCESSING, WAITING_FO
 
 log = logging.getLogger("crustflow.watch")
 
+BEAT_DURING_RUN_S = 30.0            # the heartbeat's longest silence while a dive is being processed
+
 ProcessRun = Callable[[str, list[str], str], dict[str, Any]]   # (store, dives, model path) -> process_cruise result
 Train = Callable[[CruiseStore, str, "str | None", str, str], str]   # (store, dive, cv dive, name, search) -> path
 
@@ -232,9 +234,9 @@ class Watcher:
                 return {**base, "state": PROCESSED, "note": "already processed with these inputs and this model"}
             state["dives"][dive] = {**base, "state": PROCESSING, "attempts": attempts}
             write_watch_state(store, state)
-            self._beat(store, f"processing {dive}")
             log.info("%s: processing with %s", dive, Path(model_path).name)
-            result = self.process(str(store.path), [dive], model_path)
+            with self._beating(store, f"processing {dive}"):
+                result = self.process(str(store.path), [dive], model_path)
         except NoModelError as exc:             # the model went away between finding and loading it
             log.warning("%s: complete, waiting for a model (%s)", dive, exc)
             return {**base, "state": WAITING_FOR_MODEL, "reason": str(exc), "model": None}
@@ -287,6 +289,27 @@ class Watcher:
             last_tick = (read_heartbeat(store) or {}).get("last_tick")
         write_heartbeat(store, pid=self.options.pid or os.getpid(), started=self.started, every_s=self.options.every_s,
                         incoming=str(self.incoming), state=what, tick=self.ticks, last_tick=last_tick, now=self.clock())
+
+    @contextlib.contextmanager
+    def _beating(self, store: CruiseStore, what: str):
+        """Beat now and then every interval (at least every ``BEAT_DURING_RUN_S``) while a long run works, so
+        that ``status`` on another host does not take a watcher deep in a dive for dead."""
+        stop = threading.Event()
+        period = min(max(self.options.every_s, 1.0), BEAT_DURING_RUN_S)
+
+        def beat():
+            while not stop.wait(period):
+                with contextlib.suppress(CrustflowError, OSError):
+                    self._beat(store, what)
+
+        self._beat(store, what)
+        thread = threading.Thread(target=beat, name="crustflow-heartbeat", daemon=True)
+        thread.start()
+        try:
+            yield
+        finally:
+            stop.set()
+            thread.join()
 
     def close(self) -> None:
         """Say "stopped" in every store's heartbeat and release the watch locks."""

@@ -90,7 +90,7 @@ def watcher_status(store: CruiseStore, now: float | None = None) -> dict[str, An
     """The heartbeat with ``alive`` and ``age_s`` added, or None when no watcher ever ran on the store.
 
     Alive means: not stopped, and on this host its pid runs; on another host, a beat younger than
-    ``STALE_INTERVALS`` intervals plus ``STALE_SLACK_S`` (a long processing run beats only between dives).
+    ``STALE_INTERVALS`` intervals plus ``STALE_SLACK_S`` (a processing run beats at least every 30 s).
     """
     beat = read_heartbeat(store)
     if beat is None:

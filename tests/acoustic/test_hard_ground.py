@@ -188,3 +188,21 @@ def test_hard_scenario_thickness_is_right_or_silent(hard_dive):
     silent = crust & np.isnan(result.thickness_mm.values)
     assert (result.no_thickness_reason.values[silent] > 0).all()         # every missing thickness says why
     assert np.isnan(result.thickness_mm.values[(truth["class"] != 0)]).all()
+
+
+@pytest.mark.parametrize("n_columns", [3, 10, 200])
+def test_track_support_matches_a_plain_count_also_on_frames_shorter_than_its_window(n_columns):
+    """A frame of 1 m of trace (10 columns) is shorter than the 5 m support window; the share of picked crust
+    columns within the window must still come out one per column (it failed to broadcast, issue 20's watch test)."""
+    from crustflow.acoustic.picking import track_support
+
+    config = Config()
+    rng = np.random.default_rng(n_columns)
+    rows = np.where(rng.random(n_columns) < 0.6, rng.integers(0, 50, n_columns), -1)
+    crust = rng.random(n_columns) < 0.8
+    half = max(1, int(round(config.track_support_m / config.trace_step_m / 2)))
+    expected = np.zeros(n_columns)
+    for c in range(n_columns):
+        near = slice(max(c - half, 0), c + half + 1)
+        expected[c] = ((rows[near] >= 0) & crust[near]).sum() / max(crust[near].sum(), 1)
+    assert np.allclose(track_support(rows, crust, config), expected)
