@@ -20,7 +20,7 @@ def e2e_lines(e: dict) -> list[str]:
            f"- peak resident memory per worker: {p['peak_rss_mib_per_worker']:.0f} MiB (target < 2 GiB)",
            f"- ingest: {i['bytes'] / 1e9:.2f} GB in {i['seconds']:.1f} s = {i['mb_s']:.0f} MB/s; plain copy of the same "
            f"files {i['copy_mb_s']:.0f} MB/s; ingest takes {i['vs_copy']:.1f}x the copy",
-           f"- workers: 1 worker {w['one_s']:.1f} s, 2 workers {w['two_s']:.1f} s, parallel efficiency "
+           f"- workers: 1 worker {w['one_s']:.1f} s, {w['cores']} workers {w['all_s']:.1f} s, parallel efficiency "
            f"{100 * w['efficiency']:.0f} % (target >= 80 %)"]
     for r in sc["runs"]:
         out.append(f"- scaling, {r['minutes']:g}-minute dive: {r['seconds']:.1f} s wall, {r['per_dive_hour_s']:.0f} s per "
@@ -28,8 +28,8 @@ def e2e_lines(e: dict) -> list[str]:
     out.append(f"- scaling, log-log slope of wall time against dive length {sc['loglog_slope']:.2f}, of the time "
                f"inside sections {sc['loglog_slope_section_work']:.2f} (target 0.9-1.1)")
     out.append(f"- rerun on the finished cruise: {p['rerun_seconds']:.1f} s (target <= 3 s)")
-    out.append(f"- fixed cost of a run: {o['tasks']} nearly empty section stages, default mode (local dask cluster) "
-               f"{o['flow_s']:.1f} s vs the same in one process (`--sequential`) {o['sequential_s']:.1f} s: "
+    out.append(f"- fixed cost of a run: {o['stages']} nearly empty section stages, default mode (local dask cluster) "
+               f"{o['default_s']:.1f} s vs the same in one process (`--sequential`) {o['sequential_s']:.1f} s: "
                f"{o['per_run_s']:.1f} s per run (target <= 3 s); as the Prefect flow with a temporary server "
                f"(`--prefect`) {o['prefect_s']:.1f} s, the server {o['prefect_server_s']:.1f} s more")
     out.append(f"- peers on {pe['points']:,} points: cell features {pe['features_vs_pandas']:.0f}x a pandas groupby "
@@ -47,9 +47,6 @@ def sections_lines(b: dict) -> list[str]:
                    f"stages), 1 m sections {fine['seconds']:.1f} s ({fine['section_stages']}): {m['ratio']:.2f}x (target "
                    f"<= 1.5x), {1000 * m['per_section_stage_s']:.0f} ms per extra section stage (target <= 50 ms); "
                    f"reruns {coarse['rerun_s']:.1f} s and {fine['rerun_s']:.1f} s (target <= 3 s)")
-    r = b["run"]
-    out.append(f"- fixed cost of a run: {r['stages']} nearly empty section stages, default {r['default_s']:.1f} s vs "
-               f"`--sequential` {r['sequential_s']:.1f} s: {r['per_run_s']:.1f} s (target <= 3 s)")
     return out
 
 

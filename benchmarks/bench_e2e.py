@@ -13,8 +13,6 @@ import argparse
 import json
 import os
 import shutil
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -22,29 +20,10 @@ import numpy as np
 
 from crustflow.store import layout
 
+from .bench_sections import fixed_cost
+from .runs import cli, cli_env, ingested, median, reset, timed
+
 CRUISE = "BE"
-
-
-def _median(values) -> float:
-    return float(np.median(values))
-
-
-def _run(args: list[str], env: dict | None = None) -> float:
-    started = time.perf_counter()
-    done = subprocess.run(args, capture_output=True, text=True, env=env)
-    if done.returncode:
-        raise RuntimeError(f"{' '.join(map(str, args))} failed:\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}")
-    return time.perf_counter() - started
-
-
-def _cli(*args) -> list[str]:
-    return [sys.executable, "-m", "crustflow.cli", *map(str, args)]
-
-
-def _env() -> dict:
-    env = {k: v for k, v in os.environ.items() if k != "PREFECT_API_URL"}
-    env.update(PREFECT_SERVER_ANALYTICS_ENABLED="false", PREFECT_LOGGING_LEVEL="WARNING")
-    return env
 
 
 def _folder_bytes(folder: Path) -> int:
@@ -62,34 +41,14 @@ def dive(work: Path, minutes: float, decimate: int, seed: int = 3) -> Path:
     return folder
 
 
-def ingested(work: Path, folder: Path, name: str, model_from: Path | None = None) -> tuple[Path, float]:
-    """A fresh store of ``folder`` (seconds to ingest it), with a quick model."""
-    from crustflow.store import CruiseStore
-    from tests.builders import quick_model
-
-    store = work / name
-    shutil.rmtree(store, ignore_errors=True)
-    seconds = _run(_cli("ingest", folder, "--store", store))
-    if model_from is None:
-        quick_model(CruiseStore(store), f"{CRUISE}-D01", "quick", n=3000)
-    else:
-        shutil.copytree(model_from, layout.model(store, "quick"))
-    return store, seconds
-
-
-def _reset(store: Path) -> None:
-    for sub in (layout.RECORDS, layout.RESULTS):
-        shutil.rmtree(store / sub, ignore_errors=True)
-
-
 def process_seconds(store: Path, repeats: int, *extra) -> tuple[float, list[dict]]:
     """Median wall time of `crustflow process` from scratch, and the records of the last run."""
     times = []
     for _ in range(repeats):
-        _reset(store)
-        times.append(_run(_cli("process", "--store", store, "--model", "quick", *extra), _env()))
+        reset(store)
+        times.append(timed(cli("process", "--store", store, "--model", "quick", *extra), cli_env()))
     records = [json.loads(p.read_text()) for p in layout.records(store).rglob("*.json")]
-    return _median(times), records
+    return median(times), records
 
 
 def floor_seconds(store: Path, repeats: int) -> float:
@@ -110,7 +69,7 @@ def floor_seconds(store: Path, repeats: int) -> float:
         started = time.perf_counter()
         read_all()
         times.append(time.perf_counter() - started)
-    return _median(times)
+    return median(times)
 
 
 def copy_seconds(folder: Path, work: Path, repeats: int) -> float:
@@ -123,30 +82,12 @@ def copy_seconds(folder: Path, work: Path, repeats: int) -> float:
         os.sync()
         times.append(time.perf_counter() - started)
         shutil.rmtree(target, ignore_errors=True)
-    return _median(times)
-
-
-def overhead_per_section(work: Path, model: Path, repeats: int) -> dict:
-    """Nearly empty sections (a few points and pings each): the flow on dask against the same calls in one process."""
-    from tests.builders import build_cruise
-
-    root = work / "empty"
-    shutil.rmtree(root, ignore_errors=True)
-    folder = build_cruise(root, cruise="EM01", dives=("EM01-D01",), seconds=1200.0, points_per_tile=600)
-    store, _ = ingested(root, folder, "EM01.zarr", model_from=model)
-    from crustflow.store import CruiseStore
-
-    n = CruiseStore(store).sections("EM01-D01").sizes["section"] * 3
-    flow, _ = process_seconds(store, repeats)
-    sequential, _ = process_seconds(store, repeats, "--sequential")
-    prefect, _ = process_seconds(store, repeats, "--prefect")
-    return {"tasks": n, "flow_s": flow, "sequential_s": sequential, "per_task_s": (flow - sequential) / n,
-            "per_run_s": flow - sequential, "prefect_s": prefect, "prefect_server_s": prefect - flow}
+    return median(times)
 
 
 def rerun_seconds(store: Path, repeats: int) -> float:
     """`crustflow process` again on the finished cruise (everything up to date: decided from the records)."""
-    return _median([_run(_cli("process", "--store", store, "--model", "quick"), _env()) for _ in range(repeats)])
+    return median([timed(cli("process", "--store", store, "--model", "quick"), cli_env()) for _ in range(repeats)])
 
 
 def peers(minutes: float, repeats: int, store: Path) -> dict:
@@ -191,14 +132,14 @@ def peers(minutes: float, repeats: int, store: Path) -> dict:
         started = time.perf_counter()
         theirs = grouped()
         pandas_times.append(time.perf_counter() - started)
-    pandas_s = _median(pandas_times)
+    pandas_s = median(pandas_times)
     valid = cells.isel(cell=np.flatnonzero(cells.valid.values))
     assert len(theirs) == valid.sizes["cell"]                   # the same cells, so the same work
     v = visual(["--minutes", str(minutes), "--repeats", str(repeats)])
     pings = CruiseStore(store).pings(f"{CRUISE}-D01")
     csd = csd_comparison(pings.isel(ping=slice(0, min(2400, pings.sizes["ping"]))).load().amplitude.values, repeats)
-    return {"points": len(tile), "features_s": _median(ours), "pandas_s": pandas_s,
-            "features_vs_pandas": pandas_s / _median(ours), "inference_vs_sklearn": v["speedup"],
+    return {"points": len(tile), "features_s": median(ours), "pandas_s": pandas_s,
+            "features_vs_pandas": pandas_s / median(ours), "inference_vs_sklearn": v["speedup"],
             "csd_vs_scipy": csd["ratio"], "csd": csd}
 
 
@@ -210,6 +151,12 @@ def main(argv=None) -> dict:
     parser.add_argument("--work", type=Path, default=Path("benchmarks/work"))
     parser.add_argument("--model", type=Path, default=None, help="a model folder to use (default: fit a quick one)")
     parser.add_argument("--peer-minutes", type=float, default=1.0, help="minutes of full-rate points for the peers")
+    parser.add_argument("--scaling", type=float, nargs="+", default=[0.25, 0.5],
+                        help="the other dive lengths of the scaling runs, as fractions of --minutes")
+    parser.add_argument("--empty-seconds", type=float, default=1200.0,
+                        help="length of the nearly empty dive of the fixed-cost runs")
+    parser.add_argument("--prefect", action=argparse.BooleanOptionalAction, default=True,
+                        help="also time the fixed cost as the Prefect flow with a temporary server")
     args = parser.parse_args(argv)
     work = args.work.resolve()
     work.mkdir(parents=True, exist_ok=True)
@@ -224,9 +171,9 @@ def main(argv=None) -> dict:
             shutil.rmtree(work / "model", ignore_errors=True)
             shutil.copytree(layout.model(store, "quick"), work / "model")
         ingest_times.append(seconds)
-    out["ingest"] = {"bytes": raw, "seconds": _median(ingest_times), "mb_s": raw / 1e6 / _median(ingest_times)}
+    out["ingest"] = {"bytes": raw, "seconds": median(ingest_times), "mb_s": raw / 1e6 / median(ingest_times)}
     copy = copy_seconds(folder, work, args.repeats)
-    out["ingest"].update(copy_seconds=copy, copy_mb_s=raw / 1e6 / copy, vs_copy=_median(ingest_times) / copy)
+    out["ingest"].update(copy_seconds=copy, copy_mb_s=raw / 1e6 / copy, vs_copy=median(ingest_times) / copy)
 
     wall, records = process_seconds(store, args.repeats)
     rerun = rerun_seconds(store, args.repeats)
@@ -237,11 +184,11 @@ def main(argv=None) -> dict:
                       "stage_seconds": section_s, "sections": len(records) // 3, "rerun_seconds": rerun}
     print(json.dumps(out["process"], indent=1))
 
-    one, _ = process_seconds(store, args.repeats, "--workers", "1")
-    two, _ = process_seconds(store, args.repeats, "--workers", "2")
-    out["workers"] = {"one_s": one, "two_s": two, "efficiency": one / (2 * two)}
+    one, _ = process_seconds(store, args.repeats, "--workers", "1")    # the main run had one worker per core
+    cores = os.cpu_count() or 1
+    out["workers"] = {"one_s": one, "cores": cores, "all_s": wall, "efficiency": one / (cores * wall)}
     scaling = []
-    for factor in (0.25, 0.5):                  # 1x, 2x of a quarter of the main dive; the main run is 4x
+    for factor in args.scaling:                 # fractions of the main dive (the 1x)
         minutes = args.minutes * factor
         f = dive(work, minutes, args.decimate)
         s, _ = ingested(work, f, f"scale-{minutes:g}.zarr", work / "model")
@@ -258,7 +205,8 @@ def main(argv=None) -> dict:
     work_y = np.log([r["section_work_s"] for r in scaling])
     out["scaling"] = {"runs": scaling, "loglog_slope": float(np.polyfit(x, y, 1)[0]),
                       "loglog_slope_section_work": float(np.polyfit(x, work_y, 1)[0])}
-    out["overhead"] = overhead_per_section(work, work / "model", args.repeats)
+    out["overhead"] = fixed_cost(work, args.repeats, work / "model", seconds=args.empty_seconds,
+                                 prefect=args.prefect)
     out["peers"] = peers(args.peer_minutes, args.repeats, store)
     print(json.dumps(out, indent=1, default=float))
     return out

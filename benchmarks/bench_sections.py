@@ -4,7 +4,8 @@
   the same points and pings, processed from scratch with ``--sequential`` and in the default mode (a local
   dask cluster); the extra time of the 1 m run over its extra sections and stages is the fixed cost of one;
 - a rerun on the finished cruise (everything up to date), which starts no cluster;
-- the fixed cost of a run: the default mode against ``--sequential`` on a cruise of a few nearly empty sections.
+- :func:`fixed_cost`, the fixed cost of a run (the default mode against ``--sequential`` on a dive of nearly
+  empty sections), is measured by ``bench_e2e`` with it.
 
     python -m benchmarks.bench_sections [--repeats 1] [--work benchmarks/work]
 
@@ -17,7 +18,7 @@ import json
 import shutil
 from pathlib import Path
 
-from .bench_e2e import _cli, _env, _median, _reset, _run
+from .runs import cli, cli_env, ingested, median, reset, timed
 
 CRUISE = "DEMO01"
 
@@ -55,32 +56,42 @@ def demo_stores(work: Path, dives: int = 3, minutes: float = 6, decimate: int = 
     return stores
 
 
-def process_times(store: Path, repeats: int, *extra) -> tuple[float, int, float]:
+def process_times(store: Path, repeats: int, *extra, rerun: bool = True) -> tuple[float, int, float | None]:
     """(median seconds from scratch, number of section stages, seconds of a rerun on the finished cruise)."""
     times = []
     for _ in range(repeats):
-        _reset(store)
-        times.append(_run(_cli("process", "--store", store, "--model", "quick", *extra), _env()))
+        reset(store)
+        times.append(timed(cli("process", "--store", store, "--model", "quick", *extra), cli_env()))
     stages = sum(1 for p in (store / "records").rglob("s*.json") if json.loads(p.read_text())["status"] == "done")
-    rerun = _median([_run(_cli("process", "--store", store, "--model", "quick", *extra), _env())
+    if not rerun:
+        return median(times), stages, None
+    again = median([timed(cli("process", "--store", store, "--model", "quick", *extra), cli_env())
                      for _ in range(repeats)])
-    return _median(times), stages, rerun
+    return median(times), stages, again
 
 
-def run_fixed_cost(work: Path, repeats: int, model: Path) -> dict:
-    """The default mode against ``--sequential`` on a cruise of a few nearly empty sections."""
-    from benchmarks.bench_e2e import ingested
+def fixed_cost(work: Path, repeats: int, model: Path, *, seconds: float = 300.0, prefect: bool = False) -> dict:
+    """The fixed cost of a run: the default mode (a local dask cluster) against ``--sequential`` on a dive of
+    nearly empty sections (a few points and pings each), and with ``prefect`` as the Prefect flow with a
+    temporary server."""
+    from crustflow.store import CruiseStore
     from tests.builders import build_cruise
 
-    root = work / "tiny"
-    if not (root / "TI01.zarr" / "models" / "quick").exists():
+    root = work / f"empty-{seconds:g}s"
+    if not (root / "EM01.zarr" / "models" / "quick").exists():
         shutil.rmtree(root, ignore_errors=True)
-        folder = build_cruise(root, cruise="TI01", dives=("TI01-D01",), seconds=300.0, points_per_tile=600)
-        ingested(root, folder, "TI01.zarr", model_from=model)
-    store = root / "TI01.zarr"
-    default, stages, _ = process_times(store, repeats)
-    sequential, _, _ = process_times(store, repeats, "--sequential")
-    return {"stages": stages, "default_s": default, "sequential_s": sequential, "per_run_s": default - sequential}
+        folder = build_cruise(root, cruise="EM01", dives=("EM01-D01",), seconds=seconds, points_per_tile=600)
+        ingested(root, folder, "EM01.zarr", model_from=model)
+    store = root / "EM01.zarr"
+    stages = CruiseStore(store).sections("EM01-D01").sizes["section"] * 3
+    default, _, _ = process_times(store, repeats, rerun=False)
+    sequential, _, _ = process_times(store, repeats, "--sequential", rerun=False)
+    out = {"stages": stages, "default_s": default, "sequential_s": sequential, "per_run_s": default - sequential,
+           "per_stage_s": (default - sequential) / stages}
+    if prefect:
+        out["prefect_s"], _, _ = process_times(store, repeats, "--prefect", rerun=False)
+        out["prefect_server_s"] = out["prefect_s"] - default
+    return out
 
 
 def main(argv=None) -> dict:
@@ -91,12 +102,14 @@ def main(argv=None) -> dict:
     parser.add_argument("--minutes", type=float, default=6.0, help="per dive")
     parser.add_argument("--decimate", type=int, default=8)
     parser.add_argument("--model", type=Path, default=None, help="a model folder to use (default: fit a quick one)")
+    parser.add_argument("--modes", nargs="+", choices=("sequential", "default"), default=["sequential", "default"])
     args = parser.parse_args(argv)
     work = args.work.resolve()
     work.mkdir(parents=True, exist_ok=True)
     stores = demo_stores(work, args.dives, args.minutes, args.decimate, args.model)
     out: dict = {"repeats": args.repeats, "modes": {}}
-    for mode, extra in (("sequential", ("--sequential",)), ("default", ())):
+    for mode in args.modes:
+        extra = ("--sequential",) if mode == "sequential" else ()
         runs = {}
         for length, store in stores.items():
             seconds, stages, rerun = process_times(store, args.repeats, *extra)
@@ -106,7 +119,6 @@ def main(argv=None) -> dict:
         out["modes"][mode] = {"runs": runs, "ratio": fine["seconds"] / coarse["seconds"],
                               "per_section_stage_s": (fine["seconds"] - coarse["seconds"]) / max(1, extra_stages)}
         print(json.dumps({mode: out["modes"][mode]}, indent=1), flush=True)
-    out["run"] = run_fixed_cost(work, args.repeats, stores[10.0] / "models" / "quick")
     print(json.dumps(out, indent=1, default=float))
     return out
 

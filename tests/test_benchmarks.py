@@ -1,4 +1,8 @@
-"""The benchmark suite's smoke version, so that its code cannot rot (the figures come from `make bench`)."""
+"""The benchmark suite's smoke version, so that its code cannot rot (the figures come from `make bench`).
+
+Every part of each benchmark runs once on a tiny dive; the options that only repeat a part at other sizes or
+modes (more scaling sizes, the sequential mode of the section-length runs, the temporary Prefect server, whose
+path `tests/test_flows.py` covers) are cut to keep the suite's time."""
 import pytest
 
 pytestmark = pytest.mark.timeout(900)
@@ -8,25 +12,26 @@ def test_the_end_to_end_suite_runs_on_a_tiny_dive(sim_model, tmp_path):
     from benchmarks import bench_e2e
 
     out = bench_e2e.main(["--minutes", "1", "--decimate", "16", "--repeats", "1", "--work", str(tmp_path),
-                          "--model", str(sim_model), "--peer-minutes", "0.1"])
+                          "--model", str(sim_model), "--peer-minutes", "0.1", "--scaling", "0.5",
+                          "--empty-seconds", "60", "--no-prefect"])
     p = out["process"]
     assert p["seconds"] > p["floor_seconds"] > 0 and p["realtime_factor"] > 0 and p["peak_rss_mib_per_worker"] > 50
     assert set(p["stage_seconds"]) == {"visual", "acoustic", "fusion"} and p["sections"] >= 1
     assert out["ingest"]["mb_s"] > 0 and out["ingest"]["copy_mb_s"] > 0
     assert 0 < out["workers"]["efficiency"] < 2
-    assert [r["minutes"] for r in out["scaling"]["runs"]] == [0.25, 0.5, 1.0]
-    assert out["overhead"]["tasks"] > 0 and out["overhead"]["flow_s"] > 0
+    assert [r["minutes"] for r in out["scaling"]["runs"]] == [0.5, 1.0]
+    o = out["overhead"]
+    assert o["stages"] >= 3 and o["default_s"] > 0 and o["sequential_s"] > 0 and "prefect_s" not in o
     peers = out["peers"]
     assert peers["features_vs_pandas"] > 1 and peers["inference_vs_sklearn"] > 1 and peers["csd_vs_scipy"] > 1
 
 
-def test_the_fixed_cost_suite_runs_on_a_tiny_cruise(sim_model, tmp_path):
+def test_the_section_length_suite_runs_on_a_tiny_cruise(sim_model, tmp_path):
     from benchmarks import bench_sections
 
     out = bench_sections.main(["--dives", "1", "--minutes", "1", "--decimate", "16", "--work", str(tmp_path),
-                               "--model", str(sim_model)])
-    for mode in ("sequential", "default"):
-        runs = out["modes"][mode]["runs"]
-        assert runs[1.0]["section_stages"] > runs[10.0]["section_stages"] >= 3
-        assert runs[1.0]["seconds"] > 0 and runs[10.0]["rerun_s"] > 0 and out["modes"][mode]["ratio"] > 0
-    assert out["run"]["stages"] > 0 and out["run"]["default_s"] > 0
+                               "--model", str(sim_model), "--modes", "default"])
+    assert list(out["modes"]) == ["default"]
+    runs = out["modes"]["default"]["runs"]
+    assert runs[1.0]["section_stages"] > runs[10.0]["section_stages"] >= 3
+    assert runs[1.0]["seconds"] > 0 and runs[10.0]["rerun_s"] > 0 and out["modes"]["default"]["ratio"] > 0
