@@ -90,12 +90,17 @@ def correlation_length(series_s_m: Sequence[np.ndarray], series_values: Sequence
     failed = {**out, "len_scale_m": nan, "practical_range_m": nan, "sill": nan, "nugget": nan, "fitted": False}
     if len(lags) < 3 or not np.isfinite(gamma).all() or gamma.max() <= 0:
         return failed
-    model = gs.Stable(dim=1)
+    # fitted on lags and gamma scaled to at most 1: in mm² and m the optimiser crawled through ~23,000
+    # evaluations (a minute per summary) to about the same model; the scales are put back afterwards
+    lag_unit, gamma_unit = lags.max(), gamma.max()
+    unit = gs.Stable(dim=1)
     for weights in (pairs / pairs.max(), None):          # lags with more pairs count more; unweighted if that fails
         try:
-            model.fit_variogram(lags, gamma, nugget=True, weights=weights, max_eval=20000)
+            unit.fit_variogram(lags / lag_unit, gamma / gamma_unit, nugget=True, weights=weights, max_eval=2000)
         except (RuntimeError, ValueError):
             continue
+        model = gs.Stable(dim=1, var=unit.var * gamma_unit, len_scale=unit.len_scale * lag_unit,
+                          nugget=unit.nugget * gamma_unit, alpha=unit.alpha)
         if np.isfinite(model.len_scale) and model.len_scale > 0:
             return {**out, "len_scale_m": float(model.integral_scale),
                     "practical_range_m": float(model.percentile_scale(0.95)), "sill": float(model.var + model.nugget),
