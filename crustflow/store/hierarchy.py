@@ -9,6 +9,7 @@ root ``zarr.json`` holding the metadata of every array of the cruise would grow 
 """
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Iterable
 
@@ -53,6 +54,13 @@ def consolidate(root: Path, groups: Iterable[str] = ()) -> list[str]:
     done = []
     for name in TOP_GROUPS:
         if (root / name / "zarr.json").exists():
-            zarr.consolidate_metadata(str(root), path=name, zarr_format=3)
+            with warnings.catch_warnings():
+                # we write consolidated metadata knowingly (issue 17: readers other than crustflow), and the
+                # records beside the result groups are crustflow's own files, not zarr nodes
+                warnings.filterwarnings("ignore", message="Consolidated metadata is currently not part",
+                                        category=UserWarning)
+                warnings.filterwarnings("ignore", message="Object at .* is not recognized as a component",
+                                        category=UserWarning)
+                zarr.consolidate_metadata(str(root), path=name, zarr_format=3)
             done.append(name)
     return done
