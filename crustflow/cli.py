@@ -382,6 +382,9 @@ def _quiet_dask() -> None:
     for name in ("distributed", "distributed.scheduler", "distributed.nanny", "distributed.core",
                  "distributed.http.proxy", "distributed.worker"):
         logging.getLogger(name).setLevel(level)
+    if not _log["chosen"]:      # a worker slow to exit at the end of the run is killed: the run is over, not news
+        logging.getLogger("distributed.nanny").addFilter(
+            lambda record: not record.getMessage().startswith("Worker process still alive after"))
 
 
 def _quiet_prefect(verbose: bool = False) -> None:
