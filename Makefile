@@ -33,7 +33,7 @@ demo: $(STAMP)
 	@echo
 	@echo "demo outputs:"
 	@echo "  report      $(DEMO)/report/report.html (open it in a browser; figures in $(DEMO)/report/figures)"
-	@echo "  exports     $(DEMO)/exports/<dive>/ (pings.csv, cells.csv, windows.csv, GeoTIFFs for QGIS)"
+	@echo "  exports     $(DEMO)/exports/<dive>/ (CSVs, Cloud-Optimized GeoTIFFs and a GeoPackage for QGIS)"
 	@echo "  frames      $(DEMO)/figures/"
 	@echo "  store       $(DEMO)/DEMO01.zarr (results/summary.json, results/<dive>/maps, records/)"
 	@echo "  ship files  $(DEMO)/incoming/DEMO01, simulator truth in $(DEMO)/incoming/DEMO01-truth"
