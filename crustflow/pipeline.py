@@ -33,7 +33,7 @@ import dask
 import numpy as np
 
 from . import __version__
-from .errors import CrustflowError
+from .errors import CrustflowError, StoreError
 from .sections import neighbours, overlapping, piece_range
 from .stages import acoustic, fusion
 from .stages.training import load_model, model_id, resolve_model
@@ -168,8 +168,13 @@ def _process_section(store: CruiseStore | str | Path, dive: str, section: int, s
 
 # --- the whole chain, one wave per stage -----------------------------------------
 def plan(store: CruiseStore, dives: list[str] | None = None) -> list[tuple[str, int]]:
-    """Every (dive, section) of ``dives`` (default: all dives)."""
-    return [(dive, k) for dive in dives or store.dives() for k in range(store.n_sections(dive))]
+    """Every (dive, section) of ``dives`` (default: every dive that can be processed, ``store.usable``; the
+    others are listed as missing by the summary). A dive asked for by name that cannot be is an error."""
+    for dive in dives or []:
+        if not store.usable(dive):
+            raise StoreError(f"{store.path}: dive {dive!r} cannot be processed: its dive.toml or nav.csv is not "
+                             "ingested, or was withdrawn by a correction that failed (see `crustflow status`)")
+    return [(dive, k) for dive in dives or store.usable_dives() for k in range(store.n_sections(dive))]
 
 
 def process_sections(store: CruiseStore | str | Path, dive: str, sections: list[int], stage: str, *,
@@ -230,7 +235,7 @@ def pending(store: CruiseStore, dives: list[str] | None = None, model: str | Non
     maps and the summary, made in the calling process anyway, are remade only when their records are stale).
     Counted wave by wave as ``run_waves`` would, stopping at the first wave with work (what follows depends
     on it)."""
-    dives = dives or store.dives()
+    dives = dives or store.usable_dives()
     model_ref = model_id(_model(store, model))
     work = plan(store, dives)
     for stage in STAGES:
@@ -242,7 +247,7 @@ def pending(store: CruiseStore, dives: list[str] | None = None, model: str | Non
 
 def products_stale(store: CruiseStore, dives: list[str] | None = None) -> list[str]:
     """Which of the dives' maps and the summary are not up to date with the sections' records."""
-    stale = [f"{d} maps" for d in dives or store.dives() if read_product_record(store, "maps", d) != maps_key(store, d)]
+    stale = [f"{d} maps" for d in dives or store.usable_dives() if read_product_record(store, "maps", d) != maps_key(store, d)]
     return stale + (["summary"] if read_product_record(store, "summary") != summary_key(store) else [])
 
 
@@ -284,7 +289,7 @@ def run_waves(store: CruiseStore, dives: list[str] | None = None, *, model: str 
     last run failed are left as they are. Returns counts per outcome, the failures and the number of
     sections. The caller holds the store's process lock (``crustflow.products.summary.process_cruise``).
     """
-    dives = dives or store.dives()
+    dives = dives or store.usable_dives()
     model_path = resolve_model(store, model)
     model_ref = model_id(load_model(store, model_path))
     store.prepare_results(dives)

@@ -281,10 +281,15 @@ class CruiseStore:
         return found
 
     def visible_parts(self, manifest: dict[str, Any] | None = None) -> set[str]:
+        """Parts a manifest entry names: those in use, and those of versions withdrawn by a quarantined
+        correction (kept until a valid correction arrives, so nothing is lost; never read)."""
         manifest = manifest or self._view()
+        states = [manifest.get("cruise_state", {}), *manifest["dives"].values()]
         parts = {e["part"] for e in manifest["cruise_files"].values() if e.get("part")}
         for dive in manifest["dives"].values():
             parts |= {e["part"] for e in dive["files"].values() if e.get("part")}
+        for state in states:
+            parts |= {q["withdrawn"]["part"] for q in state.get("quarantined", {}).values() if q.get("withdrawn")}
         return parts
 
     def drop_lost_parts(self) -> list[str]:
@@ -324,6 +329,15 @@ class CruiseStore:
             return self._view()["dives"][dive]
         except KeyError:
             raise StoreError(f"{self.path}: no dive {dive!r}; dives are {self.dives()}") from None
+
+    def usable(self, dive: str) -> bool:
+        """Whether the dive can be processed: its dive.toml and nav.csv are ingested and in use (not still
+        awaited, nor withdrawn by a correction that failed)."""
+        files = self._dive(dive)["files"]
+        return "dive.toml" in files and "nav.csv" in files
+
+    def usable_dives(self) -> list[str]:
+        return [d for d in self.dives() if self.usable(d)]
 
     def dive_meta(self, dive: str) -> dict[str, Any]:
         return self._dive(dive)["meta"]

@@ -65,4 +65,4 @@ def processed_dives(store: CruiseStore) -> list[str]:
     def done(dive: str) -> bool:
         return all(is_done(read_record(store, dive, "fusion", k)) for k in range(store.n_sections(dive)))
 
-    return [d for d in store.dives() if store.has_nav(d) and done(d)]
+    return [d for d in store.usable_dives() if done(d)]
