@@ -151,7 +151,8 @@ def ingest(incoming: Path = typer.Argument(..., help="A cruise folder, or a fold
 
     def progress(event: str, dive: str, name: str, detail: str) -> None:
         if not as_json:
-            colour = {"ingested": "green", "pending": "yellow", "quarantined": "red"}.get(event, "yellow")
+            colour = {"ingested": "green", "rechecked": "green", "pending": "yellow", "quarantined": "red",
+                      "withdrawn": "red"}.get(event, "yellow")
             console.print(f"[{colour}]{event:>11}[/] {escape(dive + '/' if dive else '')}{escape(name)}  {escape(detail)}",
                           highlight=False)
 
@@ -164,10 +165,15 @@ def ingest(incoming: Path = typer.Argument(..., help="A cruise folder, or a fold
         for r in reports:
             console.print(f"{r.store}: {len(r.ingested)} ingested ({len(r.replaced)} replaced), {r.unchanged} unchanged, "
                           f"{len(r.pending)} pending, {len(r.quarantined)} quarantined, {len(r.skipped)} skipped, "
-                          f"{len(r.duplicates)} duplicates", highlight=False)
+                          f"{len(r.duplicates)} duplicates, {len(r.rechecked)} re-checked against a corrected nav, "
+                          f"{len(r.withdrawn)} withdrawn", highlight=False)
     quarantined = sum(len(r.quarantined) for r in reports)
+    withdrawn = sum(len(r.withdrawn) for r in reports)
     if quarantined:                                   # the store holds less than the ship sent: say so in the code
-        err_console.print(f"{quarantined} file(s) quarantined: `crustflow status` lists them", highlight=False)
+        err_console.print(f"{quarantined} file(s) quarantined"
+                          + (f", {withdrawn} of them corrections whose earlier version is withdrawn from use "
+                             "(those dives' data is incomplete)" if withdrawn else "")
+                          + ": `crustflow status` lists them", highlight=False)
         raise typer.Exit(code=int(ExitCode.INCOMPLETE))
 
 

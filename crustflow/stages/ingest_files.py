@@ -196,6 +196,9 @@ class FileIngest:
             try:
                 arrays, attrs, facts, deps = build(path)
             except InputError as exc:
+                if not complete and old and old["sha256"] == sha:     # the same bytes, against changed inputs
+                    raise Pending(f"fails its checks against the dive's changed inputs (quarantined, and the "
+                                  f"ingested version withdrawn, if still so at COMPLETE): {exc}") from None
                 if not complete:
                     raise Pending(f"does not parse yet: {exc}") from None
                 self._quarantine(dive, name, path, sha, str(exc), kind, deps_before, checked)
