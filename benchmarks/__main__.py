@@ -6,7 +6,7 @@ import os
 import platform
 from pathlib import Path
 
-from . import bench_e2e, bench_sections, bench_simulate, bench_visual, eval_acoustic, eval_block
+from . import bench_e2e, bench_ingest, bench_sections, bench_simulate, bench_visual, eval_acoustic, eval_block
 
 
 def e2e_lines(e: dict) -> list[str]:
@@ -77,6 +77,8 @@ def main() -> None:
     lines.append(f"- CSD kernel {c['kernel_pings_per_s']:,.0f} pings/s vs scipy.fft window peer "
                  f"{c['peer_pings_per_s']:,.0f} pings/s: {c['ratio']:.1f}x")
     lines += ["", "## End to end (issues #9, #18), medians of 3 runs", ""] + e2e_lines(bench_e2e.main(["--repeats", "3"]))
+    lines += ["", "## Ingest hardening (issue #15), medians of 3 interleaved runs", ""] + bench_ingest.lines(
+        bench_ingest.main(["--repeats", "3"]))
     lines += ["", "## Fixed costs (issue #18)", ""] + sections_lines(bench_sections.main(["--repeats", "3"]))
     lines += ["", "## Block estimate against truth (issue #19)", ""] + eval_block.main(["--seeds", "10"])["lines"]
     Path(__file__).with_name("RESULTS.md").write_text("\n".join(lines) + "\n")

@@ -35,3 +35,11 @@ def test_the_section_length_suite_runs_on_a_tiny_cruise(sim_model, tmp_path):
     runs = out["modes"]["default"]["runs"]
     assert runs[1.0]["section_stages"] > runs[10.0]["section_stages"] >= 3
     assert runs[1.0]["seconds"] > 0 and runs[10.0]["rerun_s"] > 0 and out["modes"]["default"]["ratio"] > 0
+
+
+def test_the_ingest_hardening_benchmark_runs_on_a_tiny_dive(tmp_path):
+    from benchmarks import bench_ingest
+
+    out = bench_ingest.main(["--minutes", "0.25", "--decimate", "16", "--repeats", "1", "--work", str(tmp_path)])
+    assert out["checked_s"] > 0 and out["unchecked_s"] > 0 and out["checks_ratio"] > 0 and out["vs_copy"] > 0
+    assert bench_ingest.lines(out)[0].startswith("- ingest of a 0.25-minute")

@@ -29,7 +29,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Callable
 
-from ..errors import InputError, StoreError
+from ..errors import CrustflowError, InputError, StoreError
 from ..io.files import is_dir_here, refusal
 from ..io.meta import DiveMeta, check_id, read_cruise_toml, read_dive_toml
 from ..io.points import NO_COLOUR_MESSAGE
@@ -246,5 +246,23 @@ def cruise_stores(incoming: str | Path, store: str | Path) -> list[tuple[Path, P
 
 
 def ingest(incoming: str | Path, store: str | Path, **options) -> list[IngestReport]:
-    """Ingest a cruise folder into ``store``, or a folder of cruises into ``store/<cruise>.zarr`` each."""
-    return [ingest_cruise(cruise, path, **options) for cruise, path in cruise_stores(incoming, store)]
+    """Ingest a cruise folder into ``store``, or a folder of cruises into ``store/<cruise>.zarr`` each.
+
+    In a folder of cruises, one cruise that cannot be ingested (a bad ``cruise.toml``, a store in use) does
+    not stop the others: they are ingested, then the failures are raised together (the first one's kind)."""
+    pairs = cruise_stores(incoming, store)
+    if len(pairs) == 1 and pairs[0][0] == Path(incoming):
+        return [ingest_cruise(*pairs[0], **options)]
+    reports, failures = [], []
+    for cruise, path in pairs:
+        try:
+            reports.append(ingest_cruise(cruise, path, **options))
+        except CrustflowError as exc:
+            failures.append(exc)
+    if failures:
+        error = CrustflowError(f"{len(failures)} of {len(pairs)} cruises not ingested (the others were): "
+                               + "; ".join(str(exc) for exc in failures))
+        error.exit_code = failures[0].exit_code
+        error.reports = reports
+        raise error
+    return reports

@@ -184,11 +184,14 @@ class FileIngest:
                 self.commit()
             if old and old["sha256"] == sha and old.get("deps", {}) == {**old.get("deps", {}), **deps_before} \
                     and self._checked_with(old, checked):
-                pending.pop(name, None)
+                if pending.pop(name, None) is not None:
+                    self.commit()
                 self.report.unchanged += 1
                 return False
             q = quarantined.get(name)
             if q and q["sha256"] == sha and q.get("deps", {}) == deps_before and q.get("checked", {}) == checked:
+                if pending.pop(name, None) is not None:
+                    self.commit()
                 self.report.quarantined[label] = q["error"]
                 if q.get("withdrawn"):
                     self.report.withdrawn[label] = _withdrawn_reason(q["withdrawn"])

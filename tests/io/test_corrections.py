@@ -102,6 +102,7 @@ def test_a_failed_nav_correction_takes_the_dive_out_of_processing(cruise, tmp_pa
     age(cruise)
     back, store = _ingest(cruise, tmp_path)
     assert back.ingested == ["D01/nav.csv"] and not back.pending and not back.quarantined
+    assert not _dive(store)["pending"] and not _dive(store)["quarantined"]
     assert store.usable("D01") and store.points("D01").sizes["point"] == 4500
 
 

@@ -199,6 +199,19 @@ def test_folder_of_cruises(tmp_path):
     assert CruiseStore(tmp_path / "stores" / "C2.zarr").dives() == ["A", "B"]
 
 
+def test_a_bad_cruise_in_a_folder_of_cruises_does_not_stop_the_others(tmp_path):
+    from crustflow.errors import CrustflowError
+
+    for name in ("C1", "C2", "C3"):
+        build_cruise(tmp_path / "incoming", cruise=name, seconds=60, points_per_tile=500, ping_files=1)
+    (tmp_path / "incoming" / "C2" / "cruise.toml").write_text('[cruise]\nid = "C2"\n[constantz]\nx = 1\n')
+    with pytest.raises(CrustflowError, match=r"1 of 3 cruises not ingested.*constantz") as caught:
+        ingest(tmp_path / "incoming", tmp_path / "stores")
+    assert caught.value.exit_code == 2
+    assert [r.store.split("/")[-1] for r in caught.value.reports] == ["C1.zarr", "C3.zarr"]
+    assert CruiseStore(tmp_path / "stores" / "C3.zarr").has_nav("D01")
+
+
 def test_second_writer_fails_with_a_clear_message(cruise, tmp_path):
     store_path = tmp_path / "store.zarr"
     with StoreLock(store_path):
