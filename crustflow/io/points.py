@@ -2,6 +2,7 @@
 formats 0-10 (docs/formats.md, "Point-cloud tiles")."""
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -123,7 +124,10 @@ def read_las(path: str | Path) -> PointTile:
         with laspy.open(path) as reader:
             _check_las_header(path, reader.header)       # before the points are allocated from its count
             las = reader.read()
-    except (LaspyException, ValueError, EOFError, OSError, MemoryError, TypeError) as exc:
+    except InputError:
+        raise
+    except (LaspyException, ValueError, EOFError, OSError, MemoryError, TypeError, struct.error, KeyError,
+            IndexError, OverflowError) as exc:        # laspy on damaged bytes (struct.error: a fuzz find, #15)
         raise InputError(path, "file", f"expected a complete LAS/LAZ file ({type(exc).__name__}: {exc})") from None
     fmt = las.header.point_format.id
     if fmt not in LAS_POINT_FORMATS:

@@ -124,14 +124,12 @@ class _CruiseIngest(FileIngest):
         if not (toml.exists() or toml.is_symlink()):
             self.mark_pending(dive, "dive.toml", "waiting for dive.toml")
             return
-        meta_holder: dict[str, DiveMeta] = {}
 
         def build_meta(path: Path):
             meta = read_dive_toml(path, folder_name=dive)
             if meta.cruise != self.manifest["cruise"]["id"]:
                 raise InputError(path, "[dive].cruise", f"expected the cruise id {self.manifest['cruise']['id']!r}, got {meta.cruise!r}")
             check_same_crs(path, meta.crs, self.manifest["cruise"].get("crs"))
-            meta_holder["meta"] = meta
             return {}, meta.to_attrs(), {"meta": meta.to_attrs()}, {}
 
         self.handle(dive, "dive.toml", toml, "meta", complete, build_meta)
