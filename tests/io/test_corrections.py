@@ -138,14 +138,38 @@ def test_a_nav_correction_rechecks_tiles_and_pings_and_reruns_only_that_dives_se
     assert store.manifest()["dives"]["N01-D02"]["files"] == other          # the other dive untouched
     [again] = ingest(cruise, tmp_path / "s.zarr")               # converged: nothing re-checked twice
     assert not again.rechecked and not again.ingested
+    facts = cruise_completeness(store)                         # the results stand on the old track: said
+    assert {(m["dive"], m["what"]) for m in facts["missing"]} == {("N01-D01", "section stale")}
     records = []
     result = process_cruise(store, model="m1", progress=records.append)
     computed = {(r["dive"], r["stage"]) for r in records if not r.get("skipped")}
     skipped = {(r["dive"], r["stage"]) for r in records if r.get("skipped")}
     assert computed == {("N01-D01", s) for s in ("visual", "acoustic", "fusion")}
     assert skipped == {("N01-D02", s) for s in ("visual", "acoustic", "fusion")}
-    assert result["counts"]["failed"] == 0
+    assert result["counts"]["failed"] == 0 and cruise_completeness(store)["complete"]
     assert read_record(store, "N01-D01", "visual", 0)["inputs"]["nav"] == [files["nav.csv"]["part"]]
+
+
+def test_a_dive_processed_before_its_last_ping_file_is_stale_until_processed_again(tmp_path):
+    from crustflow.products.summary import process_cruise
+    from tests.builders import synthetic_model
+
+    cruise = build_cruise(tmp_path / "in", cruise="P01", dives=("P01-D01",), complete=False, seconds=60,
+                          points_per_tile=500, ping_files=1)
+    ingest(cruise, tmp_path / "s.zarr")
+    store = CruiseStore(tmp_path / "s.zarr")
+    synthetic_model(store.model_path("m1"), "m1")
+    process_cruise(store, model="m1")
+    assert {m["what"] for m in cruise_completeness(store)["missing"]} == {"dive not complete"}
+    write_pings_nc(cruise / "P01-D01" / "pings" / "pings_001.nc", make_pings(T0 + 10, seed=1))
+    (cruise / "P01-D01" / "COMPLETE").touch()
+    age(cruise)
+    [report] = ingest(cruise, tmp_path / "s.zarr")
+    assert report.ready_dives() == ["P01-D01"]
+    facts = cruise_completeness(store)
+    assert {m["what"] for m in facts["missing"]} == {"section stale"} and exit_code(facts, allow_partial=False) == 3
+    process_cruise(store, model="m1")
+    assert cruise_completeness(store)["complete"]
 
 
 def test_tiles_and_pings_that_fail_against_a_corrected_nav_are_withdrawn(cruise, tmp_path):
