@@ -20,6 +20,7 @@ FLOAT32_MAX_ERROR_M = 1e-3
 NO_COLOUR_MESSAGE = ("has no colour: the colour features f5-f13 are unavailable for its points, and the classifier "
                      "needs them, so its cells cannot be classified")
 MAX_LAZ_RATIO = 50         # LAZ compresses points about 5-10 times
+LAS_HEADER_BYTES, LAS_VLR_HEADER_BYTES, LAS_EVLR_HEADER_BYTES = 375, 54, 60     # LAS 1.4 R15, tables 3, 5, 6
 MAX_COORDINATE_M = 4.1e7    # no projected CRS in metres reaches farther than the Earth's circumference
 
 
@@ -120,6 +121,7 @@ def read_las(path: str | Path) -> PointTile:
     from laspy.errors import LaspyException
 
     path = Path(path)
+    _check_las_layout(path)
     try:
         with laspy.open(path) as reader:
             _check_las_header(path, reader.header)       # before the points are allocated from its count
@@ -152,6 +154,26 @@ def _las_colour(las) -> list[np.ndarray]:
         # 16-bit colour: 65535 maps to 255 (docs/formats.md)
         return [np.round(c / 257.0).astype(np.uint8) for c in colour]
     return [c.astype(np.uint8) for c in colour]
+
+
+def _check_las_layout(path: Path) -> None:
+    """The header's record counts must fit the file before laspy reads them: a damaged VLR count makes laspy
+    read records past the end for ever (a fuzz find, #15). Offsets of the LAS 1.0-1.4 public header block."""
+    size = path.stat().st_size
+    with open(path, "rb") as stream:
+        head = stream.read(LAS_HEADER_BYTES)
+    if len(head) < 227 or head[:4] != b"LASF":
+        return                                      # laspy names what is wrong with it
+    header_size, point_offset, n_vlrs = struct.unpack_from("<HII", head, 94)
+    if not header_size <= point_offset <= size or header_size + n_vlrs * LAS_VLR_HEADER_BYTES > point_offset:
+        raise InputError(path, "header", f"expected {n_vlrs:,} variable length records and the points to start "
+                         f"within the file's {size:,} bytes, got a header of {header_size} bytes and the points "
+                         f"at byte {point_offset:,}")
+    if head[25] >= 4 and header_size >= 375 and len(head) >= 247:
+        evlr_start, n_evlrs = struct.unpack_from("<QI", head, 235)
+        if n_evlrs and evlr_start + n_evlrs * LAS_EVLR_HEADER_BYTES > size:
+            raise InputError(path, "header", f"expected {n_evlrs:,} extended variable length records within "
+                             f"the file's {size:,} bytes, from byte {evlr_start:,}")
 
 
 def _check_las_header(path: Path, header) -> None:

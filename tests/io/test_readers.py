@@ -277,6 +277,22 @@ def test_las_truncated(tmp_path, tile):
         read_las(path)
 
 
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("offset, fmt, value, where", [(100, "<I", 0xFFFFFFFF, "variable length records"),
+                                                        (96, "<I", 10**9, "points at byte 1,000,000,000"),
+                                                        (243, "<I", 10**6, "extended variable length records")])
+def test_las_record_counts_beyond_the_file_are_an_error_not_a_hang(tmp_path, tile, offset, fmt, value, where):
+    import struct
+
+    path = tmp_path / "t.las"
+    write_las(path, tile)
+    data = bytearray(path.read_bytes())
+    struct.pack_into(fmt, data, offset, value)          # one damaged count: laspy alone read records for ever
+    path.write_bytes(bytes(data))
+    with raises_naming(path, "header", where):
+        read_las(path)
+
+
 # --- ping files --------------------------------------------------------------
 @pytest.fixture
 def ping_file(tmp_path):
