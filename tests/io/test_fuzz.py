@@ -19,6 +19,7 @@ from crustflow.io.writers import (write_cruise_toml, write_dive_toml, write_labe
                                   write_pings_nc, write_ply, write_samples_csv)
 from tests.builders import CRS, X0, Y0, make_nav, make_pings, make_tile, square
 
+pytestmark = pytest.mark.timeout(180)     # a reader that hangs on damaged bytes fails here, not at the suite's 600 s
 FUZZ = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                          HealthCheck.too_slow])
 
