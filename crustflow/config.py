@@ -126,6 +126,19 @@ class Config(BaseModel):
     picking_error_mm: float = Field(1.5, ge=0, le=100, description="per-ping picking error where the pings carry none "
                                                                    "(about one depth pixel, V_res)")
     slope_error_deg: float = Field(2.0, ge=0, le=45, description="1 sigma of the slope used by a refraction correction")
+    # --- s3: pick quality in fusion (issues #14, #16; beyond the thesis) -------------------------------
+    # calibration of the stacked picker's `quality` (interface SNR, noise sigmas) on simulator truth: the mean
+    # absolute picking error at V_res of the picks in each band (README "Hard ground", default scenario);
+    # the picking sigma of a ping is sqrt(pi / 2) x its band's error
+    quality_band_edges: tuple[float, ...] = Field((6.0, 10.0, 20.0, 40.0),
+                                                  description="lower edges of the quality bands (sigma), increasing")
+    quality_band_mae_mm: tuple[float, ...] = Field((18.1, 5.5, 0.9, 0.6),
+                                                   description="mean absolute picking error (mm at V_res) per band")
+    fusion_min_quality: float = Field(0.0, ge=0, le=1000,
+                                      description="stacked picks with a lower quality are left out of fusion (0: none)")
+    fusion_quality_weights: Literal["inverse_variance", "equal"] = Field(
+        "inverse_variance", description="weight of a pick in the thickness extrapolation: 1 / sigma^2 of its band, "
+                                        "or equal (the thesis)")
 
     # --- block estimate (issue #19, beyond the thesis; defaults argued in README "Block estimate") ----------
     block_cell_m: float = Field(5.0, gt=0, le=1000.0, description="block grid cell; multiple of map_cell_size_m")
@@ -163,6 +176,17 @@ class Config(BaseModel):
         if self.block_measured_max_rel_var > self.block_indicated_max_rel_var or \
                 self.block_measured_max_range_frac > self.block_indicated_max_range_frac:
             raise ValueError("the measured thresholds must not exceed the indicated ones")
+        return self
+
+    @model_validator(mode="after")
+    def _check_quality_bands(self) -> "Config":
+        edges, mae = self.quality_band_edges, self.quality_band_mae_mm
+        if not edges or len(edges) != len(mae):
+            raise ValueError("quality_band_edges and quality_band_mae_mm need one value per band, at least one band")
+        if any(b <= a for a, b in zip(edges, edges[1:])) or edges[0] < 0:
+            raise ValueError("quality_band_edges must be >= 0 and increasing")
+        if any(not 0 <= m < 1000 for m in mae):
+            raise ValueError("quality_band_mae_mm must be in [0, 1000) mm")
         return self
 
     # --- construction -------------------------------------------------------

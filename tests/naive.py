@@ -99,33 +99,44 @@ def first_echo_level(trace: np.ndarray, width: int) -> np.ndarray:
     return out / width
 
 
-def fuse(valid, crust, measured_mm, d_th=1.0, cell=0.1, density=1920.0, weights="normalised"):
-    """method.md §4 by neighbour search over every pair of cells."""
+def fuse(valid, crust, measured_mm, d_th=1.0, cell=0.1, density=1920.0, weights="normalised", *, column_mm=None,
+         weight=None, variance_mm2=None):
+    """method.md §4 by neighbour search over every pair of cells; ``column_mm`` (default: the thickness) is
+    extrapolated as the thickness is and gives the mass; ``weight`` (default 1) multiplies the cone of a
+    measured cell (normalised weights only); ``variance_mm2`` gives the extrapolation's picking sigma."""
     nx, ny = valid.shape
-    out = {k: np.full((nx, ny), np.nan) for k in ("thickness_mm", "cover_pct", "mass_kg_m2")}
+    column_mm = measured_mm if column_mm is None else column_mm
+    weight = np.ones((nx, ny)) if weight is None else weight
+    variance_mm2 = np.full((nx, ny), np.nan) if variance_mm2 is None else variance_mm2
+    out = {k: np.full((nx, ny), np.nan) for k in ("thickness_mm", "cover_pct", "mass_kg_m2", "thickness_sigma_mm")}
     cells = [(i, j) for i in range(nx) for j in range(ny) if valid[i, j]]
 
     def near(i, j):
         return [(a, b) for a, b in cells if np.hypot(a - i, b - j) * cell <= d_th + 1e-9]
 
-    thickness = np.zeros((nx, ny))
+    thickness, column, sigma = np.zeros((nx, ny)), np.zeros((nx, ny)), np.zeros((nx, ny))
     for i, j in cells:
         if not crust[i, j]:
             continue
         js = [(a, b) for a, b in near(i, j) if crust[a, b] and np.isfinite(measured_mm[a, b])]
         # window of influence over all cells (valid or not) holding a measurement
-        w = [1 - np.hypot(a - i, b - j) * cell / d_th for a, b in js]
+        w = [(1 - np.hypot(a - i, b - j) * cell / d_th) * (weight[a, b] if weights == "normalised" else 1.0)
+             for a, b in js]
         if not js:
-            thickness[i, j] = np.nan if weights == "normalised" else 0.0      # eq. 3.16: 0 otherwise
+            thickness[i, j] = column[i, j] = np.nan if weights == "normalised" else 0.0      # eq. 3.16: 0 otherwise
+            sigma[i, j] = np.nan
         else:
-            num = sum(wk * measured_mm[a, b] for wk, (a, b) in zip(w, js))
-            thickness[i, j] = num / (sum(w) if weights == "normalised" else len(js))
+            den = sum(w) if weights == "normalised" else len(js)
+            thickness[i, j] = sum(wk * measured_mm[a, b] for wk, (a, b) in zip(w, js)) / den
+            column[i, j] = sum(wk * column_mm[a, b] for wk, (a, b) in zip(w, js)) / den
+            sigma[i, j] = np.sqrt(sum(wk * wk * variance_mm2[a, b] for wk, (a, b) in zip(w, js))) / den
     for i, j in cells:
         J = near(i, j)
         out["thickness_mm"][i, j] = thickness[i, j]
+        out["thickness_sigma_mm"][i, j] = sigma[i, j]
         out["cover_pct"][i, j] = 100 * sum(crust[a, b] for a, b in J) / len(J)
-        known = [(a, b) for a, b in J if np.isfinite(thickness[a, b])]
-        out["mass_kg_m2"][i, j] = density * sum(thickness[a, b] / 1000 for a, b in known) / len(known) if known else np.nan
+        known = [(a, b) for a, b in J if np.isfinite(column[a, b])]
+        out["mass_kg_m2"][i, j] = density * sum(column[a, b] / 1000 for a, b in known) / len(known) if known else np.nan
     return out
 
 

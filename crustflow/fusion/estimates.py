@@ -9,7 +9,7 @@ import xarray as xr
 from ..classes import CLASS_NAMES, CRUST
 from ..config import Config
 from ..errors import CrustflowError
-from .maps import FUSED_ATTRS
+from .maps import FUSED_ATTRS, MAP_NAMES
 from .defensible import defensible_estimates
 from .intervals import Transect
 from .uncertainty import error_budget, sample_estimate
@@ -32,7 +32,10 @@ def transect_estimate(dive: str, cells: xr.Dataset, windows: xr.Dataset, length_
     size = config.cell_size_m
     codes = cells.class_code.values
     valid = codes >= 0
-    thickness = windows.ping_thickness_mm.values
+    # a pick that fusion left out (quality under fusion_min_quality) is no thickness measurement here either
+    ping_thickness = np.where(windows.ping_weight.values > 0, windows.ping_thickness_mm.values, np.nan)
+    ping_sigma = np.where(np.isfinite(ping_thickness), windows.ping_sigma_mm.values, np.nan)
+    thickness = ping_thickness
     keep = window_positions(thickness, config.window_centres)       # thesis 3.4 reading as an option (#16)
     thickness = thickness[np.isfinite(thickness)]
     cover_series = np.where(keep, windows.cover_pct.values, np.nan)
@@ -50,7 +53,7 @@ def transect_estimate(dive: str, cells: xr.Dataset, windows: xr.Dataset, length_
     return {"row": row, "valid_cells": valid_cells, "cover_series": cover_series, "mass_series": mass_series,
             "thickness": thickness, "cells": cells, "grid_codes": codes, "ping_counts": counts,
             "ping_x": windows.hit_x.values, "ping_y": windows.hit_y.values,
-            "ping_thickness": windows.ping_thickness_mm.values}
+            "ping_thickness": ping_thickness, "ping_sigma": ping_sigma}
 
 
 def dive_maps(cells: xr.Dataset, config: Config) -> xr.Dataset:
@@ -59,7 +62,7 @@ def dive_maps(cells: xr.Dataset, config: Config) -> xr.Dataset:
     map averages the crust cells only (NaN where a map cell has none)."""
     factor = int(round(config.map_cell_size_m / config.cell_size_m))
     if cells.sizes["cell"] == 0:                 # a dive without points (a camera that failed): empty maps
-        empty = {name: (("x", "y"), np.empty((0, 0)), dict(FUSED_ATTRS[name])) for name in FUSED_ATTRS}
+        empty = {name: (("x", "y"), np.empty((0, 0)), dict(FUSED_ATTRS[name])) for name in MAP_NAMES}
         return xr.Dataset({**empty, "cells": (("x", "y"), np.empty((0, 0), np.int16)),
                            "crust_cells": (("x", "y"), np.empty((0, 0), np.int16))},
                           coords={"x": ("x", np.empty(0)), "y": ("y", np.empty(0))},
@@ -70,7 +73,7 @@ def dive_maps(cells: xr.Dataset, config: Config) -> xr.Dataset:
     flat = (bi - i0) * shape[1] + (bj - j0)
     out = {}
     crust_cell = cells.class_code.values == CRUST
-    for name in ("thickness_mm", "cover_pct", "mass_kg_m2"):
+    for name in MAP_NAMES:
         v = cells[name].values
         # thickness is that of the crust in the block: its non-crust cells hold 0 (method §4), not a thickness
         ok = np.isfinite(v) & (crust_cell if name == "thickness_mm" else True)

@@ -14,21 +14,34 @@ from scipy import ndimage
 from ..config import Config
 from ..errors import CrustflowError
 from ..grid import cell_index
+from .quality import kept_picks, pick_weights, picking_sigma_mm
 
 
 @dataclass
 class CellGrid:
-    """Cells rasterised on their global grid: index (i, j) of the array is cell (i0 + i, j0 + j)."""
+    """Cells rasterised on their global grid: index (i, j) of the array is cell (i0 + i, j0 + j).
+
+    A crust cell's measured values are the weighted means of the picks over it (weights from their
+    quality, :mod:`crustflow.fusion.quality`); ``weight`` is the mean weight of those picks (so with equal
+    weights every measured cell counts the same, as in eq. 3.16) and ``variance_mm2`` the picking variance
+    of the cell's mean thickness."""
 
     i0: int
     j0: int
-    valid: np.ndarray          # (nx, ny) bool
-    crust: np.ndarray          # (nx, ny) bool
-    measured_mm: np.ndarray    # (nx, ny) mean ping thickness of crust cells, NaN where none
+    valid: np.ndarray               # (nx, ny) bool
+    crust: np.ndarray               # (nx, ny) bool
+    measured_mm: np.ndarray         # (nx, ny) thickness normal to the seafloor of crust cells, NaN where none
+    measured_column_mm: np.ndarray  # (nx, ny) vertical column of the same picks (mass per horizontal m2)
+    weight: np.ndarray              # (nx, ny) the cell's weight in the extrapolation, 0 where none
+    variance_mm2: np.ndarray        # (nx, ny) picking variance of measured_mm, NaN where unknown
 
 
-def rasterise(ix, iy, class_code, ping_ix=None, ping_iy=None, ping_thickness_mm=None, *, halo: int = 0) -> CellGrid:
-    """Cells (class_code: -1 invalid, 0 crust, 1 nodules, 2 sediment) and ping thicknesses onto one grid."""
+def rasterise(ix, iy, class_code, ping_ix=None, ping_iy=None, ping_thickness_mm=None, *, halo: int = 0,
+              ping_column_mm=None, ping_sigma_mm=None, ping_weight=None) -> CellGrid:
+    """Cells (class_code: -1 invalid, 0 crust, 1 nodules, 2 sediment) and ping thicknesses onto one grid.
+
+    ``ping_column_mm`` (default: the thickness, i.e. flat ground), ``ping_sigma_mm`` (picking sigma, default
+    unknown) and ``ping_weight`` (default 1; 0 leaves a pick out) follow the thicknesses."""
     ix, iy, class_code = (np.asarray(v) for v in (ix, iy, class_code))
     if not (len(ix) == len(iy) == len(class_code)) or len(ix) == 0:
         raise CrustflowError("rasterise: need one ix, iy and class code per cell, and at least one cell")
@@ -38,16 +51,26 @@ def rasterise(ix, iy, class_code, ping_ix=None, ping_iy=None, ping_thickness_mm=
     crust = np.zeros(shape, bool)
     valid[ix - i0, iy - j0] = class_code >= 0
     crust[ix - i0, iy - j0] = class_code == 0
-    total = np.zeros(shape)
-    count = np.zeros(shape)
+    sums = {k: np.zeros(shape) for k in ("w", "wt", "wc", "w2s2", "n", "sigma_known")}
     if ping_thickness_mm is not None:
         t = np.asarray(ping_thickness_mm, float)
+        column = t if ping_column_mm is None else np.asarray(ping_column_mm, float)
+        sigma = np.full(len(t), np.nan) if ping_sigma_mm is None else np.asarray(ping_sigma_mm, float)
+        w = np.ones(len(t)) if ping_weight is None else np.asarray(ping_weight, float)
         pi, pj = np.asarray(ping_ix) - i0, np.asarray(ping_iy) - j0
-        inside = np.isfinite(t) & (pi >= 0) & (pi < shape[0]) & (pj >= 0) & (pj < shape[1])
-        np.add.at(total, (pi[inside], pj[inside]), t[inside])
-        np.add.at(count, (pi[inside], pj[inside]), 1)
-    measured = np.where((count > 0) & crust, total / np.maximum(count, 1), np.nan)
-    return CellGrid(i0, j0, valid, crust, measured)
+        inside = (np.isfinite(t) & np.isfinite(column) & (w > 0)
+                  & (pi >= 0) & (pi < shape[0]) & (pj >= 0) & (pj < shape[1]))
+        at = (pi[inside], pj[inside])
+        w, t, column, sigma = w[inside], t[inside], column[inside], sigma[inside]
+        for key, values in (("w", w), ("wt", w * t), ("wc", w * column), ("w2s2", (w * np.nan_to_num(sigma)) ** 2),
+                            ("n", np.ones(len(w))), ("sigma_known", np.isfinite(sigma))):
+            np.add.at(sums[key], at, values)
+    measured = (sums["w"] > 0) & crust
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = lambda key: np.where(measured, sums[key] / np.where(measured, sums["w"], 1.0), np.nan)  # noqa: E731
+        variance = np.where(measured & (sums["sigma_known"] == sums["n"]), sums["w2s2"] / sums["w"] ** 2, np.nan)
+        weight = np.where(measured, sums["w"] / np.maximum(sums["n"], 1), 0.0)
+    return CellGrid(i0, j0, valid, crust, mean("wt"), mean("wc"), weight, variance)
 
 
 def window_kernels(d_th_m: float, cell_size_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -64,30 +87,56 @@ def _conv(values: np.ndarray, kernel: np.ndarray) -> np.ndarray:
     return ndimage.convolve(values.astype(float), kernel, mode="constant", cval=0.0)
 
 
+def _extrapolate(grid: CellGrid, values: np.ndarray, weights: str, disc: np.ndarray, cone: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """A measured cell field (thickness or column) carried into every crust cell (eq. 3.16), and the picking
+    variance of the result: normalised weights cone x the cells' quality weight (``weights = "normalised"``),
+    or the cone over the count of measured cells (``"thesis"``, eq. 3.16 as printed, quality weights unused).
+    NaN where no measured cell is near (eq. 3.16 as printed: 0)."""
+    measured = np.isfinite(values)
+    v = np.where(measured, values, 0.0)
+    var = np.where(measured, grid.variance_mm2, 0.0)       # NaN where a measured cell's variance is unknown
+    with np.errstate(invalid="ignore", divide="ignore"):   # 0 / 0 where no measured cell is near: NaN
+        if weights == "normalised":
+            w = np.where(measured, grid.weight, 0.0)
+            den = _conv(w, cone)
+            out = _conv(w * v, cone) / den
+            variance = _conv(w * w * var, cone * cone) / den ** 2
+        else:
+            den = _conv(measured, disc)
+            out = _conv(v, cone) / den
+            variance = _conv(var, cone * cone) / den ** 2
+        out = np.where(grid.crust, out, 0.0)
+        variance = np.where(grid.crust, variance, 0.0)
+        unknown = grid.crust & ~np.isfinite(out)
+        out[unknown] = np.nan if weights == "normalised" else 0.0
+        variance[unknown] = np.nan
+    return out, variance
+
+
 def fuse(grid: CellGrid, config: Config | None = None, *, weights: str | None = None) -> dict[str, np.ndarray]:
-    """Per cell: thickness_mm (crust cells; 0 elsewhere, NaN where no measured cell is near), cover_pct and
-    mass_kg_m2 (NaN outside valid cells), method.md §4."""
+    """Per cell: thickness_mm normal to the seafloor (crust cells; 0 elsewhere, NaN where no measured cell
+    is near) with its picking sigma ``thickness_sigma_mm``, cover_pct and mass_kg_m2 (NaN outside valid
+    cells), method.md §4.
+
+    Mass per horizontal square metre is the density times the mean *vertical column* of the window
+    (``column = thickness / cos(slope)``, extrapolated as the thickness is), not the thickness normal to
+    the seafloor, which is cos(slope) smaller (2.2 % at 12 degrees)."""
     config = config or Config()
     weights = weights or config.fusion_weights
-    disc, cone = window_kernels(config.window_of_influence_m, config.cell_size_m)
-    measured = np.isfinite(grid.measured_mm)
-    t_meas = np.where(measured, grid.measured_mm, 0.0)
     if weights not in ("normalised", "thesis"):
         raise CrustflowError(f"weights must be 'normalised' or 'thesis', got {weights!r}")
-    with np.errstate(invalid="ignore", divide="ignore"):     # 0 / 0 where no measured cell is near: NaN
-        if weights == "normalised":
-            thickness = _conv(t_meas, cone) / _conv(measured, cone)
-        else:                                        # eq. 3.16 as printed: the weighted sum over the count
-            thickness = _conv(t_meas, cone) / _conv(measured, disc)
-        thickness = np.where(grid.crust, thickness, 0.0)
-        # no measured cell near: unknown (skipped from the mass sums); eq. 3.16 sets such a crust cell to 0
-        thickness[grid.crust & ~np.isfinite(thickness)] = np.nan if weights == "normalised" else 0.0
+    disc, cone = window_kernels(config.window_of_influence_m, config.cell_size_m)
+    thickness, variance = _extrapolate(grid, grid.measured_mm, weights, disc, cone)
+    column, _ = _extrapolate(grid, grid.measured_column_mm, weights, disc, cone)
+    with np.errstate(invalid="ignore", divide="ignore"):
         n_j = _conv(grid.valid, disc)
         cover = np.where(grid.valid, 100.0 * _conv(grid.crust, disc) / n_j, np.nan)
-        known = grid.valid & np.isfinite(thickness)    # unknown crust is skipped from both sums
-        t_known = np.where(known, thickness, 0.0) / 1000.0
-        mass = np.where(grid.valid, config.density_kg_m3 * _conv(t_known, disc) / _conv(known, disc), np.nan)
-    return {"thickness_mm": np.where(grid.valid, thickness, np.nan), "cover_pct": cover, "mass_kg_m2": mass}
+        known = grid.valid & np.isfinite(column)         # unknown crust is skipped from both sums
+        c_known = np.where(known, column, 0.0) / 1000.0
+        mass = np.where(grid.valid, config.density_kg_m3 * _conv(c_known, disc) / _conv(known, disc), np.nan)
+    return {"thickness_mm": np.where(grid.valid, thickness, np.nan), "cover_pct": cover, "mass_kg_m2": mass,
+            "thickness_sigma_mm": np.where(grid.valid, np.sqrt(variance), np.nan)}
 
 
 def coarse(values: np.ndarray, factor: int) -> np.ndarray:
@@ -98,16 +147,30 @@ def coarse(values: np.ndarray, factor: int) -> np.ndarray:
         return block_reduce(values, (factor, factor), func=np.nanmean, cval=np.nan)
 
 
+def ping_picks(pings: xr.Dataset, config: Config) -> dict[str, np.ndarray]:
+    """Per ping: its picking sigma from its quality, and its weight in fusion (0: left out, or no thickness)."""
+    sigma = picking_sigma_mm(pings.quality.values, pings.thickness_mm.values, config)
+    kept = kept_picks(pings.quality.values, pings.thickness_mm.values, config)
+    return {"sigma_mm": sigma, "weight": np.where(kept, pick_weights(sigma, config), 0.0)}
+
+
 def fuse_cells(cells: xr.Dataset, pings: xr.Dataset | None, config: Config) -> tuple[CellGrid, dict[str, np.ndarray]]:
     """Rasterise classified cells (``ix``, ``iy``, ``class_code``) and ping thicknesses (``hit_x``, ``hit_y``,
-    ``thickness_mm``) and fuse them (the same call serves a section with its halo and a whole dive)."""
-    pix = piy = t = None
+    ``thickness_mm``, ``column_mm``, ``quality``) and fuse them (the same call serves a section with its halo
+    and a whole dive)."""
+    kwargs = {}
+    pix = piy = None
     if pings is not None and pings.sizes["ping"]:
+        missing = [v for v in ("hit_x", "hit_y", "thickness_mm", "column_mm", "quality") if v not in pings]
+        if missing:
+            raise CrustflowError(f"fuse_cells: the pings lack {missing} (written by the acoustic stage since #14)")
         ok = np.isfinite(pings.hit_x.values)
         pix, piy = cell_index(pings.hit_x.values[ok], pings.hit_y.values[ok], config.cell_size_m)
-        t = pings.thickness_mm.values[ok]
+        picks = ping_picks(pings, config)
+        kwargs = {"ping_thickness_mm": pings.thickness_mm.values[ok], "ping_column_mm": pings.column_mm.values[ok],
+                  "ping_sigma_mm": picks["sigma_mm"][ok], "ping_weight": picks["weight"][ok]}
     halo = int(np.ceil(config.window_of_influence_m / config.cell_size_m))
-    grid = rasterise(cells.ix.values, cells.iy.values, cells.class_code.values, pix, piy, t, halo=halo)
+    grid = rasterise(cells.ix.values, cells.iy.values, cells.class_code.values, pix, piy, halo=halo, **kwargs)
     return grid, fuse(grid, config)
 
 
@@ -123,12 +186,17 @@ def sample_grid(grid: CellGrid, maps: dict[str, np.ndarray], ix: np.ndarray, iy:
     return out
 
 
-FUSED_ATTRS = {"thickness_mm": {"units": "mm", "long_name": "crust thickness (extrapolated, method §4)"},
+FUSED_ATTRS = {"thickness_mm": {"units": "mm", "long_name": "crust thickness normal to the seafloor (extrapolated, "
+                                                 "method §4)"},
                "cover_pct": {"units": "%", "long_name": "percentage cover within d_th (eq. 3.18)"},
-               "mass_kg_m2": {"units": "kg m-2", "long_name": "mass per unit area within d_th (eq. 3.19)"}}
+               "mass_kg_m2": {"units": "kg m-2", "long_name": "mass per horizontal m2 within d_th (eq. 3.19, from the "
+                                                               "vertical column)"},
+               "thickness_sigma_mm": {"units": "mm", "long_name": "1 sigma picking error of thickness_mm (from the "
+                                                                  "picks' quality)"}}
+MAP_NAMES = ("thickness_mm", "cover_pct", "mass_kg_m2")      # the fused values averaged onto the 0.5 m maps
 
 
-PING_VARS = ("hit_x", "hit_y", "hit_z", "footprint_class", "thickness_mm")
+PING_VARS = ("hit_x", "hit_y", "hit_z", "footprint_class", "thickness_mm", "column_mm", "quality")
 
 
 def fuse_section(cells: xr.Dataset, pings: xr.Dataset | None, own: xr.Dataset, own_pings: xr.Dataset | None,
@@ -149,7 +217,7 @@ def fuse_section(cells: xr.Dataset, pings: xr.Dataset | None, own: xr.Dataset, o
         if own_pings is not None:
             window_values = _sample_at_pings(grid, maps, own_pings, config)
     fused_cells = own.assign({name: ("cell", values[name], FUSED_ATTRS[name]) for name in FUSED_ATTRS})
-    return fused_cells, _windows(own_pings, window_values)
+    return fused_cells, _windows(own_pings, window_values, config)
 
 
 def _sample_at_pings(grid: CellGrid, maps: dict[str, np.ndarray], pings: xr.Dataset, config: Config) -> dict[str, np.ndarray]:
@@ -161,16 +229,26 @@ def _sample_at_pings(grid: CellGrid, maps: dict[str, np.ndarray], pings: xr.Data
     return {name: np.where(ok, v, np.nan) for name, v in sample_grid(grid, maps, px, py).items()}
 
 
-def _windows(pings: xr.Dataset | None, values: dict[str, np.ndarray]) -> xr.Dataset:
-    """The window series: the pings' own fields (thickness renamed ``ping_thickness_mm``) and the fused values."""
+PING_RENAMES = {"thickness_mm": "ping_thickness_mm", "column_mm": "ping_column_mm"}
+PICK_ATTRS = {"ping_sigma_mm": {"units": "mm", "long_name": "1 sigma picking error of this ping's thickness (from "
+                                                            "its quality)"},
+              "ping_weight": {"long_name": "relative weight of this ping's pick in fusion (0: not used)"}}
+
+
+def _windows(pings: xr.Dataset | None, values: dict[str, np.ndarray], config: Config) -> xr.Dataset:
+    """The window series: the pings' own fields (``ping_thickness_mm``, ``ping_column_mm``, ``quality``), their
+    picking sigma and weight in fusion, and the fused values."""
     if pings is None:
-        windows = xr.Dataset({name: ("ping", np.empty(0), FUSED_ATTRS[name]) for name in FUSED_ATTRS},
+        windows = xr.Dataset({name: ("ping", np.empty(0), attrs) for name, attrs in {**FUSED_ATTRS, **PICK_ATTRS}.items()},
                              coords={"time": ("ping", np.empty(0))})
         for name in PING_VARS:
-            windows[name if name != "thickness_mm" else "ping_thickness_mm"] = (
-                "ping", np.empty(0, np.int8 if name == "footprint_class" else float))
+            windows[PING_RENAMES.get(name, name)] = ("ping", np.empty(0, np.int8 if name == "footprint_class" else float))
         return windows
-    windows = pings.rename({"thickness_mm": "ping_thickness_mm"}).assign(
-        {name: ("ping", values[name], FUSED_ATTRS[name]) for name in FUSED_ATTRS})
-    windows["ping_thickness_mm"].attrs = {"units": "mm", "long_name": "thickness measured by this ping"}
+    picks = ping_picks(pings, config)
+    windows = pings.rename(PING_RENAMES).assign(
+        {name: ("ping", values[name], FUSED_ATTRS[name]) for name in FUSED_ATTRS}).assign(
+        {"ping_sigma_mm": ("ping", picks["sigma_mm"], PICK_ATTRS["ping_sigma_mm"]),
+         "ping_weight": ("ping", picks["weight"], PICK_ATTRS["ping_weight"])})
+    windows["ping_thickness_mm"].attrs = {"units": "mm", "long_name": "thickness normal to the seafloor measured by "
+                                                                      "this ping"}
     return windows

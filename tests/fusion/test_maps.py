@@ -12,9 +12,16 @@ def test_convolution_fusion_matches_the_neighbour_search(weights):
     ix, iy = np.meshgrid(np.arange(nx) + 5000, np.arange(ny) - 40, indexing="ij")
     codes = rng.choice([-1, 0, 0, 0, 1, 2], size=(nx, ny))
     pick = (codes == 0) & (rng.random((nx, ny)) < 0.15)
-    grid = rasterise(ix.ravel(), iy.ravel(), codes.ravel(), ix[pick], iy[pick], rng.uniform(40, 110, pick.sum()))
+    n = pick.sum()
+    pi, pj = np.repeat(ix[pick], 2), np.repeat(iy[pick], 2)          # two picks per measured cell, unlike sigmas
+    t = rng.uniform(40, 110, 2 * n)
+    sigma = rng.uniform(0.5, 20.0, 2 * n)
+    grid = rasterise(ix.ravel(), iy.ravel(), codes.ravel(), pi, pj, t, ping_column_mm=t * rng.uniform(1, 1.1, 2 * n),
+                     ping_sigma_mm=sigma, ping_weight=1 / sigma ** 2)
     ours = fuse(grid, weights=weights)
-    reference = naive.fuse(grid.valid, grid.crust, grid.measured_mm, weights=weights)
+    reference = naive.fuse(grid.valid, grid.crust, grid.measured_mm, weights=weights, column_mm=grid.measured_column_mm,
+                           weight=grid.weight, variance_mm2=grid.variance_mm2)
+    assert np.isfinite(ours["thickness_sigma_mm"][grid.crust]).mean() > 0.5
     for key in ours:
         np.testing.assert_allclose(ours[key], reference[key], rtol=1e-9, atol=1e-9, equal_nan=True, err_msg=key)
 

@@ -1,0 +1,54 @@
+"""What a pick's quality makes of it in fusion: its picking error and its weight (issues #14, #16).
+
+The stacked picker's ``quality`` is the interface SNR in noise sigmas. On
+simulator truth its picking error falls with it (README "Hard ground": mean
+absolute error at V_res per band). A ping's picking sigma is that of its band,
+``sqrt(pi / 2) x MAE`` (the sigma of a normal error with that mean absolute
+value; the low bands are heavier-tailed than that, so it understates their
+tail). A quality under the lowest edge, or none, gets the lowest band's error.
+Other pickers' ``quality`` is a different measure that nobody calibrated: their
+pings get the constant ``picking_error_mm``.
+
+In the thickness extrapolation (:func:`crustflow.fusion.maps.fuse`) a pick
+weighs ``1 / sigma^2`` (``fusion_quality_weights = "inverse_variance"``), so a
+6-10 sigma pick (18 mm on the default scene) barely counts beside a 20 sigma
+one (0.9 mm) but still gives a thickness where it is alone; ``"equal"`` is the
+thesis. Picks under ``fusion_min_quality`` are left out altogether.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..config import Config
+
+CALIBRATED_PICKERS = ("stacked",)
+MAE_TO_SIGMA = float(np.sqrt(np.pi / 2))
+
+
+def picking_sigma_mm(quality, thickness_mm, config: Config) -> np.ndarray:
+    """Per ping: 1-sigma picking error (mm) from its quality band; NaN where the ping has no thickness."""
+    t = np.asarray(thickness_mm, float)
+    if config.picker not in CALIBRATED_PICKERS:
+        return np.where(np.isfinite(t), config.picking_error_mm, np.nan)
+    q = np.asarray(quality, float)
+    band = np.searchsorted(np.asarray(config.quality_band_edges), np.nan_to_num(q, nan=-np.inf), side="right") - 1
+    sigma = MAE_TO_SIGMA * np.asarray(config.quality_band_mae_mm)[np.clip(band, 0, None)]
+    return np.where(np.isfinite(t), sigma, np.nan)
+
+
+def kept_picks(quality, thickness_mm, config: Config) -> np.ndarray:
+    """Pings whose thickness enters fusion: measured, and (stacked picker) quality >= ``fusion_min_quality``."""
+    t = np.asarray(thickness_mm, float)
+    if config.picker not in CALIBRATED_PICKERS or config.fusion_min_quality <= 0:
+        return np.isfinite(t)
+    return np.isfinite(t) & (np.nan_to_num(np.asarray(quality, float), nan=-np.inf) >= config.fusion_min_quality)
+
+
+def pick_weights(sigma_mm, config: Config) -> np.ndarray:
+    """Relative weight of each pick in the extrapolation (1 where the sigmas are all equal); NaN sigma -> 0."""
+    sigma = np.asarray(sigma_mm, float)
+    if config.fusion_quality_weights == "equal":
+        return np.where(np.isfinite(sigma), 1.0, 0.0)
+    floor = max(1e-3, MAE_TO_SIGMA * min(config.quality_band_mae_mm), config.picking_error_mm * 1e-3)
+    w = 1.0 / np.maximum(sigma, floor) ** 2
+    return np.where(np.isfinite(sigma), w / (1.0 / floor ** 2), 0.0)

@@ -1,0 +1,112 @@
+"""Pick quality in fusion (issues #14, #16): picking sigma per band, weights, drops, the window's sigma, and mass
+per horizontal square metre from the vertical column (on the simulator's 0 and 12 degree flanks)."""
+import numpy as np
+import pytest
+import xarray as xr
+
+from crustflow.config import Config
+from crustflow.fusion.estimates import transect_estimate
+from crustflow.fusion.maps import fuse, fuse_cells, fuse_section, rasterise
+from crustflow.fusion.quality import MAE_TO_SIGMA, picking_sigma_mm
+
+
+def test_picking_sigma_follows_the_quality_bands_of_the_calibration():
+    config = Config()
+    q = np.array([7.0, 15.0, 25.0, 80.0, 3.0, np.nan, 30.0])
+    t = np.array([70.0] * 6 + [np.nan])
+    sigma = picking_sigma_mm(q, t, config)
+    expected = MAE_TO_SIGMA * np.array([18.1, 5.5, 0.9, 0.6, 18.1, 18.1])       # below / without quality: worst band
+    np.testing.assert_allclose(sigma[:6], expected)
+    assert np.isnan(sigma[6])                                                   # no thickness, no sigma
+    other = picking_sigma_mm(q, t, Config(picker="hough"))                      # uncalibrated quality: the constant
+    np.testing.assert_allclose(other[:6], 1.5)
+    custom = picking_sigma_mm(q, t, Config(quality_band_edges=(0.0, 20.0), quality_band_mae_mm=(4.0, 1.0)))
+    np.testing.assert_allclose(custom[:4], MAE_TO_SIGMA * np.array([4.0, 4.0, 1.0, 1.0]))
+
+
+def test_config_rejects_a_calibration_that_does_not_match():
+    from crustflow.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="quality_band"):
+        Config.from_mapping({"quality_band_edges": [6.0, 10.0], "quality_band_mae_mm": [1.0]})
+    with pytest.raises(ConfigError, match="increasing"):
+        Config.from_mapping({"quality_band_edges": [10.0, 6.0], "quality_band_mae_mm": [1.0, 2.0]})
+
+
+def _two_picks(config, bad_mm=100.0):
+    """A strip of crust cells: a good 70 mm pick (30 sigma) at one cell, a bad one (7 sigma) 3 cells away."""
+    ix, iy = np.indices((30, 3)).reshape(2, -1)
+    cells = xr.Dataset({"ix": ("cell", ix), "iy": ("cell", iy), "class_code": ("cell", np.zeros(90, np.int8))})
+    hx, hy = (np.array([10, 13]) + 0.5) * 0.1, np.array([1.5, 1.5]) * 0.1
+    t = np.array([70.0, bad_mm])
+    pings = xr.Dataset({"hit_x": ("ping", hx), "hit_y": ("ping", hy), "thickness_mm": ("ping", t),
+                        "column_mm": ("ping", t), "quality": ("ping", [30.0, 7.0])})
+    grid, maps = fuse_cells(cells, pings, config)
+    return maps["thickness_mm"][11 - grid.i0 + 0, 1 - grid.j0], maps, grid
+
+
+def test_inverse_variance_weights_keep_a_bad_pick_from_the_map_and_a_threshold_drops_it():
+    equal, _, _ = _two_picks(Config(fusion_quality_weights="equal"))
+    weighted, maps, grid = _two_picks(Config())
+    dropped, dmaps, _ = _two_picks(Config(fusion_min_quality=10.0))
+    assert equal > 80.0                               # between the picks, the thesis's equal weights mix them
+    assert abs(weighted - 70.0) < 0.2                 # 18 mm against 0.9 mm: the bad pick barely counts
+    assert dropped == pytest.approx(70.0)
+    # where the bad pick is alone (beyond d_th of the good one) it still gives a thickness, unless dropped
+    alone = 22 - grid.i0, 1 - grid.j0                # 0.9 m from the bad pick, 1.2 m from the good one
+    assert maps["thickness_mm"][alone] == pytest.approx(100.0) and np.isnan(dmaps["thickness_mm"][alone])
+
+
+def test_the_windows_picking_sigma_is_that_of_the_weighted_mean():
+    sigma = np.array([2.0, 2.0])
+    grid = rasterise(np.arange(41), np.zeros(41, int), np.zeros(41, int), [20, 20], [0, 0], [70.0, 72.0],
+                     ping_sigma_mm=sigma, ping_weight=1 / sigma ** 2)
+    out = fuse(grid)
+    assert out["thickness_mm"][20, 0] == pytest.approx(71.0)
+    assert out["thickness_sigma_mm"][20, 0] == pytest.approx(2.0 / np.sqrt(2))   # two picks in one cell
+    assert out["thickness_sigma_mm"][25, 0] == pytest.approx(2.0 / np.sqrt(2))   # one measured cell: its sigma
+    assert np.isnan(out["thickness_sigma_mm"][35, 0])                            # beyond d_th: unknown
+
+
+def test_windows_and_the_transect_carry_the_ping_sigma_and_leave_dropped_picks_out():
+    config = Config(fusion_min_quality=10.0)
+    ix, iy = np.indices((30, 3)).reshape(2, -1)
+    cells = xr.Dataset({"ix": ("cell", ix), "iy": ("cell", iy), "class_code": ("cell", np.zeros(90, np.int8)),
+                        "along_track_m": ("cell", ix * 0.1)})
+    n = 3
+    pings = xr.Dataset({"hit_x": ("ping", [1.05, 1.35, 2.05]), "hit_y": ("ping", [0.15] * n),
+                        "hit_z": ("ping", [-1500.0] * n), "footprint_class": ("ping", np.zeros(n, np.int8)),
+                        "thickness_mm": ("ping", [70.0, 100.0, np.nan]), "column_mm": ("ping", [71.0, 101.0, np.nan]),
+                        "quality": ("ping", [30.0, 7.0, np.nan])}, coords={"time": ("ping", [0.0, 0.05, 0.1])})
+    fused, windows = fuse_section(cells, pings, cells, pings, config)
+    assert {"ping_sigma_mm", "ping_weight", "ping_column_mm", "quality", "thickness_sigma_mm"} <= set(windows)
+    np.testing.assert_allclose(windows.ping_sigma_mm.values[:2], MAE_TO_SIGMA * np.array([0.9, 18.1]))
+    assert windows.ping_weight.values.tolist()[1:] == [0.0, 0.0] and windows.ping_weight.values[0] > 0
+    estimate = transect_estimate("D", fused, windows, 3.0, config)
+    assert estimate["row"]["pings_with_thickness"] == 1                     # the dropped pick is not a measurement
+    np.testing.assert_allclose(estimate["ping_sigma"], [MAE_TO_SIGMA * 0.9, np.nan, np.nan])
+
+
+@pytest.mark.parametrize("slope_deg", [0.0, 12.0])
+def test_mass_per_horizontal_square_metre_uses_the_vertical_column(slope_deg):
+    """Simulated uniform crust on a plain flank: the thickness map stays normal to the seafloor (the truth T),
+    the mass is density x T / cos(slope) (a slab of normal thickness T over a horizontal m2 holds T / cos of it)."""
+    from tests.acoustic.test_hard_ground import _plane_section
+
+    pings, truth = _plane_section(slope_deg, refraction=True)
+    true_mm = float(np.nanmedian(truth["thickness_mm"]))             # the scene's crust thickens with the slope
+    ok = np.isfinite(pings.hit_x.values)
+    ix = np.floor(pings.hit_x.values[ok] / 0.1).astype(int)
+    iy = np.floor(pings.hit_y.values[ok] / 0.1).astype(int)
+    gi, gj = np.meshgrid(np.arange(ix.min(), ix.max() + 1), np.arange(iy.min(), iy.max() + 1), indexing="ij")
+    cells = xr.Dataset({"ix": ("cell", gi.ravel()), "iy": ("cell", gj.ravel()),
+                        "class_code": ("cell", np.zeros(gi.size, np.int8))})
+    config = Config()
+    grid, maps = fuse_cells(cells, pings, config)
+    seen = np.isfinite(grid.measured_mm)
+    thickness, mass = np.median(maps["thickness_mm"][seen]), np.median(maps["mass_kg_m2"][seen])
+    cos = np.cos(np.radians(slope_deg))
+    assert thickness == pytest.approx(true_mm, abs=0.8)                        # normal to the seafloor
+    assert mass == pytest.approx(config.density_kg_m3 * true_mm / 1000 / cos, rel=0.01)
+    ratio = np.median(maps["mass_kg_m2"][seen] / (config.density_kg_m3 * maps["thickness_mm"][seen] / 1000))
+    assert ratio == pytest.approx(1 / cos, abs=0.005)                          # 1.022 at 12 degrees, 1 on the flat
