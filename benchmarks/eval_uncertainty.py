@@ -61,25 +61,9 @@ def train_model(root: Path) -> Path:
 
 def truth_of(store, truth_dir: Path, config) -> dict:
     """True cover and tonnes of the surveyed (valid) cells, and the samples' true thicknesses."""
-    from crustflow.simulate.truth import read_truth_table
-    from crustflow.stages.visual import open_section_cells
+    from .truth import samples_truth, surveyed_truth
 
-    surveyed = set()
-    for dive in store.dives():
-        for k in range(store.sections(dive).sizes["section"]):
-            cells = open_section_cells(store, dive, k)[["class_code"]].load()
-            ok = cells.class_code.values >= 0
-            surveyed |= set(zip(cells.ix.values[ok].tolist(), cells.iy.values[ok].tolist()))
-    table = {}
-    for dive in store.dives():
-        t = read_truth_table(truth_dir, dive, "cells")
-        table.update(zip(zip(t["ix"].tolist(), t["iy"].tolist()), zip(t["class"].tolist(), t["thickness_mm"].tolist())))
-    rows = np.array([table[c] for c in surveyed if c in table])
-    crust = rows[:, 0] == 0
-    samples = json.loads((truth_dir / "samples_truth.json").read_text())
-    return {"cover_pct": 100 * crust.mean(),
-            "mass_t": float(config.density_kg_m3 * np.nansum(rows[crust, 1]) / 1000 * config.cell_size_m ** 2 / 1000),
-            "samples": dict(zip(samples["sample_id"], samples["thickness_mm_true"]))}
+    return {**surveyed_truth(store, truth_dir, config), "samples": samples_truth(truth_dir)}
 
 
 def thesis_radius_rows(store) -> list[dict]:
@@ -94,7 +78,8 @@ def thesis_radius_rows(store) -> list[dict]:
     arrays = {"sample_id": [str(v) for v in samples.sample_id.values], "x": samples.x.values, "y": samples.y.values,
               "thickness_mm": samples.thickness_mm.values}
     per_dive = [transect_estimate(d, *dive_results(store, d), store.track_length_m(d), config) for d in store.dives()]
-    transects = [Transect(e["ping_x"], e["ping_y"], e["mass_series"], e["ping_thickness"]) for e in per_dive]
+    transects = [Transect(e["ping_x"], e["ping_y"], e["mass_series"], e["ping_thickness"], e["ping_sigma"])
+                 for e in per_dive]
     return validation_rows(arrays, transects, config)[0]
 
 

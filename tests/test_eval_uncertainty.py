@@ -16,3 +16,22 @@ def test_coverage_bias_and_verdicts_are_counted():
     assert s["coverage_bootstrap"] == 0.5 and s["coverage_corrected"] == 0.5
     assert s["bias"]["cover_raw"]["mean"] == 5.0 and s["bias"]["cover_corrected"]["mean"] == 0.0
     assert s["verdicts"]["agrees"] == [1, 0] and s["verdicts"]["disagrees"] == [0, 1]
+
+
+def test_the_truth_of_mass_uses_the_vertical_column_of_the_rebuilt_scene(tmp_path):
+    import json
+
+    import numpy as np
+    import pytest
+
+    from benchmarks.truth import cos_slope, scene_of
+    from crustflow.simulate import Scene
+
+    scene = Scene(seed=3, gradient_x=0.0, gradient_y=np.tan(np.radians(12.0)), relief_m=0.0, meso_m=0.0,
+                  ledge_height_m=0.0, ridge_height_m=0.0)
+    (tmp_path / "scene.json").write_text(json.dumps({"scene": scene.as_dict()}))
+    rebuilt = scene_of(tmp_path)
+    assert np.array_equal(rebuilt.params(), scene.params())
+    x, y = scene.origin_x + np.array([1.0, 7.3]), scene.origin_y + np.array([2.0, -4.1])
+    np.testing.assert_allclose(cos_slope(rebuilt, x, y), np.cos(np.radians(12.0)), atol=1e-3)
+    assert cos_slope(Scene(), x, y) == pytest.approx(1 / np.sqrt(1 + 0.18 ** 2 + 0.10 ** 2), abs=0.05)
