@@ -83,7 +83,7 @@ def thesis_radius_rows(store) -> list[dict]:
     return validation_rows(arrays, transects, config)[0]
 
 
-def run_seed(seed: int, root: Path, model: Path, minutes: float) -> dict:
+def run_seed(seed: int, root: Path, model: Path, minutes: float, constants: dict | None = None) -> dict:
     from crustflow.products.summary import cruise_summary, process_cruise
     from crustflow.stages.ingest import ingest
     from crustflow.store import CruiseStore
@@ -91,6 +91,9 @@ def run_seed(seed: int, root: Path, model: Path, minutes: float) -> dict:
 
     name = f"U{seed:02d}"
     cruise = simulate_cruise(root / name, name, dives=2, minutes=minutes, seed=seed, decimate=8)
+    if constants:                                    # a variant of the method: the cruise's [constants]
+        with open(cruise / "cruise.toml", "a") as toml:
+            toml.write("\n[constants]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in constants.items()))
     ingest(cruise, root / f"{name}.zarr")
     store = CruiseStore(root / f"{name}.zarr")
     shutil.copytree(model, store.model_path("bench"))
@@ -157,7 +160,10 @@ def main(argv=None) -> dict:
     parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--minutes", type=float, default=3.0)
     parser.add_argument("--out", type=Path, default=Path("/tmp/eval_uncertainty"))
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=JSON",
+                        help="a Config constant for every cruise, e.g. --set column_from='\"pings\"'")
     args = parser.parse_args(argv)
+    constants = {k: json.loads(v) for k, v in (item.split("=", 1) for item in args.set)}
     if args.out.exists():
         shutil.rmtree(args.out)
     args.out.mkdir(parents=True)
@@ -165,7 +171,7 @@ def main(argv=None) -> dict:
     model = train_model(args.out)
     runs = []
     for seed in range(1, args.seeds + 1):
-        runs.append(run_seed(seed, args.out, model, args.minutes))
+        runs.append(run_seed(seed, args.out, model, args.minutes, constants))
         result = write_result(runs, args.out, time.perf_counter() - start)
         print(f"seed {seed}: {result['seconds']:.0f} s", flush=True)
     print(json.dumps(result, indent=1, default=float))

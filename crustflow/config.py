@@ -136,6 +136,11 @@ class Config(BaseModel):
                                                    description="mean absolute picking error (mm at V_res) per band")
     fusion_min_quality: float = Field(0.0, ge=0, le=1000,
                                       description="stacked picks with a lower quality are left out of fusion (0: none)")
+    column_from: Literal["cells", "pings"] = Field(
+        "cells", description="vertical column for mass per horizontal m2: the extrapolated thickness / cos of each "
+                             "cell's own slope (f1), or the pings' column_mm extrapolated like the thickness")
+    column_max_slope_deg: float = Field(80.0, ge=0, lt=90, description="cell slopes steeper than this count as this "
+                                                                       "steep in the column (column_from = 'cells')")
     fusion_quality_weights: Literal["inverse_variance", "equal"] = Field(
         "inverse_variance", description="weight of a pick in the thickness extrapolation: 1 / sigma^2 of its band, "
                                         "or equal (the thesis)")

@@ -34,11 +34,13 @@ class CellGrid:
     measured_column_mm: np.ndarray  # (nx, ny) vertical column of the same picks (mass per horizontal m2)
     weight: np.ndarray              # (nx, ny) the cell's weight in the extrapolation, 0 where none
     variance_mm2: np.ndarray        # (nx, ny) picking variance of measured_mm, NaN where unknown
+    slope_deg: np.ndarray | None = None   # (nx, ny) each cell's own slope (feature f1), NaN where unknown
 
 
 def rasterise(ix, iy, class_code, ping_ix=None, ping_iy=None, ping_thickness_mm=None, *, halo: int = 0,
-              ping_column_mm=None, ping_sigma_mm=None, ping_weight=None) -> CellGrid:
-    """Cells (class_code: -1 invalid, 0 crust, 1 nodules, 2 sediment) and ping thicknesses onto one grid.
+              ping_column_mm=None, ping_sigma_mm=None, ping_weight=None, cell_slope_deg=None) -> CellGrid:
+    """Cells (class_code: -1 invalid, 0 crust, 1 nodules, 2 sediment; ``cell_slope_deg`` their own slope) and
+    ping thicknesses onto one grid.
 
     ``ping_column_mm`` (default: the thickness, i.e. flat ground), ``ping_sigma_mm`` (picking sigma, default
     unknown) and ``ping_weight`` (default 1; 0 leaves a pick out) follow the thicknesses."""
@@ -51,6 +53,10 @@ def rasterise(ix, iy, class_code, ping_ix=None, ping_iy=None, ping_thickness_mm=
     crust = np.zeros(shape, bool)
     valid[ix - i0, iy - j0] = class_code >= 0
     crust[ix - i0, iy - j0] = class_code == 0
+    slope = None
+    if cell_slope_deg is not None:
+        slope = np.full(shape, np.nan)
+        slope[ix - i0, iy - j0] = np.asarray(cell_slope_deg, float)
     sums = {k: np.zeros(shape) for k in ("w", "wt", "wc", "w2s2", "n", "sigma_known")}
     if ping_thickness_mm is not None:
         t = np.asarray(ping_thickness_mm, float)
@@ -70,7 +76,7 @@ def rasterise(ix, iy, class_code, ping_ix=None, ping_iy=None, ping_thickness_mm=
         mean = lambda key: np.where(measured, sums[key] / np.where(measured, sums["w"], 1.0), np.nan)  # noqa: E731
         variance = np.where(measured & (sums["sigma_known"] == sums["n"]), sums["w2s2"] / sums["w"] ** 2, np.nan)
         weight = np.where(measured, sums["w"] / np.maximum(sums["n"], 1), 0.0)
-    return CellGrid(i0, j0, valid, crust, mean("wt"), mean("wc"), weight, variance)
+    return CellGrid(i0, j0, valid, crust, mean("wt"), mean("wc"), weight, variance, slope)
 
 
 def window_kernels(d_th_m: float, cell_size_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -114,21 +120,33 @@ def _extrapolate(grid: CellGrid, values: np.ndarray, weights: str, disc: np.ndar
     return out, variance
 
 
+def vertical_column(grid: CellGrid, thickness_mm: np.ndarray, weights: str, config: Config, disc: np.ndarray,
+                    cone: np.ndarray) -> np.ndarray:
+    """The vertical crust column (mm) of each cell, ``thickness / cos(slope)``: with ``column_from = "cells"``
+    the extrapolated thickness over the cosine of the cell's own slope (f1, at most ``column_max_slope_deg``),
+    so that a steep face no ping could measure (beyond the critical angle) still holds its crust; with
+    ``"pings"`` (or cells without a slope) the pings' own columns, extrapolated as the thickness is."""
+    if config.column_from == "cells" and grid.slope_deg is not None:
+        slope = np.clip(np.nan_to_num(grid.slope_deg, nan=0.0), 0.0, config.column_max_slope_deg)
+        return thickness_mm / np.cos(np.radians(slope))
+    return _extrapolate(grid, grid.measured_column_mm, weights, disc, cone)[0]
+
+
 def fuse(grid: CellGrid, config: Config | None = None, *, weights: str | None = None) -> dict[str, np.ndarray]:
     """Per cell: thickness_mm normal to the seafloor (crust cells; 0 elsewhere, NaN where no measured cell
     is near) with its picking sigma ``thickness_sigma_mm``, cover_pct and mass_kg_m2 (NaN outside valid
     cells), method.md §4.
 
     Mass per horizontal square metre is the density times the mean *vertical column* of the window
-    (``column = thickness / cos(slope)``, extrapolated as the thickness is), not the thickness normal to
-    the seafloor, which is cos(slope) smaller (2.2 % at 12 degrees)."""
+    (:func:`vertical_column`), not the thickness normal to the seafloor, which is cos(slope) smaller
+    (2.2 % at 12 degrees)."""
     config = config or Config()
     weights = weights or config.fusion_weights
     if weights not in ("normalised", "thesis"):
         raise CrustflowError(f"weights must be 'normalised' or 'thesis', got {weights!r}")
     disc, cone = window_kernels(config.window_of_influence_m, config.cell_size_m)
     thickness, variance = _extrapolate(grid, grid.measured_mm, weights, disc, cone)
-    column, _ = _extrapolate(grid, grid.measured_column_mm, weights, disc, cone)
+    column = vertical_column(grid, thickness, weights, config, disc, cone)
     with np.errstate(invalid="ignore", divide="ignore"):
         n_j = _conv(grid.valid, disc)
         cover = np.where(grid.valid, 100.0 * _conv(grid.crust, disc) / n_j, np.nan)
@@ -170,7 +188,9 @@ def fuse_cells(cells: xr.Dataset, pings: xr.Dataset | None, config: Config) -> t
         kwargs = {"ping_thickness_mm": pings.thickness_mm.values[ok], "ping_column_mm": pings.column_mm.values[ok],
                   "ping_sigma_mm": picks["sigma_mm"][ok], "ping_weight": picks["weight"][ok]}
     halo = int(np.ceil(config.window_of_influence_m / config.cell_size_m))
-    grid = rasterise(cells.ix.values, cells.iy.values, cells.class_code.values, pix, piy, halo=halo, **kwargs)
+    slope = cells.slope_deg.values if "slope_deg" in cells else None
+    grid = rasterise(cells.ix.values, cells.iy.values, cells.class_code.values, pix, piy, halo=halo,
+                     cell_slope_deg=slope, **kwargs)
     return grid, fuse(grid, config)
 
 
@@ -196,6 +216,7 @@ FUSED_ATTRS = {"thickness_mm": {"units": "mm", "long_name": "crust thickness nor
 MAP_NAMES = ("thickness_mm", "cover_pct", "mass_kg_m2")      # the fused values averaged onto the 0.5 m maps
 
 
+CELL_VARS = ("class_code", "slope_deg")     # what fusion reads of the visual stage's cells
 PING_VARS = ("hit_x", "hit_y", "hit_z", "footprint_class", "thickness_mm", "column_mm", "quality")
 
 

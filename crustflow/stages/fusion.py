@@ -11,7 +11,7 @@ import xarray as xr
 from ..config import Config
 from ..errors import IncompleteDataError
 from ..fusion.estimates import dive_maps
-from ..fusion.maps import PING_VARS, fuse_section
+from ..fusion.maps import CELL_VARS, PING_VARS, fuse_section
 from ..sections import neighbours
 from ..store import CruiseStore, has_pings, is_done, read_record
 
@@ -31,7 +31,7 @@ def section_fusion(store: CruiseStore, dive: str, section: int, config: Config,
     near = section_neighbours(store, dive, section, config)
     keys = keys or {}
     visual_keys, acoustic_keys = keys.get("visual", {}), keys.get("acoustic", {})
-    near_cells = {j: store.section_result(dive, "visual", j, ["class_code"], visual_keys.get(str(j))) for j in near}
+    near_cells = {j: store.section_result(dive, "visual", j, list(CELL_VARS), visual_keys.get(str(j))) for j in near}
     near_pings = {j: store.section_result(dive, "acoustic", j, list(PING_VARS), acoustic_keys.get(str(j)), "pings")
                   for j in near if has_pings(store, dive, j)}
     cells = xr.concat(list(near_cells.values()), dim="cell")

@@ -87,8 +87,9 @@ def test_windows_and_the_transect_carry_the_ping_sigma_and_leave_dropped_picks_o
     np.testing.assert_allclose(estimate["ping_sigma"], [MAE_TO_SIGMA * 0.9, np.nan, np.nan])
 
 
+@pytest.mark.parametrize("column_from", ["pings", "cells"])
 @pytest.mark.parametrize("slope_deg", [0.0, 12.0])
-def test_mass_per_horizontal_square_metre_uses_the_vertical_column(slope_deg):
+def test_mass_per_horizontal_square_metre_uses_the_vertical_column(slope_deg, column_from):
     """Simulated uniform crust on a plain flank: the thickness map stays normal to the seafloor (the truth T),
     the mass is density x T / cos(slope) (a slab of normal thickness T over a horizontal m2 holds T / cos of it)."""
     from tests.acoustic.test_hard_ground import _plane_section
@@ -100,8 +101,9 @@ def test_mass_per_horizontal_square_metre_uses_the_vertical_column(slope_deg):
     iy = np.floor(pings.hit_y.values[ok] / 0.1).astype(int)
     gi, gj = np.meshgrid(np.arange(ix.min(), ix.max() + 1), np.arange(iy.min(), iy.max() + 1), indexing="ij")
     cells = xr.Dataset({"ix": ("cell", gi.ravel()), "iy": ("cell", gj.ravel()),
-                        "class_code": ("cell", np.zeros(gi.size, np.int8))})
-    config = Config()
+                        "class_code": ("cell", np.zeros(gi.size, np.int8)),
+                        "slope_deg": ("cell", np.full(gi.size, slope_deg))})      # f1 of a plane's cells
+    config = Config(column_from=column_from)
     grid, maps = fuse_cells(cells, pings, config)
     seen = np.isfinite(grid.measured_mm)
     thickness, mass = np.median(maps["thickness_mm"][seen]), np.median(maps["mass_kg_m2"][seen])
@@ -110,3 +112,25 @@ def test_mass_per_horizontal_square_metre_uses_the_vertical_column(slope_deg):
     assert mass == pytest.approx(config.density_kg_m3 * true_mm / 1000 / cos, rel=0.01)
     ratio = np.median(maps["mass_kg_m2"][seen] / (config.density_kg_m3 * maps["thickness_mm"][seen] / 1000))
     assert ratio == pytest.approx(1 / cos, abs=0.005)                          # 1.022 at 12 degrees, 1 on the flat
+
+
+def test_a_steep_face_without_pings_holds_its_column_when_the_cells_give_the_slope():
+    ix, iy = np.indices((30, 3)).reshape(2, -1)
+    slope = np.where(ix >= 15, 60.0, 0.0)                          # a 60 degree face beyond the critical angle
+    cells = xr.Dataset({"ix": ("cell", ix), "iy": ("cell", iy), "class_code": ("cell", np.zeros(90, np.int8)),
+                        "slope_deg": ("cell", slope)})
+    pings = xr.Dataset({"hit_x": ("ping", [1.05, 1.15]), "hit_y": ("ping", [0.15, 0.15]),
+                        "thickness_mm": ("ping", [70.0, 70.0]), "column_mm": ("ping", [70.0, 70.0]),
+                        "quality": ("ping", [30.0, 30.0])})                # measured on the flat only
+    by_cells, by_pings = (fuse_cells(cells, pings, Config(column_from=c)) for c in ("cells", "pings"))
+    grid = by_cells[0]
+    face = 18 - grid.i0, 1 - grid.j0                                     # 0.7 m from the pings, on the face
+    assert by_cells[1]["thickness_mm"][face] == pytest.approx(70.0) == by_pings[1]["thickness_mm"][face]
+    rho = Config().density_kg_m3
+    assert by_pings[1]["mass_kg_m2"][face] == pytest.approx(rho * 0.070)
+    gi, gj = np.indices(grid.valid.shape)
+    window = np.hypot(gi - face[0], gj - face[1]) * 0.1 <= 1.0 + 1e-9
+    known = window & grid.valid & np.isfinite(by_cells[1]["thickness_mm"])
+    factor = np.where(gi + grid.i0 >= 15, 2.0, 1.0)                      # 1 / cos 60 = 2 on the face's cells
+    assert by_cells[1]["mass_kg_m2"][face] == pytest.approx(rho * 0.070 * factor[known].mean())
+    assert by_cells[1]["mass_kg_m2"][face] > 1.3 * by_pings[1]["mass_kg_m2"][face]
