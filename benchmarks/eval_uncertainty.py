@@ -108,7 +108,8 @@ def run_seed(seed: int, root: Path, model: Path, minutes: float, constants: dict
 
 def score(runs: list[dict]) -> dict:
     """Coverage, bias before/after and the sample verdicts against truth over the runs."""
-    inside, inside_corr, inside_lin, inside_rss = [], [], [], []
+    inside, inside_sampling, inside_corr, inside_lin, inside_rss = [], [], [], [], []
+    width = {"expansion": [], "resampled_sd_pct": [], "sd_pct": [], "error_pct": [], "error_normal_pct": []}
     bias = {"cover_raw": [], "cover_corrected": [], "total_raw": [], "total_corrected": []}
     verdicts = {"agrees": [0, 0], "disagrees": [0, 0], "too few pings": 0, "too far": 0}
     thesis = {"agrees": [0, 0], "disagrees": [0, 0], "too few pings": 0, "too far": 0, "inside_range": [0, 0]}
@@ -117,6 +118,15 @@ def score(runs: list[dict]) -> dict:
         lo, hi = f["bootstrap"]["interval_t"]
         inside.append(lo <= t["mass_t"] <= hi)
         m = f["mass_t"]
+        boot = f["bootstrap"]
+        if "interval_sampling_t" in boot:          # the blocks alone, without the systematic draws
+            inside_sampling.append(boot["interval_sampling_t"][0] <= t["mass_t"] <= boot["interval_sampling_t"][1])
+            width["expansion"].append(boot["expansion"])
+            width["resampled_sd_pct"].append(100 * boot["resampled_sd_t"] / m["value"])
+            width["sd_pct"].append(100 * boot["sd_t"] / m["value"])
+        width["error_pct"].append(100 * (m["value"] / t["mass_t"] - 1))
+        if "mass_t_normal_thickness" in t:
+            width["error_normal_pct"].append(100 * (m["value"] / t["mass_t_normal_thickness"] - 1))
         inside_lin.append(abs(m["value"] - t["mass_t"]) <= m["uncertainty"])
         inside_rss.append(abs(m["value"] - t["mass_t"]) <= m["uncertainty_rss"])
         bias["cover_raw"].append(f["cover_pct"]["mean"] - t["cover_pct"])
@@ -136,7 +146,10 @@ def score(runs: list[dict]) -> dict:
                 else:
                     counts[v["verdict"]] += 1
     mean = lambda v: float(np.mean(v)) if v else float("nan")  # noqa: E731
-    return {"runs": len(runs), "coverage_bootstrap": mean(inside), "coverage_corrected": mean(inside_corr),
+    median = lambda v: float(np.median(v)) if v else float("nan")  # noqa: E731
+    return {"runs": len(runs), "coverage_bootstrap": mean(inside), "coverage_bootstrap_sampling": mean(inside_sampling),
+            "coverage_corrected": mean(inside_corr), "median": {k: median(v) for k, v in width.items()},
+            "error_pct_abs_90": float(np.percentile(np.abs(width["error_pct"]), 90)) if width["error_pct"] else None,
             "coverage_linear_1sigma": mean(inside_lin), "coverage_rss_1sigma": mean(inside_rss),
             "bias": {k: {"mean": mean(v), "sd": float(np.std(v, ddof=1)) if len(v) > 1 else float("nan")}
                      for k, v in bias.items()},

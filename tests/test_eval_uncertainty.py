@@ -35,3 +35,12 @@ def test_the_truth_of_mass_uses_the_vertical_column_of_the_rebuilt_scene(tmp_pat
     x, y = scene.origin_x + np.array([1.0, 7.3]), scene.origin_y + np.array([2.0, -4.1])
     np.testing.assert_allclose(cos_slope(rebuilt, x, y), np.cos(np.radians(12.0)), atol=1e-3)
     assert cos_slope(Scene(), x, y) == pytest.approx(1 / np.sqrt(1 + 0.18 ** 2 + 0.10 ** 2), abs=0.05)
+
+
+def test_the_sampling_interval_and_the_widths_are_scored():
+    run = _run(13.0, [8.0, 14.0], "agrees", 60.0, 65.0)
+    run["facts"]["bootstrap"].update(interval_sampling_t=[9.0, 12.0], expansion=1.5, resampled_sd_t=1.0, sd_t=2.0)
+    s = score([run])
+    assert s["coverage_bootstrap"] == 1.0 and s["coverage_bootstrap_sampling"] == 0.0
+    assert s["median"]["expansion"] == 1.5 and s["median"]["sd_pct"] == 20.0
+    assert abs(s["median"]["error_pct"] - -100 * 3 / 13) < 1e-9

@@ -131,11 +131,13 @@ def _block_sums(s_m, values, block_m) -> tuple[np.ndarray, np.ndarray]:
 def block_bootstrap_total(series_s_m: Sequence[np.ndarray], series_mass_kg_m2: Sequence[np.ndarray], area_m2: float,
                           *, block_m: float, resamples: int = 2000, level: float = 0.90, seed: int = 0,
                           systematic_rel_sd: Sequence[float] = (), extra_factors: np.ndarray | None = None,
-                          len_scale_m: float | None = None) -> dict[str, Any]:
+                          len_scale_m: float | None = None, alpha: float = 1.0) -> dict[str, Any]:
     """Replicates of the total mass (t) = pooled mean mass per unit area of block-resampled windows x area x
     systematic factors ~ N(1, sd) for each of ``systematic_rel_sd`` (x ``extra_factors`` drawn with
     replacement, e.g. the cover correction's draws); the percentile interval at ``level``. The resampled
-    part is widened by :func:`small_sample_expansion` (``len_scale_m``: the fitted length scale)."""
+    part is widened by :func:`small_sample_expansion` (``len_scale_m``: the fitted integral scale, ``alpha``
+    the stable model's shape). ``interval_sampling_t`` is the interval of the widened resampled part alone,
+    before the systematic factors: what the blocks say (the simulator has no systematic error to cover)."""
     if not 0 < level < 1:
         raise CrustflowError(f"block_bootstrap_total: level must be in (0, 1), got {level!r}")
     if not np.isfinite(area_m2) or area_m2 < 0:
@@ -157,8 +159,13 @@ def block_bootstrap_total(series_s_m: Sequence[np.ndarray], series_mass_kg_m2: S
         total_count += counts[pick].sum(axis=1)
     point = sum(s.sum() for s, _ in blocks) / sum(c.sum() for _, c in blocks) * area_m2 / 1000.0
     n_blocks = int(sum(len(s) for s, _ in blocks))
-    expansion = small_sample_expansion(n_blocks, len(blocks), level, block_m=block_m, len_scale_m=len_scale_m)
-    replicate = point + expansion * (total_sum / total_count * area_m2 / 1000.0 - point)
+    transect_m = float(np.median([len(sums) for sums, _ in blocks])) * block_m if stratified else block_m
+    expansion = small_sample_expansion(n_blocks, len(blocks), level, block_m=block_m, len_scale_m=len_scale_m,
+                                       alpha=alpha, transect_m=transect_m)
+    resampled = total_sum / total_count * area_m2 / 1000.0
+    replicate = point + expansion * (resampled - point)
+    tail = (1 - level) / 2 * 100
+    sampling = np.percentile(np.clip(replicate, 0.0, None), [tail, 100 - tail])
     for sd in systematic_rel_sd:
         replicate = replicate * rng.normal(1.0, sd, resamples)
     if extra_factors is not None:
@@ -168,23 +175,26 @@ def block_bootstrap_total(series_s_m: Sequence[np.ndarray], series_mass_kg_m2: S
             raise CrustflowError("block_bootstrap_total: extra_factors holds no finite value")
         replicate = replicate * rng.choice(factors, size=resamples, replace=True)
     replicate = np.clip(replicate, 0.0, None)           # widened deviations must not make a negative tonnage
-    tail = (1 - level) / 2 * 100
     return {"total_t": float(point), "median_t": float(np.median(replicate)), "sd_t": float(np.std(replicate, ddof=1)),
             "interval_t": [float(np.percentile(replicate, tail)), float(np.percentile(replicate, 100 - tail))],
             "level": level, "block_m": float(block_m), "blocks": n_blocks, "resamples": int(resamples),
-            "few_blocks": n_blocks < 10, "expansion": float(expansion), "stratified": stratified}
+            "few_blocks": n_blocks < 10, "expansion": float(expansion), "stratified": stratified,
+            "resampled_sd_t": float(np.std(resampled, ddof=1)), "interval_sampling_t": [float(v) for v in sampling]}
 
 
 def small_sample_expansion(n_blocks: int, strata: int, level: float, *, block_m: float,
-                           len_scale_m: float | None = None) -> float:
+                           len_scale_m: float | None = None, alpha: float = 1.0,
+                           transect_m: float | None = None) -> float:
     """Factor on the bootstrap deviations for what a few blocks cannot show.
 
     * Few blocks: the bootstrap variance of a mean of B blocks in S strata is (B - S) / B of the usual
       estimate and its quantiles are normal ones; the factor ``t_{B-S} / z * sqrt(B / (B - S))`` gives the
       Student-t interval instead.
-    * Cut correlation: resampled blocks lose the covariance across their ends; for an exponential
-      correlation of length scale l the variance of a block mean is low by about ``l / b`` (b the block
-      length), so the deviations are scaled by ``1 / sqrt(1 - l / b)`` (l / b capped at 1/2).
+    * Cut correlation: resampled blocks lose the covariance across their ends. For a correlation rho(h)
+      the variance of the mean over a length a is proportional to g(a) / a, g(a) = int_0^a (1 - h/a) rho(h) dh,
+      so blocks of length b drawn independently along a transect of length L have (g(b) / b) / (g(L) / L)
+      of the true variance of its mean; the deviations are scaled by ``sqrt(g(L) / g(b))``, integrated
+      from the fitted stable model rho(h) = exp(-(h / l0)^alpha) (l0 from the integral scale ``len_scale_m``).
     Both are 1 for many long blocks. These corrections are crustflow's; a plain percentile interval of
     the blocks undercovers on short transects (measured in ``tests/fusion/test_bootstrap.py``).
     """
@@ -193,9 +203,28 @@ def small_sample_expansion(n_blocks: int, strata: int, level: float, *, block_m:
     df = max(1, n_blocks - strata)
     q = 0.5 + level / 2
     factor = float(stats.t.ppf(q, df) / stats.norm.ppf(q) * np.sqrt(n_blocks / df))
-    if len_scale_m is not None and np.isfinite(len_scale_m) and len_scale_m > 0:
-        factor /= float(np.sqrt(1.0 - min(0.5, len_scale_m / block_m)))
-    return factor
+    return factor * cut_correlation_factor(block_m, transect_m or block_m, len_scale_m, alpha)
+
+
+def cut_correlation_factor(block_m: float, transect_m: float, len_scale_m: float | None, alpha: float = 1.0) -> float:
+    """``sqrt(g(L) / g(b))`` of :func:`small_sample_expansion` (1 without a fitted scale or for L <= b).
+
+    Until s3 this factor was ``1 / sqrt(1 - l / b)`` (the exponential model's, with l / b capped at 1/2).
+    The window series are 1 m averages, smooth at the origin (alpha near 2), and for such a series that
+    formula overstates the lost covariance: at b = the practical range it gave 1.41 where the fitted
+    model's integral gives about 1.2."""
+    from scipy.special import gamma
+
+    if len_scale_m is None or not np.isfinite(len_scale_m) or len_scale_m <= 0 or transect_m <= block_m:
+        return 1.0
+    a = float(np.clip(alpha if np.isfinite(alpha) else 1.0, 0.1, 2.0))
+    l0 = len_scale_m / gamma(1.0 + 1.0 / a)          # stable model: integral scale = l0 Gamma(1 + 1/alpha)
+
+    def g(length: float) -> float:
+        h = np.linspace(0.0, length, 4001)
+        return float(np.trapezoid((1.0 - h / length) * np.exp(-(h / l0) ** a), h))
+
+    return float(np.sqrt(g(transect_m) / g(block_m)))
 
 
 def block_length_m(correlation: dict[str, Any], *, factor: float, minimum_m: float, longest_m: float) -> float:

@@ -92,9 +92,10 @@ def cruise_intervals(transects: Sequence[Transect], area_m2: float, raw_cover_pc
     systematic = (config.sound_speed_crust_sd_m_s / config.sound_speed_crust_m_s,
                   config.density_sd_kg_m3 / config.density_kg_m3)
     kwargs = dict(block_m=block, resamples=config.bootstrap_resamples, level=0.90, seed=seed,
-                  systematic_rel_sd=systematic, len_scale_m=corr["len_scale_m"])
+                  systematic_rel_sd=systematic, len_scale_m=corr["len_scale_m"], alpha=corr.get("alpha", 1.0))
     boot = block_bootstrap_total(s_m, mass, area_m2, **kwargs)
-    boot["correlation"] = {k: corr[k] for k in ("len_scale_m", "practical_range_m", "sill", "nugget", "fitted", "step_m")}
+    boot["correlation"] = {k: corr.get(k) for k in ("len_scale_m", "practical_range_m", "alpha", "sill", "nugget",
+                                                    "fitted", "step_m")}
     boot["systematic_rel_sd"] = list(systematic)
     out["bootstrap"] = boot
     if cover is not None and cover["correctable"]:

@@ -77,3 +77,27 @@ def test_one_block_per_transect_pools_the_transects_instead_of_pretending_certai
     b = block_bootstrap_total(s, m, 100.0, block_m=50.0, resamples=500)             # each transect one block
     assert not b["stratified"] and b["blocks"] == 2
     assert b["interval_t"][1] - b["interval_t"][0] > 0.5 * b["total_t"] and b["interval_t"][0] >= 0.0
+
+
+def test_the_cut_correlation_factor_is_the_fitted_models_own():
+    from crustflow.fusion.bootstrap import cut_correlation_factor
+
+    def g_exponential(a, scale):                   # int_0^a (1 - h/a) exp(-h/l) dh in closed form
+        return scale - scale ** 2 / a * (1 - np.exp(-a / scale))
+
+    assert cut_correlation_factor(6.0, 60.0, 2.0, 1.0) == pytest.approx(
+        np.sqrt(g_exponential(60.0, 2.0) / g_exponential(6.0, 2.0)), rel=1e-4)
+    # a smooth (Gaussian) series loses less across block ends than the exponential formula 1/sqrt(1 - l/b) said
+    from scipy.special import gamma
+    integral = gamma(1.5)                           # l0 = 1: practical range sqrt(3)
+    smooth = cut_correlation_factor(np.sqrt(3), 10 * np.sqrt(3), integral, 2.0)
+    assert 1.05 < smooth < 1.25 < 1 / np.sqrt(1 - 0.5)
+    assert cut_correlation_factor(5.0, 5.0, 2.0, 1.0) == 1.0 and cut_correlation_factor(5.0, 50.0, None) == 1.0
+
+
+def test_the_sampling_interval_leaves_the_systematic_factors_out():
+    rng = np.random.default_rng(3)
+    s, m = [np.arange(1000) * 0.1] * 2, [_ou(rng, 1000, 0.1, 1.0) for _ in range(2)]
+    b = block_bootstrap_total(s, m, 500.0, block_m=5.0, resamples=1000, systematic_rel_sd=[0.061, 0.019])
+    lo, hi = b["interval_sampling_t"]
+    assert b["interval_t"][0] < lo < b["total_t"] < hi < b["interval_t"][1]
