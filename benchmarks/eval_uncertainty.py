@@ -109,6 +109,7 @@ def run_seed(seed: int, root: Path, model: Path, minutes: float, constants: dict
 def score(runs: list[dict]) -> dict:
     """Coverage, bias before/after and the sample verdicts against truth over the runs."""
     inside, inside_sampling, inside_corr, inside_lin, inside_rss = [], [], [], [], []
+    inside_regional, inside_regional_sampling = [], []
     width = {"expansion": [], "resampled_sd_pct": [], "sd_pct": [], "error_pct": [], "error_normal_pct": []}
     bias = {"cover_raw": [], "cover_corrected": [], "total_raw": [], "total_corrected": []}
     verdicts = {"agrees": [0, 0], "disagrees": [0, 0], "too few pings": 0, "too far": 0}
@@ -119,12 +120,19 @@ def score(runs: list[dict]) -> dict:
         inside.append(lo <= t["mass_t"] <= hi)
         m = f["mass_t"]
         boot = f["bootstrap"]
+        if "mass_t_regional" in t:                 # the ground the transects sample (see benchmarks/truth.py)
+            inside_regional.append(lo <= t["mass_t_regional"] <= hi)
         if "interval_sampling_t" in boot:          # the blocks alone, without the systematic draws
-            inside_sampling.append(boot["interval_sampling_t"][0] <= t["mass_t"] <= boot["interval_sampling_t"][1])
+            s_lo, s_hi = boot["interval_sampling_t"]
+            inside_sampling.append(s_lo <= t["mass_t"] <= s_hi)
+            if "mass_t_regional" in t:
+                inside_regional_sampling.append(s_lo <= t["mass_t_regional"] <= s_hi)
             width["expansion"].append(boot["expansion"])
             width["resampled_sd_pct"].append(100 * boot["resampled_sd_t"] / m["value"])
             width["sd_pct"].append(100 * boot["sd_t"] / m["value"])
         width["error_pct"].append(100 * (m["value"] / t["mass_t"] - 1))
+        if "mass_t_regional" in t:
+            width.setdefault("error_regional_pct", []).append(100 * (m["value"] / t["mass_t_regional"] - 1))
         if "mass_t_normal_thickness" in t:
             width["error_normal_pct"].append(100 * (m["value"] / t["mass_t_normal_thickness"] - 1))
         inside_lin.append(abs(m["value"] - t["mass_t"]) <= m["uncertainty"])
@@ -148,7 +156,9 @@ def score(runs: list[dict]) -> dict:
     mean = lambda v: float(np.mean(v)) if v else float("nan")  # noqa: E731
     median = lambda v: float(np.median(v)) if v else float("nan")  # noqa: E731
     return {"runs": len(runs), "coverage_bootstrap": mean(inside), "coverage_bootstrap_sampling": mean(inside_sampling),
-            "coverage_corrected": mean(inside_corr), "median": {k: median(v) for k, v in width.items()},
+            "coverage_corrected": mean(inside_corr), "coverage_bootstrap_regional": mean(inside_regional),
+            "coverage_bootstrap_sampling_regional": mean(inside_regional_sampling),
+            "median": {k: median(v) for k, v in width.items()},
             "error_pct_abs_90": float(np.percentile(np.abs(width["error_pct"]), 90)) if width["error_pct"] else None,
             "coverage_linear_1sigma": mean(inside_lin), "coverage_rss_1sigma": mean(inside_rss),
             "bias": {k: {"mean": mean(v), "sd": float(np.std(v, ddof=1)) if len(v) > 1 else float("nan")}

@@ -1,5 +1,10 @@
 """The simulator's truth of what a processed store surveyed (shared by eval_fusion and eval_uncertainty).
 
+Two truths of the tonnes: those of the surveyed cells themselves (``mass_t``), and those the surveyed
+area would hold at the mean mass per square metre of the ground in a band around the tracks
+(``mass_t_regional``: the ground the transects are a sample of, which is what a block bootstrap of the
+window series speaks about).
+
 The truth of a surveyed cell is its true class and crust thickness (normal to
 the seafloor, as the simulator defines it). Its true mass per horizontal square
 metre is density x thickness / cos(slope), the slope that of the scene's terrain
@@ -16,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 SLOPE_STEP_M = 0.05          # central differences of the terrain elevation over +-5 cm (half a cell)
+REGION_HALF_WIDTH_M = 10.0   # the band around the tracks whose ground the transects sample
 
 
 def surveyed_cells(store) -> set[tuple[int, int]]:
@@ -69,8 +75,10 @@ def surveyed_truth(store, truth_dir: Path, config) -> dict:
     cos = cos_slope(scene_of(truth_dir), (ij[:, 0] + 0.5) * config.cell_size_m, (ij[:, 1] + 0.5) * config.cell_size_m)
     column_mm = rows[crust, 1] / cos
     cell_m2 = config.cell_size_m ** 2
+    regional = regional_mass_kg_m2(store, truth_dir, config)
     return {"cover_pct": 100 * crust.mean(), "thickness_mm": float(np.nanmean(rows[crust, 1])),
             "mass_t": float(config.density_kg_m3 * np.nansum(column_mm) / 1000 * cell_m2 / 1000),
+            "mass_t_regional": float(regional * len(keys) * cell_m2 / 1000), "regional_kg_m2": regional,
             "mass_t_normal_thickness": float(config.density_kg_m3 * np.nansum(rows[crust, 1]) / 1000 * cell_m2 / 1000),
             "cells_with_truth": len(keys), "cells_surveyed": len(surveyed)}
 
@@ -79,3 +87,30 @@ def samples_truth(truth_dir: Path) -> dict[str, float]:
     """Each sample's true thickness (mm) by sample id."""
     samples = json.loads((Path(truth_dir) / "samples_truth.json").read_text())
     return dict(zip(samples["sample_id"], samples["thickness_mm_true"]))
+
+
+def regional_mass_kg_m2(store, truth_dir: Path, config, half_width_m: float = REGION_HALF_WIDTH_M) -> float:
+    """True mean mass per horizontal square metre (from the vertical column) of every cell within
+    ``half_width_m`` of a dive's true track."""
+    from scipy.spatial import cKDTree
+
+    from crustflow.simulate.truth import read_truth_table
+
+    scene = scene_of(truth_dir)
+    step = config.cell_size_m
+    tracks = []
+    for dive in store.dives():
+        track = read_truth_table(truth_dir, dive, "track")
+        x, y = np.asarray(track["x"], float), np.asarray(track["y"], float)
+        s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
+        at = np.arange(0.0, s[-1], step)
+        tracks.append(np.column_stack([np.interp(at, s, x), np.interp(at, s, y)]))
+    along = np.concatenate(tracks)
+    lo, hi = along.min(0) - half_width_m, along.max(0) + half_width_m
+    gx, gy = np.meshgrid(np.arange(lo[0], hi[0], step) + step / 2, np.arange(lo[1], hi[1], step) + step / 2,
+                         indexing="ij")
+    near = cKDTree(along).query(np.column_stack([gx.ravel(), gy.ravel()]), distance_upper_bound=half_width_m)[0]
+    cx, cy = gx.ravel()[np.isfinite(near)], gy.ravel()[np.isfinite(near)]
+    cls, thickness_m, _ = scene.truth(cx, cy)
+    column_m = np.where(cls == 0, thickness_m, 0.0) / cos_slope(scene, cx, cy)
+    return float(config.density_kg_m3 * np.mean(column_m))
