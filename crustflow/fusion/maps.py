@@ -125,7 +125,7 @@ def vertical_column(grid: CellGrid, thickness_mm: np.ndarray, weights: str, conf
     """The vertical crust column (mm) of each cell, ``thickness / cos(slope)``: with ``column_from = "cells"``
     the extrapolated thickness over the cosine of the cell's own slope (f1, at most ``column_max_slope_deg``),
     so that a steep face no ping could measure (beyond the critical angle) still holds its crust; with
-    ``"pings"`` (or cells without a slope) the pings' own columns, extrapolated as the thickness is."""
+    ``"pings"`` (or a grid rasterised without slopes) the pings' own columns, extrapolated as the thickness is."""
     if config.column_from == "cells" and grid.slope_deg is not None:
         slope = np.clip(np.nan_to_num(grid.slope_deg, nan=0.0), 0.0, config.column_max_slope_deg)
         return thickness_mm / np.cos(np.radians(slope))
@@ -188,6 +188,8 @@ def fuse_cells(cells: xr.Dataset, pings: xr.Dataset | None, config: Config) -> t
         kwargs = {"ping_thickness_mm": pings.thickness_mm.values[ok], "ping_column_mm": pings.column_mm.values[ok],
                   "ping_sigma_mm": picks["sigma_mm"][ok], "ping_weight": picks["weight"][ok]}
     halo = int(np.ceil(config.window_of_influence_m / config.cell_size_m))
+    if config.column_from == "cells" and "slope_deg" not in cells:
+        raise CrustflowError("fuse_cells: column_from = 'cells' needs the cells' slope_deg (feature f1)")
     slope = cells.slope_deg.values if "slope_deg" in cells else None
     grid = rasterise(cells.ix.values, cells.iy.values, cells.class_code.values, pix, piy, halo=halo,
                      cell_slope_deg=slope, **kwargs)

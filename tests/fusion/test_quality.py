@@ -5,6 +5,7 @@ import pytest
 import xarray as xr
 
 from crustflow.config import Config
+from crustflow.errors import CrustflowError
 from crustflow.fusion.estimates import transect_estimate
 from crustflow.fusion.maps import fuse, fuse_cells, fuse_section, rasterise
 from crustflow.fusion.quality import MAE_TO_SIGMA, picking_sigma_mm
@@ -36,7 +37,8 @@ def test_config_rejects_a_calibration_that_does_not_match():
 def _two_picks(config, bad_mm=100.0):
     """A strip of crust cells: a good 70 mm pick (30 sigma) at one cell, a bad one (7 sigma) 3 cells away."""
     ix, iy = np.indices((30, 3)).reshape(2, -1)
-    cells = xr.Dataset({"ix": ("cell", ix), "iy": ("cell", iy), "class_code": ("cell", np.zeros(90, np.int8))})
+    cells = xr.Dataset({"ix": ("cell", ix), "iy": ("cell", iy), "class_code": ("cell", np.zeros(90, np.int8)),
+                        "slope_deg": ("cell", np.zeros(90))})
     hx, hy = (np.array([10, 13]) + 0.5) * 0.1, np.array([1.5, 1.5]) * 0.1
     t = np.array([70.0, bad_mm])
     pings = xr.Dataset({"hit_x": ("ping", hx), "hit_y": ("ping", hy), "thickness_mm": ("ping", t),
@@ -72,7 +74,7 @@ def test_windows_and_the_transect_carry_the_ping_sigma_and_leave_dropped_picks_o
     config = Config(fusion_min_quality=10.0)
     ix, iy = np.indices((30, 3)).reshape(2, -1)
     cells = xr.Dataset({"ix": ("cell", ix), "iy": ("cell", iy), "class_code": ("cell", np.zeros(90, np.int8)),
-                        "along_track_m": ("cell", ix * 0.1)})
+                        "slope_deg": ("cell", np.zeros(90)), "along_track_m": ("cell", ix * 0.1)})
     n = 3
     pings = xr.Dataset({"hit_x": ("ping", [1.05, 1.35, 2.05]), "hit_y": ("ping", [0.15] * n),
                         "hit_z": ("ping", [-1500.0] * n), "footprint_class": ("ping", np.zeros(n, np.int8)),
@@ -134,3 +136,5 @@ def test_a_steep_face_without_pings_holds_its_column_when_the_cells_give_the_slo
     factor = np.where(gi + grid.i0 >= 15, 2.0, 1.0)                      # 1 / cos 60 = 2 on the face's cells
     assert by_cells[1]["mass_kg_m2"][face] == pytest.approx(rho * 0.070 * factor[known].mean())
     assert by_cells[1]["mass_kg_m2"][face] > 1.3 * by_pings[1]["mass_kg_m2"][face]
+    with pytest.raises(CrustflowError, match="slope_deg"):                # never the flat ground in silence
+        fuse_cells(cells.drop_vars("slope_deg"), pings, Config())
