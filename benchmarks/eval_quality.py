@@ -1,0 +1,67 @@
+"""Fused thickness against the simulator's truth with and without weighting picks by quality (#14, #16).
+
+    python -m benchmarks.eval_quality --store stores/demo/DEMO01.zarr --truth stores/demo/incoming/DEMO01-truth
+
+Each dive's cells and pings are fused again (``fuse_cells`` over the whole
+dive) with inverse-variance weights (the default), equal weights (the thesis)
+and picks under 10 sigma dropped; the crust cells' fused thickness is compared
+with their true thickness.
+"""
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+VARIANTS = {"inverse_variance": {}, "equal": {"fusion_quality_weights": "equal"}, "drop_under_10": {"fusion_min_quality": 10.0}}
+
+
+def dive_errors(store, truth_dir, dive: str, config) -> dict[str, dict[str, float]]:
+    import xarray as xr
+
+    from crustflow.fusion.maps import CELL_VARS, PING_VARS, fuse_cells
+    from crustflow.simulate.truth import read_truth_table
+    from crustflow.stages.acoustic import open_section_pings
+    from crustflow.stages.visual import open_section_cells
+    from crustflow.store import has_pings
+
+    n = store.sections(dive).sizes["section"]
+    cells = xr.concat([open_section_cells(store, dive, k)[list(CELL_VARS)].load() for k in range(n)], dim="cell")
+    names = [v for v in PING_VARS if v not in ("hit_z", "footprint_class")]
+    pings = xr.concat([open_section_pings(store, dive, k)[names].load() for k in range(n) if has_pings(store, dive, k)],
+                      dim="ping")
+    t = read_truth_table(truth_dir, dive, "cells")
+    table = dict(zip(zip(t["ix"].tolist(), t["iy"].tolist()), t["thickness_mm"].tolist()))
+    true = np.array([table.get(c, np.nan) for c in zip(cells.ix.values.tolist(), cells.iy.values.tolist())])
+    out = {}
+    for name, update in VARIANTS.items():
+        grid, maps = fuse_cells(cells, pings, config.model_copy(update=update))
+        at = cells.ix.values - grid.i0, cells.iy.values - grid.j0
+        estimate = maps["thickness_mm"][at]
+        ok = (cells.class_code.values == 0) & np.isfinite(estimate) & np.isfinite(true)
+        error = estimate[ok] - true[ok]
+        out[name] = {"mae_mm": float(np.mean(np.abs(error))), "within_3mm_pct": float(100 * np.mean(np.abs(error) <= 3)),
+                     "cells": int(ok.sum()), "sigma_mm_median": float(np.nanmedian(maps["thickness_sigma_mm"][at][ok]))}
+    q, th = pings.quality.values, pings.thickness_mm.values
+    out["picks"] = {"measured": int(np.isfinite(th).sum()), "under_10_sigma": int((np.isfinite(th) & (q < 10)).sum())}
+    return out
+
+
+def main(argv=None) -> dict:
+    from crustflow.store import CruiseStore
+
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--store", required=True)
+    parser.add_argument("--truth", required=True)
+    args = parser.parse_args(argv)
+    store = CruiseStore(args.store)
+    result = {dive: dive_errors(store, args.truth, dive, store.config()) for dive in store.dives()}
+    for dive, r in result.items():
+        print(f"{dive}: {r['picks']['measured']} picks, {r['picks']['under_10_sigma']} under 10 sigma; " + "; ".join(
+            f"{name} MAE {v['mae_mm']:.2f} mm, {v['within_3mm_pct']:.1f} % within 3 mm" for name, v in r.items()
+            if name != "picks"))
+    return result
+
+
+if __name__ == "__main__":
+    main()
