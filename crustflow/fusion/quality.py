@@ -45,10 +45,9 @@ def kept_picks(quality, thickness_mm, config: Config) -> np.ndarray:
 
 
 def pick_weights(sigma_mm, config: Config) -> np.ndarray:
-    """Relative weight of each pick in the extrapolation (1 where the sigmas are all equal); NaN sigma -> 0."""
+    """Weight of each pick in the extrapolation, 1 / sigma^2 (only ratios matter), or 1 for ``"equal"``;
+    a NaN sigma (no thickness) weighs 0."""
     sigma = np.asarray(sigma_mm, float)
     if config.fusion_quality_weights == "equal":
         return np.where(np.isfinite(sigma), 1.0, 0.0)
-    floor = max(1e-3, MAE_TO_SIGMA * min(config.quality_band_mae_mm), config.picking_error_mm * 1e-3)
-    w = 1.0 / np.maximum(sigma, floor) ** 2
-    return np.where(np.isfinite(sigma), w / (1.0 / floor ** 2), 0.0)
+    return np.where(np.isfinite(sigma), 1.0 / np.maximum(np.nan_to_num(sigma, nan=1.0), 1e-3) ** 2, 0.0)
