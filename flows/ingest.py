@@ -71,6 +71,7 @@ def watch(incoming: str, store: str, every_s: float, settings: Optional[dict[str
 
     from prefect import serve
     from prefect.client.schemas.objects import ConcurrencyLimitConfig, ConcurrencyLimitStrategy
+    from prefect.types.entrypoint import EntrypointType
 
     from .process import process
 
@@ -79,13 +80,18 @@ def watch(incoming: str, store: str, every_s: float, settings: Optional[dict[str
     if is_cruise_folder(Path(incoming)):
         holder.claim(Path(store))
     one_at_a_time = ConcurrencyLimitConfig(limit=1, collision_strategy=ConcurrencyLimitStrategy.CANCEL_NEW)
+    # Each run imports its flow as ``flows.ingest`` / ``flows.process``: from a file path Prefect would load the
+    # file as a top-level module (``ingest``), and the dask workers of the run could not unpickle its tasks
+    # (``No module named 'ingest.listeners'``): they left the cluster one after another, and the run hung.
+    by_module = EntrypointType.MODULE_PATH
     try:
         with sigterm_stops() as stop:
             serve(watch_tick.to_deployment(name="watch-every", interval=datetime.timedelta(seconds=every_s),
-                                           concurrency_limit=one_at_a_time,
+                                           concurrency_limit=one_at_a_time, entrypoint_type=by_module,
                                            parameters={"incoming": incoming, "store": store, "every_s": every_s,
                                                        "settings": settings or {}, "watcher_pid": os.getpid()}),
-                  process.to_deployment(name="process-on-demand"), print_starting_message=False)
+                  process.to_deployment(name="process-on-demand", entrypoint_type=by_module),
+                  print_starting_message=False)
     except BaseException as exc:                # Ctrl-C, SIGTERM, or what serve raised for them
         if not stop.stops(exc):
             raise
