@@ -2,15 +2,17 @@
 Prefect task per section and stage on a dask cluster, then the dives' maps and the cruise summary.
 
 Wiring only: the work is ``crustflow.pipeline.process_section``; tasks get a store path, a dive and a
-section number, never arrays; each task's result is the section's record. The task runner is chosen when
-a run starts (its ``scheduler`` parameter, else ``CRUSTFLOW_DASK_SCHEDULER`` in the run's environment,
-else a local cluster), never at import.
+section number, never arrays; each task's result is the section's record. The cluster is chosen when a
+run starts (its ``scheduler`` parameter, else ``CRUSTFLOW_DASK_SCHEDULER`` in the run's environment, else a
+local cluster that the run starts and closes itself, also on Ctrl-C or SIGTERM), never at import.
 """
 from __future__ import annotations
 
 import contextlib
 import os
-from typing import Any, Callable, Optional
+import signal
+import threading
+from typing import Any, Callable, Iterator, Optional
 
 from prefect import flow
 from prefect.futures import as_completed
@@ -33,18 +35,60 @@ def _on_dask(store: str) -> Callable:
     return run
 
 
-def task_runner(scheduler: Optional[str] = None, workers: Optional[int] = None,
-                worker_env: Optional[dict[str, str]] = None):
-    """An existing cluster at ``scheduler`` (tcp://HOST:PORT), else a LocalCluster sized to this machine:
-    one single-threaded worker process per core, the memory shared out between them; its workers get
-    ``worker_env`` on top of this process's environment."""
+def local_cluster(workers: Optional[int] = None, env: Optional[dict[str, str]] = None):
+    """A LocalCluster sized to this machine: one single-threaded worker process per core (or ``workers``), the
+    memory shared out between them; its workers get ``env`` on top of this process's environment. A context
+    manager: closed on the way out, Ctrl-C and SIGTERM included, so no worker outlives the run."""
+    from distributed import LocalCluster
+
+    return LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                        dashboard_address=":0", host="127.0.0.1", env=env or {})
+
+
+@contextlib.contextmanager
+def _scheduler(scheduler: Optional[str], workers: Optional[int] = None,
+               worker_env: Optional[dict[str, str]] = None) -> Iterator[str]:
+    """The address of ``scheduler`` (tcp://HOST:PORT), else of a :func:`local_cluster` owned here."""
+    if scheduler:
+        yield scheduler
+        return
+    with contextlib.ExitStack() as stack:
+        with _interrupts_deferred():        # an interrupt while it starts would leave its workers running
+            cluster = stack.enter_context(local_cluster(workers, worker_env))
+        yield cluster.scheduler_address
+
+
+@contextlib.contextmanager
+def _interrupts_deferred() -> Iterator[None]:
+    """Ctrl-C and SIGTERM wait until the block has ended, then reach whoever handled them before (the
+    watcher's stop, Prefect's, the default): the block's work is not cut in half."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = {sig: signal.signal(sig, lambda signum, frame: caught.append(signum))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if caught:
+            signal.raise_signal(caught[0])
+
+
+def _check_free(store: str) -> None:
+    """A store in use fails here, before a server or a cluster starts (the run takes the lock itself)."""
+    with StoreLock(store, what="process"):
+        pass
+
+
+def _sections_on(address: str, store: str, dives: Optional[list[str]], model: Optional[str],
+                 rerun_failed: bool) -> dict[str, Any]:
     from prefect_dask import DaskTaskRunner
 
-    if scheduler:
-        return DaskTaskRunner(address=scheduler)
-    n = workers or os.cpu_count() or 1
-    return DaskTaskRunner(cluster_kwargs={"n_workers": n, "threads_per_worker": 1, "processes": True,
-                                          "dashboard_address": ":0", "host": "127.0.0.1", "env": worker_env or {}})
+    runner = DaskTaskRunner(address=address)     # a client of the cluster: the cluster's owner closes it
+    return process_sections.with_options(task_runner=runner)(str(store), dives, model, rerun_failed)
 
 
 @flow(name="process-sections")
@@ -59,8 +103,9 @@ def process(store: str, dives: Optional[list[str]] = None, model: Optional[str] 
             rerun_failed: bool = True, scheduler: Optional[str] = None) -> dict[str, Any]:
     """Process a cruise store; sections already done with the same inputs are skipped. Served or deployed,
     it runs on ``scheduler``, else on ``CRUSTFLOW_DASK_SCHEDULER`` of its environment, else a local cluster."""
-    runner = task_runner(scheduler or os.environ.get("CRUSTFLOW_DASK_SCHEDULER"))
-    return process_sections.with_options(task_runner=runner)(store, dives, model, rerun_failed)
+    _check_free(store)
+    with _scheduler(scheduler or os.environ.get("CRUSTFLOW_DASK_SCHEDULER")) as address:
+        return _sections_on(address, store, dives, model, rerun_failed)
 
 
 def run_process(store: str, dives: Optional[list[str]] = None, *, model: Optional[str] = None,
@@ -76,14 +121,12 @@ def run_process(store: str, dives: Optional[list[str]] = None, *, model: Optiona
     if not prefect:
         return run_on_dask(store, dives, model=model, scheduler=scheduler, workers=workers,
                            rerun_failed=rerun_failed, progress=progress)
-    with StoreLock(store, what="process"):        # a store in use fails here, before a server or a cluster starts
-        pass
+    _check_free(store)
     if progress:
         listeners.LISTENERS.append(progress)
     try:
-        with _one_server() as api_env:
-            runner = task_runner(scheduler, workers, worker_env=api_env)
-            return process_sections.with_options(task_runner=runner)(str(store), dives, model, rerun_failed)
+        with _one_server() as api_env, _scheduler(scheduler, workers, worker_env=api_env) as address:
+            return _sections_on(address, store, dives, model, rerun_failed)
     finally:
         if progress:
             listeners.LISTENERS.remove(progress)
@@ -93,18 +136,12 @@ def run_on_dask(store: str, dives: Optional[list[str]] = None, *, model: Optiona
                 scheduler: Optional[str] = None, workers: Optional[int] = None, rerun_failed: bool = True,
                 progress: Optional[Callable[[dict[str, Any]], None]] = None) -> dict[str, Any]:
     """The waves on a dask cluster without Prefect: the one at ``scheduler``, else a local one sized like
-    :func:`task_runner`'s (a worker process per core, single-threaded)."""
-    from distributed import Client, LocalCluster
+    :func:`local_cluster` (a worker process per core, single-threaded)."""
+    from distributed import Client
 
     @contextlib.contextmanager
     def cluster():                        # started by process_cruise once it holds the store's process lock
-        with contextlib.ExitStack() as stack:
-            if scheduler:
-                client = stack.enter_context(Client(scheduler))
-            else:
-                local = stack.enter_context(LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                                         processes=True, dashboard_address=":0", host="127.0.0.1"))
-                client = stack.enter_context(Client(local))
+        with _scheduler(scheduler, workers) as address, Client(address) as client:
             yield on_dask(client, str(store))
 
     return process_cruise(CruiseStore(store), dives or None, model=model, rerun_failed=rerun_failed,
@@ -116,22 +153,20 @@ SERVER_START_TIMEOUT_S = 120
 
 
 @contextlib.contextmanager
-def _one_server():
-    """Without ``PREFECT_API_URL``, one temporary Prefect server for the run; yields the environment the
-    workers of a local cluster get (the server's address), so that they report their task runs to it
-    instead of each starting a temporary server of its own. Workers of an existing cluster need
-    ``PREFECT_API_URL`` set where they start, to a server they can reach (deploy/README.md)."""
+def _one_server() -> Iterator[dict[str, str]]:
+    """Without ``PREFECT_API_URL``, one temporary Prefect server for the run (``flows.server``: it stops when
+    this process dies, even of SIGKILL); yields the environment the workers of a local cluster get (the
+    server's address), so that they report their task runs to it instead of each starting a temporary
+    server of its own. Workers of an existing cluster need ``PREFECT_API_URL`` set where they start, to a
+    server they can reach (deploy/README.md)."""
     if os.environ.get("PREFECT_API_URL"):
         yield {}
         return
-    from prefect.server.api.server import SubprocessASGIServer
     from prefect.settings import PREFECT_API_URL, PREFECT_LOGGING_TO_API_ENABLED, temporary_settings
 
-    server = SubprocessASGIServer()
-    server.start(timeout=SERVER_START_TIMEOUT_S)
-    try:
+    from .server import temporary_server
+
+    with temporary_server(SERVER_START_TIMEOUT_S) as api_url:
         # the server goes with the run: its logs would be sent after it stopped
-        with temporary_settings(updates={PREFECT_API_URL: server.api_url, PREFECT_LOGGING_TO_API_ENABLED: False}):
-            yield {"PREFECT_API_URL": server.api_url, "PREFECT_LOGGING_TO_API_ENABLED": "false"}
-    finally:
-        server.stop()
+        with temporary_settings(updates={PREFECT_API_URL: api_url, PREFECT_LOGGING_TO_API_ENABLED: False}):
+            yield {"PREFECT_API_URL": api_url, "PREFECT_LOGGING_TO_API_ENABLED": "false"}

@@ -7,6 +7,7 @@ from crustflow.stages.ingest import ingest
 from crustflow.store import CruiseStore
 from crustflow.simulate import simulate_cruise
 from tests.builders import quick_model
+from tests.processes import prefect_api, prefect_server_session  # noqa: F401 - the loopback Prefect server
 
 SIM_CRUISE = "PL"
 

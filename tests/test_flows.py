@@ -1,5 +1,6 @@
 """The flows with real components on loopback: a dask scheduler and workers started here, a worker and
-the whole `crustflow process` killed mid-run, a Prefect server serving the ingest deployment."""
+`crustflow process` killed mid-run, the session's Prefect server (tests/processes.py) running the flow and
+serving the ingest."""
 import contextlib
 import json
 import os
@@ -17,31 +18,9 @@ from crustflow.stages.ingest import ingest
 from crustflow.store import layout
 from tests.builders import T0, age, build_cruise, make_nav, make_pings, make_tile
 from tests.conftest import fresh_store
+from tests.processes import REPO, clean_env, cli, stop, wait_for
 
 pytestmark = pytest.mark.timeout(900)
-REPO = Path(__file__).resolve().parents[1]
-
-
-def _env(tmp_path: Path, **extra) -> dict:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("PREFECT_")}
-    env.update(PREFECT_HOME=str(tmp_path / "prefect-home"), PREFECT_SERVER_ANALYTICS_ENABLED="false",
-               PREFECT_LOGGING_LEVEL="WARNING", **extra)
-    return env
-
-
-def _cli(*args) -> list[str]:
-    return [sys.executable, "-m", "crustflow.cli", *map(str, args)]
-
-
-def _wait(condition, timeout_s: float, what: str, poll_s: float = 0.5, log: Path | None = None):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = condition()
-        if value:
-            return value
-        time.sleep(poll_s)
-    tail = log.read_text()[-3000:] if log is not None and log.exists() else ""
-    raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}" + (f"; its log ends:\n{tail}" if tail else ""))
 
 
 def _done_records(store) -> list[Path]:
@@ -64,13 +43,14 @@ def _same_results(a, b) -> None:
 
 
 @pytest.fixture(scope="module")
-def local_run(sim_cruise, sim_model, tmp_path_factory):
-    """The reference: `crustflow process` as the Prefect flow (a temporary server) on the default local dask
-    cluster, uninterrupted; the other runs here go straight on dask, without Prefect (no PREFECT_API_URL)."""
+def local_run(sim_cruise, sim_model, prefect_server_session, tmp_path_factory):
+    """The reference: `crustflow process` as the Prefect flow (PREFECT_API_URL: the session's server) on the
+    default local dask cluster, uninterrupted; the other runs here go without a server."""
     root = tmp_path_factory.mktemp("local")
     store, _ = fresh_store(sim_cruise, root, "local")
-    run = subprocess.run(_cli("process", "--store", store.path, "--model", sim_model, "--prefect"), env=_env(root),
-                         capture_output=True, text=True, timeout=600, cwd=REPO)
+    run = subprocess.run(cli("process", "--store", store.path, "--model", sim_model),
+                         env=clean_env(root, prefect_server_session.api_url), capture_output=True, text=True,
+                         timeout=600, cwd=REPO)
     assert run.returncode == 0, run.stdout + run.stderr
     assert "0 failed" in run.stdout and "0 already done" in run.stdout
     return store
@@ -87,7 +67,7 @@ def dask_cluster(tmp_path: Path, workers: int, env: dict):
                                "--scheduler-file", str(scheduler_file)], env=env, stdout=subprocess.DEVNULL,
                               stderr=subprocess.DEVNULL, start_new_session=True)]
     try:
-        _wait(scheduler_file.exists, 60, "the scheduler file")
+        wait_for(scheduler_file.exists, 60, "the scheduler file")
         address = json.loads(scheduler_file.read_text())["address"]
         worker_procs = [subprocess.Popen([dask, "worker", address, "--nthreads", "1", "--nworkers", "1",
                                           "--no-dashboard", "--name", f"w{i}"], env=env, cwd=REPO,
@@ -109,12 +89,12 @@ def dask_cluster(tmp_path: Path, workers: int, env: dict):
 
 
 def test_a_real_scheduler_gives_the_local_results_even_when_a_worker_dies(sim_cruise, sim_model, local_run, tmp_path):
-    env = _env(tmp_path)
+    env = clean_env(tmp_path)
     store, _ = fresh_store(sim_cruise, tmp_path, "remote")
     with dask_cluster(tmp_path, 3, env) as (address, workers):
-        proc = subprocess.Popen(_cli("process", "--store", store.path, "--model", sim_model, "--scheduler", address),
+        proc = subprocess.Popen(cli("process", "--store", store.path, "--model", sim_model, "--scheduler", address),
                                 env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
-        _wait(lambda: len(_done_records(store)) >= 2 or proc.poll() is not None, 300, "the first sections")
+        wait_for(lambda: len(_done_records(store)) >= 2 or proc.poll() is not None, 300, "the first sections")
         os.killpg(workers[0].pid, signal.SIGKILL)            # a worker dies mid-run
         out, err = proc.communicate(timeout=600)
         assert proc.returncode == 0, out + err
@@ -122,19 +102,29 @@ def test_a_real_scheduler_gives_the_local_results_even_when_a_worker_dies(sim_cr
     _same_results(local_run, store)
 
 
-def test_a_killed_process_is_resumed_exactly(sim_cruise, sim_model, local_run, tmp_path):
-    env = _env(tmp_path)
+def test_a_killed_process_leaves_nothing_running_and_is_resumed_exactly(sim_cruise, sim_model, local_run, tmp_path):
+    """`process --prefect` without a server (a temporary one for the run) killed with SIGKILL: its temporary
+    Prefect server and its dask workers stop by themselves; a rerun computes exactly what was not done."""
+    import psutil
+
+    env = clean_env(tmp_path)
     store, _ = fresh_store(sim_cruise, tmp_path, "killed")
-    proc = subprocess.Popen(_cli("process", "--store", store.path, "--model", sim_model), env=env, cwd=REPO,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    _wait(lambda: len(_done_records(store)) >= 4 or proc.poll() is not None, 300, "four sections done")
-    os.killpg(proc.pid, signal.SIGKILL)                      # the CLI, its cluster and its Prefect server
-    proc.wait(timeout=30)
-    time.sleep(1)
+    proc = subprocess.Popen(cli("process", "--store", store.path, "--model", sim_model, "--prefect"), env=env,
+                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        wait_for(lambda: len(_done_records(store)) >= 4, 300, "four sections done", proc=proc)
+        children = psutil.Process(proc.pid).children(recursive=True)
+        assert any("flows.server" in " ".join(c.cmdline()) for c in children), [c.cmdline() for c in children]
+        proc.kill()                                          # the CLI alone: its children are on their own
+        proc.wait(timeout=30)
+        _, alive = psutil.wait_procs(children, timeout=30)
+        assert alive == [], f"left running after the CLI was killed: {[c.cmdline() for c in alive]}"
+    finally:
+        stop(proc, group=True)
     done_before = len(_done_records(store))
     n_sections = sum(store.sections(d).sizes["section"] for d in store.dives())
     assert 4 <= done_before < 3 * n_sections
-    rerun = subprocess.run(_cli("process", "--store", store.path, "--model", sim_model), env=env, cwd=REPO,
+    rerun = subprocess.run(cli("process", "--store", store.path, "--model", sim_model), env=env, cwd=REPO,
                            capture_output=True, text=True, timeout=600)
     assert rerun.returncode == 0, rerun.stdout + rerun.stderr
     computed = 3 * n_sections - done_before
@@ -142,61 +132,37 @@ def test_a_killed_process_is_resumed_exactly(sim_cruise, sim_model, local_run, t
     _same_results(local_run, store)
 
 
-def test_a_prefect_server_serves_the_ingest_deployment(tmp_path):
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    api = f"http://127.0.0.1:{port}/api"
-    env = _env(tmp_path, PREFECT_API_URL=api)
+def test_a_prefect_server_serves_the_ingest_deployment(prefect_api, tmp_path):
+    env = clean_env(tmp_path, prefect_api.api_url)
     cruise = build_cruise(tmp_path / "incoming", cruise="W01", dives=("W01-D01",), complete=False)
     store_path = tmp_path / "W01.zarr"
-    prefect = str(Path(sys.executable).with_name("prefect"))
-    server = subprocess.Popen([prefect, "server", "start", "--host", "127.0.0.1", "--port", str(port)], env=env,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    watch = None
+    log = tmp_path / "watch.log"
+    with open(log, "w") as out:
+        watch = subprocess.Popen(cli("watch", cruise, "--store", store_path, "--every", "3s", "--no-process"),
+                                 env=env, cwd=REPO, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
     try:
-        import urllib.request
-
-        def healthy():
-            try:
-                return urllib.request.urlopen(f"{api}/health", timeout=2).status == 200
-            except OSError:
-                return False
-
-        _wait(healthy, 120, "the Prefect server")
-        watch_log = open(tmp_path / "watch.log", "w")
-        watch = subprocess.Popen(_cli("watch", cruise, "--store", store_path, "--every", "3s", "--no-process"),
-                                 env=env, cwd=REPO, stdout=watch_log, stderr=subprocess.STDOUT,
-                                 start_new_session=True)
-
         def manifest():
             try:
                 return json.loads((store_path / layout.MANIFEST).read_text())
             except (OSError, ValueError):
                 return None
 
-        _wait(lambda: (m := manifest()) and len(m["dives"].get("W01-D01", {}).get("files", {})) >= 8, 120,
-              "the first scheduled ingest", log=tmp_path / "watch.log")
+        wait_for(lambda: (m := manifest()) and len(m["dives"].get("W01-D01", {}).get("files", {})) >= 8, 120,
+                 "the first scheduled ingest", proc=watch, log=log)
+        assert {d["name"] for d in prefect_api.deployments()} == {"watch-every", "process-on-demand"}
         dive = cruise / "W01-D01"
         from crustflow.io.writers import write_pings_nc, write_ply
 
         write_pings_nc(dive / "pings" / "pings_009.nc", make_pings(T0 + 200, seed=9))
         write_ply(dive / "points" / "tile_009.ply", make_tile(make_nav(), T0 + 100, T0 + 200, 3000, seed=9))
         age(cruise)
-        files = _wait(lambda: (m := manifest()) and {"pings/pings_009.nc", "points/tile_009.ply"}
-                      <= set(m["dives"]["W01-D01"]["files"]) and m["dives"]["W01-D01"]["files"], 120,
-                      "the new ping file and tile in the store")
+        files = wait_for(lambda: (m := manifest()) and {"pings/pings_009.nc", "points/tile_009.ply"}
+                         <= set(m["dives"]["W01-D01"]["files"]) and m["dives"]["W01-D01"]["files"], 120,
+                         "the new ping file and tile in the store", proc=watch, log=log)
         assert files["pings/pings_009.nc"]["n"] == 20 and files["points/tile_009.ply"]["n"] == 3000
+        assert stop(watch) == 0, log.read_text()[-3000:]
     finally:
-        for proc in (watch, server):
-            if proc is not None:
-                os.killpg(proc.pid, signal.SIGTERM)
-                try:
-                    proc.wait(timeout=30)
-                except subprocess.TimeoutExpired:
-                    os.killpg(proc.pid, signal.SIGKILL)
+        stop(watch, group=True)
 
 
 def test_ingest_hands_on_exactly_the_dives_it_made_ready(tmp_path):
@@ -245,7 +211,7 @@ def test_deploy_files_load_and_point_at_real_flows():
     compile((REPO / "deploy" / "slurm_cluster.py").read_text(), "slurm_cluster.py", "exec")
 
 
-def test_a_crustflow_error_inside_the_flow_prints_once_with_its_exit_code(tmp_path):
+def test_a_store_in_use_fails_in_one_line_before_a_server_or_a_cluster_starts(tmp_path):
     from crustflow.store import CruiseStore, StoreLock
     from tests.builders import synthetic_model
 
@@ -253,9 +219,41 @@ def test_a_crustflow_error_inside_the_flow_prints_once_with_its_exit_code(tmp_pa
                           ping_files=1)
     ingest(cruise, tmp_path / "E01.zarr")
     synthetic_model(CruiseStore(tmp_path / "E01.zarr").model_path("m1"), "m1")
-    with StoreLock(tmp_path / "E01.zarr", what="process"):      # the flow's process_cruise cannot take the lock
-        out = subprocess.run(_cli("process", "--store", tmp_path / "E01.zarr"), env=_env(tmp_path), cwd=REPO,
-                             capture_output=True, text=True, timeout=600)
+    with StoreLock(tmp_path / "E01.zarr", what="process"):
+        started = time.monotonic()
+        out = subprocess.run(cli("process", "--store", tmp_path / "E01.zarr", "--prefect"), env=clean_env(tmp_path),
+                             cwd=REPO, capture_output=True, text=True, timeout=600)
     assert out.returncode == 2, out.stderr
     assert out.stderr.count("another process is using this store") == 1, out.stderr
+    assert "Traceback" not in out.stderr + out.stdout
+    assert not (tmp_path / "prefect-home" / "prefect.db").exists()          # no temporary server was started
+    assert time.monotonic() - started < 120
+
+
+FAILING_FLOW = """
+import typer
+from prefect import flow
+from crustflow.cli import _call, _quiet_prefect
+from crustflow.errors import NoModelError
+
+@flow(name="fails")
+def fails():
+    raise NoModelError("S01.zarr: no model named 'nope' (crustflow models --store S01.zarr lists them)")
+
+_quiet_prefect()
+try:
+    _call(fails)
+except typer.Exit as exc:                # as the command line ends
+    raise SystemExit(exc.exit_code)
+"""
+
+
+def test_a_crustflow_error_inside_a_flow_prints_once_with_its_exit_code(prefect_api, tmp_path):
+    """The CLI's way of running a flow: Prefect's own log of the error (with its traceback) is debug only."""
+    out = subprocess.run([sys.executable, "-c", FAILING_FLOW], env=clean_env(tmp_path, prefect_api.api_url),
+                         cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 3, out.stderr                                   # NoModelError: incomplete data
+    assert (out.stdout + out.stderr).count("no model named 'nope'") == 1, out.stderr
     assert "Traceback" not in out.stderr + out.stdout and "Encountered exception" not in out.stderr + out.stdout
+    [run] = prefect_api.call("POST", "flow_runs/filter", {})
+    assert run["state_type"] == "FAILED"                                     # the flow did run, and failed

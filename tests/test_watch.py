@@ -6,7 +6,6 @@ import contextlib
 import json
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import time
@@ -20,8 +19,8 @@ from crustflow.products.watch import Watcher, WatchOptions, trained_model_name
 from crustflow.products.watch_state import backoff_s, read_watch_state, watcher_status
 from crustflow.store import CruiseStore, StoreLock, layout
 from tests.builders import age, build_cruise, synthetic_model
+from tests.processes import REPO, clean_env, cli, stop, wait_for
 
-REPO = Path(__file__).resolve().parents[1]
 EVERY_S = 10.0
 
 
@@ -206,31 +205,8 @@ def test_a_long_processing_run_keeps_beating(ship, tmp_path, monkeypatch):
 
 
 # --- the command, as the ship runs it ------------------------------------------------
-def _env(tmp_path: Path) -> dict:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("PREFECT_")}
-    env.update(PREFECT_HOME=str(tmp_path / "prefect-home"), PREFECT_SERVER_ANALYTICS_ENABLED="false",
-               PYTHONPATH=str(REPO))
-    return env
-
-
-def _cli(*args) -> list[str]:
-    return [sys.executable, "-m", "crustflow.cli", *map(str, args)]
-
-
-def _wait(condition, timeout_s: float, what: str, proc: subprocess.Popen | None = None):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if proc is not None and proc.poll() is not None:
-            raise AssertionError(f"the watcher exited ({proc.returncode}) while waiting for {what}")
-        value = condition()
-        if value:
-            return value
-        time.sleep(0.3)
-    raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
-
-
 def _status(store_path: Path, env: dict) -> dict | None:
-    out = subprocess.run(_cli("status", "--store", store_path, "--json"), env=env, capture_output=True, text=True)
+    out = subprocess.run(cli("status", "--store", store_path, "--json"), env=env, capture_output=True, text=True)
     return json.loads(out.stdout) if out.returncode == 0 else None
 
 
@@ -239,11 +215,6 @@ def _dive_watch(store_path: Path) -> dict:
         return json.loads(layout.watch_dives(store_path).read_text())["dives"].get("W01-D01") or {}
     except (OSError, ValueError):
         return {}
-
-
-def _stop(proc: subprocess.Popen, timeout_s: float = 60) -> int:
-    proc.send_signal(signal.SIGTERM)
-    return proc.wait(timeout=timeout_s)
 
 
 def _copy(src: Path, dst: Path, names: list[str]) -> None:
@@ -260,54 +231,56 @@ def test_watch_on_a_folder_the_ship_fills_waits_for_a_model_survives_and_stops_w
 
     ship = build_cruise(tmp_path / "ship", cruise="W01", dives=("W01-D01",), complete=False, seconds=60,
                         points_per_tile=500, ping_files=1)
-    incoming, store_path, env, log_file = tmp_path / "incoming" / "W01", tmp_path / "W01.zarr", _env(tmp_path), tmp_path / "watch.log"
+    incoming, store_path, env, log_file = tmp_path / "incoming" / "W01", tmp_path / "W01.zarr", clean_env(tmp_path), tmp_path / "watch.log"
     incoming.mkdir(parents=True)
     model = synthetic_model(tmp_path / "older-cruise" / "models" / "svm-older")
     procs: list[subprocess.Popen] = []
     try:
         # 1. no model anywhere: the dive arrives in stages, waits, and the watcher stays up
         _copy(ship, incoming, ["cruise.toml", "samples.csv", "W01-D01/dive.toml", "W01-D01/nav.csv", "W01-D01/points/*"])
-        procs.append(first := subprocess.Popen(_cli("watch", incoming, "--store", store_path, "--every", "1s",
+        procs.append(first := subprocess.Popen(cli("watch", incoming, "--store", store_path, "--every", "1s",
                                                     "--sequential", "--log-file", log_file), env=env, cwd=REPO))
-        _wait(lambda: (s := _status(store_path, env)) and s["dives"] and s["dives"][0]["files_ingested"] >= 5, 120,
-              "the first pieces in the store", first)
+        wait_for(lambda: (s := _status(store_path, env)) and s["dives"] and s["dives"][0]["files_ingested"] >= 5, 120,
+                 "the first pieces in the store", proc=first, log=log_file)
         _copy(ship, incoming, ["W01-D01/pings/*", "W01-D01/labels.geojson"])
         (incoming / "W01-D01" / "COMPLETE").touch()
-        _wait(lambda: _dive_watch(store_path).get("state") == "waiting for a model", 120, "waiting for a model", first)
+        wait_for(lambda: _dive_watch(store_path).get("state") == "waiting for a model", 120, "waiting for a model",
+                 proc=first, log=log_file)
         time.sleep(2.5)                                                   # more ticks go by
         assert first.poll() is None
-        text = subprocess.run(_cli("status", "--store", store_path), env=env, capture_output=True, text=True).stdout
+        text = subprocess.run(cli("status", "--store", store_path), env=env, capture_output=True, text=True).stdout
         assert "waiting for a model W01-D01" in text and "watcher: alive, pid " + str(first.pid) in text
-        assert _stop(first) == 0
-        assert "stopped" in subprocess.run(_cli("status", "--store", store_path), env=env, capture_output=True,
+        assert stop(first, timeout_s=60) == 0
+        assert "stopped" in subprocess.run(cli("status", "--store", store_path), env=env, capture_output=True,
                                            text=True).stdout.split("watcher:")[1]
         lines = log_file.read_text().splitlines()
         assert any("waiting for a model" in line for line in lines) and not any("Traceback" in line for line in lines)
         assert any(" dives 0 processed (0 now), 1 waiting for a model, 0 failed" in line for line in lines)
 
-        # 2. restarted with an earlier cruise's model on Prefect and dask; SIGTERM mid-run leaves no child behind
-        procs.append(second := subprocess.Popen(_cli("watch", incoming, "--store", store_path, "--every", "1s",
-                                                     "--model", model), env=env, cwd=REPO, stdout=subprocess.DEVNULL,
-                                                stderr=subprocess.DEVNULL))
-        children = _wait(lambda: (kids := psutil.Process(second.pid).children(recursive=True)) and len(kids) >= 3 and kids,
-                         240, "the Prefect server and the dask workers", second)
+        # 2. restarted with an earlier cruise's model, processing on dask; SIGTERM mid-run closes the cluster
+        second_log = tmp_path / "watch-2.log"
+        procs.append(second := subprocess.Popen(cli("watch", incoming, "--store", store_path, "--every", "1s",
+                                                    "--model", model, "--log-file", second_log), env=env, cwd=REPO,
+                                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        children = wait_for(lambda: (kids := psutil.Process(second.pid).children(recursive=True)) and len(kids) >= 3
+                            and kids, 240, "the dask workers", proc=second, log=second_log)
         assert _dive_watch(store_path).get("state") == "processing"
-        assert _stop(second) == 0
-        time.sleep(1.0)
-        left = [c.pid for c in children if c.is_running() and c.status() != psutil.STATUS_ZOMBIE]
-        assert left == [], f"children left running after SIGTERM: {left}"
+        assert stop(second, timeout_s=60) == 0
+        _, left = psutil.wait_procs(children, timeout=5)
+        assert left == [], f"children left running after SIGTERM: {[c.cmdline() for c in left]}"
         assert _dive_watch(store_path)["state"] == "interrupted"
+        assert "left running" not in second_log.read_text()          # the run closed its cluster itself
 
         # 3. restarted again with the model: the dive is processed, status says so, SIGTERM is a clean stop
-        procs.append(third := subprocess.Popen(_cli("watch", incoming, "--store", store_path, "--every", "1s",
+        procs.append(third := subprocess.Popen(cli("watch", incoming, "--store", store_path, "--every", "1s",
                                                     "--model", model, "--sequential"), env=env, cwd=REPO,
                                                stdout=subprocess.DEVNULL))
-        _wait(lambda: _dive_watch(store_path).get("state") == "processed", 240, "the dive processed", third)
+        wait_for(lambda: _dive_watch(store_path).get("state") == "processed", 240, "the dive processed", proc=third)
         facts = _status(store_path, env)
         dive = facts["dives"][0]
         assert dive["watch"]["state"] == "processed" and dive["stages"]["fusion"]["done"] == dive["sections"] >= 1
         assert facts["watcher"]["alive"] and facts["watcher"]["pid"] == third.pid
-        assert _stop(third) == 0 and psutil.Process().children() == []
+        assert stop(third, timeout_s=60) == 0 and psutil.Process().children() == []
     finally:
         for proc in procs:
             if proc.poll() is None:
@@ -333,54 +306,43 @@ def test_the_sample_systemd_unit_runs_a_valid_watch_command():
     assert unit["Service"]["KillSignal"] == "SIGTERM" and unit["Service"]["Restart"] == "on-failure"
 
 
-@pytest.mark.timeout(900)
-def test_served_watch_records_a_failed_process_run_and_goes_on(tmp_path):
-    """With PREFECT_API_URL: the tick runs as a served deployment (its dive processed inside the tick's flow run,
-    ``--sequential``); a processing run that fails (the store's process lock held) is a recorded failure, the
-    next ticks go on and the retry succeeds."""
-    import socket
-    import urllib.request
+@pytest.mark.timeout(600)
+def test_served_watch_records_a_failed_process_run_goes_on_and_processes_on_dask(prefect_api, tmp_path):
+    """With PREFECT_API_URL: the tick runs as a served deployment, its dive processed on a dask cluster that the
+    tick's flow run starts; a processing run that fails (the store's process lock held) is a recorded failure,
+    the next ticks go on, the retry succeeds, and SIGTERM leaves no child behind."""
+    import psutil
 
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    env = {**_env(tmp_path), "PREFECT_API_URL": f"http://127.0.0.1:{port}/api", "PREFECT_LOGGING_LEVEL": "WARNING"}
+    env = clean_env(tmp_path, prefect_api.api_url)
     cruise = build_cruise(tmp_path / "incoming", cruise="W01", dives=("W01-D01",), seconds=60, points_per_tile=500,
                           ping_files=1)
-    store_path = tmp_path / "W01.zarr"
+    store_path, log = tmp_path / "W01.zarr", tmp_path / "watch.log"
     model = synthetic_model(tmp_path / "older-cruise" / "svm-older")
-    prefect = str(Path(sys.executable).with_name("prefect"))
-    server = subprocess.Popen([prefect, "server", "start", "--host", "127.0.0.1", "--port", str(port)], env=env,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     watch = None
     lock = StoreLock(store_path, what="process")
+    lock.__enter__()                                                      # the first process run cannot start
     try:
-        def healthy():
-            try:
-                return urllib.request.urlopen(f"{env['PREFECT_API_URL']}/health", timeout=2).status == 200
-            except OSError:
-                return False
-
-        _wait(healthy, 180, "the Prefect server")
-        lock.__enter__()                                                  # the first process run cannot start
-        watch = subprocess.Popen(_cli("watch", cruise, "--store", store_path, "--every", "2s", "--model", model,
-                                      "--sequential"),
-                                 env=env, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        failed = _wait(lambda: (w := _dive_watch(store_path)).get("state") == "failed" and w, 300,
-                       "the failed process run recorded", watch)
+        watch = subprocess.Popen(cli("watch", cruise, "--store", store_path, "--every", "2s", "--model", model,
+                                     "--log-file", log), env=env, cwd=REPO, stdout=subprocess.DEVNULL,
+                                 stderr=subprocess.DEVNULL, start_new_session=True)
+        failed = wait_for(lambda: (w := _dive_watch(store_path)).get("state") == "failed" and w, 300,
+                          "the failed process run recorded", proc=watch, log=log)
         assert "another process is using this store" in failed["error"] and failed["exit_code"] == ExitCode.BAD_INPUT
         lock.__exit__(None, None, None)
-        _wait(lambda: _dive_watch(store_path).get("state") == "processed", 300, "the retry processed", watch)
+        wait_for(lambda: _dive_watch(store_path).get("state") == "processed", 300, "the retry processed", proc=watch,
+                 log=log)
+        facts = _status(store_path, env)
+        assert facts["dives"][0]["stages"]["fusion"]["done"] == facts["dives"][0]["sections"] >= 1
+        flows = {f["id"]: f["name"] for f in prefect_api.call("POST", "flows/filter", {})}
+        runs = [(flows[r["flow_id"]], r["state_type"]) for r in prefect_api.call("POST", "flow_runs/filter", {})]
+        assert ("process-sections", "COMPLETED") in runs, runs          # the tick's run processed on dask
         beat = watcher_status(CruiseStore(store_path))
         assert beat["alive"] and beat["pid"] == watch.pid
-        assert _stop(watch) == 0
+        children = psutil.Process(watch.pid).children(recursive=True)
+        assert stop(watch, timeout_s=60) == 0
+        _, left = psutil.wait_procs(children, timeout=10)
+        assert left == [], f"children left running after SIGTERM: {[c.cmdline() for c in left]}"
     finally:
         with contextlib.suppress(Exception):
             lock.__exit__(None, None, None)
-        for proc in (watch, server):
-            if proc is not None and proc.poll() is None:
-                os.killpg(proc.pid, signal.SIGTERM) if proc is server else proc.send_signal(signal.SIGTERM)
-                try:
-                    proc.wait(timeout=30)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
+        stop(watch, group=True)

@@ -359,10 +359,11 @@ def sigterm_stops():
 
 def stop_children(timeout_s: float = 5.0) -> list[int]:
     """Terminate (then kill) any child process still running (a Prefect server or dask worker whose owner
-    could not stop it); returns their pids, so the log can say what was left over."""
+    could not stop it); returns their pids, so the log can say what was left over. Python's multiprocessing
+    resource tracker is left alone: it ignores SIGTERM and ends with this process."""
     import psutil
 
-    children = psutil.Process().children(recursive=True)
+    children = [child for child in psutil.Process().children(recursive=True) if not _resource_tracker(child)]
     for child in children:
         with contextlib.suppress(psutil.NoSuchProcess):
             child.terminate()
@@ -371,6 +372,15 @@ def stop_children(timeout_s: float = 5.0) -> list[int]:
         with contextlib.suppress(psutil.NoSuchProcess):
             child.kill()
     return [child.pid for child in children]
+
+
+def _resource_tracker(process) -> bool:
+    import psutil
+
+    try:
+        return "multiprocessing.resource_tracker" in " ".join(process.cmdline())
+    except psutil.Error:
+        return False
 
 
 def run(watcher: Watcher, *, ticks: int | None = None, sleep: Callable[[float], None] = time.sleep) -> None:
