@@ -16,7 +16,7 @@ pull:
 deployments:
   - name: ingest-every
     description: Ingest new and re-sent ship files every five minutes; process dives once COMPLETE.
-    entrypoint: flows/ingest.py:ingest
+    entrypoint: flows.ingest.ingest
     parameters:
       incoming: /data/incoming/CRUISE01
       store: /data/stores/CRUISE01.zarr
@@ -30,7 +30,7 @@ deployments:
 
   - name: process-on-demand
     description: Per section visual -> acoustic -> fusion on the dask cluster, then maps and summary.
-    entrypoint: flows/process.py:process
+    entrypoint: flows.process.process
     parameters:
       store: /data/stores/CRUISE01.zarr
     work_pool:
@@ -43,7 +43,7 @@ deployments:
 
   - name: train-on-demand
     description: Model selection and training on a labelled dive.
-    entrypoint: flows/train.py:train
+    entrypoint: flows.train.train
     parameters:
       store: /data/stores/CRUISE01.zarr
       dive: CRUISE01-D01

@@ -1,4 +1,5 @@
-"""deploy/: the Kubernetes spec runs the installed distributed's current commands; the extras are declared."""
+"""deploy/: every file loads and points at real flows, the Kubernetes spec runs the installed distributed's
+current commands, the extras are declared, and `prefect deploy --all` makes the deployments of prefect.yaml."""
 import subprocess
 import sys
 import tomllib
@@ -14,6 +15,33 @@ def _containers(doc):
     for role in ("worker", "scheduler"):
         for container in doc["spec"][role]["spec"]["containers"]:
             yield role, container
+
+
+def test_deploy_files_load_and_point_at_real_flows():
+    import inspect
+
+    from prefect.flows import load_flow_from_entrypoint
+
+    doc = yaml.safe_load((REPO / "deploy" / "prefect.yaml").read_text())
+    names = {d["name"] for d in doc["deployments"]}
+    assert {"ingest-every", "process-on-demand"} <= names
+    for deployment in doc["deployments"]:
+        flow = load_flow_from_entrypoint(deployment["entrypoint"], use_placeholder_flow=False)
+        accepted = set(inspect.signature(flow.fn).parameters)
+        assert set(deployment.get("parameters", {})) <= accepted, deployment["name"]
+        assert deployment["work_pool"]["name"] == "crustflow"
+    ingest_every = next(d for d in doc["deployments"] if d["name"] == "ingest-every")
+    assert ingest_every["schedules"][0]["interval"] > 0
+    assert ingest_every["parameters"]["process_deployment"] == "process/process-on-demand"
+    slurm = yaml.safe_load((REPO / "deploy" / "dask-slurm.yaml").read_text())["jobqueue"]["slurm"]
+    assert {"cores", "processes", "memory", "walltime"} <= set(slurm) and slurm["cores"] % slurm["processes"] == 0
+    k8s = yaml.safe_load((REPO / "deploy" / "dask-kubernetes.yaml").read_text())
+    assert k8s["apiVersion"] == "kubernetes.dask.org/v1" and k8s["kind"] == "DaskCluster"
+    worker = k8s["spec"]["worker"]["spec"]["containers"][0]
+    assert worker["args"][:2] == ["dask", "worker"] and "--nthreads" in worker["args"]   # options: the test below
+    ports = {p["port"] for p in k8s["spec"]["scheduler"]["service"]["ports"]}
+    assert 8786 in ports
+    compile((REPO / "deploy" / "slurm_cluster.py").read_text(), "slurm_cluster.py", "exec")
 
 
 @pytest.mark.parametrize("role", ["worker", "scheduler"])
@@ -32,3 +60,36 @@ def test_slurm_and_kubernetes_extras_are_declared():
     extras = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["optional-dependencies"]
     assert any(req.startswith("dask-jobqueue") for req in extras["slurm"])
     assert any(req.startswith("dask-kubernetes") for req in extras["k8s"])
+
+
+def test_prefect_deploy_all_creates_the_deployments_of_prefect_yaml(prefect_api, tmp_path):
+    """`prefect deploy --all` as deploy/README.md says, against the session's loopback server: every deployment
+    is created as written (flow, entrypoint, parameters, pool and queue, schedule, pull step)."""
+    from tests.processes import BIN, clean_env
+
+    doc = yaml.safe_load((REPO / "deploy" / "prefect.yaml").read_text())
+    prefect_api.call("POST", "work_pools/", {"name": "crustflow", "type": "process"})
+    out = subprocess.run([str(BIN / "prefect"), "--no-prompt", "deploy", "--all", "--prefect-file",
+                          "deploy/prefect.yaml"], env=clean_env(tmp_path, prefect_api.api_url), cwd=REPO,
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+    flows = {f["id"]: f["name"] for f in prefect_api.call("POST", "flows/filter", {})}
+    made = {d["name"]: d for d in prefect_api.deployments()}
+    assert set(made) == {spec["name"] for spec in doc["deployments"]} == {"ingest-every", "process-on-demand",
+                                                                           "train-on-demand"}
+    for spec in doc["deployments"]:
+        got = made[spec["name"]]
+        module, function = spec["entrypoint"].rsplit(".", 1)
+        assert got["entrypoint"] == spec["entrypoint"] and flows[got["flow_id"]] == function, got["entrypoint"]
+        assert module.startswith("flows.")                  # imported by name, also on the dask workers
+        assert got["parameters"] == spec["parameters"]
+        assert set(spec["parameters"]) <= set(got["parameter_openapi_schema"]["properties"])
+        assert (got["work_pool_name"], got["work_queue_name"]) == ("crustflow", spec["work_pool"]["work_queue_name"])
+        assert got["pull_steps"] == doc["pull"]
+    assert [s["schedule"]["interval"] for s in made["ingest-every"]["schedules"]] == [300.0]
+    assert made["process-on-demand"]["schedules"] == [] and made["train-on-demand"]["schedules"] == []
+    assert made["process-on-demand"]["job_variables"] == spec_of(doc, "process-on-demand")["work_pool"]["job_variables"]
+
+
+def spec_of(doc: dict, name: str) -> dict:
+    return next(spec for spec in doc["deployments"] if spec["name"] == name)

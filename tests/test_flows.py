@@ -182,35 +182,6 @@ def test_ingest_hands_on_exactly_the_dives_it_made_ready(tmp_path):
     assert later.ready_dives() == ["R01-D01"]                            # new file on a complete dive only
 
 
-def test_deploy_files_load_and_point_at_real_flows():
-    import inspect
-
-    import yaml
-    from prefect.flows import load_flow_from_entrypoint
-
-    doc = yaml.safe_load((REPO / "deploy" / "prefect.yaml").read_text())
-    names = {d["name"] for d in doc["deployments"]}
-    assert {"ingest-every", "process-on-demand"} <= names
-    for deployment in doc["deployments"]:
-        flow = load_flow_from_entrypoint(str(REPO / deployment["entrypoint"].split(":")[0]) + ":" +
-                                         deployment["entrypoint"].split(":")[1], use_placeholder_flow=False)
-        accepted = set(inspect.signature(flow.fn).parameters)
-        assert set(deployment.get("parameters", {})) <= accepted, deployment["name"]
-        assert deployment["work_pool"]["name"] == "crustflow"
-    ingest_every = next(d for d in doc["deployments"] if d["name"] == "ingest-every")
-    assert ingest_every["schedules"][0]["interval"] > 0
-    assert ingest_every["parameters"]["process_deployment"] == "process/process-on-demand"
-    slurm = yaml.safe_load((REPO / "deploy" / "dask-slurm.yaml").read_text())["jobqueue"]["slurm"]
-    assert {"cores", "processes", "memory", "walltime"} <= set(slurm) and slurm["cores"] % slurm["processes"] == 0
-    k8s = yaml.safe_load((REPO / "deploy" / "dask-kubernetes.yaml").read_text())
-    assert k8s["apiVersion"] == "kubernetes.dask.org/v1" and k8s["kind"] == "DaskCluster"
-    worker = k8s["spec"]["worker"]["spec"]["containers"][0]
-    assert worker["args"][:2] == ["dask", "worker"] and "--nthreads" in worker["args"]   # tests/test_deploy.py checks the options
-    ports = {p["port"] for p in k8s["spec"]["scheduler"]["service"]["ports"]}
-    assert 8786 in ports
-    compile((REPO / "deploy" / "slurm_cluster.py").read_text(), "slurm_cluster.py", "exec")
-
-
 def test_a_store_in_use_fails_in_one_line_before_a_server_or_a_cluster_starts(tmp_path):
     from crustflow.store import CruiseStore, StoreLock
     from tests.builders import synthetic_model
