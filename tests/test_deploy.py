@@ -1,5 +1,7 @@
 """deploy/: every file loads and points at real flows, the Kubernetes spec runs the installed distributed's
 current commands, the extras are declared, and `prefect deploy --all` makes the deployments of prefect.yaml."""
+import ast
+import re
 import subprocess
 import sys
 import tomllib
@@ -93,3 +95,40 @@ def test_prefect_deploy_all_creates_the_deployments_of_prefect_yaml(prefect_api,
 
 def spec_of(doc: dict, name: str) -> dict:
     return next(spec for spec in doc["deployments"] if spec["name"] == name)
+
+
+# declared though never imported: what a declared package needs at run time without requiring it
+RUNTIME_ONLY = {"h5py": "the backend h5netcdf reads and writes with; h5netcdf does not require it"}
+
+
+def _canonical(name: str) -> str:
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def _imported_top_modules(*folders: Path) -> set[str]:
+    names = set()
+    for folder in folders:
+        for path in folder.rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text(), str(path))):
+                if isinstance(node, ast.Import):
+                    names |= {alias.name.split(".")[0] for alias in node.names}
+                elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                    names.add(node.module.split(".")[0])
+    return names - set(sys.stdlib_module_names) - {"crustflow", "flows", "__future__"}
+
+
+def test_the_dependencies_are_the_packages_the_code_imports():
+    """Every package crustflow and flows import is declared, and every declared package is imported (or
+    listed in RUNTIME_ONLY with the reason)."""
+    from importlib.metadata import packages_distributions
+
+    project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
+    declared = set()
+    for requirement in project["dependencies"]:
+        name, _, extras = re.match(r"([A-Za-z0-9_.-]+)(\[([^\]]*)\])?", requirement).groups()
+        declared |= {_canonical(name)} | {_canonical(e) for e in (extras or "").split(",") if e}
+    dists = packages_distributions()
+    used = {_canonical(d) for module in _imported_top_modules(REPO / "crustflow", REPO / "flows")
+            for d in dists.get(module, [module])}
+    assert used - declared == set(), "imported but not declared"
+    assert declared - used - {"lazrs"} == set(RUNTIME_ONLY), "declared but never imported"   # lazrs: laspy's LAZ codec
