@@ -647,9 +647,11 @@ def watch(incoming: Path = typer.Argument(..., help="The folder the ship copies 
     import logging
     import os
 
+    from .products.watch import log_to
+
     seconds = parse_duration(every)
     settings = _watch_settings(incoming, model, train_on, cv_dive, search)
-    _watch_logging(log_file, verbose)
+    log_to(log_file, verbose)
     _quiet_prefect(verbose)
     _quiet_dask()
     log = logging.getLogger("crustflow.watch")
@@ -659,7 +661,8 @@ def watch(incoming: Path = typer.Argument(..., help="The folder the ship copies 
         log.info("serving the watcher every %g s on %s (deployments watch/watch-every, process/process-on-demand)",
                  seconds, os.environ["PREFECT_API_URL"])
         _call(serve_watch, str(incoming), str(store), seconds,
-              {**settings, "process_ready": process_ready, "sequential": sequential})
+              {**settings, "process_ready": process_ready, "sequential": sequential,
+               "log_file": str(log_file.resolve()) if log_file else None, "verbose": verbose})
     else:
         from flows.ingest import watch_without_server
 
@@ -684,24 +687,6 @@ def _watch_settings(incoming: Path, model, train_on, cv_dive, search: str) -> di
     if model and ("/" in model or os.sep in model) and not (Path(model) / "zarr.json").exists():
         _fail(CrustflowError(f"--model {model}: not a crustflow model folder (no zarr.json)"))
     return {"model": model, "train_on": train_on, "cv_dive": cv_dive, "search": search}
-
-
-def _watch_logging(log_file: Optional[Path], verbose: bool) -> None:
-    """One line per event, UTC time first, to stdout or appended to ``log_file``."""
-    import logging
-    import sys
-    import time
-
-    handler = logging.FileHandler(log_file, encoding="utf-8") if log_file else logging.StreamHandler(sys.stdout)
-    formatter = logging.Formatter("%(asctime)sZ %(levelname)-7s %(message)s", "%Y-%m-%dT%H:%M:%S")
-    formatter.converter = time.gmtime
-    handler.setFormatter(formatter)
-    logging.captureWarnings(True)           # numpy's warnings of a dive land in the log, not on a lost terminal
-    for name in ("crustflow", "flows", "py.warnings"):
-        logger = logging.getLogger(name)
-        logger.handlers[:] = [handler]
-        logger.setLevel(logging.DEBUG if verbose else logging.INFO)
-        logger.propagate = False
 
 
 @app.command()

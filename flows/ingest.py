@@ -10,7 +10,8 @@ from typing import Any, Optional
 
 from prefect import flow, task
 
-from crustflow.products.watch import Watcher, WatchOptions, process_here, sigterm_stops, stop_children
+from crustflow.products.watch import (Watcher, WatchOptions, log_to, process_here, sigterm_stops,
+                                      stop_children)
 from crustflow.products.watch import run as run_watch
 from crustflow.stages.ingest import ingest as ingest_folder
 from crustflow.stages.ingest import is_cruise_folder
@@ -47,15 +48,27 @@ def _options(every_s: float, settings: dict[str, Any], pid: Optional[int] = None
     return WatchOptions(every_s=every_s, pid=pid, claim=claim, **settings)
 
 
+# settings of the served tick's run, not of the watcher (WatchOptions)
+RUN_SETTINGS = ("sequential", "log_file", "verbose")
+
+
+def _split(settings: Optional[dict[str, Any]]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(WatchOptions fields, the run's own settings)."""
+    settings = dict(settings or {})
+    return settings, {key: settings.pop(key, None) for key in RUN_SETTINGS}
+
+
 @flow(name="watch")
 def watch_tick(incoming: str, store: str, every_s: float, settings: Optional[dict[str, Any]] = None,
                watcher_pid: Optional[int] = None) -> list[dict[str, Any]]:
     """One tick of the watcher (ingest, train, process what is due); a failed dive is recorded, never raised.
-    ``settings`` are :class:`crustflow.products.watch.WatchOptions` fields, and ``sequential`` (process in the
-    tick's run, section after section); ``watcher_pid`` is the serving process."""
-    settings = dict(settings or {})
-    process_run = process_here if settings.pop("sequential", False) else _process_on_dask
-    watcher = Watcher(incoming, store, _options(every_s, settings, watcher_pid, claim=False), process=process_run)
+    ``settings`` are :class:`crustflow.products.watch.WatchOptions` fields, ``sequential`` (process in the
+    tick's run, section after section), ``log_file`` and ``verbose`` (the watcher's log, which this run
+    appends to); ``watcher_pid`` is the serving process."""
+    options, run = _split(settings)
+    log_to(run["log_file"], bool(run["verbose"]))
+    process_run = process_here if run["sequential"] else _process_on_dask
+    watcher = Watcher(incoming, store, _options(every_s, options, watcher_pid, claim=False), process=process_run)
     return watcher.tick()
 
 
@@ -75,8 +88,7 @@ def watch(incoming: str, store: str, every_s: float, settings: Optional[dict[str
 
     from .process import process
 
-    options = {k: v for k, v in (settings or {}).items() if k != "sequential"}
-    holder = Watcher(incoming, store, _options(every_s, options))
+    holder = Watcher(incoming, store, _options(every_s, _split(settings)[0]))
     if is_cruise_folder(Path(incoming)):
         holder.claim(Path(store))
     one_at_a_time = ConcurrencyLimitConfig(limit=1, collision_strategy=ConcurrencyLimitStrategy.CANCEL_NEW)

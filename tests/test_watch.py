@@ -338,6 +338,9 @@ def test_served_watch_records_a_failed_process_run_goes_on_and_processes_on_dask
         assert ("process-sections", "COMPLETED") in runs, runs          # the tick's run processed on dask
         beat = watcher_status(CruiseStore(store_path))
         assert beat["alive"] and beat["pid"] == watch.pid
+        lines = log.read_text().splitlines()                          # the ticks' runs log to --log-file too
+        assert any("W01-D01: processing failed (attempt 1;" in line for line in lines), lines
+        assert any("W01-D01: processed (" in line for line in lines) and not any("Traceback" in line for line in lines)
         children = psutil.Process(watch.pid).children(recursive=True)
         assert stop(watch, timeout_s=60) == 0
         _, left = psutil.wait_procs(children, timeout=10)

@@ -72,6 +72,23 @@ class WatchOptions:
     claim: bool = True                 # hold each store's watch lock: one watcher per store
 
 
+def log_to(log_file: str | Path | None, verbose: bool = False) -> None:
+    """One line per event, UTC time first, to stdout or appended to ``log_file``: crustflow's and the flows'
+    loggers, and Python's warnings (a dive's numpy warnings land in the log, not on a lost terminal). Debug
+    lines (tracebacks of failures) only when ``verbose``. Set up in each process that ticks: the watcher's,
+    and a served tick's flow run."""
+    handler = logging.FileHandler(log_file, encoding="utf-8") if log_file else logging.StreamHandler(sys.stdout)
+    formatter = logging.Formatter("%(asctime)sZ %(levelname)-7s %(message)s", "%Y-%m-%dT%H:%M:%S")
+    formatter.converter = time.gmtime
+    handler.setFormatter(formatter)
+    logging.captureWarnings(True)
+    for name in ("crustflow", "flows", "py.warnings"):
+        logger = logging.getLogger(name)
+        logger.handlers[:] = [handler]
+        logger.setLevel(logging.DEBUG if verbose else logging.INFO)
+        logger.propagate = False
+
+
 def _one_line(exc: BaseException) -> str:
     text = " ".join(str(exc).split())
     return text if isinstance(exc, CrustflowError) else f"unexpected {type(exc).__name__}: {text}"
