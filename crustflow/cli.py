@@ -647,7 +647,7 @@ def watch(incoming: Path = typer.Argument(..., help="The folder the ship copies 
     import logging
     import os
 
-    from .products.watch import log_to
+    from .products.lifecycle import log_to
 
     seconds = parse_duration(every)
     settings = _watch_settings(incoming, model, train_on, cv_dive, search)

@@ -10,8 +10,8 @@ from typing import Any, Optional
 
 from prefect import flow, task
 
-from crustflow.products.watch import (Watcher, WatchOptions, log_to, process_here, sigterm_stops,
-                                      stop_children)
+from crustflow.products.lifecycle import log_to, sigterm_stops, stop_children
+from crustflow.products.watch import Watcher, WatchOptions, process_here
 from crustflow.products.watch import run as run_watch
 from crustflow.stages.ingest import ingest as ingest_folder
 from crustflow.stages.ingest import is_cruise_folder

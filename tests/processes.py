@@ -17,6 +17,7 @@ import socket
 import subprocess
 import sys
 import time
+import urllib.error
 import urllib.request
 from dataclasses import dataclass
 from pathlib import Path
@@ -101,14 +102,23 @@ class PrefectServer:
     home: Path
     proc: subprocess.Popen
 
-    def call(self, method: str, route: str, body: dict | None = None):
-        """One request to the server's REST API; the decoded JSON answer (None when empty)."""
+    def call(self, method: str, route: str, body: dict | None = None, *, tries: int = 5):
+        """One request to the server's REST API; the decoded JSON answer (None when empty). A busy server
+        (5xx: its SQLite database locked by a run being written) is asked again, a second apart."""
         request = urllib.request.Request(f"{self.api_url}/{route}", method=method,
                                          data=None if body is None else json.dumps(body).encode(),
                                          headers={"Content-Type": "application/json"})
-        with urllib.request.urlopen(request, timeout=30) as answer:
-            text = answer.read()
-        return json.loads(text) if text else None
+        for attempt in range(tries):
+            try:
+                with urllib.request.urlopen(request, timeout=30) as answer:
+                    text = answer.read()
+                return json.loads(text) if text else None
+            except urllib.error.HTTPError as exc:
+                if exc.code == 404 and method == "DELETE":
+                    return None                     # gone already (a flow run deleted with its deployment)
+                if exc.code < 500 or attempt == tries - 1:
+                    raise
+            time.sleep(1.0)
 
     def healthy(self) -> bool:
         try:

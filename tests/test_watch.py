@@ -280,7 +280,9 @@ def test_watch_on_a_folder_the_ship_fills_waits_for_a_model_survives_and_stops_w
         dive = facts["dives"][0]
         assert dive["watch"]["state"] == "processed" and dive["stages"]["fusion"]["done"] == dive["sections"] >= 1
         assert facts["watcher"]["alive"] and facts["watcher"]["pid"] == third.pid
-        assert stop(third, timeout_s=60) == 0 and psutil.Process().children() == []
+        started = psutil.Process(third.pid).children(recursive=True)
+        assert stop(third, timeout_s=60) == 0
+        assert psutil.wait_procs(started, timeout=5)[1] == []
     finally:
         for proc in procs:
             if proc.poll() is None:

@@ -15,8 +15,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-import signal
-import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -28,6 +26,7 @@ from ..pipeline import current_key
 from ..stages.ingest import cruise_stores, ingest_cruise
 from ..stages.training import load_model, model_id, resolve_model, train_model
 from ..store import CruiseStore, StoreLock, layout, read_record
+from .lifecycle import sigterm_stops, stop_children
 from .summary import process_cruise
 from .watch_state import (FAILED, INTERRUPTED, PROCESSED, PROCESSING, WAITING_FOR_MODEL, backoff_s, inputs_key,
                           model_key, read_heartbeat, read_watch_state, write_heartbeat, write_watch_state)
@@ -70,23 +69,6 @@ class WatchOptions:
     backoff_max_s: float = 3600.0
     pid: int | None = None             # the pid the heartbeat names (default: this process)
     claim: bool = True                 # hold each store's watch lock: one watcher per store
-
-
-def log_to(log_file: str | Path | None, verbose: bool = False) -> None:
-    """One line per event, UTC time first, to stdout or appended to ``log_file``: crustflow's and the flows'
-    loggers, and Python's warnings (a dive's numpy warnings land in the log, not on a lost terminal). Debug
-    lines (tracebacks of failures) only when ``verbose``. Set up in each process that ticks: the watcher's,
-    and a served tick's flow run."""
-    handler = logging.FileHandler(log_file, encoding="utf-8") if log_file else logging.StreamHandler(sys.stdout)
-    formatter = logging.Formatter("%(asctime)sZ %(levelname)-7s %(message)s", "%Y-%m-%dT%H:%M:%S")
-    formatter.converter = time.gmtime
-    handler.setFormatter(formatter)
-    logging.captureWarnings(True)
-    for name in ("crustflow", "flows", "py.warnings"):
-        logger = logging.getLogger(name)
-        logger.handlers[:] = [handler]
-        logger.setLevel(logging.DEBUG if verbose else logging.INFO)
-        logger.propagate = False
 
 
 def _one_line(exc: BaseException) -> str:
@@ -338,68 +320,6 @@ class Watcher:
 
 
 # --- the loop ---------------------------------------------------------------------
-@dataclass
-class StopRequest:
-    """Set by SIGTERM; :meth:`stops` says whether an exception is the end of the loop rather than a bug."""
-    requested: bool = False
-    why: str = "Ctrl-C"
-
-    def stops(self, exc: BaseException) -> bool:
-        return isinstance(exc, KeyboardInterrupt) or self.requested or getattr(exc, "signal", None) == signal.SIGTERM
-
-
-@contextlib.contextmanager
-def sigterm_stops():
-    """SIGTERM (systemd's stop, ``kill``) ends the loop as Ctrl-C does: a KeyboardInterrupt in the main thread,
-    so every ``finally`` (the Prefect server, the dask cluster, the heartbeat) runs. Yields the
-    :class:`StopRequest`.
-
-    Not while an exception is already unwinding: Prefect turns a SIGTERM inside a flow run into its own
-    exception and sends the signal again on the way out; a KeyboardInterrupt raised then would cut short the
-    cleanup of the dask cluster. The request is only noted, and the exception in flight ends the loop."""
-    stop = StopRequest()
-    if threading.current_thread() is not threading.main_thread():
-        yield stop
-        return
-
-    def interrupt(signum, frame):
-        stop.requested, stop.why = True, "SIGTERM"
-        if sys.exc_info()[1] is None:
-            raise KeyboardInterrupt("SIGTERM")
-
-    previous = signal.signal(signal.SIGTERM, interrupt)
-    try:
-        yield stop
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
-def stop_children(timeout_s: float = 5.0) -> list[int]:
-    """Terminate (then kill) any child process still running (a Prefect server or dask worker whose owner
-    could not stop it); returns their pids, so the log can say what was left over. Python's multiprocessing
-    resource tracker is left alone: it ignores SIGTERM and ends with this process."""
-    import psutil
-
-    children = [child for child in psutil.Process().children(recursive=True) if not _resource_tracker(child)]
-    for child in children:
-        with contextlib.suppress(psutil.NoSuchProcess):
-            child.terminate()
-    _, alive = psutil.wait_procs(children, timeout=timeout_s)
-    for child in alive:
-        with contextlib.suppress(psutil.NoSuchProcess):
-            child.kill()
-    return [child.pid for child in children]
-
-
-def _resource_tracker(process) -> bool:
-    import psutil
-
-    try:
-        return "multiprocessing.resource_tracker" in " ".join(process.cmdline())
-    except psutil.Error:
-        return False
-
-
 def run(watcher: Watcher, *, ticks: int | None = None, sleep: Callable[[float], None] = time.sleep) -> None:
     """Tick every ``every_s`` until Ctrl-C or SIGTERM (or ``ticks`` ticks), then stop cleanly."""
     with sigterm_stops() as stop:
