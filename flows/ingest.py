@@ -5,16 +5,19 @@ it), for work pools (``deploy/prefect.yaml``). ``watch`` serves the watcher's ti
 from __future__ import annotations
 
 import datetime
+import logging
 from pathlib import Path
 from typing import Any, Optional
 
 from prefect import flow, task
 
-from crustflow.products.lifecycle import log_to, sigterm_stops, stop_children
+from crustflow.products.lifecycle import log_to, sigterm_stops, stopped
 from crustflow.products.watch import Watcher, WatchOptions, process_here
 from crustflow.products.watch import run as run_watch
 from crustflow.stages.ingest import ingest as ingest_folder
 from crustflow.stages.ingest import is_cruise_folder
+
+log = logging.getLogger("crustflow.watch")
 
 
 @task(name="ingest-folder", retries=3, retry_delay_seconds=[2, 10, 30])
@@ -104,12 +107,15 @@ def watch(incoming: str, store: str, every_s: float, settings: Optional[dict[str
                                                        "settings": settings or {}, "watcher_pid": os.getpid()}),
                   process.to_deployment(name="process-on-demand", entrypoint_type=by_module),
                   print_starting_message=False)
+            if stop.requested:                  # serve returns on SIGTERM, once it has stopped its runs
+                log.info("stopping (%s)", stop.why)
     except BaseException as exc:                # Ctrl-C, SIGTERM, or what serve raised for them
         if not stop.stops(exc):
             raise
+        log.info("stopping (%s)", stop.why)
     finally:
         holder.close()
-        stop_children()
+        stopped()
 
 
 def watch_without_server(incoming: str, store: str, every_s: float, settings: Optional[dict[str, Any]] = None, *,

@@ -11,6 +11,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+log = logging.getLogger("crustflow.watch")
+
 
 def log_to(log_file: str | Path | None, verbose: bool = False) -> None:
     """One line per event, UTC time first, to stdout or appended to ``log_file``: crustflow's and the flows'
@@ -99,3 +101,12 @@ def _resource_tracker(process) -> bool:
         return "multiprocessing.resource_tracker" in " ".join(process.cmdline())
     except psutil.Error:
         return False
+
+
+def stopped() -> None:
+    """The last step of a stop: any child still running is stopped (:func:`stop_children`), the log names
+    them, then says "stopped"."""
+    left = stop_children()
+    if left:
+        log.warning("stopped %d child process(es) left running: %s", len(left), ", ".join(map(str, left)))
+    log.info("stopped")

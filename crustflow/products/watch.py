@@ -26,7 +26,7 @@ from ..pipeline import current_key
 from ..stages.ingest import cruise_stores, ingest_cruise
 from ..stages.training import load_model, model_id, resolve_model, train_model
 from ..store import CruiseStore, StoreLock, layout, read_record
-from .lifecycle import sigterm_stops, stop_children
+from .lifecycle import sigterm_stops, stopped
 from .summary import process_cruise
 from .watch_state import (FAILED, INTERRUPTED, PROCESSED, PROCESSING, WAITING_FOR_MODEL, backoff_s, inputs_key,
                           model_key, read_heartbeat, read_watch_state, write_heartbeat, write_watch_state)
@@ -337,7 +337,4 @@ def run(watcher: Watcher, *, ticks: int | None = None, sleep: Callable[[float], 
             log.info("stopping (%s)", stop.why)
         finally:
             watcher.close()
-            left = stop_children()
-            if left:
-                log.warning("stopped %d child process(es) left running: %s", len(left), ", ".join(map(str, left)))
-            log.info("stopped")
+            stopped()
