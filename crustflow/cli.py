@@ -724,8 +724,8 @@ def block(store: Path = typer.Option(..., "--store", help="The cruise store (aft
           out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default STORE/results/block/<polygon>)."),
           as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON.")) -> None:
     """Tonnes in a survey block between and around the transects: variograms, kriged maps, conditional
-    simulations (P10/P50/P90) and measured/indicated/inferred classes. Exit code 1 when the result carries
-    warnings."""
+    simulations (P10/P50/P90) and measured/indicated/inferred classes. Exit code 3 when the result carries
+    warnings (it stands on doubtful data)."""
     from .stages.block import run_block
 
     s = _call(run_block, store, polygon, cell_m=cell, realisations=realisations, out=out)
@@ -748,7 +748,7 @@ def block(store: Path = typer.Option(..., "--store", help="The cruise store (aft
     for warning in s["warnings"]:
         err_console.print(f"[yellow]warning:[/] {warning}", highlight=False)
     if s["warnings"]:
-        raise typer.Exit(code=1)
+        raise typer.Exit(code=int(ExitCode.INCOMPLETE))
 
 
 if __name__ == "__main__":

@@ -136,9 +136,9 @@ def test_cli_flow_and_python_function_give_the_same_block(tmp_path, block):
     polygon.write_text(json.dumps(polygon_geojson(rings)))
     run = CliRunner().invoke(app, ["block", "--store", str(store.path), "--polygon", str(polygon), "--cell", "2",
                                    "--realisations", "6", "--out", str(tmp_path / "cli"), "--json"])
-    assert run.exit_code in (0, 1), run.output
+    assert run.exit_code in (0, 3), run.output
     cli = json.loads((tmp_path / "cli" / "block.json").read_text())
-    assert (run.exit_code == 1) == bool(cli["warnings"])
+    assert run.exit_code == (3 if cli["warnings"] else 0)
     flow = block_flow.fn(str(store.path), str(polygon), cell_m=2.0, realisations=6, out=str(tmp_path / "flow"))
     python = crustflow.block_estimate(store.path, polygon, cell_m=2.0, realisations=6, out=tmp_path / "py")
     assert cli["simulation"] == flow["simulation"] == python["simulation"]
