@@ -41,8 +41,8 @@ def main(version: bool = typer.Option(False, "--version", callback=_version, is_
          quiet: bool = typer.Option(False, "-q", "--quiet", help="Print only errors (and --json output).")) -> None:
     """crustflow: ingest ship data, classify the seafloor, measure crust thickness, estimate tonnes.
 
-    Exit codes: 0 done, 2 bad input or usage, 3 incomplete data (a dive not fully processed, files
-    quarantined), 4 a section failed."""
+    Exit codes: 0 done, 1 a bug (not a crustflow error), 2 bad input or usage, 3 incomplete or doubtful
+    data (a dive not fully processed, files quarantined, a block estimate with warnings), 4 a section failed."""
     import logging
     import os
 
