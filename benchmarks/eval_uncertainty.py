@@ -2,6 +2,11 @@
 
     python -m benchmarks.eval_uncertainty --seeds 20 --minutes 3 --out /tmp/eval_uncertainty
 
+Every cruise makes the systematic errors the method assumes (``--systematic``, the default; since
+s3): its true mean crust sound speed ~ N(2932, 179) m/s and its true density ~ N(1920, 36) kg/m³,
+drawn per seed (``crustflow.simulate.systematic``); crustflow still assumes 2932 m/s and 1920
+kg/m³. ``--no-systematic`` simulates cruises at exactly the assumed values (before s3).
+
 One classifier (ζ9, poly-2, trained on the labels of dive D02 of a cruise of
 its own seed, 4, 4-minute dives; its held-out confusion matrix from that cruise's D01) is
 used on every cruise, as a model trained on one cruise is used on the next.
@@ -83,14 +88,16 @@ def thesis_radius_rows(store) -> list[dict]:
     return validation_rows(arrays, transects, config)[0]
 
 
-def run_seed(seed: int, root: Path, model: Path, minutes: float, constants: dict | None = None) -> dict:
+def run_seed(seed: int, root: Path, model: Path, minutes: float, constants: dict | None = None, *,
+             systematic: bool = True) -> dict:
     from crustflow.products.summary import cruise_summary, process_cruise
     from crustflow.stages.ingest import ingest
     from crustflow.store import CruiseStore
     from crustflow.simulate import simulate_cruise
 
     name = f"U{seed:02d}"
-    cruise = simulate_cruise(root / name, name, dives=2, minutes=minutes, seed=seed, decimate=8)
+    cruise = simulate_cruise(root / name, name, dives=2, minutes=minutes, seed=seed, decimate=8,
+                             systematic_errors=systematic)
     if constants:                                    # a variant of the method: the cruise's [constants]
         with open(cruise / "cruise.toml", "a") as toml:
             toml.write("\n[constants]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in constants.items()))
@@ -111,6 +118,7 @@ def score(runs: list[dict]) -> dict:
     inside, inside_sampling, inside_corr, inside_lin, inside_rss = [], [], [], [], []
     inside_regional, inside_regional_sampling = [], []
     width = {"expansion": [], "resampled_sd_pct": [], "sd_pct": [], "error_pct": [], "error_normal_pct": []}
+    z = {"z": [], "z_sampling": [], "error_over_half_width": [], "error_over_half_width_sampling": []}
     bias = {"cover_raw": [], "cover_corrected": [], "total_raw": [], "total_corrected": []}
     verdicts = {"agrees": [0, 0], "disagrees": [0, 0], "too few pings": 0, "too far": 0}
     thesis = {"agrees": [0, 0], "disagrees": [0, 0], "too few pings": 0, "too far": 0, "inside_range": [0, 0]}
@@ -130,6 +138,7 @@ def score(runs: list[dict]) -> dict:
             width["expansion"].append(boot["expansion"])
             width["resampled_sd_pct"].append(100 * boot["resampled_sd_t"] / m["value"])
             width["sd_pct"].append(100 * boot["sd_t"] / m["value"])
+            _z_of(z, t["mass_t"], boot)
         width["error_pct"].append(100 * (m["value"] / t["mass_t"] - 1))
         if "mass_t_regional" in t:
             width.setdefault("error_regional_pct", []).append(100 * (m["value"] / t["mass_t_regional"] - 1))
@@ -159,6 +168,8 @@ def score(runs: list[dict]) -> dict:
             "coverage_corrected": mean(inside_corr), "coverage_bootstrap_regional": mean(inside_regional),
             "coverage_bootstrap_sampling_regional": mean(inside_regional_sampling),
             "median": {k: median(v) for k, v in width.items()},
+            "z": {k: {"mean": mean(v), "mean_abs": mean(np.abs(v).tolist()), "median_abs": median(np.abs(v).tolist()),
+                      "rms": float(np.sqrt(np.mean(np.square(v)))) if v else float("nan")} for k, v in z.items()},
             "error_pct_abs_90": float(np.percentile(np.abs(width["error_pct"]), 90)) if width["error_pct"] else None,
             "coverage_linear_1sigma": mean(inside_lin), "coverage_rss_1sigma": mean(inside_rss),
             "bias": {k: {"mean": mean(v), "sd": float(np.std(v, ddof=1)) if len(v) > 1 else float("nan")}
@@ -166,9 +177,21 @@ def score(runs: list[dict]) -> dict:
             "verdicts": verdicts, "verdicts_10m": thesis}
 
 
-def write_result(runs: list[dict], out: Path, seconds: float) -> dict:
+def _z_of(z: dict, truth_t: float, boot: dict) -> None:
+    """Append the bootstrap total's error over each interval's σ (z) and over the interval's half width
+    on the truth's side (|value| <= 1: the truth is inside), for the whole interval and the blocks' alone."""
+    error = boot["total_t"] - truth_t
+    for key, (lo, hi) in (("error_over_half_width", boot["interval_t"]),
+                          ("error_over_half_width_sampling", boot["interval_sampling_t"])):
+        half = hi - boot["total_t"] if error < 0 else boot["total_t"] - lo
+        z[key].append(error / half if half > 0 else float("nan"))
+    z["z"].append(error / boot["sd_t"])
+    z["z_sampling"].append(error / (boot["expansion"] * boot["resampled_sd_t"]))
+
+
+def write_result(runs: list[dict], out: Path, seconds: float, systematic: bool = True) -> dict:
     """Score the runs so far and write ``out/result.json`` (after every seed: an interrupted run keeps them)."""
-    result = {**score(runs), "seconds": seconds}
+    result = {**score(runs), "seconds": seconds, "systematic": systematic}
     (out / "result.json").write_text(json.dumps({"score": result, "runs": [
         {"seed": r["seed"], "truth": {k: v for k, v in r["truth"].items() if k != "samples"},
          "total_t": r["facts"]["mass_t"], "bootstrap": r["facts"]["bootstrap"],
@@ -185,7 +208,11 @@ def main(argv=None) -> dict:
     parser.add_argument("--out", type=Path, default=Path("/tmp/eval_uncertainty"))
     parser.add_argument("--set", action="append", default=[], metavar="KEY=JSON",
                         help="a Config constant for every cruise, e.g. --set column_from='\"pings\"'")
+    parser.add_argument("--systematic", action=argparse.BooleanOptionalAction, default=True,
+                        help="each cruise draws its true mean crust sound speed and density (default: on)")
     args = parser.parse_args(argv)
+    print(f"systematic errors: {'on' if args.systematic else 'off'} (the cruises' true mean crust sound speed "
+          f"and density {'drawn per seed' if args.systematic else 'exactly the assumed'})", flush=True)
     constants = {k: json.loads(v) for k, v in (item.split("=", 1) for item in args.set)}
     if args.out.exists():
         shutil.rmtree(args.out)
@@ -194,8 +221,8 @@ def main(argv=None) -> dict:
     model = train_model(args.out)
     runs = []
     for seed in range(1, args.seeds + 1):
-        runs.append(run_seed(seed, args.out, model, args.minutes, constants))
-        result = write_result(runs, args.out, time.perf_counter() - start)
+        runs.append(run_seed(seed, args.out, model, args.minutes, constants, systematic=args.systematic))
+        result = write_result(runs, args.out, time.perf_counter() - start, args.systematic)
         print(f"seed {seed}: {result['seconds']:.0f} s", flush=True)
     print(json.dumps(result, indent=1, default=float))
     return result

@@ -11,6 +11,9 @@ metre is density x thickness / cos(slope), the slope that of the scene's terrain
 without its cm-scale texture at the cell centre: crust of normal thickness T on
 ground tilted by the slope holds T / cos(slope) of crust over each horizontal
 square metre (the vertical column, which fusion's mass uses since #14).
+
+The density is the cruise's true one: the simulator's systematic draw when it made one
+(``simulate_cruise(systematic_errors=True)``, recorded in ``scene.json``), else the config's.
 """
 from __future__ import annotations
 
@@ -61,8 +64,11 @@ def cos_slope(scene, x, y) -> np.ndarray:
 def surveyed_truth(store, truth_dir: Path, config) -> dict:
     """True cover (%), mean crust thickness (mm, normal to the seafloor) and tonnes (from the vertical column)
     of the store's surveyed cells, with the number of cells that have a truth."""
+    from crustflow.simulate.systematic import read_systematic, true_density_kg_m3
     from crustflow.simulate.truth import read_truth_table
 
+    density = true_density_kg_m3(truth_dir, config.density_kg_m3)
+    draw = read_systematic(truth_dir)
     surveyed = surveyed_cells(store)
     table = {}
     for dive in store.dives():
@@ -77,10 +83,11 @@ def surveyed_truth(store, truth_dir: Path, config) -> dict:
     cell_m2 = config.cell_size_m ** 2
     regional = regional_mass_kg_m2(store, truth_dir, config)
     return {"cover_pct": 100 * crust.mean(), "thickness_mm": float(np.nanmean(rows[crust, 1])),
-            "mass_t": float(config.density_kg_m3 * np.nansum(column_mm) / 1000 * cell_m2 / 1000),
+            "mass_t": float(density * np.nansum(column_mm) / 1000 * cell_m2 / 1000),
             "mass_t_regional": float(regional * len(keys) * cell_m2 / 1000), "regional_kg_m2": regional,
-            "mass_t_normal_thickness": float(config.density_kg_m3 * np.nansum(rows[crust, 1]) / 1000 * cell_m2 / 1000),
-            "cells_with_truth": len(keys), "cells_surveyed": len(surveyed)}
+            "mass_t_normal_thickness": float(density * np.nansum(rows[crust, 1]) / 1000 * cell_m2 / 1000),
+            "cells_with_truth": len(keys), "cells_surveyed": len(surveyed), "density_kg_m3": density,
+            **({"systematic": draw.as_dict()} if draw else {})}
 
 
 def samples_truth(truth_dir: Path) -> dict[str, float]:
@@ -94,6 +101,7 @@ def regional_mass_kg_m2(store, truth_dir: Path, config, half_width_m: float = RE
     ``half_width_m`` of a dive's true track."""
     from scipy.spatial import cKDTree
 
+    from crustflow.simulate.systematic import true_density_kg_m3
     from crustflow.simulate.truth import read_truth_table
 
     scene = scene_of(truth_dir)
@@ -113,4 +121,4 @@ def regional_mass_kg_m2(store, truth_dir: Path, config, half_width_m: float = RE
     cx, cy = gx.ravel()[np.isfinite(near)], gy.ravel()[np.isfinite(near)]
     cls, thickness_m, _ = scene.truth(cx, cy)
     column_m = np.where(cls == 0, thickness_m, 0.0) / cos_slope(scene, cx, cy)
-    return float(config.density_kg_m3 * np.mean(column_m))
+    return float(true_density_kg_m3(truth_dir, config.density_kg_m3) * np.mean(column_m))

@@ -39,8 +39,12 @@ def test_the_truth_of_mass_uses_the_vertical_column_of_the_rebuilt_scene(tmp_pat
 
 def test_the_sampling_interval_and_the_widths_are_scored():
     run = _run(13.0, [8.0, 14.0], "agrees", 60.0, 65.0)
-    run["facts"]["bootstrap"].update(interval_sampling_t=[9.0, 12.0], expansion=1.5, resampled_sd_t=1.0, sd_t=2.0)
+    run["facts"]["bootstrap"].update(interval_sampling_t=[9.0, 12.0], expansion=1.5, resampled_sd_t=1.0, sd_t=2.0,
+                                     total_t=10.0)
     s = score([run])
     assert s["coverage_bootstrap"] == 1.0 and s["coverage_bootstrap_sampling"] == 0.0
     assert s["median"]["expansion"] == 1.5 and s["median"]["sd_pct"] == 20.0
     assert abs(s["median"]["error_pct"] - -100 * 3 / 13) < 1e-9
+    # error -3 t: over sd_t 2 and over the widened blocks' 1.5; over the half widths above the estimate, 4 and 2
+    assert s["z"]["z"]["mean"] == -1.5 and s["z"]["z_sampling"]["mean"] == -2.0
+    assert s["z"]["error_over_half_width"]["mean"] == -0.75 and s["z"]["error_over_half_width_sampling"]["mean_abs"] == 1.5

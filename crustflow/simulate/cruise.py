@@ -22,6 +22,7 @@ from . import _kernels as K
 from .block import BlockPlan, block_track, write_block_truth
 from .scenario import Acoustics, Scenario, scenario as named_scenario
 from .scene import Scene
+from .systematic import draw_systematic, with_systematic
 from .vehicle import Track, gimbal_angles, plan_track
 
 CRUISE_START = 1500508800.0        # 2017-07-20T00:00:00Z
@@ -272,7 +273,7 @@ def simulate_cruise(out: str | Path, cruise: str, *, dives: int = 2, minutes: fl
                     decimate: int = 1, labels: bool = False, drift_m_per_h: float = 0.0, las_every: int = 4,
                     acoustics: Acoustics | None = None, scene: Scene | None = None, scenario: str = "default",
                     progress: Progress | None = None, block: BlockPlan | None = None,
-                    ping_format: str = "netcdf") -> Path:
+                    ping_format: str = "netcdf", systematic_errors: bool = False) -> Path:
     """Write ``out/<cruise>/`` (the ship's delivery) and ``out/<cruise>-truth/`` (ground truth).
 
     Dives alternate AUV transects (all crossing the scene centre) with, every
@@ -284,6 +285,9 @@ def simulate_cruise(out: str | Path, cruise: str, *, dives: int = 2, minutes: fl
     acoustics; ``acoustics`` and ``scene``, when given, replace the scenario's.
     ``ping_format`` ``"segy"`` writes the ping files as SEG-Y (with the ``[pings.segy]`` table in
     ``dive.toml``) instead of NetCDF; the pings are the same.
+    ``systematic_errors`` draws the cruise's true mean crust sound speed and density from the method's
+    spreads (:mod:`.systematic`): the echoes carry the drawn speed, and ``scene.json`` records the draw
+    (``systematic``) for the truth's tonnes. Off: no draw, and the output is as without the option.
     """
     check_id(cruise, "--cruise", "cruise id")
     if ping_format not in PING_FORMATS:
@@ -292,6 +296,9 @@ def simulate_cruise(out: str | Path, cruise: str, *, dives: int = 2, minutes: fl
     chosen, scenario_scene, scenario_acoustics = named_scenario(scenario, seed=seed)
     scene = scene or scenario_scene
     acoustics = acoustics or scenario_acoustics
+    draw = draw_systematic(seed) if systematic_errors else None
+    if draw is not None:
+        scene = with_systematic(scene, draw)
     root = Path(out) / cruise
     truth_dir = Path(out) / f"{cruise}-truth"
     root.mkdir(parents=True, exist_ok=True)
@@ -300,7 +307,8 @@ def simulate_cruise(out: str | Path, cruise: str, *, dives: int = 2, minutes: fl
     (truth_dir / "scene.json").write_text(json.dumps({"scene": scene.as_dict(), "acoustics": acoustics.__dict__,
                                                       "dives": dives, "minutes": minutes, "decimate": decimate,
                                                       "scenario": chosen.name, "drift_m_per_h": drift_m_per_h,
-                                                      **({"block": block.__dict__} if block else {})}, indent=1))
+                                                      **({"block": block.__dict__} if block else {}),
+                                                      **({"systematic": draw.as_dict()} if draw else {})}, indent=1))
     sample_rng = np.random.default_rng([seed, 999])
     tracks = []
     for d in range(dives):
@@ -353,7 +361,8 @@ def simulate_cruise(out: str | Path, cruise: str, *, dives: int = 2, minutes: fl
     _write_samples(root / "samples.csv", truth_dir / "samples_truth.json", scene, tracks, sample_rng)
     if block is not None:
         progress("block truth: polygon, 0.5 m maps and tonnes")
-        write_block_truth(truth_dir, scene, block, minutes)
+        write_block_truth(truth_dir, scene, block, minutes,
+                          **({"density_kg_m3": draw.density_kg_m3} if draw else {}))
     return root
 
 
