@@ -20,7 +20,7 @@ from ..io.writers import (write_cruise_toml, write_dive_toml, write_las, write_l
                           write_ply, write_samples_csv)
 from . import _kernels as K
 from .block import BlockPlan, block_track, write_block_truth
-from .scenario import Acoustics, Scenario, scenario as named_scenario
+from .scenario import Acoustics, scenario as named_scenario
 from .scene import Scene
 from .systematic import draw_systematic, with_systematic
 from .vehicle import Track, gimbal_angles, plan_track
