@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -23,6 +24,19 @@ def timed(args: list[str], env: dict | None = None) -> float:
     if done.returncode:
         raise RuntimeError(f"{' '.join(map(str, args))} failed:\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}")
     return time.perf_counter() - started
+
+
+def children_cpu() -> float:
+    """User + system CPU seconds of this process's finished children (and theirs, when they waited for them)."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def timed_cpu(args: list[str], env: dict | None = None) -> tuple[float, float]:
+    """(wall seconds, CPU seconds of the subprocess tree): the CPU time hardly depends on the machine's load."""
+    before = children_cpu()
+    wall = timed(args, env)
+    return wall, children_cpu() - before
 
 
 def cli(*args) -> list[str]:

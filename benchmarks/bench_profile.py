@@ -1,0 +1,154 @@
+"""The profile that guided issue #18: `crustflow process --sequential`'s calls under cProfile, one profile per
+stage (the sections' ``run`` of visual, acoustic and fusion, then the dives' maps and the summary), so that the
+top costs of each stage are its own.
+
+    python -m benchmarks.bench_profile [--minutes 10] [--decimate 1] [--top 12] [--work benchmarks/work]
+
+CPU seconds (``time.process_time``) are given next to wall seconds: on a shared machine the wall time depends
+on the load, the CPU time hardly. cProfile adds its own overhead (~1.5-2x on Python-heavy code, little on
+numba and C); its shares, not its absolute seconds, are what the profile says.
+"""
+from __future__ import annotations
+
+import argparse
+import cProfile
+import json
+import os
+import pstats
+import time
+from pathlib import Path
+
+from .runs import ingested, reset
+
+# where a function's own time goes, by the file it is defined in (first match wins)
+BUCKETS = (("numba (loading or compiling kernels)", ("/numba/", "/llvmlite/")),
+           ("zarr / numcodecs (store IO, codecs)", ("/zarr/", "/numcodecs/")),
+           ("xarray", ("/xarray/",)), ("pandas", ("/pandas/",)), ("scipy", ("/scipy/",)),
+           ("scikit-image", ("/skimage/",)), ("scikit-learn", ("/sklearn/",)), ("numpy", ("/numpy/",)),
+           ("crustflow (numba kernels and numpy calls inside)", ("/crustflow/",)),
+           ("file system, json, threads (builtins)", ("{built-in", "~")))
+
+
+def _bucket(filename: str, function: str) -> str:
+    if "_thread.lock" in function:           # cProfile sees the main thread only: zarr decodes in its IO thread
+        return "zarr's IO thread (CPU while the main thread waits on it)"
+    for name, marks in BUCKETS:
+        if any(m in filename for m in marks):
+            return name
+    return "other Python"
+
+
+def summarise(profile: cProfile.Profile, top: int) -> dict:
+    """Own time per library bucket, and the crustflow functions with the largest cumulative time."""
+    stats = pstats.Stats(profile)
+    buckets: dict[str, float] = {}
+    rows, own_rows = [], []
+    for (filename, line, name), (_, calls, own, cumulative, _) in stats.stats.items():
+        buckets[_bucket(filename, name)] = buckets.get(_bucket(filename, name), 0.0) + own
+        own_rows.append({"function": f"{_short(filename)}:{line}:{name}", "calls": calls, "own_s": own})
+        if "/crustflow/" in filename:
+            where = filename.split("/crustflow/")[-1]
+            rows.append({"function": f"{where}:{name}", "calls": calls, "cumulative_s": cumulative, "own_s": own})
+    rows.sort(key=lambda r: -r["cumulative_s"])
+    own_rows.sort(key=lambda r: -r["own_s"])
+    return {"buckets": dict(sorted(buckets.items(), key=lambda kv: -kv[1])), "top": rows[:top],
+            "top_own": own_rows[:top]}
+
+
+def _short(filename: str) -> str:
+    return filename.split("site-packages/")[-1].split("/crustflow/")[-1]
+
+
+class StageProfiles:
+    """Wraps each stage's ``run`` (and the maps and summary writers) in a profiler of its own."""
+
+    def __init__(self) -> None:
+        self.profiles: dict[str, cProfile.Profile] = {}
+        self.cpu: dict[str, float] = {}
+        self.wall: dict[str, float] = {}
+        self.calls: dict[str, int] = {}
+
+    def wrap(self, name: str, fn):
+        def profiled(*args, **kwargs):
+            profile = self.profiles.setdefault(name, cProfile.Profile(time.process_time))    # CPU, not wall
+            c0, w0 = time.process_time(), time.perf_counter()
+            try:
+                return profile.runcall(fn, *args, **kwargs)
+            finally:
+                self.cpu[name] = self.cpu.get(name, 0.0) + time.process_time() - c0
+                self.wall[name] = self.wall.get(name, 0.0) + time.perf_counter() - w0
+                self.calls[name] = self.calls.get(name, 0) + 1
+        return profiled
+
+
+def profile_process(store_path: Path, top: int = 12) -> dict:
+    """Process the store from scratch in this process, as ``--sequential`` does, one profile per stage."""
+    from crustflow import pipeline
+    from crustflow.products import summary
+    from crustflow.store import CruiseStore
+
+    reset(store_path)
+    profiles = StageProfiles()
+    runners = {stage: profiles.wrap(stage, pipeline.RUNNERS[stage]) for stage in pipeline.STAGES}
+    originals = (dict(pipeline.RUNNERS), pipeline.fusion.write_dive_maps, summary.summarise_store)
+    pipeline.RUNNERS.update(runners)
+    pipeline.fusion.write_dive_maps = profiles.wrap("maps", originals[1])
+    summary.summarise_store = profiles.wrap("summary", originals[2])
+    try:
+        c0, w0 = time.process_time(), time.perf_counter()
+        result = summary.process_cruise(CruiseStore(store_path), model="quick")
+        cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+    finally:
+        pipeline.RUNNERS.update(originals[0])
+        pipeline.fusion.write_dive_maps, summary.summarise_store = originals[1], originals[2]
+    stages = {name: {"calls": profiles.calls[name], "cpu_s": profiles.cpu[name], "wall_s": profiles.wall[name],
+                     **summarise(p, top)} for name, p in profiles.profiles.items()}
+    inside = sum(s["cpu_s"] for s in stages.values())
+    return {"cpu_s": cpu, "wall_s": wall, "outside_stages_cpu_s": cpu - inside, "counts": result["counts"],
+            "stages": stages, "load": os.getloadavg()}
+
+
+def lines(p: dict, what: str) -> list[str]:
+    """Markdown of a profile: one table row per stage, its own-time buckets and its top crustflow functions."""
+    out = [f"Profile of {what}: {p['cpu_s']:.1f} s CPU, {p['wall_s']:.1f} s wall under cProfile, load average "
+           f"{p['load'][0]:.1f}; outside the stages (records, keys, planning) {p['outside_stages_cpu_s']:.1f} s CPU.", "",
+           "| stage | calls | CPU s | own time by library | top crustflow functions (cumulative CPU s) | "
+           "top functions by own CPU s |", "| --- | --- | --- | --- | --- | --- |"]
+    for name, s in p["stages"].items():
+        total = sum(s["buckets"].values()) or 1.0
+        buckets = "; ".join(f"{k} {100 * v / total:.0f} %" for k, v in list(s["buckets"].items())[:4])
+        tops = "; ".join(f"`{r['function']}` {r['cumulative_s']:.2f}" for r in s["top"][1:7])
+        own = "; ".join(f"`{r['function']}` {r['own_s']:.2f}" for r in s["top_own"][:5])
+        out.append(f"| {name} | {s['calls']} | {s['cpu_s']:.1f} | {buckets} | {tops} | {own} |")
+    return out
+
+
+def main(argv=None) -> dict:
+    from .bench_e2e import dive
+
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--minutes", type=float, default=10.0)
+    parser.add_argument("--decimate", type=int, default=1, help="1 = full rate")
+    parser.add_argument("--top", type=int, default=12)
+    parser.add_argument("--work", type=Path, default=Path("benchmarks/work"))
+    parser.add_argument("--model", type=Path, default=None, help="a model folder to use (default: fit a quick one)")
+    parser.add_argument("--store", type=Path, default=None, help="profile this store (model 'quick') instead")
+    args = parser.parse_args(argv)
+    work = args.work.resolve()
+    work.mkdir(parents=True, exist_ok=True)
+    if args.store is None:
+        folder = dive(work, args.minutes, args.decimate)
+        store = work / f"profile-{args.minutes:g}min-d{args.decimate}.zarr"
+        if not (store / "models" / "quick").exists():
+            store, _ = ingested(work, folder, store.name, args.model)
+    else:
+        store = args.store
+    out = profile_process(store, args.top)
+    out["what"] = f"`crustflow process --sequential`, {args.minutes:g}-minute dive, decimate {args.decimate}"
+    print("\n".join(lines(out, out["what"])))
+    print(json.dumps(out, indent=1, default=float))
+    return out
+
+
+if __name__ == "__main__":
+    main()
