@@ -6,7 +6,8 @@ import os
 import platform
 from pathlib import Path
 
-from . import bench_e2e, bench_ingest, bench_sections, bench_simulate, bench_visual, eval_acoustic, eval_block
+from . import (bench_e2e, bench_ingest, bench_profile, bench_sections, bench_simulate, bench_targets, bench_visual,
+               eval_acoustic, eval_block, peer_acoustic, reference_chain)
 
 
 def e2e_lines(e: dict) -> list[str]:
@@ -76,10 +77,19 @@ def main() -> None:
     c = a["csd"]
     lines.append(f"- CSD kernel {c['kernel_pings_per_s']:,.0f} pings/s vs scipy.fft window peer "
                  f"{c['peer_pings_per_s']:,.0f} pings/s: {c['ratio']:.1f}x")
-    lines += ["", "## End to end (issues #9, #18), medians of 3 runs", ""] + e2e_lines(bench_e2e.main(["--repeats", "3"]))
+    e = bench_e2e.main(["--repeats", "3", "--scaling", str(10 / 60), "0.25", "0.5"])      # 10, 15, 30 and 60 minutes
+    lines += ["", "## End to end (issues #9, #18), medians of 3 runs", ""] + e2e_lines(e)
     lines += ["", "## Ingest hardening (issue #15), medians of 3 interleaved runs", ""] + bench_ingest.lines(
         bench_ingest.main(["--repeats", "3"]))
-    lines += ["", "## Fixed costs (issue #18)", ""] + sections_lines(bench_sections.main(["--repeats", "3"]))
+    s = bench_sections.main(["--repeats", "3"])
+    lines += ["", "## Fixed costs (issue #18)", ""] + sections_lines(s)
+    profile = bench_profile.main(["--minutes", "10"])
+    peer = peer_acoustic.main(["--minutes", "10", "--decimate", "8", "--repeats", "3"])
+    chain = reference_chain.main(["--minutes", "10", "--decimate", "8"])
+    lines += [""] + bench_targets.section(e, s, profile, peer, chain, [
+        "python -m benchmarks (make bench): bench_e2e --repeats 3 --scaling 0.1667 0.25 0.5; bench_sections --repeats 3; "
+        "bench_profile --minutes 10; peer_acoustic --minutes 10 --decimate 8 --repeats 3; reference_chain --minutes 10 "
+        "--decimate 8"], f"Load average {os.getloadavg()[0]:.1f} at the end.")
     lines += ["", "## Block estimate against truth (issue #19)", ""] + eval_block.main(["--seeds", "10"])["lines"]
     Path(__file__).with_name("RESULTS.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -21,7 +21,7 @@ import numpy as np
 from crustflow.store import layout
 
 from .bench_sections import fixed_cost
-from .runs import cli, cli_env, ingested, median, reset, timed
+from .runs import cli, cli_env, ingested, median, reset, timed_cpu
 
 CRUISE = "BE"
 
@@ -41,14 +41,17 @@ def dive(work: Path, minutes: float, decimate: int, seed: int = 3) -> Path:
     return folder
 
 
-def process_seconds(store: Path, repeats: int, *extra) -> tuple[float, list[dict]]:
-    """Median wall time of `crustflow process` from scratch, and the records of the last run."""
-    times = []
+def process_seconds(store: Path, repeats: int, *extra) -> tuple[float, list[dict], float]:
+    """Median wall time of `crustflow process` from scratch, the records of the last run, and the median CPU
+    seconds of its process tree."""
+    times, cpu = [], []
     for _ in range(repeats):
         reset(store)
-        times.append(timed(cli("process", "--store", store, "--model", "quick", *extra), cli_env()))
+        wall, used = timed_cpu(cli("process", "--store", store, "--model", "quick", *extra), cli_env())
+        times.append(wall)
+        cpu.append(used)
     records = [json.loads(p.read_text()) for p in layout.records(store).rglob("*.json")]
-    return median(times), records
+    return median(times), records, median(cpu)
 
 
 def floor_seconds(store: Path, repeats: int) -> float:
@@ -85,9 +88,11 @@ def copy_seconds(folder: Path, work: Path, repeats: int) -> float:
     return median(times)
 
 
-def rerun_seconds(store: Path, repeats: int) -> float:
-    """`crustflow process` again on the finished cruise (everything up to date: decided from the records)."""
-    return median([timed(cli("process", "--store", store, "--model", "quick"), cli_env()) for _ in range(repeats)])
+def rerun_seconds(store: Path, repeats: int) -> tuple[float, float]:
+    """`crustflow process` again on the finished cruise (everything up to date: decided from the records):
+    median wall and CPU seconds."""
+    runs = [timed_cpu(cli("process", "--store", store, "--model", "quick"), cli_env()) for _ in range(repeats)]
+    return median([w for w, _ in runs]), median([c for _, c in runs])
 
 
 def peers(minutes: float, repeats: int, store: Path) -> dict:
@@ -175,16 +180,17 @@ def main(argv=None) -> dict:
     copy = copy_seconds(folder, work, args.repeats)
     out["ingest"].update(copy_seconds=copy, copy_mb_s=raw / 1e6 / copy, vs_copy=median(ingest_times) / copy)
 
-    wall, records = process_seconds(store, args.repeats)
-    rerun = rerun_seconds(store, args.repeats)
+    wall, records, cpu = process_seconds(store, args.repeats)
+    rerun, rerun_cpu = rerun_seconds(store, args.repeats)
     floor = floor_seconds(store, args.repeats)
     section_s = {st: sum(r["seconds"] for r in records if r["stage"] == st) for st in ("visual", "acoustic", "fusion")}
     out["process"] = {"seconds": wall, "realtime_factor": args.minutes * 60 / wall, "floor_seconds": floor,
                       "vs_floor": wall / floor, "peak_rss_mib_per_worker": max(r["peak_rss_mib"] for r in records),
-                      "stage_seconds": section_s, "sections": len(records) // 3, "rerun_seconds": rerun}
+                      "stage_seconds": section_s, "sections": len(records) // 3, "rerun_seconds": rerun,
+                      "cpu_s": cpu, "rerun_cpu_s": rerun_cpu, "load": os.getloadavg()}
     print(json.dumps(out["process"], indent=1))
 
-    one, _ = process_seconds(store, args.repeats, "--workers", "1")    # the main run had one worker per core
+    one, _, _ = process_seconds(store, args.repeats, "--workers", "1")    # the main run had one worker per core
     cores = os.cpu_count() or 1
     out["workers"] = {"one_s": one, "cores": cores, "all_s": wall, "efficiency": one / (cores * wall)}
     scaling = []
@@ -192,22 +198,25 @@ def main(argv=None) -> dict:
         minutes = args.minutes * factor
         f = dive(work, minutes, args.decimate)
         s, _ = ingested(work, f, f"scale-{minutes:g}.zarr", work / "model")
-        seconds, recs = process_seconds(s, args.repeats)
-        scaling.append({"minutes": minutes, "seconds": seconds, "per_dive_hour_s": seconds * 60 / minutes,
+        seconds, recs, used = process_seconds(s, args.repeats)
+        scaling.append({"minutes": minutes, "seconds": seconds, "cpu_s": used, "per_dive_hour_s": seconds * 60 / minutes,
                         "section_work_s": sum(r["seconds"] for r in recs),
                         "peak_rss_mib": max(r["peak_rss_mib"] for r in recs)})
         shutil.rmtree(s, ignore_errors=True)
-    scaling.append({"minutes": args.minutes, "seconds": wall, "per_dive_hour_s": wall * 60 / args.minutes,
+    scaling.append({"minutes": args.minutes, "seconds": wall, "cpu_s": cpu, "per_dive_hour_s": wall * 60 / args.minutes,
                     "section_work_s": sum(r["seconds"] for r in records),
                     "peak_rss_mib": out["process"]["peak_rss_mib_per_worker"]})
     x = np.log([r["minutes"] for r in scaling])
     y = np.log([r["seconds"] for r in scaling])
     work_y = np.log([r["section_work_s"] for r in scaling])
+    cpu_y = np.log([r["cpu_s"] for r in scaling])
     out["scaling"] = {"runs": scaling, "loglog_slope": float(np.polyfit(x, y, 1)[0]),
+                      "loglog_slope_cpu": float(np.polyfit(x, cpu_y, 1)[0]),
                       "loglog_slope_section_work": float(np.polyfit(x, work_y, 1)[0])}
     out["overhead"] = fixed_cost(work, args.repeats, work / "model", seconds=args.empty_seconds,
                                  prefect=args.prefect)
     out["peers"] = peers(args.peer_minutes, args.repeats, store)
+    out["load_end"] = os.getloadavg()
     print(json.dumps(out, indent=1, default=float))
     return out
 

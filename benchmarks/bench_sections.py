@@ -18,7 +18,7 @@ import json
 import shutil
 from pathlib import Path
 
-from .runs import cli, cli_env, ingested, median, reset, timed
+from .runs import cli, cli_env, ingested, median, reset, timed_cpu
 
 CRUISE = "DEMO01"
 
@@ -56,18 +56,20 @@ def demo_stores(work: Path, dives: int = 3, minutes: float = 6, decimate: int = 
     return stores
 
 
-def process_times(store: Path, repeats: int, *extra, rerun: bool = True) -> tuple[float, int, float | None]:
-    """(median seconds from scratch, number of section stages, seconds of a rerun on the finished cruise)."""
-    times = []
+def process_times(store: Path, repeats: int, *extra, rerun: bool = True) -> tuple[float, int, float | None, float]:
+    """(median seconds from scratch, number of section stages, seconds of a rerun on the finished cruise, median
+    CPU seconds of the process tree from scratch)."""
+    runs = []
     for _ in range(repeats):
         reset(store)
-        times.append(timed(cli("process", "--store", store, "--model", "quick", *extra), cli_env()))
+        runs.append(timed_cpu(cli("process", "--store", store, "--model", "quick", *extra), cli_env()))
+    wall, cpu = median([w for w, _ in runs]), median([c for _, c in runs])
     stages = sum(1 for p in (store / "records").rglob("s*.json") if json.loads(p.read_text())["status"] == "done")
     if not rerun:
-        return median(times), stages, None
-    again = median([timed(cli("process", "--store", store, "--model", "quick", *extra), cli_env())
-                     for _ in range(repeats)])
-    return median(times), stages, again
+        return wall, stages, None, cpu
+    again = median([timed_cpu(cli("process", "--store", store, "--model", "quick", *extra), cli_env())[0]
+                    for _ in range(repeats)])
+    return wall, stages, again, cpu
 
 
 def fixed_cost(work: Path, repeats: int, model: Path, *, seconds: float = 300.0, prefect: bool = False) -> dict:
@@ -84,13 +86,15 @@ def fixed_cost(work: Path, repeats: int, model: Path, *, seconds: float = 300.0,
         ingested(root, folder, "EM01.zarr", model_from=model)
     store = root / "EM01.zarr"
     stages = CruiseStore(store).sections("EM01-D01").sizes["section"] * 3
-    default, _, _ = process_times(store, repeats, rerun=False)
-    sequential, _, _ = process_times(store, repeats, "--sequential", rerun=False)
+    default, _, _, default_cpu = process_times(store, repeats, rerun=False)
+    sequential, _, _, sequential_cpu = process_times(store, repeats, "--sequential", rerun=False)
     out = {"stages": stages, "default_s": default, "sequential_s": sequential, "per_run_s": default - sequential,
-           "per_stage_s": (default - sequential) / stages}
+           "per_stage_s": (default - sequential) / stages, "default_cpu_s": default_cpu,
+           "sequential_cpu_s": sequential_cpu, "per_run_cpu_s": default_cpu - sequential_cpu}
     if prefect:
-        out["prefect_s"], _, _ = process_times(store, repeats, "--prefect", rerun=False)
+        out["prefect_s"], _, _, out["prefect_cpu_s"] = process_times(store, repeats, "--prefect", rerun=False)
         out["prefect_server_s"] = out["prefect_s"] - default
+        out["prefect_server_cpu_s"] = out["prefect_cpu_s"] - default_cpu
     return out
 
 
@@ -112,12 +116,14 @@ def main(argv=None) -> dict:
         extra = ("--sequential",) if mode == "sequential" else ()
         runs = {}
         for length, store in stores.items():
-            seconds, stages, rerun = process_times(store, args.repeats, *extra)
-            runs[length] = {"seconds": seconds, "section_stages": stages, "rerun_s": rerun}
+            seconds, stages, rerun, cpu = process_times(store, args.repeats, *extra)
+            runs[length] = {"seconds": seconds, "section_stages": stages, "rerun_s": rerun, "cpu_s": cpu}
         fine, coarse = runs[1.0], runs[10.0]
         extra_stages = fine["section_stages"] - coarse["section_stages"]
         out["modes"][mode] = {"runs": runs, "ratio": fine["seconds"] / coarse["seconds"],
-                              "per_section_stage_s": (fine["seconds"] - coarse["seconds"]) / max(1, extra_stages)}
+                              "per_section_stage_s": (fine["seconds"] - coarse["seconds"]) / max(1, extra_stages),
+                              "cpu_ratio": fine["cpu_s"] / coarse["cpu_s"],
+                              "per_section_stage_cpu_s": (fine["cpu_s"] - coarse["cpu_s"]) / max(1, extra_stages)}
         print(json.dumps({mode: out["modes"][mode]}, indent=1), flush=True)
     print(json.dumps(out, indent=1, default=float))
     return out

@@ -23,6 +23,7 @@ this peer on the same frames, and how often the two agree on thickness.
 from __future__ import annotations
 
 import argparse
+import json
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -305,6 +306,7 @@ def main(argv=None) -> dict:
           f"{out['peer_wall_s']:.2f} s, {out['wall_ratio']:.1f}x); thickness on {out['with_thickness']} vs "
           f"{out['peer_with_thickness']} pings, same detection {100 * out['same_detection']:.1f} %, within 0.1 mm "
           f"{100 * out['within_0_1mm']:.1f} %, mean {out['mean_mm']:.2f} vs {out['peer_mean_mm']:.2f} mm")
+    print(json.dumps(out))
     return out
 
 

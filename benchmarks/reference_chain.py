@@ -210,6 +210,7 @@ def main(argv=None) -> dict:
         store, _ = ingested(work, folder, store.name, args.model)
     out = compare(store, f"{CRUISE}-D01")
     print("\n".join(lines(out)))
+    print(json.dumps(out))
     return out
 
 

@@ -43,3 +43,42 @@ def test_the_ingest_hardening_benchmark_runs_on_a_tiny_dive(tmp_path):
     out = bench_ingest.main(["--minutes", "0.25", "--decimate", "16", "--repeats", "1", "--work", str(tmp_path)])
     assert out["checked_s"] > 0 and out["unchecked_s"] > 0 and out["checks_ratio"] > 0 and out["vs_copy"] > 0
     assert bench_ingest.lines(out)[0].startswith("- ingest of a 0.25-minute")
+
+
+@pytest.fixture(scope="module")
+def tiny_work(tmp_path_factory):
+    """One work folder for the peers' smoke tests, so that they simulate the 1-minute dive once."""
+    return tmp_path_factory.mktemp("bench-peers")
+
+
+def test_the_acoustic_peer_gives_the_stage_s_thickness(tiny_work):
+    from benchmarks import peer_acoustic
+
+    out = peer_acoustic.main(["--minutes", "1", "--decimate", "16", "--work", str(tiny_work)])
+    assert out["pings"] > 100 and out["with_thickness"] > 0.5 * out["pings"]
+    # the same steps: the plain implementation measures the same pings, to a tenth of a millimetre
+    assert out["same_detection"] > 0.98 and out["within_0_1mm"] > 0.98
+    assert out["stage_cpu_s"] > 0 and out["peer_cpu_s"] > 0 and out["ratio"] > 0
+
+
+def test_the_reference_script_gives_crustflow_s_transect(sim_model, tiny_work):
+    from benchmarks import reference_chain
+
+    out = reference_chain.main(["--minutes", "1", "--decimate", "16", "--work", str(tiny_work), "--model", str(sim_model)])
+    ours, theirs = out["crustflow"], out["reference"]
+    for key in ("area_m2", "cover_pct_mean", "thickness_mm_mean", "total_t"):
+        assert ours[key] > 0 and abs(ours[key] - theirs[key]) <= 0.01 * ours[key], key
+    assert out["crustflow_cpu_s"] > 0 and out["reference_cpu_s"] > 0
+
+
+def test_the_targets_section_replaces_itself(tmp_path):
+    from benchmarks.bench_targets import HEADING, _slope, replace_section
+
+    results = tmp_path / "RESULTS.md"
+    results.write_text("# Benchmark results\n\n## Before\n\nkept\n")
+    replace_section(results, [HEADING, "", "first"])
+    replace_section(results, [HEADING, "", "second"])
+    text = results.read_text()
+    assert text.count(HEADING) == 1 and "second" in text and "first" not in text and "kept" in text
+    runs = [{"minutes": m, "seconds": 2 * m} for m in (10, 15, 30, 60)]
+    assert abs(_slope(runs, "seconds") - 1.0) < 1e-9 and _slope(runs[:2], "seconds") is None

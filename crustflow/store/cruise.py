@@ -426,7 +426,8 @@ class CruiseStore:
 
         return self.memo(("sections", part), table).copy(deep=False)
 
-    def _concat(self, dive: str, kind: str, dim: str, t0: float | None, t1: float | None) -> xr.Dataset | None:
+    def _concat(self, dive: str, kind: str, dim: str, t0: float | None, t1: float | None,
+                variables: list[str] | None = None) -> xr.Dataset | None:
         pieces = []
         for entry in self.entries(dive, kind):
             if t0 is not None and entry["t_max"] < t0:
@@ -437,6 +438,8 @@ class CruiseStore:
             # a time range (a section's read) is read by this process straight from zarr, without a dask graph
             # per array; a whole dive stays lazy on dask
             ds = self._open_plain(entry["part"]) if bounded else self._open(entry["part"])
+            if variables is not None:                # only these are read (concatenating parts reads them all)
+                ds = ds[list(variables)]
             if bounded:
                 time = self._times(entry["part"])
                 if len(time) < 2 or bool(np.all(time[1:] >= time[:-1])):
@@ -458,10 +461,12 @@ class CruiseStore:
         return xr.concat(pieces, dim=dim, data_vars="minimal", coords="minimal", compat="override",
                          combine_attrs="drop") if len(pieces) > 1 else pieces[0]
 
-    def points(self, dive: str, t0: float | None = None, t1: float | None = None) -> xr.Dataset | None:
-        """Points of a dive (optionally with ``t0 <= time < t1``), lazily, in time order per tile (a time range
-        spread over several parts is read when they are concatenated; a whole dive stays lazy, on dask)."""
-        return self._concat(dive, "points", "point", t0, t1)
+    def points(self, dive: str, t0: float | None = None, t1: float | None = None,
+               variables: list[str] | None = None) -> xr.Dataset | None:
+        """Points of a dive (optionally with ``t0 <= time < t1``, and only ``variables``), lazily, in time order
+        per tile (a time range spread over several parts is read when they are concatenated; a whole dive stays
+        lazy, on dask)."""
+        return self._concat(dive, "points", "point", t0, t1, variables)
 
     def colourless_spans(self, dive: str) -> list[tuple[float, float]]:
         """(t_min, t_max) of the dive's point tiles that have no colour (LAS point formats 0, 1, 4, 6, 9)."""

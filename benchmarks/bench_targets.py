@@ -1,0 +1,167 @@
+"""Every target of issue #18 in one table (target, measured, met or missed, what bounds it), from the outputs
+of bench_e2e, bench_sections, bench_profile, peer_acoustic and reference_chain, and the profile's table.
+
+    python -m benchmarks.bench_targets [--minutes 60] [--repeats 1] [--no-sections]
+
+runs those parts (the sizes below; ``make bench`` runs them at its own) and writes the section "Issue #18
+targets" of benchmarks/RESULTS.md in place. Wall times depend on the machine's load, which is recorded with
+them; CPU seconds (user + system of the process tree) hardly do, and CPU / cores bounds the wall time from
+below on an idle machine.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+
+HEADING = "## Issue #18 targets"
+
+
+def _verdict(ok: bool | None) -> str:
+    return "not measured" if ok is None else ("met" if ok else "**missed**")
+
+
+def _runs(m: dict) -> tuple[dict, dict]:
+    runs = m["runs"]
+    return runs.get(10.0, runs.get("10.0")), runs.get(1.0, runs.get("1.0"))
+
+
+def _slope(runs: list[dict], key: str, lo: float = 15.0, hi: float = 60.0) -> float | None:
+    inside = [r for r in runs if lo - 1e-9 <= r["minutes"] <= hi + 1e-9]
+    if len(inside) < 2:
+        return None
+    return float(np.polyfit(np.log([r["minutes"] for r in inside]), np.log([r[key] for r in inside]), 1)[0])
+
+
+def rows(e: dict, s: dict | None, a: dict, r: dict, cores: int) -> list[tuple[str, str, bool | None, str]]:
+    """(target, measured, met, what bounds it) per target of the issue."""
+    p, o, pe, sc = e["process"], e["overhead"], e["peers"], e["scaling"]["runs"]
+    st = p["stage_seconds"]
+    out = [("one full-rate dive-hour end to end ≤ 40 s (≥ 90× real time)",
+            f"{e['minutes']:g}-minute dive: {p['seconds']:.1f} s wall ({p['realtime_factor']:.0f}× real time), "
+            f"{p['cpu_s']:.0f} s CPU", e["minutes"] >= 60 and p["seconds"] <= 40,
+            f"CPU / {cores} cores = {p['cpu_s'] / cores:.0f} s, the wall time of an idle machine at best; the "
+            f"sections' own time: visual {st['visual']:.0f} s, acoustic {st['acoustic']:.0f} s, fusion "
+            f"{st['fusion']:.0f} s (see the profile)"),
+           ("… and ≤ 4× the read floor", f"floor {p['floor_seconds']:.1f} s; end to end {p['vs_floor']:.1f}× it",
+            p["vs_floor"] <= 4, "the sections' compute and their result writes, not reads (profile)")]
+    ten = next((x for x in sc if abs(x["minutes"] - 10) < 1e-6), None)
+    out.append(("a 10-minute full-rate dive ≤ 10 s",
+                "not run" if ten is None else f"{ten['seconds']:.1f} s wall, {ten['cpu_s']:.1f} s CPU",
+                None if ten is None else ten["seconds"] <= 10,
+                "" if ten is None else f"CPU / {cores} = {ten['cpu_s'] / cores:.1f} s, of which the run's fixed "
+                f"cost (local cluster) {o['per_run_cpu_s']:.0f} s CPU"))
+    out.append(("a rerun on a finished cruise ≤ 3 s", f"{p['rerun_seconds']:.1f} s wall, {p['rerun_cpu_s']:.1f} s CPU",
+                p["rerun_cpu_s"] <= 3 and p["rerun_seconds"] <= 3,
+                "imports of the CLI (the decision from the records is a fraction of a second)"))
+    if s is not None:
+        for mode, m in s["modes"].items():
+            coarse, fine = _runs(m)
+            out.append((f"fixed cost per section and stage ≤ 50 ms: demo cruise at 1 m within 1.5× of 10 m, `{mode}`",
+                        f"{fine['section_stages']} vs {coarse['section_stages']} section stages: {m['cpu_ratio']:.2f}× "
+                        f"CPU ({1000 * m['per_section_stage_cpu_s']:.0f} ms CPU per extra section stage), "
+                        f"{m['ratio']:.2f}× wall ({1000 * m['per_section_stage_s']:.0f} ms)",
+                        m["cpu_ratio"] <= 1.5 and m["per_section_stage_cpu_s"] <= 0.05,
+                        "per section and stage: the result writes (xarray encodes 20–36 arrays per group, each "
+                        "with its own metadata) and the 1 m sections' margins (visual ±5 s of points, fusion a 3 m halo)"))
+    out.append(("fixed cost per run (server, cluster, kernels) ≤ 3 s",
+                f"{o['stages']} nearly empty section stages: default mode {o['default_cpu_s']:.1f} s CPU / "
+                f"{o['default_s']:.1f} s wall, `--sequential` {o['sequential_cpu_s']:.1f} s CPU / {o['sequential_s']:.1f} s:"
+                f" the local cluster {o['per_run_cpu_s']:.1f} s CPU" + (
+                    f"; `--prefect` (temporary server) {o['prefect_server_cpu_s']:.1f} s CPU more" if "prefect_cpu_s" in o else ""),
+                o["per_run_cpu_s"] <= 3,
+                "a nanny and a worker process per core, each importing the scientific stack"))
+    wall_slope, cpu_slope = _slope(sc, "seconds"), _slope(sc, "cpu_s")
+    sizes = ", ".join(f"{x['minutes']:g} min {x['seconds']:.0f} s ({x['cpu_s']:.0f} s CPU)" for x in sc)
+    out.append(("scaling: log-log slope of wall time against dive length 0.9–1.1 between 15 and 60 minutes",
+                "not run" if wall_slope is None else f"{sizes}: slope {wall_slope:.2f} wall, {cpu_slope:.2f} CPU",
+                None if wall_slope is None else 0.9 <= wall_slope <= 1.1,
+                "the fixed cost per run flattens the slope below 1"))
+    w = e["workers"]
+    out.append(("1 → 2 workers ≥ 85 % efficient", f"1 worker {w['one_s']:.0f} s, {w['cores']} workers {w['all_s']:.0f} s: "
+                f"{100 * w['efficiency']:.0f} %", w["efficiency"] >= 0.85,
+                f"load average {e['process']['load'][0]:.1f} on {cores} cores: a second worker finds no idle core"))
+    out.append(("peak memory per worker < 1 GiB at full rate", f"{p['peak_rss_mib_per_worker']:.0f} MiB",
+                p["peak_rss_mib_per_worker"] < 1024, ""))
+    out.append(("cell features ≥ 30× a pandas groupby", f"{pe['features_vs_pandas']:.0f}× on {pe['points']:,} points",
+                pe["features_vs_pandas"] >= 30, ""))
+    out.append(("whole acoustic stage ≥ 10× a plain scipy/numpy implementation (`peer_acoustic`)",
+                f"{a['ratio']:.1f}× CPU ({a['stage_cpu_s']:.1f} vs {a['peer_cpu_s']:.1f} s), {a['wall_ratio']:.1f}× wall, "
+                f"{a['pings']:,} pings; the same thickness on {100 * a['within_0_1mm']:.1f} % of the pings both measure "
+                f"(within 0.1 mm), same detection {100 * a['same_detection']:.1f} %", a["ratio"] >= 10,
+                "both spend most of the frame in the same scipy.ndimage calls (median filters, closing); the numba "
+                "kernels (CSD, first echo, bounds, Viterbi) are a part of the stage only"))
+    c, ref = r["crustflow"], r["reference"]
+    out.append(("the whole chain against a plain sequential numpy/pandas/scikit-learn script (`reference_chain`)",
+                f"script {r['cpu_ratio']:.2f}× the CPU of `crustflow process --sequential` ({r['reference_cpu_s']:.1f} vs "
+                f"{r['crustflow_cpu_s']:.1f} s); cover {c['cover_pct_mean']:.2f} vs {ref['cover_pct_mean']:.2f} %, thickness "
+                f"{c['thickness_mm_mean']:.2f} vs {ref['thickness_mm_mean']:.2f} mm, {c['total_t']:.3f} vs {ref['total_t']:.3f} t",
+                None, "crustflow also writes every result, records and the summary's uncertainty (bootstrap, "
+                "variogram), which the script does not; no target ratio was set"))
+    return out
+
+
+def table(e: dict, s: dict | None, a: dict, r: dict, cores: int) -> list[str]:
+    lines = ["| target | measured | verdict | what bounds it |", "| --- | --- | --- | --- |"]
+    for target, measured, ok, bound in rows(e, s, a, r, cores):
+        lines.append(f"| {target} | {measured} | {_verdict(ok)} | {bound} |")
+    return lines
+
+
+def section(e: dict, s: dict | None, profile: dict, a: dict, r: dict, commands: list[str], note: str = "") -> list[str]:
+    """The markdown section: when, load, commands, the table, the profile."""
+    from .bench_profile import lines as profile_lines
+
+    cores = os.cpu_count() or 1
+    out = [HEADING, "", f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, {cores} cores. " + note, "",
+           "Commands (each under `nice -n 10`):", "", *[f"- `{c}`" for c in commands], "", *table(e, s, a, r, cores), "",
+           "### The profile that guided the work", "", *profile_lines(profile, profile["what"])]
+    return out
+
+
+def replace_section(results: Path, lines: list[str]) -> None:
+    """RESULTS.md with its "Issue #18 targets" section (up to the next ``## ``) replaced or appended."""
+    text = results.read_text() if results.exists() else "# Benchmark results\n"
+    new = "\n".join(lines) + "\n"
+    pattern = re.compile(rf"^{re.escape(HEADING)}\n.*?(?=^## |\Z)", re.S | re.M)
+    text = pattern.sub(lambda _: new + "\n", text) if pattern.search(text) else text.rstrip("\n") + "\n\n" + new
+    results.write_text(text)
+
+
+def main(argv=None) -> dict:
+    from . import bench_e2e, bench_profile, bench_sections, peer_acoustic, reference_chain
+
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--minutes", type=float, default=60.0, help="the main dive of bench_e2e")
+    parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--sections", action=argparse.BooleanOptionalAction, default=True)
+    parser.add_argument("--work", type=Path, default=Path("benchmarks/work"))
+    parser.add_argument("--model", type=Path, default=None)
+    args = parser.parse_args(argv)
+    model = ["--model", str(args.model)] if args.model else []
+    work = ["--work", str(args.work)]
+    commands = [f"python -m benchmarks.bench_profile --minutes 10 {' '.join(work + model)}",
+                f"python -m benchmarks.peer_acoustic --minutes 10 --decimate 8 {' '.join(work)}",
+                f"python -m benchmarks.reference_chain --minutes 10 --decimate 8 {' '.join(work + model)}",
+                f"python -m benchmarks.bench_e2e --minutes {args.minutes:g} --repeats {args.repeats} --scaling "
+                f"{10 / args.minutes} {15 / args.minutes} {' '.join(work + model)}"]
+    profile = bench_profile.main(commands[0].split()[3:])
+    a = peer_acoustic.main(commands[1].split()[3:])
+    r = reference_chain.main(commands[2].split()[3:])
+    e = bench_e2e.main(commands[3].split()[3:])
+    s = None
+    if args.sections:
+        commands.append(f"python -m benchmarks.bench_sections --repeats {args.repeats} {' '.join(work + model)}")
+        s = bench_sections.main(commands[-1].split()[3:])
+    lines = section(e, s, profile, a, r, commands, f"Load average {os.getloadavg()[0]:.1f} at the end.")
+    replace_section(Path(__file__).with_name("RESULTS.md"), lines)
+    print("\n".join(lines))
+    return {"e2e": e, "sections": s, "profile": profile, "peer": a, "reference": r}
+
+
+if __name__ == "__main__":
+    main()
