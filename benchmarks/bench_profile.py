@@ -108,10 +108,41 @@ def profile_process(store_path: Path, top: int = 12) -> dict:
             "stages": stages, "load": os.getloadavg()}
 
 
+def terrain_reads(store_path: Path, repeats: int = 3) -> dict:
+    """The acoustic stage's terrain read of every frame (points within the section margin), all the points'
+    variables then x, y, z (before #18's change) against x, y, z only, interleaved in one process: CPU seconds
+    (medians), and whether both give the same arrays."""
+    import numpy as np
+
+    from crustflow.stages.acoustic import frame_table
+    from crustflow.store import CruiseStore
+
+    store = CruiseStore(store_path)
+    dive, c = store.dives()[0], store.config()
+    frames = frame_table(store, dive, c)
+    ranges = [(f0 - c.section_margin_s, f1 + c.section_margin_s) for f0, f1 in zip(frames.t_start, frames.t_end)]
+    reads = {"all_then_xyz": lambda a, b: store.points(dive, a, b)[["x", "y", "z"]].load(),
+             "xyz_only": lambda a, b: store.points(dive, a, b, ["x", "y", "z"]).load()}
+    cpu: dict[str, list[float]] = {k: [] for k in reads}
+    same = True
+    for _ in range(repeats):
+        got = {}
+        for name, read in reads.items():
+            c0 = time.process_time()
+            got[name] = [read(a, b) for a, b in ranges]
+            cpu[name].append(time.process_time() - c0)
+        same &= all(np.array_equal(x[k].values, y[k].values) for x, y in zip(*got.values()) for k in "xyz")
+    return {"frames": len(ranges), "identical": bool(same), **{f"{k}_cpu_s": float(np.median(v)) for k, v in cpu.items()}}
+
+
 def lines(p: dict, what: str) -> list[str]:
     """Markdown of a profile: one table row per stage, its own-time buckets and its top crustflow functions."""
     out = [f"Profile of {what}: {p['cpu_s']:.1f} s CPU, {p['wall_s']:.1f} s wall under cProfile, load average "
            f"{p['load'][0]:.1f}; outside the stages (records, keys, planning) {p['outside_stages_cpu_s']:.1f} s CPU.", "",
+           *([f"The terrain read of the acoustic stage ({p['terrain_reads']['frames']} frames, interleaved, medians of 3): "
+              f"every variable of the points then x, y, z {p['terrain_reads']['all_then_xyz_cpu_s']:.2f} s CPU, x, y, z "
+              f"only {p['terrain_reads']['xyz_only_cpu_s']:.2f} s CPU; the same arrays: {p['terrain_reads']['identical']}.",
+              ""] if "terrain_reads" in p else []),
            "| stage | calls | CPU s | own time by library | top crustflow functions (cumulative CPU s) | "
            "top functions by own CPU s |", "| --- | --- | --- | --- | --- | --- |"]
     for name, s in p["stages"].items():
@@ -144,6 +175,7 @@ def main(argv=None) -> dict:
     else:
         store = args.store
     out = profile_process(store, args.top)
+    out["terrain_reads"] = terrain_reads(store)
     out["what"] = f"`crustflow process --sequential`, {args.minutes:g}-minute dive, decimate {args.decimate}"
     print("\n".join(lines(out, out["what"])))
     print(json.dumps(out, indent=1, default=float))
