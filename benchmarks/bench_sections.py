@@ -92,7 +92,11 @@ def fixed_cost(work: Path, repeats: int, model: Path, *, seconds: float = 300.0,
            "per_stage_s": (default - sequential) / stages, "default_cpu_s": default_cpu,
            "sequential_cpu_s": sequential_cpu, "per_run_cpu_s": default_cpu - sequential_cpu}
     if prefect:
-        out["prefect_s"], _, _, out["prefect_cpu_s"] = process_times(store, repeats, "--prefect", rerun=False)
+        try:
+            out["prefect_s"], _, _, out["prefect_cpu_s"] = process_times(store, repeats, "--prefect", rerun=False)
+        except RuntimeError as exc:     # the temporary server may not start in time on a loaded machine: say so
+            out["prefect_error"] = str(exc).strip().splitlines()[-1][:300]
+            return out
         out["prefect_server_s"] = out["prefect_s"] - default
         out["prefect_server_cpu_s"] = out["prefect_cpu_s"] - default_cpu
     return out

@@ -39,7 +39,7 @@ def _slope(runs: list[dict], key: str, lo: float = 15.0, hi: float = 60.0) -> fl
 
 def rows(e: dict, s: dict | None, a: dict, r: dict, cores: int) -> list[tuple[str, str, bool | None, str]]:
     """(target, measured, met, what bounds it) per target of the issue."""
-    p, o, pe, sc = e["process"], e["overhead"], e["peers"], e["scaling"]["runs"]
+    p, o, pe, sc = e["process"], e["overhead"], e.get("peers"), e["scaling"]["runs"]
     st = p["stage_seconds"]
     out = [("one full-rate dive-hour end to end ≤ 40 s (≥ 90× real time)",
             f"{e['minutes']:g}-minute dive: {p['seconds']:.1f} s wall ({p['realtime_factor']:.0f}× real time), "
@@ -72,7 +72,8 @@ def rows(e: dict, s: dict | None, a: dict, r: dict, cores: int) -> list[tuple[st
                 f"{o['stages']} nearly empty section stages: default mode {o['default_cpu_s']:.1f} s CPU / "
                 f"{o['default_s']:.1f} s wall, `--sequential` {o['sequential_cpu_s']:.1f} s CPU / {o['sequential_s']:.1f} s:"
                 f" the local cluster {o['per_run_cpu_s']:.1f} s CPU" + (
-                    f"; `--prefect` (temporary server) {o['prefect_server_cpu_s']:.1f} s CPU more" if "prefect_cpu_s" in o else ""),
+                    f"; `--prefect` (temporary server) {o['prefect_server_cpu_s']:.1f} s CPU more" if "prefect_cpu_s" in o
+                    else f"; `--prefect` failed: {o['prefect_error']}" if "prefect_error" in o else ""),
                 o["per_run_cpu_s"] <= 3,
                 "a nanny and a worker process per core, each importing the scientific stack"))
     wall_slope, cpu_slope = _slope(sc, "seconds"), _slope(sc, "cpu_s")
@@ -81,14 +82,16 @@ def rows(e: dict, s: dict | None, a: dict, r: dict, cores: int) -> list[tuple[st
                 "not run" if wall_slope is None else f"{sizes}: slope {wall_slope:.2f} wall, {cpu_slope:.2f} CPU",
                 None if wall_slope is None else 0.9 <= wall_slope <= 1.1,
                 "the fixed cost per run flattens the slope below 1"))
-    w = e["workers"]
-    out.append(("1 → 2 workers ≥ 85 % efficient", f"1 worker {w['one_s']:.0f} s, {w['cores']} workers {w['all_s']:.0f} s: "
-                f"{100 * w['efficiency']:.0f} %", w["efficiency"] >= 0.85,
+    w = e.get("workers")
+    out.append(("1 → 2 workers ≥ 85 % efficient", "not run" if w is None else
+                f"1 worker {w['one_s']:.0f} s, {w['cores']} workers {w['all_s']:.0f} s: {100 * w['efficiency']:.0f} %",
+                None if w is None else w["efficiency"] >= 0.85,
                 f"load average {e['process']['load'][0]:.1f} on {cores} cores: a second worker finds no idle core"))
     out.append(("peak memory per worker < 1 GiB at full rate", f"{p['peak_rss_mib_per_worker']:.0f} MiB",
                 p["peak_rss_mib_per_worker"] < 1024, ""))
-    out.append(("cell features ≥ 30× a pandas groupby", f"{pe['features_vs_pandas']:.0f}× on {pe['points']:,} points",
-                pe["features_vs_pandas"] >= 30, ""))
+    out.append(("cell features ≥ 30× a pandas groupby",
+                "not run" if pe is None else f"{pe['features_vs_pandas']:.0f}× on {pe['points']:,} points",
+                None if pe is None else pe["features_vs_pandas"] >= 30, ""))
     out.append(("whole acoustic stage ≥ 10× a plain scipy/numpy implementation (`peer_acoustic`)",
                 f"{a['ratio']:.1f}× CPU ({a['stage_cpu_s']:.1f} vs {a['peer_cpu_s']:.1f} s), {a['wall_ratio']:.1f}× wall, "
                 f"{a['pings']:,} pings; the same thickness on {100 * a['within_0_1mm']:.1f} % of the pings both measure "
