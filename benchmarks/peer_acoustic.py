@@ -162,13 +162,14 @@ def viterbi_rows(peaks: np.ndarray, allowed: np.ndarray, c) -> np.ndarray:
     return out
 
 
-def stacked_depths(hit, echo, classes, prof, c) -> np.ndarray:
-    """Step 5 (stacked picker): depth along the beam below the seafloor peak per ping, mm (NaN where none)."""
+def stacked_depths(hit, echo, classes, prof, c) -> tuple[np.ndarray, np.ndarray]:
+    """Step 5 (stacked picker): depth along the beam below the seafloor peak per ping, mm (NaN where none), and
+    its quality (the stacked SNR of the track there)."""
     n = len(classes)
-    depth = np.full(n, np.nan)
+    depth, quality = np.full(n, np.nan), np.full(n, np.nan)
     idx = np.flatnonzero(echo)
     if len(idx) < 2:
-        return depth
+        return depth, quality
     trace = np.full(n, np.nan)
     trace[idx] = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(hit[idx], axis=0), axis=1))]
     grid = np.arange(0.0, trace[idx[-1]] + 1e-9, c.trace_step_m)
@@ -201,19 +202,20 @@ def stacked_depths(hit, echo, classes, prof, c) -> np.ndarray:
         r = rows[col]
         if r < 0:
             continue
+        quality[p] = snr[r, col]
         window = own[max(r - w, 0):r + w + 1, p]
         row = max(r - w, 0) + int(np.argmax(window)) if window.max() > 0 else -1
         if row >= 0 and prof.filtered[row, p] >= c.own_pick_snr * prof.noise[p]:
             depth[p] = (subpixel(corrected[:, p], row) - prof.lead) * v_res_mm
         else:
             depth[p] = (subpixel(stacked[:, col], r) - prof.lead) * v_res_mm
-    return depth
+    return depth, quality
 
 
 def frame_thickness(amplitude, ping_time, gimbal_roll, gimbal_pitch, pulse, fs, delay_s, pose, classify, c,
-                    terrain) -> tuple[np.ndarray, np.ndarray]:
-    """Thickness normal to the seafloor per ping of one frame (mm, NaN where none) and the footprints (ping, xyz):
-    steps 1-6."""
+                    terrain) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Thickness normal to the seafloor per ping of one frame (mm, NaN where none), the footprints (ping, xyz)
+    and the picks' quality: steps 1-6."""
     from crustflow.acoustic.thickness import ping_footprints
 
     echoes = band_filter(amplitude, pulse, fs, c)
@@ -222,18 +224,19 @@ def frame_thickness(amplitude, ping_time, gimbal_roll, gimbal_pitch, pulse, fs, 
     classes = np.full(len(ping_time), -1, np.int8)
     at = np.isfinite(feet["hit"][:, 0])
     classes[at] = classify(feet["hit"][at, 0], feet["hit"][at, 1]) if at.any() else []
-    depth = stacked_depths(feet["hit"], feet["echo"], classes, depth_profiles(echoes, region, feet["echo"], c), c)
-    return np.where(classes == 0, depth * feet["cos_refracted"], np.nan), feet["hit"]
+    depth, quality = stacked_depths(feet["hit"], feet["echo"], classes, depth_profiles(echoes, region, feet["echo"], c), c)
+    thickness = np.where(classes == 0, depth * feet["cos_refracted"], np.nan)
+    return thickness, feet["hit"], np.where(np.isfinite(thickness), quality, np.nan)
 
 
-def dive_thickness(store, dive: str, classify) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(ping time, thickness, footprint xyz) of every ping of a dive, frame by frame as the stage cuts them, read
+def dive_thickness(store, dive: str, classify) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(ping time, thickness, footprint xyz, quality) of every ping of a dive, frame by frame as the stage cuts them, read
     from the store."""
     from crustflow.io.pings import default_pulse
     from crustflow.stages.acoustic import dive_pose, frame_table, range_terrain
 
     c, pose = store.config(), dive_pose(store, dive)
-    times, thickness, hits = [], [], []
+    times, thickness, hits, quality = [], [], [], []
     frames = frame_table(store, dive, c)
     for f0, f1 in zip(frames.t_start, frames.t_end):
         pings = store.pings(dive, f0, f1)
@@ -244,12 +247,13 @@ def dive_thickness(store, dive: str, classify) -> tuple[np.ndarray, np.ndarray, 
         pulse = part["pulse"].values if "pulse" in part else default_pulse(fs, float(part.attrs["pulse_frequency_hz"]),
                                                                           c.pulse_length_s)
         times.append(pings.time.values)
-        t, hit = frame_thickness(pings.amplitude.values, pings.time.values, pings.gimbal_roll.values,
+        t, hit, q = frame_thickness(pings.amplitude.values, pings.time.values, pings.gimbal_roll.values,
                                          pings.gimbal_pitch.values, pulse, fs, float(part.attrs["record_delay_s"]),
                                  pose, classify, c, range_terrain(store, dive, f0, f1, c))
         thickness.append(t)
         hits.append(hit)
-    return np.concatenate(times), np.concatenate(thickness), np.concatenate(hits)
+        quality.append(q)
+    return np.concatenate(times), np.concatenate(thickness), np.concatenate(hits), np.concatenate(quality)
 
 
 def compare(store, dive: str, classify, repeats: int = 1) -> dict:
@@ -264,7 +268,7 @@ def compare(store, dive: str, classify, repeats: int = 1) -> dict:
         ours_s.append(time.process_time() - t0)
         ours_w.append(time.perf_counter() - w0)
         t0, w0 = time.process_time(), time.perf_counter()
-        t, theirs, _ = dive_thickness(store, dive, classify)
+        t, theirs, _, _ = dive_thickness(store, dive, classify)
         peer_s.append(time.process_time() - t0)
         peer_w.append(time.perf_counter() - w0)
     mine = ours.thickness_mm.values[np.searchsorted(ours.time.values, t)]

@@ -12,9 +12,10 @@ On the ingested store of one dive, with the same model file, and no section, rec
    its support vectors and dual coefficients (what scikit-learn's ``SVC.predict`` computes), votes per pair;
 3. thickness per ping (§3): ``benchmarks.peer_acoustic`` (band filter, Otsu, morphology, reframing,
    attenuation correction, stacked picking, frame by frame), footprint classes from the cells of step 2;
-4. fusion (§4): cells and ping thicknesses on one grid; thickness spread by the cone 1 - d/d_th over measured
-   crust cells, cover and mass per unit area in the disc of radius d_th (scipy.ndimage convolutions); the
-   moving window at every ping footprint; cover, mean thickness, mass and tonnes of the transect.
+4. fusion (§4): cells and ping thicknesses on one grid, each pick weighted by 1 / sigma^2 of its quality band;
+   thickness spread by the cone 1 - d/d_th over measured crust cells, the vertical column (thickness / cos of
+   the cell's slope f1), cover and mass per unit area in the disc of radius d_th (scipy.ndimage convolutions);
+   the moving window at every ping footprint; cover, mean thickness, mass and tonnes of the transect.
 
 It departs from crustflow where crustflow handles what a simulated dive does not hold: colourless tiles, a
 cell seen again on a later pass beyond the section margin (crustflow reads a section's points ±5 s), pose
@@ -88,8 +89,17 @@ def classify(table: pd.DataFrame, model, min_points: int) -> pd.Series:
     return pd.Series(codes, index=table.index, name="class_code")
 
 
-def fuse(codes: pd.Series, hit: np.ndarray, thickness: np.ndarray, c) -> dict[str, np.ndarray]:
-    """Fused thickness, cover and mass per unit area on the cell grid, sampled at every ping's footprint."""
+def pick_weights(quality: np.ndarray, c) -> np.ndarray:
+    """Weight of a pick: 1 / sigma^2, sigma = sqrt(pi / 2) x the mean absolute error of its quality band."""
+    band = np.clip(np.searchsorted(c.quality_band_edges, np.nan_to_num(quality, nan=-np.inf), side="right") - 1, 0, None)
+    return 1.0 / (np.sqrt(np.pi / 2) * np.asarray(c.quality_band_mae_mm)[band]) ** 2
+
+
+def fuse(codes: pd.Series, slope_deg: pd.Series, hit: np.ndarray, thickness: np.ndarray, quality: np.ndarray, c
+         ) -> dict[str, np.ndarray]:
+    """Fused thickness, cover and mass per unit area on the cell grid, sampled at every ping's footprint: the
+    picks' weighted mean per crust cell, carried by the cone over the cells' weights, and the mass from the
+    vertical column (thickness / cos of the cell's own slope)."""
     ix, iy = codes.index.get_level_values(0).to_numpy(), codes.index.get_level_values(1).to_numpy()
     r = int(np.floor(c.window_of_influence_m / c.cell_size_m))
     i0, j0 = ix.min() - r, iy.min() - r
@@ -103,10 +113,15 @@ def fuse(codes: pd.Series, hit: np.ndarray, thickness: np.ndarray, c) -> dict[st
     pi[ok] = np.floor(hit[ok, 0] / c.cell_size_m).astype(int) - i0
     pj[ok] = np.floor(hit[ok, 1] / c.cell_size_m).astype(int) - j0
     inside = ok & (pi >= 0) & (pi < shape[0]) & (pj >= 0) & (pj < shape[1])
-    measured = pd.DataFrame({"i": pi, "j": pj, "t": thickness})[inside & np.isfinite(thickness)].groupby(["i", "j"]).t.mean()
-    t_cell = np.full(shape, np.nan)
-    t_cell[measured.index.get_level_values(0), measured.index.get_level_values(1)] = measured.to_numpy()
-    t_cell[~crust] = np.nan
+    picks = pd.DataFrame({"i": pi, "j": pj, "t": thickness, "w": pick_weights(quality, c)})
+    picks = picks[inside & np.isfinite(thickness)].assign(wt=lambda d: d.w * d.t).groupby(["i", "j"])
+    sums = picks[["w", "wt"]].sum().join(picks.size().rename("n"))
+    t_cell, w_cell = np.full(shape, np.nan), np.zeros(shape)
+    at_cell = (sums.index.get_level_values(0), sums.index.get_level_values(1))
+    t_cell[at_cell], w_cell[at_cell] = sums.wt / sums.w, sums.w / sums.n      # weighted mean, mean weight
+    t_cell[~crust], w_cell[~crust] = np.nan, 0.0
+    slope = np.zeros(shape)
+    slope[ix - i0, iy - j0] = np.clip(np.nan_to_num(slope_deg.to_numpy()), 0, c.column_max_slope_deg)
     offsets = np.arange(-r, r + 1) * c.cell_size_m
     d = np.hypot(offsets[:, None], offsets[None, :])
     disc = (d <= c.window_of_influence_m + 1e-9).astype(float)
@@ -116,11 +131,11 @@ def fuse(codes: pd.Series, hit: np.ndarray, thickness: np.ndarray, c) -> dict[st
         return ndimage.convolve(np.asarray(a, float), k, mode="constant")
 
     with np.errstate(invalid="ignore", divide="ignore"):
-        spread = conv(np.nan_to_num(t_cell), cone) / conv(np.isfinite(t_cell), cone)         # NaN: none measured near
-        t_fused = np.where(crust, spread, 0.0)
+        spread = conv(w_cell * np.nan_to_num(t_cell), cone) / conv(w_cell, cone)         # NaN: none measured near
+        column = np.where(crust, spread, 0.0) / np.cos(np.radians(slope))
         cover = np.where(valid, 100 * conv(crust, disc) / conv(valid, disc), np.nan)
-        known = valid & np.isfinite(t_fused)
-        mass = np.where(valid, c.density_kg_m3 * conv(np.where(known, t_fused, 0) / 1000, disc) / conv(known, disc), np.nan)
+        known = valid & np.isfinite(column)
+        mass = np.where(valid, c.density_kg_m3 * conv(np.where(known, column, 0) / 1000, disc) / conv(known, disc), np.nan)
     at = lambda grid: np.where(inside, grid[np.clip(pi, 0, shape[0] - 1), np.clip(pj, 0, shape[1] - 1)], np.nan)  # noqa: E731
     return {"cover_pct": at(cover), "mass_kg_m2": at(mass), "area_m2": float(valid.sum() * c.cell_size_m ** 2)}
 
@@ -129,15 +144,16 @@ def reference(store, dive: str, model) -> dict:
     """The method on one dive of the store: cover, mean thickness, mass and tonnes of its transect."""
     c = store.config()
     pts = store.points(dive)[["x", "y", "z", "red", "green", "blue"]].load().to_dataframe()
-    codes = classify(cells(pts, c.cell_size_m, c.min_points_per_cell), model, c.min_points_per_cell)
+    table = cells(pts, c.cell_size_m, c.min_points_per_cell)
+    codes = classify(table, model, c.min_points_per_cell)
     lookup = codes.to_dict()
 
     def footprint_class(x, y):
         keys = zip(np.floor(x / c.cell_size_m).astype(int).tolist(), np.floor(y / c.cell_size_m).astype(int).tolist())
         return np.array([lookup.get(k, -1) for k in keys], np.int8)
 
-    _, thickness, hit = peer_acoustic.dive_thickness(store, dive, footprint_class)
-    fused = fuse(codes, hit, thickness, c)
+    _, thickness, hit, quality = peer_acoustic.dive_thickness(store, dive, footprint_class)
+    fused = fuse(codes, table.slope_deg, hit, thickness, quality, c)
     mass = np.nanmean(fused["mass_kg_m2"])
     return {"area_m2": fused["area_m2"], "cover_pct_mean": float(np.nanmean(fused["cover_pct"])),
             "thickness_mm_mean": float(np.nanmean(thickness)), "mass_kg_m2_mean": float(mass),
