@@ -95,7 +95,7 @@ def fixed_cost(work: Path, repeats: int, model: Path, *, seconds: float = 300.0,
         try:
             out["prefect_s"], _, _, out["prefect_cpu_s"] = process_times(store, repeats, "--prefect", rerun=False)
         except RuntimeError as exc:     # the temporary server may not start in time on a loaded machine: say so
-            out["prefect_error"] = str(exc).strip().splitlines()[-1][:300]
+            out["prefect_error"] = str(exc).strip().splitlines()[-1].split(" - ")[-1][:300]
             return out
         out["prefect_server_s"] = out["prefect_s"] - default
         out["prefect_server_cpu_s"] = out["prefect_cpu_s"] - default_cpu

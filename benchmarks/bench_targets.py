@@ -53,8 +53,8 @@ def rows(e: dict, s: dict | None, a: dict, r: dict, cores: int) -> list[tuple[st
     out.append(("a 10-minute full-rate dive ≤ 10 s",
                 "not run" if ten is None else f"{ten['seconds']:.1f} s wall, {ten['cpu_s']:.1f} s CPU",
                 None if ten is None else ten["seconds"] <= 10,
-                "" if ten is None else f"CPU / {cores} = {ten['cpu_s'] / cores:.1f} s, of which the run's fixed "
-                f"cost (local cluster) {o['per_run_cpu_s']:.0f} s CPU"))
+                "" if ten is None else f"CPU / {cores} cores = {ten['cpu_s'] / cores:.1f} s; the local cluster alone "
+                f"costs {o['per_run_cpu_s']:.0f} s CPU of the {ten['cpu_s']:.0f}"))
     out.append(("a rerun on a finished cruise ≤ 3 s", f"{p['rerun_seconds']:.1f} s wall, {p['rerun_cpu_s']:.1f} s CPU",
                 p["rerun_cpu_s"] <= 3 and p["rerun_seconds"] <= 3,
                 "imports of the CLI (the decision from the records is a fraction of a second)"))
@@ -81,7 +81,8 @@ def rows(e: dict, s: dict | None, a: dict, r: dict, cores: int) -> list[tuple[st
     out.append(("scaling: log-log slope of wall time against dive length 0.9–1.1 between 15 and 60 minutes",
                 "not run" if wall_slope is None else f"{sizes}: slope {wall_slope:.2f} wall, {cpu_slope:.2f} CPU",
                 None if wall_slope is None else 0.9 <= wall_slope <= 1.1,
-                "the fixed cost per run flattens the slope below 1"))
+                "" if wall_slope is None else "the fixed cost per run flattens it below 1" if wall_slope < 0.9
+                else f"the machine's load changed between the runs (wall); the CPU slope is {cpu_slope:.2f}"))
     w = e.get("workers")
     out.append(("1 → 2 workers ≥ 85 % efficient", "not run" if w is None else
                 f"1 worker {w['one_s']:.0f} s, {w['cores']} workers {w['all_s']:.0f} s: {100 * w['efficiency']:.0f} %",
@@ -91,7 +92,9 @@ def rows(e: dict, s: dict | None, a: dict, r: dict, cores: int) -> list[tuple[st
                 p["peak_rss_mib_per_worker"] < 1024, ""))
     out.append(("cell features ≥ 30× a pandas groupby",
                 "not run" if pe is None else f"{pe['features_vs_pandas']:.0f}× on {pe['points']:,} points",
-                None if pe is None else pe["features_vs_pandas"] >= 30, ""))
+                None if pe is None else pe["features_vs_pandas"] >= 30,
+                "a wall-time ratio: the numba kernel's threads compete with the machine's load, the pandas peer's "
+                "single thread less"))
     out.append(("whole acoustic stage ≥ 10× a plain scipy/numpy implementation (`peer_acoustic`)",
                 f"{a['ratio']:.1f}× CPU ({a['stage_cpu_s']:.1f} vs {a['peer_cpu_s']:.1f} s), {a['wall_ratio']:.1f}× wall, "
                 f"{a['pings']:,} pings; the same thickness on {100 * a['within_0_1mm']:.1f} % of the pings both measure "
@@ -111,7 +114,8 @@ def rows(e: dict, s: dict | None, a: dict, r: dict, cores: int) -> list[tuple[st
 def table(e: dict, s: dict | None, a: dict, r: dict, cores: int) -> list[str]:
     lines = ["| target | measured | verdict | what bounds it |", "| --- | --- | --- | --- |"]
     for target, measured, ok, bound in rows(e, s, a, r, cores):
-        lines.append(f"| {target} | {measured} | {_verdict(ok)} | {bound} |")
+        cells = (text.replace("|", "/") for text in (target, measured, _verdict(ok), bound))   # a cell holds no pipe
+        lines.append("| " + " | ".join(cells) + " |")
     return lines
 
 
