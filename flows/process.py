@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import contextlib
 import os
-import signal
-import threading
 from typing import Any, Callable, Iterator, Optional
 
 from prefect import flow
 from prefect.futures import as_completed
 
 from crustflow.pipeline import batches, on_dask
+from crustflow.products.lifecycle import interrupts_deferred
 from crustflow.products.summary import process_cruise
 from crustflow.store import CruiseStore, StoreLock
 
@@ -53,28 +52,9 @@ def _scheduler(scheduler: Optional[str], workers: Optional[int] = None,
         yield scheduler
         return
     with contextlib.ExitStack() as stack:
-        with _interrupts_deferred():        # an interrupt while it starts would leave its workers running
+        with interrupts_deferred():        # an interrupt while it starts would leave its workers running
             cluster = stack.enter_context(local_cluster(workers, worker_env))
         yield cluster.scheduler_address
-
-
-@contextlib.contextmanager
-def _interrupts_deferred() -> Iterator[None]:
-    """Ctrl-C and SIGTERM wait until the block has ended, then reach whoever handled them before (the
-    watcher's stop, Prefect's, the default): the block's work is not cut in half."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    caught: list[int] = []
-    previous = {sig: signal.signal(sig, lambda signum, frame: caught.append(signum))
-                for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        if caught:
-            signal.raise_signal(caught[0])
 
 
 def _check_free(store: str) -> None:

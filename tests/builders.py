@@ -58,6 +58,15 @@ def age(folder: Path, seconds: float = 60.0) -> None:
             os.utime(path, (old, old))
 
 
+def settled_one_dive_cruise(root: Path, cruise: str, seed: int) -> Path:
+    """A simulated cruise of one labelled 1-minute dive (points decimated by 8), every file settled."""
+    from crustflow.simulate import simulate_cruise
+
+    folder = simulate_cruise(Path(root) / "in", cruise, dives=1, minutes=1, seed=seed, decimate=8, labels=True)
+    age(folder)
+    return folder
+
+
 def build_cruise(root: Path, *, cruise: str = "TEST01", dives=("D01",), complete: bool = True,
                  seconds: float = 300.0, points_per_tile: int = 4000, ping_files: int = 2) -> Path:
     """A cruise folder: cruise.toml, samples.csv and, per dive, dive.toml, nav, a PLY with time, a PLY without,

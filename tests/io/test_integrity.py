@@ -13,18 +13,14 @@ import pytest
 from crustflow.errors import StoreError
 from crustflow.stages.ingest import ingest
 from crustflow.store import CruiseStore
-from crustflow.simulate import simulate_cruise
-from tests.builders import age
+from tests.builders import age, settled_one_dive_cruise
 
 DIVE = "IG-D01"
 
 
 @pytest.fixture(scope="module")
 def sim_dive(tmp_path_factory):
-    root = tmp_path_factory.mktemp("integrity")
-    folder = simulate_cruise(root / "in", "IG", dives=1, minutes=1, seed=5, decimate=8, labels=True)
-    age(folder)
-    return folder
+    return settled_one_dive_cruise(tmp_path_factory.mktemp("integrity"), "IG", seed=5)
 
 
 @pytest.fixture

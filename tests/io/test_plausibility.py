@@ -17,18 +17,14 @@ from crustflow.io.points import read_las, read_ply
 from crustflow.io.samples import read_samples
 from crustflow.store import CruiseStore
 from crustflow.io.writers import write_las, write_nav_csv, write_ply
-from crustflow.simulate import simulate_cruise
-from tests.builders import age
+from tests.builders import age, settled_one_dive_cruise
 
 DIVE = "PZ-D01"
 
 
 @pytest.fixture(scope="module")
 def sim_dive(tmp_path_factory):
-    root = tmp_path_factory.mktemp("plausible")
-    folder = simulate_cruise(root / "in", "PZ", dives=1, minutes=1, seed=6, decimate=8, labels=True)
-    age(folder)
-    return folder
+    return settled_one_dive_cruise(tmp_path_factory.mktemp("plausible"), "PZ", seed=6)
 
 
 @pytest.fixture
