@@ -99,6 +99,10 @@ class Config(BaseModel):
     despike_ratio: float = Field(4.0, ge=0, le=1000, description="a sample this many times both neighbours is a spike (0: off)")
     despike_floor_counts: float = Field(1000.0, ge=0, le=32767, description="and at least this many counts")
     stack_m: float = Field(0.2, gt=0, le=10, description="trace over which the stacked picker averages the spatial frame")
+    # a crust column silent at stack_m is stacked again over each of these lengths in turn (its noise sigma
+    # shrinks as 1/sqrt(pings)); a longer stack smooths a thickness trend over its length. (): off
+    stack_long_m: tuple[float, ...] = Field((0.5, 1.0), description="stacked picker: longer stacks where a shorter one has no interface")
+    stack_bridge_m: float = Field(2.0, ge=0, le=100, description="stacked picker: longest gap in the track a longer stack may fill")
     min_interface_snr: float = Field(6.0, ge=0, le=1000, description="stacked picker: interface peak in noise sigmas to count")
     own_pick_snr: float = Field(4.0, ge=0, le=1000, description="stacked picker: a ping's own peak this far over its noise floor sets its depth")
     refraction: bool = Field(True, description="thickness normal to the seafloor after Snell refraction (needs the terrain)")
@@ -192,6 +196,13 @@ class Config(BaseModel):
             raise ValueError("quality_band_edges must be >= 0 and increasing")
         if any(not 0 <= m < 1000 for m in mae):
             raise ValueError("quality_band_mae_mm must be in [0, 1000) mm")
+        return self
+
+    @model_validator(mode="after")
+    def _check_stack_lengths(self) -> "Config":
+        lengths = (self.stack_m, *self.stack_long_m)
+        if any(b <= a for a, b in zip(lengths, lengths[1:])) or lengths[-1] > 10:
+            raise ValueError("stack_long_m must be increasing, longer than stack_m and at most 10 m")
         return self
 
     # --- construction -------------------------------------------------------

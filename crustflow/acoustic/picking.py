@@ -144,6 +144,95 @@ def stack_columns(frame: np.ndarray, columns: int) -> np.ndarray:
     return uniform_filter1d(frame, max(1, columns), axis=1, mode="nearest") if frame.size else frame
 
 
+def stacked_snr(spatial: np.ndarray, quiet: np.ndarray, columns: int, use: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The spatial frame stacked over ``columns`` of trace, and its matched-filter SNR: the excess of the stacked
+    envelope over the noise it would have without echo (``quiet``: the same columns' pre-echo rows, stacked
+    alike), in units of that noise's standard deviation (smoothed over 5 stack lengths). With ``use``, only
+    those columns enter the stacks (a column with none of them within reach keeps its own values)."""
+    use = np.ones(spatial.shape[1], bool) if use is None else use
+    stacked, quiet = masked_stack(spatial, use, columns), masked_stack(quiet, use, columns)     # quiet: (row, column)
+    mu = np.median(quiet, axis=0)
+    sigma = masked_stack(np.std(quiet, axis=0)[None, :], use, 5 * columns)[0] + 1e-9
+    return stacked, (stacked - mu[None, :]) / sigma[None, :]
+
+
+def masked_stack(frame: np.ndarray, use: np.ndarray, columns: int) -> np.ndarray:
+    """:func:`stack_columns` over the ``use`` columns only (all of them: the plain stack)."""
+    if use.all():
+        return stack_columns(frame, columns)
+    weight = stack_columns(use[None, :].astype(float), columns)[0]
+    inside = weight > 1e-9
+    return np.where(inside, stack_columns(frame * use[None, :], columns) / np.where(inside, weight, 1.0), frame)
+
+
+def snr_track(snr: np.ndarray, allowed: np.ndarray, columns: np.ndarray, config: Config) -> np.ndarray:
+    """Row of the interface per column of ``columns`` on a Viterbi track through the SNR frame's peaks that stand
+    ``min_interface_snr`` over the noise (-1 where none near the track, or the track has no support)."""
+    peaks = peak_map(snr, allowed, config.prominence_rows)
+    peaks = np.where(snr >= config.min_interface_snr, peaks, 0.0) * columns[None, :]
+    rows = pick_frame(peaks, allowed, "viterbi", config)
+    return np.where(columns & (track_support(rows, columns, config) >= config.min_track_support), rows, -1)
+
+
+def bridge_guide(rows: np.ndarray, max_gap: int) -> np.ndarray:
+    """Per column, the interface row a gap in the track is bridged with: linear between the picked columns on
+    either side of a gap of at most ``max_gap`` columns (or the one side's row within ``max_gap // 2`` of a
+    frame end); -1 where the track is picked already, or the gap is too long to bridge."""
+    n = len(rows)
+    picked = np.flatnonzero(rows >= 0)
+    guide = np.full(n, -1.0)
+    if len(picked) == 0:
+        return guide
+    column = np.arange(n)
+    after = np.searchsorted(picked, column)                     # first picked column at or after each column
+    left = np.where(after > 0, picked[np.maximum(after - 1, 0)], -1)
+    right = np.where(after < len(picked), picked[np.minimum(after, len(picked) - 1)], -1)
+    both = (left >= 0) & (right >= 0) & (right - left <= max_gap)
+    one = ((left < 0) & (right >= 0) & (right - column <= max_gap // 2)) | \
+          ((right < 0) & (left >= 0) & (column - left <= max_gap // 2))
+    inside = (both | one) & (rows < 0)
+    guide[inside] = np.interp(column[inside], picked, rows[picked])
+    return guide
+
+
+def multiscale_track(spatial: np.ndarray, quiet: np.ndarray, allowed: np.ndarray, crust_cols: np.ndarray,
+                     config: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The crust interface over stacks of ``stack_m``, then of each of ``stack_long_m`` across the gaps (issue 14).
+
+    A crust column keeps the shortest stack that puts an interface peak on the track. A column where the track
+    is silent and the gap is at most ``stack_bridge_m`` long is looked at in each longer stack in turn: its
+    strongest peak over ``min_interface_snr`` (in that stack's own noise sigma) within ``peak_search_px`` of the
+    row bridging the gap's two ends is taken. The longer stack averages the gap's own columns only, so the
+    strong interface at its ends is not smeared into it. A long stack alone is not trusted: it averages the
+    crust's inclusions and the seafloor echo's tail into peaks that stand many noise sigmas high; continuity
+    with the track on both sides is what makes a weak peak the interface. Returns (row per column, stacked frame
+    and SNR frame at each column's length, index of the length: 0 ``stack_m``, k the k-th of
+    ``stack_long_m``, -1 no interface).
+    """
+    lengths = (config.stack_m, *config.stack_long_m)
+    stacked, snr = stacked_snr(spatial, quiet, max(1, int(round(lengths[0] / config.trace_step_m))))
+    rows = snr_track(snr, allowed, crust_cols, config)
+    scale = np.where(rows >= 0, 0, -1).astype(np.int8)
+    guide = np.rint(bridge_guide(np.where(crust_cols, rows, -1), int(round(config.stack_bridge_m / config.trace_step_m))))
+    w = config.peak_search_px
+    gaps = crust_cols & (rows < 0) & (guide >= 0)                 # the columns a longer stack averages
+    for k, length_m in enumerate(lengths[1:], 1):
+        silent = np.flatnonzero(gaps & (rows < 0))
+        if len(silent) == 0:
+            break
+        stacked_k, snr_k = stacked_snr(spatial, quiet, max(1, int(round(length_m / config.trace_step_m))), gaps)
+        peaks = peak_map(snr_k, allowed, config.prominence_rows)
+        peaks = np.where(snr_k >= config.min_interface_snr, peaks, 0.0)
+        for c in silent:
+            lo = max(int(guide[c]) - w, 0)
+            window = peaks[lo:int(guide[c]) + w + 1, c]
+            if window.size and window.max() > 0:
+                rows[c], scale[c] = lo + int(np.argmax(window)), k
+                stacked[:, c], snr[:, c] = stacked_k[:, c], snr_k[:, c]
+    return rows, stacked, snr, scale
+
+
 def stacked_interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.ndarray, classes: np.ndarray,
                       profiles: dict, candidates: np.ndarray, config: Config, *, own: tuple[np.ndarray, np.ndarray]
                       ) -> dict[str, np.ndarray]:
@@ -165,24 +254,20 @@ def stacked_interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.nd
     depth_m = profiles["depth_m"]
     v_res_m = depth_m[1] - depth_m[0]
     out = {"depth_mm": np.full(n, np.nan), "snr": np.full(n, np.nan), "ratio": np.full(n, np.nan),
-           "reason": np.where(candidates, 4, 0).astype(np.int8), "picked_row": np.full(len(column_ping), -1)}
+           "reason": np.where(candidates, 4, 0).astype(np.int8), "picked_row": np.full(len(column_ping), -1),
+           "stack_length_m": np.full(n, np.nan)}
     if len(column_ping) == 0:
         return {**out, "spatial": spatial}
-    cols = max(1, int(round(config.stack_m / config.trace_step_m)))
-    stacked = stack_columns(spatial, cols)
-    quiet = stack_columns(profiles["quiet"][column_ping].T, cols)             # (quiet row, column)
-    mu = np.median(quiet, axis=0)
-    sigma = stack_columns(np.std(quiet, axis=0)[None, :], 5 * cols)[0] + 1e-9
-    snr = (stacked - mu[None, :]) / sigma[None, :]
     allowed = (depth_m >= config.thickness_min_mm / 1000) & (depth_m <= config.thickness_max_mm / 1000)
-    peaks = peak_map(snr, allowed, config.prominence_rows)
-    peaks = np.where(snr >= config.min_interface_snr, peaks, 0.0)
+    quiet = profiles["quiet"][column_ping].T                                   # (quiet row, column)
     col_class = classes[column_ping]
     crust_cols = col_class == 0
-    crust_rows = pick_frame(peaks * crust_cols[None, :], allowed, "viterbi", config)
+    crust_rows, stacked, snr, col_scale = multiscale_track(spatial, quiet, allowed, crust_cols, config)
+    lengths = (config.stack_m, *config.stack_long_m)
+    # the second layer under non-crust ground (buried crust): the short stack only (non-crust columns keep it)
+    peaks = peak_map(snr, allowed, config.prominence_rows)
+    peaks = np.where(snr >= config.min_interface_snr, peaks, 0.0)
     other_rows = pick_frame(peaks * (~crust_cols & (col_class > 0))[None, :], allowed, "viterbi", config)
-    support = track_support(crust_rows, crust_cols, config)
-    crust_rows = np.where(support >= config.min_track_support, crust_rows, -1)
     col_rows = np.where(crust_cols, crust_rows, other_rows)
     column_of = np.clip(np.rint(np.nan_to_num(trace) / config.trace_step_m).astype(np.int64), 0, len(column_ping) - 1)
     lead = profiles["lead_rows"]
@@ -195,6 +280,7 @@ def stacked_interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.nd
             continue
         out["snr"][p] = snr[r, c]
         out["reason"][p] = 0
+        out["stack_length_m"][p] = lengths[col_scale[c]]
         lo = max(r - w, 0)
         window = own_peaks[lo:r + w + 1, p]
         row = lo + int(np.argmax(window)) if window.size and window.max() > 0 else -1
