@@ -295,6 +295,8 @@ def ping_table(ping_time: np.ndarray, echoes: Echoes, region: Region, feet: dict
                      {"long_name": "interface SNR over the ping's noise floor (see README for the error per band)"}),
          "no_thickness_reason": ("ping", np.where(np.isfinite(thickness_mm), 0, reason).astype(np.int8),
                                  {"flag_values": list(picking.REASONS), "flag_meanings": "; ".join(picking.REASONS.values())}),
+         "stack_length_m": ("ping", np.where(np.isfinite(thickness_mm), picks.get("stack_length_m", np.nan), np.nan),
+                            {"units": "m", "long_name": "trace length the stacked picker averaged for this pick"}),
          "buried_crust": ("ping", buried), "seafloor_twt_s": ("ping", region.seafloor_twt_s, {"units": "s"}),
          "cos_incidence": ("ping", feet["cos_incidence"]),
          "dropped": ("ping", echoes.dropped), "saturated": ("ping", echoes.saturated),
