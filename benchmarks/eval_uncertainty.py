@@ -1,6 +1,11 @@
 """Uncertainty from the data against the simulator's truth, over many small simulated cruises (issue #16).
 
     python -m benchmarks.eval_uncertainty --seeds 20 --minutes 3 --out /tmp/eval_uncertainty
+    python -m benchmarks.eval_uncertainty --scenario hard --seeds 3 --minutes 3 --out /tmp/eval_uncertainty_hard
+
+``--scenario hard`` simulates the surveyed cruises on the hard ground of issue #14 (the classifier's
+cruise stays a default one, as a model trained elsewhere is used on new ground); each seed's line says
+whether the true tonnes lie inside the stated intervals and how far the cover is from the truth.
 
 Every cruise makes the systematic errors the method assumes (``--systematic``, the default; since
 s3): its true mean crust sound speed ~ N(2932, 179) m/s and its true density ~ N(1920, 36) kg/m³,
@@ -89,7 +94,7 @@ def thesis_radius_rows(store) -> list[dict]:
 
 
 def run_seed(seed: int, root: Path, model: Path, minutes: float, constants: dict | None = None, *,
-             systematic: bool = True) -> dict:
+             systematic: bool = True, scenario: str = "default") -> dict:
     from crustflow.products.summary import cruise_summary, process_cruise
     from crustflow.stages.ingest import ingest
     from crustflow.store import CruiseStore
@@ -97,7 +102,7 @@ def run_seed(seed: int, root: Path, model: Path, minutes: float, constants: dict
 
     name = f"U{seed:02d}"
     cruise = simulate_cruise(root / name, name, dives=2, minutes=minutes, seed=seed, decimate=8,
-                             systematic_errors=systematic)
+                             systematic_errors=systematic, scenario=scenario)
     if constants:                                    # a variant of the method: the cruise's [constants]
         with open(cruise / "cruise.toml", "a") as toml:
             toml.write("\n[constants]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in constants.items()))
@@ -189,6 +194,25 @@ def _z_of(z: dict, truth_t: float, boot: dict) -> None:
     z["z_sampling"].append(error / (boot["expansion"] * boot["resampled_sd_t"]))
 
 
+def seed_line(run: dict) -> str:
+    """One cruise against its truth: the total and whether the truth lies inside each stated interval, the
+    cover (raw and corrected) against the true cover in percentage points."""
+    f, t = run["facts"], run["truth"]
+    m, boot, truth_t = f["mass_t"], f["bootstrap"], t["mass_t"]
+    lo, hi = boot["interval_t"]
+    said = lambda ok: "inside" if ok else "OUTSIDE"  # noqa: E731
+    line = (f"total {m['value']:.2f} t, true {truth_t:.2f} t ({100 * (m['value'] / truth_t - 1):+.1f} %): "
+            f"90 % bootstrap {lo:.2f}-{hi:.2f} t {said(lo <= truth_t <= hi)}, "
+            f"linear ±{m['uncertainty']:.2f} {said(abs(m['value'] - truth_t) <= m['uncertainty'])}, "
+            f"rss ±{m['uncertainty_rss']:.2f} {said(abs(m['value'] - truth_t) <= m['uncertainty_rss'])}; "
+            f"cover {f['cover_pct']['mean']:.1f} % vs true {t['cover_pct']:.1f} % "
+            f"({f['cover_pct']['mean'] - t['cover_pct']:+.1f} points)")
+    if f.get("cover_corrected", {}).get("correctable"):
+        line += f", corrected {f['cover_corrected']['corrected_pct']:.1f} % " \
+                f"({f['cover_corrected']['corrected_pct'] - t['cover_pct']:+.1f})"
+    return line
+
+
 def write_result(runs: list[dict], out: Path, seconds: float, systematic: bool = True) -> dict:
     """Score the runs so far and write ``out/result.json`` (after every seed: an interrupted run keeps them)."""
     result = {**score(runs), "seconds": seconds, "systematic": systematic}
@@ -208,6 +232,8 @@ def main(argv=None) -> dict:
     parser.add_argument("--out", type=Path, default=Path("/tmp/eval_uncertainty"))
     parser.add_argument("--set", action="append", default=[], metavar="KEY=JSON",
                         help="a Config constant for every cruise, e.g. --set column_from='\"pings\"'")
+    parser.add_argument("--scenario", choices=["default", "hard"], default="default",
+                        help="the simulator's ground of the surveyed cruises (hard: issue #14)")
     parser.add_argument("--systematic", action=argparse.BooleanOptionalAction, default=True,
                         help="each cruise draws its true mean crust sound speed and density (default: on)")
     args = parser.parse_args(argv)
@@ -221,9 +247,10 @@ def main(argv=None) -> dict:
     model = train_model(args.out)
     runs = []
     for seed in range(1, args.seeds + 1):
-        runs.append(run_seed(seed, args.out, model, args.minutes, constants, systematic=args.systematic))
+        runs.append(run_seed(seed, args.out, model, args.minutes, constants, systematic=args.systematic,
+                             scenario=args.scenario))
         result = write_result(runs, args.out, time.perf_counter() - start, args.systematic)
-        print(f"seed {seed}: {result['seconds']:.0f} s", flush=True)
+        print(f"seed {seed} ({args.scenario}): {seed_line(runs[-1])}; {result['seconds']:.0f} s", flush=True)
     print(json.dumps(result, indent=1, default=float))
     return result
 
