@@ -40,6 +40,7 @@ def scores(result, truth, track=None, cells=None, *, window_m: float = 1.0, nois
            "within_3mm_of_detected": float(np.mean(np.abs(error[np.isfinite(error)]) <= 3.0)),
            "within_3mm_nominal_speed": float(np.mean(np.abs(picker_error) <= 3.0)),
            "mae_nominal_speed_mm": float(np.nanmean(np.abs(picker_error))),
+           "within_3mm_nominal_of_detected": float(np.mean(np.abs(picker_error[np.isfinite(picker_error)]) <= 3.0)),
            "false_thickness_non_crust": float(np.isfinite(est[non_crust]).mean()) if non_crust.any() else float("nan"),
            "non_crust_pings": int(non_crust.sum()),
            "speed_bias_over_3mm": float(np.mean(np.abs(nominal[crust] - truth["thickness_mm"][crust]) > 3.0)),
@@ -54,6 +55,10 @@ def scores(result, truth, track=None, cells=None, *, window_m: float = 1.0, nois
             bands.append((lo, hi, int(inside.sum()), float(np.mean(np.abs(picker_error[inside]))),
                           float(np.mean(np.abs(error[inside]))), float(np.mean(np.abs(error[inside]) <= 3.0))))
     out["quality_bands"] = bands
+    if "stack_length_m" in result:            # the stacked picker: which stack length each pick came from
+        length = result.stack_length_m.values[crust]
+        out["stack_lengths"] = [(float(v), int((length == v).sum()), float(np.mean(np.abs(picker_error[length == v]) <= 3.0)),
+                                 float(np.mean(np.abs(picker_error[length == v])))) for v in np.unique(length[np.isfinite(length)])]
     good_pose = ~(result.dropped.values | result.bad_pose.values)
     source = result.footprint_source.values
     out["footprint_share"] = float(np.isfinite(result.hit_x.values[good_pose]).mean())
@@ -202,7 +207,8 @@ def main(argv=None) -> dict:
 def _print(name: str, noise: float, picker: str, s: dict) -> None:
     print(f"{name} (noise {noise:g} counts), {picker}: within ±3 mm {100 * s['within_3mm']:.1f} % of {s['crust_pings']} "
           f"crust pings (of the detected {100 * s['within_3mm_of_detected']:.1f} %; against the truth at 2932 m/s "
-          f"{100 * s['within_3mm_nominal_speed']:.1f} %, MAE {s['mae_nominal_speed_mm']:.2f} mm), MAE {s['mae_mm']:.2f} mm, "
+          f"{100 * s['within_3mm_nominal_speed']:.1f} %, of the detected {100 * s['within_3mm_nominal_of_detected']:.1f} %, "
+          f"MAE {s['mae_nominal_speed_mm']:.2f} mm), MAE {s['mae_mm']:.2f} mm, "
           f"median |error| {s['median_abs_error_mm']:.2f} mm, worst 2 m median bias {s.get('worst_2m_bias_mm', np.nan):.1f} mm, "
           f"detection {100 * s['detection']:.1f} %, false thickness {100 * s['false_thickness_non_crust']:.2f} % of "
           f"{s['non_crust_pings']} non-crust pings; whole stage {s['pings_per_s']:.0f} pings/s; sound-speed spread alone "
@@ -220,6 +226,8 @@ def _print(name: str, noise: float, picker: str, s: dict) -> None:
     for lo, hi, count, detected, within in s.get("detection_by_interface_snr", []):
         print(f"  interface echo {lo:g}-{hi:g} x noise sigma (one ping): {count} pings, detection {100 * detected:.0f} %, "
               f"within ±3 mm at 2932 m/s {100 * within:.0f} %")
+    for length, count, within, mae in s.get("stack_lengths", []):
+        print(f"  stacked over {length:g} m: {count} crust pings, at 2932 m/s within ±3 mm {100 * within:.1f} %, MAE {mae:.2f} mm")
     for lo, hi, count, picker_mae, mae, within in s["quality_bands"]:
         print(f"  quality {lo:g}-{hi:g}: {count} pings, mean |error| {mae:.2f} mm ({picker_mae:.2f} mm at 2932 m/s), "
               f"within ±3 mm {100 * within:.0f} %")
