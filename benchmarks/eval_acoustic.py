@@ -1,7 +1,8 @@
 """Acoustic stage against the simulator's truth: both scenarios (default, hard), both pickers; throughput;
 footprints, cover, buried crust, pose faults; CSD vs a numpy/scipy peer.
 
-    python -m benchmarks.eval_acoustic [--minutes 10] [--scenario default hard] [--picker viterbi hough]
+    python -m benchmarks.eval_acoustic [--minutes 10] [--scenario default hard] [--picker viterbi hough] [--seed 5]
+        [--set stack_long_m='[]']      (a Config constant, e.g. the stacked picker without its longer stacks)
 """
 from __future__ import annotations
 
@@ -174,7 +175,11 @@ def main(argv=None) -> dict:
     parser.add_argument("--scenario", nargs="+", default=["default", "hard"])
     parser.add_argument("--picker", nargs="+", default=["stacked", "viterbi", "hough"])
     parser.add_argument("--seed", type=int, default=5)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=JSON", help="a Config constant")
     args = parser.parse_args(argv)
+    import json
+
+    constants = {k: json.loads(v) for k, v in (item.split("=", 1) for item in args.set)}
     work = Path(tempfile.mkdtemp(prefix="crustflow-eval-acoustic-"))
     results = {}
     try:
@@ -187,10 +192,11 @@ def main(argv=None) -> dict:
             classes, truth = _truth(root.parent / "EA-truth", "EA-D01")
             track = read_truth_table(root.parent / "EA-truth", "EA-D01", "track")
             cells = read_truth_table(root.parent / "EA-truth", "EA-D01", "cells")
+            config = store.config().model_validate({**store.config().model_dump(), **constants})
             for picker in args.picker:
-                dive_acoustic(store, "EA-D01", classes, picker=picker)              # compile, warm caches
+                dive_acoustic(store, "EA-D01", classes, picker=picker, config=config)   # compile, warm caches
                 started = time.perf_counter()
-                result = dive_acoustic(store, "EA-D01", classes, picker=picker)
+                result = dive_acoustic(store, "EA-D01", classes, picker=picker, config=config)
                 seconds = time.perf_counter() - started
                 s = scores(result, truth, track, cells, noise_counts=acoustics.noise_counts)
                 s["pings_per_s"] = result.sizes["ping"] / seconds
