@@ -1,5 +1,5 @@
 """The 20-seed benchmark's scoring (benchmarks/eval_uncertainty.py) on made-up runs, so that it cannot rot."""
-from benchmarks.eval_uncertainty import score
+from benchmarks.eval_uncertainty import score, seed_line
 
 
 def _run(true_t, interval, verdict, estimate, true_sample):
@@ -48,3 +48,11 @@ def test_the_sampling_interval_and_the_widths_are_scored():
     # error -3 t: over sd_t 2 and over the widened blocks' 1.5; over the half widths above the estimate, 4 and 2
     assert s["z"]["z"]["mean"] == -1.5 and s["z"]["z_sampling"]["mean"] == -2.0
     assert s["z"]["error_over_half_width"]["mean"] == -0.75 and s["z"]["error_over_half_width_sampling"]["mean_abs"] == 1.5
+
+
+def test_a_seed_line_says_which_intervals_hold_the_truth_and_the_cover_error():
+    run = _run(12.0, [8.0, 12.0], "agrees", 60.0, 65.0)           # 12 t: in the bootstrap and linear, not rss
+    run["facts"]["cover_corrected"]["correctable"] = True
+    line = seed_line(run)
+    assert "bootstrap 8.00-12.00 t inside" in line and "linear ±2.70 inside" in line and "rss ±1.50 OUTSIDE" in line
+    assert "(+5.0 points)" in line and "corrected 55.0 % (+0.0)" in line
