@@ -102,6 +102,10 @@ class Config(BaseModel):
     # a crust column silent at stack_m is stacked again over each of these lengths in turn (its noise sigma
     # shrinks as 1/sqrt(pings)); a longer stack smooths a thickness trend over its length. (): off
     stack_long_m: tuple[float, ...] = Field((0.5, 1.0), description="stacked picker: longer stacks where a shorter one has no interface")
+    # a thick crust under a weak interface leaves isolated 6-sigma clutter peaks (inclusions) on the 0.2 m track:
+    # in s4's hard dive of seed 6 a 6 m stretch of such picks was 85 mm too shallow; the track needs this share
+    # of the crust columns within track_support_m picked around a pick (min_track_support, if higher, wins)
+    stack_min_support: float = Field(0.4, ge=0, le=1, description="stacked picker: share of crust columns near a pick that must have one too")
     stack_bridge_m: float = Field(2.0, ge=0, le=100, description="stacked picker: longest gap in the track a longer stack may fill")
     min_interface_snr: float = Field(6.0, ge=0, le=1000, description="stacked picker: interface peak in noise sigmas to count")
     own_pick_snr: float = Field(4.0, ge=0, le=1000, description="stacked picker: a ping's own peak this far over its noise floor sets its depth")

@@ -168,14 +168,33 @@ def masked_stack(frame: np.ndarray, use: np.ndarray, columns: int) -> np.ndarray
 
 def snr_track(snr: np.ndarray, allowed: np.ndarray, columns: np.ndarray, config: Config) -> np.ndarray:
     """Row of the interface per column of ``columns`` on a Viterbi track through the SNR frame's peaks that stand
-    ``min_interface_snr`` over the noise (-1 where none near the track, or the track has no support)."""
+    ``min_interface_snr`` over the noise (-1 where none near the track, or where fewer than ``stack_min_support``
+    of the columns around have a pick: isolated peaks in a silent stretch are clutter, not an interface)."""
     peaks = peak_map(snr, allowed, config.prominence_rows)
     peaks = np.where(snr >= config.min_interface_snr, peaks, 0.0) * columns[None, :]
     rows = pick_frame(peaks, allowed, "viterbi", config)
-    return np.where(columns & (track_support(rows, columns, config) >= config.min_track_support), rows, -1)
+    rows = np.where(columns & (track_support(rows, columns, config) >= config.min_track_support), rows, -1)
+    return np.where(depth_support(rows, columns, config) >= config.stack_min_support, rows, -1)
 
 
-def bridge_guide(rows: np.ndarray, max_gap: int) -> np.ndarray:
+def depth_support(rows: np.ndarray, columns: np.ndarray, config: Config) -> np.ndarray:
+    """Per column: the share of the ``columns`` within ``track_support_m`` whose pick lies within
+    ``peak_search_px`` rows of this column's (0 where it has none). Unlike :func:`track_support`, picks of the
+    interface at another depth do not support a clutter peak beside them."""
+    half = max(1, int(round(config.track_support_m / config.trace_step_m / 2)))
+    n = len(rows)
+    padded = np.pad(np.where(columns, rows, -1), half, constant_values=-1)
+    counted = np.pad(columns, half).astype(float)
+    near = np.zeros(n)
+    total = np.zeros(n)
+    for d in range(2 * half + 1):
+        other = padded[d:d + n]
+        near += (other >= 0) & (np.abs(other - rows) <= config.peak_search_px)
+        total += counted[d:d + n]
+    return np.where(rows >= 0, near / np.maximum(total, 1.0), 0.0)
+
+
+def bridge_guide(rows: np.ndarray, max_gap: int, max_step: int) -> np.ndarray:
     """Per column, the interface row a gap in the track is bridged with: linear between the picked columns on
     either side of a gap of at most ``max_gap`` columns (or the one side's row within ``max_gap // 2`` of a
     frame end); -1 where the track is picked already, or the gap is too long to bridge."""
@@ -188,7 +207,8 @@ def bridge_guide(rows: np.ndarray, max_gap: int) -> np.ndarray:
     after = np.searchsorted(picked, column)                     # first picked column at or after each column
     left = np.where(after > 0, picked[np.maximum(after - 1, 0)], -1)
     right = np.where(after < len(picked), picked[np.minimum(after, len(picked) - 1)], -1)
-    both = (left >= 0) & (right >= 0) & (right - left <= max_gap)
+    both = (left >= 0) & (right >= 0) & (right - left <= max_gap) & \
+        (np.abs(rows[np.maximum(right, 0)] - rows[np.maximum(left, 0)]) <= max_step)
     one = ((left < 0) & (right >= 0) & (right - column <= max_gap // 2)) | \
           ((right < 0) & (left >= 0) & (column - left <= max_gap // 2))
     inside = (both | one) & (rows < 0)
@@ -214,7 +234,8 @@ def multiscale_track(spatial: np.ndarray, quiet: np.ndarray, allowed: np.ndarray
     stacked, snr = stacked_snr(spatial, quiet, max(1, int(round(lengths[0] / config.trace_step_m))))
     rows = snr_track(snr, allowed, crust_cols, config)
     scale = np.where(rows >= 0, 0, -1).astype(np.int8)
-    guide = np.rint(bridge_guide(np.where(crust_cols, rows, -1), int(round(config.stack_bridge_m / config.trace_step_m))))
+    guide = np.rint(bridge_guide(np.where(crust_cols, rows, -1), int(round(config.stack_bridge_m / config.trace_step_m)),
+                                 config.peak_search_px))
     w = config.peak_search_px
     gaps = crust_cols & (rows < 0) & (guide >= 0)                 # the columns a longer stack averages
     for k, length_m in enumerate(lengths[1:], 1):

@@ -69,10 +69,24 @@ def test_no_interface_or_clutter_or_a_long_gap_stays_silent(case):
     assert np.all(rows[inner] < 0) and np.all(scale[inner] < 0)
 
 
-def test_bridge_guide_interpolates_short_gaps_only():
-    rows = np.array([10, -1, -1, 13, -1, -1, -1, -1, -1, -1, 20, -1, -1])
-    guide = bridge_guide(rows, max_gap=4)
+def test_bridge_guide_interpolates_short_gaps_between_agreeing_ends_only():
+    rows = np.array([10, -1, -1, 13, -1, -1, -1, -1, -1, -1, 20, -1, -1, 30, -1, 20])
+    guide = bridge_guide(rows, max_gap=4, max_step=3)
     np.testing.assert_allclose(guide[:4], [-1, 11, 12, -1])         # a 3-column gap, bridged linearly
     assert np.all(guide[4:10] == -1)                                # a 7-column gap is too long
-    np.testing.assert_allclose(guide[10:], [-1, 20, 20])            # within max_gap // 2 of the frame's end
-    assert np.all(bridge_guide(np.full(5, -1), 4) == -1)
+    assert np.all(guide[11:13] == -1) and guide[14] == -1           # ends 10 rows apart: not bridged
+    np.testing.assert_allclose(bridge_guide(np.array([-1, -1, -1, 7, -1]), 4, 3), [-1, 7, 7, -1, 7])   # frame ends
+    assert np.all(bridge_guide(np.full(5, -1), 4, 3) == -1)
+
+
+def test_isolated_clutter_picks_in_a_silent_stretch_are_dropped():
+    spatial, quiet = frame(0.0, WEAK)                               # no interface in the gap ...
+    sigma = np.sqrt((4 - np.pi) / 2)
+    for start, row in ((270, 25), (320, 35), (370, 45)):           # ... but three 5 cm inclusions, each at its depth
+        spatial[row - 1:row + 2, start:start + 5] += 8.0 * sigma
+    unsupported, *_ = track(spatial, quiet, stack_min_support=0.0, stack_long_m=())
+    gap = slice(WEAK.start + 15, WEAK.stop - 15)
+    assert (unsupported[gap] >= 0).sum() >= 10                      # the 0.2 m stack alone picks them
+    rows, *_ = track(spatial, quiet)
+    assert np.all(rows[gap] < 0)
+    np.testing.assert_array_equal(rows[:200], unsupported[:200])    # the continuous interface keeps its picks
