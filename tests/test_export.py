@@ -31,7 +31,7 @@ def test_cogs_are_valid_with_exact_transforms_units_and_a_class_colour_table(exp
 
     store, out = exported
     cells, _ = dive_results(store, DIVE)
-    for name in ("class_0.1m", "cover_pct_0.5m", "thickness_mm_0.5m", "mass_kg_m2_0.5m"):
+    for name in ("class_0.1m", "cover_pct_0.5m", "thickness_mm_0.5m", "mass_kg_m2_0.5m", "thickness_sigma_mm_0.5m"):
         valid, errors, warnings = cog_validate(out / f"{name}.tif", quiet=True)
         assert valid and not errors and not warnings, (name, errors, warnings)
     with rasterio.open(out / "class_0.1m.tif") as raster:
@@ -58,6 +58,13 @@ def test_cogs_are_valid_with_exact_transforms_units_and_a_class_colour_table(exp
         np.testing.assert_array_equal(grid, maps.thickness_mm.values.T[::-1].astype(np.float32))
         x, y = raster.xy(0, 0)
         assert (x, y) == (pytest.approx(float(maps.x.values[0])), pytest.approx(float(maps.y.values[-1])))
+    with rasterio.open(out / "thickness_sigma_mm_0.5m.tif") as raster:
+        sigma = raster.read(1)
+        assert raster.units == ("mm",)
+        np.testing.assert_array_equal(sigma, maps.thickness_sigma_mm.values.T[::-1].astype(np.float32))
+    # the picking sigma is that of the thickness map's crust: a value exactly where the map has a thickness
+    assert np.isfinite(sigma).any() and (sigma[np.isfinite(sigma)] > 0).all()
+    np.testing.assert_array_equal(np.isfinite(sigma), np.isfinite(grid))
 
 
 def test_geopackage_reads_back_with_every_layer_and_the_crs(exported):

@@ -9,7 +9,7 @@ import xarray as xr
 from ..classes import CLASS_NAMES, CRUST
 from ..config import Config
 from ..errors import CrustflowError
-from .maps import FUSED_ATTRS, MAP_NAMES
+from .maps import CRUST_ONLY, FUSED_ATTRS, MAP_NAMES
 from .defensible import defensible_estimates
 from .intervals import Transect
 from .uncertainty import error_budget, sample_estimate
@@ -59,7 +59,7 @@ def transect_estimate(dive: str, cells: xr.Dataset, windows: xr.Dataset, length_
 def dive_maps(cells: xr.Dataset, config: Config) -> xr.Dataset:
     """The 0.5 m maps of a dive: the mean of the 0.1 m values of each map cell (method.md §4), on a grid
     aligned to multiples of ``map_cell_size_m``; x and y are cell centres in the dive CRS. The thickness
-    map averages the crust cells only (NaN where a map cell has none)."""
+    map and its picking sigma average the crust cells only (NaN where a map cell has none)."""
     factor = int(round(config.map_cell_size_m / config.cell_size_m))
     if cells.sizes["cell"] == 0:                 # a dive without points (a camera that failed): empty maps
         empty = {name: (("x", "y"), np.empty((0, 0)), dict(FUSED_ATTRS[name])) for name in MAP_NAMES}
@@ -76,7 +76,7 @@ def dive_maps(cells: xr.Dataset, config: Config) -> xr.Dataset:
     for name in MAP_NAMES:
         v = cells[name].values
         # thickness is that of the crust in the block: its non-crust cells hold 0 (method §4), not a thickness
-        ok = np.isfinite(v) & (crust_cell if name == "thickness_mm" else True)
+        ok = np.isfinite(v) & (crust_cell if name in CRUST_ONLY else True)
         total = np.bincount(flat[ok], weights=v[ok], minlength=shape[0] * shape[1])
         count = np.bincount(flat[ok], minlength=shape[0] * shape[1])
         with np.errstate(invalid="ignore", divide="ignore"):

@@ -215,7 +215,8 @@ FUSED_ATTRS = {"thickness_mm": {"units": "mm", "long_name": "crust thickness nor
                                                                "vertical column)"},
                "thickness_sigma_mm": {"units": "mm", "long_name": "1 sigma picking error of thickness_mm (from the "
                                                                   "picks' quality)"}}
-MAP_NAMES = ("thickness_mm", "cover_pct", "mass_kg_m2")      # the fused values averaged onto the 0.5 m maps
+MAP_NAMES = ("thickness_mm", "cover_pct", "mass_kg_m2", "thickness_sigma_mm")   # fused values averaged onto the 0.5 m maps
+CRUST_ONLY = ("thickness_mm", "thickness_sigma_mm")   # map cells average these over their crust cells only
 
 
 CELL_VARS = ("class_code", "slope_deg")     # what fusion reads of the visual stage's cells

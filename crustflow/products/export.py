@@ -1,7 +1,8 @@
 """``crustflow export``: a dive's results for GIS and spreadsheets, in the dive CRS.
 
 * ``cog``: Cloud-Optimized GeoTIFFs, the class per 0.1 m cell (colour table, category names) and
-  the 0.5 m maps of cover, thickness and mass per unit area (band units and descriptions), with
+  the 0.5 m maps of cover, thickness, mass per unit area and the thickness's picking sigma (band units and
+  descriptions), with
   affine transforms built from the grid's integer origin and cell size;
 * ``gpkg``: one GeoPackage per dive, layers ``pings``, ``windows``, ``track``, ``samples``,
   ``labels`` and ``outline``;
@@ -26,6 +27,8 @@ from .cog import grid_transform, write_cog
 from .gpkg import linestring_wkb, multipolygon_wkb, points_wkb, polygon_wkb, write_layer
 FORMATS = ("cog", "gpkg", "csv")
 CLASS_NODATA = 255                     # the class raster's "no valid cell"
+# the 0.5 m maps written as GeoTIFFs, with their band units
+MAP_UNITS = {"cover_pct": "%", "thickness_mm": "mm", "mass_kg_m2": "kg m-2", "thickness_sigma_mm": "mm"}
 # per-ping variables as exported: store name -> (column name with its unit, how to convert)
 PING_COLUMNS = {"hit_x": "x_m", "hit_y": "y_m", "thickness_mm": "thickness_mm", "ping_thickness_mm": "ping_thickness_mm",
                 "quality": "quality_ratio", "seafloor_twt_s": "seafloor_twt_s", "cover_pct": "cover_pct",
@@ -149,7 +152,9 @@ def export_cog(data: dict[str, Any], out: Path, compress: str) -> list[Path]:
         return written
     i0 = int(round(float(maps.x.values[0]) / size - 0.5))          # map x, y are cell centres, (i + 0.5) * size
     j_top = int(round(float(maps.y.values[-1]) / size - 0.5)) + 1
-    for name, units in (("cover_pct", "%"), ("thickness_mm", "mm"), ("mass_kg_m2", "kg m-2")):
+    for name, units in MAP_UNITS.items():
+        if name not in maps:            # maps written before the picking sigma map existed (crustflow < s4)
+            continue
         values = maps[name].values.T[::-1].astype(np.float32)      # (x, y) -> rows from north to south
         written += write_cog(out / f"{name}_{size:g}m.tif", values, transform=grid_transform(i0, j_top, size),
                              crs=crs, nodata=float("nan"), units=units,

@@ -102,7 +102,7 @@ class ReportFigures:
     gallery: list[tuple[str, str, int, Path]]
 
 
-MAP_NAMES = ("cover_pct", "thickness_mm", "mass_kg_m2")
+MAP_NAMES = ("cover_pct", "thickness_mm", "mass_kg_m2", "thickness_sigma_mm")
 
 
 def build_report(store: CruiseStore, out: str | Path, *, progress: Callable[[str], None] | None = None) -> Path:
@@ -136,7 +136,7 @@ def draw_figures(store: CruiseStore, data: ReportData, fig_dir: Path, progress: 
     crs = (data.manifest.get("cruise") or {}).get("crs") or ""
     progress("overview maps")
     overview = [(name, figures.overview_map(data.maps, name, data.samples, crs, fig_dir / f"overview_{name}.png"))
-                for name in MAP_NAMES]
+                for name in MAP_NAMES if all(name in m for m in data.maps.values())]   # maps of older stores lack the sigma
     progress("transects and simulated sampling")
     transects = figures.transects_and_sampling(data.summary, fig_dir / "transects_sampling.png")
     progress("sample validation")
@@ -165,7 +165,10 @@ def _section_figure(store: CruiseStore, dive: str, k: int, label: str, fig_dir: 
 
 MAP_CAPTIONS = {"cover_pct": "Percentage cover within d_th of each cell (thesis Fig. 4-9).",
                 "thickness_mm": "Crust thickness extrapolated into crust cells (thesis Fig. 4-10).",
-                "mass_kg_m2": "Mass per unit area (thesis Fig. 4-11)."}
+                "mass_kg_m2": "Mass per unit area (thesis Fig. 4-11).",
+                "thickness_sigma_mm": "1 sigma picking error of the thickness in crust cells, from the calibrated "
+                                      "quality of the picks near each cell (not in the thesis; the sound speed's "
+                                      "spread is not in it, see the uncertainty budget)."}
 
 
 def render_page(store: CruiseStore, data: ReportData, drawn: ReportFigures, out: Path) -> str:
