@@ -148,3 +148,21 @@ def despike(amplitude: np.ndarray, ratio: float, floor: float) -> np.ndarray:
     spike = (mid > floor) & (mid > ratio * np.abs(a[:, :-2])) & (mid > ratio * np.abs(a[:, 2:]))
     out[:, 1:-1] = np.where(spike, 0.5 * (a[:, :-2] + a[:, 2:]), a[:, 1:-1])
     return out
+
+
+def csd_direct(amplitude: np.ndarray, starts, n_out: int, shift: int, kernel: np.ndarray) -> np.ndarray:
+    """|sum_m x[k + m] kernel[m]| for window starts k = starts[p] + j * shift, taps summed in order m = 0, 1, ...
+    (zeros outside the record): the sum the CSD kernel must give to the last bit."""
+    import math
+
+    out = np.empty((len(amplitude), n_out))
+    for p, trace in enumerate(amplitude):
+        for j in range(n_out):
+            re = im = 0.0
+            for m in range(len(kernel)):
+                k = starts[p] + j * shift + m
+                if 0 <= k < len(trace):
+                    re += float(trace[k]) * kernel[m].real
+                    im += float(trace[k]) * kernel[m].imag
+            out[p, j] = math.sqrt(re * re + im * im)
+    return out

@@ -9,6 +9,23 @@ from numba import prange
 from .._numba import njit
 
 
+@njit
+def _median3(a, b, c):
+    return max(min(a, b), min(max(a, b), c))
+
+
+@njit
+def _median5(a, b, c, d, e):
+    """Median of five (the seven compare-exchanges of Devillard's opt_med5)."""
+    a, b = min(a, b), max(a, b)
+    d, e = min(d, e), max(d, e)
+    a, d = min(a, d), max(a, d)
+    b, e = min(b, e), max(b, e)
+    b, c = min(b, c), max(b, c)
+    c, d = min(c, d), max(c, d)
+    return max(b, c)
+
+
 @njit(parallel=True)
 def csd_envelope(amplitude, roi_start, n_out, x_shift, kernel_re, kernel_im, out):
     """Band-limited cross-correlation envelope of each ping's region of interest (method.md §3.1).
@@ -21,18 +38,29 @@ def csd_envelope(amplitude, roi_start, n_out, x_shift, kernel_re, kernel_im, out
     """
     n_pings, n_samples = amplitude.shape
     width = len(kernel_re)
+    lanes = n_out + (width + x_shift - 1) // x_shift
     for p in prange(n_pings):
-        for j in range(n_out):
-            k = roi_start[p] + j * x_shift
-            re = 0.0
-            im = 0.0
-            for m in range(width):
-                idx = k + m
+        # phase[q, i] = x[roi_start + i * x_shift + q] (zero outside the record), so that the window at output j
+        # reads phase[m % x_shift, j + m // x_shift]: the loop over j is contiguous, and each output still sums
+        # its taps in the order m = 0, 1, ... (the same floating-point result as a loop over m per output)
+        phase = np.zeros((x_shift, lanes))
+        for q in range(x_shift):
+            for i in range(lanes):
+                idx = roi_start[p] + i * x_shift + q
                 if 0 <= idx < n_samples:
-                    v = amplitude[p, idx]
-                    re += v * kernel_re[m]
-                    im += v * kernel_im[m]
-            out[p, j] = math.sqrt(re * re + im * im)
+                    phase[q, i] = amplitude[p, idx]
+        re = np.zeros(n_out)
+        im = np.zeros(n_out)
+        for m in range(width):
+            row = phase[m % x_shift]
+            off = m // x_shift
+            k_re, k_im = kernel_re[m], kernel_im[m]
+            for j in range(n_out):
+                v = row[off + j]
+                re[j] += v * k_re
+                im[j] += v * k_im
+        for j in range(n_out):
+            out[p, j] = math.sqrt(re[j] * re[j] + im[j] * im[j])
 
 
 @njit
@@ -109,6 +137,28 @@ def signal_bounds(binary, usable, min_run, top, bottom):
 
 
 @njit(parallel=True)
+def seafloor_peaks(csd, start, search_rows, usable, peak_row, peak_sub):
+    """Per usable ping (row of ``csd`` (ping, row)): the strongest row within ``start[p] .. start[p] +
+    search_rows - 1`` (the first of equals, as ``np.argmax``), and that row refined by a parabola through it
+    and its neighbours where they bend down (``picking.subpixel``); others are left as they are."""
+    n, rows = csd.shape
+    for p in prange(n):
+        if not usable[p]:
+            continue
+        r = start[p]
+        for k in range(start[p] + 1, min(start[p] + search_rows, rows)):
+            if csd[p, k] > csd[p, r]:
+                r = k
+        peak_row[p] = r
+        peak_sub[p] = float(r)
+        if 0 < r < rows - 1:
+            a, b, c = csd[p, r - 1], csd[p, r], csd[p, r + 1]
+            denom = a - 2 * b + c
+            if denom < 0:
+                peak_sub[p] = r + 0.5 * (a - c) / denom
+
+
+@njit(parallel=True)
 def first_echo(amplitude, width, noise_samples, fraction, onset, peak_level, noise_level):
     """First strong echo of each ping.
 
@@ -119,23 +169,20 @@ def first_echo(amplitude, width, noise_samples, fraction, onset, peak_level, noi
     """
     n, m = amplitude.shape
     for p in prange(n):
-        level = np.zeros(m)
-        acc = 0.0
+        rect = np.empty(m)
         for k in range(m):
-            a = abs(float(amplitude[p, max(k - 1, 0)]))
-            b = abs(float(amplitude[p, k]))
-            c = abs(float(amplitude[p, min(k + 1, m - 1)]))
-            med = max(min(a, b), min(max(a, b), c))
-            acc += med
-            if k >= width:
-                k0 = k - width
-                a0 = abs(float(amplitude[p, max(k0 - 1, 0)]))
-                b0 = abs(float(amplitude[p, k0]))
-                c0 = abs(float(amplitude[p, min(k0 + 1, m - 1)]))
-                acc -= max(min(a0, b0), min(max(a0, b0), c0))
-            level[k] = acc / width
+            rect[k] = abs(float(amplitude[p, k]))
+        med = np.empty(m)
+        for k in range(m):
+            med[k] = _median3(rect[max(k - 1, 0)], rect[k], rect[min(k + 1, m - 1)])
+        level = np.empty(m)
+        acc = 0.0
         best = 0.0
         for k in range(m):
+            acc += med[k]
+            if k >= width:
+                acc -= med[k - width]
+            level[k] = acc / width
             if level[k] > best:
                 best = level[k]
         noise = 0.0
@@ -152,21 +199,169 @@ def first_echo(amplitude, width, noise_samples, fraction, onset, peak_level, noi
 
 
 @njit(parallel=True)
+def record_flags(amplitude, clip_counts, peak_counts, clipped):
+    """Per ping: the largest |sample| and how many samples reach ``clip_counts`` in magnitude (in floating
+    point: |-32768| is 32768, where numpy's int16 ``abs`` wraps it to -32768)."""
+    n, m = amplitude.shape
+    for p in prange(n):
+        largest = 0.0
+        count = 0
+        for k in range(m):
+            v = abs(float(amplitude[p, k]))
+            largest = max(largest, v)
+            count += v >= clip_counts
+        peak_counts[p] = largest
+        clipped[p] = count
+
+
+@njit
 def despike(amplitude, ratio, floor, out):
-    """Shot-noise spikes (one sample wide) replaced by the mean of their neighbours.
+    """Shot-noise spikes (one sample wide) replaced by the mean of their neighbours (:func:`despike_window`
+    over the whole record)."""
+    despike_window(amplitude, np.zeros(len(amplitude), np.int64), ratio, floor, out)
+
+
+@njit(parallel=True)
+def despike_window(amplitude, start, ratio, floor, out):
+    """The samples ``start[p] .. start[p] + out.shape[1] - 1`` of each ping (zero outside the record), with
+    shot-noise spikes (one sample wide) replaced by the mean of their neighbours.
 
     A sample is a spike when its magnitude exceeds ``ratio`` times both neighbours' and ``floor`` (counts);
     a 200 kHz echo sampled at 2 MHz changes by at most ~60 % from one sample to the next, so echoes stay.
+    The first and last sample of the window are kept as they are.
     """
     n, m = amplitude.shape
+    span = out.shape[1]
     for p in prange(n):
-        out[p, 0] = amplitude[p, 0]
-        out[p, m - 1] = amplitude[p, m - 1]
-        for k in range(1, m - 1):
-            a = float(amplitude[p, k - 1])
-            b = float(amplitude[p, k])
-            c = float(amplitude[p, k + 1])
+        piece = np.zeros(span)
+        for k in range(span):
+            idx = start[p] + k
+            if 0 <= idx < m:
+                piece[k] = amplitude[p, idx]
+        out[p, 0] = piece[0]
+        out[p, span - 1] = piece[span - 1]
+        for k in range(1, span - 1):
+            a, b, c = piece[k - 1], piece[k], piece[k + 1]
             if abs(b) > floor and abs(b) > ratio * abs(a) and abs(b) > ratio * abs(c):
                 out[p, k] = 0.5 * (a + c)
             else:
                 out[p, k] = b
+
+
+@njit(parallel=True)
+def median_filter(padded, size0, size1, out):
+    """Median over a (size0, size1) window (both odd) of each pixel of ``out``; ``padded`` is the input with
+    size0 // 2 and size1 // 2 pixels added on each side (mirrored as scipy.ndimage's ``reflect`` mode does).
+
+    A 3x3 window is the median of three sorted columns: med3(max of the minima, med3 of the medians, min of
+    the maxima), exact (the network of Paeth's median of 9), with each column sorted once per row; 5x1 a
+    network of seven compare-exchanges. Other windows are gathered and insertion-sorted (a handful of
+    samples: scipy's rank filter is generic over any footprint)."""
+    rows, cols = out.shape
+    k = size0 * size1
+    for r in prange(rows):
+        if size0 == 3 and size1 == 3:
+            lo = np.empty(cols + 2)
+            mid = np.empty(cols + 2)
+            hi = np.empty(cols + 2)
+            for c in range(cols + 2):
+                a, b, d = padded[r, c], padded[r + 1, c], padded[r + 2, c]
+                lo[c] = min(min(a, b), d)
+                hi[c] = max(max(a, b), d)
+                mid[c] = _median3(a, b, d)
+            for c in range(cols):
+                out[r, c] = _median3(max(max(lo[c], lo[c + 1]), lo[c + 2]), _median3(mid[c], mid[c + 1], mid[c + 2]),
+                                     min(min(hi[c], hi[c + 1]), hi[c + 2]))
+            continue
+        if size0 == 5 and size1 == 1:
+            for c in range(cols):
+                out[r, c] = _median5(padded[r, c], padded[r + 1, c], padded[r + 2, c], padded[r + 3, c], padded[r + 4, c])
+            continue
+        window = np.empty(k)
+        for c in range(cols):
+            n = 0
+            for a in range(size0):
+                for b in range(size1):
+                    v = padded[r + a, c + b]
+                    j = n
+                    while j > 0 and window[j - 1] > v:
+                        window[j] = window[j - 1]
+                        j -= 1
+                    window[j] = v
+                    n += 1
+            out[r, c] = window[k // 2]
+
+
+@njit
+def _run_counts(line, lo, hi, counts):
+    """counts[i] = number of set entries of ``line`` within [i + lo, i + hi] (outside the line: unset)."""
+    n = len(line)
+    total = 0
+    for j in range(max(lo, 0), min(hi, n - 1) + 1):
+        total += line[j]
+    for i in range(n):
+        counts[i] = total
+        out_j, in_j = i + lo, i + hi + 1
+        if 0 <= out_j < n:
+            total -= line[out_j]
+        if 0 <= in_j < n:
+            total += line[in_j]
+
+
+@njit(parallel=True)
+def _rect_pass(binary, axis, size, erode, out):
+    """One axis of a dilation (any pixel set) or an erosion (all pixels set, outside the array unset) by a line
+    of ``size`` pixels, centred as scipy.ndimage centres a structuring element (mirrored for the dilation)."""
+    half = size // 2
+    lo = -half if erode else -half + (1 - size % 2)
+    hi = lo + size - 1
+    need = size if erode else 1
+    rows, cols = binary.shape
+    lines, length = (rows, cols) if axis == 1 else (cols, rows)
+    for i in prange(lines):
+        line = np.empty(length, np.int64)
+        counts = np.empty(length, np.int64)
+        for j in range(length):
+            line[j] = binary[i, j] if axis == 1 else binary[j, i]
+        _run_counts(line, lo, hi, counts)
+        for j in range(length):
+            if axis == 1:
+                out[i, j] = counts[j] >= need
+            else:
+                out[j, i] = counts[j] >= need
+
+
+@njit
+def binary_closing(binary, size0, size1, out):
+    """Closing by a (size0, size1) rectangle as ``scipy.ndimage.binary_closing(binary, np.ones((size0, size1)))``
+    gives it (border value 0): dilation then erosion, each two passes of running counts along one axis (a
+    rectangle is separable), so a pixel costs a few operations whatever the rectangle's size."""
+    a = np.empty(binary.shape, np.bool_)
+    b = np.empty(binary.shape, np.bool_)
+    _rect_pass(binary, 1, size1, False, a)
+    _rect_pass(a, 0, size0, False, b)
+    _rect_pass(b, 1, size1, True, a)
+    _rect_pass(a, 0, size0, True, out)
+
+
+@njit
+def cell_bounds(x, y, cell_size):
+    """(smallest, largest) cell index along x and along y of points (x, y) on the grid of ``cell_size``."""
+    ix_lo = iy_lo = np.iinfo(np.int64).max
+    ix_hi = iy_hi = np.iinfo(np.int64).min
+    for i in range(len(x)):
+        ix, iy = np.int64(math.floor(x[i] / cell_size)), np.int64(math.floor(y[i] / cell_size))
+        ix_lo, ix_hi = min(ix_lo, ix), max(ix_hi, ix)
+        iy_lo, iy_hi = min(iy_lo, iy), max(iy_hi, iy)
+    return ix_lo, ix_hi, iy_lo, iy_hi
+
+
+@njit
+def cell_sums(x, y, z, cell_size, ix0, iy0, count, total):
+    """Number of points and sum of z per cell of the grid patch starting at cell (ix0, iy0), summed in the
+    points' order (as ``np.bincount`` does, so the sums are the same to the last bit)."""
+    for i in range(len(x)):
+        a = np.int64(math.floor(x[i] / cell_size)) - ix0
+        b = np.int64(math.floor(y[i] / cell_size)) - iy0
+        count[a, b] += 1
+        total[a, b] += z[i]

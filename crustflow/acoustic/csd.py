@@ -42,12 +42,12 @@ def first_echo(amplitude: np.ndarray, pulse_samples: int, noise_samples: int = 1
     onset = np.empty(n, np.int64)
     peak = np.empty(n)
     noise = np.empty(n)
-    _kernels.first_echo(np.ascontiguousarray(amplitude[:, blank:]), max(2, pulse_samples // 2), noise_samples, 0.25,
-                        onset, peak, noise)
+    _kernels.first_echo(amplitude[:, blank:], max(2, pulse_samples // 2), noise_samples, 0.25, onset, peak, noise)
     onset += blank
-    a_max = np.abs(amplitude).max(axis=1) if n else np.empty(0)
+    a_max, clipped = np.empty(n), np.empty(n, np.int64)
+    _kernels.record_flags(amplitude, float(config.saturation_counts), a_max, clipped)
     dropped = a_max == 0
-    saturated = (np.abs(amplitude) >= config.saturation_counts).sum(axis=1) >= SATURATED_SAMPLES
+    saturated = clipped >= SATURATED_SAMPLES
     empty = ~dropped & (peak < config.echo_over_noise * (noise + 1e-9))
     return onset, dropped, saturated, empty
 

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import _kernels
+
 FOOTPRINT_SOURCES = {"none": 0, "echo": 1, "terrain": 2}
 
 
@@ -42,13 +44,12 @@ def terrain_from_points(x: np.ndarray, y: np.ndarray, z: np.ndarray, cell_size_m
 
     if len(x) == 0:
         return None
-    ix = np.floor(np.asarray(x, float) / cell_size_m).astype(np.int64)
-    iy = np.floor(np.asarray(y, float) / cell_size_m).astype(np.int64)
-    ix0, iy0 = int(ix.min()), int(iy.min())
-    shape = (int(ix.max()) - ix0 + 1, int(iy.max()) - iy0 + 1)
-    flat = (ix - ix0) * shape[1] + (iy - iy0)
-    count = np.bincount(flat, minlength=shape[0] * shape[1]).reshape(shape)
-    total = np.bincount(flat, weights=np.asarray(z, float), minlength=shape[0] * shape[1]).reshape(shape)
+    x, y, z = (np.ascontiguousarray(v, np.float64) for v in (x, y, z))
+    ix0, ix1, iy0, iy1 = _kernels.cell_bounds(x, y, cell_size_m)      # one pass each, not numpy's five (#18)
+    shape = (int(ix1) - int(ix0) + 1, int(iy1) - int(iy0) + 1)
+    count, total = np.zeros(shape, np.int64), np.zeros(shape)
+    _kernels.cell_sums(x, y, z, cell_size_m, ix0, iy0, count, total)
+    ix0, iy0 = int(ix0), int(iy0)
     known = count > 0
     mean = np.where(known, total / np.maximum(count, 1), 0.0)
     w = known.astype(float)

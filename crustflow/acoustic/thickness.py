@@ -9,7 +9,7 @@ import xarray as xr
 
 from .. import geometry
 from ..config import Config
-from . import _kernels, footprint, picking
+from . import _kernels, filters, footprint, picking
 from .csd import csd_envelope, first_echo
 from .pose import check_pose
 
@@ -57,12 +57,9 @@ def band_filter(amplitude: np.ndarray, pulse: np.ndarray, fs: float, config: Con
     roi_start = np.maximum(onset - config.roi_lead_samples, 0)
     if config.despike_ratio > 0:
         # only the region of interest (and the window past it) reaches the CSD: despike that piece
-        span = config.roi_samples + config.csd_window_samples + 1
-        index = roi_start[:, None] - 1 + np.arange(span)[None, :]
-        inside = (index >= 0) & (index < amplitude.shape[1])
-        piece = np.where(inside, amplitude[np.arange(len(amplitude))[:, None], np.clip(index, 0, amplitude.shape[1] - 1)], 0)
-        clean = np.empty(piece.shape, np.float32)
-        _kernels.despike(np.ascontiguousarray(piece), config.despike_ratio, config.despike_floor_counts, clean)
+        clean = np.empty((len(amplitude), config.roi_samples + config.csd_window_samples + 1), np.float32)
+        _kernels.despike_window(np.ascontiguousarray(amplitude), roi_start - 1, config.despike_ratio,
+                                config.despike_floor_counts, clean)
         csd = csd_envelope(clean, np.ones(len(amplitude), np.int64), pulse, config, fs)
     else:
         csd = csd_envelope(amplitude, roi_start, pulse, config, fs)
@@ -72,14 +69,13 @@ def band_filter(amplitude: np.ndarray, pulse: np.ndarray, fs: float, config: Con
 
 def signal_region(echoes: Echoes, usable: np.ndarray, fs: float, record_delay_s: float, config: Config) -> Region:
     """Step 2: 3x3 median, Otsu of the log frame, closing, top/bottom boundaries, seafloor peak below the top."""
-    from scipy import ndimage
     from skimage.filters import threshold_otsu
 
     csd, n = echoes.csd, len(echoes.csd)
-    frame = ndimage.median_filter(csd.T, size=3)                             # (row, ping)
+    frame = filters.median_filter(csd, (3, 3)).T                             # (row, ping); 3x3 is symmetric
     logf = np.log10(frame + 1.0)
     level = threshold_otsu(logf[:, usable]) if usable.sum() > 1 else np.inf
-    binary = ndimage.binary_closing(logf > level, structure=np.ones((config.closing_rows, config.closing_pings)))
+    binary = filters.binary_closing(logf.T > level, (config.closing_pings, config.closing_rows)).T
     min_run = max(1, int(round(config.min_run_mm / 1000 / echoes.v_res_m)))
     top, bottom = np.empty(n, np.int64), np.empty(n, np.int64)
     _kernels.signal_bounds(np.ascontiguousarray(binary), usable, min_run, top, bottom)
@@ -92,10 +88,8 @@ def signal_region(echoes: Echoes, usable: np.ndarray, fs: float, record_delay_s:
     peak_sub = np.full(n, np.nan)
     # A weak echo (sediment beside crust) can stay under the frame's Otsu level: where the record has a first
     # strong echo (not ``empty``) but no signal region, the peak is searched from that echo.
-    for p in np.flatnonzero(usable):
-        start = max(top[p] if top[p] >= 0 else 0, echoes.onset_row[p] - window_rows)
-        peak_row[p] = start + int(np.argmax(csd[p, start:start + search_rows]))
-        peak_sub[p] = picking.subpixel(csd[p], peak_row[p])
+    start = np.maximum(np.maximum(top, 0), echoes.onset_row - window_rows)
+    _kernels.seafloor_peaks(csd, start, search_rows, usable, peak_row, peak_sub)
     twt = (echoes.roi_start + peak_sub * config.csd_x_shift) / fs + record_delay_s
     return Region(frame, binary, top, bottom, peak_row, np.where(peak_row >= 0, twt, np.nan))
 
@@ -136,8 +130,6 @@ def ping_footprints(region: Region, ping_time: np.ndarray, gimbal_roll_deg: np.n
 def depth_profiles(echoes: Echoes, region: Region, echo: np.ndarray, config: Config) -> dict[str, np.ndarray]:
     """Step 4: each ping's envelope below its seafloor peak in rows of V_res, a ~5 mm median, the attenuation
     correction (eq. 3.13) inside the signal region, and the ping's noise floor before its echo."""
-    from scipy import ndimage
-
     csd, v_res_m, n = echoes.csd, echoes.v_res_m, len(echoes.csd)
     rows = csd.shape[1]
     lead_rows = 8
@@ -147,7 +139,7 @@ def depth_profiles(echoes: Echoes, region: Region, echo: np.ndarray, config: Con
     src = peak[None, :] - lead_rows + np.arange(depth_rows)[:, None]
     profiles = np.where((src >= 0) & (src < rows) & echo[None, :], csd[np.arange(n)[None, :], np.clip(src, 0, rows - 1)], 0.0)
     size_rows = max(1, int(round(config.median_filter_mm / 1000 / v_res_m)) | 1)
-    filtered = ndimage.median_filter(profiles, size=(size_rows, 1))
+    filtered = filters.median_filter(profiles, (size_rows, 1))
     quiet_rows = max(1, (config.roi_lead_samples - config.csd_window_samples) // config.csd_x_shift)
     return {"depth_m": depth_m, "lead_rows": lead_rows, "raw": profiles, "filtered": filtered,
             "top_m": np.where(echo, (region.top - peak) * v_res_m, 0.0),
@@ -168,7 +160,6 @@ def spatial_frame(hit: np.ndarray, echo: np.ndarray, profiles: dict, config: Con
     """Step 3 (second half): the trace of the echo hit points resampled every ``trace_step_m`` by nearest
     neighbour, giving (spatial frame (depth, trace), ping of each column, trace distance of each ping); with
     ``corrected``, attenuation-corrected (eq. 3.13)."""
-    from scipy import ndimage
     from scipy.spatial import cKDTree
 
     idx = np.flatnonzero(echo)
@@ -183,7 +174,7 @@ def spatial_frame(hit: np.ndarray, echo: np.ndarray, profiles: dict, config: Con
     if raw.size:
         size_rows = max(1, int(round(config.median_filter_mm / 1000 / (profiles["depth_m"][1] - profiles["depth_m"][0]))) | 1)
         size_cols = max(1, int(round(config.median_filter_mm / 1000 / config.trace_step_m)) | 1)
-        raw = ndimage.median_filter(raw, size=(size_rows, size_cols))
+        raw = filters.median_filter(raw, (size_rows, size_cols))
     return (attenuation_corrected(raw, column_ping, profiles, config) if corrected else raw), column_ping, trace
 
 

@@ -1,0 +1,102 @@
+"""The acoustic frame's numba kernels (issue #18) against scipy.ndimage / numpy on small data: the same
+results to the last bit, edges and ties included."""
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from crustflow.acoustic import _kernels, filters, picking
+from crustflow.acoustic.csd import first_echo
+from crustflow.acoustic.footprint import terrain_from_points
+from tests import naive
+
+SHAPES = [(1, 1), (1, 6), (2, 3), (7, 4), (31, 17)]
+
+
+@pytest.mark.parametrize("size", [(3, 3), (5, 1), (1, 5), (3, 1), (5, 3), (7, 7)])
+def test_median_filter_is_scipys(size):
+    rng = np.random.default_rng(0)
+    for shape in SHAPES:
+        for values in (rng.integers(0, 4, shape).astype(float), rng.normal(0, 1, shape)):   # ties, then none
+            assert np.array_equal(filters.median_filter(values, size), ndimage.median_filter(values, size=size))
+
+
+def test_median_filter_rejects_an_even_window():
+    with pytest.raises(Exception, match="odd"):
+        filters.median_filter(np.ones((4, 4)), (2, 3))
+
+
+@pytest.mark.parametrize("rect", [(11, 6), (6, 11), (1, 1), (2, 2), (4, 1), (3, 5)])
+def test_binary_closing_is_scipys(rect):
+    rng = np.random.default_rng(1)
+    for shape in [*SHAPES, (12, 40), (40, 9)]:               # some smaller than the rectangle
+        for share in (0.2, 0.5, 0.8):
+            binary = rng.random(shape) < share
+            assert np.array_equal(filters.binary_closing(binary, rect),
+                                  ndimage.binary_closing(binary, structure=np.ones(rect)))
+
+
+def test_seafloor_peaks_are_the_argmax_and_subpixel_of_each_window():
+    rng = np.random.default_rng(2)
+    csd = rng.integers(0, 6, (40, 30)).astype(float)        # ties: the first of equals
+    csd[3] = 1.0                                            # flat: no parabola
+    start = rng.integers(0, 30, 40)
+    start[:3] = [0, 29, 27]                                 # the first row, the last, a window past the end
+    usable = rng.random(40) < 0.8
+    row, sub = np.full(40, -1), np.full(40, np.nan)
+    _kernels.seafloor_peaks(csd, start, 5, usable, row, sub)
+    for p in range(40):
+        if not usable[p]:
+            assert row[p] == -1 and np.isnan(sub[p])
+            continue
+        expect = start[p] + int(np.argmax(csd[p, start[p]:start[p] + 5]))
+        assert row[p] == expect and sub[p] == picking.subpixel(csd[p], expect)
+
+
+def test_record_flags_count_negative_full_scale_as_clipped():
+    rng = np.random.default_rng(3)
+    a = rng.normal(0, 3000, (5, 300)).astype(np.int16)
+    a[1] = 0
+    a[2, 10:14] = -32768                                    # numpy's int16 abs wraps this to -32768
+    largest, clipped = np.empty(5), np.empty(5, np.int64)
+    _kernels.record_flags(a, 32000.0, largest, clipped)
+    magnitude = np.abs(a.astype(np.int32))
+    assert np.array_equal(largest, magnitude.max(axis=1)) and np.array_equal(clipped, (magnitude >= 32000).sum(axis=1))
+    assert first_echo(a, 40)[2][2]                          # saturated
+
+
+def test_despike_window_is_the_despiked_piece_of_the_record():
+    rng = np.random.default_rng(4)
+    a = rng.normal(0, 200, (6, 120)).astype(np.int16)
+    a[:, ::17] = 20000                                      # spikes
+    start = np.array([-3, 0, 10, 50, 100, 119])             # windows before, at, past the record's ends
+    out = np.empty((6, 25), np.float32)
+    _kernels.despike_window(a, start, 4.0, 1000.0, out)
+    index = start[:, None] + np.arange(25)
+    piece = np.where((index >= 0) & (index < 120), a[np.arange(6)[:, None], np.clip(index, 0, 119)], 0)
+    assert np.array_equal(out, naive.despike(piece, 4.0, 1000.0).astype(np.float32))
+
+
+def test_csd_kernel_sums_each_window_in_tap_order():
+    rng = np.random.default_rng(5)
+    amplitude = rng.normal(0, 100, (3, 300)).astype(np.float32)
+    kernel = rng.normal(0, 1, 64) + 1j * rng.normal(0, 1, 64)
+    for shift in (1, 2, 3):
+        starts = np.array([-10, 0, 250])                    # windows reading zeros before and past the record
+        out = np.empty((3, 40))
+        _kernels.csd_envelope(amplitude, starts, 40, shift, kernel.real.copy(), kernel.imag.copy(), out)
+        assert np.array_equal(out, naive.csd_direct(amplitude, starts, 40, shift, kernel))
+
+
+def test_terrain_cell_sums_are_bincounts():
+    rng = np.random.default_rng(6)
+    x, y = rng.uniform(-3.05, 2.0, 5000), rng.uniform(10.0, 11.3, 5000)
+    z = rng.normal(-1500, 0.2, 5000)
+    terrain = terrain_from_points(x, y, z, 0.1)
+    ix, iy = np.floor(x / 0.1).astype(np.int64), np.floor(y / 0.1).astype(np.int64)
+    shape = (ix.max() - ix.min() + 1, iy.max() - iy.min() + 1)
+    flat = (ix - ix.min()) * shape[1] + (iy - iy.min())
+    count = np.bincount(flat, minlength=shape[0] * shape[1]).reshape(shape)
+    total = np.bincount(flat, weights=z, minlength=shape[0] * shape[1]).reshape(shape)
+    assert (terrain.ix0, terrain.iy0, terrain.z_m.shape) == (ix.min(), iy.min(), shape)
+    known = count > 0
+    assert np.array_equal(terrain.z_m[known], total[known] / count[known])
