@@ -37,6 +37,35 @@ def plane_normal(cov):
     return n
 
 
+@njit
+def counting_order(keys, n_keys):
+    """Stable order of ``keys`` (ints in [0, n_keys)), with the first position and the length of each run of
+    equal keys in that order: ``np.argsort(keys, kind="stable")`` by a counting sort, O(points + keys)."""
+    counts = np.zeros(n_keys, np.int64)
+    for k in keys:
+        counts[k] += 1
+    position = np.empty(n_keys, np.int64)
+    total = 0
+    runs = 0
+    for k in range(n_keys):
+        position[k] = total
+        total += counts[k]
+        runs += counts[k] > 0
+    starts = np.empty(runs, np.int64)
+    lengths = np.empty(runs, np.int64)
+    j = 0
+    for k in range(n_keys):
+        if counts[k] > 0:
+            starts[j] = position[k]
+            lengths[j] = counts[k]
+            j += 1
+    order = np.empty(len(keys), np.int64)
+    for i in range(len(keys)):
+        order[position[keys[i]]] = i
+        position[keys[i]] += 1
+    return order, starts, lengths
+
+
 @njit(parallel=True)
 def cell_features(x, y, z, red, green, blue, starts, counts, min_points, features, valid):
     """The 13 features of method.md §1 for cells whose points are contiguous (x[starts[c]:starts[c]+counts[c]]).

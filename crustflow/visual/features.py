@@ -61,21 +61,12 @@ def cell_features(x, y, z, red, green, blue, *, cell_size: float | None = None, 
     if n and not all(np.isfinite(v).all() for v in arrays):
         raise CrustflowError("cell_features: coordinates must be finite")
     ix, iy = cell_index(arrays[0], arrays[1], cell_size)
-    if n == 0:
-        keys = np.empty(0, np.int64)
-        order = np.empty(0, np.int64)
-    else:
-        span = int(iy.max() - iy.min()) + 1
-        keys = (ix - ix.min()) * span + (iy - iy.min())
-        order = np.argsort(keys, kind="stable")
-    sorted_keys = keys[order]
-    starts = np.flatnonzero(np.r_[True, sorted_keys[1:] != sorted_keys[:-1]]) if n else np.empty(0, np.int64)
-    counts = np.diff(np.r_[starts, n]).astype(np.int64)
+    order, starts, counts = _cell_order(ix, iy)
     gathered = [v[order] for v in arrays] + [c[order] for c in colours]
     features = np.empty((len(starts), len(FEATURES)))
     valid = np.empty(len(starts), np.bool_)
-    _kernels.cell_features(*gathered, starts.astype(np.int64), counts, int(min_points), features, valid)
-    cell_ix, cell_iy = ix[order][starts], iy[order][starts]
+    _kernels.cell_features(*gathered, starts, counts, int(min_points), features, valid)
+    cell_ix, cell_iy = ix[order[starts]], iy[order[starts]]
     ds = xr.Dataset(
         {name: ("cell", features[:, k], {"units": unit, "long_name": doc}) for k, (name, unit, doc) in enumerate(FEATURE_SPECS)},
         coords={"ix": ("cell", cell_ix), "iy": ("cell", cell_iy),
@@ -86,6 +77,23 @@ def cell_features(x, y, z, red, green, blue, *, cell_size: float | None = None, 
     ds["n_points"] = ("cell", counts)
     ds["valid"] = ("cell", valid)
     return ds
+
+
+def _cell_order(ix: np.ndarray, iy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The points' order by cell (x index, then y; stable), and each cell's first position and point count in
+    that order. A counting sort over the cells of the points' bounding box, unless that box is much larger
+    than the points are many (a long diagonal section): then a stable argsort."""
+    if len(ix) == 0:
+        return np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0, np.int64)
+    span = int(iy.max() - iy.min()) + 1
+    keys = (ix - ix.min()) * span + (iy - iy.min())
+    n_keys = int(ix.max() - ix.min() + 1) * span
+    if n_keys <= 4 * len(keys) + 4096:
+        return _kernels.counting_order(keys, n_keys)
+    order = np.argsort(keys, kind="stable")
+    sorted_keys = keys[order]
+    starts = np.flatnonzero(np.r_[True, sorted_keys[1:] != sorted_keys[:-1]])
+    return order, starts, np.diff(np.r_[starts, len(keys)]).astype(np.int64)
 
 
 def feature_matrix(cells: xr.Dataset, names=FEATURES) -> np.ndarray:

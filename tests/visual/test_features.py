@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from crustflow.visual import FEATURES, ZETA9, cell_features
+from crustflow.visual import FEATURES, ZETA9, _kernels, cell_features
 from tests import naive
 
 
@@ -101,3 +101,20 @@ def test_negative_coordinates_use_floor():
     ds = cell_features(np.array([-0.05, 0.05]), np.array([-0.01, -0.01]), np.zeros(2),
                        *(np.zeros(2, np.uint8),) * 3, min_points=1)
     assert sorted(ds.ix.values.tolist()) == [-1, 0] and ds.iy.values.tolist() == [-1, -1]
+
+
+def test_counting_order_is_a_stable_argsort():
+    keys = np.random.default_rng(7).integers(0, 50, 2000)
+    keys[keys == 13] = 14                                        # an empty key
+    order, starts, lengths = _kernels.counting_order(keys, 50)
+    assert np.array_equal(order, np.argsort(keys, kind="stable"))
+    assert np.array_equal(keys[order][starts], np.unique(keys)) and lengths.sum() == 2000
+
+
+def test_far_apart_points_take_the_argsort_and_match_the_reference():
+    rng = np.random.default_rng(8)
+    n = 3000
+    x = np.r_[rng.uniform(0.01, 0.29, n), rng.uniform(2000.01, 2000.29, n)]   # a box of 20,000 x 3 cells
+    y = np.r_[rng.uniform(0.01, 0.29, n), rng.uniform(0.01, 0.29, n)]
+    ds = _compare(x, y, rng.normal(0, 0.01, 2 * n), *_colours(rng, 2 * n))
+    assert ds.sizes["cell"] == 18 and ds.valid.all()
