@@ -97,55 +97,16 @@ def rerun_seconds(store: Path, repeats: int) -> tuple[float, float]:
 
 def peers(minutes: float, repeats: int, store: Path) -> dict:
     """The three kernels against the way a script would do it, on the same data in this run."""
-    import pandas as pd
-
     from benchmarks.bench_visual import main as visual
+    from benchmarks.bench_visual import pandas_peer
     from benchmarks.eval_acoustic import csd_comparison
     from crustflow.store import CruiseStore
-    from crustflow.simulate import Scene
-    from crustflow.simulate.cruise import simulate_points
-    from crustflow.simulate.vehicle import plan_track
-    from crustflow.visual import cell_features
-    from tests.naive import cell_feature_row
 
-    scene = Scene(seed=3)
-    track = plan_track(scene, 0, "auv", minutes, 1.5e9, np.random.default_rng(0))
-    tile = simulate_points(scene, track, track.time[0], track.time[-1])
-    arrays = (tile.x, tile.y, tile.z, tile.red, tile.green, tile.blue)
-    cell_features(*(a[:1000] for a in arrays))
-    ours = []
-    for _ in range(repeats):
-        started = time.perf_counter()
-        cells = cell_features(*arrays)
-        ours.append(time.perf_counter() - started)
-    frame = pd.DataFrame({"x": tile.x, "y": tile.y, "z": tile.z, "r": tile.red.astype(float), "g": tile.green.astype(float),
-                          "b": tile.blue.astype(float)})
-    frame["ix"] = np.floor(frame.x / 0.1).astype(int)
-    frame["iy"] = np.floor(frame.y / 0.1).astype(int)
-
-    def grouped():
-        groups = frame.groupby(["ix", "iy"])
-        sizes = groups.size()
-        big = sizes[sizes >= 50].index
-        kept = frame.set_index(["ix", "iy"]).loc[big].reset_index()
-        return kept.groupby(["ix", "iy"]).apply(
-            lambda g: pd.Series(cell_feature_row(g.x.values, g.y.values, g.z.values, g.r.values, g.g.values, g.b.values)),
-            include_groups=False)
-
-    pandas_times = []
-    for _ in range(repeats):
-        started = time.perf_counter()
-        theirs = grouped()
-        pandas_times.append(time.perf_counter() - started)
-    pandas_s = median(pandas_times)
-    valid = cells.isel(cell=np.flatnonzero(cells.valid.values))
-    assert len(theirs) == valid.sizes["cell"]                   # the same cells, so the same work
+    features = pandas_peer(minutes, repeats)
     v = visual(["--minutes", str(minutes), "--repeats", str(repeats)])
     pings = CruiseStore(store).pings(f"{CRUISE}-D01")
     csd = csd_comparison(pings.isel(ping=slice(0, min(2400, pings.sizes["ping"]))).load().amplitude.values, repeats)
-    return {"points": len(tile), "features_s": median(ours), "pandas_s": pandas_s,
-            "features_vs_pandas": pandas_s / median(ours), "inference_vs_sklearn": v["speedup"],
-            "csd_vs_scipy": csd["ratio"], "csd": csd}
+    return {**features, "inference_vs_sklearn": v["speedup"], "csd_vs_scipy": csd["ratio"], "csd": csd}
 
 
 def main(argv=None) -> dict:

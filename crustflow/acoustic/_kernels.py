@@ -158,6 +158,43 @@ def seafloor_peaks(csd, start, search_rows, usable, peak_row, peak_sub):
                 peak_sub[p] = r + 0.5 * (a - c) / denom
 
 
+@njit
+def _echo_onset(row, width, noise_samples, fraction, clip_counts):
+    """One record's first strong echo (see :func:`first_echo`): (onset, strongest level, noise level, largest
+    |sample|, samples at or above ``clip_counts`` in magnitude)."""
+    m = len(row)
+    rect = np.empty(m)
+    largest = 0.0
+    clipped = 0
+    for k in range(m):
+        rect[k] = abs(float(row[k]))              # in floating point: |-32768| is 32768 (an int16 abs wraps it)
+        largest = max(largest, rect[k])
+        clipped += rect[k] >= clip_counts
+    med = np.empty(m)
+    for k in range(m):
+        med[k] = _median3(rect[max(k - 1, 0)], rect[k], rect[min(k + 1, m - 1)])
+    level = np.empty(m)
+    acc = 0.0
+    best = 0.0
+    for k in range(m):
+        acc += med[k]
+        if k >= width:
+            acc -= med[k - width]
+        level[k] = acc / width
+        if level[k] > best:
+            best = level[k]
+    noise = 0.0
+    for k in range(width, min(noise_samples, m)):
+        noise += level[k]
+    noise /= max(1, min(noise_samples, m) - width)
+    onset = 0
+    for k in range(m):
+        if level[k] >= fraction * best:
+            onset = k                             # the echo has begun by k (within one averaging width)
+            break
+    return onset, best, noise, largest, clipped
+
+
 @njit(parallel=True)
 def first_echo(amplitude, width, noise_samples, fraction, onset, peak_level, noise_level):
     """First strong echo of each ping.
@@ -167,51 +204,25 @@ def first_echo(amplitude, width, noise_samples, fraction, onset, peak_level, noi
     level reaches ``fraction`` of the strongest level. The noise level is the
     mean level of the first ``noise_samples`` samples (before any echo).
     """
-    n, m = amplitude.shape
-    for p in prange(n):
-        rect = np.empty(m)
-        for k in range(m):
-            rect[k] = abs(float(amplitude[p, k]))
-        med = np.empty(m)
-        for k in range(m):
-            med[k] = _median3(rect[max(k - 1, 0)], rect[k], rect[min(k + 1, m - 1)])
-        level = np.empty(m)
-        acc = 0.0
-        best = 0.0
-        for k in range(m):
-            acc += med[k]
-            if k >= width:
-                acc -= med[k - width]
-            level[k] = acc / width
-            if level[k] > best:
-                best = level[k]
-        noise = 0.0
-        for k in range(width, min(noise_samples, m)):
-            noise += level[k]
-        noise /= max(1, min(noise_samples, m) - width)
-        peak_level[p] = best
-        noise_level[p] = noise
-        onset[p] = 0
-        for k in range(m):
-            if level[k] >= fraction * best:
-                onset[p] = k                      # the echo has begun by k (within one averaging width)
-                break
+    for p in prange(len(amplitude)):
+        onset[p], peak_level[p], noise_level[p], _, _ = _echo_onset(amplitude[p], width, noise_samples, fraction, np.inf)
 
 
 @njit(parallel=True)
-def record_flags(amplitude, clip_counts, peak_counts, clipped):
-    """Per ping: the largest |sample| and how many samples reach ``clip_counts`` in magnitude (in floating
-    point: |-32768| is 32768, where numpy's int16 ``abs`` wraps it to -32768)."""
-    n, m = amplitude.shape
-    for p in prange(n):
-        largest = 0.0
-        count = 0
-        for k in range(m):
-            v = abs(float(amplitude[p, k]))
-            largest = max(largest, v)
+def echo_search(amplitude, blank, width, noise_samples, fraction, clip_counts, onset, peak_level, noise_level,
+                largest, clipped):
+    """:func:`first_echo` of each record after its first ``blank`` samples, and in the same pass over the record
+    the largest |sample| and the number of samples at or above ``clip_counts`` in magnitude (whole record)."""
+    for p in prange(len(amplitude)):
+        row = amplitude[p]
+        big, count = 0.0, 0
+        for k in range(blank):
+            v = abs(float(row[k]))
+            big = max(big, v)
             count += v >= clip_counts
-        peak_counts[p] = largest
-        clipped[p] = count
+        o, strongest, noise, after_big, after_count = _echo_onset(row[blank:], width, noise_samples, fraction, clip_counts)
+        onset[p], peak_level[p], noise_level[p] = o + blank, strongest, noise
+        largest[p], clipped[p] = max(big, after_big), count + after_count
 
 
 @njit
@@ -292,56 +303,42 @@ def median_filter(padded, size0, size1, out):
             out[r, c] = window[k // 2]
 
 
-@njit
-def _run_counts(line, lo, hi, counts):
-    """counts[i] = number of set entries of ``line`` within [i + lo, i + hi] (outside the line: unset)."""
-    n = len(line)
-    total = 0
-    for j in range(max(lo, 0), min(hi, n - 1) + 1):
-        total += line[j]
-    for i in range(n):
-        counts[i] = total
-        out_j, in_j = i + lo, i + hi + 1
-        if 0 <= out_j < n:
-            total -= line[out_j]
-        if 0 <= in_j < n:
-            total += line[in_j]
-
-
 @njit(parallel=True)
-def _rect_pass(binary, axis, size, erode, out):
-    """One axis of a dilation (any pixel set) or an erosion (all pixels set, outside the array unset) by a line
-    of ``size`` pixels, centred as scipy.ndimage centres a structuring element (mirrored for the dilation)."""
+def _line_pass(binary, size, erode, out):
+    """Along each row: a dilation (any pixel set) or an erosion (all pixels set, outside the array unset) by a
+    line of ``size`` pixels, centred as scipy.ndimage centres a structuring element (mirrored for a dilation),
+    by a running count of the set pixels in the window."""
     half = size // 2
     lo = -half if erode else -half + (1 - size % 2)
     hi = lo + size - 1
     need = size if erode else 1
-    rows, cols = binary.shape
-    lines, length = (rows, cols) if axis == 1 else (cols, rows)
-    for i in prange(lines):
-        line = np.empty(length, np.int64)
-        counts = np.empty(length, np.int64)
-        for j in range(length):
-            line[j] = binary[i, j] if axis == 1 else binary[j, i]
-        _run_counts(line, lo, hi, counts)
-        for j in range(length):
-            if axis == 1:
-                out[i, j] = counts[j] >= need
-            else:
-                out[j, i] = counts[j] >= need
+    rows, n = binary.shape
+    for i in prange(rows):
+        total = 0
+        for j in range(max(lo, 0), min(hi, n - 1) + 1):
+            total += binary[i, j]
+        for j in range(n):
+            out[i, j] = total >= need
+            if 0 <= j + lo < n:
+                total -= binary[i, j + lo]
+            if j + hi + 1 < n:
+                total += binary[i, j + hi + 1]
 
 
 @njit
 def binary_closing(binary, size0, size1, out):
     """Closing by a (size0, size1) rectangle as ``scipy.ndimage.binary_closing(binary, np.ones((size0, size1)))``
-    gives it (border value 0): dilation then erosion, each two passes of running counts along one axis (a
-    rectangle is separable), so a pixel costs a few operations whatever the rectangle's size."""
+    gives it (border value 0): a rectangle is separable, so the dilation is one pass along the rows and one
+    along the columns (of the transposed mask), and so is the erosion (whose two passes commute); each pass is a
+    running count, a few operations per pixel whatever the rectangle's size."""
     a = np.empty(binary.shape, np.bool_)
-    b = np.empty(binary.shape, np.bool_)
-    _rect_pass(binary, 1, size1, False, a)
-    _rect_pass(a, 0, size0, False, b)
-    _rect_pass(b, 1, size1, True, a)
-    _rect_pass(a, 0, size0, True, out)
+    _line_pass(binary, size1, False, a)
+    at = np.ascontiguousarray(a.T)
+    bt = np.empty(at.shape, np.bool_)
+    _line_pass(at, size0, False, bt)
+    _line_pass(bt, size0, True, at)
+    b = np.ascontiguousarray(at.T)
+    _line_pass(b, size1, True, out)
 
 
 @njit

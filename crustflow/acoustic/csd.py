@@ -42,10 +42,9 @@ def first_echo(amplitude: np.ndarray, pulse_samples: int, noise_samples: int = 1
     onset = np.empty(n, np.int64)
     peak = np.empty(n)
     noise = np.empty(n)
-    _kernels.first_echo(amplitude[:, blank:], max(2, pulse_samples // 2), noise_samples, 0.25, onset, peak, noise)
-    onset += blank
     a_max, clipped = np.empty(n), np.empty(n, np.int64)
-    _kernels.record_flags(amplitude, float(config.saturation_counts), a_max, clipped)
+    _kernels.echo_search(amplitude, blank, max(2, pulse_samples // 2), noise_samples, 0.25, float(config.saturation_counts),
+                         onset, peak, noise, a_max, clipped)
     dropped = a_max == 0
     saturated = clipped >= SATURATED_SAMPLES
     empty = ~dropped & (peak < config.echo_over_noise * (noise + 1e-9))

@@ -52,16 +52,23 @@ def test_seafloor_peaks_are_the_argmax_and_subpixel_of_each_window():
         assert row[p] == expect and sub[p] == picking.subpixel(csd[p], expect)
 
 
-def test_record_flags_count_negative_full_scale_as_clipped():
+def test_echo_search_is_first_echo_after_the_blank_and_counts_negative_full_scale_as_clipped():
     rng = np.random.default_rng(3)
-    a = rng.normal(0, 3000, (5, 300)).astype(np.int16)
+    a = rng.normal(0, 300, (5, 3000)).astype(np.int16)
+    a[:, 1800:1840] += 5000
     a[1] = 0
     a[2, 10:14] = -32768                                    # numpy's int16 abs wraps this to -32768
-    largest, clipped = np.empty(5), np.empty(5, np.int64)
-    _kernels.record_flags(a, 32000.0, largest, clipped)
+    a[3, 2000:2002] = 32767
+    n = len(a)
+    onset, peak, noise, largest, clipped = (np.empty(n, np.int64), np.empty(n), np.empty(n), np.empty(n),
+                                            np.empty(n, np.int64))
+    _kernels.echo_search(a, 500, 20, 1000, 0.25, 32000.0, onset, peak, noise, largest, clipped)
+    ref = np.empty(n, np.int64), np.empty(n), np.empty(n)
+    _kernels.first_echo(a[:, 500:], 20, 1000, 0.25, *ref)
+    assert np.array_equal(onset, ref[0] + 500) and np.array_equal(peak, ref[1]) and np.array_equal(noise, ref[2])
     magnitude = np.abs(a.astype(np.int32))
     assert np.array_equal(largest, magnitude.max(axis=1)) and np.array_equal(clipped, (magnitude >= 32000).sum(axis=1))
-    assert first_echo(a, 40)[2][2]                          # saturated
+    assert first_echo(a, 40)[2].tolist() == [False, False, True, False, False]       # saturated: 3+ clipped samples
 
 
 def test_despike_window_is_the_despiked_piece_of_the_record():
