@@ -3,6 +3,7 @@ stage (the sections' ``run`` of visual, acoustic and fusion, then the dives' map
 top costs of each stage are its own.
 
     python -m benchmarks.bench_profile [--minutes 10] [--decimate 1] [--top 12] [--work benchmarks/work]
+    python -m benchmarks.bench_profile --minutes 10 --steps-only      # CPU of each step of the acoustic frame
 
 CPU seconds (``time.process_time``) are given next to wall seconds: on a shared machine the wall time depends
 on the load, the CPU time hardly. cProfile adds its own overhead (~1.5-2x on Python-heavy code, little on
@@ -135,6 +136,63 @@ def terrain_reads(store_path: Path, repeats: int = 3) -> dict:
     return {"frames": len(ranges), "identical": bool(same), **{f"{k}_cpu_s": float(np.median(v)) for k, v in cpu.items()}}
 
 
+def frame_steps(store_path: Path, truth_dir: Path | None = None) -> dict:
+    """CPU seconds of each step of the acoustic frame's compute (``crustflow.acoustic.thickness``, stacked picker)
+    summed over the dive's frames, the frames read first (not timed), the kernels warm; footprint classes from
+    the simulator's truth (``truth_dir``) or all crust."""
+    import numpy as np
+
+    from crustflow.acoustic import thickness as th
+    from crustflow.io.pings import default_pulse
+    from crustflow.stages.acoustic import dive_pose, frame_table, range_terrain
+    from crustflow.store import CruiseStore
+
+    store = CruiseStore(store_path)
+    dive, c = store.dives()[0], store.config()
+    pose = dive_pose(store, dive)
+    if truth_dir is not None:
+        from crustflow.simulate.truth import truth_classifier
+        classify = truth_classifier(truth_dir, dive)
+    else:
+        classify = lambda x, y: np.zeros(len(x), np.int8)                                     # noqa: E731
+    frames = []
+    for f0, f1 in zip(frame_table(store, dive, c).t_start, frame_table(store, dive, c).t_end):
+        p, part = store.pings(dive, f0, f1).load(), store.ping_part(dive, f0)
+        fs = float(part.attrs["sample_rate_hz"])
+        pulse = part["pulse"].values if "pulse" in part else default_pulse(fs, float(part.attrs["pulse_frequency_hz"]),
+                                                                          c.pulse_length_s)
+        frames.append((p.amplitude.values, p.time.values, p.gimbal_roll.values, p.gimbal_pitch.values, pulse, fs,
+                       float(part.attrs["record_delay_s"]), range_terrain(store, dive, f0, f1, c)))
+    cpu: dict[str, float] = {}
+
+    def step(name, fn, *args, **kwargs):
+        c0 = time.process_time()
+        out = fn(*args, **kwargs)
+        cpu[name] = cpu.get(name, 0.0) + time.process_time() - c0
+        return out
+
+    def frame(amplitude, t, roll, pitch, pulse, fs, delay, terrain):
+        e = step("1 band filter (first echo, despike, CSD)", th.band_filter, amplitude, pulse, fs, c)
+        r = step("2 signal region (3x3 median, Otsu, closing, peaks)", th.signal_region, e, ~(e.dropped | e.empty), fs,
+                 delay, c)
+        feet = step("3 footprints", th.ping_footprints, r, t, roll, pitch, pose, terrain, c)
+        at = np.isfinite(feet["hit"][:, 0])
+        classes = np.full(len(t), -1, np.int8)
+        classes[at] = classify(feet["hit"][at, 0], feet["hit"][at, 1])
+        prof = step("4 depth profiles (5x1 median)", th.depth_profiles, e, r, feet["echo"], c)
+        spatial, cols, trace = step("5 spatial frame", th.spatial_frame, feet["hit"], feet["echo"], prof, c, corrected=False)
+        picks = step("6 interface (picking.py)", th.interface, spatial, cols, trace, classes, prof,
+                     feet["echo"] & (classes >= 0), "stacked", c)
+        return step("7 ping table", th.ping_table, t, e, r, feet, classes, picks, "stacked", c)
+
+    frame(*frames[0])                                                                          # kernels loaded
+    cpu.clear()
+    pings = [frame(*f) for f in frames]
+    thickness = np.concatenate([p.thickness_mm.values for p in pings])
+    return {"frames": len(frames), "pings": len(thickness), "steps_cpu_s": cpu, "total_cpu_s": sum(cpu.values()),
+            "with_thickness": int(np.isfinite(thickness).sum()), "thickness_mm_mean": float(np.nanmean(thickness))}
+
+
 def lines(p: dict, what: str) -> list[str]:
     """Markdown of a profile: one table row per stage, its own-time buckets and its top crustflow functions."""
     out = [f"Profile of {what}: {p['cpu_s']:.1f} s CPU, {p['wall_s']:.1f} s wall under cProfile, load average "
@@ -164,6 +222,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--work", type=Path, default=Path("benchmarks/work"))
     parser.add_argument("--model", type=Path, default=None, help="a model folder to use (default: fit a quick one)")
     parser.add_argument("--store", type=Path, default=None, help="profile this store (model 'quick') instead")
+    parser.add_argument("--steps-only", action="store_true", help="only the CPU of each step of the acoustic frame")
     args = parser.parse_args(argv)
     work = args.work.resolve()
     work.mkdir(parents=True, exist_ok=True)
@@ -174,6 +233,12 @@ def main(argv=None) -> dict:
             store, _ = ingested(work, folder, store.name, args.model)
     else:
         store = args.store
+    if args.steps_only:
+        truth = folder.parent / f"{folder.name}-truth" if args.store is None else None
+        out = frame_steps(store, truth)
+        print("\n".join(f"| {k} | {v:.2f} |" for k, v in out["steps_cpu_s"].items()))
+        print(json.dumps(out, indent=1, default=float))
+        return out
     out = profile_process(store, args.top)
     out["terrain_reads"] = terrain_reads(store)
     out["what"] = f"`crustflow process --sequential`, {args.minutes:g}-minute dive, decimate {args.decimate}"
