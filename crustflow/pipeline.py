@@ -29,14 +29,12 @@ import traceback
 from pathlib import Path
 from typing import Any, Callable
 
-import dask
 import numpy as np
 
 from . import __version__
 from .errors import CrustflowError, StoreError
 from .sections import neighbours, overlapping, piece_range
-from .stages import acoustic, fusion
-from .stages.training import load_model, model_id, resolve_model
+from .stages.inputs import frame_table, model_ref, resolve_model, section_neighbours
 from .store import (CruiseStore, processed_dives, read_product_record, read_record, write_product_record,
                     write_record)
 from .store.layout import STAGES
@@ -57,7 +55,7 @@ def _upstream(store: CruiseStore, dive: str, stage: str, sections: list[int]) ->
 def stage_inputs(store: CruiseStore, dive: str, section: int, stage: str, model_ref: str | None = None) -> dict[str, Any]:
     """What the stage of a section is computed from (its key hashes this)."""
     config = store.config()
-    sections = store.sections(dive)
+    sections = store.section_bounds(dive)
     t0, t1 = float(sections.t_start[section]), float(sections.t_end[section])
     s0, s1 = float(sections.s_start_m[section]), float(sections.s_end_m[section])
     common = {"stage": stage, "config_hash": config.config_hash(), "crustflow": __version__,
@@ -66,18 +64,18 @@ def stage_inputs(store: CruiseStore, dive: str, section: int, stage: str, model_
         m = config.section_margin_s
         return {**common, "points": store.parts(dive, "points", t0 - m, t1 + m), "model": model_ref}
     if stage == "acoustic":
-        frames = acoustic.frame_table(store, dive, config)
-        idx = overlapping(frames.t_start, frames.t_end, *piece_range(sections.t_start.values, sections.t_end.values, section))
+        frames = frame_table(store, dive, config)
+        idx = overlapping(frames.t_start, frames.t_end, *piece_range(sections.t_start, sections.t_end, section))
         if len(idx):
             f0, f1 = float(frames.t_start[idx[0]]), float(frames.t_end[idx[-1]])
             fs0, fs1 = float(frames.s_start_m[idx[0]]), float(frames.s_end_m[idx[-1]])
         else:
             f0, f1, fs0, fs1 = t0, t1, s0, s1
-        near = neighbours(sections.s_start_m.values, sections.s_end_m.values, fs0, fs1, config.section_halo_m)
+        near = neighbours(sections.s_start_m, sections.s_end_m, fs0, fs1, config.section_halo_m)
         return {**common, "meta": store.parts(dive, "meta"), "pings": store.parts(dive, "pings", f0, f1),
                 "visual": _upstream(store, dive, "visual", near)}
     if stage == "fusion":
-        near = fusion.section_neighbours(store, dive, section, config)
+        near = section_neighbours(store, dive, section, config)
         return {**common, "visual": _upstream(store, dive, "visual", near),
                 "acoustic": _upstream(store, dive, "acoustic", near)}
     raise CrustflowError(f"unknown stage {stage!r}; stages are {STAGES}")
@@ -111,9 +109,17 @@ def current_key(store: CruiseStore, dive: str, section: int, stage: str, model_r
 
 def _model(store: CruiseStore, model: str | None):
     """The model, loaded once per process (a model saved again under the same name is a new folder)."""
+    from .stages.training import load_model
+
     path = Path(resolve_model(store, model))
     st = (path / "zarr.json").stat()
     return store.memo(("model", str(path.resolve()), st.st_ino, st.st_mtime_ns), lambda: load_model(store, str(path)))
+
+
+def _model_id(loaded) -> str:
+    from .stages.training import model_id
+
+    return model_id(loaded)
 
 
 def peak_rss_mib() -> float:
@@ -132,6 +138,8 @@ def process_section(store: CruiseStore | str | Path, dive: str, section: int, st
     # a section's arrays are read by this process alone: inside a dask worker, computing xarray's lazy
     # arrays would otherwise go back to the cluster as tasks of their own, and the waiting task would
     # leave its thread to another section (oversubscribing the worker's cores and memory)
+    import dask
+
     with dask.config.set(scheduler="synchronous"):
         return _process_section(store, dive, section, stage, model=model, force=force)
 
@@ -146,7 +154,7 @@ def _process_section(store: CruiseStore | str | Path, dive: str, section: int, s
     try:
         config = store.config()
         loaded = _model(store, model) if stage == "visual" else None
-        inputs = stage_inputs(store, dive, section, stage, model_id(loaded) if loaded is not None else None)
+        inputs = stage_inputs(store, dive, section, stage, _model_id(loaded) if loaded is not None else None)
         key = _key(inputs)
         old = read_record(store, dive, stage, section)
         if not force and old and old["status"] == "done" and old["key"] == key:
@@ -193,7 +201,7 @@ def batches(store: CruiseStore, work: list[tuple[str, int]]) -> list[tuple[str, 
     out: list[tuple[str, list[int]]] = []
     last = None
     for dive, k in work:
-        starts = store.sections(dive).s_start_m.values
+        starts = store.section_bounds(dive).s_start_m
         frame = (dive, int(np.floor(float(starts[k]) / frame_m)))
         if frame == last and out[-1][1][-1] == k - 1:
             out[-1][1].append(k)
@@ -236,10 +244,10 @@ def pending(store: CruiseStore, dives: list[str] | None = None, model: str | Non
     Counted wave by wave as ``run_waves`` would, stopping at the first wave with work (what follows depends
     on it)."""
     dives = dives or store.usable_dives()
-    model_ref = model_id(_model(store, model))
+    ref = model_ref(resolve_model(store, model))
     work = plan(store, dives)
     for stage in STAGES:
-        todo = sum(1 for dive, k in work if not _up_to_date(store, dive, k, stage, model_ref))
+        todo = sum(1 for dive, k in work if not _up_to_date(store, dive, k, stage, ref))
         if todo:
             return todo
     return 0
@@ -251,9 +259,9 @@ def products_stale(store: CruiseStore, dives: list[str] | None = None) -> list[s
     return stale + (["summary"] if read_product_record(store, "summary") != summary_key(store) else [])
 
 
-def _up_to_date(store: CruiseStore, dive: str, k: int, stage: str, model_ref: str) -> bool:
+def _up_to_date(store: CruiseStore, dive: str, k: int, stage: str, ref: str) -> bool:
     old = read_record(store, dive, stage, k)
-    return bool(old) and old["status"] == "done" and old["key"] == current_key(store, dive, k, stage, model_ref)
+    return bool(old) and old["status"] == "done" and old["key"] == current_key(store, dive, k, stage, ref)
 
 
 def maps_key(store: CruiseStore, dive: str) -> dict[str, Any] | None:
@@ -291,7 +299,7 @@ def run_waves(store: CruiseStore, dives: list[str] | None = None, *, model: str 
     """
     dives = dives or store.usable_dives()
     model_path = resolve_model(store, model)
-    model_ref = model_id(load_model(store, model_path))
+    ref = model_ref(model_path)        # read from the model's attributes: deciding what to do loads no model
     store.prepare_results(dives)
     work = plan(store, dives)
     run_stage = run_stage or sequential(store)
@@ -303,7 +311,7 @@ def run_waves(store: CruiseStore, dives: list[str] | None = None, *, model: str 
             old = read_record(store, dive, stage, k)
             if not rerun_failed and old and old["status"] == "failed":
                 _count(old, counts, failures)
-            elif old and old["status"] == "done" and old["key"] == current_key(store, dive, k, stage, model_ref):
+            elif old and old["status"] == "done" and old["key"] == current_key(store, dive, k, stage, ref):
                 _count({**old, "skipped": True}, counts, failures)
                 if progress:
                     progress({**old, "skipped": True})
@@ -317,7 +325,9 @@ def run_waves(store: CruiseStore, dives: list[str] | None = None, *, model: str 
         for dive in dives:              # maps again only when a section's fusion changed since they were written
             key = maps_key(store, dive)
             if key is not None and read_product_record(store, "maps", dive) != key:
-                fusion.write_dive_maps(store, dive)
+                from .stages.fusion import write_dive_maps
+
+                write_dive_maps(store, dive)
                 write_product_record(store, "maps", dive, key)
     return {"counts": counts, "failures": failures, "sections": len(work)}
 

@@ -2,6 +2,8 @@
 failures that do not stop the others, exports."""
 import json
 import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -119,6 +121,41 @@ def test_a_rerun_skips_everything_and_a_corrected_ping_file_redoes_only_its_sect
                                                                  float(sections.s_end_m[k]), store.config().section_halo_m)}
     assert {(dive, k) for k in hit} <= fusion <= halo
     assert result["counts"]["failed"] == 0
+
+
+RERUN = """import sys
+from crustflow.cli import app
+try:
+    app(["process", "--store", sys.argv[1], "--model", sys.argv[2]])
+except SystemExit as exc:
+    code = exc.code
+heavy = ("distributed", "prefect", "dask", "numba", "sklearn", "scipy", "xarray.core", "pandas")
+print("IMPORTED", [m for m in heavy if m in sys.modules], "EXIT", code)
+"""
+
+
+def test_a_rerun_on_a_finished_cruise_imports_neither_cluster_nor_science(ten, model_path, tmp_path):
+    """#18: everything up to date is decided from the records, the manifest and the section tables read with
+    zarr alone; the summary is read back, the consolidated metadata left as it is."""
+    source, _ = ten
+    shutil.copytree(source.path, tmp_path / "copy.zarr")
+    store = CruiseStore(tmp_path / "copy.zarr")
+    consolidated = store.path / layout.RESULTS / "zarr.json"
+    before = consolidated.stat().st_mtime_ns
+
+    def rerun():
+        run = subprocess.run([sys.executable, "-c", RERUN, str(store.path), str(model_path)], capture_output=True,
+                             text=True, timeout=120)
+        assert run.returncode == 0, run.stderr
+        return run.stdout
+
+    out = rerun()
+    assert "IMPORTED [] EXIT 0" in out, out
+    assert f"0 computed, {3 * len(pipeline.plan(store))} already done, 0 failed" in out
+    assert consolidated.stat().st_mtime_ns == before
+    layout.product_record(store.path, "hierarchy").unlink()      # as if the last run was killed before it
+    assert "IMPORTED [] EXIT 0" in rerun()
+    assert consolidated.stat().st_mtime_ns > before and layout.product_record(store.path, "hierarchy").exists()
 
 
 def test_a_finished_cruise_is_decided_from_the_records_and_starts_no_cluster(ten, model_path, tmp_path, monkeypatch):

@@ -5,20 +5,22 @@ from __future__ import annotations
 import contextlib
 import json
 from pathlib import Path
-from typing import Any, Callable, ContextManager
+from typing import TYPE_CHECKING, Any, Callable, ContextManager
 
 import numpy as np
-import xarray as xr
 
 from ..config import Config
 from ..errors import CrustflowError
-from ..fusion.estimates import cruise_estimate, transect_estimate
 from ..pipeline import run_waves, summary_key
-from ..stages.fusion import dive_results
-from ..stages.training import load_model
 from ..store import (CruiseStore, StoreLock, atomic_write_text, processed_dives, read_product_record, read_record,
                      write_product_record)
 from .completeness import covered_by_pings, cruise_completeness, dumps_strict, far_samples
+
+if TYPE_CHECKING:
+    import xarray as xr
+
+# the estimates' science (scipy, xarray, the fusion stage) is imported by the functions that compute a summary:
+# a rerun that finds it up to date reads summary.json and needs none of it (#18)
 
 
 def cruise_summary(store: CruiseStore, dives: list[str] | None = None, *,
@@ -26,6 +28,9 @@ def cruise_summary(store: CruiseStore, dives: list[str] | None = None, *,
     """Per-transect rows and the cruise estimate of ``dives`` (default: all) from their fused results, with
     what they stand on (issue #15): ``complete`` and ``missing`` over the dives of ``scope`` (default: the
     same dives), the area the surviving pings saw, and the samples too far from every transect to be used."""
+    from ..fusion.estimates import cruise_estimate, transect_estimate
+    from ..stages.fusion import dive_results
+
     config = store.config()
     names = dives or store.dives()
     per_dive = []
@@ -76,6 +81,8 @@ def model_confusion(store: CruiseStore, dives: list[str]) -> dict[str, Any] | No
     if len(used) != 1:
         return None
     model_id = used.pop()
+    from ..stages.training import load_model
+
     try:
         meta = load_model(store, model_id.split("@")[0]).metadata
     except CrustflowError:
@@ -119,7 +126,7 @@ def process_cruise(store: CruiseStore, dives: list[str] | None = None, *, model:
         result = run_waves(store, dives, model=model, rerun_failed=rerun_failed, progress=progress,
                            run_stage=run_stage)
         result["summary"] = None if result["failures"] else _summary_once(store)
-        store.consolidate()                           # other readers see this run's results
+        store.consolidate(only_if_changed=True)       # other readers see this run's results
     return result
 
 

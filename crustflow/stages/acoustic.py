@@ -13,8 +13,9 @@ from ..config import Config
 from ..grid import cell_classifier
 from ..io.meta import GIMBAL_RANGE_DEG
 from ..io.pings import default_pulse
-from ..sections import overlapping, piece_range, section_table
+from ..sections import overlapping, piece_range
 from ..store import CruiseStore
+from .inputs import frame_table
 
 if TYPE_CHECKING:
     from ..acoustic.thickness import Pose
@@ -52,19 +53,6 @@ def range_terrain(store: CruiseStore, dive: str, t0: float, t1: float, config: C
         return None
     points = points.load()
     return terrain_from_points(points.x.values, points.y.values, points.z.values, config.cell_size_m)
-
-
-def frame_table(store: CruiseStore, dive: str, config: Config | None = None):
-    """The dive's acoustic frames: pieces of ``acoustic_frame_m`` along the logged track (thesis: the
-    pings of one section form a frame). They are cut like sections but by their own length, so the
-    frames, and hence every ping's thickness, stay the same whatever length the sections of work have."""
-    config = config or store.config()
-
-    def cut():
-        nav = store.nav_track(dive)
-        return section_table(dive, nav["time"].values, nav["along_track_m"].values, config.acoustic_frame_m)
-
-    return store.memo(("frames", store.nav_part(dive), config.acoustic_frame_m), cut)
 
 
 def range_acoustic(store: CruiseStore, dive: str, t0: float, t1: float, footprint_class: Callable, *,

@@ -12,15 +12,8 @@ from ..config import Config
 from ..errors import IncompleteDataError
 from ..fusion.estimates import dive_maps
 from ..fusion.maps import CELL_VARS, PING_VARS, fuse_section
-from ..sections import neighbours
 from ..store import CruiseStore, has_pings, is_done, read_record
-
-
-def section_neighbours(store: CruiseStore, dive: str, section: int, config: Config) -> list[int]:
-    """Sections within ``section_halo_m`` of a section along track (the section itself among them)."""
-    sections = store.sections(dive)
-    return neighbours(sections.s_start_m.values, sections.s_end_m.values, float(sections.s_start_m[section]),
-                      float(sections.s_end_m[section]), config.section_halo_m)
+from .inputs import section_neighbours
 
 
 def section_fusion(store: CruiseStore, dive: str, section: int, config: Config,

@@ -2,17 +2,16 @@
 from __future__ import annotations
 
 import datetime
-from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
-from ..errors import NoModelError
 from ..io.meta import check_id
 from ..store import CruiseStore, atomic_directory
 from ..visual.classifier import SvmModel, fit_svm, scores
 from ..visual.features import FEATURES, feature_matrix
 from ..visual.selection import make_split, select
+from .inputs import resolve_model
 from .visual import labelled_cells
 
 
@@ -84,23 +83,6 @@ def list_models(store: CruiseStore) -> list[dict[str, Any]]:
                     "test_crust_f1": m.get("scores", {}).get("test", {}).get("crust_f1"),
                     "cv_accuracy": m.get("scores", {}).get("cv", {}).get("accuracy"), "path": str(path)})
     return sorted(out, key=lambda r: r["created"] or "", reverse=True)
-
-
-def resolve_model(store: CruiseStore, name: str | None = None) -> str:
-    """The folder of the named model (a name in the store, or a path to a model from anywhere), else of the
-    newest model of the store."""
-    if name is None:
-        models = list_models(store)
-        if not models:
-            raise NoModelError(f"{store.path}: no trained model; run `crustflow train` first")
-        return models[0]["path"]
-    candidate = Path(name)
-    if (candidate / "zarr.json").exists():
-        return str(candidate)
-    path = store.model_path(check_id(name, "--model", "model name"))
-    if not path.exists():
-        raise NoModelError(f"{store.path}: no model {name!r}; `crustflow models` lists them")
-    return str(path)
 
 
 def load_model(store: CruiseStore, name: str | None = None) -> SvmModel:

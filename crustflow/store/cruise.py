@@ -29,8 +29,8 @@ from collections import OrderedDict
 from pathlib import Path
 from typing import Any, Callable
 
+import lazy_loader
 import numpy as np
-import xarray as xr
 import zarr
 import zarr.codecs
 import zarr.storage
@@ -38,9 +38,14 @@ import zarr.storage
 from .. import __version__
 from ..config import Config
 from ..errors import StoreError
+from ..sections import SectionTable
 from . import layout
 from .atomic import atomic_write_text
 from .layout import LAYOUT, STAGES
+
+# xarray (and the dask and scipy it brings) is imported when a dataset is first opened or written: deciding
+# from the manifest and the records what a run has to do reads the small arrays it needs with zarr alone (#18)
+xr = lazy_loader.load("xarray")
 
 POINT_CHUNK = 1 << 20          # ~1M points per chunk
 
@@ -216,12 +221,13 @@ class CruiseStore:
         """A section's result of a stage, lazily."""
         return self.open_result(layout.result(dive, stage, section, what))
 
-    def consolidate(self) -> list[str]:
+    def consolidate(self, *, only_if_changed: bool = False) -> list[str]:
         """Group metadata on every group and consolidated metadata under each top-level group, so other zarr
-        and xarray readers see the whole hierarchy (``crustflow.store.hierarchy``)."""
-        from .hierarchy import consolidate
+        and xarray readers see the whole hierarchy (``crustflow.store.hierarchy``); with ``only_if_changed``,
+        only when a record, the manifest or a model changed since the last time."""
+        from .hierarchy import consolidate, consolidate_if_changed
 
-        return consolidate(self.path, self.visible_parts())
+        return (consolidate_if_changed if only_if_changed else consolidate)(self.path, self.visible_parts())
 
     def section_result(self, dive: str, stage: str, section: int, names: list[str], key: str | None = None,
                        what: str | None = None) -> xr.Dataset:
@@ -367,7 +373,7 @@ class CruiseStore:
         return float(entries[0]["track_length_m"])
 
     def n_sections(self, dive: str) -> int:
-        return int(self.sections(dive).sizes["section"])
+        return len(self.section_bounds(dive))
 
     def _open(self, part: str) -> xr.Dataset:
         """An input part, lazily (opened once per process: parts are immutable). A shallow copy, so that a
@@ -412,12 +418,29 @@ class CruiseStore:
         group = zarr.open_group(str(self.path / entries[0]["part"]), mode="r", zarr_format=3)
         return {name: np.asarray(group[name][...]) for name in names}
 
-    def sections(self, dive: str) -> xr.Dataset:
-        """The dive's section table, loaded (once per process)."""
+    def _section_part(self, dive: str) -> str:
         try:
-            part = self.nav_part(dive)
+            return self.nav_part(dive)
         except StoreError:
             raise StoreError(f"{self.path}: dive {dive!r} has no navigation yet, so no sections") from None
+
+    def section_bounds(self, dive: str) -> SectionTable:
+        """The dive's section table as plain arrays, read with zarr alone (once per process): what planning a run
+        and checking its records need, without xarray."""
+        part = self._section_part(dive)
+
+        def table() -> SectionTable:
+            group = zarr.open_group(str(self.path / part), mode="r", zarr_format=3)
+            read = {name: np.asarray(group[name][...]) for name in ("section_index", "t_start", "t_end", "s_start_m",
+                                                                   "s_end_m")}
+            return SectionTable(dive, read["section_index"], read["t_start"], read["t_end"], read["s_start_m"],
+                                read["s_end_m"])
+
+        return self.memo(("bounds", part), table)
+
+    def sections(self, dive: str) -> xr.Dataset:
+        """The dive's section table, loaded (once per process)."""
+        part = self._section_part(dive)
 
         def table() -> xr.Dataset:
             ds = self._open_plain(part)

@@ -9,6 +9,8 @@ root ``zarr.json`` holding the metadata of every array of the cruise would grow 
 """
 from __future__ import annotations
 
+import hashlib
+import json
 import warnings
 from pathlib import Path
 from typing import Iterable
@@ -16,6 +18,7 @@ from typing import Iterable
 import zarr
 
 from . import layout
+from .atomic import atomic_write_text
 
 TOP_GROUPS = {
     "cruise": "cruise-wide ship files as immutable parts (samples.csv)",
@@ -63,4 +66,39 @@ def consolidate(root: Path, groups: Iterable[str] = ()) -> list[str]:
                                         category=UserWarning)
                 zarr.consolidate_metadata(str(root), path=name, zarr_format=3)
             done.append(name)
+    return done
+
+
+def state_key(root: Path) -> str:
+    """A hash of what the consolidated metadata is made from: the manifest, every stage record, every product
+    record and every model's metadata (each is written last and atomically, after the groups it stands for)."""
+    root = Path(root)
+    files = [root / layout.MANIFEST, *sorted(layout.records(root).glob("*/*/*.json")),
+             *sorted((root / layout.RESULTS).glob("*.record.json")), *sorted((root / layout.RESULTS).glob("*/*.record.json")),
+             *sorted(layout.models(root).glob("*/zarr.json"))]
+    digest = hashlib.sha256()
+    for path in files:
+        if path.name == layout.product_record(root, "hierarchy").name:
+            continue
+        try:
+            digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+        except FileNotFoundError:        # removed since listed: not part of the state
+            continue
+    return digest.hexdigest()[:20]
+
+
+def consolidate_if_changed(root: Path, groups: Iterable[str] = ()) -> list[str]:
+    """:func:`consolidate`, unless nothing it is made from changed since it last ran (``state_key``, kept in the
+    product record ``hierarchy``): a rerun on a finished cruise rewrites no metadata (#18). A run killed
+    before it consolidated left the old key, so the next run consolidates."""
+    root = Path(root)
+    marker = layout.product_record(root, "hierarchy")
+    key = state_key(root)
+    try:
+        if json.loads(marker.read_text()).get("key") == key:
+            return []
+    except (OSError, ValueError, AttributeError):
+        pass
+    done = consolidate(root, groups)
+    atomic_write_text(marker, json.dumps({"status": "done", "key": key}))
     return done

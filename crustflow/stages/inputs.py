@@ -1,0 +1,86 @@
+"""What a section's stage is computed from, found without its science: the acoustic frames and the fusion
+halo from the logged track, and which model (and which version of it) would classify the cells.
+
+This is what deciding from the records alone needs (``crustflow.pipeline.stage_inputs``): a rerun on a
+finished cruise imports none of the stages' science (numba kernels, scipy, scikit-learn) nor dask (#18).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from ..config import Config
+from ..errors import NoModelError
+from ..sections import SectionTable, neighbours, section_table
+from ..store import CruiseStore
+
+MODEL_FORMAT = "crustflow-svm/1"
+
+
+def frame_table(store: CruiseStore, dive: str, config: Config | None = None) -> SectionTable:
+    """The dive's acoustic frames: pieces of ``acoustic_frame_m`` along the logged track (thesis: the
+    pings of one section form a frame). They are cut like sections but by their own length, so the
+    frames, and hence every ping's thickness, stay the same whatever length the sections of work have."""
+    config = config or store.config()
+
+    def cut():
+        nav = store.nav_arrays(dive, ("time", "along_track_m"))
+        return section_table(dive, nav["time"], nav["along_track_m"], config.acoustic_frame_m)
+
+    return store.memo(("frames", store.nav_part(dive), config.acoustic_frame_m), cut)
+
+
+def section_neighbours(store: CruiseStore, dive: str, section: int, config: Config) -> list[int]:
+    """Sections within ``section_halo_m`` of a section along track (the section itself among them)."""
+    sections = store.section_bounds(dive)
+    return neighbours(sections.s_start_m, sections.s_end_m, float(sections.s_start_m[section]),
+                      float(sections.s_end_m[section]), config.section_halo_m)
+
+
+def model_attrs(path: str | Path) -> dict[str, Any]:
+    """The attributes of a stored model (its kind, features and ``metadata``), read without loading it."""
+    import zarr
+
+    from ..errors import CrustflowError
+
+    path = Path(path)
+    if not (path / "zarr.json").exists():
+        raise CrustflowError(f"{path}: not a crustflow model (no zarr.json)")
+    attrs = dict(zarr.open_group(str(path), mode="r", zarr_format=3).attrs)
+    if attrs.get("format") != MODEL_FORMAT:
+        raise CrustflowError(f"{path}: expected model format {MODEL_FORMAT!r}, got {attrs.get('format')!r}")
+    return attrs
+
+
+def model_ref(path: str | Path) -> str:
+    """What a result records of the model it was classified with: ``name@created`` (the same as
+    ``crustflow.stages.training.model_id`` of the loaded model)."""
+    meta = model_attrs(path).get("metadata", {})
+    return f"{meta.get('name', '')}@{meta.get('created', '')}"
+
+
+def newest_model(store: CruiseStore) -> str | None:
+    """The folder of the store's newest model (by its ``created`` time; None without any)."""
+    found = [(model_attrs(p).get("metadata", {}).get("created") or "", str(p))
+             for p in sorted(store.models_path.glob("*")) if not p.name.startswith(".") and (p / "zarr.json").exists()]
+    # the order of ``training.list_models``: by name, then newest first (a stable sort keeps ties by name)
+    return sorted(found, key=lambda f: f[0], reverse=True)[0][1] if found else None
+
+
+def resolve_model(store: CruiseStore, name: str | None = None) -> str:
+    """The folder of the named model (a name in the store, or a path to a model from anywhere), else of the
+    newest model of the store."""
+    from ..io.meta import check_id
+
+    if name is None:
+        newest = newest_model(store)
+        if newest is None:
+            raise NoModelError(f"{store.path}: no trained model; run `crustflow train` first")
+        return newest
+    candidate = Path(name)
+    if (candidate / "zarr.json").exists():
+        return str(candidate)
+    path = store.model_path(check_id(name, "--model", "model name"))
+    if not path.exists():
+        raise NoModelError(f"{store.path}: no model {name!r}; `crustflow models` lists them")
+    return str(path)
