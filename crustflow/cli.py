@@ -345,21 +345,31 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
     """Per section: cells and classes (visual), thickness per ping (acoustic), thickness, cover and mass
     maps (fusion); then the dives' 0.5 m maps and the cruise summary, on a dask cluster (as the Prefect flow
     `process` when a Prefect server is configured). Sections already done with the same inputs, config and
-    model are skipped; when nothing is left to do, no cluster is started."""
-    from .pipeline import pending
+    model are skipped; when nothing is left to do, no cluster is started. A small run (at most 30 minutes of
+    dive to process) runs on a thread per core of this process instead of a local cluster, unless --workers,
+    --scheduler or --prefect asks for one; the output says which."""
+    import os
+
+    from .pipeline import pending_work
+    from .products import modes
     from .products.summary import process_cruise
     from .store import CruiseStore
 
     _check_scheduler(scheduler)                                    # fail fast, before any data is read
     cruise_store = _call(CruiseStore, store)
     # fail fast on a bad model, and decide from the records alone whether a cluster is needed at all
-    sequential = sequential or _call(pending, cruise_store, dive or None, model) == 0
+    stages, dive_s = (0, 0.0) if sequential else _call(pending_work, cruise_store, dive or None, model)
+    mode = modes.choose(pending_stages=stages, pending_dive_s=dive_s, sequential=sequential,
+                        cluster_asked=bool(scheduler or workers or prefect or (prefect is None and os.environ.get("PREFECT_API_URL"))))
+    if mode.kind == "threads":
+        console.print(f"running {mode.why}", highlight=False)
     if as_json:
         console.quiet = True
     with _section_progress(cruise_store, dive or None) as advance:
-        if sequential:
+        if mode.kind != "cluster":
+            run_stage = modes.in_threads(cruise_store, mode.threads) if mode.kind == "threads" else None
             result = _call(process_cruise, cruise_store, dive or None, model=model, rerun_failed=rerun_failed,
-                           progress=advance)
+                           progress=advance, run_stage=run_stage)
         else:
             _quiet_prefect()
             from flows.process import run_process

@@ -243,14 +243,25 @@ def pending(store: CruiseStore, dives: list[str] | None = None, model: str | Non
     maps and the summary, made in the calling process anyway, are remade only when their records are stale).
     Counted wave by wave as ``run_waves`` would, stopping at the first wave with work (what follows depends
     on it)."""
+    return pending_work(store, dives, model)[0]
+
+
+def pending_work(store: CruiseStore, dives: list[str] | None = None, model: str | None = None) -> tuple[int, float]:
+    """(:func:`pending`, the seconds of dive those stages cover): how big the run is, in the data it reads
+    (points and pings come at a fixed rate in time), whatever the section length."""
     dives = dives or store.usable_dives()
     ref = model_ref(resolve_model(store, model))
     work = plan(store, dives)
     for stage in STAGES:
-        todo = sum(1 for dive, k in work if not _up_to_date(store, dive, k, stage, ref))
+        todo = [(dive, k) for dive, k in work if not _up_to_date(store, dive, k, stage, ref)]
         if todo:
-            return todo
-    return 0
+            return len(todo), sum(_span_s(store, dive, k) for dive, k in todo)
+    return 0, 0.0
+
+
+def _span_s(store: CruiseStore, dive: str, k: int) -> float:
+    sections = store.section_bounds(dive)
+    return float(sections.t_end[k] - sections.t_start[k])
 
 
 def products_stale(store: CruiseStore, dives: list[str] | None = None) -> list[str]:

@@ -1,0 +1,87 @@
+"""Where ``crustflow process`` runs a cruise's sections: in this process (one after another, or on a thread
+per core) or on a dask cluster, chosen before anything is started (issue #18).
+
+A local dask cluster costs 20-40 s of CPU before its first section (a nanny and a worker process per core,
+each worker importing the science and loading the numba kernels again), which is more than a small run's
+whole work (a 10-minute dive is ~17 s of CPU). So, unless a cluster is asked for (``--scheduler``,
+``--workers``, ``--prefect``), a run whose pending work covers at most ``IN_PROCESS_MAX_DIVE_S`` of dive
+time runs on threads of this process; larger runs still start the local cluster, which parallelises the
+GIL-bound parts of the science better.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Callable
+
+from ..pipeline import batches, process_sections
+from ..store import CruiseStore
+
+# up to this much dive time to process, threads in this process beat a local cluster's start-up (#18)
+IN_PROCESS_MAX_DIVE_S = 1800.0
+
+
+@dataclass(frozen=True)
+class Mode:
+    """How a run executes: ``kind`` is "sequential", "threads" or "cluster"; ``why`` says it in the output."""
+    kind: str
+    threads: int = 1
+    why: str = ""
+
+
+def choose(*, pending_stages: int, pending_dive_s: float, sequential: bool = False, cluster_asked: bool = False,
+           cores: int | None = None) -> Mode:
+    """The mode of a run with ``pending_stages`` stages of sections left, covering ``pending_dive_s`` seconds of
+    dive (``crustflow.pipeline.pending_work``)."""
+    cores = cores or os.cpu_count() or 1
+    if sequential:
+        return Mode("sequential", why="--sequential")
+    if pending_stages == 0:
+        return Mode("sequential", why="everything is up to date")
+    if cluster_asked:
+        return Mode("cluster", why="a cluster was asked for")
+    if pending_dive_s <= IN_PROCESS_MAX_DIVE_S and cores > 1 and threadsafe_kernels():
+        return Mode("threads", threads=cores,
+                    why=f"{pending_dive_s / 60:.0f} min of dive to process: on {cores} threads of this process, "
+                        f"no cluster (--workers N starts one)")
+    if pending_dive_s <= IN_PROCESS_MAX_DIVE_S:
+        return Mode("sequential", why=f"{pending_dive_s / 60:.0f} min of dive to process: in this process")
+    return Mode("cluster", why=f"{pending_dive_s / 60:.0f} min of dive to process: on a local cluster")
+
+
+def threadsafe_kernels() -> bool:
+    """Numba's parallel kernels made safe to call from several threads at once (its OpenMP or TBB threading
+    layer: the default workqueue aborts the process on a concurrent launch); False when this process already
+    launched one on another layer, which cannot be changed any more."""
+    import numba
+
+    try:
+        return numba.threading_layer() in ("omp", "tbb")
+    except ValueError:                 # no parallel kernel launched yet: the layer is still to be chosen
+        numba.config.THREADING_LAYER = "threadsafe"
+        return True
+
+
+def in_threads(store: CruiseStore, workers: int) -> Callable:
+    """Run a stage's batches (``crustflow.pipeline.batches``) on ``workers`` threads of this process: no
+    cluster to start and no second import of the science. Nothing is pickled; a section's record is yielded as
+    its batch finishes. On an interrupt the batches not started are dropped and the running ones finish (each
+    writes its record whole), so a rerun redoes exactly what is missing."""
+    def run(stage: str, work: list[tuple[str, int]], model_path: str):
+        from concurrent.futures import ThreadPoolExecutor, as_completed
+
+        import dask
+
+        threads = workers if threadsafe_kernels() else 1       # never two kernels at once on numba's workqueue
+        pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="crustflow-section")
+        try:
+            # one scheduler setting for the whole pool: dask.config.set is process-wide, not per thread
+            with dask.config.set(scheduler="synchronous"):
+                futures = [pool.submit(process_sections, store, dive, ks, stage, model=model_path)
+                           for dive, ks in batches(store, work)]
+                for future in as_completed(futures):
+                    yield from future.result()
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+    return run
