@@ -20,7 +20,7 @@ from crustflow.stages.fusion import dive_results
 from crustflow.fusion.maps import fuse_cells
 from crustflow.stages.ingest import ingest
 from crustflow.io.pings import read_pings
-from crustflow.store import CruiseStore, has_pings, layout, section_states
+from crustflow.store import CruiseStore, has_pings, layout, read_record, section_states
 from crustflow.io.writers import write_pings_nc
 from tests.builders import age
 from tests.conftest import SIM_CRUISE, fresh_store
@@ -156,6 +156,53 @@ def test_a_rerun_on_a_finished_cruise_imports_neither_cluster_nor_science(ten, m
     layout.product_record(store.path, "hierarchy").unlink()      # as if the last run was killed before it
     assert "IMPORTED [] EXIT 0" in rerun()
     assert consolidated.stat().st_mtime_ns > before and layout.product_record(store.path, "hierarchy").exists()
+
+
+THREADED = """import sys
+from crustflow.products.modes import in_threads, threadsafe_kernels
+from crustflow.products.summary import process_cruise
+from crustflow.store import CruiseStore
+
+store = CruiseStore(sys.argv[1])
+assert threadsafe_kernels()
+result = process_cruise(store, [sys.argv[2]], model=sys.argv[3], run_stage=in_threads(store, 2))
+print("COUNTS", result["counts"])
+"""
+
+
+def test_a_small_run_on_threads_of_one_process_gives_the_same_results(ten, model_path, tmp_path):
+    """#18: the acoustic and fusion stages of a dive redone on two threads at once (numba's threadsafe layer)
+    write the same results as the sequential run, each stage exactly once."""
+    source, _ = ten
+    shutil.copytree(source.path, tmp_path / "copy.zarr")
+    store = CruiseStore(tmp_path / "copy.zarr")
+    dive = f"{CRUISE}-D01"
+    n = store.n_sections(dive)
+    for stage in ("acoustic", "fusion"):
+        shutil.rmtree(layout.records(store.path, dive, stage))
+    run = subprocess.run([sys.executable, "-c", THREADED, str(store.path), dive, str(model_path)],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert f"COUNTS {{'done': {2 * n}, 'skipped': {n}, 'failed': 0}}" in run.stdout
+    for stage, what, names in (("acoustic", "pings", ("thickness_mm", "quality")),
+                               ("fusion", "cells", ("thickness_mm", "cover_pct", "mass_kg_m2"))):
+        for k in range(n):
+            assert read_record(store, dive, stage, k)["key"] == read_record(source, dive, stage, k)["key"]
+            a = source.section_result(dive, stage, k, list(names), what=what)
+            b = store.section_result(dive, stage, k, list(names), what=what)
+            for name in names:
+                assert np.array_equal(a[name].values, b[name].values, equal_nan=True), (stage, k, name)
+
+
+def test_the_mode_of_a_run_is_chosen_from_its_pending_work():
+    from crustflow.products.modes import IN_PROCESS_MAX_DIVE_S, choose
+
+    small, large = IN_PROCESS_MAX_DIVE_S / 3, IN_PROCESS_MAX_DIVE_S * 2
+    assert choose(pending_stages=0, pending_dive_s=0.0).kind == "sequential"
+    assert choose(pending_stages=5, pending_dive_s=small, sequential=True).kind == "sequential"
+    assert choose(pending_stages=5, pending_dive_s=small, cluster_asked=True).kind == "cluster"
+    assert choose(pending_stages=50, pending_dive_s=large, cores=2).kind == "cluster"
+    assert choose(pending_stages=5, pending_dive_s=small, cores=1).kind == "sequential"
 
 
 def test_a_finished_cruise_is_decided_from_the_records_and_starts_no_cluster(ten, model_path, tmp_path, monkeypatch):
