@@ -4,8 +4,8 @@
   the same points and pings, processed from scratch with ``--sequential`` and in the default mode (a local
   dask cluster); the extra time of the 1 m run over its extra sections and stages is the fixed cost of one;
 - a rerun on the finished cruise (everything up to date), which starts no cluster;
-- :func:`fixed_cost`, the fixed cost of a run (the default mode against ``--sequential`` on a dive of nearly
-  empty sections), is measured by ``bench_e2e`` with it.
+- :func:`fixed_cost`, the fixed cost of a run (the default mode, and the local cluster asked for with
+  ``--workers``, against ``--sequential`` on a dive of nearly empty sections), is measured by ``bench_e2e`` with it.
 
     python -m benchmarks.bench_sections [--repeats 1] [--work benchmarks/work]
 
@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -88,9 +89,12 @@ def fixed_cost(work: Path, repeats: int, model: Path, *, seconds: float = 300.0,
     stages = CruiseStore(store).sections("EM01-D01").sizes["section"] * 3
     default, _, _, default_cpu = process_times(store, repeats, rerun=False)
     sequential, _, _, sequential_cpu = process_times(store, repeats, "--sequential", rerun=False)
+    # the local cluster itself, asked for: the default mode runs a dive this small on threads of its own process
+    cluster, _, _, cluster_cpu = process_times(store, repeats, "--workers", str(os.cpu_count() or 1), rerun=False)
     out = {"stages": stages, "default_s": default, "sequential_s": sequential, "per_run_s": default - sequential,
            "per_stage_s": (default - sequential) / stages, "default_cpu_s": default_cpu,
-           "sequential_cpu_s": sequential_cpu, "per_run_cpu_s": default_cpu - sequential_cpu}
+           "sequential_cpu_s": sequential_cpu, "per_run_cpu_s": default_cpu - sequential_cpu,
+           "cluster_s": cluster, "cluster_cpu_s": cluster_cpu, "per_run_cluster_cpu_s": cluster_cpu - sequential_cpu}
     if prefect:
         try:
             out["prefect_s"], _, _, out["prefect_cpu_s"] = process_times(store, repeats, "--prefect", rerun=False)

@@ -57,7 +57,8 @@ def rows(e: dict, s: dict | None, a: dict, r: dict, cores: int) -> list[tuple[st
                 f"costs {o['per_run_cpu_s']:.0f} s CPU of the {ten['cpu_s']:.0f}"))
     out.append(("a rerun on a finished cruise ≤ 3 s", f"{p['rerun_seconds']:.1f} s wall, {p['rerun_cpu_s']:.1f} s CPU",
                 p["rerun_cpu_s"] <= 3 and p["rerun_seconds"] <= 3,
-                "imports of the CLI (the decision from the records is a fraction of a second)"))
+                "the CLI's imports (typer, numpy, zarr) and reading the records; no science, dask or xarray is "
+                "imported"))
     if s is not None:
         for mode, m in s["modes"].items():
             coarse, fine = _runs(m)
@@ -71,11 +72,15 @@ def rows(e: dict, s: dict | None, a: dict, r: dict, cores: int) -> list[tuple[st
     out.append(("fixed cost per run (server, cluster, kernels) ≤ 3 s",
                 f"{o['stages']} nearly empty section stages: default mode {o['default_cpu_s']:.1f} s CPU / "
                 f"{o['default_s']:.1f} s wall, `--sequential` {o['sequential_cpu_s']:.1f} s CPU / {o['sequential_s']:.1f} s:"
-                f" the local cluster {o['per_run_cpu_s']:.1f} s CPU" + (
+                f" the default mode {o['per_run_cpu_s']:.1f} s CPU" + (
+                    f"; the local cluster (`--workers`) {o['per_run_cluster_cpu_s']:.1f} s CPU" if "cluster_cpu_s" in o
+                    else "") + (
                     f"; `--prefect` (temporary server) {o['prefect_server_cpu_s']:.1f} s CPU more" if "prefect_cpu_s" in o
                     else f"; `--prefect` failed: {o['prefect_error']}" if "prefect_error" in o else ""),
                 o["per_run_cpu_s"] <= 3,
-                "a nanny and a worker process per core, each importing the scientific stack"))
+                "a small run runs on threads of the CLI's process; the local cluster, still started for runs over "
+                "30 min of dive or when asked for, is a nanny and a worker process per core, each importing the "
+                "scientific stack"))
     wall_slope, cpu_slope = _slope(sc, "seconds"), _slope(sc, "cpu_s")
     sizes = ", ".join(f"{x['minutes']:g} min {x['seconds']:.0f} s ({x['cpu_s']:.0f} s CPU)" for x in sc)
     out.append(("scaling: log-log slope of wall time against dive length 0.9–1.1 between 15 and 60 minutes",
