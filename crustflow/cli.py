@@ -328,8 +328,10 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
             model: Optional[str] = typer.Option(None, "--model", help="Model name or path (default: the newest)."),
             scheduler: Optional[str] = typer.Option(None, "--scheduler", envvar="CRUSTFLOW_DASK_SCHEDULER",
                                                     help="A running dask scheduler (tcp://HOST:PORT); default: a "
-                                                         "local cluster with one worker per core."),
-            workers: Optional[int] = typer.Option(None, "--workers", min=1, help="Workers of the local cluster."),
+                                                         "local cluster with one worker per core, or for at most 30 "
+                                                         "min of dive to process a thread per core of this process."),
+            workers: Optional[int] = typer.Option(None, "--workers", min=1,
+                                                  help="Workers of the local cluster (starts one whatever the size)."),
             rerun_failed: bool = typer.Option(True, "--rerun-failed/--skip-failed",
                                               help="Retry sections whose last run failed (default), or leave them."),
             sequential: bool = typer.Option(False, "--sequential",
@@ -361,7 +363,7 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
     stages, dive_s = (0, 0.0) if sequential else _call(pending_work, cruise_store, dive or None, model)
     mode = modes.choose(pending_stages=stages, pending_dive_s=dive_s, sequential=sequential,
                         cluster_asked=bool(scheduler or workers or prefect or (prefect is None and os.environ.get("PREFECT_API_URL"))))
-    if mode.kind == "threads":
+    if mode.by_size:                                               # an automatic choice is said
         console.print(f"running {mode.why}", highlight=False)
     if as_json:
         console.quiet = True

@@ -203,6 +203,8 @@ def test_the_mode_of_a_run_is_chosen_from_its_pending_work():
     assert choose(pending_stages=5, pending_dive_s=small, cluster_asked=True).kind == "cluster"
     assert choose(pending_stages=50, pending_dive_s=large, cores=2).kind == "cluster"
     assert choose(pending_stages=5, pending_dive_s=small, cores=1).kind == "sequential"
+    said = [choose(pending_stages=5, pending_dive_s=d, cores=2).by_size for d in (small, large)]
+    assert said == [True, True] and not choose(pending_stages=5, pending_dive_s=small, cluster_asked=True).by_size
 
 
 def test_a_finished_cruise_is_decided_from_the_records_and_starts_no_cluster(ten, model_path, tmp_path, monkeypatch):

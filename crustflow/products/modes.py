@@ -23,10 +23,12 @@ IN_PROCESS_MAX_DIVE_S = 1800.0
 
 @dataclass(frozen=True)
 class Mode:
-    """How a run executes: ``kind`` is "sequential", "threads" or "cluster"; ``why`` says it in the output."""
+    """How a run executes: ``kind`` is "sequential", "threads" or "cluster"; ``why`` says it, and ``by_size``
+    tells a choice made from the size of the work (said in the output) from one asked for."""
     kind: str
     threads: int = 1
     why: str = ""
+    by_size: bool = False
 
 
 def choose(*, pending_stages: int, pending_dive_s: float, sequential: bool = False, cluster_asked: bool = False,
@@ -41,12 +43,12 @@ def choose(*, pending_stages: int, pending_dive_s: float, sequential: bool = Fal
     if cluster_asked:
         return Mode("cluster", why="a cluster was asked for")
     if pending_dive_s <= IN_PROCESS_MAX_DIVE_S and cores > 1 and threadsafe_kernels():
-        return Mode("threads", threads=cores,
+        return Mode("threads", threads=cores, by_size=True,
                     why=f"{pending_dive_s / 60:.0f} min of dive to process: on {cores} threads of this process, "
                         f"no cluster (--workers N starts one)")
     if pending_dive_s <= IN_PROCESS_MAX_DIVE_S:
-        return Mode("sequential", why=f"{pending_dive_s / 60:.0f} min of dive to process: in this process")
-    return Mode("cluster", why=f"{pending_dive_s / 60:.0f} min of dive to process: on a local cluster")
+        return Mode("sequential", by_size=True, why=f"{pending_dive_s / 60:.0f} min of dive to process: in this process")
+    return Mode("cluster", by_size=True, why=f"{pending_dive_s / 60:.0f} min of dive to process: on a local cluster")
 
 
 def threadsafe_kernels() -> bool:
