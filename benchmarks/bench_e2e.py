@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from crustflow.products.modes import IN_PROCESS_MAX_DIVE_S
 from crustflow.store import layout
 
 from .bench_sections import fixed_cost
@@ -151,9 +152,12 @@ def main(argv=None) -> dict:
                       "cpu_s": cpu, "rerun_cpu_s": rerun_cpu, "load": os.getloadavg()}
     print(json.dumps(out["process"], indent=1))
 
-    one, _, _ = process_seconds(store, args.repeats, "--workers", "1")    # the main run had one worker per core
+    one, _, _ = process_seconds(store, args.repeats, "--workers", "1")
     cores = os.cpu_count() or 1
-    out["workers"] = {"one_s": one, "cores": cores, "all_s": wall, "efficiency": one / (cores * wall)}
+    # the main run had a local cluster of one worker per core unless it was small enough for threads (#18)
+    small = args.minutes * 60 <= IN_PROCESS_MAX_DIVE_S
+    every = process_seconds(store, args.repeats, "--workers", str(cores))[0] if small else wall
+    out["workers"] = {"one_s": one, "cores": cores, "all_s": every, "efficiency": one / (cores * every)}
     scaling = []
     for factor in args.scaling:                 # fractions of the main dive (the 1x)
         minutes = args.minutes * factor
