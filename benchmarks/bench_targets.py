@@ -53,8 +53,9 @@ def rows(e: dict, s: dict | None, a: dict, r: dict, cores: int) -> list[tuple[st
     out.append(("a 10-minute full-rate dive ≤ 10 s",
                 "not run" if ten is None else f"{ten['seconds']:.1f} s wall, {ten['cpu_s']:.1f} s CPU",
                 None if ten is None else ten["seconds"] <= 10,
-                "" if ten is None else f"CPU / {cores} cores = {ten['cpu_s'] / cores:.1f} s; the local cluster alone "
-                f"costs {o['per_run_cpu_s']:.0f} s CPU of the {ten['cpu_s']:.0f}"))
+                "" if ten is None else f"CPU / {cores} cores = {ten['cpu_s'] / cores:.1f} s; it runs on threads of the "
+                f"CLI's process (a local cluster would cost {o.get('per_run_cluster_cpu_s', o['per_run_cpu_s']):.0f} s "
+                f"CPU more)"))
     out.append(("a rerun on a finished cruise ≤ 3 s", f"{p['rerun_seconds']:.1f} s wall, {p['rerun_cpu_s']:.1f} s CPU",
                 p["rerun_cpu_s"] <= 3 and p["rerun_seconds"] <= 3,
                 "the CLI's imports (typer, numpy, zarr) and reading the records; no science, dask or xarray is "
