@@ -52,9 +52,9 @@ def choose(*, pending_stages: int, pending_dive_s: float, sequential: bool = Fal
 
 
 def threadsafe_kernels() -> bool:
-    """Numba's parallel kernels made safe to call from several threads at once (its OpenMP or TBB threading
-    layer: the default workqueue aborts the process on a concurrent launch); False when this process already
-    launched one on another layer, which cannot be changed any more."""
+    """Numba's parallel kernels made safe to call from several threads at once: its OpenMP or TBB threading
+    layer (numba's own choice when one is installed; its workqueue layer aborts the process on a concurrent
+    launch). False when this process already launched a kernel on another layer, which cannot change any more."""
     import numba
 
     try:
