@@ -166,3 +166,96 @@ def csd_direct(amplitude: np.ndarray, starts, n_out: int, shift: int, kernel: np
                     im += float(trace[k]) * kernel[m].imag
             out[p, j] = math.sqrt(re * re + im * im)
     return out
+
+
+# --- interface picking (crustflow/acoustic/picking.py): the numpy code and per-ping loops the kernels replaced ---
+
+def peak_map(values: np.ndarray, allowed: np.ndarray, k: int) -> np.ndarray:
+    """Prominence of local maxima along the rows over the higher flank minimum within k rows (edge-padded)."""
+    is_max = np.zeros_like(values, bool)
+    is_max[1:-1] = (values[1:-1] > values[:-2]) & (values[1:-1] >= values[2:])
+    padded = np.pad(values, ((k, k), (0, 0)), mode="edge")
+    rows = len(values)
+    above_min = np.min([padded[k - j:k - j + rows] for j in range(1, k + 1)], axis=0)
+    below_min = np.min([padded[k + j:k + j + rows] for j in range(1, k + 1)], axis=0)
+    prominence = values - np.maximum(above_min, below_min)
+    return np.where(is_max & allowed[:, None], np.maximum(prominence, 0.0), 0.0)
+
+
+def window_peak(values: np.ndarray, centre, columns, w: int) -> np.ndarray:
+    """Per i: lo + argmax of values[lo:centre + w + 1, column] if its max is above 0, else -1."""
+    out = np.full(len(centre), -1)
+    for i, (r, c) in enumerate(zip(centre, columns)):
+        lo = max(int(r) - w, 0)
+        window = values[lo:int(r) + w + 1, c]
+        if window.size and window.max() > 0:
+            out[i] = lo + int(np.argmax(window))
+    return out
+
+
+def depth_support(rows: np.ndarray, columns: np.ndarray, half: int, search: int) -> np.ndarray:
+    """Share of the columns within half whose row lies within search rows of each column's, one offset at a time."""
+    n = len(rows)
+    padded = np.pad(np.where(columns, rows, -1), half, constant_values=-1)
+    counted = np.pad(columns, half).astype(float)
+    near, total = np.zeros(n), np.zeros(n)
+    for d in range(2 * half + 1):
+        other = padded[d:d + n]
+        near += (other >= 0) & (np.abs(other - rows) <= search)
+        total += counted[d:d + n]
+    return np.where(rows >= 0, near / np.maximum(total, 1.0), 0.0)
+
+
+def refine_pings(col_rows, column_of_ping, candidates, own_peaks, profile, corrected, noise_floor, lead_rows, v_res_m,
+                 config):
+    """picking.refine_pings as one Python loop over the candidate pings."""
+    from crustflow.acoustic.picking import subpixel
+
+    n = profile.shape[1]
+    depth_mm, snr, ratio, reason = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan), np.zeros(n, np.int8)
+    w = config.peak_search_px
+    for p in np.flatnonzero(candidates):
+        r = col_rows[column_of_ping[p]]
+        if r < 0:
+            reason[p] = 4
+            continue
+        lo = max(r - w, 0)
+        window = own_peaks[lo:r + w + 1, p]
+        if window.max() <= 0:
+            reason[p] = 4
+            continue
+        row = lo + int(np.argmax(window))
+        snr[p] = profile[row, p] / noise_floor[p]
+        if snr[p] < config.min_echo_snr:
+            reason[p] = 5
+            continue
+        depth_mm[p] = (subpixel(corrected[:, p], row) - lead_rows) * v_res_m * 1000
+        ratio[p] = profile[row, p] / max(profile[lead_rows, p], 1e-9)
+    return depth_mm, snr, ratio, reason
+
+
+def own_picks(out, candidates, column_of, col_rows, lengths, col_scale, stacked, snr, profiles, own, config) -> None:
+    """picking.own_picks as one Python loop over the candidate pings."""
+    from crustflow.acoustic.picking import subpixel
+
+    corrected, own_peaks = own
+    lead, depth_m = profiles["lead_rows"], profiles["depth_m"]
+    v_res_m = depth_m[1] - depth_m[0]
+    w = config.peak_search_px
+    for p in np.flatnonzero(candidates):
+        c = column_of[p]
+        r = col_rows[c]
+        if r < 0:
+            continue
+        out["snr"][p] = snr[r, c]
+        out["reason"][p] = 0
+        out["stack_length_m"][p] = lengths[col_scale[c]]
+        lo = max(r - w, 0)
+        window = own_peaks[lo:r + w + 1, p]
+        row = lo + int(np.argmax(window)) if window.size and window.max() > 0 else -1
+        if row >= 0 and profiles["filtered"][row, p] >= config.own_pick_snr * profiles["noise_floor"][p]:
+            out["depth_mm"][p] = (subpixel(corrected[:, p], row) - lead) * v_res_m * 1000
+            out["ratio"][p] = profiles["filtered"][row, p] / max(profiles["filtered"][lead, p], 1e-9)
+        else:
+            out["depth_mm"][p] = (subpixel(stacked[:, c], r) - lead) * v_res_m * 1000
+            out["ratio"][p] = stacked[r, c] / max(stacked[lead, c], 1e-9)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..config import Config
-from . import _kernels
+from . import _kernels, _pick_kernels
 
 # why a crust ping has no thickness (``no_thickness_reason``); 0: it has one
 REASONS = {0: "measured", 1: "not crust", 2: "no seafloor echo", 3: "bad pose", 4: "no interface on the track",
@@ -21,19 +21,28 @@ def subpixel(column: np.ndarray, r: int) -> float:
     return float(r)
 
 
+def subpixel_rows(frame: np.ndarray, rows: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """:func:`subpixel` of ``frame[:, columns[i]]`` at ``rows[i]`` for each i."""
+    out = np.empty(len(rows))
+    _pick_kernels.subpixel_at(frame, np.asarray(rows, np.int64), np.asarray(columns, np.int64), out)
+    return out
+
+
+def window_peak(values: np.ndarray, centre: np.ndarray, columns: np.ndarray, w: int) -> np.ndarray:
+    """Per i, the row of the strongest ``values[:, columns[i]]`` within ``centre[i] +- w`` rows, -1 where no value
+    there is above 0 (the first of equal values)."""
+    out = np.empty(len(centre), np.int64)
+    _pick_kernels.window_argmax(values, np.asarray(centre, np.int64), np.asarray(columns, np.int64), w, out)
+    return out
+
+
 def peak_map(values: np.ndarray, allowed: np.ndarray, prominence_rows: int) -> np.ndarray:
     """Local maxima along depth (rows) within the allowed rows, valued by their prominence over the higher of
     the two flank minima within ``prominence_rows`` (a bump on the seafloor echo's decaying tail is a maximum
     too, but barely prominent; the thesis values a peak by its height)."""
-    is_max = np.zeros_like(values, bool)
-    is_max[1:-1] = (values[1:-1] > values[:-2]) & (values[1:-1] >= values[2:])
-    k = prominence_rows
-    padded = np.pad(values, ((k, k), (0, 0)), mode="edge")
-    rows = len(values)
-    above_min = np.min([padded[k - j:k - j + rows] for j in range(1, k + 1)], axis=0)    # min of v[r-k:r]
-    below_min = np.min([padded[k + j:k + j + rows] for j in range(1, k + 1)], axis=0)    # min of v[r+1:r+k+1]
-    prominence = values - np.maximum(above_min, below_min)
-    return np.where(is_max & allowed[:, None], np.maximum(prominence, 0.0), 0.0)
+    out = np.empty_like(values)
+    _pick_kernels.peak_map(values, np.asarray(allowed, bool), prominence_rows, out)
+    return out
 
 
 def pick_frame(peaks: np.ndarray, allowed: np.ndarray, picker: str, config: Config) -> np.ndarray:
@@ -55,11 +64,8 @@ def _viterbi(peaks: np.ndarray, lo: int, hi: int, config: Config) -> np.ndarray:
     out = np.full(peaks.shape[1], -1)
     score = np.where(peaks > 0, np.log1p(peaks / np.median(peaks[peaks > 0])), 0.0)
     track = _kernels.viterbi_track(np.ascontiguousarray(score), config.viterbi_penalty, lo, hi)
-    for c in np.flatnonzero(peaks.any(axis=0)):
-        start = max(track[c] - w, 0)
-        window = peaks[start:track[c] + w + 1, c]
-        if window.max() > 0:
-            out[c] = start + int(np.argmax(window))
+    columns = np.flatnonzero(peaks.any(axis=0))
+    out[columns] = window_peak(peaks, track[columns], columns, w)
     return out
 
 
@@ -114,26 +120,23 @@ def refine_pings(col_rows: np.ndarray, column_of_ping: np.ndarray, candidates: n
     depth_mm = np.full(n, np.nan)
     snr = np.full(n, np.nan)
     ratio = np.full(n, np.nan)
-    reason = np.zeros(n, np.int8)
-    w = config.peak_search_px
-    for p in np.flatnonzero(candidates):
-        r = col_rows[column_of_ping[p]]
-        if r < 0:
-            reason[p] = 4
-            continue
-        lo = max(r - w, 0)
-        window = own_peaks[lo:r + w + 1, p]
-        if window.max() <= 0:
-            reason[p] = 4
-            continue
-        row = lo + int(np.argmax(window))
-        snr[p] = profile[row, p] / noise_floor[p]
-        if snr[p] < config.min_echo_snr:
-            reason[p] = 5                                     # too weak to tell from noise
-            continue
-        depth_mm[p] = (subpixel(corrected[:, p], row) - lead_rows) * v_res_m * 1000
-        ratio[p] = profile[row, p] / max(profile[lead_rows, p], 1e-9)
+    reason = np.where(candidates, 4, 0).astype(np.int8)       # 4 until a pick near the track is found
+    p = np.flatnonzero(candidates)
+    row = col_rows[column_of_ping[p]]
+    p, row = p[row >= 0], row[row >= 0]
+    row = window_peak(own_peaks, row, p, config.peak_search_px)
+    p, row = p[row >= 0], row[row >= 0]
+    snr[p] = profile[row, p] / noise_floor[p]
+    reason[p] = np.where(snr[p] < config.min_echo_snr, 5, 0)  # 5: too weak to tell from noise
+    p, row = p[reason[p] == 0], row[reason[p] == 0]
+    depth_mm[p] = (subpixel_rows(corrected, row, p) - lead_rows) * v_res_m * 1000
+    ratio[p] = profile[row, p] / floored(profile[lead_rows, p])
     return depth_mm, snr, ratio, reason
+
+
+def floored(values: np.ndarray) -> np.ndarray:
+    """``max(value, 1e-9)`` of each value (a ratio's denominator)."""
+    return np.where(1e-9 > values, 1e-9, values)
 
 
 def stack_columns(frame: np.ndarray, columns: int) -> np.ndarray:
@@ -182,16 +185,9 @@ def depth_support(rows: np.ndarray, columns: np.ndarray, config: Config) -> np.n
     ``peak_search_px`` rows of this column's (0 where it has none). Unlike :func:`track_support`, picks of the
     interface at another depth do not support a clutter peak beside them."""
     half = max(1, int(round(config.track_support_m / config.trace_step_m / 2)))
-    n = len(rows)
-    padded = np.pad(np.where(columns, rows, -1), half, constant_values=-1)
-    counted = np.pad(columns, half).astype(float)
-    near = np.zeros(n)
-    total = np.zeros(n)
-    for d in range(2 * half + 1):
-        other = padded[d:d + n]
-        near += (other >= 0) & (np.abs(other - rows) <= config.peak_search_px)
-        total += counted[d:d + n]
-    return np.where(rows >= 0, near / np.maximum(total, 1.0), 0.0)
+    out = np.empty(len(rows))
+    _pick_kernels.depth_support(np.asarray(rows, np.int64), np.asarray(columns, bool), half, config.peak_search_px, out)
+    return out
 
 
 def bridge_guide(rows: np.ndarray, max_gap: int, max_step: int) -> np.ndarray:
@@ -245,12 +241,10 @@ def multiscale_track(spatial: np.ndarray, quiet: np.ndarray, allowed: np.ndarray
         stacked_k, snr_k = stacked_snr(spatial, quiet, max(1, int(round(length_m / config.trace_step_m))), gaps)
         peaks = peak_map(snr_k, allowed, config.prominence_rows)
         peaks = np.where(snr_k >= config.min_interface_snr, peaks, 0.0)
-        for c in silent:
-            lo = max(int(guide[c]) - w, 0)
-            window = peaks[lo:int(guide[c]) + w + 1, c]
-            if window.size and window.max() > 0:
-                rows[c], scale[c] = lo + int(np.argmax(window)), k
-                stacked[:, c], snr[:, c] = stacked_k[:, c], snr_k[:, c]
+        found = window_peak(peaks, guide[silent].astype(np.int64), silent, w)
+        c, found = silent[found >= 0], found[found >= 0]
+        rows[c], scale[c] = found, k
+        stacked[:, c], snr[:, c] = stacked_k[:, c], snr_k[:, c]
     return rows, stacked, snr, scale
 
 
@@ -273,7 +267,6 @@ def stacked_interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.nd
     """
     n = len(classes)
     depth_m = profiles["depth_m"]
-    v_res_m = depth_m[1] - depth_m[0]
     out = {"depth_mm": np.full(n, np.nan), "snr": np.full(n, np.nan), "ratio": np.full(n, np.nan),
            "reason": np.where(candidates, 4, 0).astype(np.int8), "picked_row": np.full(len(column_ping), -1),
            "stack_length_m": np.full(n, np.nan)}
@@ -291,24 +284,31 @@ def stacked_interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.nd
     other_rows = pick_frame(peaks * (~crust_cols & (col_class > 0))[None, :], allowed, "viterbi", config)
     col_rows = np.where(crust_cols, crust_rows, other_rows)
     column_of = np.clip(np.rint(np.nan_to_num(trace) / config.trace_step_m).astype(np.int64), 0, len(column_ping) - 1)
-    lead = profiles["lead_rows"]
-    corrected, own_peaks = own
-    w = config.peak_search_px
-    for p in np.flatnonzero(candidates):
-        c = column_of[p]
-        r = col_rows[c]
-        if r < 0:
-            continue
-        out["snr"][p] = snr[r, c]
-        out["reason"][p] = 0
-        out["stack_length_m"][p] = lengths[col_scale[c]]
-        lo = max(r - w, 0)
-        window = own_peaks[lo:r + w + 1, p]
-        row = lo + int(np.argmax(window)) if window.size and window.max() > 0 else -1
-        if row >= 0 and profiles["filtered"][row, p] >= config.own_pick_snr * profiles["noise_floor"][p]:
-            out["depth_mm"][p] = (subpixel(corrected[:, p], row) - lead) * v_res_m * 1000
-            out["ratio"][p] = profiles["filtered"][row, p] / max(profiles["filtered"][lead, p], 1e-9)
-        else:
-            out["depth_mm"][p] = (subpixel(stacked[:, c], r) - lead) * v_res_m * 1000
-            out["ratio"][p] = stacked[r, c] / max(stacked[lead, c], 1e-9)
+    own_picks(out, np.flatnonzero(candidates), column_of, col_rows, lengths, col_scale, stacked, snr, profiles, own,
+              config)
     return {**out, "picked_row": np.where(crust_cols, crust_rows, -1), "spatial": stacked}
+
+
+def own_picks(out: dict, p: np.ndarray, column_of: np.ndarray, col_rows: np.ndarray, lengths: tuple, col_scale: np.ndarray,
+              stacked: np.ndarray, snr: np.ndarray, profiles: dict, own: tuple[np.ndarray, np.ndarray], config: Config
+              ) -> None:
+    """Step 3 of :func:`stacked_interface` for the candidate pings ``p``, into ``out``: the depth, SNR and
+    ratio of each one whose column has a track row, from its own profile's peak near that row where it stands
+    ``own_pick_snr`` over its noise floor, else from the stacked frame's column at the track row."""
+    c = column_of[p]
+    r = col_rows[c]
+    p, c, r = p[r >= 0], c[r >= 0], r[r >= 0]
+    out["snr"][p] = snr[r, c]
+    out["reason"][p] = 0
+    out["stack_length_m"][p] = np.asarray(lengths)[col_scale[c]]
+    corrected, own_peaks = own
+    filtered, lead, depth_m = profiles["filtered"], profiles["lead_rows"], profiles["depth_m"]
+    row = window_peak(own_peaks, r, p, config.peak_search_px)
+    mine = row >= 0
+    mine[mine] = filtered[row[mine], p[mine]] >= config.own_pick_snr * profiles["noise_floor"][p[mine]]
+    q, row, r_st, c_st = p[mine], row[mine], r[~mine], c[~mine]
+    v_res_m = depth_m[1] - depth_m[0]
+    out["depth_mm"][q] = (subpixel_rows(corrected, row, q) - lead) * v_res_m * 1000
+    out["ratio"][q] = filtered[row, q] / floored(filtered[lead, q])
+    out["depth_mm"][p[~mine]] = (subpixel_rows(stacked, r_st, c_st) - lead) * v_res_m * 1000
+    out["ratio"][p[~mine]] = stacked[r_st, c_st] / floored(stacked[lead, c_st])

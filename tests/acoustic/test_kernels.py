@@ -107,3 +107,105 @@ def test_terrain_cell_sums_are_bincounts():
     assert (terrain.ix0, terrain.iy0, terrain.z_m.shape) == (ix.min(), iy.min(), shape)
     known = count > 0
     assert np.array_equal(terrain.z_m[known], total[known] / count[known])
+
+
+# --- the interface picking's kernels (crustflow/acoustic/_pick_kernels.py) against the numpy code they replaced ---
+
+def _peaky(rng, shape):
+    """Values with ties (small integers), flat stretches and a few NaN."""
+    values = rng.integers(0, 5, shape).astype(float)
+    values[rng.random(shape) < 0.02] = np.nan
+    return values
+
+
+@pytest.mark.parametrize("k", [1, 2, 4, 9])
+def test_peak_map_is_the_shifted_minima(k):
+    rng = np.random.default_rng(7)
+    assert picking.peak_map(np.ones((0, 3)), np.ones(0, bool), k).shape == (0, 3)     # numpy's edge pad raised
+    for shape in [(1, 4), (2, 3), (3, 1), (5, 6), (60, 45)]:               # some shorter than the flanks
+        allowed = rng.random(shape[0]) < 0.8
+        for values in (_peaky(rng, shape), rng.normal(0, 1, shape), rng.normal(0, 1, shape).astype(np.float32)):
+            got, expect = picking.peak_map(values, allowed, k), naive.peak_map(values, allowed, k)
+            assert got.dtype == expect.dtype
+            assert np.array_equal(got, expect, equal_nan=True)
+
+
+def test_window_peak_is_the_first_largest_value_above_zero():
+    rng = np.random.default_rng(8)
+    values = _peaky(rng, (30, 50)) - 1.0                                   # zeros and negatives: no peak
+    values[:, 0] = 0.0
+    centre = rng.integers(0, 40, 400)                                     # some past the last row
+    centre[:3] = [0, 29, 35]
+    columns = rng.integers(0, 50, 400)
+    for w in (0, 1, 3, 40):
+        assert np.array_equal(picking.window_peak(values, centre, columns, w),
+                              naive.window_peak(values, centre, columns, w))
+
+
+def test_subpixel_rows_is_subpixel():
+    rng = np.random.default_rng(9)
+    frame = np.vstack([rng.normal(0, 1, (20, 15)), np.ones((1, 15))])    # a flat row: no parabola
+    rows = np.concatenate([[0, 20, 19], rng.integers(0, 21, 200)])
+    columns = rng.integers(0, 15, len(rows))
+    expect = [picking.subpixel(frame[:, c], r) for r, c in zip(rows, columns)]
+    assert np.array_equal(picking.subpixel_rows(frame, rows, columns), expect)
+
+
+def test_depth_support_is_the_offset_sum():
+    from crustflow.config import Config
+
+    rng = np.random.default_rng(10)
+    for n in (1, 7, 300):
+        rows = np.where(rng.random(n) < 0.3, -1, rng.integers(20, 40, n))
+        columns = rng.random(n) < 0.7
+        for step, search in ((0.25, 0), (0.01, 3), (0.001, 2)):           # half 1, 25, 250 (past the frame)
+            config = Config(trace_step_m=step, peak_search_px=search)
+            half = max(1, int(round(config.track_support_m / step / 2)))
+            assert np.array_equal(picking.depth_support(rows, columns, config),
+                                  naive.depth_support(rows, columns, half, search))
+
+
+def _picking_inputs(rng, n_pings=300, n_cols=120, n_rows=40):
+    profile = np.abs(rng.normal(0, 1, (n_rows, n_pings))) * rng.integers(1, 4, (n_rows, n_pings))   # ties
+    profile[:, :5] = 0.0                                                  # silent pings: floored denominators
+    corrected = profile * np.linspace(1, 3, n_rows)[:, None]
+    allowed = np.arange(n_rows) > 5
+    return {"profile": profile, "corrected": corrected, "own_peaks": naive.peak_map(corrected, allowed, 4),
+            "noise_floor": rng.uniform(0.1, 0.6, n_pings), "candidates": rng.random(n_pings) < 0.8,
+            "col_rows": np.where(rng.random(n_cols) < 0.3, -1, rng.integers(0, n_rows, n_cols)),
+            "column_of": rng.integers(0, n_cols, n_pings)}
+
+
+def test_refine_pings_is_the_loop_over_pings():
+    from crustflow.config import Config
+
+    rng = np.random.default_rng(11)
+    for _ in range(3):
+        i = _picking_inputs(rng)
+        args = (i["col_rows"], i["column_of"], i["candidates"], i["own_peaks"], i["profile"], i["corrected"],
+                i["noise_floor"], 6, 0.00075, Config(min_echo_snr=3.0))
+        for got, expect in zip(picking.refine_pings(*args), naive.refine_pings(*args)):
+            assert got.dtype == expect.dtype and np.array_equal(got, expect, equal_nan=True)
+
+
+def test_own_picks_is_the_loop_over_pings():
+    from crustflow.config import Config
+
+    rng = np.random.default_rng(12)
+    for _ in range(3):
+        i = _picking_inputs(rng)
+        n, n_cols = len(i["candidates"]), len(i["col_rows"])
+        stacked = np.abs(rng.normal(0, 1, (40, n_cols)))
+        stacked[:, :3] = 0.0
+        profiles = {"filtered": i["profile"], "noise_floor": i["noise_floor"], "lead_rows": 6,
+                    "depth_m": np.arange(40) * 0.00075}
+        scale = rng.integers(-1, 3, n_cols)
+        outs = [{"depth_mm": np.full(n, np.nan), "snr": np.full(n, np.nan), "ratio": np.full(n, np.nan),
+                 "reason": np.where(i["candidates"], 4, 0).astype(np.int8), "stack_length_m": np.full(n, np.nan)}
+                for _ in range(2)]
+        rest = (i["column_of"], i["col_rows"], (0.2, 0.5, 1.0), scale, stacked, stacked * 3, profiles,
+                (i["corrected"], i["own_peaks"]), Config(own_pick_snr=4.0))
+        picking.own_picks(outs[0], np.flatnonzero(i["candidates"]), *rest)
+        naive.own_picks(outs[1], i["candidates"], *rest)
+        for key in outs[0]:
+            assert np.array_equal(outs[0][key], outs[1][key], equal_nan=True), key
