@@ -78,8 +78,6 @@ def correlation_length(series_s_m: Sequence[np.ndarray], series_values: Sequence
     """Fit a stable semivariogram model (with nugget; exponential at alpha = 1, Gaussian at 2: the window
     series are 1 m averages, smooth at the origin) to the along-track series. Returns the integral scale
     (``len_scale_m``), the practical range (correlation down to 5 %), sill, nugget and the empirical points."""
-    import gstools as gs
-
     thinned = [thin_series(s, v, step_m) for s, v in zip(series_s_m, series_values)]
     longest = max((len(z) for z in thinned), default=0) * step_m
     max_lag_m = max_lag_m or max(3 * step_m, longest / 3)       # beyond a third of a transect, few pairs
@@ -90,6 +88,8 @@ def correlation_length(series_s_m: Sequence[np.ndarray], series_values: Sequence
     failed = {**out, "len_scale_m": nan, "practical_range_m": nan, "sill": nan, "nugget": nan, "fitted": False}
     if len(lags) < 3 or not np.isfinite(gamma).all() or gamma.max() <= 0:
         return failed
+    import gstools as gs            # here, not above: importing it costs ~0.5 s CPU, the fit ~30 ms (#18)
+
     # fitted on lags and gamma scaled to at most 1: in mm² and m the optimiser crawled through ~23,000
     # evaluations (a minute per summary) to about the same model; the scales are put back afterwards
     lag_unit, gamma_unit = lags.max(), gamma.max()

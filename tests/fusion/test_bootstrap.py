@@ -101,3 +101,16 @@ def test_the_sampling_interval_leaves_the_systematic_factors_out():
     b = block_bootstrap_total(s, m, 500.0, block_m=5.0, resamples=1000, systematic_rel_sd=[0.061, 0.019])
     lo, hi = b["interval_sampling_t"]
     assert b["interval_t"][0] < lo < b["total_t"] < hi < b["interval_t"][1]
+
+
+def test_gstools_is_imported_only_for_a_fit():
+    """Importing gstools costs ~0.5 s CPU (#18): a series too short to fit does not pay it, a fit does."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from crustflow.fusion.bootstrap import correlation_length as f; "
+            "short = f([[0.0, 0.1]], [[1.0, 2.0]]); print(short['fitted'], 'gstools' in sys.modules); "
+            "s = [i * 0.1 for i in range(200)]; long = f([s], [[(i // 7) % 3 for i in range(200)]]); "
+            "print(long['fitted'], 'gstools' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["False", "False", "True", "True"]
