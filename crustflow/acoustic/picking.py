@@ -62,7 +62,9 @@ def _viterbi(peaks: np.ndarray, lo: int, hi: int, config: Config) -> np.ndarray:
     strongest peak within ``peak_search_px`` of the track."""
     w = config.peak_search_px
     out = np.full(peaks.shape[1], -1)
-    score = np.where(peaks > 0, np.log1p(peaks / np.median(peaks[peaks > 0])), 0.0)
+    positive = peaks > 0
+    score = np.zeros_like(peaks)                        # the log only where there are peaks (a few % of the frame)
+    score[positive] = np.log1p(peaks[positive] / np.median(peaks[positive]))
     track = _kernels.viterbi_track(np.ascontiguousarray(score), config.viterbi_penalty, lo, hi)
     columns = np.flatnonzero(peaks.any(axis=0))
     out[columns] = window_peak(peaks, track[columns], columns, w)
