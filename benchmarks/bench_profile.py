@@ -4,6 +4,7 @@ top costs of each stage are its own.
 
     python -m benchmarks.bench_profile [--minutes 10] [--decimate 1] [--top 12] [--work benchmarks/work]
     python -m benchmarks.bench_profile --minutes 10 --steps-only      # CPU of each step of the acoustic frame
+    python -m benchmarks.bench_profile --variogram-import             # what the summary's variogram fit imports
 
 CPU seconds (``time.process_time``) are given next to wall seconds: on a shared machine the wall time depends
 on the load, the CPU time hardly. cProfile adds its own overhead (~1.5-2x on Python-heavy code, little on
@@ -16,6 +17,8 @@ import cProfile
 import json
 import os
 import pstats
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -193,6 +196,32 @@ def frame_steps(store_path: Path, truth_dir: Path | None = None) -> dict:
             "with_thickness": int(np.isfinite(thickness).sum()), "thickness_mm_mean": float(np.nanmean(thickness))}
 
 
+# in a fresh process, after the summary's own imports: correlation_length on a series too short to fit, then
+# twice on 1 m window averages along two transects of 600 and 400 m (the first fit pays any import)
+_VARIOGRAM = """
+import json, sys, time
+import numpy as np
+import crustflow.products.summary
+from crustflow.fusion.bootstrap import correlation_length
+rng = np.random.default_rng(0)
+s = [np.arange(6000) * 0.1, np.arange(4000) * 0.1]
+v = [np.convolve(rng.normal(0, 1, len(x) + 9), np.ones(10) / 10, 'valid')[:len(x)] for x in s]
+out = {}
+for name, args in (('too_short', ([s[0][:2]], [v[0][:2]])), ('first_fit', (s, v)), ('second_fit', (s, v))):
+    c = time.process_time()
+    fitted = correlation_length(*args, step_m=0.1)['fitted']
+    out[name] = {'cpu_s': time.process_time() - c, 'fitted': fitted, 'gstools_imported': 'gstools' in sys.modules}
+print(json.dumps(out))
+"""
+
+
+def variogram_import(repeats: int = 2) -> list[dict]:
+    """CPU seconds of the summary's variogram fit (``correlation_length``) in fresh processes: whether a call
+    imports gstools, and what the first fit costs against the second (the difference is the import)."""
+    return [json.loads(subprocess.run([sys.executable, "-c", _VARIOGRAM], capture_output=True, text=True,
+                                      check=True).stdout) for _ in range(repeats)]
+
+
 def lines(p: dict, what: str) -> list[str]:
     """Markdown of a profile: one table row per stage, its own-time buckets and its top crustflow functions."""
     out = [f"Profile of {what}: {p['cpu_s']:.1f} s CPU, {p['wall_s']:.1f} s wall under cProfile, load average "
@@ -223,7 +252,12 @@ def main(argv=None) -> dict:
     parser.add_argument("--model", type=Path, default=None, help="a model folder to use (default: fit a quick one)")
     parser.add_argument("--store", type=Path, default=None, help="profile this store (model 'quick') instead")
     parser.add_argument("--steps-only", action="store_true", help="only the CPU of each step of the acoustic frame")
+    parser.add_argument("--variogram-import", action="store_true", help="only the summary's variogram fit and imports")
     args = parser.parse_args(argv)
+    if args.variogram_import:
+        out = variogram_import()
+        print(json.dumps(out, indent=1))
+        return {"variogram_import": out}
     work = args.work.resolve()
     work.mkdir(parents=True, exist_ok=True)
     if args.store is None:
