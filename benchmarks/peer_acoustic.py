@@ -135,6 +135,13 @@ def peak_map(v: np.ndarray, allowed: np.ndarray, k: int) -> np.ndarray:
     return np.where(is_max & allowed[:, None], np.maximum(v - np.maximum(above, below), 0.0), 0.0)
 
 
+def window_row(values: np.ndarray, centre: int, col: int, w: int) -> int:
+    """The row of the strongest ``values[:, col]`` within ``centre +- w`` rows, -1 where none is above 0."""
+    lo = max(centre - w, 0)
+    window = values[lo:centre + w + 1, col]
+    return lo + int(np.argmax(window)) if len(window) and window.max() > 0 else -1
+
+
 def viterbi_rows(peaks: np.ndarray, allowed: np.ndarray, c) -> np.ndarray:
     """Row per column: a Viterbi track through the peak score (L1 continuity penalty), then the strongest
     peak within ``peak_search_px`` of it (-1 where none)."""
@@ -153,23 +160,106 @@ def viterbi_rows(peaks: np.ndarray, allowed: np.ndarray, c) -> np.ndarray:
     track[-1] = np.argmax(total)
     for col in range(score.shape[1] - 1, 0, -1):
         track[col - 1] = back[col, track[col]]
-    w = c.peak_search_px
     for col in np.flatnonzero(peaks.any(axis=0)):
-        r = lo + track[col]
-        window = peaks[max(r - w, 0):r + w + 1, col]
-        if window.max() > 0:
-            out[col] = max(r - w, 0) + int(np.argmax(window))
+        out[col] = window_row(peaks, lo + track[col], col, c.peak_search_px)
     return out
 
 
-def stacked_depths(hit, echo, classes, prof, c) -> tuple[np.ndarray, np.ndarray]:
-    """Step 5 (stacked picker): depth along the beam below the seafloor peak per ping, mm (NaN where none), and
-    its quality (the stacked SNR of the track there)."""
+def stack(frame: np.ndarray, cols: int, use: np.ndarray) -> np.ndarray:
+    """Mean over ``cols`` columns of trace of the ``use`` columns only; a column with none of them within reach
+    keeps its own values."""
+    if use.all():
+        return ndimage.uniform_filter1d(frame, cols, axis=1, mode="nearest")
+    weight = ndimage.uniform_filter1d(use[None, :].astype(float), cols, axis=1, mode="nearest")[0]
+    inside = weight > 1e-9
+    summed = ndimage.uniform_filter1d(frame * use[None, :], cols, axis=1, mode="nearest")
+    return np.where(inside, summed / np.where(inside, weight, 1.0), frame)
+
+
+def stacked_snr(spatial: np.ndarray, quiet: np.ndarray, length_m: float, use: np.ndarray, c) -> tuple:
+    """The spatial frame stacked over ``length_m`` of trace and its SNR: the excess over the median of the same
+    columns' stacked pre-echo rows, in their standard deviation (smoothed over 5 stack lengths)."""
+    cols = max(1, int(round(length_m / c.trace_step_m)))
+    stacked, quiet = stack(spatial, cols, use), stack(quiet, cols, use)
+    sigma = stack(np.std(quiet, axis=0)[None, :], 5 * cols, use)[0] + 1e-9
+    return stacked, (stacked - np.median(quiet, axis=0)[None, :]) / sigma[None, :]
+
+
+def interface_peaks(snr: np.ndarray, allowed: np.ndarray, c) -> np.ndarray:
+    """Prominent depth peaks of the SNR frame that stand ``min_interface_snr`` over the noise (0 elsewhere)."""
+    return np.where(snr >= c.min_interface_snr, peak_map(snr, allowed, c.prominence_rows), 0.0)
+
+
+def neighbours(values: np.ndarray, half: int, fill) -> np.ndarray:
+    """(column, 2 half + 1): each column's neighbours within ``half`` columns, ``fill`` beyond the frame."""
+    return np.lib.stride_tricks.sliding_window_view(np.pad(values, half, constant_values=fill), 2 * half + 1)
+
+
+def crust_track(peaks: np.ndarray, crust: np.ndarray, allowed: np.ndarray, c) -> np.ndarray:
+    """Row of the interface per crust column on the short stack's Viterbi track (-1 where none), kept where
+    ``min_track_support`` of the crust columns within ``track_support_m`` have a pick, and
+    ``stack_min_support`` of them a pick within ``peak_search_px`` rows of this one's depth."""
+    rows = viterbi_rows(peaks * crust[None, :], allowed, c)
+    half = max(1, int(round(c.track_support_m / c.trace_step_m / 2)))
+    near_crust = neighbours(crust, half, False)
+    total = np.maximum(near_crust.sum(axis=1).astype(float), 1.0)
+    near_rows = neighbours(np.where(crust, rows, -1), half, -1)
+    support = ((near_rows >= 0) & near_crust).sum(axis=1) / total
+    rows = np.where(crust & (support >= c.min_track_support), rows, -1)
+    near_rows = neighbours(rows, half, -1)
+    same_depth = (near_rows >= 0) & near_crust & (np.abs(near_rows - rows[:, None]) <= c.peak_search_px)
+    return np.where((rows >= 0) & (same_depth.sum(axis=1) / total >= c.stack_min_support), rows, -1)
+
+
+def bridging_rows(rows: np.ndarray, max_gap: int, max_step: int) -> np.ndarray:
+    """Per silent column, the row joining the picked columns on either side of its gap where they are at most
+    ``max_gap`` columns apart and within ``max_step`` rows of each other (or the one side's row within
+    ``max_gap // 2`` of a frame end); -1 where picked or not bridged."""
+    n, col = len(rows), np.arange(len(rows))
+    if not (rows >= 0).any():
+        return np.full(n, -1)
+    left = np.maximum.accumulate(np.where(rows >= 0, col, -1))                    # last picked column at or before
+    right = np.minimum.accumulate(np.where(rows >= 0, col, n)[::-1])[::-1]        # first picked at or after
+    r_left, r_right = rows[np.clip(left, 0, n - 1)], rows[np.clip(right, 0, n - 1)]
+    both = (left >= 0) & (right < n) & (right - left <= max_gap) & (np.abs(r_right - r_left) <= max_step)
+    slope = (r_right - r_left) / np.maximum(right - left, 1)
+    guide = np.where(both, slope * (col - left) + r_left, -1.0)                   # np.interp's arithmetic
+    guide = np.where((left < 0) & (right < n) & (right - col <= max_gap // 2), r_right, guide)
+    guide = np.where((right == n) & (left >= 0) & (col - left <= max_gap // 2), r_left, guide)
+    return np.where(rows < 0, np.rint(guide), -1).astype(int)
+
+
+def bridged_track(spatial: np.ndarray, quiet: np.ndarray, allowed: np.ndarray, crust: np.ndarray, c) -> tuple:
+    """The crust columns' interface over the ``stack_m`` stack, then the gaps of at most ``stack_bridge_m``
+    between ends that agree restacked from the gap's own columns over each of ``stack_long_m`` in turn: a
+    silent column takes its strongest peak within ``peak_search_px`` of the row joining the ends. Returns (row,
+    stacked frame, SNR frame, stack length in m per column; NaN where no row)."""
+    stacked, snr = stacked_snr(spatial, quiet, c.stack_m, np.ones(len(crust), bool), c)
+    rows = crust_track(interface_peaks(snr, allowed, c), crust, allowed, c)
+    length_m = np.where(rows >= 0, c.stack_m, np.nan)
+    guide = bridging_rows(rows, int(round(c.stack_bridge_m / c.trace_step_m)), c.peak_search_px)
+    gap = crust & (guide >= 0)
+    for long_m in c.stack_long_m:
+        silent = np.flatnonzero(gap & (rows < 0))
+        if len(silent) == 0:
+            break
+        stacked_k, snr_k = stacked_snr(spatial, quiet, long_m, gap, c)
+        peaks = interface_peaks(snr_k, allowed, c)
+        for col in silent:
+            rows[col] = window_row(peaks, guide[col], col, c.peak_search_px)
+            if rows[col] >= 0:
+                stacked[:, col], snr[:, col], length_m[col] = stacked_k[:, col], snr_k[:, col], long_m
+    return rows, stacked, snr, length_m
+
+
+def stacked_depths(hit, echo, classes, prof, c) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Step 5 (stacked picker): depth along the beam below the seafloor peak per ping, mm (NaN where none), its
+    quality (the stacked SNR of the track there) and the stack length it was picked on (m)."""
     n = len(classes)
-    depth, quality = np.full(n, np.nan), np.full(n, np.nan)
+    depth, quality, length_m = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
     idx = np.flatnonzero(echo)
     if len(idx) < 2:
-        return depth, quality
+        return depth, quality, length_m
     trace = np.full(n, np.nan)
     trace[idx] = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(hit[idx], axis=0), axis=1))]
     grid = np.arange(0.0, trace[idx[-1]] + 1e-9, c.trace_step_m)
@@ -177,45 +267,36 @@ def stacked_depths(hit, echo, classes, prof, c) -> tuple[np.ndarray, np.ndarray]
     size_rows = max(1, int(round(c.median_filter_mm / 1000 / (prof.depth_m[1] - prof.depth_m[0]))) | 1)
     size_cols = max(1, int(round(c.median_filter_mm / 1000 / c.trace_step_m)) | 1)
     spatial = ndimage.median_filter(prof.raw[:, column_ping], size=(size_rows, size_cols))
-    cols = max(1, int(round(c.stack_m / c.trace_step_m)))
-    stacked = ndimage.uniform_filter1d(spatial, cols, axis=1, mode="nearest")
-    quiet = ndimage.uniform_filter1d(prof.quiet[column_ping].T, cols, axis=1, mode="nearest")
-    sigma = ndimage.uniform_filter1d(np.std(quiet, axis=0), 5 * cols, mode="nearest") + 1e-9
-    snr = (stacked - np.median(quiet, axis=0)[None, :]) / sigma[None, :]
     allowed = (prof.depth_m >= c.thickness_min_mm / 1000) & (prof.depth_m <= c.thickness_max_mm / 1000)
-    peaks = np.where(snr >= c.min_interface_snr, peak_map(snr, allowed, c.prominence_rows), 0.0)
     col_class = classes[column_ping]
     crust = col_class == 0
-    crust_rows = viterbi_rows(peaks * crust[None, :], allowed, c)
-    half = max(1, int(round(c.track_support_m / c.trace_step_m / 2)))
-    box = np.ones(2 * half + 1)
-    support = ndimage.convolve1d(((crust_rows >= 0) & crust).astype(float), box, mode="constant") \
-        / np.maximum(ndimage.convolve1d(crust.astype(float), box, mode="constant"), 1.0)
-    crust_rows = np.where(support >= c.min_track_support, crust_rows, -1)
-    rows = np.where(crust, crust_rows, viterbi_rows(peaks * (~crust & (col_class > 0))[None, :], allowed, c))
+    crust_rows, stacked, snr, col_length_m = bridged_track(spatial, prof.quiet[column_ping].T, allowed, crust, c)
+    # buried layers under non-crust ground: the short stack's track only
+    other = viterbi_rows(interface_peaks(snr, allowed, c) * (~crust & (col_class > 0))[None, :], allowed, c)
+    rows = np.where(crust, crust_rows, other)
+    col_length_m = np.where(crust, col_length_m, c.stack_m)
     corrected = attenuation(prof.filtered, np.arange(n), prof, c)
     own = peak_map(corrected, allowed, c.prominence_rows)
     column_of = np.clip(np.rint(np.nan_to_num(trace) / c.trace_step_m).astype(int), 0, len(column_ping) - 1)
-    v_res_mm, w = (prof.depth_m[1] - prof.depth_m[0]) * 1000, c.peak_search_px
+    v_res_mm = (prof.depth_m[1] - prof.depth_m[0]) * 1000
     for p in np.flatnonzero(echo & (classes >= 0)):
         col = column_of[p]
         r = rows[col]
         if r < 0:
             continue
-        quality[p] = snr[r, col]
-        window = own[max(r - w, 0):r + w + 1, p]
-        row = max(r - w, 0) + int(np.argmax(window)) if window.max() > 0 else -1
+        quality[p], length_m[p] = snr[r, col], col_length_m[col]
+        row = window_row(own, r, p, c.peak_search_px)
         if row >= 0 and prof.filtered[row, p] >= c.own_pick_snr * prof.noise[p]:
             depth[p] = (subpixel(corrected[:, p], row) - prof.lead) * v_res_mm
         else:
             depth[p] = (subpixel(stacked[:, col], r) - prof.lead) * v_res_mm
-    return depth, quality
+    return depth, quality, length_m
 
 
 def frame_thickness(amplitude, ping_time, gimbal_roll, gimbal_pitch, pulse, fs, delay_s, pose, classify, c,
-                    terrain) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Thickness normal to the seafloor per ping of one frame (mm, NaN where none), the footprints (ping, xyz)
-    and the picks' quality: steps 1-6."""
+                    terrain) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Thickness normal to the seafloor per ping of one frame (mm, NaN where none), the footprints (ping, xyz),
+    the picks' quality and the stack length each was picked on (m): steps 1-6."""
     from crustflow.acoustic.thickness import ping_footprints
 
     echoes = band_filter(amplitude, pulse, fs, c)
@@ -224,19 +305,21 @@ def frame_thickness(amplitude, ping_time, gimbal_roll, gimbal_pitch, pulse, fs, 
     classes = np.full(len(ping_time), -1, np.int8)
     at = np.isfinite(feet["hit"][:, 0])
     classes[at] = classify(feet["hit"][at, 0], feet["hit"][at, 1]) if at.any() else []
-    depth, quality = stacked_depths(feet["hit"], feet["echo"], classes, depth_profiles(echoes, region, feet["echo"], c), c)
+    depth, quality, length_m = stacked_depths(feet["hit"], feet["echo"], classes,
+                                              depth_profiles(echoes, region, feet["echo"], c), c)
     thickness = np.where(classes == 0, depth * feet["cos_refracted"], np.nan)
-    return thickness, feet["hit"], np.where(np.isfinite(thickness), quality, np.nan)
+    measured = np.isfinite(thickness)
+    return thickness, feet["hit"], np.where(measured, quality, np.nan), np.where(measured, length_m, np.nan)
 
 
-def dive_thickness(store, dive: str, classify) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(ping time, thickness, footprint xyz, quality) of every ping of a dive, frame by frame as the stage cuts them, read
-    from the store."""
+def dive_thickness(store, dive: str, classify) -> tuple[np.ndarray, ...]:
+    """(ping time, thickness, footprint xyz, quality, stack length) of every ping of a dive, frame by frame as the
+    stage cuts them, read from the store."""
     from crustflow.io.pings import default_pulse
     from crustflow.stages.acoustic import dive_pose, frame_table, range_terrain
 
     c, pose = store.config(), dive_pose(store, dive)
-    times, thickness, hits, quality = [], [], [], []
+    times, thickness, hits, quality, lengths = [], [], [], [], []
     frames = frame_table(store, dive, c)
     for f0, f1 in zip(frames.t_start, frames.t_end):
         pings = store.pings(dive, f0, f1)
@@ -247,13 +330,30 @@ def dive_thickness(store, dive: str, classify) -> tuple[np.ndarray, np.ndarray, 
         pulse = part["pulse"].values if "pulse" in part else default_pulse(fs, float(part.attrs["pulse_frequency_hz"]),
                                                                           c.pulse_length_s)
         times.append(pings.time.values)
-        t, hit, q = frame_thickness(pings.amplitude.values, pings.time.values, pings.gimbal_roll.values,
+        t, hit, q, length_m = frame_thickness(pings.amplitude.values, pings.time.values, pings.gimbal_roll.values,
                                          pings.gimbal_pitch.values, pulse, fs, float(part.attrs["record_delay_s"]),
                                  pose, classify, c, range_terrain(store, dive, f0, f1, c))
         thickness.append(t)
         hits.append(hit)
         quality.append(q)
-    return np.concatenate(times), np.concatenate(thickness), np.concatenate(hits), np.concatenate(quality)
+        lengths.append(length_m)
+    return tuple(np.concatenate(x) for x in (times, thickness, hits, quality, lengths))
+
+
+def agreement(ours, t: np.ndarray, theirs: np.ndarray, their_length_m: np.ndarray, stack_m: float) -> dict:
+    """How the stage's per-ping results (``ours``) and the peer's agree: detection, thickness, stack length."""
+    at = np.searchsorted(ours.time.values, t)
+    mine, my_length_m = ours.thickness_mm.values[at], ours.stack_length_m.values[at]
+    both = np.isfinite(mine) & np.isfinite(theirs)
+    either = np.isfinite(mine) | np.isfinite(theirs)
+    share = (lambda x: float(np.mean(x))) if both.any() else (lambda x: float("nan"))
+    return {"pings": len(t), "with_thickness": int(np.isfinite(mine).sum()),
+            "peer_with_thickness": int(np.isfinite(theirs).sum()),
+            "same_detection": float(both.sum() / max(1, either.sum())),
+            "within_0_1mm": share(np.abs(mine[both] - theirs[both]) <= 0.1),
+            "same_stack_length": share(my_length_m[both] == their_length_m[both]),
+            "longer_stack": int((my_length_m > stack_m).sum()), "peer_longer_stack": int((their_length_m > stack_m).sum()),
+            "mean_mm": float(np.nanmean(mine)), "peer_mean_mm": float(np.nanmean(theirs))}
 
 
 def compare(store, dive: str, classify, repeats: int = 1) -> dict:
@@ -268,21 +368,33 @@ def compare(store, dive: str, classify, repeats: int = 1) -> dict:
         ours_s.append(time.process_time() - t0)
         ours_w.append(time.perf_counter() - w0)
         t0, w0 = time.process_time(), time.perf_counter()
-        t, theirs, _, _ = dive_thickness(store, dive, classify)
+        t, theirs, _, _, their_length_m = dive_thickness(store, dive, classify)
         peer_s.append(time.process_time() - t0)
         peer_w.append(time.perf_counter() - w0)
-    mine = ours.thickness_mm.values[np.searchsorted(ours.time.values, t)]
-    both = np.isfinite(mine) & np.isfinite(theirs)
-    either = np.isfinite(mine) | np.isfinite(theirs)
-    out = {"pings": len(t), "stage_cpu_s": float(np.median(ours_s)), "peer_cpu_s": float(np.median(peer_s)),
+    out = {"stage_cpu_s": float(np.median(ours_s)), "peer_cpu_s": float(np.median(peer_s)),
            "stage_wall_s": float(np.median(ours_w)), "peer_wall_s": float(np.median(peer_w)),
-           "with_thickness": int(np.isfinite(mine).sum()), "peer_with_thickness": int(np.isfinite(theirs).sum()),
-           "same_detection": float(both.sum() / max(1, either.sum())),
-           "within_0_1mm": float(np.mean(np.abs(mine[both] - theirs[both]) <= 0.1)) if both.any() else float("nan"),
-           "mean_mm": float(np.nanmean(mine)), "peer_mean_mm": float(np.nanmean(theirs))}
+           **agreement(ours, t, theirs, their_length_m, store.config().stack_m)}
     out["ratio"] = out["peer_cpu_s"] / out["stage_cpu_s"]
     out["wall_ratio"] = out["peer_wall_s"] / out["stage_wall_s"]
     return out
+
+
+def scenario_dive(work: Path, minutes: float, decimate: int, scenario: str) -> Path:
+    """The benchmark's simulated one-dive cruise (``bench_e2e.dive``), or the same on a scenario's ground."""
+    import shutil
+
+    from crustflow.simulate import simulate_cruise
+
+    from .bench_e2e import CRUISE, dive
+
+    if scenario == "default":
+        return dive(work, minutes, decimate)
+    folder = work / f"{CRUISE}-{scenario}-{minutes:g}min-d{decimate}" / CRUISE
+    if not (folder / "cruise.toml").exists():
+        shutil.rmtree(folder.parent, ignore_errors=True)
+        simulate_cruise(folder.parent, CRUISE, dives=1, minutes=minutes, seed=3, decimate=decimate, labels=True,
+                        scenario=scenario)
+    return folder
 
 
 def main(argv=None) -> dict:
@@ -290,26 +402,30 @@ def main(argv=None) -> dict:
     from crustflow.stages.ingest import ingest
     from crustflow.store import CruiseStore
 
-    from .bench_e2e import CRUISE, dive
+    from .bench_e2e import CRUISE
 
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--minutes", type=float, default=2.0)
     parser.add_argument("--decimate", type=int, default=8, help="of the points (the pings are kept at full rate)")
     parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--scenario", choices=["default", "hard"], default="default", help="the simulated ground")
     parser.add_argument("--work", type=Path, default=Path("benchmarks/work"))
     args = parser.parse_args(argv)
     work = args.work.resolve()
-    folder = dive(work, args.minutes, args.decimate)
-    path = work / f"peer-acoustic-{args.minutes:g}min-d{args.decimate}.zarr"
+    folder = scenario_dive(work, args.minutes, args.decimate, args.scenario)
+    name = "" if args.scenario == "default" else f"-{args.scenario}"
+    path = work / f"peer-acoustic{name}-{args.minutes:g}min-d{args.decimate}.zarr"
     if not (path / "zarr.json").exists():
         ingest(folder, path)
     classify = truth_classifier(folder.parent / f"{CRUISE}-truth", f"{CRUISE}-D01")
     out = compare(CruiseStore(path), f"{CRUISE}-D01", classify, args.repeats)
     print(f"acoustic stage {out['stage_cpu_s']:.2f} s CPU vs plain scipy/numpy peer {out['peer_cpu_s']:.2f} s CPU on "
-          f"{out['pings']:,} pings: {out['ratio']:.1f}x (target >= 10x; wall {out['stage_wall_s']:.2f} vs "
-          f"{out['peer_wall_s']:.2f} s, {out['wall_ratio']:.1f}x); thickness on {out['with_thickness']} vs "
-          f"{out['peer_with_thickness']} pings, same detection {100 * out['same_detection']:.1f} %, within 0.1 mm "
-          f"{100 * out['within_0_1mm']:.1f} %, mean {out['mean_mm']:.2f} vs {out['peer_mean_mm']:.2f} mm")
+          f"{out['pings']:,} pings ({args.scenario} ground): {out['ratio']:.1f}x (target >= 10x; wall "
+          f"{out['stage_wall_s']:.2f} vs {out['peer_wall_s']:.2f} s, {out['wall_ratio']:.1f}x); thickness on "
+          f"{out['with_thickness']} vs {out['peer_with_thickness']} pings, same detection "
+          f"{100 * out['same_detection']:.1f} %, within 0.1 mm {100 * out['within_0_1mm']:.1f} %, same stack length "
+          f"{100 * out['same_stack_length']:.1f} % ({out['longer_stack']} vs {out['peer_longer_stack']} pings on a "
+          f"longer stack), mean {out['mean_mm']:.2f} vs {out['peer_mean_mm']:.2f} mm")
     print(json.dumps(out))
     return out
 

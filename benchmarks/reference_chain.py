@@ -152,7 +152,7 @@ def reference(store, dive: str, model) -> dict:
         keys = zip(np.floor(x / c.cell_size_m).astype(int).tolist(), np.floor(y / c.cell_size_m).astype(int).tolist())
         return np.array([lookup.get(k, -1) for k in keys], np.int8)
 
-    _, thickness, hit, quality = peer_acoustic.dive_thickness(store, dive, footprint_class)
+    _, thickness, hit, quality, _ = peer_acoustic.dive_thickness(store, dive, footprint_class)
     fused = fuse(codes, table.slope_deg, hit, thickness, quality, c)
     mass = np.nanmean(fused["mass_kg_m2"])
     return {"area_m2": fused["area_m2"], "cover_pct_mean": float(np.nanmean(fused["cover_pct"])),
