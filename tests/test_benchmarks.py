@@ -54,10 +54,14 @@ def tiny_work(tmp_path_factory):
 def test_the_acoustic_peer_gives_the_stage_s_thickness(tiny_work):
     from benchmarks import peer_acoustic
 
-    out = peer_acoustic.main(["--minutes", "1", "--decimate", "16", "--work", str(tiny_work)])
-    assert out["pings"] > 100 and out["with_thickness"] > 0.5 * out["pings"]
-    # the same steps: the plain implementation measures the same pings, to a tenth of a millimetre
-    assert out["same_detection"] > 0.98 and out["within_0_1mm"] > 0.98
+    # the hard ground: a 1-minute default dive has no gap in the interface track for the longer stacks to bridge
+    # and few clutter picks for the depth support to drop, so a peer without them agreed there on every ping
+    # (on this dive it agreed on 74 % of the detections)
+    out = peer_acoustic.main(["--minutes", "1", "--decimate", "16", "--scenario", "hard", "--work", str(tiny_work)])
+    assert out["pings"] > 1000 and 0.3 * out["pings"] < out["with_thickness"] < out["pings"]
+    assert out["longer_stack"] > 50                        # the dive exercises the bridging of gaps
+    # the same steps: the plain implementation measures the same pings, to a tenth of a millimetre, on the same stacks
+    assert out["same_detection"] >= 0.995 and out["within_0_1mm"] >= 0.995 and out["same_stack_length"] >= 0.995
     assert out["stage_cpu_s"] > 0 and out["peer_cpu_s"] > 0 and out["ratio"] > 0
 
 
