@@ -1,7 +1,7 @@
 """The whole method as one plain sequential script (issue #18): a readable reference, and a peer to time
 `crustflow process` against on the same simulated dive.
 
-    python -m benchmarks.reference_chain [--minutes 10] [--decimate 8] [--work benchmarks/work]
+    python -m benchmarks.reference_chain [--minutes 10] [--decimate 8] [--scenario default|hard] [--work benchmarks/work]
 
 On the ingested store of one dive, with the same model file, and no section, record, cluster or cache:
 
@@ -203,12 +203,13 @@ def lines(out: dict) -> list[str]:
 
 
 def main(argv=None) -> dict:
-    from .bench_e2e import CRUISE, dive
+    from .bench_e2e import CRUISE
     from .runs import ingested
 
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--minutes", type=float, default=10.0)
     parser.add_argument("--decimate", type=int, default=8, help="of the points (the pings stay at full rate)")
+    parser.add_argument("--scenario", choices=["default", "hard"], default="default", help="the simulated ground")
     parser.add_argument("--work", type=Path, default=Path("benchmarks/work"))
     parser.add_argument("--model", type=Path, default=None, help="a model folder to use (default: fit a quick one)")
     parser.add_argument("--only", type=Path, default=None, help="only run the script on this store (model 'quick')")
@@ -220,8 +221,9 @@ def main(argv=None) -> dict:
         return {}
     work = args.work.resolve()
     work.mkdir(parents=True, exist_ok=True)
-    folder = dive(work, args.minutes, args.decimate)
-    store = work / f"reference-{args.minutes:g}min-d{args.decimate}.zarr"
+    folder = peer_acoustic.scenario_dive(work, args.minutes, args.decimate, args.scenario)
+    name = "" if args.scenario == "default" else f"-{args.scenario}"
+    store = work / f"reference{name}-{args.minutes:g}min-d{args.decimate}.zarr"
     if not (store / "models" / "quick").exists():
         store, _ = ingested(work, folder, store.name, args.model)
     out = compare(store, f"{CRUISE}-D01")

@@ -68,10 +68,16 @@ def test_the_acoustic_peer_gives_the_stage_s_thickness(tiny_work):
 def test_the_reference_script_gives_crustflow_s_transect(sim_model, tiny_work):
     from benchmarks import reference_chain
 
-    out = reference_chain.main(["--minutes", "1", "--decimate", "16", "--work", str(tiny_work), "--model", str(sim_model)])
+    # the acoustic peer's hard dive (its thickness is the script's): a drift of the peer from the stage shows here too
+    out = reference_chain.main(["--minutes", "1", "--decimate", "16", "--scenario", "hard", "--work", str(tiny_work),
+                                "--model", str(sim_model)])
     ours, theirs = out["crustflow"], out["reference"]
     for key in ("area_m2", "cover_pct_mean", "thickness_mm_mean", "total_t"):
         assert ours[key] > 0 and abs(ours[key] - theirs[key]) <= 0.01 * ours[key], key
+    # the pings and their thickness: the same to 0.5 % of the pings and 0.1 % of the mean (cover and tonnes move a
+    # little with the script's departures in the cells: no section margins)
+    assert abs(ours["pings_with_thickness"] - theirs["pings_with_thickness"]) <= 0.005 * ours["pings_with_thickness"]
+    assert abs(ours["thickness_mm_mean"] - theirs["thickness_mm_mean"]) <= 0.001 * ours["thickness_mm_mean"]
     assert out["crustflow_cpu_s"] > 0 and out["reference_cpu_s"] > 0
 
 
