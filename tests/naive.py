@@ -234,7 +234,7 @@ def refine_pings(col_rows, column_of_ping, candidates, own_peaks, profile, corre
     return depth_mm, snr, ratio, reason
 
 
-def own_picks(out, candidates, column_of, col_rows, lengths, col_scale, stacked, snr, profiles, own, config) -> None:
+def own_picks(out, candidates, column_of, col_rows, col_stack_m, stacked, snr, profiles, own, config) -> None:
     """picking.own_picks as one Python loop over the candidate pings."""
     from crustflow.acoustic.picking import subpixel
 
@@ -249,7 +249,7 @@ def own_picks(out, candidates, column_of, col_rows, lengths, col_scale, stacked,
             continue
         out["snr"][p] = snr[r, c]
         out["reason"][p] = 0
-        out["stack_length_m"][p] = lengths[col_scale[c]]
+        out["stack_length_m"][p] = col_stack_m[c]
         lo = max(r - w, 0)
         window = own_peaks[lo:r + w + 1, p]
         row = lo + int(np.argmax(window)) if window.size and window.max() > 0 else -1

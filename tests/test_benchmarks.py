@@ -61,7 +61,7 @@ def test_the_acoustic_peer_gives_the_stage_s_thickness(tiny_work):
     assert out["pings"] > 1000 and 0.3 * out["pings"] < out["with_thickness"] < out["pings"]
     assert out["longer_stack"] > 50                        # the dive exercises the bridging of gaps
     # the same steps: the plain implementation measures the same pings, to a tenth of a millimetre, on the same stacks
-    assert out["same_detection"] >= 0.995 and out["within_0_1mm"] >= 0.995 and out["same_stack_length"] >= 0.995
+    assert out["same_detection"] >= 0.995 and out["within_0_1mm"] >= 0.995 and out["same_stack_length"] == 1.0
     assert out["stage_cpu_s"] > 0 and out["peer_cpu_s"] > 0 and out["ratio"] > 0
 
 

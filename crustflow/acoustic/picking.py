@@ -286,12 +286,19 @@ def stacked_interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.nd
     other_rows = pick_frame(peaks * (~crust_cols & (col_class > 0))[None, :], allowed, "viterbi", config)
     col_rows = np.where(crust_cols, crust_rows, other_rows)
     column_of = np.clip(np.rint(np.nan_to_num(trace) / config.trace_step_m).astype(np.int64), 0, len(column_ping) - 1)
-    own_picks(out, np.flatnonzero(candidates), column_of, col_rows, lengths, col_scale, stacked, snr, profiles, own,
-              config)
+    own_picks(out, np.flatnonzero(candidates), column_of, col_rows, column_stack_m(col_rows, col_scale, lengths),
+              stacked, snr, profiles, own, config)
     return {**out, "picked_row": np.where(crust_cols, crust_rows, -1), "spatial": stacked}
 
 
-def own_picks(out: dict, p: np.ndarray, column_of: np.ndarray, col_rows: np.ndarray, lengths: tuple, col_scale: np.ndarray,
+def column_stack_m(col_rows: np.ndarray, col_scale: np.ndarray, lengths: tuple) -> np.ndarray:
+    """Per column, the trace length (m) its track row was picked on: ``lengths[col_scale]`` on crust columns,
+    the short stack on the other columns' rows (buried crust: ``col_scale`` is -1 there), NaN without a row."""
+    scale = np.where(col_scale >= 0, col_scale, 0)
+    return np.where(col_rows >= 0, np.asarray(lengths, float)[scale], np.nan)
+
+
+def own_picks(out: dict, p: np.ndarray, column_of: np.ndarray, col_rows: np.ndarray, col_stack_m: np.ndarray,
               stacked: np.ndarray, snr: np.ndarray, profiles: dict, own: tuple[np.ndarray, np.ndarray], config: Config
               ) -> None:
     """Step 3 of :func:`stacked_interface` for the candidate pings ``p``, into ``out``: the depth, SNR and
@@ -302,7 +309,7 @@ def own_picks(out: dict, p: np.ndarray, column_of: np.ndarray, col_rows: np.ndar
     p, c, r = p[r >= 0], c[r >= 0], r[r >= 0]
     out["snr"][p] = snr[r, c]
     out["reason"][p] = 0
-    out["stack_length_m"][p] = np.asarray(lengths)[col_scale[c]]
+    out["stack_length_m"][p] = col_stack_m[c]
     corrected, own_peaks = own
     filtered, lead, depth_m = profiles["filtered"], profiles["lead_rows"], profiles["depth_m"]
     row = window_peak(own_peaks, r, p, config.peak_search_px)

@@ -4,7 +4,7 @@ found where there is no interface, or only clutter off the track."""
 import numpy as np
 import pytest
 
-from crustflow.acoustic.picking import bridge_guide, multiscale_track
+from crustflow.acoustic.picking import bridge_guide, column_stack_m, multiscale_track
 from crustflow.config import Config
 
 ROWS, QUIET_ROWS, COLUMNS, ROW = 120, 40, 700, 60          # 7 m of trace at 0.01 m; the interface at row 60
@@ -90,3 +90,10 @@ def test_isolated_clutter_picks_in_a_silent_stretch_are_dropped():
     rows, *_ = track(spatial, quiet)
     assert np.all(rows[gap] < 0)
     np.testing.assert_array_equal(rows[:200], unsupported[:200])    # the continuous interface keeps its picks
+
+
+def test_a_pick_on_a_column_outside_the_crust_track_says_the_short_stack():
+    # columns: crust on the 0.2 m stack, crust on the 1 m stack, a non-crust column's row (scale -1), no row
+    lengths = (0.2, 0.5, 1.0)
+    got = column_stack_m(np.array([40, 41, 42, -1]), np.array([0, 2, -1, -1], np.int8), lengths)
+    np.testing.assert_array_equal(got, [0.2, 1.0, 0.2, np.nan])
