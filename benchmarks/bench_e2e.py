@@ -18,7 +18,6 @@ from pathlib import Path
 
 import numpy as np
 
-from crustflow.products.modes import IN_PROCESS_MAX_DIVE_S
 from crustflow.store import layout
 
 from .bench_sections import fixed_cost
@@ -154,9 +153,8 @@ def main(argv=None) -> dict:
 
     one, _, _ = process_seconds(store, args.repeats, "--workers", "1")
     cores = os.cpu_count() or 1
-    # the main run had a local cluster of one worker per core unless it was small enough for threads (#18)
-    small = args.minutes * 60 <= IN_PROCESS_MAX_DIVE_S
-    every = process_seconds(store, args.repeats, "--workers", str(cores))[0] if small else wall
+    # the main run went on threads of the CLI's process (#18): 1 -> N workers compares two local clusters
+    every = process_seconds(store, args.repeats, "--workers", str(cores))[0]
     out["workers"] = {"one_s": one, "cores": cores, "all_s": every, "efficiency": one / (cores * every)}
     scaling = []
     for factor in args.scaling:                 # fractions of the main dive (the 1x)

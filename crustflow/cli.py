@@ -328,8 +328,8 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
             model: Optional[str] = typer.Option(None, "--model", help="Model name or path (default: the newest)."),
             scheduler: Optional[str] = typer.Option(None, "--scheduler", envvar="CRUSTFLOW_DASK_SCHEDULER",
                                                     help="A running dask scheduler (tcp://HOST:PORT); default: a "
-                                                         "local cluster with one worker per core, or for at most 30 "
-                                                         "min of dive to process a thread per core of this process."),
+                                                         "thread per core of this process (--workers N starts a "
+                                                         "local cluster instead)."),
             workers: Optional[int] = typer.Option(None, "--workers", min=1,
                                                   help="Workers of the local cluster (starts one whatever the size)."),
             rerun_failed: bool = typer.Option(True, "--rerun-failed/--skip-failed",
@@ -347,9 +347,9 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
     """Per section: cells and classes (visual), thickness per ping (acoustic), thickness, cover and mass
     maps (fusion); then the dives' 0.5 m maps and the cruise summary, on a dask cluster (as the Prefect flow
     `process` when a Prefect server is configured). Sections already done with the same inputs, config and
-    model are skipped; when nothing is left to do, no cluster is started. A small run (at most 30 minutes of
-    dive to process) runs on a thread per core of this process instead of a local cluster, unless --workers,
-    --scheduler or --prefect asks for one; the output says which."""
+    model are skipped; when nothing is left to do, no cluster is started. A run goes on a thread per core of
+    this process, not a local cluster, unless --workers, --scheduler or --prefect asks for one (on 2 cores the
+    threads were faster at every dive length measured); the output says which."""
     import os
 
     from .pipeline import pending_work
@@ -363,7 +363,7 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
     stages, dive_s = (0, 0.0) if sequential else _call(pending_work, cruise_store, dive or None, model)
     mode = modes.choose(pending_stages=stages, pending_dive_s=dive_s, sequential=sequential,
                         cluster_asked=bool(scheduler or workers or prefect or (prefect is None and os.environ.get("PREFECT_API_URL"))))
-    if mode.by_size:                                               # an automatic choice is said
+    if mode.automatic:                                               # an automatic choice is said
         console.print(f"running {mode.why}", highlight=False)
     if as_json:
         console.quiet = True

@@ -195,16 +195,17 @@ def test_a_small_run_on_threads_of_one_process_gives_the_same_results(ten, model
 
 
 def test_the_mode_of_a_run_is_chosen_from_its_pending_work():
-    from crustflow.products.modes import IN_PROCESS_MAX_DIVE_S, choose
+    from crustflow.products.modes import choose
 
-    small, large = IN_PROCESS_MAX_DIVE_S / 3, IN_PROCESS_MAX_DIVE_S * 2
+    small, large = 600.0, 8 * 3600.0                 # a 10-minute dive, an 8-hour one
     assert choose(pending_stages=0, pending_dive_s=0.0).kind == "sequential"
     assert choose(pending_stages=5, pending_dive_s=small, sequential=True).kind == "sequential"
     assert choose(pending_stages=5, pending_dive_s=small, cluster_asked=True).kind == "cluster"
-    assert choose(pending_stages=50, pending_dive_s=large, cores=2).kind == "cluster"
+    assert choose(pending_stages=50, pending_dive_s=large, cores=2).kind == "threads"     # whatever its size
+    assert choose(pending_stages=50, pending_dive_s=large, cluster_asked=True).kind == "cluster"
     assert choose(pending_stages=5, pending_dive_s=small, cores=1).kind == "sequential"
-    said = [choose(pending_stages=5, pending_dive_s=d, cores=2).by_size for d in (small, large)]
-    assert said == [True, True] and not choose(pending_stages=5, pending_dive_s=small, cluster_asked=True).by_size
+    said = [choose(pending_stages=5, pending_dive_s=d, cores=2).automatic for d in (small, large)]
+    assert said == [True, True] and not choose(pending_stages=5, pending_dive_s=small, cluster_asked=True).automatic
 
 
 def test_a_finished_cruise_is_decided_from_the_records_and_starts_no_cluster(ten, model_path, tmp_path, monkeypatch):

@@ -1,12 +1,14 @@
 """Where ``crustflow process`` runs a cruise's sections: in this process (one after another, or on a thread
 per core) or on a dask cluster, chosen before anything is started (issue #18).
 
-A local dask cluster costs 20-40 s of CPU before its first section (a nanny and a worker process per core,
-each worker importing the science and loading the numba kernels again), which is more than a small run's
-whole work (a 10-minute dive is ~17 s of CPU). So, unless a cluster is asked for (``--scheduler``,
-``--workers``, ``--prefect``), a run whose pending work covers at most ``IN_PROCESS_MAX_DIVE_S`` of dive
-time runs on threads of this process; larger runs still start the local cluster, which parallelises the
-GIL-bound parts of the science better.
+Unless a cluster is asked for (``--scheduler``, ``--workers``, ``--prefect``), a run goes on a thread per core of
+this process, whatever its size. A local dask cluster costs 10-40 s of CPU before its first section (a nanny and
+a worker process per core, each importing the science and loading the numba kernels again), and its sections
+cost more (each worker reads its inputs again); the threads share one import and one set of kernels. Measured
+on 2 idle cores (session 4, ``benchmarks/RESULTS.md``): a full-rate dive-hour took 54.1 s wall / 71 s CPU on
+threads against 88.2 s / 145 s on the local cluster; a 10-minute dive took 16.8 s on threads. The first session-4
+version kept the cluster above 30 min of dive, an estimate the dive-hour measurement overturned. On many cores a
+cluster may scale better than threads that share the GIL-bound parts (not measured here): ``--workers N``.
 """
 from __future__ import annotations
 
@@ -17,18 +19,15 @@ from typing import Callable
 from ..pipeline import batches, process_sections
 from ..store import CruiseStore
 
-# up to this much dive time to process, threads in this process beat a local cluster's start-up (#18)
-IN_PROCESS_MAX_DIVE_S = 1800.0
-
 
 @dataclass(frozen=True)
 class Mode:
-    """How a run executes: ``kind`` is "sequential", "threads" or "cluster"; ``why`` says it, and ``by_size``
-    tells a choice made from the size of the work (said in the output) from one asked for."""
+    """How a run executes: ``kind`` is "sequential", "threads" or "cluster"; ``why`` says it, and ``automatic``
+    tells the automatic choice (said in the output) from one asked for."""
     kind: str
     threads: int = 1
     why: str = ""
-    by_size: bool = False
+    automatic: bool = False
 
 
 def choose(*, pending_stages: int, pending_dive_s: float, sequential: bool = False, cluster_asked: bool = False,
@@ -42,13 +41,11 @@ def choose(*, pending_stages: int, pending_dive_s: float, sequential: bool = Fal
         return Mode("sequential", why="everything is up to date")
     if cluster_asked:
         return Mode("cluster", why="a cluster was asked for")
-    if pending_dive_s <= IN_PROCESS_MAX_DIVE_S and cores > 1 and threadsafe_kernels():
-        return Mode("threads", threads=cores, by_size=True,
+    if cores > 1 and threadsafe_kernels():
+        return Mode("threads", threads=cores, automatic=True,
                     why=f"{pending_dive_s / 60:.0f} min of dive to process: on {cores} threads of this process, "
                         f"no cluster (--workers N starts one)")
-    if pending_dive_s <= IN_PROCESS_MAX_DIVE_S:
-        return Mode("sequential", by_size=True, why=f"{pending_dive_s / 60:.0f} min of dive to process: in this process")
-    return Mode("cluster", by_size=True, why=f"{pending_dive_s / 60:.0f} min of dive to process: on a local cluster")
+    return Mode("sequential", automatic=True, why=f"{pending_dive_s / 60:.0f} min of dive to process: in this process")
 
 
 def threadsafe_kernels() -> bool:
