@@ -30,14 +30,16 @@ def _folder_bytes(folder: Path) -> int:
     return sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
 
 
-def dive(work: Path, minutes: float, decimate: int, seed: int = 3) -> Path:
-    """A simulated full-rate (``decimate`` = 1) one-dive cruise, kept between runs."""
-    folder = work / f"{CRUISE}-{minutes:g}min-d{decimate}" / CRUISE
+def dive(work: Path, minutes: float, decimate: int, seed: int = 3, scenario: str = "default") -> Path:
+    """A simulated full-rate (``decimate`` = 1) one-dive cruise on the ``scenario``'s ground, kept between runs."""
+    ground = "" if scenario == "default" else f"-{scenario}"
+    folder = work / f"{CRUISE}{ground}-{minutes:g}min-d{decimate}" / CRUISE
     if not (folder / "cruise.toml").exists():
         from crustflow.simulate import simulate_cruise
 
         shutil.rmtree(folder.parent, ignore_errors=True)
-        simulate_cruise(folder.parent, CRUISE, dives=1, minutes=minutes, seed=seed, decimate=decimate, labels=True)
+        simulate_cruise(folder.parent, CRUISE, dives=1, minutes=minutes, seed=seed, decimate=decimate, labels=True,
+                        scenario=scenario)
     return folder
 
 

@@ -261,30 +261,12 @@ def compare(store, dive: str, classify, repeats: int = 1) -> dict:
     return out
 
 
-def scenario_dive(work: Path, minutes: float, decimate: int, scenario: str) -> Path:
-    """The benchmark's simulated one-dive cruise (``bench_e2e.dive``), or the same on a scenario's ground."""
-    import shutil
-
-    from crustflow.simulate import simulate_cruise
-
-    from .bench_e2e import CRUISE, dive
-
-    if scenario == "default":
-        return dive(work, minutes, decimate)
-    folder = work / f"{CRUISE}-{scenario}-{minutes:g}min-d{decimate}" / CRUISE
-    if not (folder / "cruise.toml").exists():
-        shutil.rmtree(folder.parent, ignore_errors=True)
-        simulate_cruise(folder.parent, CRUISE, dives=1, minutes=minutes, seed=3, decimate=decimate, labels=True,
-                        scenario=scenario)
-    return folder
-
-
 def main(argv=None) -> dict:
     from crustflow.simulate.truth import truth_classifier
     from crustflow.stages.ingest import ingest
     from crustflow.store import CruiseStore
 
-    from .bench_e2e import CRUISE
+    from .bench_e2e import CRUISE, dive
 
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--minutes", type=float, default=2.0)
@@ -294,7 +276,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--work", type=Path, default=Path("benchmarks/work"))
     args = parser.parse_args(argv)
     work = args.work.resolve()
-    folder = scenario_dive(work, args.minutes, args.decimate, args.scenario)
+    folder = dive(work, args.minutes, args.decimate, scenario=args.scenario)
     name = "" if args.scenario == "default" else f"-{args.scenario}"
     path = work / f"peer-acoustic{name}-{args.minutes:g}min-d{args.decimate}.zarr"
     if not (path / "zarr.json").exists():

@@ -203,7 +203,7 @@ def lines(out: dict) -> list[str]:
 
 
 def main(argv=None) -> dict:
-    from .bench_e2e import CRUISE
+    from .bench_e2e import CRUISE, dive
     from .runs import ingested
 
     parser = argparse.ArgumentParser(description=__doc__)
@@ -221,7 +221,7 @@ def main(argv=None) -> dict:
         return {}
     work = args.work.resolve()
     work.mkdir(parents=True, exist_ok=True)
-    folder = peer_acoustic.scenario_dive(work, args.minutes, args.decimate, args.scenario)
+    folder = dive(work, args.minutes, args.decimate, scenario=args.scenario)
     name = "" if args.scenario == "default" else f"-{args.scenario}"
     store = work / f"reference{name}-{args.minutes:g}min-d{args.decimate}.zarr"
     if not (store / "models" / "quick").exists():
