@@ -10,7 +10,8 @@ Steps, as in ``crustflow.acoustic.thickness`` with the default ``stacked`` picke
 3. footprints: ``crustflow.acoustic.thickness.ping_footprints`` (pose and terrain geometry, not what is
    timed against: it is the same call in both);
 4. depth profiles below the seafloor peak, ~5 mm median, attenuation correction (eq. 3.13) inside the region;
-5. spatial reframing (the hit points' trace resampled every ``trace_step_m``, nearest ping), stacking over
+5. spatial reframing (the hit points' trace resampled every ``trace_step_m``, nearest ping), the crust columns
+   read at depth normal to the seafloor (``stack_normal_depth``: the beam's depth times the refraction cosine), stacking over
    ``stack_m``, SNR over the stacked pre-echo noise, prominent depth peaks over ``min_interface_snr``, a Viterbi
    track (numpy, O(rows^2) per column) through the crust columns; a pick stands where ``stack_min_support`` of
    the crust columns within ``track_support_m`` are picked within ``peak_search_px`` rows of its depth; a gap of
@@ -133,9 +134,11 @@ def attenuation(values: np.ndarray, pings: np.ndarray, prof, c) -> np.ndarray:
     return np.where(inside, values * 10 ** (2 * c.attenuation_db_cm * (depth - top) * 100 / 20), values)
 
 
-def stacked_depths(hit, echo, classes, prof, c) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def stacked_depths(hit, echo, classes, prof, c, cos_refracted) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Step 5 (stacked picker): depth along the beam below the seafloor peak per ping, mm (NaN where none), its
-    quality (the stacked SNR of the track there) and the stack length it was picked on (m)."""
+    quality (the stacked SNR of the track there) and the stack length it was picked on (m). With
+    ``stack_normal_depth``, each crust ping's column is first read at depth normal to the seafloor (the beam's
+    depth times the refraction cosine, cos clipped at 0.5)."""
     n = len(classes)
     depth, quality, length_m = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
     idx = np.flatnonzero(echo)
@@ -151,6 +154,12 @@ def stacked_depths(hit, echo, classes, prof, c) -> tuple[np.ndarray, np.ndarray,
     allowed = (prof.depth_m >= c.thickness_min_mm / 1000) & (prof.depth_m <= c.thickness_max_mm / 1000)
     col_class = classes[column_ping]
     crust = col_class == 0
+    cos = np.ones(n)
+    if c.stack_normal_depth:
+        cos = np.where((classes == 0) & np.isfinite(cos_refracted), np.clip(cos_refracted, 0.5, 1.0), 1.0)
+        beam_rows = np.arange(len(prof.depth_m), dtype=float)
+        for col, p in enumerate(column_ping):        # normal row r is the beam's row lead + (r - lead) / cos
+            spatial[:, col] = np.interp(prof.lead + (beam_rows - prof.lead) / cos[p], beam_rows, spatial[:, col])
     crust_rows, stacked, snr, col_length_m = bridged_track(spatial, prof.quiet[column_ping].T, allowed, crust, c)
     # buried layers under non-crust ground: the short stack's track only
     other = viterbi_rows(interface_peaks(snr, allowed, c) * (~crust & (col_class > 0))[None, :], allowed, c)
@@ -166,11 +175,11 @@ def stacked_depths(hit, echo, classes, prof, c) -> tuple[np.ndarray, np.ndarray,
         if r < 0:
             continue
         quality[p], length_m[p] = snr[r, col], col_length_m[col]
-        row = window_row(own, r, p, c.peak_search_px)
+        row = window_row(own, int(np.rint(prof.lead + (r - prof.lead) / cos[p])), p, c.peak_search_px)
         if row >= 0 and prof.filtered[row, p] >= c.own_pick_snr * prof.noise[p]:
             depth[p] = (subpixel(corrected[:, p], row) - prof.lead) * v_res_mm
         else:
-            depth[p] = (subpixel(stacked[:, col], r) - prof.lead) * v_res_mm
+            depth[p] = (subpixel(stacked[:, col], r) - prof.lead) * v_res_mm / cos[p]
     return depth, quality, length_m
 
 
@@ -187,7 +196,7 @@ def frame_thickness(amplitude, ping_time, gimbal_roll, gimbal_pitch, pulse, fs, 
     at = np.isfinite(feet["hit"][:, 0])
     classes[at] = classify(feet["hit"][at, 0], feet["hit"][at, 1]) if at.any() else []
     depth, quality, length_m = stacked_depths(feet["hit"], feet["echo"], classes,
-                                              depth_profiles(echoes, region, feet["echo"], c), c)
+                                              depth_profiles(echoes, region, feet["echo"], c), c, feet["cos_refracted"])
     thickness = np.where(classes == 0, depth * feet["cos_refracted"], np.nan)
     measured = np.isfinite(thickness)
     return thickness, feet["hit"], np.where(measured, quality, np.nan), np.where(measured, length_m, np.nan)

@@ -109,6 +109,9 @@ class Config(BaseModel):
     stack_bridge_m: float = Field(2.0, ge=0, le=100, description="stacked picker: longest gap in the track a longer stack may fill")
     min_interface_snr: float = Field(6.0, ge=0, le=1000, description="stacked picker: interface peak in noise sigmas to count")
     own_pick_snr: float = Field(4.0, ge=0, le=1000, description="stacked picker: a ping's own peak this far over its noise floor sets its depth")
+    # issue 14 (s5): along the beam the interface's delay follows each ping's incidence angle; normal to the
+    # seafloor it follows the crust, so neighbouring pings stack at one depth (needs the refraction's cosines)
+    stack_normal_depth: bool = Field(True, description="stacked picker: stack the profiles at depth normal to the seafloor")
     refraction: bool = Field(True, description="thickness normal to the seafloor after Snell refraction (needs the terrain)")
 
     # --- §4-6 fusion, uncertainty, validation -------------------------------

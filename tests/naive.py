@@ -234,8 +234,9 @@ def refine_pings(col_rows, column_of_ping, candidates, own_peaks, profile, corre
     return depth_mm, snr, ratio, reason
 
 
-def own_picks(out, candidates, column_of, col_rows, col_stack_m, stacked, snr, profiles, own, config) -> None:
-    """picking.own_picks as one Python loop over the candidate pings."""
+def own_picks(out, candidates, column_of, col_rows, col_stack_m, stacked, snr, profiles, own, config, ping_cos=None) -> None:
+    """picking.own_picks as one Python loop over the candidate pings (``ping_cos``: the frames' rows are normal to
+    the seafloor, the ping's own profile along its beam)."""
     from crustflow.acoustic.picking import subpixel
 
     corrected, own_peaks = own
@@ -250,12 +251,14 @@ def own_picks(out, candidates, column_of, col_rows, col_stack_m, stacked, snr, p
         out["snr"][p] = snr[r, c]
         out["reason"][p] = 0
         out["stack_length_m"][p] = col_stack_m[c]
-        lo = max(r - w, 0)
-        window = own_peaks[lo:r + w + 1, p]
+        cos = 1.0 if ping_cos is None else ping_cos[p]
+        beam = int(np.rint(lead + (r - lead) / cos))
+        lo = max(beam - w, 0)
+        window = own_peaks[lo:max(beam + w + 1, 0), p]
         row = lo + int(np.argmax(window)) if window.size and window.max() > 0 else -1
         if row >= 0 and profiles["filtered"][row, p] >= config.own_pick_snr * profiles["noise_floor"][p]:
             out["depth_mm"][p] = (subpixel(corrected[:, p], row) - lead) * v_res_m * 1000
             out["ratio"][p] = profiles["filtered"][row, p] / max(profiles["filtered"][lead, p], 1e-9)
         else:
-            out["depth_mm"][p] = (subpixel(stacked[:, c], r) - lead) * v_res_m * 1000
+            out["depth_mm"][p] = (subpixel(stacked[:, c], r) - lead) * v_res_m * 1000 / cos
             out["ratio"][p] = stacked[r, c] / max(stacked[lead, c], 1e-9)

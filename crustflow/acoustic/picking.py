@@ -251,8 +251,8 @@ def multiscale_track(spatial: np.ndarray, quiet: np.ndarray, allowed: np.ndarray
 
 
 def stacked_interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.ndarray, classes: np.ndarray,
-                      profiles: dict, candidates: np.ndarray, config: Config, *, own: tuple[np.ndarray, np.ndarray]
-                      ) -> dict[str, np.ndarray]:
+                      profiles: dict, candidates: np.ndarray, config: Config, *, own: tuple[np.ndarray, np.ndarray],
+                      cos_refracted: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """The ``stacked`` picker (issue 14): right or silent on a weak interface.
 
     1. The spatial frame is stacked over ``stack_m`` of trace and turned into a matched-filter SNR: the
@@ -264,6 +264,12 @@ def stacked_interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.nd
        of the track that stands ``own_pick_snr`` over its noise floor, that peak (eq. 3.15, sub-pixel);
        else the track's peak in its column of the stacked frame. Its quality is the stacked SNR there. Below
        ``min_interface_snr``, or where the track has no support around the ping, it gets no thickness and a reason.
+
+    With ``stack_normal_depth`` and ``cos_refracted`` (per ping, cos of the refracted angle in crust), the crust
+    columns are first resampled from depth along the beam to depth normal to the seafloor (:func:`normal_rows`),
+    so the stacks average the interface at one depth: along the beam its delay follows each ping's incidence
+    (on the hard dive the true delay jumps 1.9 samples between neighbouring pings at the 90th percentile, 0.17
+    normal to the seafloor). The depths returned stay along the beam.
 
     ``own`` : (attenuation-corrected profiles (depth, ping), their peak map)
     """
@@ -278,6 +284,10 @@ def stacked_interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.nd
     quiet = profiles["quiet"][column_ping].T                                   # (quiet row, column)
     col_class = classes[column_ping]
     crust_cols = col_class == 0
+    ping_cos = np.ones(n)
+    if config.stack_normal_depth and cos_refracted is not None:
+        ping_cos = np.where((classes == 0) & np.isfinite(cos_refracted), np.clip(cos_refracted, MIN_COS, 1.0), 1.0)
+        spatial = normal_rows(spatial, ping_cos[column_ping], profiles["lead_rows"])
     crust_rows, stacked, snr, col_scale = multiscale_track(spatial, quiet, allowed, crust_cols, config)
     lengths = (config.stack_m, *config.stack_long_m)
     # the second layer under non-crust ground (buried crust): the short stack only (non-crust columns keep it)
@@ -287,8 +297,27 @@ def stacked_interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.nd
     col_rows = np.where(crust_cols, crust_rows, other_rows)
     column_of = np.clip(np.rint(np.nan_to_num(trace) / config.trace_step_m).astype(np.int64), 0, len(column_ping) - 1)
     own_picks(out, np.flatnonzero(candidates), column_of, col_rows, column_stack_m(col_rows, col_scale, lengths),
-              stacked, snr, profiles, own, config)
+              stacked, snr, profiles, own, config, ping_cos=ping_cos)
     return {**out, "picked_row": np.where(crust_cols, crust_rows, -1), "spatial": stacked}
+
+
+# a steeper refracted angle is not stretched further (its pings lie within a few degrees of the critical angle)
+MIN_COS = 0.5
+
+
+def normal_rows(frame: np.ndarray, cos_refracted: np.ndarray, lead_rows: int) -> np.ndarray:
+    """Each column of a (depth row, column) frame resampled from depth along the beam to depth normal to the
+    seafloor: normal row r reads the beam's row ``lead_rows + (r - lead_rows) / cos`` (linear between rows; the
+    last row repeated below the frame, the seafloor peak at ``lead_rows`` stays). ``cos_refracted`` per column."""
+    if frame.size == 0:
+        return frame
+    rows = frame.shape[0]
+    source = lead_rows + (np.arange(rows)[:, None] - lead_rows) / np.asarray(cos_refracted, float)[None, :]
+    source = np.clip(source, 0.0, rows - 1.0)
+    below = np.minimum(np.floor(source).astype(np.int64), rows - 2) if rows > 1 else np.zeros(source.shape, np.int64)
+    frac = source - below
+    upper = np.minimum(below + 1, rows - 1)
+    return (np.take_along_axis(frame, below, axis=0) * (1 - frac) + np.take_along_axis(frame, upper, axis=0) * frac)
 
 
 def column_stack_m(col_rows: np.ndarray, col_scale: np.ndarray, lengths: tuple) -> np.ndarray:
@@ -299,11 +328,13 @@ def column_stack_m(col_rows: np.ndarray, col_scale: np.ndarray, lengths: tuple) 
 
 
 def own_picks(out: dict, p: np.ndarray, column_of: np.ndarray, col_rows: np.ndarray, col_stack_m: np.ndarray,
-              stacked: np.ndarray, snr: np.ndarray, profiles: dict, own: tuple[np.ndarray, np.ndarray], config: Config
-              ) -> None:
+              stacked: np.ndarray, snr: np.ndarray, profiles: dict, own: tuple[np.ndarray, np.ndarray], config: Config,
+              *, ping_cos: np.ndarray | None = None) -> None:
     """Step 3 of :func:`stacked_interface` for the candidate pings ``p``, into ``out``: the depth, SNR and
     ratio of each one whose column has a track row, from its own profile's peak near that row where it stands
-    ``own_pick_snr`` over its noise floor, else from the stacked frame's column at the track row."""
+    ``own_pick_snr`` over its noise floor, else from the stacked frame's column at the track row. With
+    ``ping_cos``, the frames' rows are normal to the seafloor (:func:`normal_rows`) and the ping's own profile
+    (along its beam) is searched around the track row divided by its cosine; depths are along the beam."""
     c = column_of[p]
     r = col_rows[c]
     p, c, r = p[r >= 0], c[r >= 0], r[r >= 0]
@@ -312,12 +343,14 @@ def own_picks(out: dict, p: np.ndarray, column_of: np.ndarray, col_rows: np.ndar
     out["stack_length_m"][p] = col_stack_m[c]
     corrected, own_peaks = own
     filtered, lead, depth_m = profiles["filtered"], profiles["lead_rows"], profiles["depth_m"]
-    row = window_peak(own_peaks, r, p, config.peak_search_px)
+    cos = np.ones(len(p)) if ping_cos is None else ping_cos[p]
+    beam_row = np.rint(lead + (r - lead) / cos).astype(np.int64)
+    row = window_peak(own_peaks, beam_row, p, config.peak_search_px)
     mine = row >= 0
     mine[mine] = filtered[row[mine], p[mine]] >= config.own_pick_snr * profiles["noise_floor"][p[mine]]
     q, row, r_st, c_st = p[mine], row[mine], r[~mine], c[~mine]
     v_res_m = depth_m[1] - depth_m[0]
     out["depth_mm"][q] = (subpixel_rows(corrected, row, q) - lead) * v_res_m * 1000
     out["ratio"][q] = filtered[row, q] / floored(filtered[lead, q])
-    out["depth_mm"][p[~mine]] = (subpixel_rows(stacked, r_st, c_st) - lead) * v_res_m * 1000
+    out["depth_mm"][p[~mine]] = (subpixel_rows(stacked, r_st, c_st) - lead) * v_res_m * 1000 / cos[~mine]
     out["ratio"][p[~mine]] = stacked[r_st, c_st] / floored(stacked[lead, c_st])

@@ -179,9 +179,11 @@ def spatial_frame(hit: np.ndarray, echo: np.ndarray, profiles: dict, config: Con
 
 
 def interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.ndarray, classes: np.ndarray, profiles: dict,
-              candidates: np.ndarray, picker: str, config: Config) -> dict[str, np.ndarray]:
+              candidates: np.ndarray, picker: str, config: Config, *, cos_refracted: np.ndarray | None = None
+              ) -> dict[str, np.ndarray]:
     """Step 5: depth peaks, the frame's track of the interface (crust columns, and separately the second layer
-    under non-crust ground), each ping's pick refined on its own profile; silent where the track has no support."""
+    under non-crust ground), each ping's pick refined on its own profile; silent where the track has no support.
+    ``cos_refracted`` (per ping) lets the stacked picker stack at depth normal to the seafloor."""
     depth_m = profiles["depth_m"]
     allowed = (depth_m >= config.thickness_min_mm / 1000) & (depth_m <= config.thickness_max_mm / 1000)
     n = len(classes)
@@ -189,7 +191,7 @@ def interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.ndarray, c
     own_peaks = picking.peak_map(corrected, allowed, config.prominence_rows)
     if picker == "stacked":
         return picking.stacked_interface(spatial, column_ping, trace, classes, profiles, candidates, config,
-                                         own=(corrected, own_peaks))
+                                         own=(corrected, own_peaks), cos_refracted=cos_refracted)
     # Unlike method.md §3.6 the candidates may lie below the Otsu bottom boundary (which often ends above a weak,
     # attenuated interface); only the attenuation correction stops there.
     col_class = classes[column_ping]
@@ -249,7 +251,8 @@ def section_thickness(amplitude: np.ndarray, ping_time: np.ndarray, gimbal_roll_
         classes[at] = footprint_class(feet["hit"][at, 0], feet["hit"][at, 1])
     profiles = depth_profiles(echoes, region, feet["echo"], config)
     spatial, column_ping, trace = spatial_frame(feet["hit"], feet["echo"], profiles, config, corrected=picker != "stacked")
-    picks = interface(spatial, column_ping, trace, classes, profiles, feet["echo"] & (classes >= 0), picker, config)
+    picks = interface(spatial, column_ping, trace, classes, profiles, feet["echo"] & (classes >= 0), picker, config,
+                      cos_refracted=feet["cos_refracted"])
     pings = ping_table(ping_time, echoes, region, feet, classes, picks, picker, config)
     frames = xr.Dataset(   # kept for the figures; single precision halves what each section writes
         {"csd": (("row", "frame_ping"), region.frame.astype(np.float32)), "signal_region": (("row", "frame_ping"), region.binary),

@@ -205,7 +205,10 @@ def test_own_picks_is_the_loop_over_pings():
                 for _ in range(2)]
         rest = (i["column_of"], i["col_rows"], picking.column_stack_m(i["col_rows"], scale, (0.2, 0.5, 1.0)), stacked, stacked * 3, profiles,
                 (i["corrected"], i["own_peaks"]), Config(own_pick_snr=4.0))
-        picking.own_picks(outs[0], np.flatnonzero(i["candidates"]), *rest)
-        naive.own_picks(outs[1], i["candidates"], *rest)
-        for key in outs[0]:
-            assert np.array_equal(outs[0][key], outs[1][key], equal_nan=True), key
+        for ping_cos in (None, rng.uniform(0.5, 1.0, n)):              # frames at depth along the beam, or normal
+            outs = [{k: np.full_like(v, np.nan) if v.dtype.kind == "f" else np.where(i["candidates"], 4, 0).astype(np.int8)
+                     for k, v in outs[0].items()} for _ in range(2)]
+            picking.own_picks(outs[0], np.flatnonzero(i["candidates"]), *rest, ping_cos=ping_cos)
+            naive.own_picks(outs[1], i["candidates"], *rest, ping_cos=ping_cos)
+            for key in outs[0]:
+                assert np.array_equal(outs[0][key], outs[1][key], equal_nan=True), key

@@ -97,3 +97,48 @@ def test_a_pick_on_a_column_outside_the_crust_track_says_the_short_stack():
     lengths = (0.2, 0.5, 1.0)
     got = column_stack_m(np.array([40, 41, 42, -1]), np.array([0, 2, -1, -1], np.int8), lengths)
     np.testing.assert_array_equal(got, [0.2, 1.0, 0.2, np.nan])
+
+
+def test_normal_rows_moves_each_beam_row_to_its_depth_normal_to_the_seafloor():
+    from crustflow.acoustic.picking import normal_rows
+
+    lead, rows = 8, 120
+    cos = np.array([1.0, 0.9, 0.8, 0.6])
+    beam_row = lead + 40 / cos                                      # 40 rows normal to the seafloor
+    frame = np.exp(-0.5 * ((np.arange(rows)[:, None] - beam_row[None, :]) / 2.0) ** 2)
+    out = normal_rows(frame, cos, lead)
+    np.testing.assert_array_equal(out[:, 0], frame[:, 0])           # cos 1: unchanged
+    assert np.all(np.abs(np.argmax(out, axis=0) - (lead + 40)) <= 0.5)
+    np.testing.assert_allclose(out[lead], frame[lead])              # the seafloor peak's row stays
+    ramp = np.arange(rows, dtype=float)[:, None] * np.ones(4)      # linear between rows, the last row below
+    expect = np.minimum(lead + (np.arange(rows)[:, None] - lead) / cos[None, :], rows - 1)
+    np.testing.assert_allclose(normal_rows(ramp, cos, lead), np.maximum(expect, 0.0))
+
+
+def _oblique_section(stack_normal_depth: bool, seed: int = 3):
+    """A weak interface 50 rows (73 mm) normal to the seafloor under pings whose refracted angle varies from ping
+    to ping (cos 0.75-1: 50-67 rows along the beam), one ping per column, no own peaks; the stacked picker's
+    depth along the beam per ping against the truth, in rows."""
+    from crustflow.acoustic.picking import stacked_interface
+
+    rng = np.random.default_rng(seed)
+    lead, n, v_res = 8, 600, 0.00147
+    cos = rng.uniform(0.75, 1.0, n)
+    beam_row = lead + 50 / cos
+    sigma = np.sqrt((4 - np.pi) / 2)
+    spatial = rng.rayleigh(1.0, (ROWS, n)) + 2.0 * sigma * np.exp(-0.5 * ((np.arange(ROWS)[:, None] - beam_row) / 1.0) ** 2)
+    profiles = {"depth_m": (np.arange(ROWS) - lead) * v_res, "lead_rows": lead, "quiet": rng.rayleigh(1.0, (n, QUIET_ROWS)),
+                "filtered": np.zeros((ROWS, n)), "noise_floor": np.ones(n)}
+    out = stacked_interface(spatial, np.arange(n), np.arange(n) * 0.01, np.zeros(n, np.int8), profiles, np.ones(n, bool),
+                            Config(stack_normal_depth=stack_normal_depth), own=(np.zeros((ROWS, n)), np.zeros((ROWS, n))),
+                            cos_refracted=cos)
+    return out["depth_mm"] / 1000 / v_res, beam_row - lead
+
+
+def test_stacking_normal_to_the_seafloor_finds_an_interface_that_the_beams_incidence_smears():
+    along_beam, truth = _oblique_section(stack_normal_depth=False)
+    assert np.mean(np.abs(along_beam - truth) <= 1.5) < 0.5         # stacked along the beam: mostly silent or off
+    normal, truth = _oblique_section(stack_normal_depth=True)
+    inner = slice(20, -20)
+    assert np.mean(np.isfinite(normal[inner])) > 0.95
+    assert np.all(np.abs(normal[inner] - truth[inner])[np.isfinite(normal[inner])] <= 1.5)   # depth along each beam
