@@ -9,6 +9,7 @@ beyond the critical angle (no interface echo) count as not reached, and the band
 receiver noise are of the others.
 
     python -m benchmarks.eval_detect_bound [--scenario hard] [--seed 5] [--minutes 10] [--lengths 0.2 0.5 1 2 4]
+        [--threshold 5]
 """
 from __future__ import annotations
 
@@ -141,6 +142,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--minutes", type=float, default=10.0)
     parser.add_argument("--lengths", type=float, nargs="+", default=[0.2, 0.5, 1.0, 2.0, 4.0])
     parser.add_argument("--decimate", type=int, default=32)
+    parser.add_argument("--threshold", type=float, default=None, help="noise sigmas (default: min_interface_snr)")
     args = parser.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="crustflow-detect-bound-"))
     try:
@@ -152,7 +154,8 @@ def main(argv=None) -> dict:
         classify, truth = _truth(root.parent / "EA-truth", "EA-D01")
         config = store.config()
         bound = dive_bound(store, "EA-D01", {k: np.asarray(v) for k, v in truth.items()}, classify, tuple(args.lengths), config)
-        return report(bound, tuple(args.lengths), acoustics.noise_counts, config.min_interface_snr)
+        threshold = config.min_interface_snr if args.threshold is None else args.threshold
+        return report(bound, tuple(args.lengths), acoustics.noise_counts, threshold)
     finally:
         shutil.rmtree(work, ignore_errors=True)
 
