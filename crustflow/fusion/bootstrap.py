@@ -198,11 +198,13 @@ def small_sample_expansion(n_blocks: int, strata: int, level: float, *, block_m:
     Both are 1 for many long blocks. These corrections are crustflow's; a plain percentile interval of
     the blocks undercovers on short transects (measured in ``tests/fusion/test_bootstrap.py``).
     """
-    from scipy import stats
+    # scipy.special's quantiles are what scipy.stats' t.ppf and norm.ppf compute (to the bit, tested), without
+    # importing scipy.stats (~0.7 s CPU per run of the summary, #18)
+    from scipy.special import ndtri, stdtrit
 
     df = max(1, n_blocks - strata)
     q = 0.5 + level / 2
-    factor = float(stats.t.ppf(q, df) / stats.norm.ppf(q) * np.sqrt(n_blocks / df))
+    factor = float(stdtrit(df, q) / ndtri(q) * np.sqrt(n_blocks / df))
     return factor * cut_correlation_factor(block_m, transect_m or block_m, len_scale_m, alpha)
 
 

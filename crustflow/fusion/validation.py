@@ -118,7 +118,7 @@ def validate_samples(sample_id, sample_x, sample_y, sample_thickness_mm, ping_x,
 def cruise_bias(rows: list[dict[str, Any]], level: float = 0.95) -> dict[str, Any]:
     """Mean difference (sample - estimate) over the judged samples, with a Student-t interval, and the
     count of each verdict."""
-    from scipy import stats
+    from scipy.special import stdtrit       # scipy.stats' t.ppf, without importing scipy.stats (#18)
 
     counts = {v: sum(r["verdict"] == v for r in rows) for v in VERDICTS}
     diffs = np.array([r["difference_mm"] for r in rows if r["verdict"] in ("agrees", "disagrees")], float)
@@ -127,6 +127,6 @@ def cruise_bias(rows: list[dict[str, Any]], level: float = 0.95) -> dict[str, An
         return {**out, "mean_mm": float(diffs.mean()) if len(diffs) else None, "sd_mm": None, "interval_mm": None,
                 "note": f"{len(diffs)} sample(s) judged: too few for a cruise-level bias"}
     mean, sd = float(diffs.mean()), float(diffs.std(ddof=1))
-    half = float(stats.t.ppf(0.5 + level / 2, len(diffs) - 1) * sd / np.sqrt(len(diffs)))
+    half = float(stdtrit(len(diffs) - 1, 0.5 + level / 2) * sd / np.sqrt(len(diffs)))
     return {**out, "mean_mm": mean, "sd_mm": sd, "interval_mm": [mean - half, mean + half],
             "significant": bool(abs(mean) > half)}

@@ -62,3 +62,23 @@ def test_weighted_estimate_and_its_error():
     assert weighted_estimate([0.0, 0.5], [60.0, 70.0], [0, 0], 1.0, 0.061)["se_systematic_mm"] > 3.5
     with pytest.raises(CrustflowError, match="positive"):
         validate_samples(["S"], [0.0], [0.0], [1.0], [0.0], [0.0], [1.0], radius_m=0)
+
+
+def test_the_student_and_normal_quantiles_are_scipy_stats_to_the_bit():
+    """cruise_bias and small_sample_expansion take their quantiles from scipy.special, not scipy.stats (whose
+    import costs ~0.7 s CPU per summary, #18): the same floats as scipy.stats' t.ppf and norm.ppf."""
+    from scipy import stats
+    from scipy.special import ndtri, stdtrit
+
+    from crustflow.fusion.bootstrap import small_sample_expansion
+
+    for q in (0.5 + 0.9 / 2, 0.5 + 0.95 / 2, 0.5 + 0.99 / 2, 0.6):
+        assert ndtri(q) == stats.norm.ppf(q)
+        for df in (1, 2, 3, 5, 9, 30, 1000):
+            assert stdtrit(df, q) == stats.t.ppf(q, df)
+    factor = small_sample_expansion(7, 2, 0.95, block_m=10.0)
+    assert factor == float(stats.t.ppf(0.975, 5) / stats.norm.ppf(0.975) * np.sqrt(7 / 5))
+    rows = [{"verdict": "agrees", "difference_mm": d} for d in (1.0, -0.5, 2.0, 0.25)]
+    diffs = np.array([r["difference_mm"] for r in rows])
+    half = stats.t.ppf(0.975, 3) * diffs.std(ddof=1) / np.sqrt(4)
+    assert cruise_bias(rows)["interval_mm"] == [diffs.mean() - half, diffs.mean() + half]
