@@ -54,17 +54,28 @@ def open_fused(store: CruiseStore, dive: str, section: int, what: str) -> xr.Dat
 
 
 def dive_results(store: CruiseStore, dive: str) -> tuple[xr.Dataset, xr.Dataset]:
-    """The fused cells and the window series of every section of a dive (after ``crustflow process``)."""
+    """The fused cells and the window series of every section of a dive (after ``crustflow process``), read
+    once per process for the keys of its sections' fusion records (the dive's maps and the summary of a run
+    both need them, #18)."""
     n = store.n_sections(dive)
-    missing = [k for k in range(n) if not is_done(read_record(store, dive, "fusion", k))]
+    records = [read_record(store, dive, "fusion", k) for k in range(n)]
+    missing = [k for k, rec in enumerate(records) if not is_done(rec)]
     if missing:
         raise IncompleteDataError(f"{store.path}: dive {dive!r} is not fully processed ({len(missing)} of {n} sections "
                              f"lack their fusion stage, first {missing[0]}); run `crustflow process`")
-    cells = xr.concat([open_fused(store, dive, k, "cells").load() for k in range(n)], dim="cell",
-                      combine_attrs="drop_conflicts")
-    windows = xr.concat([open_fused(store, dive, k, "windows").load() for k in range(n)], dim="ping",
-                        combine_attrs="drop_conflicts")
-    return cells, windows
+
+    def load() -> tuple[xr.Dataset, xr.Dataset]:
+        cells = xr.concat([open_fused(store, dive, k, "cells").load() for k in range(n)], dim="cell",
+                          combine_attrs="drop_conflicts")
+        windows = xr.concat([open_fused(store, dive, k, "windows").load() for k in range(n)], dim="ping",
+                            combine_attrs="drop_conflicts")
+        for ds in (cells, windows):          # shared by every caller of this process: a write into them raises
+            for var in ds.variables.values():
+                var.values.flags.writeable = False
+        return cells, windows
+
+    cells, windows = store.memo(("dive-results", dive, tuple(rec["key"] for rec in records)), load)
+    return cells.copy(deep=False), windows.copy(deep=False)
 
 
 def write_dive_maps(store: CruiseStore, dive: str) -> xr.Dataset:
