@@ -20,6 +20,7 @@ redoes exactly the affected sections.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib
 import json
@@ -27,7 +28,7 @@ import resource
 import time
 import traceback
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -138,9 +139,7 @@ def process_section(store: CruiseStore | str | Path, dive: str, section: int, st
     # a section's arrays are read by this process alone: inside a dask worker, computing xarray's lazy
     # arrays would otherwise go back to the cluster as tasks of their own, and the waiting task would
     # leave its thread to another section (oversubscribing the worker's cores and memory)
-    import dask
-
-    with dask.config.set(scheduler="synchronous"):
+    with in_this_thread():
         return _process_section(store, dive, section, stage, model=model, force=force)
 
 
@@ -338,9 +337,23 @@ def run_waves(store: CruiseStore, dives: list[str] | None = None, *, model: str 
             if key is not None and read_product_record(store, "maps", dive) != key:
                 from .stages.fusion import write_dive_maps
 
-                write_dive_maps(store, dive)
+                with in_this_thread():
+                    write_dive_maps(store, dive)
                 write_product_record(store, "maps", dive, key)
     return {"counts": counts, "failures": failures, "sections": len(work)}
+
+
+@contextlib.contextmanager
+def in_this_thread() -> Iterator[None]:
+    """xarray's lazy (dask) arrays computed by the calling thread, as a section's are (:func:`process_section`).
+    Without it each ``load()`` hands the chunks to a thread pool, after asking ``distributed`` for a client. The
+    scheduler is given as dask's synchronous function rather than by its name, which dask resolves by importing
+    ``distributed`` (~0.3 s CPU once per process, #18). dask's setting is process-wide."""
+    import dask
+    from dask.local import get_sync
+
+    with dask.config.set(scheduler=get_sync):
+        yield
 
 
 def _count(record: dict[str, Any], counts: dict[str, int], failures: list) -> None:

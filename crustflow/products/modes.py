@@ -16,7 +16,7 @@ import os
 from dataclasses import dataclass
 from typing import Callable
 
-from ..pipeline import batches, process_sections
+from ..pipeline import batches, in_this_thread, process_sections
 from ..store import CruiseStore
 
 
@@ -69,13 +69,11 @@ def in_threads(store: CruiseStore, workers: int) -> Callable:
     def run(stage: str, work: list[tuple[str, int]], model_path: str):
         from concurrent.futures import ThreadPoolExecutor, as_completed
 
-        import dask
-
         threads = workers if threadsafe_kernels() else 1       # never two kernels at once on numba's workqueue
         pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="crustflow-section")
         try:
             # one scheduler setting for the whole pool: dask.config.set is process-wide, not per thread
-            with dask.config.set(scheduler="synchronous"):
+            with in_this_thread():
                 futures = [pool.submit(process_sections, store, dive, ks, stage, model=model_path)
                            for dive, ks in batches(store, work)]
                 for future in as_completed(futures):

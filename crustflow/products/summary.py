@@ -11,7 +11,7 @@ import numpy as np
 
 from ..config import Config
 from ..errors import CrustflowError
-from ..pipeline import run_waves, summary_key
+from ..pipeline import in_this_thread, run_waves, summary_key
 from ..store import (CruiseStore, StoreLock, atomic_write_text, processed_dives, read_product_record, read_record,
                      write_product_record)
 from .completeness import covered_by_pings, cruise_completeness, dumps_strict, far_samples
@@ -135,6 +135,7 @@ def _summary_once(store: CruiseStore) -> dict[str, Any]:
     key = summary_key(store)
     if read_product_record(store, "summary") == key and store.summary_path.exists():
         return json.loads(store.summary_path.read_text())
-    facts = summarise_store(store)
+    with in_this_thread():
+        facts = summarise_store(store)
     write_product_record(store, "summary", None, key)
     return facts
