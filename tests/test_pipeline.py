@@ -159,20 +159,32 @@ def test_a_rerun_on_a_finished_cruise_imports_neither_cluster_nor_science(ten, m
 
 
 THREADED = """import sys
+import numba
+from crustflow.products import modes
 from crustflow.products.modes import in_threads, threadsafe_kernels
 from crustflow.products.summary import process_cruise
 from crustflow.store import CruiseStore
+
+kernel_threads = set()
+def counted(*args, **kwargs):
+    kernel_threads.add(numba.get_num_threads())
+    return original(*args, **kwargs)
+original, modes.process_sections = modes.process_sections, counted
 
 store = CruiseStore(sys.argv[1])
 assert threadsafe_kernels()
 result = process_cruise(store, [sys.argv[2]], model=sys.argv[3], run_stage=in_threads(store, 2))
 print("COUNTS", result["counts"])
+print("KERNEL THREADS", sorted(kernel_threads), "MAIN", numba.get_num_threads() == numba.config.NUMBA_NUM_THREADS)
+print("DISTRIBUTED", "distributed" in sys.modules)
 """
 
 
 def test_a_small_run_on_threads_of_one_process_gives_the_same_results(ten, model_path, tmp_path):
     """#18: the acoustic and fusion stages of a dive redone on two threads at once (numba's threadsafe layer)
-    write the same results as the sequential run, each stage exactly once."""
+    write the same results as the sequential run, each stage exactly once; each thread's kernels on one thread
+    (the main thread keeps numba's default), and neither the sections, the maps nor the summary import
+    ``distributed``."""
     source, _ = ten
     shutil.copytree(source.path, tmp_path / "copy.zarr")
     store = CruiseStore(tmp_path / "copy.zarr")
@@ -184,6 +196,8 @@ def test_a_small_run_on_threads_of_one_process_gives_the_same_results(ten, model
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
     assert f"COUNTS {{'done': {2 * n}, 'skipped': {n}, 'failed': 0}}" in run.stdout
+    assert "KERNEL THREADS [1] MAIN True" in run.stdout, run.stdout
+    assert "DISTRIBUTED False" in run.stdout, run.stdout
     for stage, what, names in (("acoustic", "pings", ("thickness_mm", "quality")),
                                ("fusion", "cells", ("thickness_mm", "cover_pct", "mass_kg_m2"))):
         for k in range(n):

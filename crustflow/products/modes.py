@@ -70,7 +70,8 @@ def in_threads(store: CruiseStore, workers: int) -> Callable:
         from concurrent.futures import ThreadPoolExecutor, as_completed
 
         threads = workers if threadsafe_kernels() else 1       # never two kernels at once on numba's workqueue
-        pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="crustflow-section")
+        pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="crustflow-section",
+                                  initializer=one_kernel_thread if threads > 1 else None)
         try:
             # one scheduler setting for the whole pool: dask.config.set is process-wide, not per thread
             with in_this_thread():
@@ -82,3 +83,13 @@ def in_threads(store: CruiseStore, workers: int) -> Callable:
             pool.shutdown(wait=True, cancel_futures=True)
 
     return run
+
+
+def one_kernel_thread() -> None:
+    """The numba kernels launched by the calling thread run on one thread (numba's setting is per thread): the
+    sections' threads are the parallelism. Kernels parallel inside each of two threads on 2 cores cost ~2 s more
+    CPU and ~5 s more wall time on a 10-minute dive (measured under load, #18); results do not depend on it (every
+    prange loop writes its own items)."""
+    import numba
+
+    numba.set_num_threads(1)
