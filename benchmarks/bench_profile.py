@@ -5,6 +5,7 @@ top costs of each stage are its own.
     python -m benchmarks.bench_profile [--minutes 10] [--decimate 1] [--top 12] [--work benchmarks/work]
     python -m benchmarks.bench_profile --minutes 10 --steps-only      # CPU of each step of the acoustic frame
     python -m benchmarks.bench_profile --variogram-import             # what the summary's variogram fit imports
+    python -m benchmarks.bench_profile --fixed-cost --store S [--threads]   # a run's parts (benchmarks.fixed_split)
 
 CPU seconds (``time.process_time``) are given next to wall seconds: on a shared machine the wall time depends
 on the load, the CPU time hardly. cProfile adds its own overhead (~1.5-2x on Python-heavy code, little on
@@ -253,7 +254,18 @@ def main(argv=None) -> dict:
     parser.add_argument("--store", type=Path, default=None, help="profile this store (model 'quick') instead")
     parser.add_argument("--steps-only", action="store_true", help="only the CPU of each step of the acoustic frame")
     parser.add_argument("--variogram-import", action="store_true", help="only the summary's variogram fit and imports")
+    parser.add_argument("--fixed-cost", action="store_true",
+                        help="a run of --store from scratch split into its parts, without a profiler (fixed_split)")
+    parser.add_argument("--threads", action="store_true", help="with --fixed-cost: the default mode, not --sequential")
     args = parser.parse_args(argv)
+    if args.fixed_cost:
+        from .fixed_split import fixed_cost_split
+        from .fixed_split import lines as split_lines
+
+        out = fixed_cost_split(args.store.resolve(), sequential=not args.threads)
+        print("\n".join(split_lines(out)))
+        print(json.dumps(out, indent=1, default=float))
+        return out
     if args.variogram_import:
         out = variogram_import()
         print(json.dumps(out, indent=1))

@@ -24,6 +24,14 @@ def test_the_end_to_end_suite_runs_on_a_tiny_dive(sim_model, tmp_path):
     assert o["stages"] >= 3 and o["default_s"] > 0 and o["sequential_s"] > 0 and "prefect_s" not in o
     peers = out["peers"]
     assert peers["features_vs_pandas"] > 1 and peers["inference_vs_sklearn"] > 1 and peers["csd_vs_scipy"] > 1
+    from benchmarks.fixed_split import OUTSIDE, fixed_cost_split        # the parts of the nearly empty run
+
+    split = fixed_cost_split(tmp_path / "empty-60s" / "EM01.zarr")
+    parts = split["parts"]
+    assert {"sections' visual stage", "dive maps", "summary", "consolidated metadata", OUTSIDE} <= set(parts)
+    assert parts["sections' visual stage"]["calls"] == parts["sections' fusion stage"]["calls"] == o["stages"] // 3
+    assert split["total"]["cpu_s"] > sum(p["cpu_s"] for name, p in parts.items() if name != OUTSIDE) > 0
+    assert split["total"]["imports_cpu_s"] > 0
 
 
 def test_the_section_length_suite_runs_on_a_tiny_cruise(sim_model, tmp_path):
