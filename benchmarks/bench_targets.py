@@ -79,8 +79,10 @@ def rows(e: dict, s: dict | None, a: dict, r: dict, cores: int) -> list[tuple[st
                     f"; `--prefect` (temporary server) {o['prefect_server_cpu_s']:.1f} s CPU more" if "prefect_cpu_s" in o
                     else f"; `--prefect` failed: {o['prefect_error']}" if "prefect_error" in o else ""),
                 o["per_run_cpu_s"] <= 3,
-                "a run goes on threads of the CLI's process; the local cluster, started when asked for, is a nanny and "
-                "a worker process per core, each importing the scientific stack"))
+                "a run goes on threads of the CLI's process; its own parts (`bench_profile --fixed-cost`): imports "
+                "~2 s CPU, numba's first kernel ~0.5 s, the dive maps' read of every section's results, the "
+                "consolidated metadata, and the sections' own cost per stage; the local cluster, started when asked "
+                "for, is a nanny and a worker process per core, each importing the scientific stack"))
     wall_slope, cpu_slope = _slope(sc, "seconds"), _slope(sc, "cpu_s")
     sizes = ", ".join(f"{x['minutes']:g} min {x['seconds']:.0f} s ({x['cpu_s']:.0f} s CPU)" for x in sc)
     out.append(("scaling: log-log slope of wall time against dive length 0.9–1.1 between 15 and 60 minutes",
