@@ -646,6 +646,9 @@ def watch(incoming: Path = typer.Argument(..., help="The folder the ship copies 
           search: str = typer.Option("quick", "--search", help="Model search of --train-on: quick or full."),
           sequential: bool = typer.Option(False, "--sequential", help="Process in this process, section after "
                                                                       "section, without Prefect or dask."),
+          workers: Optional[int] = typer.Option(None, "--workers", min=1,
+                                                help="Process each dive on a local dask cluster of N workers (default "
+                                                     "without a Prefect server: a thread per core of this process)."),
           log_file: Optional[Path] = typer.Option(None, "--log-file", help="Append the log here instead of stdout "
                                                                            "(for nohup or systemd)."),
           verbose: bool = typer.Option(False, "--verbose", "-v", help="Tracebacks of failures, and debug lines.")
@@ -655,7 +658,8 @@ def watch(incoming: Path = typer.Argument(..., help="The folder the ship copies 
     A failed dive is logged in one line and retried when its files or the model change (else with
     backoff); a complete dive without a model waits for one. Only Ctrl-C or SIGTERM stop it. With
     PREFECT_API_URL set, serves the watcher's tick as a Prefect deployment on that interval (and `process`
-    on demand); without, runs the same loop in this process."""
+    on demand, on a dask cluster); without, runs the same loop in this process, each dive on a thread per core
+    (--workers N: on a local cluster)."""
     import logging
     import os
 
@@ -673,7 +677,7 @@ def watch(incoming: Path = typer.Argument(..., help="The folder the ship copies 
         log.info("serving the watcher every %g s on %s (deployments watch/watch-every, process/process-on-demand)",
                  seconds, os.environ["PREFECT_API_URL"])
         _call(serve_watch, str(incoming), str(store), seconds,
-              {**settings, "process_ready": process_ready, "sequential": sequential,
+              {**settings, "process_ready": process_ready, "sequential": sequential, "workers": workers,
                "log_file": str(log_file.resolve()) if log_file else None, "verbose": verbose})
     else:
         from flows.ingest import watch_without_server
@@ -681,7 +685,7 @@ def watch(incoming: Path = typer.Argument(..., help="The folder the ship copies 
         log.info("watching %s every %g s in this process (pid %d); Ctrl-C or SIGTERM stops", incoming, seconds,
                  os.getpid())
         _call(watch_without_server, str(incoming), str(store), seconds, {**settings, "process_ready": process_ready},
-              sequential=sequential)
+              sequential=sequential, workers=workers)
 
 
 def _watch_settings(incoming: Path, model, train_on, cv_dive, search: str) -> dict:

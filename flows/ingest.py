@@ -5,6 +5,7 @@ it), for work pools (``deploy/prefect.yaml``). ``watch`` serves the watcher's ti
 from __future__ import annotations
 
 import datetime
+import functools
 import logging
 from pathlib import Path
 from typing import Any, Optional
@@ -12,7 +13,7 @@ from typing import Any, Optional
 from prefect import flow, task
 
 from crustflow.products.lifecycle import log_to, sigterm_stops, stopped
-from crustflow.products.watch import Watcher, WatchOptions, process_here
+from crustflow.products.watch import Watcher, WatchOptions, process_here, process_on_threads
 from crustflow.products.watch import run as run_watch
 from crustflow.stages.ingest import ingest as ingest_folder
 from crustflow.stages.ingest import is_cruise_folder
@@ -40,11 +41,19 @@ def ingest(incoming: str, store: str, process_ready: bool = False,
     return reports
 
 
-def _process_on_dask(store: str, dives: list[str], model_path: str) -> dict[str, Any]:
-    """How the watcher processes a dive: the ``process`` flow's sections on a local (or the configured) cluster."""
+def _process_on_dask(store: str, dives: list[str], model_path: str, workers: Optional[int] = None) -> dict[str, Any]:
+    """How the served watcher (or ``watch --workers``) processes a dive: the ``process`` flow's sections on a local
+    cluster (of ``workers``) or the configured one."""
     from .process import run_process     # here, not at the top: a tick with nothing to process need not load it
 
-    return run_process(store, dives, model=model_path)
+    return run_process(store, dives, model=model_path, workers=workers)
+
+
+def _process_run(sequential: bool, workers: Optional[int], default):
+    """The watcher's ``process``: section after section, on a local cluster of ``workers``, else ``default``."""
+    if sequential:
+        return process_here
+    return functools.partial(_process_on_dask, workers=workers) if workers else default
 
 
 def _options(every_s: float, settings: dict[str, Any], pid: Optional[int] = None, claim: bool = True) -> WatchOptions:
@@ -52,7 +61,7 @@ def _options(every_s: float, settings: dict[str, Any], pid: Optional[int] = None
 
 
 # settings of the served tick's run, not of the watcher (WatchOptions)
-RUN_SETTINGS = ("sequential", "log_file", "verbose")
+RUN_SETTINGS = ("sequential", "workers", "log_file", "verbose")
 
 
 def _split(settings: Optional[dict[str, Any]]) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -70,7 +79,7 @@ def watch_tick(incoming: str, store: str, every_s: float, settings: Optional[dic
     appends to); ``watcher_pid`` is the serving process."""
     options, run = _split(settings)
     log_to(run["log_file"], bool(run["verbose"]))
-    process_run = process_here if run["sequential"] else _process_on_dask
+    process_run = _process_run(bool(run["sequential"]), run["workers"], _process_on_dask)
     watcher = Watcher(incoming, store, _options(every_s, options, watcher_pid, claim=False), process=process_run)
     return watcher.tick()
 
@@ -119,11 +128,12 @@ def watch(incoming: str, store: str, every_s: float, settings: Optional[dict[str
 
 
 def watch_without_server(incoming: str, store: str, every_s: float, settings: Optional[dict[str, Any]] = None, *,
-                         sequential: bool = False, ticks: Optional[int] = None) -> None:
-    """The same ticks without a Prefect server, in this process: each dive's processing on a local dask
-    cluster (or, ``sequential``, here, section after section)."""
+                         sequential: bool = False, workers: Optional[int] = None, ticks: Optional[int] = None) -> None:
+    """The same ticks without a Prefect server, in this process: each dive's processing on a thread per core of
+    this process, as ``crustflow process`` runs (no cluster started per tick, #18); on a local dask cluster of
+    ``workers``; or, ``sequential``, section after section."""
     watcher = Watcher(incoming, store, _options(every_s, settings or {}),
-                      process=process_here if sequential else _process_on_dask)
+                      process=_process_run(sequential, workers, process_on_threads))
     if is_cruise_folder(Path(incoming)):
         watcher.claim(Path(store))          # a second watcher of the store stops here, with the holder named
     run_watch(watcher, ticks=ticks)

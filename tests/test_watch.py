@@ -257,10 +257,12 @@ def test_watch_on_a_folder_the_ship_fills_waits_for_a_model_survives_and_stops_w
         assert any("waiting for a model" in line for line in lines) and not any("Traceback" in line for line in lines)
         assert any(" dives 0 processed (0 now), 1 waiting for a model, 0 failed" in line for line in lines)
 
-        # 2. restarted with an earlier cruise's model, processing on dask; SIGTERM mid-run closes the cluster
+        # 2. restarted with an earlier cruise's model, processing on a local dask cluster (--workers); SIGTERM
+        # mid-run closes the cluster
         second_log = tmp_path / "watch-2.log"
         procs.append(second := subprocess.Popen(cli("watch", incoming, "--store", store_path, "--every", "1s",
-                                                    "--model", model, "--log-file", second_log), env=env, cwd=REPO,
+                                                    "--model", model, "--workers", "2", "--log-file", second_log),
+                                                env=env, cwd=REPO,
                                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         children = wait_for(lambda: (kids := psutil.Process(second.pid).children(recursive=True)) and len(kids) >= 3
                             and kids, 240, "the dask workers", proc=second, log=second_log)
@@ -271,9 +273,10 @@ def test_watch_on_a_folder_the_ship_fills_waits_for_a_model_survives_and_stops_w
         assert _dive_watch(store_path)["state"] == "interrupted"
         assert "left running" not in second_log.read_text()          # the run closed its cluster itself
 
-        # 3. restarted again with the model: the dive is processed, status says so, SIGTERM is a clean stop
+        # 3. restarted again with the model, in the default mode (a thread per core of the watcher, no cluster):
+        # the interrupted dive is processed, status says so, SIGTERM is a clean stop with no child left
         procs.append(third := subprocess.Popen(cli("watch", incoming, "--store", store_path, "--every", "1s",
-                                                    "--model", model, "--sequential"), env=env, cwd=REPO,
+                                                    "--model", model), env=env, cwd=REPO,
                                                stdout=subprocess.DEVNULL))
         wait_for(lambda: _dive_watch(store_path).get("state") == "processed", 240, "the dive processed", proc=third)
         facts = _status(store_path, env)
@@ -281,6 +284,7 @@ def test_watch_on_a_folder_the_ship_fills_waits_for_a_model_survives_and_stops_w
         assert dive["watch"]["state"] == "processed" and dive["stages"]["fusion"]["done"] == dive["sections"] >= 1
         assert facts["watcher"]["alive"] and facts["watcher"]["pid"] == third.pid
         started = psutil.Process(third.pid).children(recursive=True)
+        assert started == [], f"a cluster or other children in the default mode: {[c.cmdline() for c in started]}"
         assert stop(third, timeout_s=60) == 0
         assert psutil.wait_procs(started, timeout=5)[1] == []
     finally:

@@ -7,8 +7,9 @@ was never processed, when its files or the model changed since its last run, or 
 backoff has passed. A complete dive without a model to use is *waiting for a model*, not failed. Each
 failure is one log line and a state in ``watch/dives.json``; only Ctrl-C or SIGTERM stop the loop.
 
-How a dive is processed is passed in (``process``): in this process (:func:`process_here`) or as the
-Prefect flow (``flows/``, which this library never imports).
+How a dive is processed is passed in (``process``): in this process, on a thread per core
+(:func:`process_on_threads`, the default without a Prefect server) or one section after another
+(:func:`process_here`), or on a dask cluster (``flows/``, which this library never imports).
 """
 from __future__ import annotations
 
@@ -42,6 +43,18 @@ Train = Callable[[CruiseStore, str, "str | None", str, str], str]   # (store, di
 def process_here(store: str, dives: list[str], model_path: str) -> dict[str, Any]:
     """Process dives in this process, one section after another (``watch --sequential``)."""
     return process_cruise(CruiseStore(store), dives, model=model_path)
+
+
+def process_on_threads(store: str, dives: list[str], model_path: str) -> dict[str, Any]:
+    """Process dives on a thread per core of this process, as ``crustflow process`` does by default: no cluster
+    started per tick (#18). One section after another on one core, or when numba's threading layer is not
+    thread-safe (``crustflow.products.modes``)."""
+    from . import modes
+
+    cruise = CruiseStore(store)
+    mode = modes.choose(pending_stages=1, pending_dive_s=0.0)
+    run_stage = modes.in_threads(cruise, mode.threads) if mode.kind == "threads" else None
+    return process_cruise(cruise, dives, model=model_path, run_stage=run_stage)
 
 
 def train_here(store: CruiseStore, dive: str, cv_dive: str | None, name: str, search: str) -> str:
