@@ -177,14 +177,16 @@ result = process_cruise(store, [sys.argv[2]], model=sys.argv[3], run_stage=in_th
 print("COUNTS", result["counts"])
 print("KERNEL THREADS", sorted(kernel_threads), "MAIN", numba.get_num_threads() == numba.config.NUMBA_NUM_THREADS)
 print("DISTRIBUTED", "distributed" in sys.modules)
+from crustflow.visual import _kernels
+print("VISUAL KERNELS", len(_kernels.cell_features.signatures), len(_kernels.quadratic_ovo_predict.signatures))
 """
 
 
 def test_a_small_run_on_threads_of_one_process_gives_the_same_results(ten, model_path, tmp_path):
     """#18: the acoustic and fusion stages of a dive redone on two threads at once (numba's threadsafe layer)
     write the same results as the sequential run, each stage exactly once; each thread's kernels on one thread
-    (the main thread keeps numba's default), and neither the sections, the maps nor the summary import
-    ``distributed``."""
+    (the main thread keeps numba's default); neither the sections, the maps nor the summary import
+    ``distributed``, and the kernels of the visual stage, which had nothing to do, are never loaded."""
     source, _ = ten
     shutil.copytree(source.path, tmp_path / "copy.zarr")
     store = CruiseStore(tmp_path / "copy.zarr")
@@ -198,6 +200,7 @@ def test_a_small_run_on_threads_of_one_process_gives_the_same_results(ten, model
     assert f"COUNTS {{'done': {2 * n}, 'skipped': {n}, 'failed': 0}}" in run.stdout
     assert "KERNEL THREADS [1] MAIN True" in run.stdout, run.stdout
     assert "DISTRIBUTED False" in run.stdout, run.stdout
+    assert "VISUAL KERNELS 0 0" in run.stdout, run.stdout           # its stage was up to date: its kernels never load
     for stage, what, names in (("acoustic", "pings", ("thickness_mm", "quality")),
                                ("fusion", "cells", ("thickness_mm", "cover_pct", "mass_kg_m2"))):
         for k in range(n):
