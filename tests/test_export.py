@@ -185,6 +185,9 @@ def test_python_api_at_the_package_top(exported):
     assert set(tree.children) == {"cells", "windows", "pings", "maps"}
     assert tree["cells"].to_dataset().sizes["cell"] == cells.sizes["cell"]
     assert tree["windows"].to_dataset().sizes["ping"] == windows.sizes["ping"] == tree["pings"].to_dataset().sizes["ping"]
+    # dive_results' arrays are shared within the process, read-only; the API gives the caller its own copies
+    name = next(iter(cells.data_vars))
+    assert not cells[name].values.flags.writeable and tree["cells"].to_dataset()[name].values.flags.writeable
     facts = crustflow.summary(store.path, [DIVE])
     stored = json.loads(store.summary_path.read_text())
     assert facts["area_m2"] == stored["area_m2"] and facts["mass_t"] == stored["mass_t"]

@@ -53,7 +53,8 @@ def open_results(store: StoreLike, dive: str) -> xr.DataTree:
     """A processed dive's results as an xarray DataTree: ``cells`` (fused 0.1 m cells), ``windows`` (the
     moving window at each ping), ``pings`` (thickness per ping) and ``maps`` (the 0.5 m maps)."""
     cruise = _store(store)
-    cells, windows = dive_results(cruise, dive)
+    # the caller's own copies: the arrays dive_results shares within this process are read-only
+    cells, windows = (ds.copy(deep=True) for ds in dive_results(cruise, dive))
     sections = [k for k in range(cruise.n_sections(dive)) if has_pings(cruise, dive, k)]
     pings = xr.concat([open_section_pings(cruise, dive, k) for k in sections], dim="ping",
                       combine_attrs="drop_conflicts") if sections else xr.Dataset()
