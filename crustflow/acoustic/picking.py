@@ -8,7 +8,7 @@ from . import _kernels, _pick_kernels
 
 # why a crust ping has no thickness (``no_thickness_reason``); 0: it has one
 REASONS = {0: "measured", 1: "not crust", 2: "no seafloor echo", 3: "bad pose", 4: "no interface on the track",
-           5: "interface too weak", 6: "beyond the critical angle"}
+           5: "interface too weak", 6: "beyond the critical angle", 7: "at a class boundary without its own crust echo"}
 
 
 def subpixel(column: np.ndarray, r: int) -> float:
@@ -115,8 +115,9 @@ def refine_pings(col_rows: np.ndarray, column_of_ping: np.ndarray, candidates: n
                  config: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Each candidate ping's pick: its column's row refined within +-``peak_search_px`` on its own profile.
 
-    Returns (depth below the seafloor peak in mm along the beam, interface SNR over the ping's noise floor,
-    secondary / primary amplitude ratio, reason code: 0 picked, 4 no pick near the track, 5 too weak).
+    Returns (depth below the seafloor peak in mm along the beam, interface SNR over the ping's noise floor (also
+    its own echo's, see :func:`own_picks`), secondary / primary amplitude ratio, reason code: 0 picked, 4 no pick
+    near the track, 5 too weak).
     """
     n = profile.shape[1]
     depth_mm = np.full(n, np.nan)
@@ -277,7 +278,7 @@ def stacked_interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.nd
     depth_m = profiles["depth_m"]
     out = {"depth_mm": np.full(n, np.nan), "snr": np.full(n, np.nan), "ratio": np.full(n, np.nan),
            "reason": np.where(candidates, 4, 0).astype(np.int8), "picked_row": np.full(len(column_ping), -1),
-           "stack_length_m": np.full(n, np.nan)}
+           "stack_length_m": np.full(n, np.nan), "own_snr": np.full(n, np.nan)}
     if len(column_ping) == 0:
         return {**out, "spatial": spatial}
     allowed = (depth_m >= config.thickness_min_mm / 1000) & (depth_m <= config.thickness_max_mm / 1000)
@@ -334,7 +335,9 @@ def own_picks(out: dict, p: np.ndarray, column_of: np.ndarray, col_rows: np.ndar
     ratio of each one whose column has a track row, from its own profile's peak near that row where it stands
     ``own_pick_snr`` over its noise floor, else from the stacked frame's column at the track row. With
     ``ping_cos``, the frames' rows are normal to the seafloor (:func:`normal_rows`) and the ping's own profile
-    (along its beam) is searched around the track row divided by its cosine; depths are along the beam."""
+    (along its beam) is searched around the track row divided by its cosine; depths are along the beam.
+    ``own_snr``: the strongest value of its own profile within ``peak_search_px`` of that row over its noise
+    floor (what of the pick is the ping's own echo, not its neighbours')."""
     c = column_of[p]
     r = col_rows[c]
     p, c, r = p[r >= 0], c[r >= 0], r[r >= 0]
@@ -345,6 +348,8 @@ def own_picks(out: dict, p: np.ndarray, column_of: np.ndarray, col_rows: np.ndar
     filtered, lead, depth_m = profiles["filtered"], profiles["lead_rows"], profiles["depth_m"]
     cos = np.ones(len(p)) if ping_cos is None else ping_cos[p]
     beam_row = np.rint(lead + (r - lead) / cos).astype(np.int64)
+    near = window_peak(filtered, beam_row, p, config.peak_search_px)
+    out["own_snr"][p] = np.where(near >= 0, filtered[np.maximum(near, 0), p], 0.0) / profiles["noise_floor"][p]
     row = window_peak(own_peaks, beam_row, p, config.peak_search_px)
     mine = row >= 0
     mine[mine] = filtered[row[mine], p[mine]] >= config.own_pick_snr * profiles["noise_floor"][p[mine]]
