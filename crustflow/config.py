@@ -91,6 +91,9 @@ class Config(BaseModel):
     viterbi_penalty: float = Field(0.05, ge=0, le=100, description="continuity penalty per pixel of depth change")
     buried_min_fraction: float = Field(0.3, ge=0, le=1, description="share of a non-crust run with a second layer to flag it")
     buried_min_quality: float = Field(0.2, ge=0, le=10, description="secondary / primary amplitude of a buried layer")
+    # s5 (#14): a footprint this close to a nodule or sediment cell may lie on it: its thickness must be its own echo
+    class_boundary_m: float = Field(0.035, ge=0, le=1.0, description="a crust footprint within this distance of a nodule "
+                                    "or sediment cell keeps a thickness only from its own echo (0: off)")
     # issue 14: pose faults per ping, silence where the interface track has no support, refraction at the seafloor
     record_blank_s: float = Field(0.5e-3, ge=0, le=1.0, description="start of each record skipped (ringing); 0.375 m of range")
     pose_clip_tolerance_deg: float = Field(0.5, ge=0, le=10, description="a gimbal reading this far past its stop is the stop")

@@ -152,3 +152,16 @@ def normal_thickness(path_mm: np.ndarray, cos_refracted: np.ndarray) -> np.ndarr
 def vertical_column(thickness_normal_mm: np.ndarray, normal_xyz: np.ndarray) -> np.ndarray:
     """Vertical crust column over a horizontal square metre: T / cos(slope), slope from the seafloor normal."""
     return thickness_normal_mm / np.clip(normal_xyz[..., 2], 1e-3, 1.0)
+
+
+def class_boundary(hit: np.ndarray, classes: np.ndarray, footprint_class, radius_m: float) -> np.ndarray:
+    """Per ping: a crust footprint (class 0) with a nodule or sediment cell within ``radius_m`` of its hit point
+    (eight points on that circle are classified); False elsewhere, and everywhere when ``radius_m`` is 0."""
+    out = np.zeros(len(classes), bool)
+    at = np.flatnonzero((classes == 0) & np.isfinite(hit[:, 0]))
+    if radius_m <= 0 or len(at) == 0:
+        return out
+    for angle in np.arange(8) * np.pi / 4:
+        other = footprint_class(hit[at, 0] + radius_m * np.cos(angle), hit[at, 1] + radius_m * np.sin(angle))
+        out[at] |= np.asarray(other) > 0
+    return out

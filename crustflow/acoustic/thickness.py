@@ -204,13 +204,14 @@ def interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.ndarray, c
     col_rows = np.where(crust_cols, crust_rows, other_rows)
     if len(column_ping) == 0:
         empty = np.full(n, np.nan)
-        return {"depth_mm": empty, "snr": empty.copy(), "ratio": empty.copy(), "reason": np.where(candidates, 4, 0).astype(np.int8),
+        return {"depth_mm": empty, "snr": empty.copy(), "ratio": empty.copy(), "own_snr": empty.copy(),
+                "reason": np.where(candidates, 4, 0).astype(np.int8),
                 "picked_row": np.empty(0, int), "spatial": spatial}
     column_of = np.clip(np.rint(np.nan_to_num(trace) / config.trace_step_m).astype(np.int64), 0, len(column_ping) - 1)
     depth_mm, snr, ratio, reason = picking.refine_pings(col_rows, column_of, candidates, own_peaks, profiles["filtered"],
                                                         corrected, profiles["noise_floor"], profiles["lead_rows"],
                                                         depth_m[1] - depth_m[0], config)
-    return {"depth_mm": depth_mm, "snr": snr, "ratio": ratio, "reason": reason,
+    return {"depth_mm": depth_mm, "snr": snr, "ratio": ratio, "reason": reason, "own_snr": snr,
             "picked_row": np.where(crust_cols, crust_rows, -1), "spatial": spatial}
 
 
@@ -249,6 +250,7 @@ def section_thickness(amplitude: np.ndarray, ping_time: np.ndarray, gimbal_roll_
     at = np.isfinite(feet["hit"][:, 0])
     if at.any():
         classes[at] = footprint_class(feet["hit"][at, 0], feet["hit"][at, 1])
+    feet["class_boundary"] = footprint.class_boundary(feet["hit"], classes, footprint_class, config.class_boundary_m)
     profiles = depth_profiles(echoes, region, feet["echo"], config)
     spatial, column_ping, trace = spatial_frame(feet["hit"], feet["echo"], profiles, config, corrected=picker != "stacked")
     picks = interface(spatial, column_ping, trace, classes, profiles, feet["echo"] & (classes >= 0), picker, config,
@@ -264,8 +266,9 @@ def section_thickness(amplitude: np.ndarray, ping_time: np.ndarray, gimbal_roll_
 
 def ping_table(ping_time: np.ndarray, echoes: Echoes, region: Region, feet: dict, classes: np.ndarray, picks: dict,
                picker: str, config: Config) -> xr.Dataset:
-    """Step 6: per ping, thickness normal to the seafloor (crust footprints only), the vertical column, the
-    calibrated quality, why a crust ping has none, the buried-crust flag and the ping's flags."""
+    """Step 6: per ping, thickness normal to the seafloor (crust footprints only, not those at a class boundary
+    without their own crust echo), the vertical column, the calibrated quality, why a crust ping has none, the
+    buried-crust flag and the ping's flags."""
     crust = classes == 0
     path_mm = np.where(crust, picks["depth_mm"], np.nan)
     thickness_mm = footprint.normal_thickness(path_mm, feet["cos_refracted"])
@@ -274,6 +277,9 @@ def ping_table(ping_time: np.ndarray, echoes: Echoes, region: Region, feet: dict
     reason[crust & ~feet["echo"]] = 2
     reason[feet["bad_pose"]] = 3
     reason[crust & (reason == 0) & ~np.isfinite(thickness_mm)] = 6
+    ambiguous = boundary_without_own_echo(crust & (reason == 0) & np.isfinite(thickness_mm), feet["class_boundary"],
+                                          picks, config)
+    thickness_mm[ambiguous], reason[ambiguous] = np.nan, 7
     second = np.where(~crust & (classes > 0), picks["depth_mm"], np.nan)
     buried = buried_layer(second, picks["ratio"], classes, feet["echo"], config)
     flags = {"flag_values": [-1, 0, 1, 2], "flag_meanings": "unknown crust nodules sediment"}
@@ -300,6 +306,21 @@ def ping_table(ping_time: np.ndarray, echoes: Echoes, region: Region, feet: dict
         attrs={"picker": picker, "v_res_m": echoes.v_res_m, **config.as_record()})
     pings.attrs["config"] = dict(pings.attrs["config"])
     return pings
+
+
+def boundary_without_own_echo(measured: np.ndarray, boundary: np.ndarray, picks: dict, config: Config) -> np.ndarray:
+    """Measured crust pings at a class boundary whose thickness is not their own crust echo (reason 7).
+
+    A footprint in a crust cell within ``class_boundary_m`` of a nodule or sediment cell may lie on the other
+    ground: there it has no interface echo of its own, and the stacked picker would give it its crust
+    neighbours' depth. Such a ping keeps its thickness only where its own profile near the pick stands
+    ``min_echo_snr`` over its noise floor, and is not as strong against the seafloor echo as a buried layer
+    under sediment (``buried_min_quality``; a crust interface, attenuated through the crust, is far weaker:
+    under 0.12 on 99 % of the simulated crust picks).
+    """
+    own = np.nan_to_num(picks["own_snr"], nan=0.0) >= config.min_echo_snr
+    buried_like = np.nan_to_num(picks["ratio"], nan=0.0) >= config.buried_min_quality
+    return measured & boundary & (~own | buried_like)
 
 
 def buried_layer(second_mm: np.ndarray, quality: np.ndarray, classes: np.ndarray, found: np.ndarray,
