@@ -148,6 +148,12 @@ class Config(BaseModel):
                                                   description="lower edges of the quality bands (sigma), increasing")
     quality_band_mae_mm: tuple[float, ...] = Field((18.1, 5.5, 0.9, 0.6),
                                                    description="mean absolute picking error (mm at V_res) per band")
+    # s5: picking errors of neighbouring picks correlate (they share stacks and the interface track): on simulator
+    # truth their correlation is shared x exp(-d / l) (benchmarks.calibrate_quality), used by the sigma maps
+    picking_error_shared: float = Field(0.7, ge=0, le=1, description="correlation of the picking errors of two picks "
+                                        "close together (0: independent)")
+    picking_error_correlation_m: float = Field(0.5, gt=0, le=100, description="distance over which that correlation "
+                                               "falls by e")
     fusion_min_quality: float = Field(0.0, ge=0, le=1000,
                                       description="stacked picks with a lower quality are left out of fusion (0: none)")
     column_from: Literal["cells", "pings"] = Field(

@@ -100,10 +100,11 @@ def first_echo_level(trace: np.ndarray, width: int) -> np.ndarray:
 
 
 def fuse(valid, crust, measured_mm, d_th=1.0, cell=0.1, density=1920.0, weights="normalised", *, column_mm=None,
-         weight=None, variance_mm2=None):
+         weight=None, variance_mm2=None, shared=0.0, correlation_m=0.5):
     """method.md §4 by neighbour search over every pair of cells; ``column_mm`` (default: the thickness) is
     extrapolated as the thickness is and gives the mass; ``weight`` (default 1) multiplies the cone of a
-    measured cell (normalised weights only); ``variance_mm2`` gives the extrapolation's picking sigma."""
+    measured cell (normalised weights only); ``variance_mm2`` gives the extrapolation's picking sigma, the errors
+    of two measured cells d apart correlated by ``shared exp(-d / correlation_m)`` (every pair summed)."""
     nx, ny = valid.shape
     column_mm = measured_mm if column_mm is None else column_mm
     weight = np.ones((nx, ny)) if weight is None else weight
@@ -129,7 +130,13 @@ def fuse(valid, crust, measured_mm, d_th=1.0, cell=0.1, density=1920.0, weights=
             den = sum(w) if weights == "normalised" else len(js)
             thickness[i, j] = sum(wk * measured_mm[a, b] for wk, (a, b) in zip(w, js)) / den
             column[i, j] = sum(wk * column_mm[a, b] for wk, (a, b) in zip(w, js)) / den
-            sigma[i, j] = np.sqrt(sum(wk * wk * variance_mm2[a, b] for wk, (a, b) in zip(w, js))) / den
+            u = [wk * np.sqrt(variance_mm2[a, b]) for wk, (a, b) in zip(w, js)]
+            total = sum(uk * uk for uk in u)
+            for k, (a, b) in enumerate(js):
+                for m, (c, d) in enumerate(js):
+                    if k != m:
+                        total += shared * np.exp(-np.hypot(a - c, b - d) * cell / correlation_m) * u[k] * u[m]
+            sigma[i, j] = np.sqrt(total) / den
     for i, j in cells:
         J = near(i, j)
         out["thickness_mm"][i, j] = thickness[i, j]

@@ -33,17 +33,22 @@ class CellGrid:
     measured_mm: np.ndarray         # (nx, ny) thickness normal to the seafloor of crust cells, NaN where none
     measured_column_mm: np.ndarray  # (nx, ny) vertical column of the same picks (mass per horizontal m2)
     weight: np.ndarray              # (nx, ny) the cell's weight in the extrapolation, 0 where none
-    variance_mm2: np.ndarray        # (nx, ny) picking variance of measured_mm, NaN where unknown
+    variance_mm2: np.ndarray        # (nx, ny) picking variance of measured_mm, NaN where unknown (its picks'
+                                    # errors shared as ``picking_error_shared`` says, see :func:`rasterise`)
     slope_deg: np.ndarray | None = None   # (nx, ny) each cell's own slope (feature f1), NaN where unknown
 
 
 def rasterise(ix, iy, class_code, ping_ix=None, ping_iy=None, ping_thickness_mm=None, *, halo: int = 0,
-              ping_column_mm=None, ping_sigma_mm=None, ping_weight=None, cell_slope_deg=None) -> CellGrid:
+              ping_column_mm=None, ping_sigma_mm=None, ping_weight=None, cell_slope_deg=None,
+              shared: float = 0.0) -> CellGrid:
     """Cells (class_code: -1 invalid, 0 crust, 1 nodules, 2 sediment; ``cell_slope_deg`` their own slope) and
     ping thicknesses onto one grid.
 
     ``ping_column_mm`` (default: the thickness, i.e. flat ground), ``ping_sigma_mm`` (picking sigma, default
-    unknown) and ``ping_weight`` (default 1; 0 leaves a pick out) follow the thicknesses."""
+    unknown) and ``ping_weight`` (default 1; 0 leaves a pick out) follow the thicknesses. The picks of one cell
+    (within 0.14 m) correlate by ``shared`` (``Config.picking_error_shared``; 0: independent): the variance of
+    their weighted mean is ``(1 - shared) sum(a^2 s^2) + shared (sum(a s))^2`` with ``a`` their normalised
+    weights."""
     ix, iy, class_code = (np.asarray(v) for v in (ix, iy, class_code))
     if not (len(ix) == len(iy) == len(class_code)) or len(ix) == 0:
         raise CrustflowError("rasterise: need one ix, iy and class code per cell, and at least one cell")
@@ -57,7 +62,7 @@ def rasterise(ix, iy, class_code, ping_ix=None, ping_iy=None, ping_thickness_mm=
     if cell_slope_deg is not None:
         slope = np.full(shape, np.nan)
         slope[ix - i0, iy - j0] = np.asarray(cell_slope_deg, float)
-    sums = {k: np.zeros(shape) for k in ("w", "wt", "wc", "w2s2", "n", "sigma_known")}
+    sums = {k: np.zeros(shape) for k in ("w", "wt", "wc", "w2s2", "ws", "n", "sigma_known")}
     if ping_thickness_mm is not None:
         t = np.asarray(ping_thickness_mm, float)
         column = t if ping_column_mm is None else np.asarray(ping_column_mm, float)
@@ -69,12 +74,13 @@ def rasterise(ix, iy, class_code, ping_ix=None, ping_iy=None, ping_thickness_mm=
         at = (pi[inside], pj[inside])
         w, t, column, sigma = w[inside], t[inside], column[inside], sigma[inside]
         for key, values in (("w", w), ("wt", w * t), ("wc", w * column), ("w2s2", (w * np.nan_to_num(sigma)) ** 2),
-                            ("n", np.ones(len(w))), ("sigma_known", np.isfinite(sigma))):
+                            ("ws", w * np.nan_to_num(sigma)), ("n", np.ones(len(w))), ("sigma_known", np.isfinite(sigma))):
             np.add.at(sums[key], at, values)
     measured = (sums["w"] > 0) & crust
     with np.errstate(invalid="ignore", divide="ignore"):
         mean = lambda key: np.where(measured, sums[key] / np.where(measured, sums["w"], 1.0), np.nan)  # noqa: E731
-        variance = np.where(measured & (sums["sigma_known"] == sums["n"]), sums["w2s2"] / sums["w"] ** 2, np.nan)
+        variance = np.where(measured & (sums["sigma_known"] == sums["n"]),
+                            ((1 - shared) * sums["w2s2"] + shared * sums["ws"] ** 2) / sums["w"] ** 2, np.nan)
         weight = np.where(measured, sums["w"] / np.maximum(sums["n"], 1), 0.0)
     return CellGrid(i0, j0, valid, crust, mean("wt"), mean("wc"), weight, variance, slope)
 
@@ -93,12 +99,18 @@ def _conv(values: np.ndarray, kernel: np.ndarray) -> np.ndarray:
     return ndimage.convolve(values.astype(float), kernel, mode="constant", cval=0.0)
 
 
-def _extrapolate(grid: CellGrid, values: np.ndarray, weights: str, disc: np.ndarray, cone: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray]:
+def _extrapolate(grid: CellGrid, values: np.ndarray, weights: str, disc: np.ndarray, cone: np.ndarray,
+                 correlation: tuple[float, float] = (0.0, 1.0)) -> tuple[np.ndarray, np.ndarray]:
     """A measured cell field (thickness or column) carried into every crust cell (eq. 3.16), and the picking
     variance of the result: normalised weights cone x the cells' quality weight (``weights = "normalised"``),
     or the cone over the count of measured cells (``"thesis"``, eq. 3.16 as printed, quality weights unused).
-    NaN where no measured cell is near (eq. 3.16 as printed: 0)."""
+    NaN where no measured cell is near (eq. 3.16 as printed: 0).
+
+    ``correlation`` = (shared, l in cells): two measured cells' picking errors correlate by ``shared exp(-d / l)``
+    (``Config.picking_error_shared``, ``picking_error_correlation_m``; neighbouring picks share stacks and the
+    interface track), so the variance of the weighted mean is ``sum_ab c_a c_b u_a u_b rho_ab / den^2`` over the
+    pairs of measured cells in the window (``c`` the cone, ``u`` a cell's weight x sigma); with shared = 0 only
+    the diagonal, a convolution."""
     measured = np.isfinite(values)
     v = np.where(measured, values, 0.0)
     var = np.where(measured, grid.variance_mm2, 0.0)       # NaN where a measured cell's variance is unknown
@@ -107,17 +119,31 @@ def _extrapolate(grid: CellGrid, values: np.ndarray, weights: str, disc: np.ndar
             w = np.where(measured, grid.weight, 0.0)
             den = _conv(w, cone)
             out = _conv(w * v, cone) / den
-            variance = _conv(w * w * var, cone * cone) / den ** 2
+            variance = _window_variance(w * np.sqrt(var), cone, correlation) / den ** 2
         else:
             den = _conv(measured, disc)
             out = _conv(v, cone) / den
-            variance = _conv(var, cone * cone) / den ** 2
+            variance = _window_variance(np.sqrt(var), cone, correlation) / den ** 2
         out = np.where(grid.crust, out, 0.0)
         variance = np.where(grid.crust, variance, 0.0)
         unknown = grid.crust & ~np.isfinite(out)
         out[unknown] = np.nan if weights == "normalised" else 0.0
         variance[unknown] = np.nan
     return out, variance
+
+
+def _window_variance(u: np.ndarray, cone: np.ndarray, correlation: tuple[float, float]) -> np.ndarray:
+    """``sum_ab c_a c_b u_a u_b rho_ab`` per cell (see :func:`_extrapolate`): the convolution of ``u^2`` with the
+    squared cone for independent errors, else the pairs summed by a kernel."""
+    shared, length_cells = correlation
+    if shared == 0:
+        return _conv(u * u, cone * cone)
+    from ._kernels import correlated_window_variance
+
+    out = np.empty(u.shape)
+    correlated_window_variance(np.ascontiguousarray(u, float), np.ascontiguousarray(cone, float), float(shared),
+                               float(length_cells), out)
+    return out
 
 
 def vertical_column(grid: CellGrid, thickness_mm: np.ndarray, weights: str, config: Config, disc: np.ndarray,
@@ -145,7 +171,8 @@ def fuse(grid: CellGrid, config: Config | None = None, *, weights: str | None = 
     if weights not in ("normalised", "thesis"):
         raise CrustflowError(f"weights must be 'normalised' or 'thesis', got {weights!r}")
     disc, cone = window_kernels(config.window_of_influence_m, config.cell_size_m)
-    thickness, variance = _extrapolate(grid, grid.measured_mm, weights, disc, cone)
+    correlation = (config.picking_error_shared, config.picking_error_correlation_m / config.cell_size_m)
+    thickness, variance = _extrapolate(grid, grid.measured_mm, weights, disc, cone, correlation)
     column = vertical_column(grid, thickness, weights, config, disc, cone)
     with np.errstate(invalid="ignore", divide="ignore"):
         n_j = _conv(grid.valid, disc)
@@ -192,7 +219,7 @@ def fuse_cells(cells: xr.Dataset, pings: xr.Dataset | None, config: Config) -> t
         raise CrustflowError("fuse_cells: column_from = 'cells' needs the cells' slope_deg (feature f1)")
     slope = cells.slope_deg.values if "slope_deg" in cells else None
     grid = rasterise(cells.ix.values, cells.iy.values, cells.class_code.values, pix, piy, halo=halo,
-                     cell_slope_deg=slope, **kwargs)
+                     cell_slope_deg=slope, shared=config.picking_error_shared, **kwargs)
     return grid, fuse(grid, config)
 
 

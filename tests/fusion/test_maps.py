@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from crustflow.config import Config
 from crustflow.fusion.maps import coarse, fuse, rasterise, window_kernels
 from tests import naive
 
@@ -18,12 +19,20 @@ def test_convolution_fusion_matches_the_neighbour_search(weights):
     sigma = rng.uniform(0.5, 20.0, 2 * n)
     grid = rasterise(ix.ravel(), iy.ravel(), codes.ravel(), pi, pj, t, ping_column_mm=t * rng.uniform(1, 1.1, 2 * n),
                      ping_sigma_mm=sigma, ping_weight=1 / sigma ** 2)
-    ours = fuse(grid, weights=weights)
+    ours = fuse(grid, Config(picking_error_shared=0.0), weights=weights)       # independent picking errors
     reference = naive.fuse(grid.valid, grid.crust, grid.measured_mm, weights=weights, column_mm=grid.measured_column_mm,
                            weight=grid.weight, variance_mm2=grid.variance_mm2)
     assert np.isfinite(ours["thickness_sigma_mm"][grid.crust]).mean() > 0.5
     for key in ours:
         np.testing.assert_allclose(ours[key], reference[key], rtol=1e-9, atol=1e-9, equal_nan=True, err_msg=key)
+    # correlated errors (the default): the kernel sums every pair as the neighbour search does
+    correlated = fuse(grid, Config(), weights=weights)["thickness_sigma_mm"]
+    exact = naive.fuse(grid.valid, grid.crust, grid.measured_mm, weights=weights, column_mm=grid.measured_column_mm,
+                       weight=grid.weight, variance_mm2=grid.variance_mm2, shared=0.7, correlation_m=0.5)["thickness_sigma_mm"]
+    known = np.isfinite(exact) & grid.crust
+    assert known.sum() > 100 and np.array_equal(known, np.isfinite(correlated) & grid.crust)
+    np.testing.assert_allclose(correlated[known], exact[known], rtol=1e-9)
+    assert np.median(correlated[known] / ours["thickness_sigma_mm"][known]) > 1.2     # above the independent sigma
 
 
 def test_thesis_weights_bias_thickness_low():
