@@ -119,11 +119,11 @@ def _extrapolate(grid: CellGrid, values: np.ndarray, weights: str, disc: np.ndar
             w = np.where(measured, grid.weight, 0.0)
             den = _conv(w, cone)
             out = _conv(w * v, cone) / den
-            variance = _window_variance(w * np.sqrt(var), cone, correlation) / den ** 2
+            variance = _window_variance(w * np.sqrt(var), cone, correlation, grid.crust) / den ** 2
         else:
             den = _conv(measured, disc)
             out = _conv(v, cone) / den
-            variance = _window_variance(np.sqrt(var), cone, correlation) / den ** 2
+            variance = _window_variance(np.sqrt(var), cone, correlation, grid.crust) / den ** 2
         out = np.where(grid.crust, out, 0.0)
         variance = np.where(grid.crust, variance, 0.0)
         unknown = grid.crust & ~np.isfinite(out)
@@ -132,17 +132,23 @@ def _extrapolate(grid: CellGrid, values: np.ndarray, weights: str, disc: np.ndar
     return out, variance
 
 
-def _window_variance(u: np.ndarray, cone: np.ndarray, correlation: tuple[float, float]) -> np.ndarray:
-    """``sum_ab c_a c_b u_a u_b rho_ab`` per cell (see :func:`_extrapolate`): the convolution of ``u^2`` with the
-    squared cone for independent errors, else the pairs summed by a kernel."""
+def _window_variance(u: np.ndarray, cone: np.ndarray, correlation: tuple[float, float], targets: np.ndarray
+                     ) -> np.ndarray:
+    """``sum_ab c_a c_b u_a u_b rho_ab`` per cell (see :func:`_extrapolate`; only at ``targets`` when
+    correlated): the convolution of ``u^2`` with the squared cone for independent errors, else the pairs
+    summed by a kernel."""
     shared, length_cells = correlation
     if shared == 0:
         return _conv(u * u, cone * cone)
     from ._kernels import correlated_window_variance
 
+    r = cone.shape[0] // 2
+    offset = np.arange(-2 * r, 2 * r + 1)
+    rho = shared * np.exp(-np.hypot(offset[:, None], offset[None, :]) / length_cells)
+    rho[2 * r, 2 * r] = 1.0
     out = np.empty(u.shape)
-    correlated_window_variance(np.ascontiguousarray(u, float), np.ascontiguousarray(cone, float), float(shared),
-                               float(length_cells), out)
+    correlated_window_variance(np.ascontiguousarray(u, float), np.ascontiguousarray(cone, float), rho,
+                               np.ascontiguousarray(targets, bool), out)
     return out
 
 
