@@ -24,12 +24,12 @@ from pathlib import Path
 import numpy as np
 
 V_RES_M_S = 2932.0
-FIELDS = ("quality", "stack_length_m", "error_mm", "thickness_mm", "along_m")
+FIELDS = ("quality", "quality_relative", "stack_length_m", "error_mm", "thickness_mm", "along_m")
 
 
 def dive_picks(scenario_name: str, seed: int, minutes: float, work: Path, config_update: dict) -> dict[str, np.ndarray]:
-    """The measured crust pings of one simulated dive: quality, stack length, picking error at V_res (mm),
-    true thickness (mm) and distance along the footprints' trace (m)."""
+    """The measured crust pings of one simulated dive: quality (and relative to its frame's median), stack
+    length, picking error at V_res (mm), true thickness (mm) and distance along the footprints' trace (m)."""
     from crustflow.simulate import simulate_cruise
     from crustflow.simulate.truth import read_truth_table, truth_classifier
     from crustflow.stages.acoustic import dive_acoustic
@@ -52,7 +52,8 @@ def dive_picks(scenario_name: str, seed: int, minutes: float, work: Path, config
     hit = np.column_stack([result.hit_x.values, result.hit_y.values])
     step = np.where(np.isfinite(hit[1:, 0]) & np.isfinite(hit[:-1, 0]), np.linalg.norm(np.diff(hit, axis=0), axis=1), 0.0)
     nominal = truth["thickness_mm"] * V_RES_M_S / truth["v_crust_m_s"]
-    return {"quality": result.quality.values[measured], "stack_length_m": result.stack_length_m.values[measured],
+    return {"quality": result.quality.values[measured], "quality_relative": result.quality_relative.values[measured],
+            "stack_length_m": result.stack_length_m.values[measured],
             "error_mm": (result.thickness_mm.values - nominal)[measured], "thickness_mm": truth["thickness_mm"][measured],
             "along_m": np.r_[0.0, np.cumsum(step)][measured]}
 
@@ -77,10 +78,14 @@ def band_of(quality: np.ndarray, edges) -> np.ndarray:
     return np.clip(band, 0, None)
 
 
-def band_table(picks: dict[str, np.ndarray], edges) -> list[dict]:
+def band_table(picks: dict[str, np.ndarray], edges, weak: bool | None = None, relative_min: float = 0.5) -> list[dict]:
     """Per band: pings, mean absolute picking error (mm), its standard error, share within 3 mm, the 90th
-    percentile of the absolute error and the rms error (mm)."""
+    percentile of the absolute error and the rms error (mm); with ``weak``, only the picks under (True) or at
+    least (False) ``relative_min`` of their frame's median quality (``quality_relative``)."""
     band = band_of(picks["quality"], edges)
+    if weak is not None:
+        low = np.nan_to_num(picks["quality_relative"], nan=np.inf) < relative_min
+        band = np.where(low == weak, band, -1)
     rows = []
     for k in range(len(edges)):
         e = np.abs(picks["error_mm"][band == k])
@@ -96,13 +101,19 @@ def band_table(picks: dict[str, np.ndarray], edges) -> list[dict]:
 LAGS_M = (0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 1.0, 2.0)
 
 
-def error_correlation(dives: list[dict[str, np.ndarray]], mae_mm, edges, lags_m=LAGS_M) -> list[float]:
+def error_correlation(dives: list[dict[str, np.ndarray]], mae_mm, edges, lags_m=LAGS_M, *, weak_mae_mm=None,
+                      relative_min: float = 0.5) -> list[float]:
     """Correlation of the picking errors of two measured pings ``lag`` apart along the footprints' trace (the
     next ping at least that far on), each error in units of its band's MAE and clipped at 4 (the low bands'
     tails would rule it otherwise), pooled over the dives."""
     pairs = {lag: ([], []) for lag in lags_m}
     for d in dives:
-        z = np.clip(d["error_mm"] / np.asarray(mae_mm)[band_of(d["quality"], edges)], -4.0, 4.0)
+        band = band_of(d["quality"], edges)
+        scale = np.asarray(mae_mm)[band]
+        if weak_mae_mm is not None:
+            low = np.nan_to_num(d["quality_relative"], nan=np.inf) < relative_min
+            scale = np.where(low, np.asarray(weak_mae_mm)[band], scale)
+        z = np.clip(d["error_mm"] / scale, -4.0, 4.0)
         for lag in lags_m:
             j = np.searchsorted(d["along_m"], d["along_m"] + lag)
             ok = j < len(z)
@@ -157,28 +168,40 @@ def main(argv=None) -> dict:
     args.out.mkdir(parents=True, exist_ok=True)
     picks = {(s, seed): cached_picks(args.out, s, seed, args.minutes, picker_update)
              for s in args.scenario for seed in [*args.fit_seeds, *args.check_seeds]}
-    fit = {s: band_table(pooled([picks[s, seed] for seed in args.fit_seeds]), edges) for s in args.scenario}
-    fit["pooled"] = band_table(pooled([picks[s, seed] for s in args.scenario for seed in args.fit_seeds]), edges)
-    check = {s: band_table(pooled([picks[s, seed] for seed in args.check_seeds]), edges) for s in args.scenario}
+    rmin = config.quality_relative_min
     fit_dives = [picks[s, seed] for s in args.scenario for seed in args.fit_seeds]
-    correlation = error_correlation(fit_dives, [r["mae_mm"] for r in fit["pooled"]], edges)
+    tables = {}
+    for weak in (False, True):
+        rows = band_table(pooled(fit_dives), edges, weak, rmin)
+        for s in args.scenario:
+            print(f"fit {s}, {'weak' if weak else 'plain'} picks: " + "; ".join(
+                f"{n}: {r['pings']}, {r['mae_mm']:.2f}" for n, r in
+                zip(names, band_table(pooled([picks[s, seed] for seed in args.fit_seeds]), edges, weak, rmin))))
+        maes = [r["mae_mm"] for r in rows]
+        for k in range(len(maes)):        # a band without picks takes the band below it (the first: the plain one)
+            if not np.isfinite(maes[k]):
+                maes[k] = maes[k - 1] if k else tables[False][0]
+        tables[weak] = tuple(round(m, 1) for m in maes)
+    print(f"fit on seeds {args.fit_seeds} ({args.minutes:g}-minute dives, both scenarios pooled): "
+          f"quality_band_mae_mm = {tables[False]}, quality_band_mae_weak_mm = {tables[True]} "
+          f"(under {rmin:g} of the frame's median quality)")
+    correlation = error_correlation(fit_dives, tables[False], edges, weak_mae_mm=tables[True], relative_min=rmin)
     shared, length_m = fit_correlation(correlation)
-    print(f"fit on seeds {args.fit_seeds}, {args.minutes:g}-minute dives: mean absolute picking error at V_res per band (mm)")
-    for name, rows in fit.items():
-        print(f"  {name}: " + "; ".join(f"{n}: {r['pings']} picks, {r['mae_mm']:.2f} ± {r['mae_se_mm']:.2f}" for n, r in zip(names, rows)))
-    table = tuple(round(r["mae_mm"], 1) for r in fit["pooled"])
-    print(f"  quality_band_mae_mm = {table} (both scenarios pooled)")
-    print("  picking errors' correlation along the trace: " + ", ".join(
+    print("picking errors' correlation along the trace: " + ", ".join(
         f"{lag:g} m {rho:.2f}" for lag, rho in zip(LAGS_M, correlation)) +
         f"; fit: picking_error_shared = {shared:.2f}, picking_error_correlation_m = {length_m:.2f}")
-    print(f"check on seeds {args.check_seeds}: predicted by quality_band_mae_mm = {tuple(config.quality_band_mae_mm)} "
-          "against measured")
+    print(f"check on seeds {args.check_seeds}: predicted by the config's tables against measured")
     print("| scenario | quality (σ) | picks | predicted MAE | measured MAE ± se | within ±3 mm | 90 % of |error| under | rms |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    check = {}
     for s in args.scenario:
-        for n, r, predicted in zip(names, check[s], config.quality_band_mae_mm):
-            print(f"| {s} | {n} | {r['pings']:,} | {predicted:.1f} mm | {r['mae_mm']:.2f} ± {r['mae_se_mm']:.2f} mm | "
-                  f"{100 * r['within_3mm']:.1f} % | {r['p90_mm']:.1f} mm | {r['rms_mm']:.2f} mm |")
+        for weak, predicted in ((False, config.quality_band_mae_mm), (True, config.quality_band_mae_weak_mm)):
+            rows = check[s, weak] = band_table(pooled([picks[s, seed] for seed in args.check_seeds]), edges, weak, rmin)
+            for n, r, p in zip(names, rows, predicted):
+                if r["pings"]:
+                    print(f"| {s} | {n}{', weak' if weak else ''} | {r['pings']:,} | {p:.1f} mm | {r['mae_mm']:.2f} ± "
+                          f"{r['mae_se_mm']:.2f} mm | {100 * r['within_3mm']:.1f} % | {r['p90_mm']:.1f} mm | {r['rms_mm']:.2f} mm |")
+    fit, table = tables, tables[False]
     return {"fit": fit, "check": check, "table": table, "picks": picks, "correlation": correlation,
             "shared": shared, "correlation_m": length_m}
 

@@ -134,16 +134,18 @@ def attenuation(values: np.ndarray, pings: np.ndarray, prof, c) -> np.ndarray:
     return np.where(inside, values * 10 ** (2 * c.attenuation_db_cm * (depth - top) * 100 / 20), values)
 
 
-def stacked_depths(hit, echo, classes, prof, c, cos_refracted) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def stacked_depths(hit, echo, classes, prof, c, cos_refracted) -> tuple[np.ndarray, ...]:
     """Step 5 (stacked picker): depth along the beam below the seafloor peak per ping, mm (NaN where none), its
-    quality (the stacked SNR of the track there) and the stack length it was picked on (m). With
+    quality (the stacked SNR of the track there), the stack length it was picked on (m), the ping's own echo
+    near the track row over its noise floor and the pick's secondary / primary ratio. With
     ``stack_normal_depth``, each crust ping's column is first read at depth normal to the seafloor (the beam's
     depth times the refraction cosine, cos clipped at 0.5)."""
     n = len(classes)
     depth, quality, length_m = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
+    own_snr, ratio = np.full(n, np.nan), np.full(n, np.nan)
     idx = np.flatnonzero(echo)
     if len(idx) < 2:
-        return depth, quality, length_m
+        return depth, quality, length_m, own_snr, ratio
     trace = np.full(n, np.nan)
     trace[idx] = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(hit[idx], axis=0), axis=1))]
     grid = np.arange(0.0, trace[idx[-1]] + 1e-9, c.trace_step_m)
@@ -175,18 +177,36 @@ def stacked_depths(hit, echo, classes, prof, c, cos_refracted) -> tuple[np.ndarr
         if r < 0:
             continue
         quality[p], length_m[p] = snr[r, col], col_length_m[col]
-        row = window_row(own, int(np.rint(prof.lead + (r - prof.lead) / cos[p])), p, c.peak_search_px)
+        beam_row = int(np.rint(prof.lead + (r - prof.lead) / cos[p]))
+        near = window_row(prof.filtered, beam_row, p, c.peak_search_px)
+        own_snr[p] = (prof.filtered[near, p] if near >= 0 else 0.0) / prof.noise[p]
+        row = window_row(own, beam_row, p, c.peak_search_px)
         if row >= 0 and prof.filtered[row, p] >= c.own_pick_snr * prof.noise[p]:
             depth[p] = (subpixel(corrected[:, p], row) - prof.lead) * v_res_mm
+            ratio[p] = prof.filtered[row, p] / max(prof.filtered[prof.lead, p], 1e-9)
         else:
             depth[p] = (subpixel(stacked[:, col], r) - prof.lead) * v_res_mm / cos[p]
-    return depth, quality, length_m
+            ratio[p] = stacked[r, col] / max(stacked[prof.lead, col], 1e-9)
+    return depth, quality, length_m, own_snr, ratio
+
+
+def at_class_boundary(hit: np.ndarray, classes: np.ndarray, classify, c) -> np.ndarray:
+    """Crust footprints with a nodule or sediment cell within ``class_boundary_m`` (eight points around)."""
+    out = np.zeros(len(classes), bool)
+    if c.class_boundary_m <= 0:
+        return out
+    for p in np.flatnonzero((classes == 0) & np.isfinite(hit[:, 0])):
+        for a in np.arange(8) * np.pi / 4:
+            x, y = hit[p, 0] + c.class_boundary_m * np.cos(a), hit[p, 1] + c.class_boundary_m * np.sin(a)
+            out[p] |= bool(classify(np.array([x]), np.array([y]))[0] > 0)
+    return out
 
 
 def frame_thickness(amplitude, ping_time, gimbal_roll, gimbal_pitch, pulse, fs, delay_s, pose, classify, c,
                     terrain) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Thickness normal to the seafloor per ping of one frame (mm, NaN where none), the footprints (ping, xyz),
-    the picks' quality and the stack length each was picked on (m): steps 1-6."""
+    the picks' quality, the stack length each was picked on (m) and the quality over the frame's median: steps
+    1-6 (a crust ping at a class boundary keeps its thickness only from its own echo, not a buried layer's)."""
     from crustflow.acoustic.thickness import ping_footprints
 
     echoes = band_filter(amplitude, pulse, fs, c)
@@ -195,11 +215,17 @@ def frame_thickness(amplitude, ping_time, gimbal_roll, gimbal_pitch, pulse, fs, 
     classes = np.full(len(ping_time), -1, np.int8)
     at = np.isfinite(feet["hit"][:, 0])
     classes[at] = classify(feet["hit"][at, 0], feet["hit"][at, 1]) if at.any() else []
-    depth, quality, length_m = stacked_depths(feet["hit"], feet["echo"], classes,
-                                              depth_profiles(echoes, region, feet["echo"], c), c, feet["cos_refracted"])
+    depth, quality, length_m, own_snr, ratio = stacked_depths(feet["hit"], feet["echo"], classes,
+                                                              depth_profiles(echoes, region, feet["echo"], c), c,
+                                                              feet["cos_refracted"])
     thickness = np.where(classes == 0, depth * feet["cos_refracted"], np.nan)
+    doubtful = at_class_boundary(feet["hit"], classes, classify, c) & (
+        (np.nan_to_num(own_snr) < c.min_echo_snr) | (np.nan_to_num(ratio) >= c.buried_min_quality))
+    thickness[doubtful] = np.nan
     measured = np.isfinite(thickness)
-    return thickness, feet["hit"], np.where(measured, quality, np.nan), np.where(measured, length_m, np.nan)
+    quality = np.where(measured, quality, np.nan)
+    relative = quality / np.nanmedian(quality) if measured.any() else quality
+    return thickness, feet["hit"], quality, np.where(measured, length_m, np.nan), relative
 
 
 def dive_thickness(store, dive: str, classify) -> tuple[np.ndarray, ...]:
@@ -209,7 +235,7 @@ def dive_thickness(store, dive: str, classify) -> tuple[np.ndarray, ...]:
     from crustflow.stages.acoustic import dive_pose, frame_table, range_terrain
 
     c, pose = store.config(), dive_pose(store, dive)
-    times, thickness, hits, quality, lengths = [], [], [], [], []
+    times, thickness, hits, quality, lengths, relative = [], [], [], [], [], []
     frames = frame_table(store, dive, c)
     for f0, f1 in zip(frames.t_start, frames.t_end):
         pings = store.pings(dive, f0, f1)
@@ -220,14 +246,15 @@ def dive_thickness(store, dive: str, classify) -> tuple[np.ndarray, ...]:
         pulse = part["pulse"].values if "pulse" in part else default_pulse(fs, float(part.attrs["pulse_frequency_hz"]),
                                                                           c.pulse_length_s)
         times.append(pings.time.values)
-        t, hit, q, length_m = frame_thickness(pings.amplitude.values, pings.time.values, pings.gimbal_roll.values,
+        t, hit, q, length_m, rel = frame_thickness(pings.amplitude.values, pings.time.values, pings.gimbal_roll.values,
                                          pings.gimbal_pitch.values, pulse, fs, float(part.attrs["record_delay_s"]),
                                  pose, classify, c, range_terrain(store, dive, f0, f1, c))
         thickness.append(t)
         hits.append(hit)
         quality.append(q)
         lengths.append(length_m)
-    return tuple(np.concatenate(x) for x in (times, thickness, hits, quality, lengths))
+        relative.append(rel)
+    return tuple(np.concatenate(x) for x in (times, thickness, hits, quality, lengths, relative))
 
 
 def agreement(ours, t: np.ndarray, theirs: np.ndarray, their_length_m: np.ndarray, stack_m: float) -> dict:
@@ -259,7 +286,7 @@ def compare(store, dive: str, classify, repeats: int = 1) -> dict:
         ours_s.append(time.process_time() - t0)
         ours_w.append(time.perf_counter() - w0)
         t0, w0 = time.process_time(), time.perf_counter()
-        t, theirs, _, _, their_length_m = dive_thickness(store, dive, classify)
+        t, theirs, _, _, their_length_m, _ = dive_thickness(store, dive, classify)
         peer_s.append(time.process_time() - t0)
         peer_w.append(time.perf_counter() - w0)
     out = {"stage_cpu_s": float(np.median(ours_s)), "peer_cpu_s": float(np.median(peer_s)),

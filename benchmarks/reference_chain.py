@@ -89,14 +89,17 @@ def classify(table: pd.DataFrame, model, min_points: int) -> pd.Series:
     return pd.Series(codes, index=table.index, name="class_code")
 
 
-def pick_weights(quality: np.ndarray, c) -> np.ndarray:
-    """Weight of a pick: 1 / sigma^2, sigma = sqrt(pi / 2) x the mean absolute error of its quality band."""
+def pick_weights(quality: np.ndarray, relative: np.ndarray, c) -> np.ndarray:
+    """Weight of a pick: 1 / sigma^2, sigma = sqrt(pi / 2) x the mean absolute error of its quality band (of the
+    weak picks' table under ``quality_relative_min`` of the frame's median quality)."""
     band = np.clip(np.searchsorted(c.quality_band_edges, np.nan_to_num(quality, nan=-np.inf), side="right") - 1, 0, None)
-    return 1.0 / (np.sqrt(np.pi / 2) * np.asarray(c.quality_band_mae_mm)[band]) ** 2
+    weak = np.nan_to_num(relative, nan=np.inf) < c.quality_relative_min
+    mae = np.where(weak, np.asarray(c.quality_band_mae_weak_mm)[band], np.asarray(c.quality_band_mae_mm)[band])
+    return 1.0 / (np.sqrt(np.pi / 2) * mae) ** 2
 
 
-def fuse(codes: pd.Series, slope_deg: pd.Series, hit: np.ndarray, thickness: np.ndarray, quality: np.ndarray, c
-         ) -> dict[str, np.ndarray]:
+def fuse(codes: pd.Series, slope_deg: pd.Series, hit: np.ndarray, thickness: np.ndarray, quality: np.ndarray,
+         relative: np.ndarray, c) -> dict[str, np.ndarray]:
     """Fused thickness, cover and mass per unit area on the cell grid, sampled at every ping's footprint: the
     picks' weighted mean per crust cell, carried by the cone over the cells' weights, and the mass from the
     vertical column (thickness / cos of the cell's own slope)."""
@@ -113,7 +116,7 @@ def fuse(codes: pd.Series, slope_deg: pd.Series, hit: np.ndarray, thickness: np.
     pi[ok] = np.floor(hit[ok, 0] / c.cell_size_m).astype(int) - i0
     pj[ok] = np.floor(hit[ok, 1] / c.cell_size_m).astype(int) - j0
     inside = ok & (pi >= 0) & (pi < shape[0]) & (pj >= 0) & (pj < shape[1])
-    picks = pd.DataFrame({"i": pi, "j": pj, "t": thickness, "w": pick_weights(quality, c)})
+    picks = pd.DataFrame({"i": pi, "j": pj, "t": thickness, "w": pick_weights(quality, relative, c)})
     picks = picks[inside & np.isfinite(thickness)].assign(wt=lambda d: d.w * d.t).groupby(["i", "j"])
     sums = picks[["w", "wt"]].sum().join(picks.size().rename("n"))
     t_cell, w_cell = np.full(shape, np.nan), np.zeros(shape)
@@ -152,8 +155,8 @@ def reference(store, dive: str, model) -> dict:
         keys = zip(np.floor(x / c.cell_size_m).astype(int).tolist(), np.floor(y / c.cell_size_m).astype(int).tolist())
         return np.array([lookup.get(k, -1) for k in keys], np.int8)
 
-    _, thickness, hit, quality, _ = peer_acoustic.dive_thickness(store, dive, footprint_class)
-    fused = fuse(codes, table.slope_deg, hit, thickness, quality, c)
+    _, thickness, hit, quality, _, relative = peer_acoustic.dive_thickness(store, dive, footprint_class)
+    fused = fuse(codes, table.slope_deg, hit, thickness, quality, relative, c)
     mass = np.nanmean(fused["mass_kg_m2"])
     return {"area_m2": fused["area_m2"], "cover_pct_mean": float(np.nanmean(fused["cover_pct"])),
             "thickness_mm_mean": float(np.nanmean(thickness)), "mass_kg_m2_mean": float(mass),

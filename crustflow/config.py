@@ -140,14 +140,19 @@ class Config(BaseModel):
     picking_error_mm: float = Field(1.5, ge=0, le=100, description="per-ping picking error where the pings carry none "
                                                                    "(about one depth pixel, V_res)")
     slope_error_deg: float = Field(2.0, ge=0, le=45, description="1 sigma of the slope used by a refraction correction")
-    # --- s3: pick quality in fusion (issues #14, #16; beyond the thesis) -------------------------------
+    # --- s3/s5: pick quality in fusion (issues #14, #16; beyond the thesis) -----------------------------
     # calibration of the stacked picker's `quality` (interface SNR, noise sigmas) on simulator truth: the mean
-    # absolute picking error at V_res of the picks in each band (README "Hard ground", default scenario);
-    # the picking sigma of a ping is sqrt(pi / 2) x its band's error
+    # absolute picking error at V_res of the picks in each band, fitted on seeds 11-13 of the default and the
+    # hard scenario pooled (benchmarks/calibrate_quality.py, README "Hard ground"); the picks under
+    # quality_relative_min of their frame's median quality have their own table. The picking sigma of a ping
+    # is sqrt(pi / 2) x its band's error
     quality_band_edges: tuple[float, ...] = Field((6.0, 10.0, 20.0, 40.0),
                                                   description="lower edges of the quality bands (sigma), increasing")
-    quality_band_mae_mm: tuple[float, ...] = Field((18.1, 5.5, 0.9, 0.6),
+    quality_band_mae_mm: tuple[float, ...] = Field((1.3, 1.2, 0.8, 0.6),
                                                    description="mean absolute picking error (mm at V_res) per band")
+    quality_relative_min: float = Field(0.5, ge=0, le=10, description="a pick under this share of its frame's median "
+                                        "quality takes quality_band_mae_weak_mm")
+    quality_band_mae_weak_mm: tuple[float, ...] = Field((5.3, 4.3, 2.6, 2.6), description="the same for those picks")
     # s5: picking errors of neighbouring picks correlate (they share stacks and the interface track): on simulator
     # truth their correlation is shared x exp(-d / l) (benchmarks.calibrate_quality), used by the sigma maps
     picking_error_shared: float = Field(0.7, ge=0, le=1, description="correlation of the picking errors of two picks "
@@ -206,11 +211,12 @@ class Config(BaseModel):
     @model_validator(mode="after")
     def _check_quality_bands(self) -> "Config":
         edges, mae = self.quality_band_edges, self.quality_band_mae_mm
-        if not edges or len(edges) != len(mae):
-            raise ValueError("quality_band_edges and quality_band_mae_mm need one value per band, at least one band")
+        if not edges or len(edges) != len(mae) or len(edges) != len(self.quality_band_mae_weak_mm):
+            raise ValueError("quality_band_edges, quality_band_mae_mm and quality_band_mae_weak_mm need one value per "
+                             "band, at least one band")
         if any(b <= a for a, b in zip(edges, edges[1:])) or edges[0] < 0:
             raise ValueError("quality_band_edges must be >= 0 and increasing")
-        if any(not 0 <= m < 1000 for m in mae):
+        if any(not 0 <= m < 1000 for m in (*mae, *self.quality_band_mae_weak_mm)):
             raise ValueError("quality_band_mae_mm must be in [0, 1000) mm")
         return self
 

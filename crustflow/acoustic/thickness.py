@@ -283,6 +283,8 @@ def ping_table(ping_time: np.ndarray, echoes: Echoes, region: Region, feet: dict
     second = np.where(~crust & (classes > 0), picks["depth_mm"], np.nan)
     buried = buried_layer(second, picks["ratio"], classes, feet["echo"], config)
     flags = {"flag_values": [-1, 0, 1, 2], "flag_meanings": "unknown crust nodules sediment"}
+    quality = np.where(np.isfinite(thickness_mm), picks["snr"], np.nan)
+    typical = np.nanmedian(quality) if np.isfinite(quality).any() else np.nan
     pings = xr.Dataset(
         {"hit_x": ("ping", feet["hit"][:, 0], {"units": "m"}), "hit_y": ("ping", feet["hit"][:, 1], {"units": "m"}),
          "hit_z": ("ping", feet["hit"][:, 2], {"units": "m"}),
@@ -291,8 +293,11 @@ def ping_table(ping_time: np.ndarray, echoes: Echoes, region: Region, feet: dict
                                                        "flag_meanings": " ".join(footprint.FOOTPRINT_SOURCES)}),
          "thickness_mm": ("ping", thickness_mm, {"units": "mm", "long_name": "crust thickness normal to the seafloor"}),
          "column_mm": ("ping", footprint.vertical_column(thickness_mm, normal), {"units": "mm", "long_name": "vertical crust column"}),
-         "quality": ("ping", np.where(np.isfinite(thickness_mm), picks["snr"], np.nan),
+         "quality": ("ping", quality,
                      {"long_name": "interface SNR over the ping's noise floor (see README for the error per band)"}),
+         "quality_relative": ("ping", quality / typical,
+                              {"long_name": "quality over the median quality of the frame's picks (a weak pick among "
+                                            "strong ones is doubtful, see README)"}),
          "no_thickness_reason": ("ping", np.where(np.isfinite(thickness_mm), 0, reason).astype(np.int8),
                                  {"flag_values": list(picking.REASONS), "flag_meanings": "; ".join(picking.REASONS.values())}),
          "stack_length_m": ("ping", np.where(np.isfinite(thickness_mm), picks.get("stack_length_m", np.nan), np.nan),

@@ -200,7 +200,8 @@ def coarse(values: np.ndarray, factor: int) -> np.ndarray:
 
 def ping_picks(pings: xr.Dataset, config: Config) -> dict[str, np.ndarray]:
     """Per ping: its picking sigma from its quality, and its weight in fusion (0: left out, or no thickness)."""
-    sigma = picking_sigma_mm(pings.quality.values, pings.thickness_mm.values, config)
+    relative = pings.quality_relative.values if "quality_relative" in pings else None
+    sigma = picking_sigma_mm(pings.quality.values, pings.thickness_mm.values, config, relative)
     kept = kept_picks(pings.quality.values, pings.thickness_mm.values, config)
     return {"sigma_mm": sigma, "weight": np.where(kept, pick_weights(sigma, config), 0.0)}
 
@@ -253,7 +254,7 @@ CRUST_ONLY = ("thickness_mm", "thickness_sigma_mm")   # map cells average these 
 
 
 CELL_VARS = ("class_code", "slope_deg")     # what fusion reads of the visual stage's cells
-PING_VARS = ("hit_x", "hit_y", "hit_z", "footprint_class", "thickness_mm", "column_mm", "quality")
+PING_VARS = ("hit_x", "hit_y", "hit_z", "footprint_class", "thickness_mm", "column_mm", "quality", "quality_relative")
 
 
 def fuse_section(cells: xr.Dataset, pings: xr.Dataset | None, own: xr.Dataset, own_pings: xr.Dataset | None,

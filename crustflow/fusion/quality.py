@@ -1,11 +1,18 @@
 """What a pick's quality makes of it in fusion: its picking error and its weight (issues #14, #16).
 
-The stacked picker's ``quality`` is the interface SNR in noise sigmas. On
-simulator truth its picking error falls with it (README "Hard ground": mean
-absolute error at V_res per band). A ping's picking sigma is that of its band,
-``sqrt(pi / 2) x MAE`` (the sigma of a normal error with that mean absolute
-value; the low bands are heavier-tailed than that, so it understates their
-tail). A quality under the lowest edge, or none, gets the lowest band's error.
+The stacked picker's ``quality`` is the interface SNR in noise sigmas, and
+``quality_relative`` that over the median quality of the frame's picks. On
+simulator truth (``benchmarks/calibrate_quality.py``, README "Hard ground": mean
+absolute error at V_res per band) the picking error falls with the quality, and
+a pick under ``quality_relative_min`` (half) of its frame's median is a doubtful
+one on any ground: on the default ground a 6-10 sigma pick is such an outlier
+among 20-40 sigma picks, on the hard ground it is the typical, good pick. A
+ping's picking sigma is that of its band, ``sqrt(pi / 2) x MAE`` (the sigma of a
+normal error with that mean absolute value; the weak picks are heavier-tailed
+than that, so it understates their tail), from ``quality_band_mae_weak_mm`` for
+the relatively weak ones. A quality under the lowest edge, or none, gets the
+lowest band's error; pings without ``quality_relative`` (stores written before
+it) take the plain table.
 Other pickers' ``quality`` is a different measure that nobody calibrated: their
 pings get the constant ``picking_error_mm``.
 
@@ -25,15 +32,21 @@ CALIBRATED_PICKERS = ("stacked",)
 MAE_TO_SIGMA = float(np.sqrt(np.pi / 2))
 
 
-def picking_sigma_mm(quality, thickness_mm, config: Config) -> np.ndarray:
-    """Per ping: 1-sigma picking error (mm) from its quality band; NaN where the ping has no thickness."""
+def picking_sigma_mm(quality, thickness_mm, config: Config, quality_relative=None) -> np.ndarray:
+    """Per ping: 1-sigma picking error (mm) from its quality band, and for a pick under
+    ``quality_relative_min`` of its frame's median quality from the weak picks' table; NaN where the ping has
+    no thickness."""
     t = np.asarray(thickness_mm, float)
     if config.picker not in CALIBRATED_PICKERS:
         return np.where(np.isfinite(t), config.picking_error_mm, np.nan)
     q = np.asarray(quality, float)
-    band = np.searchsorted(np.asarray(config.quality_band_edges), np.nan_to_num(q, nan=-np.inf), side="right") - 1
-    sigma = MAE_TO_SIGMA * np.asarray(config.quality_band_mae_mm)[np.clip(band, 0, None)]
-    return np.where(np.isfinite(t), sigma, np.nan)
+    band = np.clip(np.searchsorted(np.asarray(config.quality_band_edges), np.nan_to_num(q, nan=-np.inf),
+                                   side="right") - 1, 0, None)
+    mae = np.asarray(config.quality_band_mae_mm)[band]
+    if quality_relative is not None:
+        weak = np.nan_to_num(np.asarray(quality_relative, float), nan=np.inf) < config.quality_relative_min
+        mae = np.where(weak, np.asarray(config.quality_band_mae_weak_mm)[band], mae)
+    return np.where(np.isfinite(t), MAE_TO_SIGMA * mae, np.nan)
 
 
 def kept_picks(quality, thickness_mm, config: Config) -> np.ndarray:

@@ -13,15 +13,22 @@ from crustflow.fusion.quality import MAE_TO_SIGMA, picking_sigma_mm
 
 def test_picking_sigma_follows_the_quality_bands_of_the_calibration():
     config = Config()
+    plain, weak = np.asarray(config.quality_band_mae_mm), np.asarray(config.quality_band_mae_weak_mm)
     q = np.array([7.0, 15.0, 25.0, 80.0, 3.0, np.nan, 30.0])
     t = np.array([70.0] * 6 + [np.nan])
     sigma = picking_sigma_mm(q, t, config)
-    expected = MAE_TO_SIGMA * np.array([18.1, 5.5, 0.9, 0.6, 18.1, 18.1])       # below / without quality: worst band
+    expected = MAE_TO_SIGMA * plain[[0, 1, 2, 3, 0, 0]]                        # below / without quality: worst band
     np.testing.assert_allclose(sigma[:6], expected)
     assert np.isnan(sigma[6])                                                   # no thickness, no sigma
+    # a pick under half its frame's median quality takes the weak picks' error of its band
+    relative = np.array([0.3, 1.0, 0.45, np.nan, 0.2, 1.0, 0.1])
+    mixed = picking_sigma_mm(q, t, config, relative)
+    np.testing.assert_allclose(mixed[:6], MAE_TO_SIGMA * np.array([weak[0], plain[1], weak[2], plain[3], weak[0], plain[0]]))
+    assert (weak > plain).all()                                                 # the calibration: weak picks err more
     other = picking_sigma_mm(q, t, Config(picker="hough"))                      # uncalibrated quality: the constant
     np.testing.assert_allclose(other[:6], 1.5)
-    custom = picking_sigma_mm(q, t, Config(quality_band_edges=(0.0, 20.0), quality_band_mae_mm=(4.0, 1.0)))
+    custom = picking_sigma_mm(q, t, Config(quality_band_edges=(0.0, 20.0), quality_band_mae_mm=(4.0, 1.0),
+                                           quality_band_mae_weak_mm=(8.0, 2.0)))
     np.testing.assert_allclose(custom[:4], MAE_TO_SIGMA * np.array([4.0, 4.0, 1.0, 1.0]))
 
 
@@ -31,18 +38,23 @@ def test_config_rejects_a_calibration_that_does_not_match():
     with pytest.raises(ConfigError, match="quality_band"):
         Config.from_mapping({"quality_band_edges": [6.0, 10.0], "quality_band_mae_mm": [1.0]})
     with pytest.raises(ConfigError, match="increasing"):
-        Config.from_mapping({"quality_band_edges": [10.0, 6.0], "quality_band_mae_mm": [1.0, 2.0]})
+        Config.from_mapping({"quality_band_edges": [10.0, 6.0], "quality_band_mae_mm": [1.0, 2.0],
+                             "quality_band_mae_weak_mm": [1.0, 2.0]})
+    with pytest.raises(ConfigError, match="quality_band_mae_weak_mm"):
+        Config.from_mapping({"quality_band_mae_weak_mm": [1.0, 2.0]})
 
 
 def _two_picks(config, bad_mm=100.0):
-    """A strip of crust cells: a good 70 mm pick (30 sigma) at one cell, a bad one (7 sigma) 3 cells away."""
+    """A strip of crust cells: a good 70 mm pick (30 sigma) at one cell, a bad one (7 sigma, a quarter of the
+    frame's median quality) 3 cells away."""
     ix, iy = np.indices((30, 3)).reshape(2, -1)
     cells = xr.Dataset({"ix": ("cell", ix), "iy": ("cell", iy), "class_code": ("cell", np.zeros(90, np.int8)),
                         "slope_deg": ("cell", np.zeros(90))})
     hx, hy = (np.array([10, 13]) + 0.5) * 0.1, np.array([1.5, 1.5]) * 0.1
     t = np.array([70.0, bad_mm])
     pings = xr.Dataset({"hit_x": ("ping", hx), "hit_y": ("ping", hy), "thickness_mm": ("ping", t),
-                        "column_mm": ("ping", t), "quality": ("ping", [30.0, 7.0])})
+                        "column_mm": ("ping", t), "quality": ("ping", [30.0, 7.0]),
+                        "quality_relative": ("ping", [1.0, 0.25])})
     grid, maps = fuse_cells(cells, pings, config)
     return maps["thickness_mm"][11 - grid.i0 + 0, 1 - grid.j0], maps, grid
 
@@ -52,7 +64,10 @@ def test_inverse_variance_weights_keep_a_bad_pick_from_the_map_and_a_threshold_d
     weighted, maps, grid = _two_picks(Config())
     dropped, dmaps, _ = _two_picks(Config(fusion_min_quality=10.0))
     assert equal > 80.0                               # between the picks, the thesis's equal weights mix them
-    assert abs(weighted - 70.0) < 0.2                 # 18 mm against 0.9 mm: the bad pick barely counts
+    config = Config()                                 # cones 0.9 and 0.8 times 1 / sigma^2 of each pick's band
+    w_good, w_bad = 0.9 / config.quality_band_mae_mm[2] ** 2, 0.8 / config.quality_band_mae_weak_mm[0] ** 2
+    assert weighted == pytest.approx((70 * w_good + 100 * w_bad) / (w_good + w_bad))
+    assert abs(weighted - 70.0) < 1.0                 # the weak pick barely counts
     assert dropped == pytest.approx(70.0)
     # where the bad pick is alone (beyond d_th of the good one) it still gives a thickness, unless dropped
     alone = 22 - grid.i0, 1 - grid.j0                # 0.9 m from the bad pick, 1.2 m from the good one
@@ -82,11 +97,12 @@ def test_windows_and_the_transect_carry_the_ping_sigma_and_leave_dropped_picks_o
                         "quality": ("ping", [30.0, 7.0, np.nan])}, coords={"time": ("ping", [0.0, 0.05, 0.1])})
     fused, windows = fuse_section(cells, pings, cells, pings, config)
     assert {"ping_sigma_mm", "ping_weight", "ping_column_mm", "quality", "thickness_sigma_mm"} <= set(windows)
-    np.testing.assert_allclose(windows.ping_sigma_mm.values[:2], MAE_TO_SIGMA * np.array([0.9, 18.1]))
+    plain = Config().quality_band_mae_mm                                    # no quality_relative: the plain table
+    np.testing.assert_allclose(windows.ping_sigma_mm.values[:2], MAE_TO_SIGMA * np.array([plain[2], plain[0]]))
     assert windows.ping_weight.values.tolist()[1:] == [0.0, 0.0] and windows.ping_weight.values[0] > 0
     estimate = transect_estimate("D", fused, windows, 3.0, config)
     assert estimate["row"]["pings_with_thickness"] == 1                     # the dropped pick is not a measurement
-    np.testing.assert_allclose(estimate["ping_sigma"], [MAE_TO_SIGMA * 0.9, np.nan, np.nan])
+    np.testing.assert_allclose(estimate["ping_sigma"], [MAE_TO_SIGMA * plain[2], np.nan, np.nan])
 
 
 @pytest.mark.parametrize("column_from", ["pings", "cells"])
