@@ -28,8 +28,9 @@ def dive_errors(store, truth_dir, dive: str, config) -> dict[str, dict[str, floa
     n = store.sections(dive).sizes["section"]
     cells = xr.concat([open_section_cells(store, dive, k)[list(CELL_VARS)].load() for k in range(n)], dim="cell")
     names = [v for v in PING_VARS if v not in ("hit_z", "footprint_class")]
-    pings = xr.concat([open_section_pings(store, dive, k)[names].load() for k in range(n) if has_pings(store, dive, k)],
-                      dim="ping")
+    parts = [open_section_pings(store, dive, k) for k in range(n) if has_pings(store, dive, k)]
+    # a store written before quality_relative (s5) has none: its picks take the plain table
+    pings = xr.concat([p[[v for v in names if v in p]].load() for p in parts], dim="ping")
     t = read_truth_table(truth_dir, dive, "cells")
     table = dict(zip(zip(t["ix"].tolist(), t["iy"].tolist()), t["thickness_mm"].tolist()))
     true = np.array([table.get(c, np.nan) for c in zip(cells.ix.values.tolist(), cells.iy.values.tolist())])

@@ -28,11 +28,13 @@ def test_convolution_fusion_matches_the_neighbour_search(weights):
     # correlated errors (the default): the kernel sums every pair as the neighbour search does
     correlated = fuse(grid, Config(), weights=weights)["thickness_sigma_mm"]
     exact = naive.fuse(grid.valid, grid.crust, grid.measured_mm, weights=weights, column_mm=grid.measured_column_mm,
-                       weight=grid.weight, variance_mm2=grid.variance_mm2, shared=0.7, correlation_m=0.5)["thickness_sigma_mm"]
+                       weight=grid.weight, variance_mm2=grid.variance_mm2, shared=Config().picking_error_shared,
+                       correlation_m=Config().picking_error_correlation_m)["thickness_sigma_mm"]
     known = np.isfinite(exact) & grid.crust
     assert known.sum() > 100 and np.array_equal(known, np.isfinite(correlated) & grid.crust)
     np.testing.assert_allclose(correlated[known], exact[known], rtol=1e-9)
-    assert np.median(correlated[known] / ours["thickness_sigma_mm"][known]) > 1.2     # above the independent sigma
+    independent = ours["thickness_sigma_mm"][known]               # positive correlations: never below it
+    assert (correlated[known] >= independent - 1e-9).all() and np.median(correlated[known] / independent) > 1.05
 
 
 def test_thesis_weights_bias_thickness_low():

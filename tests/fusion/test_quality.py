@@ -157,24 +157,27 @@ def test_a_steep_face_without_pings_holds_its_column_when_the_cells_give_the_slo
 
 
 def test_picks_that_share_a_stack_share_their_error_in_the_sigma_map():
-    """Two picks in one cell, and a 2 m line of picks: with the measured correlation (picking_error_shared 0.7
-    within a cell, falling by e over 0.5 m) the window's sigma does not shrink as 1 / sqrt(count)."""
+    """Two picks in one cell, and a 2 m line of picks: with the measured correlation of the picking errors
+    (``picking_error_shared`` at short range, falling by e over ``picking_error_correlation_m``) the window's
+    sigma does not shrink as 1 / sqrt(count)."""
+    config = Config()
+    c = config.picking_error_shared
     sigma = np.full(2, 2.0)
     cell = rasterise(np.arange(41), np.zeros(41, int), np.zeros(41, int), [20, 20], [0, 0], [70.0, 72.0],
-                     ping_sigma_mm=sigma, ping_weight=1 / sigma ** 2, shared=0.7)
+                     ping_sigma_mm=sigma, ping_weight=1 / sigma ** 2, shared=c)
     # (1 - c) sum(a^2 s^2) + c (sum(a s))^2 with a = 1/2, s = 2
-    assert np.sqrt(cell.variance_mm2[20, 0]) == pytest.approx(np.sqrt(0.3 * 2.0 + 0.7 * 4.0))
+    assert np.sqrt(cell.variance_mm2[20, 0]) == pytest.approx(np.sqrt((1 - c) * 2.0 + c * 4.0))
     line = np.arange(10, 31)                                   # 21 measured cells, 0.1 m apart
     kwargs = dict(ping_sigma_mm=np.full(21, 2.0), ping_weight=np.full(21, 0.25))
     grid = rasterise(np.arange(41), np.zeros(41, int), np.zeros(41, int), line, np.zeros(21, int), np.full(21, 70.0),
                      **kwargs)
     independent = fuse(grid, Config(picking_error_shared=0.0))["thickness_sigma_mm"][20, 0]
-    correlated = fuse(grid, Config())["thickness_sigma_mm"][20, 0]
+    correlated = fuse(grid, config)["thickness_sigma_mm"][20, 0]
     assert independent < 0.6                                   # 2 mm over ~sqrt(15) effective picks
-    assert 2 * independent < correlated < 2.0                  # shared errors: most of one pick's sigma stays
+    assert 1.3 * independent < correlated < 2.0                # shared errors: more of one pick's sigma stays
     # the correlation is that of every pair of cells in the window (the neighbour search of tests/naive.py)
     from tests import naive
 
     exact = naive.fuse(grid.valid, grid.crust, grid.measured_mm, weight=grid.weight, variance_mm2=grid.variance_mm2,
-                       shared=0.7, correlation_m=0.5)["thickness_sigma_mm"][20, 0]
+                       shared=c, correlation_m=config.picking_error_correlation_m)["thickness_sigma_mm"][20, 0]
     assert correlated == pytest.approx(exact)
