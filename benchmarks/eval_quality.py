@@ -32,8 +32,10 @@ def dive_errors(store, truth_dir, dive: str, config) -> dict[str, dict[str, floa
     # a store written before quality_relative (s5) has none: its picks take the plain table
     pings = xr.concat([p[[v for v in names if v in p]].load() for p in parts], dim="ping")
     t = read_truth_table(truth_dir, dive, "cells")
-    table = dict(zip(zip(t["ix"].tolist(), t["iy"].tolist()), t["thickness_mm"].tolist()))
-    true = np.array([table.get(c, np.nan) for c in zip(cells.ix.values.tolist(), cells.iy.values.tolist())])
+    keys = list(zip(cells.ix.values.tolist(), cells.iy.values.tolist()))
+    table = dict(zip(zip(t["ix"].tolist(), t["iy"].tolist()), zip(t["thickness_mm"].tolist(), t["v_crust_m_s"].tolist())))
+    true, speed = np.array([table.get(c, (np.nan, np.nan)) for c in keys]).T
+    nominal = true * 2932.0 / speed          # what the travel time gives at V_res: the picking error alone
     out = {}
     for name, update in VARIANTS.items():
         grid, maps = fuse_cells(cells, pings, config.model_copy(update=update))
@@ -41,8 +43,15 @@ def dive_errors(store, truth_dir, dive: str, config) -> dict[str, dict[str, floa
         estimate = maps["thickness_mm"][at]
         ok = (cells.class_code.values == 0) & np.isfinite(estimate) & np.isfinite(true)
         error = estimate[ok] - true[ok]
+        sigma = maps["thickness_sigma_mm"][at]
+        # the sigma map against the fused thickness's error at V_res, on the cells with a pick of their own
+        own = ok & np.isfinite(grid.measured_mm[at]) & (sigma > 0)
+        z = (estimate[own] - nominal[own]) / sigma[own]
         out[name] = {"mae_mm": float(np.mean(np.abs(error))), "within_3mm_pct": float(100 * np.mean(np.abs(error) <= 3)),
-                     "cells": int(ok.sum()), "sigma_mm_median": float(np.nanmedian(maps["thickness_sigma_mm"][at][ok]))}
+                     "cells": int(ok.sum()), "sigma_mm_median": float(np.nanmedian(sigma[ok])),
+                     "measured_cells": int(own.sum()), "mae_v_res_measured_mm": float(np.mean(np.abs(z * sigma[own]))),
+                     "within_1_sigma_pct": float(100 * np.mean(np.abs(z) <= 1)),
+                     "within_2_sigma_pct": float(100 * np.mean(np.abs(z) <= 2))}
     q, th = pings.quality.values, pings.thickness_mm.values
     out["picks"] = {"measured": int(np.isfinite(th).sum()), "under_10_sigma": int((np.isfinite(th) & (q < 10)).sum())}
     return out

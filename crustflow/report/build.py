@@ -167,9 +167,9 @@ MAP_CAPTIONS = {"cover_pct": "Percentage cover within d_th of each cell (thesis 
                 "thickness_mm": "Crust thickness extrapolated into crust cells (thesis Fig. 4-10).",
                 "mass_kg_m2": "Mass per unit area (thesis Fig. 4-11).",
                 "thickness_sigma_mm": "1 sigma picking error of the thickness in crust cells, from the calibrated "
-                                      "quality of the picks near each cell, taken as independent, so optimistic "
-                                      "where neighbouring picks share their errors; the sound speed's spread is "
-                                      "not in it (see the uncertainty budget). Not in the thesis."}
+                                      "quality of the picks near each cell, their errors correlated as measured on "
+                                      "simulated truth (neighbouring picks share stacks); the sound speed's spread "
+                                      "is not in it (see the uncertainty budget). Not in the thesis."}
 
 
 def render_page(store: CruiseStore, data: ReportData, drawn: ReportFigures, out: Path) -> str:
