@@ -261,6 +261,8 @@ def own_picks(out, candidates, column_of, col_rows, col_stack_m, stacked, snr, p
         cos = 1.0 if ping_cos is None else ping_cos[p]
         beam = int(np.rint(lead + (r - lead) / cos))
         lo = max(beam - w, 0)
+        near = profiles["filtered"][lo:max(beam + w + 1, 0), p]          # the ping's own echo near the track row
+        out["own_snr"][p] = (near.max() if near.size and near.max() > 0 else 0.0) / profiles["noise_floor"][p]
         window = own_peaks[lo:max(beam + w + 1, 0), p]
         row = lo + int(np.argmax(window)) if window.size and window.max() > 0 else -1
         if row >= 0 and profiles["filtered"][row, p] >= config.own_pick_snr * profiles["noise_floor"][p]:

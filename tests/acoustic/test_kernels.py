@@ -201,8 +201,8 @@ def test_own_picks_is_the_loop_over_pings():
                     "depth_m": np.arange(40) * 0.00075}
         scale = rng.integers(-1, 3, n_cols)
         outs = [{"depth_mm": np.full(n, np.nan), "snr": np.full(n, np.nan), "ratio": np.full(n, np.nan),
-                 "reason": np.where(i["candidates"], 4, 0).astype(np.int8), "stack_length_m": np.full(n, np.nan)}
-                for _ in range(2)]
+                 "reason": np.where(i["candidates"], 4, 0).astype(np.int8), "stack_length_m": np.full(n, np.nan),
+                 "own_snr": np.full(n, np.nan)} for _ in range(2)]
         rest = (i["column_of"], i["col_rows"], picking.column_stack_m(i["col_rows"], scale, (0.2, 0.5, 1.0)), stacked, stacked * 3, profiles,
                 (i["corrected"], i["own_peaks"]), Config(own_pick_snr=4.0))
         for ping_cos in (None, rng.uniform(0.5, 1.0, n)):              # frames at depth along the beam, or normal
