@@ -86,7 +86,8 @@ def test_sections_with_their_halo_equal_one_fusion_of_the_whole_dive(ten):
     for dive in store.dives():
         n = store.sections(dive).sizes["section"]
         cells = xr.concat([open_section_cells(store, dive, k)[["class_code", "slope_deg"]].load() for k in range(n)], dim="cell")
-        pings = xr.concat([open_section_pings(store, dive, k)[["hit_x", "hit_y", "thickness_mm", "column_mm", "quality"]].load()
+        pings = xr.concat([open_section_pings(store, dive, k)[["hit_x", "hit_y", "thickness_mm", "column_mm", "quality",
+                                                               "quality_relative"]].load()
                            for k in range(n) if has_pings(store, dive, k)], dim="ping")
         grid, maps = fuse_cells(cells, pings, config)
         fused, _ = dive_results(store, dive)
