@@ -148,17 +148,17 @@ class Config(BaseModel):
     # is sqrt(pi / 2) x its band's error
     quality_band_edges: tuple[float, ...] = Field((6.0, 10.0, 20.0, 40.0),
                                                   description="lower edges of the quality bands (sigma), increasing")
-    quality_band_mae_mm: tuple[float, ...] = Field((1.3, 1.2, 0.8, 0.6),
+    quality_band_mae_mm: tuple[float, ...] = Field((1.2, 1.1, 0.8, 0.6),
                                                    description="mean absolute picking error (mm at V_res) per band")
     quality_relative_min: float = Field(0.5, ge=0, le=10, description="a pick under this share of its frame's median "
                                         "quality takes quality_band_mae_weak_mm")
-    quality_band_mae_weak_mm: tuple[float, ...] = Field((5.3, 3.7, 0.9, 0.9), description="the same for those picks")
+    quality_band_mae_weak_mm: tuple[float, ...] = Field((3.5, 3.0, 1.2, 1.2), description="the same for those picks")
     # s5: picking errors of neighbouring picks correlate (they share stacks and the interface track): on simulator
     # truth their correlation is shared x exp(-d / l) (benchmarks.calibrate_quality, seeds 11-13 of both
-    # scenarios: 0.61, 0.18 m), used by the sigma maps
-    picking_error_shared: float = Field(0.61, ge=0, le=1, description="correlation of the picking errors of two picks "
+    # scenarios: 0.64, 0.21 m), used by the sigma maps
+    picking_error_shared: float = Field(0.64, ge=0, le=1, description="correlation of the picking errors of two picks "
                                         "close together (0: independent)")
-    picking_error_correlation_m: float = Field(0.18, gt=0, le=100, description="distance over which that correlation "
+    picking_error_correlation_m: float = Field(0.21, gt=0, le=100, description="distance over which that correlation "
                                                "falls by e")
     fusion_min_quality: float = Field(0.0, ge=0, le=1000,
                                       description="stacked picks with a lower quality are left out of fusion (0: none)")
