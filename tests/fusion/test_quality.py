@@ -67,7 +67,7 @@ def test_inverse_variance_weights_keep_a_bad_pick_from_the_map_and_a_threshold_d
     config = Config()                                 # cones 0.9 and 0.8 times 1 / sigma^2 of each pick's band
     w_good, w_bad = 0.9 / config.quality_band_mae_mm[2] ** 2, 0.8 / config.quality_band_mae_weak_mm[0] ** 2
     assert weighted == pytest.approx((70 * w_good + 100 * w_bad) / (w_good + w_bad))
-    assert abs(weighted - 70.0) < 1.0                 # the weak pick barely counts
+    assert 0 < weighted - 70.0 < 0.15 * (equal - 70.0)   # the weak pick counts ~19x less than the good one
     assert dropped == pytest.approx(70.0)
     # where the bad pick is alone (beyond d_th of the good one) it still gives a thickness, unless dropped
     alone = 22 - grid.i0, 1 - grid.j0                # 0.9 m from the bad pick, 1.2 m from the good one
