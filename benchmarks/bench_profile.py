@@ -90,14 +90,15 @@ def profile_process(store_path: Path, top: int = 12) -> dict:
     """Process the store from scratch in this process, as ``--sequential`` does, one profile per stage."""
     from crustflow import pipeline
     from crustflow.products import summary
+    from crustflow.stages import fusion
     from crustflow.store import CruiseStore
 
     reset(store_path)
     profiles = StageProfiles()
     runners = {stage: profiles.wrap(stage, pipeline.RUNNERS[stage]) for stage in pipeline.STAGES}
-    originals = (dict(pipeline.RUNNERS), pipeline.fusion.write_dive_maps, summary.summarise_store)
+    originals = (dict(pipeline.RUNNERS), fusion.write_dive_maps, summary.summarise_store)
     pipeline.RUNNERS.update(runners)
-    pipeline.fusion.write_dive_maps = profiles.wrap("maps", originals[1])
+    fusion.write_dive_maps = profiles.wrap("maps", originals[1])     # pipeline imports it when the maps are due
     summary.summarise_store = profiles.wrap("summary", originals[2])
     try:
         c0, w0 = time.process_time(), time.perf_counter()
@@ -105,7 +106,7 @@ def profile_process(store_path: Path, top: int = 12) -> dict:
         cpu, wall = time.process_time() - c0, time.perf_counter() - w0
     finally:
         pipeline.RUNNERS.update(originals[0])
-        pipeline.fusion.write_dive_maps, summary.summarise_store = originals[1], originals[2]
+        fusion.write_dive_maps, summary.summarise_store = originals[1], originals[2]
     stages = {name: {"calls": profiles.calls[name], "cpu_s": profiles.cpu[name], "wall_s": profiles.wall[name],
                      **summarise(p, top)} for name, p in profiles.profiles.items()}
     inside = sum(s["cpu_s"] for s in stages.values())

@@ -36,14 +36,18 @@ def atomic_write_text(path: str | Path, text: str, *, mode: int = 0o644) -> None
 
 
 @contextlib.contextmanager
-def atomic_directory(path: str | Path) -> Iterator[Path]:
-    """A temporary folder beside ``path`` to fill; on success it takes the place of ``path`` (an older folder
-    of that name is removed first), so a reader finds the old folder, the new one or none, never half of one."""
+def atomic_directory(path: str | Path, *, scratch: str | Path | None = None) -> Iterator[Path]:
+    """A temporary folder beside ``path`` (or in ``scratch``, on the same file system) to fill; on success it
+    takes the place of ``path`` (an older folder of that name is removed first), so a reader finds the old
+    folder, the new one or none, never half of one."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"))
+    where = Path(scratch) if scratch is not None else path.parent
+    where.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=where, prefix=f".{path.name}.", suffix=".tmp"))
     try:
         yield tmp
+        os.chmod(tmp, 0o755)                  # readable by the other users of a shared store, unlike mkdtemp's 0700
         if path.exists():
             shutil.rmtree(path)
         os.replace(tmp, path)

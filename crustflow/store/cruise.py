@@ -39,8 +39,8 @@ from .. import __version__
 from ..config import Config
 from ..errors import StoreError
 from ..sections import SectionTable
-from . import layout
-from .atomic import atomic_write_text
+from . import layout, packed
+from .atomic import atomic_directory, atomic_write_text
 from .layout import LAYOUT, STAGES
 
 # xarray (and the dask and scipy it brings) is imported when a dataset is first opened or written: deciding
@@ -214,12 +214,36 @@ class CruiseStore:
         return xr.open_zarr(str(self.path), group=group, zarr_format=3, consolidated=False, decode_times=False)
 
     def write_section_result(self, ds: xr.Dataset, dive: str, stage: str, section: int, what: str | None = None) -> str:
-        """Write a section's result of a stage (``layout.result``)."""
-        return self.write_result(ds, layout.result(dive, stage, section, what))
+        """Write a section's result of a stage (``layout.result``) in the packed layout (``crustflow.store.packed``:
+        a few arrays per group instead of one per variable), replacing the group whole, in one rename."""
+        from .hierarchy import require_group
+
+        group = layout.result(dive, stage, section, what)
+        ds = cf_attributes(ds.copy())
+        if "config" in ds.attrs:
+            ds.attrs["config_values"] = json.dumps(ds.attrs.pop("config"))
+        files = packed.encode_files(ds)
+        require_group(self.path, group.rsplit("/", 1)[0])
+        with atomic_directory(self.path / group, scratch=layout.scratch(self.path)) as folder:
+            for key, data in files.items():
+                path = folder / key
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_bytes(data)
+        return group
+
+    def _section_group(self, dive: str, stage: str, section: int, what: str | None, names, decode_times: bool):
+        """A section's result, loaded: unpacked (``packed``), or read through xarray from a store written before it."""
+        group = layout.result(dive, stage, section, what)
+        raw = packed.read_raw(self.path / group, names)
+        if raw is not None:
+            return packed.unpack(*raw, names, decode_times=decode_times)
+        ds = xr.open_zarr(str(self.path), group=group, zarr_format=3, consolidated=False, chunks=None,
+                          decode_times=decode_times)
+        return (ds if names is None else ds[list(names)]).load()
 
     def open_section_result(self, dive: str, stage: str, section: int, what: str | None = None) -> xr.Dataset:
-        """A section's result of a stage, lazily."""
-        return self.open_result(layout.result(dive, stage, section, what))
+        """A section's result of a stage, loaded; times stay float seconds since the epoch."""
+        return self._section_group(dive, stage, section, what, None, decode_times=False)
 
     def consolidate(self, *, only_if_changed: bool = False) -> list[str]:
         """Group metadata on every group and consolidated metadata under each top-level group, so other zarr
@@ -231,20 +255,33 @@ class CruiseStore:
 
     def section_result(self, dive: str, stage: str, section: int, names: list[str], key: str | None = None,
                        what: str | None = None) -> xr.Dataset:
-        """Variables ``names`` of a section's result of a stage, loaded. With the ``key`` of the record that
-        result was written under, read once per process (a neighbour's result serves every section of its halo)."""
-        group = layout.result(dive, stage, section, what)
-
+        """Variables ``names`` of a section's result of a stage, loaded, with times decoded. With the ``key`` of
+        the record that result was written under, read once per process (a neighbour's result serves every
+        section of its halo)."""
         def load() -> xr.Dataset:
-            return xr.open_zarr(str(self.path), group=group, zarr_format=3, consolidated=False,
-                                chunks=None)[list(names)].load()
+            return self._section_group(dive, stage, section, what, list(names), decode_times=True)
 
         if key is None:
             return load()
+        group = layout.result(dive, stage, section, what)
         return self.memo(("result", group, key, tuple(names)), load).copy(deep=False)
 
+    def section_results(self, dive: str, stage: str, sections: list[int], dim: str, what: str | None = None,
+                        names: list[str] | None = None) -> xr.Dataset:
+        """Sections' results of a stage joined along ``dim`` (``xarray.concat`` with ``combine_attrs=
+        "drop_conflicts"``), loaded, times as float seconds: packed groups of the same variables are joined as
+        arrays and unpacked once."""
+        raws = [packed.read_raw(self.path / layout.result(dive, stage, k, what), names) for k in sections]
+        joined = packed.concatenate(raws, dim) if raws and all(r is not None for r in raws) else None
+        if joined is not None:
+            return packed.unpack(*joined, names)
+        parts = [self._section_group(dive, stage, k, what, names, decode_times=False) for k in sections]
+        return xr.concat(parts, dim=dim, combine_attrs="drop_conflicts")
+
     def prepare_results(self, dives: list[str]) -> None:
-        """Create the parent groups of every section result before parallel writers add their own."""
+        """Create the parent groups of every section result before parallel writers add their own, and remove
+        what a killed run left in the scratch folder (the caller holds the store's process lock)."""
+        shutil.rmtree(layout.scratch(self.path), ignore_errors=True)
         root = zarr.open_group(str(self.path), mode="a", zarr_format=3)
         for dive in dives:
             for stage in STAGES:

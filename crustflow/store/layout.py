@@ -19,6 +19,7 @@ RESULTS = "results"
 RECORDS = "records"
 FIGURES = "figures"
 WATCH = "watch"
+SCRATCH = "_scratch"
 
 
 def part(dive: str | None, kind: str, stem: str, key: str) -> str:
@@ -40,6 +41,12 @@ def result(dive: str, stage: str, section: int, what: str | None = None) -> str:
     """Group of a section's result: ``results/<dive>/<stage>/s<k>`` (visual) or ``.../s<k>/<what>``."""
     group = f"{RESULTS}/{dive}/{stage}/s{section:05d}"
     return f"{group}/{what}" if what else group
+
+
+def scratch(root: Path) -> Path:
+    """Folder of groups being written (each then takes its place in one rename); what a killed run left is
+    removed by the next (``CruiseStore.prepare_results``)."""
+    return root / SCRATCH
 
 
 def stage_results(dive: str, stage: str) -> str:

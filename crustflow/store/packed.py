@@ -1,0 +1,193 @@
+"""The packed layout of a section's result: a group's variables stacked by (dimensions, dtype) into a few arrays.
+
+A section's result is a small Dataset of some twenty 1-D variables. Written one zarr array per variable, each
+section and stage paid for ~20 arrays' metadata, codecs and files, through xarray's encoder (41-87 ms CPU per
+group, issue #18). Packed, the same group holds one array per (dimensions, dtype), with a leading axis of its
+fields::
+
+    results/<dive>/visual/s00012/
+      zarr.json        attributes: the Dataset's own attributes + "crustflow_packed" (below)
+      f8_cell/         float64 (f8_cell_field, cell): slope_deg, z_std_m, ..., x, y, along_track_m
+      i8_cell/         int64   (i8_cell_field, cell): n_points, ix, iy
+      i1_cell/, b1_cell/  ...
+
+Each array's attribute ``fields`` names its rows; the group's attribute ``crustflow_packed`` lists every variable
+in the Dataset's order: ``[name, array, row, is_coordinate, attrs]``. :func:`unpack` gives back the Dataset that
+was packed: the same names, dimensions, dtypes, attributes and coordinates. Floats keep their NaN; datetimes are
+stored as CF numbers (``xarray``'s own encoder) and decoded again on request, as ``xarray.open_zarr`` does.
+
+The field axis of each array has its own name (``<array>_field``), so that plain ``xarray.open_zarr`` of the
+group opens it too (showing the packed arrays).
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Iterable
+
+import lazy_loader
+import numpy as np
+
+xr = lazy_loader.load("xarray")
+
+FORMAT = "crustflow-packed/1"
+ATTR = "crustflow_packed"
+
+
+def array_name(dims: tuple[str, ...], dtype: np.dtype) -> str:
+    """``<kind><itemsize>_<dims>``, e.g. ``f8_cell``, ``b1_row_frame_ping``, ``f8_scalar``."""
+    return f"{dtype.kind}{dtype.itemsize}_{'_'.join(dims) or 'scalar'}"
+
+
+def jsonable(value: Any) -> Any:
+    """An attribute value as JSON holds it (numpy scalars and arrays as Python numbers and lists), as xarray's
+    zarr backend writes attributes."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    return value
+
+
+def _encoded(name: str, var):
+    """A variable as it is stored: datetimes and timedeltas as CF numbers with their units (xarray's encoder)."""
+    if var.dtype.kind in "mM":
+        var = xr.conventions.encode_cf_variable(var, name=name)
+        var.attrs.pop("_FillValue", None)          # NaN: as xarray, a float's missing values stay NaN (NaT decoded)
+    return var
+
+
+def pack(ds) -> tuple[dict[str, tuple[np.ndarray, list[str], list[str]]], dict[str, Any]]:
+    """``ds`` as packed arrays: {array name: (values (fields, *shape), dimension names, field names)}, and the
+    group's attributes (the Dataset's, JSON-ready, with the ``crustflow_packed`` table)."""
+    rows: dict[tuple, list[tuple[str, np.ndarray]]] = {}
+    table = []
+    names: dict[tuple, str] = {}
+    for name, var in ds.variables.items():
+        var = _encoded(str(name), var)
+        values = np.asarray(var.values)
+        key = (var.dims, values.dtype.str)
+        if key not in names:
+            base = array_name(var.dims, values.dtype)
+            names[key] = base if base not in names.values() else f"{base}_{len(names)}"
+        members = rows.setdefault(key, [])
+        table.append([str(name), names[key], len(members), name in ds.coords, jsonable(dict(var.attrs))])
+        members.append((str(name), values))
+    arrays = {}
+    for key, members in rows.items():
+        dims = [str(d) for d in key[0]]
+        stacked = np.stack([values for _, values in members]) if members else np.empty(0)
+        arrays[names[key]] = (stacked, [f"{names[key]}_field", *dims], [n for n, _ in members])
+    attrs = jsonable(dict(ds.attrs))
+    attrs[ATTR] = {"format": FORMAT, "variables": table}
+    return arrays, attrs
+
+
+def is_packed(attrs: dict[str, Any]) -> bool:
+    return ATTR in attrs
+
+
+def needed_arrays(attrs: dict[str, Any], names: Iterable[str] | None) -> set[str]:
+    """The packed arrays that hold ``names`` (all when None) and the coordinates along their dimensions."""
+    table = attrs[ATTR]["variables"]
+    if names is None:
+        return {row[1] for row in table}
+    wanted = set(names)
+    missing = wanted - {row[0] for row in table}
+    if missing:
+        raise KeyError(f"no variable(s) {sorted(missing)} in this result; it has {[row[0] for row in table]}")
+    return {row[1] for row in table if row[0] in wanted or row[3]}
+
+
+def unpack(attrs: dict[str, Any], arrays: dict[str, np.ndarray], dims: dict[str, list[str]],
+           names: Iterable[str] | None = None, *, decode_times: bool = False):
+    """The Dataset a packed group holds (only ``names`` and the coordinates along their dimensions, when given),
+    from the group's attributes, its arrays and each array's dimension names. With ``decode_times``, CF time
+    variables become datetimes, as ``xarray.open_zarr`` gives them by default."""
+    table = attrs[ATTR]["variables"]
+    wanted = None if names is None else set(names)
+    used_dims = None
+    if wanted is not None:
+        used_dims = {d for row in table if row[0] in wanted for d in dims[row[1]][1:]}
+    data_vars, coords = {}, {}
+    for name, array, row, is_coord, var_attrs in table:
+        if array not in arrays:
+            continue                                            # not read: holds none of ``names``
+        var_dims = dims[array][1:]
+        if wanted is not None and name not in wanted and not (is_coord and set(var_dims) <= used_dims):
+            continue
+        var = xr.Variable(var_dims, arrays[array][row], dict(var_attrs))
+        if decode_times and "since" in str(var_attrs.get("units", "")):
+            var = xr.conventions.decode_cf_variable(name, var, mask_and_scale=False, decode_times=True)
+        (coords if is_coord else data_vars)[name] = var
+    own = {k: v for k, v in attrs.items() if k != ATTR}
+    return xr.Dataset(data_vars, coords=coords, attrs=own)
+
+
+def concatenate(parts: list[tuple[dict[str, Any], dict[str, np.ndarray], dict[str, list[str]]]], dim: str):
+    """Packed groups of the same table joined along ``dim`` (the arrays that have it; the others, and the
+    attributes, must be the same in every part), as one packed group; None when they cannot be joined so."""
+    attrs0, arrays0, dims0 = parts[0]
+    if any(p[0][ATTR] != attrs0[ATTR] or p[2] != dims0 for p in parts[1:]):
+        return None
+    table = attrs0[ATTR]["variables"]
+    if any(not is_coord and dim not in dims0[array] for _, array, _, is_coord, _ in table):
+        return None                           # xarray.concat would give such a data variable the dimension
+    joined = {}
+    for name, values in arrays0.items():
+        if dim in dims0[name]:
+            joined[name] = np.concatenate([p[1][name] for p in parts], axis=dims0[name].index(dim))
+        elif all(np.array_equal(p[1][name], values, equal_nan=values.dtype.kind == "f") for p in parts[1:]):
+            joined[name] = values
+        else:
+            return None
+    # the Dataset attributes that are the same in every part (xarray's combine_attrs="drop_conflicts")
+    attrs = {k: v for k, v in attrs0.items() if all(k in p[0] and p[0][k] == v for p in parts[1:])}
+    attrs[ATTR] = attrs0[ATTR]
+    return attrs, joined, dims0
+
+
+# --- on disk ------------------------------------------------------------------------------------------------
+def _fill(dtype: np.dtype):
+    return float("nan") if dtype.kind in "fc" else (False if dtype.kind == "b" else 0)
+
+
+def encode_files(ds) -> dict[str, bytes]:
+    """The files of ``ds`` as a packed zarr v3 group: {path inside the group: bytes} (encoded in memory by zarr)."""
+    import zarr
+    import zarr.codecs
+    import zarr.storage
+
+    arrays, attrs = pack(ds)
+    files: dict[str, Any] = {}
+    memory = zarr.storage.MemoryStore(store_dict=files)
+    group = zarr.create_group(memory, zarr_format=3, attributes=attrs)
+    for name, (values, dims, fields) in arrays.items():
+        values = np.ascontiguousarray(values)
+        array = group.create_array(name, shape=values.shape, dtype=values.dtype,
+                                   chunks=tuple(max(1, s) for s in values.shape),
+                                   compressors=zarr.codecs.ZstdCodec(level=3), fill_value=_fill(values.dtype),
+                                   dimension_names=dims, attributes={"fields": fields})
+        if values.size:
+            array[...] = values
+    return {key: buffer.to_bytes() for key, buffer in files.items()}
+
+
+def read_raw(path: Path, names: Iterable[str] | None = None):
+    """(attributes, {array: values}, {array: dimension names}) of the packed group at ``path`` (only the arrays
+    holding ``names`` when given); None when the group is not packed (written by crustflow before #18's layout)."""
+    import zarr
+
+    attrs = json.loads((path / "zarr.json").read_text()).get("attributes", {})
+    if not is_packed(attrs):
+        return None
+    arrays, dims = {}, {}
+    for name in sorted(needed_arrays(attrs, names)):
+        array = zarr.open_array(str(path / name), mode="r", zarr_format=3)
+        arrays[name] = array[...]
+        dims[name] = list(array.metadata.dimension_names)
+    return attrs, arrays, dims
