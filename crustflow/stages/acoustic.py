@@ -141,8 +141,21 @@ def dive_acoustic(store: CruiseStore, dive: str, footprint_class: Callable, *, p
     return xr.concat(parts, dim="ping", combine_attrs="drop_conflicts")
 
 
+def _lazy(build: Callable[[], Callable]) -> Callable:
+    """A function that is ``build()`` once first called: a section whose frames this process computed already
+    for its neighbours needs no footprint classes."""
+    built: list[Callable] = []
+
+    def call(*args):
+        if not built:
+            built.append(build())
+        return built[0](*args)
+
+    return call
+
+
 def open_section_pings(store: CruiseStore, dive: str, section: int, what: str = "pings") -> xr.Dataset:
-    """A section's per-ping results (``pings``) or its first acoustic frame (``frames``), lazily."""
+    """A section's per-ping results (``pings``) or its first acoustic frame (``frames``), loaded."""
     return store.open_section_result(dive, "acoustic", section, what)
 
 
@@ -150,7 +163,7 @@ def run(store: CruiseStore, dive: str, section: int, config: Config, model, inpu
     """The acoustic stage of one section: thickness per ping over the classes of the neighbours' cells, written."""
     if not store.dive_meta(dive).get("lever_arm_m"):
         return {"pings": 0, "with_thickness": 0, "note": "no acoustic probe in dive.toml"}
-    classes = visual_classifier(store, dive, inputs["visual"])
+    classes = _lazy(lambda: visual_classifier(store, dive, inputs["visual"]))   # built only if a frame is computed
     # what a frame is computed from: the same for every section in it (all but the section's own range)
     frame_inputs = json.dumps({k: v for k, v in inputs.items() if k != "section"}, sort_keys=True)
     out = section_acoustic(store, dive, section, classes, config=config, inputs_key=frame_inputs)

@@ -49,7 +49,7 @@ def run(store: CruiseStore, dive: str, section: int, config: Config, model, inpu
 
 
 def open_fused(store: CruiseStore, dive: str, section: int, what: str) -> xr.Dataset:
-    """A section's fused ``cells`` or ``windows``, lazily."""
+    """A section's fused ``cells`` or ``windows``, loaded."""
     return store.open_section_result(dive, "fusion", section, what)
 
 
@@ -65,10 +65,8 @@ def dive_results(store: CruiseStore, dive: str) -> tuple[xr.Dataset, xr.Dataset]
                              f"lack their fusion stage, first {missing[0]}); run `crustflow process`")
 
     def load() -> tuple[xr.Dataset, xr.Dataset]:
-        cells = xr.concat([open_fused(store, dive, k, "cells").load() for k in range(n)], dim="cell",
-                          combine_attrs="drop_conflicts")
-        windows = xr.concat([open_fused(store, dive, k, "windows").load() for k in range(n)], dim="ping",
-                            combine_attrs="drop_conflicts")
+        cells = store.section_results(dive, "fusion", list(range(n)), "cell", "cells")      # packed: joined as arrays
+        windows = store.section_results(dive, "fusion", list(range(n)), "ping", "windows")
         for ds in (cells, windows):          # shared by every caller of this process: a write into them raises
             for var in ds.variables.values():
                 var.values.flags.writeable = False

@@ -114,7 +114,7 @@ def labelled_cells(store: CruiseStore, dive: str) -> tuple[xr.Dataset, np.ndarra
 
 
 def open_section_cells(store: CruiseStore, dive: str, section: int) -> xr.Dataset:
-    """A section's classified cells (lazily)."""
+    """A section's classified cells, loaded."""
     return store.open_section_result(dive, "visual", section)
 
 
