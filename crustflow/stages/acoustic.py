@@ -1,6 +1,7 @@
 """The acoustic stage over the store: a section's pings in, thickness per ping and frames out."""
 from __future__ import annotations
 
+import hashlib
 import json
 from collections import OrderedDict
 from typing import TYPE_CHECKING, Any, Callable
@@ -14,7 +15,7 @@ from ..grid import cell_classifier
 from ..io.meta import GIMBAL_RANGE_DEG
 from ..io.pings import default_pulse
 from ..sections import overlapping, piece_range
-from ..store import CruiseStore
+from ..store import CruiseStore, layout
 from .inputs import frame_table
 
 if TYPE_CHECKING:
@@ -119,7 +120,7 @@ def section_acoustic(store: CruiseStore, dive: str, section: int, footprint_clas
         own = (pings.time.values >= t0) & (pings.time.values < t1)
         if own.any():
             kept.append(pings.isel(ping=np.flatnonzero(own)))
-            first = frame if first is None else first
+            first = frame.assign_attrs(frame=int(f)) if first is None else first
     if not kept:
         return None
     result = xr.concat(kept, dim="ping", combine_attrs="override") if len(kept) > 1 else kept[0]
@@ -156,6 +157,11 @@ def _lazy(build: Callable[[], Callable]) -> Callable:
 
 def open_section_pings(store: CruiseStore, dive: str, section: int, what: str = "pings") -> xr.Dataset:
     """A section's per-ping results (``pings``) or its first acoustic frame (``frames``), loaded."""
+    if what == "frames":
+        frame = store.group_attrs(layout.result(dive, "acoustic", section, "pings")).get("frame")
+        if frame is not None:
+            return store.open_frame(dive, frame)
+        # a store processed before the frames were shared: each section's own copy
     return store.open_section_result(dive, "acoustic", section, what)
 
 
@@ -170,8 +176,11 @@ def run(store: CruiseStore, dive: str, section: int, config: Config, model, inpu
     if out is None:
         return {"pings": 0, "with_thickness": 0}
     pings, frames = out
+    # its frames, written once for the sections that share them (before the pings that name them)
+    frame_key = hashlib.sha256(f"{frame_inputs}|{frames.attrs['frame']}".encode()).hexdigest()[:20]
+    store.write_frame(frames, dive, frames.attrs["frame"], frame_key)
+    pings.attrs["frame"] = frames.attrs["frame"]
     store.write_section_result(pings, dive, "acoustic", section, "pings")
-    store.write_section_result(frames, dive, "acoustic", section, "frames")
     t = pings.thickness_mm.values
     return {"pings": int(pings.sizes["ping"]), "with_thickness": int(np.isfinite(t).sum()),
             "thickness_mm_mean": float(np.nanmean(t)) if np.isfinite(t).any() else None,

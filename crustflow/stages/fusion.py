@@ -24,12 +24,16 @@ def section_fusion(store: CruiseStore, dive: str, section: int, config: Config,
     near = section_neighbours(store, dive, section, config)
     keys = keys or {}
     visual_keys, acoustic_keys = keys.get("visual", {}), keys.get("acoustic", {})
-    near_cells = {j: store.section_result(dive, "visual", j, list(CELL_VARS), visual_keys.get(str(j))) for j in near}
-    near_pings = {j: store.section_result(dive, "acoustic", j, list(PING_VARS), acoustic_keys.get(str(j)), "pings")
-                  for j in near if has_pings(store, dive, j)}
-    cells = xr.concat(list(near_cells.values()), dim="cell")
-    pings = xr.concat(list(near_pings.values()), dim="ping") if near_pings else None
-    fused_cells, windows = fuse_section(cells, pings, near_cells[section], near_pings.get(section), config)
+    with_pings = [j for j in near if has_pings(store, dive, j)]
+    # the halo's arrays joined once by the store (as xarray.concat would join them), each neighbour read once
+    cells = store.section_results(dive, "visual", near, "cell", names=list(CELL_VARS), keys=visual_keys,
+                                  decode_times=True, combine_attrs="override")
+    pings = store.section_results(dive, "acoustic", with_pings, "ping", "pings", list(PING_VARS), keys=acoustic_keys,
+                                  decode_times=True, combine_attrs="override") if with_pings else None
+    own_cells = store.section_result(dive, "visual", section, list(CELL_VARS), visual_keys.get(str(section)))
+    own_pings = store.section_result(dive, "acoustic", section, list(PING_VARS), acoustic_keys.get(str(section)),
+                                     "pings") if section in with_pings else None
+    fused_cells, windows = fuse_section(cells, pings, own_cells, own_pings, config)
     record = {"dive": dive, "section": section, **config.as_record()}
     record["config"] = json.dumps(record["config"])
     fused_cells.attrs = dict(record)

@@ -216,9 +216,30 @@ class CruiseStore:
     def write_section_result(self, ds: xr.Dataset, dive: str, stage: str, section: int, what: str | None = None) -> str:
         """Write a section's result of a stage (``layout.result``) in the packed layout (``crustflow.store.packed``:
         a few arrays per group instead of one per variable), replacing the group whole, in one rename."""
+        return self._write_packed(ds, layout.result(dive, stage, section, what))
+
+    def write_frame(self, ds: xr.Dataset, dive: str, frame: int, key: str) -> str:
+        """Write an acoustic frame's intermediate frames (``layout.frame``) under ``key`` (what it was computed
+        from), unless the group holds that key already: the sections that share a frame write it once."""
+        group = layout.frame(dive, frame)
+        if self.group_attrs(group).get("frame_key") != key:
+            self._write_packed(ds.assign_attrs(frame_key=key), group)
+        return group
+
+    def open_frame(self, dive: str, frame: int) -> xr.Dataset:
+        """An acoustic frame's intermediate frames, loaded."""
+        return packed.unpack(*packed.read_raw(self.path / layout.frame(dive, frame)))
+
+    def group_attrs(self, group: str) -> dict[str, Any]:
+        """The attributes of a group of the store (empty when there is no such group)."""
+        try:
+            return json.loads((self.path / group / "zarr.json").read_text()).get("attributes", {})
+        except FileNotFoundError:
+            return {}
+
+    def _write_packed(self, ds: xr.Dataset, group: str) -> str:
         from .hierarchy import require_group
 
-        group = layout.result(dive, stage, section, what)
         ds = cf_attributes(ds.copy())
         if "config" in ds.attrs:
             ds.attrs["config_values"] = json.dumps(ds.attrs.pop("config"))
@@ -231,15 +252,24 @@ class CruiseStore:
                 path.write_bytes(data)
         return group
 
-    def _section_group(self, dive: str, stage: str, section: int, what: str | None, names, decode_times: bool):
-        """A section's result, loaded: unpacked (``packed``), or read through xarray from a store written before it."""
-        group = layout.result(dive, stage, section, what)
-        raw = packed.read_raw(self.path / group, names)
+    def _section_group(self, dive: str, stage: str, section: int, what: str | None, names, decode_times: bool,
+                       key: str | None = None) -> xr.Dataset:
+        """A section's result, loaded: unpacked (``packed``), or read through xarray from a store written before
+        the packed layout; read once per process given its record's ``key``."""
+        raw = self._raw(dive, stage, section, what, names, key)
         if raw is not None:
             return packed.unpack(*raw, names, decode_times=decode_times)
-        ds = xr.open_zarr(str(self.path), group=group, zarr_format=3, consolidated=False, chunks=None,
-                          decode_times=decode_times)
-        return (ds if names is None else ds[list(names)]).load()
+        group = layout.result(dive, stage, section, what)
+
+        def load() -> xr.Dataset:
+            ds = xr.open_zarr(str(self.path), group=group, zarr_format=3, consolidated=False, chunks=None,
+                              decode_times=decode_times)
+            return (ds if names is None else ds[list(names)]).load()
+
+        if key is None:
+            return load()
+        return self.memo(("result", group, key, decode_times, None if names is None else tuple(names)),
+                         load).copy(deep=False)
 
     def open_section_result(self, dive: str, stage: str, section: int, what: str | None = None) -> xr.Dataset:
         """A section's result of a stage, loaded; times stay float seconds since the epoch."""
@@ -258,25 +288,30 @@ class CruiseStore:
         """Variables ``names`` of a section's result of a stage, loaded, with times decoded. With the ``key`` of
         the record that result was written under, read once per process (a neighbour's result serves every
         section of its halo)."""
-        def load() -> xr.Dataset:
-            return self._section_group(dive, stage, section, what, list(names), decode_times=True)
-
-        if key is None:
-            return load()
-        group = layout.result(dive, stage, section, what)
-        return self.memo(("result", group, key, tuple(names)), load).copy(deep=False)
+        return self._section_group(dive, stage, section, what, list(names), decode_times=True, key=key)
 
     def section_results(self, dive: str, stage: str, sections: list[int], dim: str, what: str | None = None,
-                        names: list[str] | None = None) -> xr.Dataset:
-        """Sections' results of a stage joined along ``dim`` (``xarray.concat`` with ``combine_attrs=
-        "drop_conflicts"``), loaded, times as float seconds: packed groups of the same variables are joined as
-        arrays and unpacked once."""
-        raws = [packed.read_raw(self.path / layout.result(dive, stage, k, what), names) for k in sections]
-        joined = packed.concatenate(raws, dim) if raws and all(r is not None for r in raws) else None
+                        names: list[str] | None = None, *, keys: dict[str, str] | None = None,
+                        decode_times: bool = False, combine_attrs: str = "drop_conflicts") -> xr.Dataset:
+        """Sections' results of a stage joined along ``dim``, loaded, as ``xarray.concat`` joins them (attributes
+        by ``combine_attrs``: "drop_conflicts" or "override"): packed groups of the same variables are joined as
+        arrays and unpacked once. With the ``keys`` of their records ({section: key}), each is read once per
+        process."""
+        keys = keys or {}
+        raws = [self._raw(dive, stage, k, what, names, keys.get(str(k))) for k in sections]
+        joined = packed.concatenate(raws, dim, combine_attrs) if raws and all(r is not None for r in raws) else None
         if joined is not None:
-            return packed.unpack(*joined, names)
-        parts = [self._section_group(dive, stage, k, what, names, decode_times=False) for k in sections]
-        return xr.concat(parts, dim=dim, combine_attrs="drop_conflicts")
+            return packed.unpack(*joined, names, decode_times=decode_times)
+        parts = [self._section_group(dive, stage, k, what, names, decode_times=decode_times) for k in sections]
+        return xr.concat(parts, dim=dim, combine_attrs=combine_attrs)
+
+    def _raw(self, dive: str, stage: str, section: int, what: str | None, names, key: str | None):
+        """A section's packed result as read (``packed.read_raw``), once per process given its record's key."""
+        path = self.path / layout.result(dive, stage, section, what)
+        if key is None:
+            return packed.read_raw(path, names)
+        return self.memo(("raw", str(path), key, None if names is None else tuple(names)),
+                         lambda: packed.read_raw(path, names))
 
     def prepare_results(self, dives: list[str]) -> None:
         """Create the parent groups of every section result before parallel writers add their own, and remove

@@ -128,14 +128,16 @@ def unpack(attrs: dict[str, Any], arrays: dict[str, np.ndarray], dims: dict[str,
     return xr.Dataset(data_vars, coords=coords, attrs=own)
 
 
-def concatenate(parts: list[tuple[dict[str, Any], dict[str, np.ndarray], dict[str, list[str]]]], dim: str):
-    """Packed groups of the same table joined along ``dim`` (the arrays that have it; the others, and the
-    attributes, must be the same in every part), as one packed group; None when they cannot be joined so."""
+def concatenate(parts: list[tuple[dict[str, Any], dict[str, np.ndarray], dict[str, list[str]]]], dim: str,
+                combine_attrs: str = "drop_conflicts"):
+    """Packed groups of the same table joined along ``dim`` (the arrays that have it; the others must be the
+    same in every part), as one packed group; None when they cannot be joined so. The Dataset attributes are
+    combined as ``xarray.concat``'s ``combine_attrs`` ("drop_conflicts" or "override": the first part's)."""
     attrs0, arrays0, dims0 = parts[0]
     if any(p[0][ATTR] != attrs0[ATTR] or p[2] != dims0 for p in parts[1:]):
         return None
     table = attrs0[ATTR]["variables"]
-    if any(not is_coord and dim not in dims0[array] for _, array, _, is_coord, _ in table):
+    if any(array in dims0 and not is_coord and dim not in dims0[array] for _, array, _, is_coord, _ in table):
         return None                           # xarray.concat would give such a data variable the dimension
     joined = {}
     for name, values in arrays0.items():
@@ -145,8 +147,17 @@ def concatenate(parts: list[tuple[dict[str, Any], dict[str, np.ndarray], dict[st
             joined[name] = values
         else:
             return None
-    # the Dataset attributes that are the same in every part (xarray's combine_attrs="drop_conflicts")
-    attrs = {k: v for k, v in attrs0.items() if all(k in p[0] and p[0][k] == v for p in parts[1:])}
+    if combine_attrs == "override":
+        attrs = dict(attrs0)
+    elif combine_attrs == "drop_conflicts":       # the attributes that no two parts give different values
+        attrs = {}
+        for p in parts:
+            for k, v in p[0].items():
+                attrs.setdefault(k, v)
+        conflicts = {k for p in parts for k, v in p[0].items() if attrs[k] != v}
+        attrs = {k: v for k, v in attrs.items() if k not in conflicts}
+    else:
+        raise ValueError(f"combine_attrs {combine_attrs!r}: 'drop_conflicts' or 'override'")
     attrs[ATTR] = attrs0[ATTR]
     return attrs, joined, dims0
 
