@@ -163,42 +163,83 @@ def concatenate(parts: list[tuple[dict[str, Any], dict[str, np.ndarray], dict[st
 
 
 # --- on disk ------------------------------------------------------------------------------------------------
+# Each packed array is one chunk, encoded here as zarr v3 specifies it for the codecs "bytes" (little endian)
+# then "zstd": zarr's own array machinery costs ~1.7 ms per array and call (its event loop and IO threads), which
+# was most of a group's write and read (#18). Tests read every array back through zarr and xarray.
+ZSTD_LEVEL = 3
+CODECS = [{"name": "bytes", "configuration": {"endian": "little"}},
+          {"name": "zstd", "configuration": {"level": ZSTD_LEVEL, "checksum": False}}]
+DTYPES = {np.dtype(t).name for t in ("f8", "f4", "i8", "i4", "i2", "i1", "u8", "u4", "u2", "u1", "bool")}
+
+
 def _fill(dtype: np.dtype):
-    return float("nan") if dtype.kind in "fc" else (False if dtype.kind == "b" else 0)
+    return "NaN" if dtype.kind == "f" else (False if dtype.kind == "b" else 0)
+
+
+def _zstd():
+    import numcodecs
+
+    return numcodecs.Zstd(level=ZSTD_LEVEL)
+
+
+def array_files(values: np.ndarray, dims: list[str], attributes: dict[str, Any]) -> dict[str, bytes]:
+    """The files of one zarr v3 array of one chunk: {``zarr.json``, ``c/0/..``: bytes}."""
+    if values.dtype.name not in DTYPES:
+        raise TypeError(f"packed results hold numbers and booleans, not {values.dtype}")
+    chunks = [max(1, n) for n in values.shape]
+    meta = {"shape": list(values.shape), "data_type": values.dtype.name,
+            "chunk_grid": {"name": "regular", "configuration": {"chunk_shape": chunks}},
+            "chunk_key_encoding": {"name": "default", "configuration": {"separator": "/"}},
+            "fill_value": _fill(values.dtype), "codecs": CODECS, "attributes": attributes,
+            "dimension_names": dims, "zarr_format": 3, "node_type": "array", "storage_transformers": []}
+    files = {"zarr.json": json.dumps(meta, indent=2).encode()}
+    if values.size:
+        raw = np.ascontiguousarray(values, dtype=values.dtype.newbyteorder("<")).tobytes()
+        files["/".join(["c"] + ["0"] * values.ndim)] = _zstd().encode(raw)
+    return files
 
 
 def encode_files(ds) -> dict[str, bytes]:
-    """The files of ``ds`` as a packed zarr v3 group: {path inside the group: bytes} (encoded in memory by zarr)."""
-    import zarr
-    import zarr.codecs
-    import zarr.storage
-
+    """The files of ``ds`` as a packed zarr v3 group: {path inside the group: bytes}."""
     arrays, attrs = pack(ds)
-    files: dict[str, Any] = {}
-    memory = zarr.storage.MemoryStore(store_dict=files)
-    group = zarr.create_group(memory, zarr_format=3, attributes=attrs)
+    files = {"zarr.json": json.dumps({"attributes": attrs, "zarr_format": 3, "consolidated_metadata": None,
+                                      "node_type": "group"}, indent=2).encode()}
     for name, (values, dims, fields) in arrays.items():
-        values = np.ascontiguousarray(values)
-        array = group.create_array(name, shape=values.shape, dtype=values.dtype,
-                                   chunks=tuple(max(1, s) for s in values.shape),
-                                   compressors=zarr.codecs.ZstdCodec(level=3), fill_value=_fill(values.dtype),
-                                   dimension_names=dims, attributes={"fields": fields})
-        if values.size:
-            array[...] = values
-    return {key: buffer.to_bytes() for key, buffer in files.items()}
+        files.update({f"{name}/{key}": data for key, data in array_files(values, dims, {"fields": fields}).items()})
+    return files
+
+
+def read_array(path: Path) -> tuple[np.ndarray, list[str]]:
+    """(values, dimension names) of a zarr v3 array, decoded here when it is one chunk of "bytes" + "zstd" (as
+    :func:`array_files` writes it), else by zarr."""
+    meta = json.loads((path / "zarr.json").read_text())
+    dims = list(meta.get("dimension_names") or [])
+    shape = tuple(meta["shape"])
+    chunks = tuple(meta["chunk_grid"]["configuration"]["chunk_shape"])
+    simple = (meta["chunk_grid"]["name"] == "regular" and meta["codecs"] == CODECS and meta["data_type"] in DTYPES
+              and all(c >= n for c, n in zip(chunks, shape)) and meta["chunk_key_encoding"]["name"] == "default"
+              and meta["chunk_key_encoding"]["configuration"].get("separator") == "/")
+    if not simple:
+        import zarr
+
+        return zarr.open_array(str(path), mode="r", zarr_format=3)[...], dims
+    dtype = np.dtype(meta["data_type"])
+    try:
+        raw = (path / "/".join(["c"] + ["0"] * len(shape))).read_bytes()
+    except FileNotFoundError:           # a chunk never written holds the fill value
+        fill = np.nan if meta["fill_value"] == "NaN" else meta["fill_value"]
+        return np.full(shape, fill, dtype), dims
+    values = np.frombuffer(_zstd().decode(raw), dtype=dtype.newbyteorder("<")).reshape(chunks)
+    return values[tuple(slice(0, n) for n in shape)].astype(dtype, copy=False), dims
 
 
 def read_raw(path: Path, names: Iterable[str] | None = None):
     """(attributes, {array: values}, {array: dimension names}) of the packed group at ``path`` (only the arrays
     holding ``names`` when given); None when the group is not packed (written by crustflow before #18's layout)."""
-    import zarr
-
     attrs = json.loads((path / "zarr.json").read_text()).get("attributes", {})
     if not is_packed(attrs):
         return None
     arrays, dims = {}, {}
     for name in sorted(needed_arrays(attrs, names)):
-        array = zarr.open_array(str(path / name), mode="r", zarr_format=3)
-        arrays[name] = array[...]
-        dims[name] = list(array.metadata.dimension_names)
+        arrays[name], dims[name] = read_array(path / name)
     return attrs, arrays, dims

@@ -82,6 +82,10 @@ def test_a_group_holds_one_array_per_dimensions_and_dtype_and_plain_xarray_opens
                                           "i8_ping"]
     assert group["f8_ping"].attrs["fields"] == ["thickness_mm", "time", "x"]
     assert group["f8_ping"].metadata.dimension_names == ("f8_ping_field", "ping")
+    for name in group.array_keys():                      # the arrays we encode are what zarr reads
+        ours, dims = packed.read_array(store.path / layout.result(DIVE, "acoustic", 3, "pings") / name)
+        assert np.array_equal(group[name][...], ours, equal_nan=ours.dtype.kind == "f"), name
+        assert group[name].dtype == ours.dtype and tuple(dims) == group[name].metadata.dimension_names
     plain = xr.open_zarr(str(store.path), group=layout.result(DIVE, "acoustic", 3, "pings"), consolidated=False)
     np.testing.assert_array_equal(plain.f8_ping.values[0], _result(25).thickness_mm.values)
     with pytest.raises(KeyError, match="no variable"):
