@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import threading
 from collections import OrderedDict
 from pathlib import Path
 from typing import Any, Callable
@@ -60,6 +61,30 @@ _MEMO: OrderedDict = OrderedDict()
 def clear_memo() -> None:
     """Forget what this process has read (tests; nothing else needs it: every key names immutable content)."""
     _MEMO.clear()
+    _TILES.clear()
+
+
+# The point tiles this process decoded last, whole: a section reads its points with a margin of
+# ``section_margin_s`` on each side, so short sections read the same tiles again and again (issue #18).
+TILES_KEPT_BYTES = 256 << 20
+_TILES: OrderedDict = OrderedDict()
+_TILES_LOCK = threading.Lock()
+
+
+def _decoded_tile(store: "CruiseStore", part: str, names: list[str]) -> dict[str, np.ndarray]:
+    """Arrays ``names`` of a point tile, decoded once per process while it is among the last ones read."""
+    key = (store._identity, part)
+    with _TILES_LOCK:
+        arrays = _TILES.setdefault(key, {})
+        _TILES.move_to_end(key)
+    missing = [n for n in names if n not in arrays]
+    if missing:
+        ds = store._open_plain(part)
+        arrays.update({n: ds[n].values for n in missing})
+    with _TILES_LOCK:
+        while len(_TILES) > 1 and sum(a.nbytes for t in _TILES.values() for a in t.values()) > TILES_KEPT_BYTES:
+            _TILES.popitem(last=False)
+    return arrays
 
 
 def _compressor():
@@ -543,6 +568,9 @@ class CruiseStore:
                     lo = 0 if t0 is None else int(np.searchsorted(time, t0, side="left"))
                     hi = len(time) if t1 is None else int(np.searchsorted(time, t1, side="left"))
                     ds = ds.isel({dim: slice(lo, hi)})
+                    if kind == "points":     # the next sections read the same tile: decoded once (#18)
+                        arrays = _decoded_tile(self, entry["part"], list(ds.data_vars))
+                        ds = ds.copy(data={name: arrays[name][lo:hi] for name in ds.data_vars})
                 else:
                     keep = np.ones(len(time), bool)
                     if t0 is not None:
