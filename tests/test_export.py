@@ -160,8 +160,14 @@ def test_processed_store_opens_with_plain_zarr_and_xarray(exported):
     tree = xr.open_datatree(str(store.path), engine="zarr")
     pings = tree[f"results/{DIVE}/acoustic/s00000/pings"].to_dataset()
     assert pings.attrs["Conventions"] == "CF-1.10"
+    # section results are packed (#18): one array per (dimensions, dtype), its rows named in "fields"
+    seconds = pings.f8_ping.values[pings.f8_ping.attrs["fields"].index("time")]
+    assert str(np.datetime64(int(seconds[0] * 1e9), "ns")).startswith("2017-07-20")
+    pings = store.section_result(DIVE, "acoustic", 0, ["thickness_mm"], what="pings")
     assert np.issubdtype(pings.time.dtype, np.datetime64) and str(pings.time.values[0]).startswith("2017-07-20")
-    cells = xr.open_zarr(str(store.path), group=f"results/{DIVE}/visual/s00000")
+    assert pings.time.encoding["units"] == "seconds since 1970-01-01T00:00:00Z"
+    assert set(xr.open_zarr(str(store.path), group=f"results/{DIVE}/visual/s00000").data_vars) >= {"f8_cell", "i1_cell"}
+    cells = store.open_section_result(DIVE, "visual", 0)
     if "probability" in cells:                                     # a calibrated model's class axis: codes
         assert cells["class"].attrs["flag_meanings"] == "crust nodules sediment" and cells["class"].dtype.kind == "i"
     assert cells.class_code.attrs["flag_meanings"].split()[1:] == ["crust", "nodules", "sediment"]

@@ -211,6 +211,60 @@ def test_a_small_run_on_threads_of_one_process_gives_the_same_results(ten, model
                 assert np.array_equal(a[name].values, b[name].values, equal_nan=True), (stage, k, name)
 
 
+def _previous_layout(store, dive, stage, k):
+    """Rewrite a section's results as crustflow wrote them before the packed layout (#18): one array per
+    variable through xarray (``write_result``, the maps' writer), the frames in the section's own group."""
+    from crustflow.stages.acoustic import open_section_pings
+
+    for what in {"visual": [None], "acoustic": ["pings"], "fusion": ["cells", "windows"]}[stage]:
+        group = layout.result(dive, stage, k, what)
+        if (store.path / group).exists():
+            ds = store.open_section_result(dive, stage, k, what)
+            if what == "pings":
+                store.write_result(open_section_pings(store, dive, k, "frames"), layout.result(dive, stage, k, "frames"))
+                ds.attrs.pop("frame")
+            shutil.rmtree(store.path / group)
+            store.write_result(ds, group)
+
+
+def test_a_store_written_in_the_previous_layout_is_rerun_and_processed_again_in_part(ten, model_path, tmp_path):
+    """#18: results written before the packed layout are read as they are (no recomputation), and a store that
+    holds both layouts after some sections were processed again gives the same results and summary."""
+    source, _ = ten
+    shutil.copytree(source.path, tmp_path / "copy.zarr")
+    store = CruiseStore(tmp_path / "copy.zarr")
+    dive = f"{CRUISE}-D01"
+    n = store.n_sections(dive)
+    for k in range(n):
+        for stage in ("visual", "acoustic", "fusion"):
+            _previous_layout(store, dive, stage, k)
+    assert "thickness_mm" in zarr_keys(store, layout.result(dive, "fusion", 0, "cells"))    # one array per variable
+    store.summary_path.unlink()
+    layout.product_record(store.path, "summary").unlink()
+    again = process_cruise(store, model=str(model_path))
+    assert again["counts"] == {"done": 0, "skipped": 3 * again["sections"], "failed": 0}
+    assert json.loads(store.summary_path.read_text())["mass_t"] == json.loads(source.summary_path.read_text())["mass_t"]
+    for stage, k in (("acoustic", 1), ("fusion", 1), ("fusion", n - 1)):       # some sections done again: packed
+        layout.record(store.path, dive, stage, k).unlink()
+    again = process_cruise(store, model=str(model_path))
+    assert again["counts"]["done"] >= 3 and again["counts"]["failed"] == 0
+    assert "f8_cell" in zarr_keys(store, layout.result(dive, "fusion", 1, "cells"))
+    assert "thickness_mm" in zarr_keys(store, layout.result(dive, "fusion", 0, "cells"))
+    assert json.loads(store.summary_path.read_text())["mass_t"] == json.loads(source.summary_path.read_text())["mass_t"]
+    ours, theirs = dive_results(store, dive), dive_results(source, dive)
+    for mine, other in zip(ours, theirs):
+        for name in ("thickness_mm", "cover_pct", "mass_kg_m2"):
+            assert np.array_equal(mine[name].values, other[name].values, equal_nan=True), name
+    from crustflow.stages.acoustic import open_section_pings
+    for k in (0, 1):
+        np.testing.assert_array_equal(open_section_pings(store, dive, k, "frames").spatial.values,
+                                      open_section_pings(source, dive, k, "frames").spatial.values)
+
+
+def zarr_keys(store, group):
+    return {p.name for p in (store.path / group).iterdir() if p.is_dir()}
+
+
 def test_the_mode_of_a_run_is_chosen_from_its_pending_work():
     from crustflow.products.modes import choose
 
