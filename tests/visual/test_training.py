@@ -98,12 +98,12 @@ def test_model_trained_on_one_store_applies_to_another(store, trained, tmp_path)
     assert 0 <= percent_cover(cells) <= 100
 
 
-def test_process_writes_lazy_section_cells(store, trained):
+def test_process_writes_section_cells(store, trained):
     records = [process_section(store, "TV-D01", k, "visual", model="m-test")
                for k in range(store.sections("TV-D01").sizes["section"])]
     assert all(r["status"] == "done" and r["model"].startswith("m-test@") for r in records)
     ds = open_section_cells(store, "TV-D01", 0)
-    assert ds.class_code.chunks is not None and ds.attrs["model"] == "m-test"
+    assert ds.class_code.chunks is None and ds.attrs["model"] == "m-test"      # packed (#18): read whole, small
     assert ds.slope_deg.attrs["units"] == "deg" and "config_hash" in ds.attrs
     assert records[0]["summary"]["cover_pct"] == pytest.approx(percent_cover(ds.load()))
     assert process_section(store, "TV-D01", 0, "visual", model="m-test")["skipped"]
