@@ -1,8 +1,9 @@
 """Fixed costs of `crustflow process` (issue #18): per section and stage, per run, and of a rerun.
 
 - section length: the demo cruise (three 6-minute dives, decimated by 8) cut into 10 m and into 1 m sections,
-  the same points and pings, processed from scratch with ``--sequential`` and in the default mode (a local
-  dask cluster); the extra time of the 1 m run over its extra sections and stages is the fixed cost of one;
+  the same points and pings, processed from scratch with ``--sequential`` and in the default mode (a thread per
+  core of the CLI's process, no cluster); the extra time of the 1 m run over its extra sections and stages is
+  the fixed cost of one (wall and CPU; each run also gives the load average it ended at: the machine is shared);
 - a rerun on the finished cruise (everything up to date), which starts no cluster;
 - :func:`fixed_cost`, the fixed cost of a run (the default mode, and the local cluster asked for with
   ``--workers``, against ``--sequential`` on a dive of nearly empty sections), is measured by ``bench_e2e`` with it.
@@ -125,7 +126,8 @@ def main(argv=None) -> dict:
         runs = {}
         for length, store in stores.items():
             seconds, stages, rerun, cpu = process_times(store, args.repeats, *extra)
-            runs[length] = {"seconds": seconds, "section_stages": stages, "rerun_s": rerun, "cpu_s": cpu}
+            runs[length] = {"seconds": seconds, "section_stages": stages, "rerun_s": rerun, "cpu_s": cpu,
+                            "load": round(os.getloadavg()[0], 2)}
         fine, coarse = runs[1.0], runs[10.0]
         extra_stages = fine["section_stages"] - coarse["section_stages"]
         out["modes"][mode] = {"runs": runs, "ratio": fine["seconds"] / coarse["seconds"],
