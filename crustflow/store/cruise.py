@@ -346,6 +346,7 @@ class CruiseStore:
         for dive in dives:
             for stage in STAGES:
                 root.require_group(layout.stage_results(dive, stage))
+            root.require_group(layout.frames(dive))
 
     def write_maps(self, maps: xr.Dataset, dive: str) -> str:
         """A dive's maps, stored as GIS tools expect them: dimensions (y, x), north up (y descending)."""

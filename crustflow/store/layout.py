@@ -49,10 +49,15 @@ def scratch(root: Path) -> Path:
     return root / SCRATCH
 
 
+def frames(dive: str) -> str:
+    """Parent group of a dive's acoustic frames."""
+    return f"{RESULTS}/{dive}/acoustic/frames"
+
+
 def frame(dive: str, index: int) -> str:
     """Group of one acoustic frame's intermediate frames (CSD, signal region, spatial frame), written once for
     the sections that share the frame: ``results/<dive>/acoustic/frames/f<j>``."""
-    return f"{RESULTS}/{dive}/acoustic/frames/f{index:05d}"
+    return f"{frames(dive)}/f{index:05d}"
 
 
 def stage_results(dive: str, stage: str) -> str:
