@@ -169,6 +169,7 @@ def concatenate(parts: list[tuple[dict[str, Any], dict[str, np.ndarray], dict[st
 ZSTD_LEVEL = 3
 CODECS = [{"name": "bytes", "configuration": {"endian": "little"}},
           {"name": "zstd", "configuration": {"level": ZSTD_LEVEL, "checksum": False}}]
+SEPARATOR = "."          # chunk key "c.0.0": one file beside the array's zarr.json, no folder per axis
 DTYPES = {np.dtype(t).name for t in ("f8", "f4", "i8", "i4", "i2", "i1", "u8", "u4", "u2", "u1", "bool")}
 
 
@@ -189,13 +190,13 @@ def array_files(values: np.ndarray, dims: list[str], attributes: dict[str, Any])
     chunks = [max(1, n) for n in values.shape]
     meta = {"shape": list(values.shape), "data_type": values.dtype.name,
             "chunk_grid": {"name": "regular", "configuration": {"chunk_shape": chunks}},
-            "chunk_key_encoding": {"name": "default", "configuration": {"separator": "/"}},
+            "chunk_key_encoding": {"name": "default", "configuration": {"separator": SEPARATOR}},
             "fill_value": _fill(values.dtype), "codecs": CODECS, "attributes": attributes,
             "dimension_names": dims, "zarr_format": 3, "node_type": "array", "storage_transformers": []}
     files = {"zarr.json": json.dumps(meta, indent=2).encode()}
     if values.size:
         raw = np.ascontiguousarray(values, dtype=values.dtype.newbyteorder("<")).tobytes()
-        files["/".join(["c"] + ["0"] * values.ndim)] = _zstd().encode(raw)
+        files[SEPARATOR.join(["c"] + ["0"] * values.ndim)] = _zstd().encode(raw)
     return files
 
 
@@ -218,14 +219,15 @@ def read_array(path: Path) -> tuple[np.ndarray, list[str]]:
     chunks = tuple(meta["chunk_grid"]["configuration"]["chunk_shape"])
     simple = (meta["chunk_grid"]["name"] == "regular" and meta["codecs"] == CODECS and meta["data_type"] in DTYPES
               and all(c >= n for c, n in zip(chunks, shape)) and meta["chunk_key_encoding"]["name"] == "default"
-              and meta["chunk_key_encoding"]["configuration"].get("separator") == "/")
+              and meta["chunk_key_encoding"]["configuration"].get("separator", "/") in (".", "/"))
     if not simple:
         import zarr
 
         return zarr.open_array(str(path), mode="r", zarr_format=3)[...], dims
     dtype = np.dtype(meta["data_type"])
     try:
-        raw = (path / "/".join(["c"] + ["0"] * len(shape))).read_bytes()
+        separator = meta["chunk_key_encoding"]["configuration"].get("separator", "/")
+        raw = (path / separator.join(["c"] + ["0"] * len(shape))).read_bytes()
     except FileNotFoundError:           # a chunk never written holds the fill value
         fill = np.nan if meta["fill_value"] == "NaN" else meta["fill_value"]
         return np.full(shape, fill, dtype), dims
