@@ -70,7 +70,7 @@ def rows(e: dict, s: dict | None, a: dict, r: dict, cores: int) -> list[tuple[st
                         m["cpu_ratio"] <= 1.5 and m["per_section_stage_cpu_s"] <= 0.05,
                         "the 1 m sections' margins (cell features over the points of ±5 s around each section, "
                         "fusion over a 3 m halo), the records and keys of each stage, and the result groups' files "
-                        "(packed since session 5: 3–6 ms CPU per group)"))
+                        "(packed since session 5: 2–5 ms CPU per group)"))
     out.append(("fixed cost per run (server, cluster, kernels) ≤ 3 s",
                 f"{o['stages']} nearly empty section stages: default mode {o['default_cpu_s']:.1f} s CPU / "
                 f"{o['default_s']:.1f} s wall, `--sequential` {o['sequential_cpu_s']:.1f} s CPU / {o['sequential_s']:.1f} s:"
