@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import threading
 from collections import OrderedDict
 from pathlib import Path
 from typing import Any, Callable
@@ -39,8 +40,8 @@ from .. import __version__
 from ..config import Config
 from ..errors import StoreError
 from ..sections import SectionTable
-from . import layout
-from .atomic import atomic_write_text
+from . import layout, packed
+from .atomic import atomic_directory, atomic_write_text
 from .layout import LAYOUT, STAGES
 
 # xarray (and the dask and scipy it brings) is imported when a dataset is first opened or written: deciding
@@ -60,6 +61,30 @@ _MEMO: OrderedDict = OrderedDict()
 def clear_memo() -> None:
     """Forget what this process has read (tests; nothing else needs it: every key names immutable content)."""
     _MEMO.clear()
+    _TILES.clear()
+
+
+# The point tiles this process decoded last, whole: a section reads its points with a margin of
+# ``section_margin_s`` on each side, so short sections read the same tiles again and again (issue #18).
+TILES_KEPT_BYTES = 256 << 20
+_TILES: OrderedDict = OrderedDict()
+_TILES_LOCK = threading.Lock()
+
+
+def _decoded_tile(store: "CruiseStore", part: str, names: list[str]) -> dict[str, np.ndarray]:
+    """Arrays ``names`` of a point tile, decoded once per process while it is among the last ones read."""
+    key = (store._identity, part)
+    with _TILES_LOCK:
+        arrays = _TILES.setdefault(key, {})
+        _TILES.move_to_end(key)
+    missing = [n for n in names if n not in arrays]
+    if missing:
+        ds = store._open_plain(part)
+        arrays.update({n: ds[n].values for n in missing})
+    with _TILES_LOCK:
+        while len(_TILES) > 1 and sum(a.nbytes for t in _TILES.values() for a in t.values()) > TILES_KEPT_BYTES:
+            _TILES.popitem(last=False)
+    return arrays
 
 
 def _compressor():
@@ -214,12 +239,66 @@ class CruiseStore:
         return xr.open_zarr(str(self.path), group=group, zarr_format=3, consolidated=False, decode_times=False)
 
     def write_section_result(self, ds: xr.Dataset, dive: str, stage: str, section: int, what: str | None = None) -> str:
-        """Write a section's result of a stage (``layout.result``)."""
-        return self.write_result(ds, layout.result(dive, stage, section, what))
+        """Write a section's result of a stage (``layout.result``) in the packed layout (``crustflow.store.packed``:
+        a few arrays per group instead of one per variable), replacing the group whole, in one rename."""
+        return self._write_packed(ds, layout.result(dive, stage, section, what))
+
+    def write_frame(self, ds: xr.Dataset, dive: str, frame: int, key: str) -> str:
+        """Write an acoustic frame's intermediate frames (``layout.frame``) under ``key`` (what it was computed
+        from), unless the group holds that key already: the sections that share a frame write it once."""
+        group = layout.frame(dive, frame)
+        if self.group_attrs(group).get("frame_key") != key:
+            self._write_packed(ds.assign_attrs(frame_key=key), group)
+        return group
+
+    def open_frame(self, dive: str, frame: int) -> xr.Dataset:
+        """An acoustic frame's intermediate frames, loaded."""
+        return packed.unpack(*packed.read_raw(self.path / layout.frame(dive, frame)))
+
+    def group_attrs(self, group: str) -> dict[str, Any]:
+        """The attributes of a group of the store (empty when there is no such group)."""
+        try:
+            return json.loads((self.path / group / "zarr.json").read_text()).get("attributes", {})
+        except FileNotFoundError:
+            return {}
+
+    def _write_packed(self, ds: xr.Dataset, group: str) -> str:
+        from .hierarchy import require_group
+
+        ds = cf_attributes(ds.copy())
+        if "config" in ds.attrs:
+            ds.attrs["config_values"] = json.dumps(ds.attrs.pop("config"))
+        files = packed.encode_files(ds)
+        require_group(self.path, group.rsplit("/", 1)[0])
+        with atomic_directory(self.path / group, scratch=layout.scratch(self.path)) as folder:
+            for key, data in files.items():
+                path = folder / key
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_bytes(data)
+        return group
+
+    def _section_group(self, dive: str, stage: str, section: int, what: str | None, names, decode_times: bool,
+                       key: str | None = None) -> xr.Dataset:
+        """A section's result, loaded: unpacked (``packed``), or read through xarray from a store written before
+        the packed layout; read once per process given its record's ``key``."""
+        raw = self._raw(dive, stage, section, what, names, key)
+        if raw is not None:
+            return packed.unpack(*raw, names, decode_times=decode_times)
+        group = layout.result(dive, stage, section, what)
+
+        def load() -> xr.Dataset:
+            ds = xr.open_zarr(str(self.path), group=group, zarr_format=3, consolidated=False, chunks=None,
+                              decode_times=decode_times)
+            return (ds if names is None else ds[list(names)]).load()
+
+        if key is None:
+            return load()
+        return self.memo(("result", group, key, decode_times, None if names is None else tuple(names)),
+                         load).copy(deep=False)
 
     def open_section_result(self, dive: str, stage: str, section: int, what: str | None = None) -> xr.Dataset:
-        """A section's result of a stage, lazily."""
-        return self.open_result(layout.result(dive, stage, section, what))
+        """A section's result of a stage, loaded; times stay float seconds since the epoch."""
+        return self._section_group(dive, stage, section, what, None, decode_times=False)
 
     def consolidate(self, *, only_if_changed: bool = False) -> list[str]:
         """Group metadata on every group and consolidated metadata under each top-level group, so other zarr
@@ -231,24 +310,43 @@ class CruiseStore:
 
     def section_result(self, dive: str, stage: str, section: int, names: list[str], key: str | None = None,
                        what: str | None = None) -> xr.Dataset:
-        """Variables ``names`` of a section's result of a stage, loaded. With the ``key`` of the record that
-        result was written under, read once per process (a neighbour's result serves every section of its halo)."""
-        group = layout.result(dive, stage, section, what)
+        """Variables ``names`` of a section's result of a stage, loaded, with times decoded. With the ``key`` of
+        the record that result was written under, read once per process (a neighbour's result serves every
+        section of its halo)."""
+        return self._section_group(dive, stage, section, what, list(names), decode_times=True, key=key)
 
-        def load() -> xr.Dataset:
-            return xr.open_zarr(str(self.path), group=group, zarr_format=3, consolidated=False,
-                                chunks=None)[list(names)].load()
+    def section_results(self, dive: str, stage: str, sections: list[int], dim: str, what: str | None = None,
+                        names: list[str] | None = None, *, keys: dict[str, str] | None = None,
+                        decode_times: bool = False, combine_attrs: str = "drop_conflicts") -> xr.Dataset:
+        """Sections' results of a stage joined along ``dim``, loaded, as ``xarray.concat`` joins them (attributes
+        by ``combine_attrs``: "drop_conflicts" or "override"): packed groups of the same variables are joined as
+        arrays and unpacked once. With the ``keys`` of their records ({section: key}), each is read once per
+        process."""
+        keys = keys or {}
+        raws = [self._raw(dive, stage, k, what, names, keys.get(str(k))) for k in sections]
+        joined = packed.concatenate(raws, dim, combine_attrs) if raws and all(r is not None for r in raws) else None
+        if joined is not None:
+            return packed.unpack(*joined, names, decode_times=decode_times)
+        parts = [self._section_group(dive, stage, k, what, names, decode_times=decode_times) for k in sections]
+        return xr.concat(parts, dim=dim, combine_attrs=combine_attrs)
 
+    def _raw(self, dive: str, stage: str, section: int, what: str | None, names, key: str | None):
+        """A section's packed result as read (``packed.read_raw``), once per process given its record's key."""
+        path = self.path / layout.result(dive, stage, section, what)
         if key is None:
-            return load()
-        return self.memo(("result", group, key, tuple(names)), load).copy(deep=False)
+            return packed.read_raw(path, names)
+        return self.memo(("raw", str(path), key, None if names is None else tuple(names)),
+                         lambda: packed.read_raw(path, names))
 
     def prepare_results(self, dives: list[str]) -> None:
-        """Create the parent groups of every section result before parallel writers add their own."""
+        """Create the parent groups of every section result before parallel writers add their own, and remove
+        what a killed run left in the scratch folder (the caller holds the store's process lock)."""
+        shutil.rmtree(layout.scratch(self.path), ignore_errors=True)
         root = zarr.open_group(str(self.path), mode="a", zarr_format=3)
         for dive in dives:
             for stage in STAGES:
                 root.require_group(layout.stage_results(dive, stage))
+            root.require_group(layout.frames(dive))
 
     def write_maps(self, maps: xr.Dataset, dive: str) -> str:
         """A dive's maps, stored as GIS tools expect them: dimensions (y, x), north up (y descending)."""
@@ -471,6 +569,9 @@ class CruiseStore:
                     lo = 0 if t0 is None else int(np.searchsorted(time, t0, side="left"))
                     hi = len(time) if t1 is None else int(np.searchsorted(time, t1, side="left"))
                     ds = ds.isel({dim: slice(lo, hi)})
+                    if kind == "points":     # the next sections read the same tile: decoded once (#18)
+                        arrays = _decoded_tile(self, entry["part"], list(ds.data_vars))
+                        ds = ds.copy(data={name: arrays[name][lo:hi] for name in ds.data_vars})
                 else:
                     keep = np.ones(len(time), bool)
                     if t0 is not None:
