@@ -78,7 +78,7 @@ def frame_bound(inputs: dict, truth: dict, lengths: tuple, config) -> dict[str, 
     lead, classes, cp = inputs["profiles"]["lead_rows"], inputs["classes"], inputs["column_ping"]
     depth_m = inputs["profiles"]["depth_m"]
     true_row = lead + (truth["tau1_s"][ti] - truth["tau0_s"][ti]) * inputs["fs"] / config.csd_x_shift   # along the beam
-    cos = np.where((classes == 0) & np.isfinite(inputs["cos"]), np.clip(inputs["cos"], picking.MIN_COS, 1.0), 1.0)
+    cos = picking.stacking_cos(classes, inputs["cos"], config)
     col_of = np.clip(np.rint(np.nan_to_num(inputs["trace"]) / config.trace_step_m).astype(np.int64), 0, len(cp) - 1)
     p = np.flatnonzero((truth["class"][ti] == 0) & (classes == 0) & inputs["echo"])
     at_row = {ALIGNMENTS[0]: true_row, ALIGNMENTS[1]: lead + (true_row - lead) * cos, ALIGNMENTS[2]: np.full(len(ti), 60.0)}

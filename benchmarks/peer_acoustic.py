@@ -139,7 +139,7 @@ def stacked_depths(hit, echo, classes, prof, c, cos_refracted) -> tuple[np.ndarr
     quality (the stacked SNR of the track there), the stack length it was picked on (m), the ping's own echo
     near the track row over its noise floor and the pick's secondary / primary ratio. With
     ``stack_normal_depth``, each crust ping's column is first read at depth normal to the seafloor (the beam's
-    depth times the refraction cosine, cos clipped at 0.5)."""
+    depth times the refraction cosine, cos clipped at ``stack_normal_min_cos``)."""
     n = len(classes)
     depth, quality, length_m = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
     own_snr, ratio = np.full(n, np.nan), np.full(n, np.nan)
@@ -158,7 +158,7 @@ def stacked_depths(hit, echo, classes, prof, c, cos_refracted) -> tuple[np.ndarr
     crust = col_class == 0
     cos = np.ones(n)
     if c.stack_normal_depth:
-        cos = np.where((classes == 0) & np.isfinite(cos_refracted), np.clip(cos_refracted, 0.5, 1.0), 1.0)
+        cos = np.where((classes == 0) & np.isfinite(cos_refracted), np.clip(cos_refracted, c.stack_normal_min_cos, 1.0), 1.0)
         beam_rows = np.arange(len(prof.depth_m), dtype=float)
         for col, p in enumerate(column_ping):        # normal row r is the beam's row lead + (r - lead) / cos
             spatial[:, col] = np.interp(prof.lead + (beam_rows - prof.lead) / cos[p], beam_rows, spatial[:, col])

@@ -115,6 +115,8 @@ class Config(BaseModel):
     # issue 14 (s5): along the beam the interface's delay follows each ping's incidence angle; normal to the
     # seafloor it follows the crust, so neighbouring pings stack at one depth (needs the refraction's cosines)
     stack_normal_depth: bool = Field(True, description="stacked picker: stack the profiles at depth normal to the seafloor")
+    stack_normal_min_cos: float = Field(0.5, gt=0, le=1, description="stacked picker: refraction cosines under this are "
+                                        "taken as this (pings within a few degrees of the critical angle)")
     refraction: bool = Field(True, description="thickness normal to the seafloor after Snell refraction (needs the terrain)")
 
     # --- §4-6 fusion, uncertainty, validation -------------------------------

@@ -287,7 +287,7 @@ def stacked_interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.nd
     crust_cols = col_class == 0
     ping_cos = np.ones(n)
     if config.stack_normal_depth and cos_refracted is not None:
-        ping_cos = np.where((classes == 0) & np.isfinite(cos_refracted), np.clip(cos_refracted, MIN_COS, 1.0), 1.0)
+        ping_cos = stacking_cos(classes, cos_refracted, config)
         spatial = normal_rows(spatial, ping_cos[column_ping], profiles["lead_rows"])
     crust_rows, stacked, snr, col_scale = multiscale_track(spatial, quiet, allowed, crust_cols, config)
     lengths = (config.stack_m, *config.stack_long_m)
@@ -302,8 +302,11 @@ def stacked_interface(spatial: np.ndarray, column_ping: np.ndarray, trace: np.nd
     return {**out, "picked_row": np.where(crust_cols, crust_rows, -1), "spatial": stacked}
 
 
-# a steeper refracted angle is not stretched further (its pings lie within a few degrees of the critical angle)
-MIN_COS = 0.5
+def stacking_cos(classes: np.ndarray, cos_refracted: np.ndarray, config: Config) -> np.ndarray:
+    """Per ping, the refraction cosine its column is stacked with at depth normal to the seafloor: crust pings'
+    own, not under ``stack_normal_min_cos`` (a steeper refracted angle is not stretched further), 1 elsewhere."""
+    usable = (classes == 0) & np.isfinite(cos_refracted)
+    return np.where(usable, np.clip(cos_refracted, config.stack_normal_min_cos, 1.0), 1.0)
 
 
 def normal_rows(frame: np.ndarray, cos_refracted: np.ndarray, lead_rows: int) -> np.ndarray:

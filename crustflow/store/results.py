@@ -48,15 +48,22 @@ def cf_attributes(ds: xr.Dataset) -> xr.Dataset:
     return ds
 
 
+def _as_stored(ds: xr.Dataset) -> xr.Dataset:
+    """A copy of a result as it is written: CF attributes (``cf_attributes``), the config values as one JSON
+    attribute."""
+    ds = cf_attributes(ds.copy())
+    if "config" in ds.attrs:
+        ds.attrs["config_values"] = json.dumps(ds.attrs.pop("config"))
+    return ds
+
+
 class ResultStore:
     """Reading and writing results; mixed into ``CruiseStore``."""
 
     def write_result(self, ds: xr.Dataset, group: str) -> str:
         """Write a result Dataset as a zarr group (the config values become one JSON attribute), with CF
         attributes so that plain xarray decodes it (``cf_attributes``)."""
-        ds = cf_attributes(ds.copy())
-        if "config" in ds.attrs:
-            ds.attrs["config_values"] = json.dumps(ds.attrs.pop("config"))
+        ds = _as_stored(ds)
         # xarray encodes the group into memory, and its files are written here, in this thread: the same bytes
         # as ``to_zarr`` on the store, without zarr's file IO (a round trip to its IO threads per file) (#18)
         files: dict[str, Any] = {}
@@ -103,9 +110,7 @@ class ResultStore:
     def _write_packed(self, ds: xr.Dataset, group: str) -> str:
         from .hierarchy import require_group
 
-        ds = cf_attributes(ds.copy())
-        if "config" in ds.attrs:
-            ds.attrs["config_values"] = json.dumps(ds.attrs.pop("config"))
+        ds = _as_stored(ds)
         files = packed.encode_files(ds)
         require_group(self.path, group.rsplit("/", 1)[0])
         with atomic_directory(self.path / group, scratch=layout.scratch(self.path)) as folder:
