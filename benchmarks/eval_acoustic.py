@@ -21,6 +21,19 @@ def _truth(truth_dir: Path, dive: str):
     return truth_classifier(truth_dir, dive), read_truth_table(truth_dir, dive, "pings")
 
 
+def simulated_dive(work: Path, *, scenario: str, seed: int, minutes: float, decimate: int = 32):
+    """One simulated dive ``EA-D01`` ingested into ``work/store.zarr``: (store, footprint classifier, the pings'
+    truth as arrays)."""
+    from crustflow.simulate import simulate_cruise
+    from crustflow.stages.ingest import ingest
+    from crustflow.store import CruiseStore
+
+    root = simulate_cruise(work / "sim", "EA", dives=1, minutes=minutes, seed=seed, decimate=decimate, scenario=scenario)
+    ingest(root, work / "store.zarr")
+    classify, truth = _truth(root.parent / "EA-truth", "EA-D01")
+    return CruiseStore(work / "store.zarr"), classify, {k: np.asarray(v) for k, v in truth.items()}
+
+
 QUALITY_BANDS = (0.0, 6.0, 10.0, 20.0, 40.0, np.inf)
 
 

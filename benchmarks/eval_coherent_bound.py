@@ -170,10 +170,7 @@ def report(bound: dict, n: int, threshold: float) -> dict:
 
 
 def main(argv=None) -> dict:
-    from benchmarks.eval_acoustic import _truth
-    from crustflow.simulate import simulate_cruise
-    from crustflow.stages.ingest import ingest
-    from crustflow.store import CruiseStore
+    from benchmarks.eval_acoustic import simulated_dive
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenario", default="hard")
@@ -187,13 +184,10 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="crustflow-coherent-bound-"))
     try:
-        root = simulate_cruise(work / "sim", "EA", dives=1, minutes=args.minutes, seed=args.seed, decimate=args.decimate,
-                               scenario=args.scenario)
-        ingest(root, work / "store.zarr")
-        store = CruiseStore(work / "store.zarr")
-        classify, truth = _truth(root.parent / "EA-truth", "EA-D01")
+        store, classify, truth = simulated_dive(work, scenario=args.scenario, seed=args.seed, minutes=args.minutes,
+                                                decimate=args.decimate)
         config = store.config()
-        inputs = dive_inputs(store, "EA-D01", {k: np.asarray(v) for k, v in truth.items()}, classify, config)
+        inputs = dive_inputs(store, "EA-D01", truth, classify, config)
         bound = dive_bound(inputs, tuple(args.lengths), tuple(args.roughness_rad), args.roughness_m, args.stride, args.seed)
         return report(bound, inputs["crust_pings"], config.min_interface_snr)
     finally:

@@ -131,10 +131,8 @@ def report(bound: dict, lengths: tuple, noise_counts: float, threshold: float) -
 
 
 def main(argv=None) -> dict:
-    from benchmarks.eval_acoustic import _truth
-    from crustflow.simulate import scenario, simulate_cruise
-    from crustflow.stages.ingest import ingest
-    from crustflow.store import CruiseStore
+    from benchmarks.eval_acoustic import simulated_dive
+    from crustflow.simulate import scenario
 
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--scenario", default="hard")
@@ -147,13 +145,10 @@ def main(argv=None) -> dict:
     work = Path(tempfile.mkdtemp(prefix="crustflow-detect-bound-"))
     try:
         _, _, acoustics = scenario(args.scenario, seed=args.seed)
-        root = simulate_cruise(work / "sim", "EA", dives=1, minutes=args.minutes, seed=args.seed, decimate=args.decimate,
-                               scenario=args.scenario)
-        ingest(root, work / "store.zarr")
-        store = CruiseStore(work / "store.zarr")
-        classify, truth = _truth(root.parent / "EA-truth", "EA-D01")
+        store, classify, truth = simulated_dive(work, scenario=args.scenario, seed=args.seed, minutes=args.minutes,
+                                                decimate=args.decimate)
         config = store.config()
-        bound = dive_bound(store, "EA-D01", {k: np.asarray(v) for k, v in truth.items()}, classify, tuple(args.lengths), config)
+        bound = dive_bound(store, "EA-D01", truth, classify, tuple(args.lengths), config)
         threshold = config.min_interface_snr if args.threshold is None else args.threshold
         return report(bound, tuple(args.lengths), acoustics.noise_counts, threshold)
     finally:
