@@ -20,16 +20,22 @@ import json
 import shutil
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 V_RES_M_S = 2932.0
 FIELDS = ("quality", "quality_relative", "stack_length_m", "error_mm", "thickness_mm", "along_m")
 
 
-def dive_picks(scenario_name: str, seed: int, minutes: float, work: Path, config_update: dict) -> dict[str, np.ndarray]:
-    """The measured crust pings of one simulated dive: quality (and relative to its frame's median), stack
-    length, picking error at V_res (mm), true thickness (mm) and distance along the footprints' trace (m)."""
+def simulated_dive(scenario_name: str, seed: int, minutes: float, work: Path, config_update: dict
+                   ) -> tuple["xr.Dataset", dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """One simulated dive of ``minutes`` (points decimated 32x, as in ``eval_acoustic``) run through the acoustic
+    stage with the stacked picker and the footprint classes from the truth cells: its pings, the truth per ping
+    and the truth per cell (the store is removed)."""
     from crustflow.simulate import simulate_cruise
     from crustflow.simulate.truth import read_truth_table, truth_classifier
     from crustflow.stages.acoustic import dive_acoustic
@@ -44,10 +50,19 @@ def dive_picks(scenario_name: str, seed: int, minutes: float, work: Path, config
         store = CruiseStore(folder / "CQ.zarr")
         truth_dir = root.parent / "CQ-truth"
         truth = read_truth_table(truth_dir, "CQ-D01", "pings")
+        cells = read_truth_table(truth_dir, "CQ-D01", "cells")
         config = store.config().model_copy(update=config_update)
         result = dive_acoustic(store, "CQ-D01", truth_classifier(truth_dir, "CQ-D01"), picker="stacked", config=config)
     finally:
         shutil.rmtree(folder, ignore_errors=True)
+    return result, truth, cells
+
+
+def dive_picks(scenario_name: str, seed: int, minutes: float, work: Path, config_update: dict) -> dict[str, np.ndarray]:
+    """The measured crust pings of one simulated dive (:func:`simulated_dive`): quality (and relative to its
+    frame's median), stack length, picking error at V_res (mm), true thickness (mm) and distance along the
+    footprints' trace (m)."""
+    result, truth, _ = simulated_dive(scenario_name, seed, minutes, work, config_update)
     measured = (truth["class"] == 0) & np.isfinite(result.thickness_mm.values)
     hit = np.column_stack([result.hit_x.values, result.hit_y.values])
     step = np.where(np.isfinite(hit[1:, 0]) & np.isfinite(hit[:-1, 0]), np.linalg.norm(np.diff(hit, axis=0), axis=1), 0.0)

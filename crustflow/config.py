@@ -162,6 +162,14 @@ class Config(BaseModel):
                                         "close together (0: independent)")
     picking_error_correlation_m: float = Field(0.21, gt=0, le=100, description="distance over which that correlation "
                                                "falls by e")
+    # s6: what the thickness sigma map holds (crustflow.fusion.sigma_map): the picking error, the interpolation
+    # error from the dive's own thickness variogram (bins with fewer pairs than variogram_min_pairs are not
+    # fitted) and the crust sound speed's spread (sound_speed_crust_sd_m_s, one bias shared by the dive's cells)
+    thickness_sigma_parts: tuple[Literal["picking", "interpolation", "sound_speed"], ...] = Field(
+        ("picking", "interpolation", "sound_speed"), min_length=1,
+        description="the parts of the fused thickness's error that thickness_sigma_mm holds")
+    variogram_min_pairs: int = Field(30, ge=1, le=10 ** 9, description="pairs of measured cells a lag bin of the "
+                                     "thickness variogram needs to enter its fit")
     fusion_min_quality: float = Field(0.0, ge=0, le=1000,
                                       description="stacked picks with a lower quality are left out of fusion (0: none)")
     column_from: Literal["cells", "pings"] = Field(

@@ -100,11 +100,14 @@ def first_echo_level(trace: np.ndarray, width: int) -> np.ndarray:
 
 
 def fuse(valid, crust, measured_mm, d_th=1.0, cell=0.1, density=1920.0, weights="normalised", *, column_mm=None,
-         weight=None, variance_mm2=None, shared=0.0, correlation_m=0.5):
+         weight=None, variance_mm2=None, shared=0.0, correlation_m=0.5, variogram=None, sound_speed_rel_sd=0.0):
     """method.md §4 by neighbour search over every pair of cells; ``column_mm`` (default: the thickness) is
     extrapolated as the thickness is and gives the mass; ``weight`` (default 1) multiplies the cone of a
     measured cell (normalised weights only); ``variance_mm2`` gives the extrapolation's picking sigma, the errors
-    of two measured cells d apart correlated by ``shared exp(-d / correlation_m)`` (every pair summed)."""
+    of two measured cells d apart correlated by ``shared exp(-d / correlation_m)`` (every pair summed); with
+    ``variogram`` = (sill, length_m) the sigma also holds the interpolation variance
+    ``2 sum_a a_a g(d_ak) - sum_ab a_a a_b g(d_ab)`` (``a`` the cone x weight normalised, ``g`` the exponential
+    semivariogram), and ``(sound_speed_rel_sd x thickness)^2``."""
     nx, ny = valid.shape
     column_mm = measured_mm if column_mm is None else column_mm
     weight = np.ones((nx, ny)) if weight is None else weight
@@ -136,7 +139,18 @@ def fuse(valid, crust, measured_mm, d_th=1.0, cell=0.1, density=1920.0, weights=
                 for m, (c, d) in enumerate(js):
                     if k != m:
                         total += shared * np.exp(-np.hypot(a - c, b - d) * cell / correlation_m) * u[k] * u[m]
-            sigma[i, j] = np.sqrt(total) / den
+            variance = total / den ** 2 + (sound_speed_rel_sd * thickness[i, j]) ** 2
+            if variogram is not None:
+                sill, length = variogram
+                g = lambda d: sill * (1 - np.exp(-d * cell / length))       # noqa: E731
+                c = [(1 - np.hypot(a - i, b - j) * cell / d_th) * (weight[a, b] if weights == "normalised" else 1.0)
+                     for a, b in js]
+                alpha = [ck / sum(c) for ck in c]
+                to_k = sum(ak * g(np.hypot(a - i, b - j)) for ak, (a, b) in zip(alpha, js))
+                pairs = sum(alpha[k] * alpha[m] * g(np.hypot(a - e, b - f)) for k, (a, b) in enumerate(js)
+                            for m, (e, f) in enumerate(js))
+                variance += max(2 * to_k - pairs, 0.0)
+            sigma[i, j] = np.sqrt(variance)
     for i, j in cells:
         J = near(i, j)
         out["thickness_mm"][i, j] = thickness[i, j]

@@ -15,6 +15,7 @@ from ..config import Config
 from ..errors import CrustflowError
 from ..grid import cell_index
 from .quality import kept_picks, pick_weights, picking_sigma_mm
+from .sigma_map import fit_variogram, thickness_sigma_mm, variance_parts
 
 
 @dataclass
@@ -99,57 +100,32 @@ def _conv(values: np.ndarray, kernel: np.ndarray) -> np.ndarray:
     return ndimage.convolve(values.astype(float), kernel, mode="constant", cval=0.0)
 
 
-def _extrapolate(grid: CellGrid, values: np.ndarray, weights: str, disc: np.ndarray, cone: np.ndarray,
-                 correlation: tuple[float, float] = (0.0, 1.0)) -> tuple[np.ndarray, np.ndarray]:
-    """A measured cell field (thickness or column) carried into every crust cell (eq. 3.16), and the picking
-    variance of the result: normalised weights cone x the cells' quality weight (``weights = "normalised"``),
-    or the cone over the count of measured cells (``"thesis"``, eq. 3.16 as printed, quality weights unused).
-    NaN where no measured cell is near (eq. 3.16 as printed: 0).
-
-    ``correlation`` = (shared, l in cells): two measured cells' picking errors correlate by ``shared exp(-d / l)``
-    (``Config.picking_error_shared``, ``picking_error_correlation_m``; neighbouring picks share stacks and the
-    interface track), so the variance of the weighted mean is ``sum_ab c_a c_b u_a u_b rho_ab / den^2`` over the
-    pairs of measured cells in the window (``c`` the cone, ``u`` a cell's weight x sigma); with shared = 0 only
-    the diagonal, a convolution."""
+def _extrapolate(grid: CellGrid, values: np.ndarray, weights: str, disc: np.ndarray, cone: np.ndarray) -> np.ndarray:
+    """A measured cell field (thickness or column) carried into every crust cell (eq. 3.16): normalised
+    weights cone x the cells' quality weight (``weights = "normalised"``), or the cone over the count of
+    measured cells (``"thesis"``, eq. 3.16 as printed, quality weights unused). NaN where no measured cell is
+    near (eq. 3.16 as printed: 0). Its error is :mod:`crustflow.fusion.sigma_map`'s."""
     measured = np.isfinite(values)
     v = np.where(measured, values, 0.0)
-    var = np.where(measured, grid.variance_mm2, 0.0)       # NaN where a measured cell's variance is unknown
     with np.errstate(invalid="ignore", divide="ignore"):   # 0 / 0 where no measured cell is near: NaN
         if weights == "normalised":
             w = np.where(measured, grid.weight, 0.0)
-            den = _conv(w, cone)
-            out = _conv(w * v, cone) / den
-            variance = _window_variance(w * np.sqrt(var), cone, correlation, grid.crust) / den ** 2
+            out = _conv(w * v, cone) / _conv(w, cone)
         else:
-            den = _conv(measured, disc)
-            out = _conv(v, cone) / den
-            variance = _window_variance(np.sqrt(var), cone, correlation, grid.crust) / den ** 2
+            out = _conv(v, cone) / _conv(measured, disc)
         out = np.where(grid.crust, out, 0.0)
-        variance = np.where(grid.crust, variance, 0.0)
         unknown = grid.crust & ~np.isfinite(out)
         out[unknown] = np.nan if weights == "normalised" else 0.0
-        variance[unknown] = np.nan
-    return out, variance
-
-
-def _window_variance(u: np.ndarray, cone: np.ndarray, correlation: tuple[float, float], targets: np.ndarray
-                     ) -> np.ndarray:
-    """``sum_ab c_a c_b u_a u_b rho_ab`` per cell (see :func:`_extrapolate`; only at ``targets`` when
-    correlated): the convolution of ``u^2`` with the squared cone for independent errors, else the pairs
-    summed by a kernel."""
-    shared, length_cells = correlation
-    if shared == 0:
-        return _conv(u * u, cone * cone)
-    from ._kernels import correlated_window_variance
-
-    r = cone.shape[0] // 2
-    offset = np.arange(-2 * r, 2 * r + 1)
-    rho = shared * np.exp(-np.hypot(offset[:, None], offset[None, :]) / length_cells)
-    rho[2 * r, 2 * r] = 1.0
-    out = np.empty(u.shape)
-    correlated_window_variance(np.ascontiguousarray(u, float), np.ascontiguousarray(cone, float), rho,
-                               np.ascontiguousarray(targets, bool), out)
     return out
+
+
+def thickness_error_parts(grid: CellGrid, thickness_mm: np.ndarray, config: Config, weights: str, disc: np.ndarray,
+                          cone: np.ndarray) -> dict[str, np.ndarray]:
+    """Per crust cell the variances (mm^2) of the fused thickness's picking, interpolation and sound-speed
+    errors (:func:`crustflow.fusion.sigma_map.variance_parts`, the dive's own thickness variogram)."""
+    variogram = fit_variogram(grid.measured_mm, grid.variance_mm2, config)
+    return variance_parts(grid.measured_mm, grid.variance_mm2, grid.weight, grid.crust, thickness_mm, config, weights,
+                          disc, cone, variogram)
 
 
 def vertical_column(grid: CellGrid, thickness_mm: np.ndarray, weights: str, config: Config, disc: np.ndarray,
@@ -161,12 +137,13 @@ def vertical_column(grid: CellGrid, thickness_mm: np.ndarray, weights: str, conf
     if config.column_from == "cells" and grid.slope_deg is not None:
         slope = np.clip(np.nan_to_num(grid.slope_deg, nan=0.0), 0.0, config.column_max_slope_deg)
         return thickness_mm / np.cos(np.radians(slope))
-    return _extrapolate(grid, grid.measured_column_mm, weights, disc, cone)[0]
+    return _extrapolate(grid, grid.measured_column_mm, weights, disc, cone)
 
 
 def fuse(grid: CellGrid, config: Config | None = None, *, weights: str | None = None) -> dict[str, np.ndarray]:
     """Per cell: thickness_mm normal to the seafloor (crust cells; 0 elsewhere, NaN where no measured cell
-    is near) with its picking sigma ``thickness_sigma_mm``, cover_pct and mass_kg_m2 (NaN outside valid
+    is near) with its 1 sigma error ``thickness_sigma_mm`` (the parts ``Config.thickness_sigma_parts`` names:
+    picking, interpolation and the crust sound speed's spread, :mod:`crustflow.fusion.sigma_map`), cover_pct and mass_kg_m2 (NaN outside valid
     cells), method.md §4.
 
     Mass per horizontal square metre is the density times the mean *vertical column* of the window
@@ -177,8 +154,8 @@ def fuse(grid: CellGrid, config: Config | None = None, *, weights: str | None = 
     if weights not in ("normalised", "thesis"):
         raise CrustflowError(f"weights must be 'normalised' or 'thesis', got {weights!r}")
     disc, cone = window_kernels(config.window_of_influence_m, config.cell_size_m)
-    correlation = (config.picking_error_shared, config.picking_error_correlation_m / config.cell_size_m)
-    thickness, variance = _extrapolate(grid, grid.measured_mm, weights, disc, cone, correlation)
+    thickness = _extrapolate(grid, grid.measured_mm, weights, disc, cone)
+    sigma = thickness_sigma_mm(thickness_error_parts(grid, thickness, config, weights, disc, cone), config)
     column = vertical_column(grid, thickness, weights, config, disc, cone)
     with np.errstate(invalid="ignore", divide="ignore"):
         n_j = _conv(grid.valid, disc)
@@ -187,7 +164,7 @@ def fuse(grid: CellGrid, config: Config | None = None, *, weights: str | None = 
         c_known = np.where(known, column, 0.0) / 1000.0
         mass = np.where(grid.valid, config.density_kg_m3 * _conv(c_known, disc) / _conv(known, disc), np.nan)
     return {"thickness_mm": np.where(grid.valid, thickness, np.nan), "cover_pct": cover, "mass_kg_m2": mass,
-            "thickness_sigma_mm": np.where(grid.valid, np.sqrt(variance), np.nan)}
+            "thickness_sigma_mm": np.where(grid.valid, sigma, np.nan)}
 
 
 def coarse(values: np.ndarray, factor: int) -> np.ndarray:
@@ -247,8 +224,10 @@ FUSED_ATTRS = {"thickness_mm": {"units": "mm", "long_name": "crust thickness nor
                "cover_pct": {"units": "%", "long_name": "percentage cover within d_th (eq. 3.18)"},
                "mass_kg_m2": {"units": "kg m-2", "long_name": "mass per horizontal m2 within d_th (eq. 3.19, from the "
                                                                "vertical column)"},
-               "thickness_sigma_mm": {"units": "mm", "long_name": "1 sigma picking error of thickness_mm (from the "
-                                                                  "picks' quality)"}}
+               "thickness_sigma_mm": {"units": "mm", "long_name": "1 sigma error of thickness_mm against the true "
+                                                                  "thickness: picking (the picks' quality), interpolation "
+                                                                  "(the dive's variogram) and the crust sound speed's "
+                                                                  "spread, as Config.thickness_sigma_parts says"}}
 MAP_NAMES = ("thickness_mm", "cover_pct", "mass_kg_m2", "thickness_sigma_mm")   # fused values averaged onto the 0.5 m maps
 CRUST_ONLY = ("thickness_mm", "thickness_sigma_mm")   # map cells average these over their crust cells only
 

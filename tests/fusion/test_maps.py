@@ -3,6 +3,7 @@ import pytest
 
 from crustflow.config import Config
 from crustflow.fusion.maps import coarse, fuse, rasterise, window_kernels
+from crustflow.fusion.sigma_map import fit_variogram
 from tests import naive
 
 
@@ -19,14 +20,15 @@ def test_convolution_fusion_matches_the_neighbour_search(weights):
     sigma = rng.uniform(0.5, 20.0, 2 * n)
     grid = rasterise(ix.ravel(), iy.ravel(), codes.ravel(), pi, pj, t, ping_column_mm=t * rng.uniform(1, 1.1, 2 * n),
                      ping_sigma_mm=sigma, ping_weight=1 / sigma ** 2)
-    ours = fuse(grid, Config(picking_error_shared=0.0), weights=weights)       # independent picking errors
+    picking = ("picking",)                                          # the sigma's picking part alone
+    ours = fuse(grid, Config(picking_error_shared=0.0, thickness_sigma_parts=picking), weights=weights)   # independent
     reference = naive.fuse(grid.valid, grid.crust, grid.measured_mm, weights=weights, column_mm=grid.measured_column_mm,
                            weight=grid.weight, variance_mm2=grid.variance_mm2)
     assert np.isfinite(ours["thickness_sigma_mm"][grid.crust]).mean() > 0.5
     for key in ours:
         np.testing.assert_allclose(ours[key], reference[key], rtol=1e-9, atol=1e-9, equal_nan=True, err_msg=key)
     # correlated errors (the default): the kernel sums every pair as the neighbour search does
-    correlated = fuse(grid, Config(), weights=weights)["thickness_sigma_mm"]
+    correlated = fuse(grid, Config(thickness_sigma_parts=picking), weights=weights)["thickness_sigma_mm"]
     exact = naive.fuse(grid.valid, grid.crust, grid.measured_mm, weights=weights, column_mm=grid.measured_column_mm,
                        weight=grid.weight, variance_mm2=grid.variance_mm2, shared=Config().picking_error_shared,
                        correlation_m=Config().picking_error_correlation_m)["thickness_sigma_mm"]
@@ -35,6 +37,19 @@ def test_convolution_fusion_matches_the_neighbour_search(weights):
     np.testing.assert_allclose(correlated[known], exact[known], rtol=1e-9)
     independent = ours["thickness_sigma_mm"][known]               # positive correlations: never below it
     assert (correlated[known] >= independent - 1e-9).all() and np.median(correlated[known] / independent) > 1.05
+    # the whole sigma (the default): picking, interpolation from the grid's own variogram and the sound speed
+    config = Config()
+    variogram = fit_variogram(grid.measured_mm, grid.variance_mm2, config)
+    assert variogram is not None and variogram[0] > 10.0
+    whole = fuse(grid, config, weights=weights)["thickness_sigma_mm"]
+    exact = naive.fuse(grid.valid, grid.crust, grid.measured_mm, weights=weights, column_mm=grid.measured_column_mm,
+                       weight=grid.weight, variance_mm2=grid.variance_mm2, shared=config.picking_error_shared,
+                       correlation_m=config.picking_error_correlation_m, variogram=variogram,
+                       sound_speed_rel_sd=config.sound_speed_crust_sd_m_s / config.sound_speed_crust_m_s)
+    known = np.isfinite(exact["thickness_sigma_mm"]) & grid.crust
+    assert known.sum() > 100 and np.array_equal(known, np.isfinite(whole) & grid.crust)
+    np.testing.assert_allclose(whole[known], exact["thickness_sigma_mm"][known], rtol=1e-9)
+    assert (whole[known] > correlated[known]).all()
 
 
 def test_thesis_weights_bias_thickness_low():

@@ -78,7 +78,7 @@ def test_the_windows_picking_sigma_is_that_of_the_weighted_mean():
     sigma = np.array([2.0, 2.0])
     grid = rasterise(np.arange(41), np.zeros(41, int), np.zeros(41, int), [20, 20], [0, 0], [70.0, 72.0],
                      ping_sigma_mm=sigma, ping_weight=1 / sigma ** 2)
-    out = fuse(grid)
+    out = fuse(grid, Config(thickness_sigma_parts=("picking",)))
     assert out["thickness_mm"][20, 0] == pytest.approx(71.0)
     assert out["thickness_sigma_mm"][20, 0] == pytest.approx(2.0 / np.sqrt(2))   # two picks in one cell
     assert out["thickness_sigma_mm"][25, 0] == pytest.approx(2.0 / np.sqrt(2))   # one measured cell: its sigma
@@ -160,7 +160,7 @@ def test_picks_that_share_a_stack_share_their_error_in_the_sigma_map():
     """Two picks in one cell, and a 2 m line of picks: with the measured correlation of the picking errors
     (``picking_error_shared`` at short range, falling by e over ``picking_error_correlation_m``) the window's
     sigma does not shrink as 1 / sqrt(count)."""
-    config = Config()
+    config = Config(thickness_sigma_parts=("picking",))
     c = config.picking_error_shared
     sigma = np.full(2, 2.0)
     cell = rasterise(np.arange(41), np.zeros(41, int), np.zeros(41, int), [20, 20], [0, 0], [70.0, 72.0],
@@ -171,7 +171,7 @@ def test_picks_that_share_a_stack_share_their_error_in_the_sigma_map():
     kwargs = dict(ping_sigma_mm=np.full(21, 2.0), ping_weight=np.full(21, 0.25))
     grid = rasterise(np.arange(41), np.zeros(41, int), np.zeros(41, int), line, np.zeros(21, int), np.full(21, 70.0),
                      **kwargs)
-    independent = fuse(grid, Config(picking_error_shared=0.0))["thickness_sigma_mm"][20, 0]
+    independent = fuse(grid, config.model_copy(update={"picking_error_shared": 0.0}))["thickness_sigma_mm"][20, 0]
     correlated = fuse(grid, config)["thickness_sigma_mm"][20, 0]
     assert independent < 0.6                                   # 2 mm over ~sqrt(15) effective picks
     assert 1.3 * independent < correlated < 2.0                # shared errors: more of one pick's sigma stays
