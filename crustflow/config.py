@@ -170,6 +170,8 @@ class Config(BaseModel):
         description="the parts of the fused thickness's error that thickness_sigma_mm holds")
     variogram_min_pairs: int = Field(30, ge=1, le=10 ** 9, description="pairs of measured cells a lag bin of the "
                                      "thickness variogram needs to enter its fit")
+    variogram_local_prior: float = Field(2.0, ge=0, description="the dive's variogram weighs as this many measured "
+                                         "cells against a window's own spread of thicknesses (inf: the dive's alone)")
     fusion_min_quality: float = Field(0.0, ge=0, le=1000,
                                       description="stacked picks with a lower quality are left out of fusion (0: none)")
     column_from: Literal["cells", "pings"] = Field(

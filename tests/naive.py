@@ -100,14 +100,16 @@ def first_echo_level(trace: np.ndarray, width: int) -> np.ndarray:
 
 
 def fuse(valid, crust, measured_mm, d_th=1.0, cell=0.1, density=1920.0, weights="normalised", *, column_mm=None,
-         weight=None, variance_mm2=None, shared=0.0, correlation_m=0.5, variogram=None, sound_speed_rel_sd=0.0):
+         weight=None, variance_mm2=None, shared=0.0, correlation_m=0.5, variogram=None, sound_speed_rel_sd=0.0,
+         local_prior=np.inf):
     """method.md §4 by neighbour search over every pair of cells; ``column_mm`` (default: the thickness) is
     extrapolated as the thickness is and gives the mass; ``weight`` (default 1) multiplies the cone of a
     measured cell (normalised weights only); ``variance_mm2`` gives the extrapolation's picking sigma, the errors
     of two measured cells d apart correlated by ``shared exp(-d / correlation_m)`` (every pair summed); with
     ``variogram`` = (sill, length_m) the sigma also holds the interpolation variance
     ``2 sum_a a_a g(d_ak) - sum_ab a_a a_b g(d_ab)`` (``a`` the cone x weight normalised, ``g`` the exponential
-    semivariogram), and ``(sound_speed_rel_sd x thickness)^2``."""
+    semivariogram) times the window's own spread over the variogram's (``local_prior``, see
+    ``crustflow.fusion.sigma_map.local_scale``), and ``(sound_speed_rel_sd x thickness)^2``."""
     nx, ny = valid.shape
     column_mm = measured_mm if column_mm is None else column_mm
     weight = np.ones((nx, ny)) if weight is None else weight
@@ -149,7 +151,14 @@ def fuse(valid, crust, measured_mm, d_th=1.0, cell=0.1, density=1920.0, weights=
                 to_k = sum(ak * g(np.hypot(a - i, b - j)) for ak, (a, b) in zip(alpha, js))
                 pairs = sum(alpha[k] * alpha[m] * g(np.hypot(a - e, b - f)) for k, (a, b) in enumerate(js)
                             for m, (e, f) in enumerate(js))
-                variance += max(2 * to_k - pairs, 0.0)
+                m_ = [measured_mm[a, b] for a, b in js]
+                s2 = [variance_mm2[a, b] for a, b in js]
+                spread = sum(ak * mk * mk for ak, mk in zip(alpha, m_)) - sum(ak * mk for ak, mk in zip(alpha, m_)) ** 2
+                from_picks = sum(ak * sk for ak, sk in zip(alpha, s2)) - total / sum(c) ** 2
+                observed = max(spread - from_picks, 0.0) / pairs if pairs > 0 else 1.0
+                n = 1.0 / sum(ak * ak for ak in alpha)
+                scale = 1.0 if not np.isfinite(local_prior) else (n * observed + local_prior) / (n + local_prior)
+                variance += max(2 * to_k - pairs, 0.0) * scale
             sigma[i, j] = np.sqrt(variance)
     for i, j in cells:
         J = near(i, j)

@@ -128,8 +128,9 @@ def variance_parts(measured_mm: np.ndarray, variance_mm2: np.ndarray, weight: np
                              np.ascontiguousarray(cone, float), rho, gamma, np.ascontiguousarray(crust, bool),
                              pair_rho, pair_gamma)
         gamma_r = _offset_tables(r, config, variogram)[1][r:3 * r + 1, r:3 * r + 1]
-        to_target = _conv(v, cone * gamma_r) / den_v
-        interpolation = np.maximum(2 * to_target - pair_gamma / den_v ** 2, 0.0)
+        interpolation = np.maximum(2 * _conv(v, cone * gamma_r) / den_v - pair_gamma / den_v ** 2, 0.0)
+        interpolation = interpolation * local_scale(measured_mm, variance_mm2, v, cone, den_v, pair_rho / den_v ** 2,
+                                                    pair_gamma / den_v ** 2, config.variogram_local_prior)
         if variogram is None:
             interpolation = np.full(u.shape, np.nan)
         rel_sd = config.sound_speed_crust_sd_m_s / config.sound_speed_crust_m_s
@@ -137,6 +138,26 @@ def variance_parts(measured_mm: np.ndarray, variance_mm2: np.ndarray, weight: np
                  "sound_speed": (rel_sd * thickness_mm) ** 2}
     near = crust & (den_u > 0)
     return {name: np.where(near, p, np.where(crust, np.nan, 0.0)) for name, p in parts.items()}
+
+
+def local_scale(measured_mm, variance_mm2, v, cone, den_v, picking_mm2, model_mm2, prior: float) -> np.ndarray:
+    """How much more (or less) the thickness varies in each window than the dive's variogram says: the
+    weighted spread of the window's measured thicknesses, ``sum_a alpha_a m_a^2 - (sum_a alpha_a m_a)^2``
+    (= ``sum_ab alpha_a alpha_b (m_a - m_b)^2 / 2``), less what their picking errors give it
+    (``sum_a alpha_a s_a^2 - picking_mm2``), over what the variogram gives it (``model_mm2``,
+    ``sum_ab alpha_a alpha_b gamma_ab``); shrunk towards 1 as ``(n lambda + prior) / (n + prior)`` with n the
+    window's effective number of measured cells (1 / sum alpha^2), ``prior`` = ``Config.variogram_local_prior``
+    (1 where the window holds one measured cell)."""
+    m = np.where(np.isfinite(measured_mm), measured_mm, 0.0)
+    s2 = np.where(np.isfinite(measured_mm), variance_mm2, 0.0)
+    mean = _conv(v * m, cone) / den_v
+    spread = _conv(v * m * m, cone) / den_v - mean ** 2
+    from_picks = _conv(v * s2, cone) / den_v - picking_mm2
+    observed = np.where(model_mm2 > 0, np.maximum(spread - from_picks, 0.0) / model_mm2, 1.0)
+    n = den_v ** 2 / _conv(v * v, cone * cone)
+    if not np.isfinite(prior):
+        return np.ones(v.shape)
+    return (n * observed + prior) / (n + prior)
 
 
 def thickness_sigma_mm(parts: dict[str, np.ndarray], config: Config) -> np.ndarray:

@@ -45,7 +45,8 @@ def test_convolution_fusion_matches_the_neighbour_search(weights):
     exact = naive.fuse(grid.valid, grid.crust, grid.measured_mm, weights=weights, column_mm=grid.measured_column_mm,
                        weight=grid.weight, variance_mm2=grid.variance_mm2, shared=config.picking_error_shared,
                        correlation_m=config.picking_error_correlation_m, variogram=variogram,
-                       sound_speed_rel_sd=config.sound_speed_crust_sd_m_s / config.sound_speed_crust_m_s)
+                       sound_speed_rel_sd=config.sound_speed_crust_sd_m_s / config.sound_speed_crust_m_s,
+                       local_prior=config.variogram_local_prior)
     known = np.isfinite(exact["thickness_sigma_mm"]) & grid.crust
     assert known.sum() > 100 and np.array_equal(known, np.isfinite(whole) & grid.crust)
     np.testing.assert_allclose(whole[known], exact["thickness_sigma_mm"][known], rtol=1e-9)
