@@ -166,10 +166,15 @@ def _section_figure(store: CruiseStore, dive: str, k: int, label: str, fig_dir: 
 MAP_CAPTIONS = {"cover_pct": "Percentage cover within d_th of each cell (thesis Fig. 4-9).",
                 "thickness_mm": "Crust thickness extrapolated into crust cells (thesis Fig. 4-10).",
                 "mass_kg_m2": "Mass per unit area (thesis Fig. 4-11).",
-                "thickness_sigma_mm": "1 sigma picking error of the thickness in crust cells, from the calibrated "
-                                      "quality of the picks near each cell, their errors correlated as measured on "
-                                      "simulated truth (neighbouring picks share stacks); the sound speed's spread "
-                                      "is not in it (see the uncertainty budget). Not in the thesis."}
+                "thickness_sigma_mm": "1 sigma error of the thickness in crust cells against the true thickness, "
+                                      "three parts added in quadrature: the picking error (the calibrated quality "
+                                      "of the picks near each cell, neighbouring picks' errors correlated), the "
+                                      "interpolation error (how much the crust changes between a cell and the "
+                                      "measured cells around it: the dive's thickness variogram, scaled by each "
+                                      "window's own spread) and the crust sound speed's spread (6.1 %, one bias "
+                                      "shared by all cells: it does not average out). Where a gap in the picks "
+                                      "is wide it is too small (the crust the picker missed tends to be thicker). "
+                                      "Not in the thesis."}
 
 
 def render_page(store: CruiseStore, data: ReportData, drawn: ReportFigures, out: Path) -> str:

@@ -13,7 +13,7 @@ PRINT_DPI = 300
 MAP_LABELS = {"cover_pct": ("percentage cover (%)", "viridis", (0, 100)),
               "thickness_mm": ("crust thickness (mm)", "magma_r", None),
               "mass_kg_m2": ("mass per unit area (kg/m²)", "YlGnBu", None),
-              "thickness_sigma_mm": ("1σ picking error of the thickness (mm)", "cividis", None)}
+              "thickness_sigma_mm": ("1σ error of the thickness (mm)", "cividis", None)}
 
 
 def _scale_bar(ax, extent_m: float) -> None:
