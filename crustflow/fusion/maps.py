@@ -14,7 +14,7 @@ from scipy import ndimage
 from ..config import Config
 from ..errors import CrustflowError
 from ..grid import cell_index
-from .quality import kept_picks, pick_weights, picking_sigma_mm
+from .quality import kept_picks, pick_weights, picking_sigma_mm, sigma_calibrated
 from .sigma_map import fit_variogram, thickness_sigma_mm, variance_parts
 
 
@@ -176,11 +176,13 @@ def coarse(values: np.ndarray, factor: int) -> np.ndarray:
 
 
 def ping_picks(pings: xr.Dataset, config: Config) -> dict[str, np.ndarray]:
-    """Per ping: its picking sigma from its quality, and its weight in fusion (0: left out, or no thickness)."""
+    """Per ping: its picking sigma from its quality, whether that sigma is calibrated, and its weight in fusion
+    (0: left out, or no thickness)."""
     relative = pings.quality_relative.values if "quality_relative" in pings else None
     sigma = picking_sigma_mm(pings.quality.values, pings.thickness_mm.values, config, relative)
     kept = kept_picks(pings.quality.values, pings.thickness_mm.values, config)
-    return {"sigma_mm": sigma, "weight": np.where(kept, pick_weights(sigma, config), 0.0)}
+    return {"sigma_mm": sigma, "weight": np.where(kept, pick_weights(sigma, config), 0.0),
+            "calibrated": sigma_calibrated(pings.quality.values, pings.thickness_mm.values, config, relative)}
 
 
 def fuse_cells(cells: xr.Dataset, pings: xr.Dataset | None, config: Config) -> tuple[CellGrid, dict[str, np.ndarray]]:
@@ -269,15 +271,18 @@ def _sample_at_pings(grid: CellGrid, maps: dict[str, np.ndarray], pings: xr.Data
 PING_RENAMES = {"thickness_mm": "ping_thickness_mm", "column_mm": "ping_column_mm"}
 PICK_ATTRS = {"ping_sigma_mm": {"units": "mm", "long_name": "1 sigma picking error of this ping's thickness (from "
                                                             "its quality)"},
-              "ping_weight": {"long_name": "relative weight of this ping's pick in fusion (0: not used)"}}
+              "ping_weight": {"long_name": "relative weight of this ping's pick in fusion (0: not used)"},
+              "ping_sigma_calibrated": {"long_name": "1: ping_sigma_mm is calibrated on simulator truth; 0: not (a weak "
+                                                     "pick under quality_relative_min of its frame's median, whose "
+                                                     "error varies 2-4x between dives; another picker; no thickness)"}}
 
 
 def _windows(pings: xr.Dataset | None, values: dict[str, np.ndarray], config: Config) -> xr.Dataset:
     """The window series: the pings' own fields (``ping_thickness_mm``, ``ping_column_mm``, ``quality``), their
-    picking sigma and weight in fusion, and the fused values."""
+    picking sigma (and whether it is calibrated) and weight in fusion, and the fused values."""
     if pings is None:
-        windows = xr.Dataset({name: ("ping", np.empty(0), attrs) for name, attrs in {**FUSED_ATTRS, **PICK_ATTRS}.items()},
-                             coords={"time": ("ping", np.empty(0))})
+        windows = xr.Dataset({name: ("ping", np.empty(0, np.int8 if name == "ping_sigma_calibrated" else float), attrs)
+                              for name, attrs in {**FUSED_ATTRS, **PICK_ATTRS}.items()}, coords={"time": ("ping", np.empty(0))})
         for name in PING_VARS:
             windows[PING_RENAMES.get(name, name)] = ("ping", np.empty(0, np.int8 if name == "footprint_class" else float))
         return windows
@@ -285,7 +290,8 @@ def _windows(pings: xr.Dataset | None, values: dict[str, np.ndarray], config: Co
     windows = pings.rename(PING_RENAMES).assign(
         {name: ("ping", values[name], FUSED_ATTRS[name]) for name in FUSED_ATTRS}).assign(
         {"ping_sigma_mm": ("ping", picks["sigma_mm"], PICK_ATTRS["ping_sigma_mm"]),
-         "ping_weight": ("ping", picks["weight"], PICK_ATTRS["ping_weight"])})
+         "ping_weight": ("ping", picks["weight"], PICK_ATTRS["ping_weight"]),
+         "ping_sigma_calibrated": ("ping", picks["calibrated"].astype(np.int8), PICK_ATTRS["ping_sigma_calibrated"])})
     windows["ping_thickness_mm"].attrs = {"units": "mm", "long_name": "thickness normal to the seafloor measured by "
                                                                       "this ping"}
     return windows

@@ -49,6 +49,18 @@ def picking_sigma_mm(quality, thickness_mm, config: Config, quality_relative=Non
     return np.where(np.isfinite(t), MAE_TO_SIGMA * mae, np.nan)
 
 
+def sigma_calibrated(quality, thickness_mm, config: Config, quality_relative=None) -> np.ndarray:
+    """Per ping: whether its picking sigma is a calibrated figure. True for a stacked pick at or above
+    ``quality_relative_min`` of its frame's median quality; False for the weak ones (their table is a rough
+    middle of a wide, seed-dependent range, README "A calibrated quality"), for other pickers (the constant
+    ``picking_error_mm``), for pings of stores without ``quality_relative`` and for pings without a thickness."""
+    t = np.asarray(thickness_mm, float)
+    if config.picker not in CALIBRATED_PICKERS or quality_relative is None:
+        return np.zeros(t.shape, bool)
+    relative = np.asarray(quality_relative, float)
+    return np.isfinite(t) & np.isfinite(relative) & (relative >= config.quality_relative_min)
+
+
 def kept_picks(quality, thickness_mm, config: Config) -> np.ndarray:
     """Pings whose thickness enters fusion: measured, and (stacked picker) quality >= ``fusion_min_quality``."""
     t = np.asarray(thickness_mm, float)

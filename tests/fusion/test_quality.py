@@ -103,6 +103,13 @@ def test_windows_and_the_transect_carry_the_ping_sigma_and_leave_dropped_picks_o
     estimate = transect_estimate("D", fused, windows, 3.0, config)
     assert estimate["row"]["pings_with_thickness"] == 1                     # the dropped pick is not a measurement
     np.testing.assert_allclose(estimate["ping_sigma"], [MAE_TO_SIGMA * plain[2], np.nan, np.nan])
+    assert windows.ping_sigma_calibrated.values.tolist() == [0, 0, 0]     # without quality_relative: not known
+    relative = pings.assign(quality_relative=("ping", [1.1, 0.3, np.nan]))
+    _, windows = fuse_section(cells, relative, cells, relative, config)
+    # a plain pick's sigma is calibrated, a weak one's (under half its frame's median) is flagged as not
+    assert windows.ping_sigma_calibrated.values.tolist() == [1, 0, 0]
+    _, windows = fuse_section(cells, relative, cells, relative, config.model_copy(update={"picker": "hough"}))
+    assert windows.ping_sigma_calibrated.values.tolist() == [0, 0, 0]     # another picker: the constant sigma
 
 
 @pytest.mark.parametrize("column_from", ["pings", "cells"])
