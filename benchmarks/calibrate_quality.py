@@ -153,6 +153,34 @@ def fit_correlation(correlation, lags_m=LAGS_M) -> tuple[float, float]:
     return best[1], best[2]
 
 
+def seed_range(dives: list[dict[str, np.ndarray]], edges, weak: bool, relative_min: float = 0.5,
+               min_picks: int = 10) -> list[tuple[float, float, int]]:
+    """Per band: the lowest and highest mean absolute error of one dive (dives with at least ``min_picks`` picks
+    in the band), and how many dives had that many."""
+    per_dive = [band_table(d, edges, weak, relative_min) for d in dives]
+    out = []
+    for k in range(len(edges)):
+        maes = [rows[k]["mae_mm"] for rows in per_dive if rows[k]["pings"] >= min_picks]
+        out.append((min(maes), max(maes), len(maes)) if maes else (float("nan"), float("nan"), 0))
+    return out
+
+
+RELATIVE_BINS = (0.0, 0.3, 0.4, 0.5)
+
+
+def relative_table(picks: dict[str, np.ndarray], bins=RELATIVE_BINS) -> list[dict]:
+    """The weak picks' mean absolute error by their quality relative to the frame's median (``bins``: lower
+    edges; the last bin ends at the last edge): pings, MAE, its standard error."""
+    r = np.nan_to_num(picks["quality_relative"], nan=np.inf)
+    e = np.abs(picks["error_mm"])
+    rows = []
+    for lo, hi in zip(bins[:-1], bins[1:]):
+        x = e[(r >= lo) & (r < hi)]
+        rows.append({"from": lo, "to": hi, "pings": int(len(x)), "mae_mm": float(x.mean()) if len(x) else float("nan"),
+                     "mae_se_mm": float(x.std(ddof=1) / np.sqrt(len(x))) if len(x) > 1 else float("nan")})
+    return rows
+
+
 def pooled(dives: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
     return {k: np.concatenate([d[k] for d in dives]) for k in FIELDS}
 
@@ -216,6 +244,15 @@ def main(argv=None) -> dict:
                 if r["pings"]:
                     print(f"| {s} | {n}{', weak' if weak else ''} | {r['pings']:,} | {p:.1f} mm | {r['mae_mm']:.2f} ± "
                           f"{r['mae_se_mm']:.2f} mm | {100 * r['within_3mm']:.1f} % | {r['p90_mm']:.1f} mm | {r['rms_mm']:.2f} mm |")
+    print("weak picks, per dive (range of one dive's MAE over the dives with >= 10 such picks in the band):")
+    for s in args.scenario:
+        for label, seeds in (("fit", args.fit_seeds), ("check", args.check_seeds)):
+            ranges = seed_range([picks[s, seed] for seed in seeds], edges, True, rmin)
+            print(f"  {s}, {label} seeds: " + "; ".join(f"{n}: {lo:.1f}-{hi:.1f} mm ({k} dives)" for n, (lo, hi, k)
+                                                       in zip(names, ranges) if k))
+            rows = relative_table(pooled([picks[s, seed] for seed in seeds]))
+            print(f"  {s}, {label} seeds, by quality_relative: " + "; ".join(
+                f"{r['from']:g}-{r['to']:g}: {r['pings']}, {r['mae_mm']:.2f} ± {r['mae_se_mm']:.2f} mm" for r in rows))
     fit, table = tables, tables[False]
     return {"fit": fit, "check": check, "table": table, "picks": picks, "correlation": correlation,
             "shared": shared, "correlation_m": length_m}

@@ -28,3 +28,17 @@ def test_the_error_correlation_along_the_trace_is_recovered():
     rho = cq.error_correlation([dive], (1.0, 1.0, 1.0, 1.0), (6.0, 10.0, 20.0, 40.0))
     shared, length_m = cq.fit_correlation(rho)
     assert shared == pytest.approx(0.6, abs=0.1) and length_m == pytest.approx(0.3, rel=0.3)
+
+
+def test_the_weak_picks_range_over_dives_and_their_table_by_relative_quality():
+    def dive(error, relative):
+        return {"quality": np.full(len(error), 8.0), "error_mm": np.asarray(error, float),
+                "quality_relative": np.asarray(relative, float)}
+
+    dives = [dive([2.0] * 10 + [0.5] * 5, [0.2] * 10 + [1.0] * 5), dive([6.0] * 12, [0.45] * 12), dive([9.0] * 3, [0.1] * 3)]
+    lo, hi, n = cq.seed_range(dives, (6.0, 10.0, 20.0, 40.0), weak=True)[0]
+    assert (lo, hi, n) == (2.0, 6.0, 2)                  # the third dive has too few weak picks in the band
+    rows = cq.relative_table(cq.pooled([{**d, "stack_length_m": d["error_mm"], "thickness_mm": d["error_mm"],
+                                         "along_m": d["error_mm"]} for d in dives]))
+    assert [r["pings"] for r in rows] == [13, 0, 12]
+    assert rows[0]["mae_mm"] == pytest.approx((10 * 2 + 3 * 9) / 13) and rows[2]["mae_mm"] == pytest.approx(6.0)
