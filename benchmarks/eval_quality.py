@@ -5,7 +5,8 @@
 Each dive's cells and pings are fused again (``fuse_cells`` over the whole
 dive) with inverse-variance weights (the default), equal weights (the thesis)
 and picks under 10 sigma dropped; the crust cells' fused thickness is compared
-with their true thickness.
+with their true thickness, and the sigma map with its error (as in
+``benchmarks.eval_sigma_map``: all crust cells with a fused thickness).
 """
 from __future__ import annotations
 
@@ -19,7 +20,9 @@ VARIANTS = {"inverse_variance": {}, "equal": {"fusion_quality_weights": "equal"}
 def dive_errors(store, truth_dir, dive: str, config) -> dict[str, dict[str, float]]:
     import xarray as xr
 
-    from crustflow.fusion.maps import CELL_VARS, PING_VARS, fuse_cells
+    from crustflow.fusion.maps import CELL_VARS, PING_VARS, fuse_cells, thickness_error_parts, window_kernels
+
+    from .eval_sigma_map import coverage
     from crustflow.simulate.truth import read_truth_table
     from crustflow.stages.acoustic import open_section_pings
     from crustflow.stages.visual import open_section_cells
@@ -38,20 +41,25 @@ def dive_errors(store, truth_dir, dive: str, config) -> dict[str, dict[str, floa
     nominal = true * 2932.0 / speed          # what the travel time gives at V_res: the picking error alone
     out = {}
     for name, update in VARIANTS.items():
-        grid, maps = fuse_cells(cells, pings, config.model_copy(update=update))
+        variant = config.model_copy(update=update)
+        grid, maps = fuse_cells(cells, pings, variant)
         at = cells.ix.values - grid.i0, cells.iy.values - grid.j0
         estimate = maps["thickness_mm"][at]
         ok = (cells.class_code.values == 0) & np.isfinite(estimate) & np.isfinite(true)
         error = estimate[ok] - true[ok]
-        sigma = maps["thickness_sigma_mm"][at]
-        # the sigma map against the fused thickness's error at V_res, on the cells with a pick of their own
-        own = ok & np.isfinite(grid.measured_mm[at]) & (sigma > 0)
-        z = (estimate[own] - nominal[own]) / sigma[own]
+        disc, cone = window_kernels(variant.window_of_influence_m, variant.cell_size_m)
+        parts = {k: v[at][ok] for k, v in thickness_error_parts(grid, maps["thickness_mm"], variant,
+                                                                variant.fusion_weights, disc, cone).items()}
+        # the sigma map against the truth (benchmarks.eval_sigma_map): at the truth's sound speed without the map's
+        # sound-speed part, at the reference speed with it
+        at_truth_speed = coverage(estimate[ok] - nominal[ok], np.sqrt(parts["picking"] + parts["interpolation"]))
+        whole = coverage(error, np.sqrt(parts["picking"] + parts["interpolation"] + parts["sound_speed"]))
         out[name] = {"mae_mm": float(np.mean(np.abs(error))), "within_3mm_pct": float(100 * np.mean(np.abs(error) <= 3)),
-                     "cells": int(ok.sum()), "sigma_mm_median": float(np.nanmedian(sigma[ok])),
-                     "measured_cells": int(own.sum()), "mae_v_res_measured_mm": float(np.mean(np.abs(z * sigma[own]))),
-                     "within_1_sigma_pct": float(100 * np.mean(np.abs(z) <= 1)),
-                     "within_2_sigma_pct": float(100 * np.mean(np.abs(z) <= 2))}
+                     "cells": int(ok.sum()), "sigma_mm_median": whole["sigma_median_mm"],
+                     "within_1_sigma_pct": at_truth_speed["within_1_pct"],
+                     "within_2_sigma_pct": at_truth_speed["within_2_pct"],
+                     "within_1_sigma_reference_pct": whole["within_1_pct"],
+                     "within_2_sigma_reference_pct": whole["within_2_pct"]}
     q, th = pings.quality.values, pings.thickness_mm.values
     out["picks"] = {"measured": int(np.isfinite(th).sum()), "under_10_sigma": int((np.isfinite(th) & (q < 10)).sum())}
     return out
@@ -68,8 +76,10 @@ def main(argv=None) -> dict:
     result = {dive: dive_errors(store, args.truth, dive, store.config()) for dive in store.dives()}
     for dive, r in result.items():
         print(f"{dive}: {r['picks']['measured']} picks, {r['picks']['under_10_sigma']} under 10 sigma; " + "; ".join(
-            f"{name} MAE {v['mae_mm']:.2f} mm, {v['within_3mm_pct']:.1f} % within 3 mm" for name, v in r.items()
-            if name != "picks"))
+            f"{name} MAE {v['mae_mm']:.2f} mm, {v['within_3mm_pct']:.1f} % within 3 mm, within 1 / 2 sigma "
+            f"{v['within_1_sigma_pct']:.0f} / {v['within_2_sigma_pct']:.0f} % at the truth's sound speed, "
+            f"{v['within_1_sigma_reference_pct']:.0f} / {v['within_2_sigma_reference_pct']:.0f} % at the reference"
+            for name, v in r.items() if name != "picks"))
     return result
 
 
