@@ -1,24 +1,32 @@
-"""Numba kernels of fusion (``maps.py``, ``sigma_map.py``): the pair sums of a window's error variance."""
+"""Numba kernels of fusion (``sigma_map.py``): the sums over a window that its thickness error needs."""
 from __future__ import annotations
 
 import numpy as np
 
 from .._numba import njit
 
+N_SUMS = 8   # what window_sums gives per target, in this order (see its docstring)
+
 
 @njit
-def window_pair_sums(u, v, cone, rho, gamma, targets, out_rho, out_gamma):
-    """Per target cell k: ``out_rho = sum_a sum_b c_a c_b u_a u_b rho_ab`` and
-    ``out_gamma = sum_a sum_b c_a c_b v_a v_b gamma_ab`` over the cells a, b with ``v != 0`` inside the cone
-    centred at k (``c`` its weight at a; the diagonal a = b takes the tables' centre); NaN where a ``u`` is NaN,
-    0 where no such cell is near (and 0 off the targets).
+def window_sums(u, v, m, s2, cone, rho, gamma, targets, out):
+    """Per target cell k, over the cells a, b with ``v != 0`` inside the cone centred at k (``c`` its weight at
+    a; ``gamma_k`` = gamma at a's offset from k; a pair's diagonal takes the tables' centre):
+
+    ``out[0] = sum_ab c_a c_b u_a u_b rho_ab``, ``out[1] = sum_ab c_a c_b v_a v_b gamma_ab``,
+    ``out[2] = sum_a c_a v_a``, ``out[3] = sum_a c_a v_a gamma_ka``, ``out[4] = sum_a c_a v_a m_a``,
+    ``out[5] = sum_a c_a v_a m_a^2``, ``out[6] = sum_a c_a v_a s2_a``, ``out[7] = sum_a c_a^2 v_a^2``;
+
+    0 where no such cell is near and off the targets; NaN spreads from a NaN ``u`` or ``s2``.
 
     u : (nx, ny) a measured cell's weight x picking sigma, 0 elsewhere
     v : (nx, ny) a measured cell's weight, 0 elsewhere
+    m, s2 : (nx, ny) a measured cell's thickness and picking variance (anything elsewhere)
     cone : (2 r + 1, 2 r + 1) the window's weights over cell offsets
     rho, gamma : (4 r + 1, 4 r + 1) two cells' picking-error correlation and thickness semivariogram by their
         offset (centre: 1 and 0)
     targets : (nx, ny) bool, the cells whose sums are wanted
+    out : (N_SUMS, nx, ny)
     """
     nx, ny = u.shape
     r = cone.shape[0] // 2
@@ -29,11 +37,11 @@ def window_pair_sums(u, v, cone, rho, gamma, targets, out_rho, out_gamma):
     bj = np.empty(size, np.int64)
     for i in range(nx):
         for j in range(ny):
-            out_rho[i, j] = 0.0
-            out_gamma[i, j] = 0.0
+            for k in range(N_SUMS):
+                out[k, i, j] = 0.0
             if not targets[i, j]:
                 continue
-            m = 0
+            n = 0
             for di in range(-r, r + 1):
                 a = i + di
                 if a < 0 or a >= nx:
@@ -44,19 +52,26 @@ def window_pair_sums(u, v, cone, rho, gamma, targets, out_rho, out_gamma):
                         continue
                     c = cone[r + di, r + dj]
                     if c > 0 and v[a, b] != 0:
-                        bu[m] = c * u[a, b]
-                        bv[m] = c * v[a, b]
-                        bi[m] = di
-                        bj[m] = dj
-                        m += 1
+                        cv = c * v[a, b]
+                        bu[n] = c * u[a, b]
+                        bv[n] = cv
+                        bi[n] = di
+                        bj[n] = dj
+                        n += 1
+                        out[2, i, j] += cv
+                        out[3, i, j] += cv * gamma[2 * r + di, 2 * r + dj]
+                        out[4, i, j] += cv * m[a, b]
+                        out[5, i, j] += cv * m[a, b] * m[a, b]
+                        out[6, i, j] += cv * s2[a, b]
+                        out[7, i, j] += cv * cv
             total_rho = 0.0
             total_gamma = 0.0
-            for p in range(m):
+            for p in range(n):
                 total_rho += rho[2 * r, 2 * r] * bu[p] * bu[p]
                 total_gamma += gamma[2 * r, 2 * r] * bv[p] * bv[p]
-                for q in range(p + 1, m):
+                for q in range(p + 1, n):
                     oi, oj = 2 * r + bi[p] - bi[q], 2 * r + bj[p] - bj[q]
                     total_rho += 2.0 * rho[oi, oj] * bu[p] * bu[q]
                     total_gamma += 2.0 * gamma[oi, oj] * bv[p] * bv[q]
-            out_rho[i, j] = total_rho
-            out_gamma[i, j] = total_gamma
+            out[0, i, j] = total_rho
+            out[1, i, j] = total_gamma

@@ -109,30 +109,26 @@ def variance_parts(measured_mm: np.ndarray, variance_mm2: np.ndarray, weight: np
                    variogram: tuple[float, float] | None) -> dict[str, np.ndarray]:
     """Per crust cell the variance (mm^2) of each part of the fused thickness's error (module doc; NaN where
     no measured cell is near, or the part is unknown: a measured cell's picking variance, or no
-    ``variogram``); 0 off the crust. ``weight`` is the measured cells' quality weight (``"normalised"``)."""
+    ``variogram``); 0 off the crust. ``weight`` is the measured cells' quality weight (``"normalised"``).
+    One kernel pass (:func:`crustflow.fusion._kernels.window_sums`) gives every sum over the windows."""
+    from ._kernels import N_SUMS, window_sums
+
     measured = np.isfinite(measured_mm)
     v = np.where(measured, weight if weights == "normalised" else 1.0, 0.0)
-    u = v * np.sqrt(np.where(measured, variance_mm2, 0.0))
-    den_v = _conv(v, cone)
-    den_u = den_v if weights == "normalised" else _conv(measured, disc)    # eq. 3.16 as printed: the count
-    r = cone.shape[0] // 2
+    s2 = np.where(measured, variance_mm2, 0.0)
+    rho, gamma = _offset_tables(cone.shape[0] // 2, config, variogram)
+    sums = np.empty((N_SUMS, *v.shape))
+    window_sums(np.ascontiguousarray(v * np.sqrt(s2)), np.ascontiguousarray(v), np.where(measured, measured_mm, 0.0),
+                np.ascontiguousarray(s2), np.ascontiguousarray(cone, float), rho, gamma,
+                np.ascontiguousarray(crust, bool), sums)
+    pair_rho, pair_gamma, den_v = sums[0], sums[1], sums[2]
+    den_u = den_v if weights == "normalised" else _conv(measured, disc) * crust   # eq. 3.16 as printed: the count
     with np.errstate(invalid="ignore", divide="ignore"):
-        if config.picking_error_shared == 0 and "interpolation" not in config.thickness_sigma_parts:
-            pair_rho, pair_gamma = _conv(u * u, cone * cone), np.zeros(u.shape)
-        else:
-            from ._kernels import window_pair_sums
-
-            rho, gamma = _offset_tables(r, config, variogram)
-            pair_rho, pair_gamma = np.empty(u.shape), np.empty(u.shape)
-            window_pair_sums(np.ascontiguousarray(u, float), np.ascontiguousarray(v, float),
-                             np.ascontiguousarray(cone, float), rho, gamma, np.ascontiguousarray(crust, bool),
-                             pair_rho, pair_gamma)
-        gamma_r = _offset_tables(r, config, variogram)[1][r:3 * r + 1, r:3 * r + 1]
-        interpolation = np.maximum(2 * _conv(v, cone * gamma_r) / den_v - pair_gamma / den_v ** 2, 0.0)
-        interpolation = interpolation * local_scale(measured_mm, variance_mm2, v, cone, den_v, pair_rho / den_v ** 2,
-                                                    pair_gamma / den_v ** 2, config.variogram_local_prior)
+        picking, model = pair_rho / den_v ** 2, pair_gamma / den_v ** 2        # with the weights normalised
+        interpolation = np.maximum(2 * sums[3] / den_v - model, 0.0) * local_scale(sums, picking, model,
+                                                                                    config.variogram_local_prior)
         if variogram is None:
-            interpolation = np.full(u.shape, np.nan)
+            interpolation = np.full(v.shape, np.nan)
         rel_sd = config.sound_speed_crust_sd_m_s / config.sound_speed_crust_m_s
         parts = {"picking": pair_rho / den_u ** 2, "interpolation": interpolation,
                  "sound_speed": (rel_sd * thickness_mm) ** 2}
@@ -140,23 +136,22 @@ def variance_parts(measured_mm: np.ndarray, variance_mm2: np.ndarray, weight: np
     return {name: np.where(near, p, np.where(crust, np.nan, 0.0)) for name, p in parts.items()}
 
 
-def local_scale(measured_mm, variance_mm2, v, cone, den_v, picking_mm2, model_mm2, prior: float) -> np.ndarray:
+def local_scale(sums: np.ndarray, picking_mm2: np.ndarray, model_mm2: np.ndarray, prior: float) -> np.ndarray:
     """How much more (or less) the thickness varies in each window than the dive's variogram says: the
     weighted spread of the window's measured thicknesses, ``sum_a alpha_a m_a^2 - (sum_a alpha_a m_a)^2``
     (= ``sum_ab alpha_a alpha_b (m_a - m_b)^2 / 2``), less what their picking errors give it
     (``sum_a alpha_a s_a^2 - picking_mm2``), over what the variogram gives it (``model_mm2``,
     ``sum_ab alpha_a alpha_b gamma_ab``); shrunk towards 1 as ``(n lambda + prior) / (n + prior)`` with n the
     window's effective number of measured cells (1 / sum alpha^2), ``prior`` = ``Config.variogram_local_prior``
-    (1 where the window holds one measured cell)."""
-    m = np.where(np.isfinite(measured_mm), measured_mm, 0.0)
-    s2 = np.where(np.isfinite(measured_mm), variance_mm2, 0.0)
-    mean = _conv(v * m, cone) / den_v
-    spread = _conv(v * m * m, cone) / den_v - mean ** 2
-    from_picks = _conv(v * s2, cone) / den_v - picking_mm2
-    observed = np.where(model_mm2 > 0, np.maximum(spread - from_picks, 0.0) / model_mm2, 1.0)
-    n = den_v ** 2 / _conv(v * v, cone * cone)
+    (1 where the window holds one measured cell). ``sums`` are :func:`crustflow.fusion._kernels.window_sums`'."""
     if not np.isfinite(prior):
-        return np.ones(v.shape)
+        return np.ones(sums.shape[1:])
+    den = sums[2]
+    mean = sums[4] / den
+    spread = sums[5] / den - mean ** 2
+    from_picks = sums[6] / den - picking_mm2
+    observed = np.where(model_mm2 > 0, np.maximum(spread - from_picks, 0.0) / model_mm2, 1.0)
+    n = den ** 2 / sums[7]
     return (n * observed + prior) / (n + prior)
 
 
