@@ -14,7 +14,9 @@ the relatively weak ones. A quality under the lowest edge, or none, gets the
 lowest band's error; pings without ``quality_relative`` (stores written before
 it) take the plain table.
 Other pickers' ``quality`` is a different measure that nobody calibrated: their
-pings get the constant ``picking_error_mm``.
+pings get the constant ``picking_error_mm``. The weak picks' table is not a
+calibration either (one dive's MAE of its weak 6-10 sigma picks ranges 2.5-16 mm
+on the default ground, s6), so :func:`sigma_calibrated` flags which sigmas are.
 
 In the thickness extrapolation (:func:`crustflow.fusion.maps.fuse`) a pick
 weighs ``1 / sigma^2`` (``fusion_quality_weights = "inverse_variance"``), so a
