@@ -33,26 +33,20 @@ FIELDS = ("quality", "quality_relative", "stack_length_m", "error_mm", "thicknes
 
 def simulated_dive(scenario_name: str, seed: int, minutes: float, work: Path, config_update: dict
                    ) -> tuple["xr.Dataset", dict[str, np.ndarray], dict[str, np.ndarray]]:
-    """One simulated dive of ``minutes`` (points decimated 32x, as in ``eval_acoustic``) run through the acoustic
-    stage with the stacked picker and the footprint classes from the truth cells: its pings, the truth per ping
-    and the truth per cell (the store is removed)."""
-    from crustflow.simulate import simulate_cruise
-    from crustflow.simulate.truth import read_truth_table, truth_classifier
+    """One simulated dive of ``minutes`` (``benchmarks.eval_acoustic.simulated_dive``: points decimated 32x) run
+    through the acoustic stage with the stacked picker and the footprint classes from the truth cells: its
+    pings, the truth per ping and the truth per cell (the store is removed)."""
+    from crustflow.simulate.truth import read_truth_table
     from crustflow.stages.acoustic import dive_acoustic
-    from crustflow.stages.ingest import ingest
-    from crustflow.store import CruiseStore
+
+    from .eval_acoustic import simulated_dive as simulate
 
     folder = Path(tempfile.mkdtemp(prefix=f"calib-{scenario_name}-{seed}-", dir=work))
     try:
-        root = simulate_cruise(folder / "in", "CQ", dives=1, minutes=minutes, seed=seed, decimate=32,
-                               scenario=scenario_name)
-        ingest(root, folder / "CQ.zarr")
-        store = CruiseStore(folder / "CQ.zarr")
-        truth_dir = root.parent / "CQ-truth"
-        truth = read_truth_table(truth_dir, "CQ-D01", "pings")
-        cells = read_truth_table(truth_dir, "CQ-D01", "cells")
+        store, classify, truth = simulate(folder, scenario=scenario_name, seed=seed, minutes=minutes)
+        cells = read_truth_table(folder / "sim" / "EA-truth", "EA-D01", "cells")
         config = store.config().model_copy(update=config_update)
-        result = dive_acoustic(store, "CQ-D01", truth_classifier(truth_dir, "CQ-D01"), picker="stacked", config=config)
+        result = dive_acoustic(store, "EA-D01", classify, picker="stacked", config=config)
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     return result, truth, cells
