@@ -172,8 +172,8 @@ MAP_CAPTIONS = {"cover_pct": "Percentage cover within d_th of each cell (thesis 
                                       "interpolation error (how much the crust changes between a cell and the "
                                       "measured cells around it: the dive's thickness variogram, scaled by each "
                                       "window's own spread) and the crust sound speed's spread (6.1 %, one bias "
-                                      "shared by all cells: it does not average out). Where a gap in the picks "
-                                      "is wide it is too small (the crust the picker missed tends to be thicker). "
+                                      "shared by all cells: it does not average out). Where many pings around a "
+                                      "cell found no interface it is too small (the picks there are biased). "
                                       "Not in the thesis."}
 
 
