@@ -52,8 +52,9 @@ def dive_errors(store, truth_dir, dive: str, config) -> dict[str, dict[str, floa
                                                                 variant.fusion_weights, disc, cone).items()}
         # the sigma map against the truth (benchmarks.eval_sigma_map): at the truth's sound speed without the map's
         # sound-speed part, at the reference speed with it
-        at_truth_speed = coverage(estimate[ok] - nominal[ok], np.sqrt(parts["picking"] + parts["interpolation"]))
-        whole = coverage(error, np.sqrt(parts["picking"] + parts["interpolation"] + parts["sound_speed"]))
+        varying = parts["picking"] + parts["interpolation"] + parts["silent"]      # all but the sound speed
+        at_truth_speed = coverage(estimate[ok] - nominal[ok], np.sqrt(varying))
+        whole = coverage(error, np.sqrt(varying + parts["sound_speed"]))
         out[name] = {"mae_mm": float(np.mean(np.abs(error))), "within_3mm_pct": float(100 * np.mean(np.abs(error) <= 3)),
                      "cells": int(ok.sum()), "sigma_mm_median": whole["sigma_median_mm"],
                      "within_1_sigma_pct": at_truth_speed["within_1_pct"],

@@ -11,7 +11,7 @@ fused thickness is scored twice:
 
 * **at the truth's sound speed**: the fused thickness against what the true travel time gives at the reference
   speed (the true thickness x V_res / v_true), i.e. picking and interpolation alone, against the map's
-  sigma without its sound-speed part;
+  sigma without its sound-speed part (picking, interpolation, silent pings);
 * **at the reference speed** (what a user gets): the fused thickness against the true thickness, against the
   whole sigma map (picking, interpolation and the sound-speed spread the config records).
 
@@ -88,7 +88,8 @@ def scores(fused: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
     """Coverage at the truth's sound speed (picking + interpolation against the error at V_res), at the reference
     speed (the whole map against the true thickness), and of the picking part alone (s5's map), for the cells
     (``GROUPS``) with a pick of their own, those within 0.5 m of one, farther, and all."""
-    pick, interp, speed = fused["picking_mm2"], fused["interpolation_mm2"], fused["sound_speed_mm2"]
+    pick, speed = fused["picking_mm2"], fused["sound_speed_mm2"]
+    interp = fused["interpolation_mm2"] + fused.get("silent_mm2", 0.0)       # the cell-to-cell parts besides picking
     at_truth_speed = fused["estimate_mm"] - fused["nominal_mm"]
     at_reference = fused["estimate_mm"] - fused["true_mm"]
     out = {}

@@ -164,12 +164,16 @@ class Config(BaseModel):
                                                "falls by e")
     # s6: what the thickness sigma map holds (crustflow.fusion.sigma_map): the picking error, the interpolation
     # error from the dive's own thickness variogram (bins with fewer pairs than variogram_min_pairs are not
-    # fitted) and the crust sound speed's spread (sound_speed_crust_sd_m_s, one bias shared by the dive's cells)
-    thickness_sigma_parts: tuple[Literal["picking", "interpolation", "sound_speed"], ...] = Field(
-        ("picking", "interpolation", "sound_speed"), min_length=1,
+    # fitted), the crust sound speed's spread (sound_speed_crust_sd_m_s, one bias shared by the dive's cells) and
+    # an empirical term for the bias of the picks where many crust pings around a cell are silent
+    thickness_sigma_parts: tuple[Literal["picking", "interpolation", "sound_speed", "silent"], ...] = Field(
+        ("picking", "interpolation", "sound_speed", "silent"), min_length=1,
         description="the parts of the fused thickness's error that thickness_sigma_mm holds")
     variogram_min_pairs: int = Field(30, ge=1, le=10 ** 9, description="pairs of measured cells a lag bin of the "
                                      "thickness variogram needs to enter its fit")
+    silent_share_sigma_rel: float = Field(0.2, ge=0, le=10, description="the silent pings' part of the sigma map: "
+                                          "this x the share of a window's crust pings without a thickness x T "
+                                          "(fitted on simulator seeds 11-13)")
     variogram_local_prior: float = Field(2.0, ge=0, description="the dive's variogram weighs as this many measured "
                                          "cells against a window's own spread of thicknesses (inf: the dive's alone)")
     fusion_min_quality: float = Field(0.0, ge=0, le=1000,

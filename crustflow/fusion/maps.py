@@ -15,7 +15,7 @@ from ..config import Config
 from ..errors import CrustflowError
 from ..grid import cell_index
 from .quality import kept_picks, pick_weights, picking_sigma_mm, sigma_calibrated
-from .sigma_map import fit_variogram, thickness_sigma_mm, variance_parts
+from .sigma_map import fit_variogram, silent_variance, thickness_sigma_mm, variance_parts
 
 
 @dataclass
@@ -37,6 +37,8 @@ class CellGrid:
     variance_mm2: np.ndarray        # (nx, ny) picking variance of measured_mm, NaN where unknown (its picks'
                                     # errors shared as ``picking_error_shared`` says, see :func:`rasterise`)
     slope_deg: np.ndarray | None = None   # (nx, ny) each cell's own slope (feature f1), NaN where unknown
+    pings: np.ndarray | None = None         # (nx, ny) pings (with a footprint) over each crust cell, 0 elsewhere
+    silent_pings: np.ndarray | None = None  # (nx, ny) those of them that gave fusion no thickness
 
 
 def rasterise(ix, iy, class_code, ping_ix=None, ping_iy=None, ping_thickness_mm=None, *, halo: int = 0,
@@ -64,14 +66,16 @@ def rasterise(ix, iy, class_code, ping_ix=None, ping_iy=None, ping_thickness_mm=
         slope = np.full(shape, np.nan)
         slope[ix - i0, iy - j0] = np.asarray(cell_slope_deg, float)
     sums = {k: np.zeros(shape) for k in ("w", "wt", "wc", "w2s2", "ws", "n", "sigma_known")}
+    counts = (None, None)
     if ping_thickness_mm is not None:
         t = np.asarray(ping_thickness_mm, float)
         column = t if ping_column_mm is None else np.asarray(ping_column_mm, float)
         sigma = np.full(len(t), np.nan) if ping_sigma_mm is None else np.asarray(ping_sigma_mm, float)
         w = np.ones(len(t)) if ping_weight is None else np.asarray(ping_weight, float)
         pi, pj = np.asarray(ping_ix) - i0, np.asarray(ping_iy) - j0
-        inside = (np.isfinite(t) & np.isfinite(column) & (w > 0)
-                  & (pi >= 0) & (pi < shape[0]) & (pj >= 0) & (pj < shape[1]))
+        on_grid = (pi >= 0) & (pi < shape[0]) & (pj >= 0) & (pj < shape[1])
+        inside = np.isfinite(t) & np.isfinite(column) & (w > 0) & on_grid
+        counts = _ping_counts(shape, crust, pi[on_grid], pj[on_grid], ~inside[on_grid])
         at = (pi[inside], pj[inside])
         w, t, column, sigma = w[inside], t[inside], column[inside], sigma[inside]
         for key, values in (("w", w), ("wt", w * t), ("wc", w * column), ("w2s2", (w * np.nan_to_num(sigma)) ** 2),
@@ -83,7 +87,16 @@ def rasterise(ix, iy, class_code, ping_ix=None, ping_iy=None, ping_thickness_mm=
         variance = np.where(measured & (sums["sigma_known"] == sums["n"]),
                             ((1 - shared) * sums["w2s2"] + shared * sums["ws"] ** 2) / sums["w"] ** 2, np.nan)
         weight = np.where(measured, sums["w"] / np.maximum(sums["n"], 1), 0.0)
-    return CellGrid(i0, j0, valid, crust, mean("wt"), mean("wc"), weight, variance, slope)
+    return CellGrid(i0, j0, valid, crust, mean("wt"), mean("wc"), weight, variance, slope, *counts)
+
+
+def _ping_counts(shape: tuple[int, int], crust: np.ndarray, pi: np.ndarray, pj: np.ndarray, silent: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Per crust cell: the pings over it (grid indices pi, pj) and those of them that are ``silent``."""
+    count, quiet = np.zeros(shape), np.zeros(shape)
+    np.add.at(count, (pi, pj), 1.0)
+    np.add.at(quiet, (pi, pj), silent.astype(float))
+    return count * crust, quiet * crust
 
 
 def window_kernels(d_th_m: float, cell_size_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -121,11 +134,12 @@ def _extrapolate(grid: CellGrid, values: np.ndarray, weights: str, disc: np.ndar
 
 def thickness_error_parts(grid: CellGrid, thickness_mm: np.ndarray, config: Config, weights: str, disc: np.ndarray,
                           cone: np.ndarray) -> dict[str, np.ndarray]:
-    """Per crust cell the variances (mm^2) of the fused thickness's picking, interpolation and sound-speed
-    errors (:func:`crustflow.fusion.sigma_map.variance_parts`, the dive's own thickness variogram)."""
+    """Per crust cell the variances (mm^2) of the fused thickness's picking, interpolation, sound-speed and
+    silent-pings errors (:mod:`crustflow.fusion.sigma_map`, the dive's own thickness variogram)."""
     variogram = fit_variogram(grid.measured_mm, grid.variance_mm2, config)
-    return variance_parts(grid.measured_mm, grid.variance_mm2, grid.weight, grid.crust, thickness_mm, config, weights,
-                          disc, cone, variogram)
+    parts = variance_parts(grid.measured_mm, grid.variance_mm2, grid.weight, grid.crust, thickness_mm, config, weights,
+                           disc, cone, variogram)
+    return {**parts, "silent": silent_variance(grid.pings, grid.silent_pings, thickness_mm, cone, config)}
 
 
 def vertical_column(grid: CellGrid, thickness_mm: np.ndarray, weights: str, config: Config, disc: np.ndarray,

@@ -32,7 +32,7 @@ from scipy.spatial import cKDTree
 
 from ..config import Config
 
-SIGMA_PARTS = ("picking", "interpolation", "sound_speed")
+SIGMA_PARTS = ("picking", "interpolation", "sound_speed", "silent")
 
 
 def _conv(values: np.ndarray, kernel: np.ndarray) -> np.ndarray:
@@ -153,6 +153,18 @@ def local_scale(sums: np.ndarray, picking_mm2: np.ndarray, model_mm2: np.ndarray
     observed = np.where(model_mm2 > 0, np.maximum(spread - from_picks, 0.0) / model_mm2, 1.0)
     n = den ** 2 / sums[7]
     return (n * observed + prior) / (n + prior)
+
+
+def silent_variance(pings, silent_pings, thickness_mm: np.ndarray, cone: np.ndarray, config: Config) -> np.ndarray:
+    """Per cell ``(silent_share_sigma_rel x f x T)^2``: ``f`` the cone-weighted share of the crust pings in the
+    window that gave fusion no thickness (``pings``, ``silent_pings``: counts per cell; None: no pings, 0).
+    Where the picker is silent around a cell its picks are biased (module doc); an empirical term, fitted on
+    simulator truth."""
+    if pings is None or config.silent_share_sigma_rel == 0:
+        return np.zeros(np.shape(thickness_mm))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        share = np.nan_to_num(_conv(silent_pings, cone) / _conv(pings, cone))
+    return (config.silent_share_sigma_rel * share * thickness_mm) ** 2
 
 
 def thickness_sigma_mm(parts: dict[str, np.ndarray], config: Config) -> np.ndarray:

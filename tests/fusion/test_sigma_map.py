@@ -70,3 +70,21 @@ def test_the_sound_speed_part_is_the_configured_spread_and_no_variogram_leaves_t
     assert both[25, 0] == pytest.approx(np.hypot(2.0, 70.0 * rel))
     assert fit_variogram(grid.measured_mm, grid.variance_mm2, config) is None        # one measured cell
     assert np.isnan(fuse(grid, config)["thickness_sigma_mm"][20, 0])                 # unknown, not small
+
+
+def test_the_silent_pings_part_grows_with_the_share_of_crust_pings_without_a_thickness():
+    """A line of crust cells, one pick on each of cells 10-30 and, on cells 20-30, also a ping that found no
+    interface: the part is silent_share_sigma_rel x (the cone-weighted share of silent pings) x the thickness."""
+    cells = np.arange(41)
+    ping_cells = np.r_[np.arange(10, 31), np.arange(20, 31)]
+    thickness = np.r_[np.full(21, 70.0), np.full(11, np.nan)]
+    grid = rasterise(cells, np.zeros(41, int), np.zeros(41, int), ping_cells, np.zeros(len(ping_cells), int),
+                     thickness, ping_sigma_mm=np.ones(len(thickness)), ping_weight=np.ones(len(thickness)))
+    config = Config(thickness_sigma_parts=("silent",))
+    sigma = fuse(grid, config)["thickness_sigma_mm"]
+    for k in (5, 12, 20, 25, 30):                       # the share by neighbour search over the cone
+        cone = np.clip(1 - np.abs(ping_cells - k) * 0.1 / 1.0, 0, None)
+        share = cone[21:].sum() / cone.sum()
+        assert sigma[k, 0] == pytest.approx(config.silent_share_sigma_rel * share * 70.0)
+    assert sigma[5, 0] == 0.0 and sigma[30, 0] > sigma[25, 0] > sigma[20, 0] > 0
+    assert fuse(grid, config.model_copy(update={"silent_share_sigma_rel": 0.0}))["thickness_sigma_mm"][25, 0] == 0.0
