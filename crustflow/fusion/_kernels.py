@@ -5,23 +5,25 @@ import numpy as np
 
 from .._numba import njit
 
-N_SUMS = 8   # what window_sums gives per target, in this order (see its docstring)
+N_SUMS = 10   # what window_sums gives per target, in this order (see its docstring)
 
 
 @njit
-def window_sums(u, v, m, s2, cone, rho, gamma, targets, out):
+def window_sums(u, v, m, s2, pings, silent, cone, rho, gamma, targets, out):
     """Per target cell k, over the cells a, b with ``v != 0`` inside the cone centred at k (``c`` its weight at
     a; ``gamma_k`` = gamma at a's offset from k; a pair's diagonal takes the tables' centre):
 
     ``out[0] = sum_ab c_a c_b u_a u_b rho_ab``, ``out[1] = sum_ab c_a c_b v_a v_b gamma_ab``,
     ``out[2] = sum_a c_a v_a``, ``out[3] = sum_a c_a v_a gamma_ka``, ``out[4] = sum_a c_a v_a m_a``,
-    ``out[5] = sum_a c_a v_a m_a^2``, ``out[6] = sum_a c_a v_a s2_a``, ``out[7] = sum_a c_a^2 v_a^2``;
+    ``out[5] = sum_a c_a v_a m_a^2``, ``out[6] = sum_a c_a v_a s2_a``, ``out[7] = sum_a c_a^2 v_a^2``, and over
+    every cell of the cone ``out[8] = sum_a c_a pings_a``, ``out[9] = sum_a c_a silent_a``;
 
     0 where no such cell is near and off the targets; NaN spreads from a NaN ``u`` or ``s2``.
 
     u : (nx, ny) a measured cell's weight x picking sigma, 0 elsewhere
     v : (nx, ny) a measured cell's weight, 0 elsewhere
     m, s2 : (nx, ny) a measured cell's thickness and picking variance (anything elsewhere)
+    pings, silent : (nx, ny) the pings over a crust cell and those of them without a thickness
     cone : (2 r + 1, 2 r + 1) the window's weights over cell offsets
     rho, gamma : (4 r + 1, 4 r + 1) two cells' picking-error correlation and thickness semivariogram by their
         offset (centre: 1 and 0)
@@ -51,7 +53,11 @@ def window_sums(u, v, m, s2, cone, rho, gamma, targets, out):
                     if b < 0 or b >= ny:
                         continue
                     c = cone[r + di, r + dj]
-                    if c > 0 and v[a, b] != 0:
+                    if c <= 0:
+                        continue
+                    out[8, i, j] += c * pings[a, b]
+                    out[9, i, j] += c * silent[a, b]
+                    if v[a, b] != 0:
                         cv = c * v[a, b]
                         bu[n] = c * u[a, b]
                         bv[n] = cv

@@ -15,7 +15,7 @@ from ..config import Config
 from ..errors import CrustflowError
 from ..grid import cell_index
 from .quality import kept_picks, pick_weights, picking_sigma_mm, sigma_calibrated
-from .sigma_map import fit_variogram, silent_variance, thickness_sigma_mm, variance_parts
+from .sigma_map import fit_variogram, thickness_sigma_mm, variance_parts
 
 
 @dataclass
@@ -137,9 +137,8 @@ def thickness_error_parts(grid: CellGrid, thickness_mm: np.ndarray, config: Conf
     """Per crust cell the variances (mm^2) of the fused thickness's picking, interpolation, sound-speed and
     silent-pings errors (:mod:`crustflow.fusion.sigma_map`, the dive's own thickness variogram)."""
     variogram = fit_variogram(grid.measured_mm, grid.variance_mm2, config)
-    parts = variance_parts(grid.measured_mm, grid.variance_mm2, grid.weight, grid.crust, thickness_mm, config, weights,
-                           disc, cone, variogram)
-    return {**parts, "silent": silent_variance(grid.pings, grid.silent_pings, thickness_mm, cone, config)}
+    return variance_parts(grid.measured_mm, grid.variance_mm2, grid.weight, grid.crust, thickness_mm, config, weights,
+                          disc, cone, variogram, grid.pings, grid.silent_pings)
 
 
 def vertical_column(grid: CellGrid, thickness_mm: np.ndarray, weights: str, config: Config, disc: np.ndarray,

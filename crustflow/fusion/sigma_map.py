@@ -106,11 +106,13 @@ def _offset_tables(r: int, config: Config, variogram: tuple[float, float] | None
 
 def variance_parts(measured_mm: np.ndarray, variance_mm2: np.ndarray, weight: np.ndarray, crust: np.ndarray,
                    thickness_mm: np.ndarray, config: Config, weights: str, disc: np.ndarray, cone: np.ndarray,
-                   variogram: tuple[float, float] | None) -> dict[str, np.ndarray]:
+                   variogram: tuple[float, float] | None, pings: np.ndarray | None = None,
+                   silent_pings: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Per crust cell the variance (mm^2) of each part of the fused thickness's error (module doc; NaN where
     no measured cell is near, or the part is unknown: a measured cell's picking variance, or no
-    ``variogram``); 0 off the crust. ``weight`` is the measured cells' quality weight (``"normalised"``).
-    One kernel pass (:func:`crustflow.fusion._kernels.window_sums`) gives every sum over the windows."""
+    ``variogram``); 0 off the crust. ``weight`` is the measured cells' quality weight (``"normalised"``);
+    ``pings`` and ``silent_pings`` count the pings over each crust cell and those without a thickness (None:
+    none). One kernel pass (:func:`crustflow.fusion._kernels.window_sums`) gives every sum over the windows."""
     from ._kernels import N_SUMS, window_sums
 
     measured = np.isfinite(measured_mm)
@@ -118,8 +120,9 @@ def variance_parts(measured_mm: np.ndarray, variance_mm2: np.ndarray, weight: np
     s2 = np.where(measured, variance_mm2, 0.0)
     rho, gamma = _offset_tables(cone.shape[0] // 2, config, variogram)
     sums = np.empty((N_SUMS, *v.shape))
+    counts = [np.zeros(v.shape) if c is None else np.ascontiguousarray(c, float) for c in (pings, silent_pings)]
     window_sums(np.ascontiguousarray(v * np.sqrt(s2)), np.ascontiguousarray(v), np.where(measured, measured_mm, 0.0),
-                np.ascontiguousarray(s2), np.ascontiguousarray(cone, float), rho, gamma,
+                np.ascontiguousarray(s2), *counts, np.ascontiguousarray(cone, float), rho, gamma,
                 np.ascontiguousarray(crust, bool), sums)
     pair_rho, pair_gamma, den_v = sums[0], sums[1], sums[2]
     den_u = den_v if weights == "normalised" else _conv(measured, disc) * crust   # eq. 3.16 as printed: the count
@@ -130,8 +133,10 @@ def variance_parts(measured_mm: np.ndarray, variance_mm2: np.ndarray, weight: np
         if variogram is None:
             interpolation = np.full(v.shape, np.nan)
         rel_sd = config.sound_speed_crust_sd_m_s / config.sound_speed_crust_m_s
+        silent_share = np.where(sums[8] > 0, sums[9] / sums[8], 0.0)
         parts = {"picking": pair_rho / den_u ** 2, "interpolation": interpolation,
-                 "sound_speed": (rel_sd * thickness_mm) ** 2}
+                 "sound_speed": (rel_sd * thickness_mm) ** 2,
+                 "silent": (config.silent_share_sigma_rel * silent_share * thickness_mm) ** 2}
     near = crust & (den_u > 0)
     return {name: np.where(near, p, np.where(crust, np.nan, 0.0)) for name, p in parts.items()}
 
@@ -153,18 +158,6 @@ def local_scale(sums: np.ndarray, picking_mm2: np.ndarray, model_mm2: np.ndarray
     observed = np.where(model_mm2 > 0, np.maximum(spread - from_picks, 0.0) / model_mm2, 1.0)
     n = den ** 2 / sums[7]
     return (n * observed + prior) / (n + prior)
-
-
-def silent_variance(pings, silent_pings, thickness_mm: np.ndarray, cone: np.ndarray, config: Config) -> np.ndarray:
-    """Per cell ``(silent_share_sigma_rel x f x T)^2``: ``f`` the cone-weighted share of the crust pings in the
-    window that gave fusion no thickness (``pings``, ``silent_pings``: counts per cell; None: no pings, 0).
-    Where the picker is silent around a cell its picks are biased (module doc); an empirical term, fitted on
-    simulator truth."""
-    if pings is None or config.silent_share_sigma_rel == 0:
-        return np.zeros(np.shape(thickness_mm))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        share = np.nan_to_num(_conv(silent_pings, cone) / _conv(pings, cone))
-    return (config.silent_share_sigma_rel * share * thickness_mm) ** 2
 
 
 def thickness_sigma_mm(parts: dict[str, np.ndarray], config: Config) -> np.ndarray:
