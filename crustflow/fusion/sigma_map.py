@@ -3,7 +3,7 @@
 The fused thickness of a crust cell k is a weighted mean of the measured cells a in its window,
 ``T_k^ = sum_a alpha_a m_a`` (``alpha`` the normalised cone x quality weights, :mod:`crustflow.fusion.maps`),
 and its error against the cell's true thickness ``T_k`` has three parts, whose variances add
-(``Config.thickness_sigma_parts`` says which the map holds; all three by default):
+(``Config.thickness_sigma_parts`` says which the map holds; all four by default):
 
 * **picking**: ``sum_ab alpha_a alpha_b s_a s_b rho_ab``, the measured cells' picking sigmas ``s`` (from the
   picks' calibrated quality) with their correlation ``rho_ab = picking_error_shared x exp(-d_ab / l)``;
@@ -17,7 +17,11 @@ and its error against the cell's true thickness ``T_k`` has three parts, whose v
   (``sound_speed_crust_m_s``), whose spread the config records (``sound_speed_crust_sd_m_s``, the thesis's
   6.1 %, 1 sigma), so ``(sd / v x T_k^)^2``. It is one error for all cells a calibration covers (a bias the
   dive's cells share, not a scatter between them): it does not shrink when cells are averaged, and the
-  cruise's mean thickness and tonnes carry it as a systematic term (:mod:`crustflow.fusion.thickness_error`).
+  cruise's mean thickness and tonnes carry it as a systematic term (:mod:`crustflow.fusion.thickness_error`);
+* **silent pings**: ``(silent_share_sigma_rel x f x T_k^)^2``, ``f`` the cone-weighted share of the window's
+  crust pings that gave no thickness. Where the picker is silent around a cell its neighbours' picks are
+  biased (on simulator truth: low where a few are silent, the missed crust being the thicker; high where
+  nearly all are). An empirical widening, fitted on simulator seeds 11-13 (``benchmarks/eval_sigma_map.py``).
 
 The map therefore claims the error against the true thickness at the reference sound speed;
 ``benchmarks/eval_sigma_map.py`` measures it against the truth with and without the sound-speed part.

@@ -167,13 +167,14 @@ MAP_CAPTIONS = {"cover_pct": "Percentage cover within d_th of each cell (thesis 
                 "thickness_mm": "Crust thickness extrapolated into crust cells (thesis Fig. 4-10).",
                 "mass_kg_m2": "Mass per unit area (thesis Fig. 4-11).",
                 "thickness_sigma_mm": "1 sigma error of the thickness in crust cells against the true thickness, "
-                                      "three parts added in quadrature: the picking error (the calibrated quality "
+                                      "four parts added in quadrature: the picking error (the calibrated quality "
                                       "of the picks near each cell, neighbouring picks' errors correlated), the "
                                       "interpolation error (how much the crust changes between a cell and the "
                                       "measured cells around it: the dive's thickness variogram, scaled by each "
-                                      "window's own spread) and the crust sound speed's spread (6.1 %, one bias "
-                                      "shared by all cells: it does not average out). Where many pings around a "
-                                      "cell found no interface it is too small (the picks there are biased). "
+                                      "window's own spread), the crust sound speed's spread (6.1 %, one bias "
+                                      "shared by all cells: it does not average out) and a widening where many "
+                                      "pings around a cell found no interface (the picks there are biased; "
+                                      "fitted on simulated truth). "
                                       "Not in the thesis."}
 
 
