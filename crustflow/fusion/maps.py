@@ -156,8 +156,8 @@ def vertical_column(grid: CellGrid, thickness_mm: np.ndarray, weights: str, conf
 def fuse(grid: CellGrid, config: Config | None = None, *, weights: str | None = None) -> dict[str, np.ndarray]:
     """Per cell: thickness_mm normal to the seafloor (crust cells; 0 elsewhere, NaN where no measured cell
     is near) with its 1 sigma error ``thickness_sigma_mm`` (the parts ``Config.thickness_sigma_parts`` names:
-    picking, interpolation and the crust sound speed's spread, :mod:`crustflow.fusion.sigma_map`), cover_pct and mass_kg_m2 (NaN outside valid
-    cells), method.md §4.
+    picking, interpolation, the crust sound speed's spread and the silent pings' bias,
+    :mod:`crustflow.fusion.sigma_map`), cover_pct and mass_kg_m2 (NaN outside valid cells), method.md §4.
 
     Mass per horizontal square metre is the density times the mean *vertical column* of the window
     (:func:`vertical_column`), not the thickness normal to the seafloor, which is cos(slope) smaller
@@ -241,8 +241,9 @@ FUSED_ATTRS = {"thickness_mm": {"units": "mm", "long_name": "crust thickness nor
                                                                "vertical column)"},
                "thickness_sigma_mm": {"units": "mm", "long_name": "1 sigma error of thickness_mm against the true "
                                                                   "thickness: picking (the picks' quality), interpolation "
-                                                                  "(the dive's variogram) and the crust sound speed's "
-                                                                  "spread, as Config.thickness_sigma_parts says"}}
+                                                                  "(the dive's variogram), the crust sound speed's "
+                                                                  "spread and the silent pings' bias, as "
+                                                                  "Config.thickness_sigma_parts says"}}
 MAP_NAMES = ("thickness_mm", "cover_pct", "mass_kg_m2", "thickness_sigma_mm")   # fused values averaged onto the 0.5 m maps
 CRUST_ONLY = ("thickness_mm", "thickness_sigma_mm")   # map cells average these over their crust cells only
 

@@ -2,7 +2,7 @@
 
 The fused thickness of a crust cell k is a weighted mean of the measured cells a in its window,
 ``T_k^ = sum_a alpha_a m_a`` (``alpha`` the normalised cone x quality weights, :mod:`crustflow.fusion.maps`),
-and its error against the cell's true thickness ``T_k`` has three parts, whose variances add
+and its error against the cell's true thickness ``T_k`` has four parts, whose variances add
 (``Config.thickness_sigma_parts`` says which the map holds; all four by default):
 
 * **picking**: ``sum_ab alpha_a alpha_b s_a s_b rho_ab``, the measured cells' picking sigmas ``s`` (from the
