@@ -51,7 +51,8 @@ def rasterise(ix, iy, class_code, ping_ix=None, ping_iy=None, ping_thickness_mm=
     unknown) and ``ping_weight`` (default 1; 0 leaves a pick out) follow the thicknesses. The picks of one cell
     (within 0.14 m) correlate by ``shared`` (``Config.picking_error_shared``; 0: independent): the variance of
     their weighted mean is ``(1 - shared) sum(a^2 s^2) + shared (sum(a s))^2`` with ``a`` their normalised
-    weights."""
+    weights. Every ping over a crust cell is counted, and those that give no thickness here (none, or weight 0)
+    as silent (the sigma map's silent-pings part)."""
     ix, iy, class_code = (np.asarray(v) for v in (ix, iy, class_code))
     if not (len(ix) == len(iy) == len(class_code)) or len(ix) == 0:
         raise CrustflowError("rasterise: need one ix, iy and class code per cell, and at least one cell")
