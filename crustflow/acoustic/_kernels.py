@@ -9,6 +9,9 @@ from numba import prange
 from .._numba import njit
 
 
+SCRATCH_PINGS = 64             # pings per block of a kernel that reuses its scratch arrays
+
+
 @njit
 def _median3(a, b, c):
     return max(min(a, b), min(max(a, b), c))
@@ -159,40 +162,52 @@ def seafloor_peaks(csd, start, search_rows, usable, peak_row, peak_sub):
 
 
 @njit
-def _echo_onset(row, width, noise_samples, fraction, clip_counts):
+def _echo_onset(row, width, noise_samples, fraction, clip_counts, magnitude, total):
     """One record's first strong echo (see :func:`first_echo`): (onset, strongest level, noise level, largest
-    |sample|, samples at or above ``clip_counts`` in magnitude)."""
+    |sample|, samples at or above ``clip_counts`` in magnitude). ``magnitude`` (int32) and ``total`` (int64)
+    are scratch of at least ``len(row)``.
+
+    The record holds integer counts (at most 16 bits), so |a|, its 3-sample median and the running sums of the
+    median are integers: summed as integers, they are exactly the floating-point sums of the plain form (a
+    moving sum of the median, rising and falling sample by sample), and each level is the same sum over
+    ``width``. Short loops without a chain of floating-point additions run several times faster (#18).
+    """
     m = len(row)
-    rect = np.empty(m)
-    largest = 0.0
-    clipped = 0
+    if m == 0:
+        return 0, 0.0, 0.0, 0.0, 0
+    largest, clipped = 0, 0
     for k in range(m):
-        rect[k] = abs(float(row[k]))              # in floating point: |-32768| is 32768 (an int16 abs wraps it)
-        largest = max(largest, rect[k])
-        clipped += rect[k] >= clip_counts
-    med = np.empty(m)
+        magnitude[k] = abs(np.int32(row[k]))     # in 32 bits: |-32768| is 32768 (an int16 abs wraps it)
+        largest = max(largest, magnitude[k])
+        clipped += magnitude[k] >= clip_counts
+    total[0] = _median3(magnitude[0], magnitude[0], magnitude[min(1, m - 1)])
+    for k in range(1, m - 1):
+        total[k] = _median3(magnitude[k - 1], magnitude[k], magnitude[k + 1])
+    if m > 1:
+        total[m - 1] = _median3(magnitude[m - 2], magnitude[m - 1], magnitude[m - 1])
+    for k in range(1, m):                         # cumulative sum of the medians
+        total[k] += total[k - 1]
+    best = 0
     for k in range(m):
-        med[k] = _median3(rect[max(k - 1, 0)], rect[k], rect[min(k + 1, m - 1)])
-    level = np.empty(m)
-    acc = 0.0
-    best = 0.0
-    for k in range(m):
-        acc += med[k]
-        if k >= width:
-            acc -= med[k - width]
-        level[k] = acc / width
-        if level[k] > best:
-            best = level[k]
+        best = max(best, _moving_sum(total, k, width))
     noise = 0.0
-    for k in range(width, min(noise_samples, m)):
-        noise += level[k]
-    noise /= max(1, min(noise_samples, m) - width)
+    noise_end = min(noise_samples, m)
+    for k in range(width, noise_end):
+        noise += _moving_sum(total, k, width) / width
+    noise /= max(1, noise_end - width)
+    strongest = best / width
     onset = 0
     for k in range(m):
-        if level[k] >= fraction * best:
+        if _moving_sum(total, k, width) / width >= fraction * strongest:
             onset = k                             # the echo has begun by k (within one averaging width)
             break
-    return onset, best, noise, largest, clipped
+    return onset, strongest, noise, float(largest), clipped
+
+
+@njit
+def _moving_sum(total, k, width):
+    """The sum of the last ``width`` values up to k (fewer at the start) from their cumulative sum ``total``."""
+    return total[k] - total[k - width] if k >= width else total[k]
 
 
 @njit(parallel=True)
@@ -205,7 +220,9 @@ def first_echo(amplitude, width, noise_samples, fraction, onset, peak_level, noi
     mean level of the first ``noise_samples`` samples (before any echo).
     """
     for p in prange(len(amplitude)):
-        onset[p], peak_level[p], noise_level[p], _, _ = _echo_onset(amplitude[p], width, noise_samples, fraction, np.inf)
+        magnitude, total = np.empty(amplitude.shape[1], np.int32), np.empty(amplitude.shape[1], np.int64)
+        onset[p], peak_level[p], noise_level[p], _, _ = _echo_onset(amplitude[p], width, noise_samples, fraction, np.inf,
+                                                                    magnitude, total)
 
 
 @njit(parallel=True)
@@ -213,16 +230,20 @@ def echo_search(amplitude, blank, width, noise_samples, fraction, clip_counts, o
                 largest, clipped):
     """:func:`first_echo` of each record after its first ``blank`` samples, and in the same pass over the record
     the largest |sample| and the number of samples at or above ``clip_counts`` in magnitude (whole record)."""
-    for p in prange(len(amplitude)):
-        row = amplitude[p]
-        big, count = 0.0, 0
-        for k in range(blank):
-            v = abs(float(row[k]))
-            big = max(big, v)
-            count += v >= clip_counts
-        o, strongest, noise, after_big, after_count = _echo_onset(row[blank:], width, noise_samples, fraction, clip_counts)
-        onset[p], peak_level[p], noise_level[p] = o + blank, strongest, noise
-        largest[p], clipped[p] = max(big, after_big), count + after_count
+    n, m = amplitude.shape
+    for b in prange((n + SCRATCH_PINGS - 1) // SCRATCH_PINGS):     # scratch allocated once per block of pings
+        magnitude, total = np.empty(m, np.int32), np.empty(m, np.int64)
+        for p in range(b * SCRATCH_PINGS, min(n, (b + 1) * SCRATCH_PINGS)):
+            row = amplitude[p]
+            big, count = 0.0, 0
+            for k in range(blank):
+                v = abs(float(row[k]))
+                big = max(big, v)
+                count += v >= clip_counts
+            o, strongest, noise, after_big, after_count = _echo_onset(row[blank:], width, noise_samples, fraction,
+                                                                      clip_counts, magnitude, total)
+            onset[p], peak_level[p], noise_level[p] = o + blank, strongest, noise
+            largest[p], clipped[p] = max(big, after_big), count + after_count
 
 
 @njit

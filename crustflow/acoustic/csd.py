@@ -36,6 +36,8 @@ def first_echo(amplitude: np.ndarray, pulse_samples: int, noise_samples: int = 1
     no echo and set the noise level.
     """
     config = config or Config()
+    if amplitude.dtype.kind not in "iu" or amplitude.dtype.itemsize > 2:
+        raise CrustflowError(f"first_echo: expected integer ADC counts of at most 16 bits, got {amplitude.dtype}")
     n = len(amplitude)
     # transmit ringing and reverberation fill the first samples of a record: the search starts after them
     blank = min(int(round(config.record_blank_s * config.sample_rate_hz)), max(0, amplitude.shape[1] - 2 * pulse_samples))

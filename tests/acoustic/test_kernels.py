@@ -71,6 +71,24 @@ def test_echo_search_is_first_echo_after_the_blank_and_counts_negative_full_scal
     assert first_echo(a, 40)[2].tolist() == [False, False, True, False, False]       # saturated: 3+ clipped samples
 
 
+def test_echo_search_sums_exactly_as_the_plain_moving_mean_of_the_median_over_the_full_int16_range():
+    # the kernel sums |a| and its median as integers: the levels must be exactly the floating-point ones
+    rng = np.random.default_rng(8)
+    a = rng.integers(-32768, 32768, (4, 8192), dtype=np.int16)
+    a[1] = rng.normal(0, 20, 8192).astype(np.int16)
+    a[1, 5000:5040] = -32768
+    a[2, :2] = 0
+    n = len(a)
+    onset, peak, noise, largest, clipped = (np.empty(n, np.int64), np.empty(n), np.empty(n), np.empty(n),
+                                            np.empty(n, np.int64))
+    _kernels.echo_search(a, 3, 20, 1000, 0.25, 32767.0, onset, peak, noise, largest, clipped)
+    for p in range(n):
+        level = naive.first_echo_level(a[p, 3:], 20)
+        assert peak[p] == level.max() and onset[p] == 3 + np.argmax(level >= 0.25 * level.max())
+        assert noise[p] == pytest.approx(level[20:1000].mean(), rel=1e-12)
+    assert clipped[1] == 40 and largest[1] == 32768
+
+
 def test_despike_window_is_the_despiked_piece_of_the_record():
     rng = np.random.default_rng(4)
     a = rng.normal(0, 200, (6, 120)).astype(np.int16)
