@@ -191,14 +191,15 @@ def stacked_depths(hit, echo, classes, prof, c, cos_refracted) -> tuple[np.ndarr
 
 
 def at_class_boundary(hit: np.ndarray, classes: np.ndarray, classify, c) -> np.ndarray:
-    """Crust footprints with a nodule or sediment cell within ``class_boundary_m`` (eight points around)."""
+    """Crust footprints with a nodule or sediment cell within ``class_boundary_m`` (eight points around, each
+    classified for all the footprints at once, as a script would call a classifier)."""
     out = np.zeros(len(classes), bool)
-    if c.class_boundary_m <= 0:
+    at = np.flatnonzero((classes == 0) & np.isfinite(hit[:, 0]))
+    if c.class_boundary_m <= 0 or len(at) == 0:
         return out
-    for p in np.flatnonzero((classes == 0) & np.isfinite(hit[:, 0])):
-        for a in np.arange(8) * np.pi / 4:
-            x, y = hit[p, 0] + c.class_boundary_m * np.cos(a), hit[p, 1] + c.class_boundary_m * np.sin(a)
-            out[p] |= bool(classify(np.array([x]), np.array([y]))[0] > 0)
+    for a in np.arange(8) * np.pi / 4:
+        x, y = hit[at, 0] + c.class_boundary_m * np.cos(a), hit[at, 1] + c.class_boundary_m * np.sin(a)
+        out[at] |= classify(x, y) > 0
     return out
 
 
