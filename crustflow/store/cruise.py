@@ -66,6 +66,7 @@ def clear_memo() -> None:
     """Forget what this process has read (tests; nothing else needs it: every key names immutable content)."""
     _MEMO.clear()
     _TILES.clear()
+    _PINGS.clear()
 
 
 # The point tiles this process decoded last, whole: a section reads its points with a margin of
@@ -73,21 +74,27 @@ def clear_memo() -> None:
 TILES_KEPT_BYTES = 256 << 20
 _TILES: OrderedDict = OrderedDict()
 _TILES_LOCK = threading.Lock()
+# The ping files likewise: an acoustic frame spans two or three of them (one chunk each), and the next frame
+# starts in the file where the last one ended (issue #18). A few files' worth: ~20 MB each at full rate.
+PINGS_KEPT_BYTES = 64 << 20
+_PINGS: OrderedDict = OrderedDict()
 
 
-def _decoded_tile(store: "CruiseStore", part: str, names: list[str]) -> dict[str, np.ndarray]:
-    """Arrays ``names`` of a point tile, decoded once per process while it is among the last ones read."""
+def _decoded_tile(store: "CruiseStore", part: str, names: list[str], cache: OrderedDict = _TILES,
+                  kept_bytes: int = TILES_KEPT_BYTES) -> dict[str, np.ndarray]:
+    """Arrays ``names`` of a point tile (or of a ping file, with ``cache=_PINGS``), decoded once per process
+    while it is among the last ones read."""
     key = (store._identity, part)
     with _TILES_LOCK:
-        arrays = _TILES.setdefault(key, {})
-        _TILES.move_to_end(key)
+        arrays = cache.setdefault(key, {})
+        cache.move_to_end(key)
     missing = [n for n in names if n not in arrays]
     if missing:
         ds = store._open_plain(part)
         arrays.update({n: ds[n].values for n in missing})
     with _TILES_LOCK:
-        while len(_TILES) > 1 and sum(a.nbytes for t in _TILES.values() for a in t.values()) > TILES_KEPT_BYTES:
-            _TILES.popitem(last=False)
+        while len(cache) > 1 and sum(a.nbytes for t in cache.values() for a in t.values()) > kept_bytes:
+            cache.popitem(last=False)
     return arrays
 
 
@@ -409,9 +416,12 @@ class CruiseStore(ResultStore):
                     lo = 0 if t0 is None else int(np.searchsorted(time, t0, side="left"))
                     hi = len(time) if t1 is None else int(np.searchsorted(time, t1, side="left"))
                     ds = ds.isel({dim: slice(lo, hi)})
-                    if kind == "points":     # the next sections read the same tile: decoded once (#18)
-                        arrays = _decoded_tile(self, entry["part"], list(ds.data_vars))
-                        ds = ds.copy(data={name: arrays[name][lo:hi] for name in ds.data_vars})
+                    if kind in ("points", "pings"):     # the next sections read the same part: decoded once (#18)
+                        names = [n for n in ds.data_vars if ds[n].dims[:1] == (dim,)]
+                        cache = (_TILES, TILES_KEPT_BYTES) if kind == "points" else (_PINGS, PINGS_KEPT_BYTES)
+                        arrays = _decoded_tile(self, entry["part"], names, *cache)
+                        ds = ds.copy(data={name: arrays[name][lo:hi] if name in arrays else ds[name].data
+                                           for name in ds.data_vars})
                 else:
                     keep = np.ones(len(time), bool)
                     if t0 is not None:
