@@ -294,3 +294,14 @@ def own_picks(out, candidates, column_of, col_rows, col_stack_m, stacked, snr, p
         else:
             out["depth_mm"][p] = (subpixel(stacked[:, c], r) - lead) * v_res_m * 1000 / cos
             out["ratio"][p] = stacked[r, c] / max(stacked[lead, c], 1e-9)
+
+
+def normal_rows(frame: np.ndarray, cos_refracted: np.ndarray, lead_rows: int) -> np.ndarray:
+    """``picking.normal_rows`` as numpy had it: the beam rows each normal row reads, linear between two rows."""
+    rows = frame.shape[0]
+    source = lead_rows + (np.arange(rows)[:, None] - lead_rows) / np.asarray(cos_refracted, float)[None, :]
+    source = np.clip(source, 0.0, rows - 1.0)
+    below = np.minimum(np.floor(source).astype(np.int64), rows - 2) if rows > 1 else np.zeros(source.shape, np.int64)
+    frac = source - below
+    upper = np.minimum(below + 1, rows - 1)
+    return np.take_along_axis(frame, below, axis=0) * (1 - frac) + np.take_along_axis(frame, upper, axis=0) * frac

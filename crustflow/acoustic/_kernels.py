@@ -286,8 +286,8 @@ def median_filter(padded, size0, size1, out):
     size0 // 2 and size1 // 2 pixels added on each side (mirrored as scipy.ndimage's ``reflect`` mode does).
 
     A 3x3 window is the median of three sorted columns: med3(max of the minima, med3 of the medians, min of
-    the maxima), exact (the network of Paeth's median of 9), with each column sorted once per row; 5x1 a
-    network of seven compare-exchanges. Other windows are gathered and insertion-sorted (a handful of
+    the maxima), exact (the network of Paeth's median of 9), with each column sorted once per row; 3x1 the
+    median of three, 5x1 a network of seven compare-exchanges. Other windows are gathered and insertion-sorted (a handful of
     samples: scipy's rank filter is generic over any footprint)."""
     rows, cols = out.shape
     k = size0 * size1
@@ -304,6 +304,10 @@ def median_filter(padded, size0, size1, out):
             for c in range(cols):
                 out[r, c] = _median3(max(max(lo[c], lo[c + 1]), lo[c + 2]), _median3(mid[c], mid[c + 1], mid[c + 2]),
                                      min(min(hi[c], hi[c + 1]), hi[c + 2]))
+            continue
+        if size0 == 3 and size1 == 1:
+            for c in range(cols):
+                out[r, c] = _median3(padded[r, c], padded[r + 1, c], padded[r + 2, c])
             continue
         if size0 == 5 and size1 == 1:
             for c in range(cols):

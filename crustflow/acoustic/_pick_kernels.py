@@ -6,6 +6,10 @@ values, and the arithmetic is done in the same order and type as the numpy code 
 """
 from __future__ import annotations
 
+import math
+
+from numba import prange
+
 from .._numba import njit
 
 
@@ -102,3 +106,17 @@ def depth_support(rows, columns, half, search, out):
                 if rows[j] >= 0 and abs(rows[j] - rows[i]) <= search:
                     near += 1.0
         out[i] = near / max(total, 1.0)
+
+
+@njit(parallel=True)
+def normal_rows(frame, cos, lead, out):
+    """``picking.normal_rows`` into ``out``: row r of each column reads the frame's row ``lead + (r - lead) / cos``
+    (clipped to the frame), linear between the two rows around it, in numpy's order of operations."""
+    rows, cols = frame.shape
+    for r in prange(rows):
+        for c in range(cols):
+            source = min(max(lead + (r - lead) / cos[c], 0.0), rows - 1.0)
+            below = min(int(math.floor(source)), rows - 2) if rows > 1 else 0
+            frac = source - below
+            upper = min(below + 1, rows - 1)
+            out[r, c] = frame[below, c] * (1 - frac) + frame[upper, c] * frac

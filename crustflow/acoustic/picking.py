@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..config import Config
+from ..errors import CrustflowError
 from . import _kernels, _pick_kernels
 
 # why a crust ping has no thickness (``no_thickness_reason``); 0: it has one
@@ -315,13 +316,12 @@ def normal_rows(frame: np.ndarray, cos_refracted: np.ndarray, lead_rows: int) ->
     last row repeated below the frame, the seafloor peak at ``lead_rows`` stays). ``cos_refracted`` per column."""
     if frame.size == 0:
         return frame
-    rows = frame.shape[0]
-    source = lead_rows + (np.arange(rows)[:, None] - lead_rows) / np.asarray(cos_refracted, float)[None, :]
-    source = np.clip(source, 0.0, rows - 1.0)
-    below = np.minimum(np.floor(source).astype(np.int64), rows - 2) if rows > 1 else np.zeros(source.shape, np.int64)
-    frac = source - below
-    upper = np.minimum(below + 1, rows - 1)
-    return (np.take_along_axis(frame, below, axis=0) * (1 - frac) + np.take_along_axis(frame, upper, axis=0) * frac)
+    frame, cos = np.ascontiguousarray(frame, np.float64), np.asarray(cos_refracted, np.float64)
+    if not (np.isfinite(cos).all() and (cos > 0).all()):
+        raise CrustflowError("normal_rows: expected finite positive cosines")
+    out = np.empty(frame.shape)
+    _pick_kernels.normal_rows(frame, cos, int(lead_rows), out)        # numpy's take_along_axis: tests/naive.py
+    return out
 
 
 def column_stack_m(col_rows: np.ndarray, col_scale: np.ndarray, lengths: tuple) -> np.ndarray:

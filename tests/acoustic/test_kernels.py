@@ -7,6 +7,7 @@ from scipy import ndimage
 from crustflow.acoustic import _kernels, filters, picking
 from crustflow.acoustic.csd import first_echo
 from crustflow.acoustic.footprint import terrain_from_points
+from crustflow.errors import CrustflowError
 from tests import naive
 
 SHAPES = [(1, 1), (1, 6), (2, 3), (7, 4), (31, 17)]
@@ -87,6 +88,17 @@ def test_echo_search_sums_exactly_as_the_plain_moving_mean_of_the_median_over_th
         assert peak[p] == level.max() and onset[p] == 3 + np.argmax(level >= 0.25 * level.max())
         assert noise[p] == pytest.approx(level[20:1000].mean(), rel=1e-12)
     assert clipped[1] == 40 and largest[1] == 32768
+
+
+@pytest.mark.parametrize("shape", [(1, 3), (2, 5), (9, 1), (220, 300)])
+def test_normal_rows_is_numpys_take_along_axis_interpolation(shape):
+    rng = np.random.default_rng(9)
+    frame = rng.gamma(2.0, 1.0, shape)
+    cos = np.r_[1.0, 0.5, rng.uniform(0.5, 1.0, shape[1])][:shape[1]]
+    for lead in (0, min(8, shape[0] - 1)):
+        assert np.array_equal(picking.normal_rows(frame, cos, lead), naive.normal_rows(frame, cos, lead))
+    with pytest.raises(CrustflowError, match="cosines"):
+        picking.normal_rows(frame, np.zeros(shape[1]), 0)
 
 
 def test_despike_window_is_the_despiked_piece_of_the_record():
