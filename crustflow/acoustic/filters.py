@@ -43,3 +43,21 @@ def binary_closing(binary: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     if binary.size:
         _kernels.binary_closing(binary, int(shape[0]), int(shape[1]), out)
     return out
+
+
+def otsu_threshold(values: np.ndarray, columns: np.ndarray, bins: int = 256) -> float:
+    """``skimage.filters.threshold_otsu(values[:, columns], nbins=bins)`` of a finite 2-D array: the histogram is
+    counted by a numba kernel as numpy counts it (without copying the columns out), then skimage's Otsu."""
+    from skimage.filters import threshold_otsu
+
+    values, columns = np.ascontiguousarray(values, np.float64), np.asarray(columns, np.bool_)
+    if values.ndim != 2 or columns.shape != values.shape[1:] or not columns.any() or values.shape[0] == 0:
+        raise CrustflowError(f"otsu_threshold: expected a 2-D array and a mask of its columns, some set; got "
+                             f"{values.shape} and {columns.shape}")
+    first, last = _kernels.column_range(values, columns)
+    if first == last:                                   # one value: skimage returns it
+        return first
+    edges = np.linspace(first, last, bins + 1, endpoint=True)
+    counts = np.zeros(bins, np.int64)
+    _kernels.uniform_histogram(values, columns, first, last, edges, counts)
+    return threshold_otsu(hist=(counts, (edges[:-1] + edges[1:]) / 2.0))

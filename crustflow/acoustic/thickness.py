@@ -69,12 +69,10 @@ def band_filter(amplitude: np.ndarray, pulse: np.ndarray, fs: float, config: Con
 
 def signal_region(echoes: Echoes, usable: np.ndarray, fs: float, record_delay_s: float, config: Config) -> Region:
     """Step 2: 3x3 median, Otsu of the log frame, closing, top/bottom boundaries, seafloor peak below the top."""
-    from skimage.filters import threshold_otsu
-
     csd, n = echoes.csd, len(echoes.csd)
     frame = filters.median_filter(csd, (3, 3)).T                             # (row, ping); 3x3 is symmetric
     logf = np.log10(frame + 1.0)
-    level = threshold_otsu(logf[:, usable]) if usable.sum() > 1 else np.inf
+    level = filters.otsu_threshold(logf, usable) if usable.sum() > 1 else np.inf
     binary = filters.binary_closing(logf.T > level, (config.closing_pings, config.closing_rows)).T
     min_run = max(1, int(round(config.min_run_mm / 1000 / echoes.v_res_m)))
     top, bottom = np.empty(n, np.int64), np.empty(n, np.int64)

@@ -101,6 +101,21 @@ def test_normal_rows_is_numpys_take_along_axis_interpolation(shape):
         picking.normal_rows(frame, np.zeros(shape[1]), 0)
 
 
+def test_otsu_threshold_is_skimages_on_the_chosen_columns():
+    from skimage.filters import threshold_otsu
+
+    rng = np.random.default_rng(10)
+    for t in range(40):
+        shape = (int(rng.integers(1, 40)), int(rng.integers(1, 40)))
+        values = [rng.normal(0, 1, shape), rng.integers(0, 5, shape).astype(float),        # ties on bin edges
+                  np.log10(rng.gamma(1.0, 100.0, shape) + 1.0), np.full(shape, 0.5)][t % 4]
+        columns = rng.random(shape[1]) < 0.7
+        columns[0] |= not columns.any()
+        assert filters.otsu_threshold(values, columns) == threshold_otsu(values[:, columns])
+    with pytest.raises(CrustflowError, match="otsu_threshold"):
+        filters.otsu_threshold(np.ones((3, 4)), np.zeros(4, bool))
+
+
 def test_despike_window_is_the_despiked_piece_of_the_record():
     rng = np.random.default_rng(4)
     a = rng.normal(0, 200, (6, 120)).astype(np.int16)
