@@ -305,3 +305,10 @@ def normal_rows(frame: np.ndarray, cos_refracted: np.ndarray, lead_rows: int) ->
     frac = source - below
     upper = np.minimum(below + 1, rows - 1)
     return np.take_along_axis(frame, below, axis=0) * (1 - frac) + np.take_along_axis(frame, upper, axis=0) * frac
+
+
+def depth_window(csd: np.ndarray, start: np.ndarray, use: np.ndarray, rows: int) -> np.ndarray:
+    """``_kernels.depth_window`` by numpy's fancy indexing, as ``thickness.depth_profiles`` had it."""
+    src = start[None, :] + np.arange(rows)[:, None]
+    inside = (src >= 0) & (src < csd.shape[1]) & use[None, :]
+    return np.where(inside, csd[np.arange(len(csd))[None, :], np.clip(src, 0, csd.shape[1] - 1)], 0.0)

@@ -420,3 +420,15 @@ def uniform_histogram(values, columns, first, last, edges, counts):
             if x >= edges[i + 1] and i != bins - 1:
                 i += 1
             counts[i] += 1
+
+
+@njit(parallel=True)
+def depth_window(csd, start, use, out):
+    """``out[r, p] = csd[p, start[p] + r]`` for the pings ``use`` (0 outside the record and for the others): each
+    ping's rows below its seafloor peak as columns of a (depth row, ping) frame."""
+    rows, n = out.shape
+    samples = csd.shape[1]
+    for r in prange(rows):
+        for p in range(n):
+            k = start[p] + r
+            out[r, p] = csd[p, k] if use[p] and 0 <= k < samples else 0.0

@@ -134,8 +134,8 @@ def depth_profiles(echoes: Echoes, region: Region, echo: np.ndarray, config: Con
     depth_rows = lead_rows + int(np.ceil(config.thickness_max_mm / 1000 / v_res_m)) + 8
     depth_m = (np.arange(depth_rows) - lead_rows) * v_res_m
     peak = np.where(echo, region.peak_row, 0)
-    src = peak[None, :] - lead_rows + np.arange(depth_rows)[:, None]
-    profiles = np.where((src >= 0) & (src < rows) & echo[None, :], csd[np.arange(n)[None, :], np.clip(src, 0, rows - 1)], 0.0)
+    profiles = np.empty((depth_rows, n))          # csd[p, peak - lead + r], 0 outside the record or without an echo
+    _kernels.depth_window(np.ascontiguousarray(csd), peak - lead_rows, np.asarray(echo, np.bool_), profiles)
     size_rows = max(1, int(round(config.median_filter_mm / 1000 / v_res_m)) | 1)
     filtered = filters.median_filter(profiles, (size_rows, 1))
     quiet_rows = max(1, (config.roi_lead_samples - config.csd_window_samples) // config.csd_x_shift)

@@ -116,6 +116,16 @@ def test_otsu_threshold_is_skimages_on_the_chosen_columns():
         filters.otsu_threshold(np.ones((3, 4)), np.zeros(4, bool))
 
 
+def test_depth_window_is_numpys_gather_of_each_pings_rows():
+    rng = np.random.default_rng(11)
+    csd = rng.gamma(2.0, 1.0, (6, 30))
+    start, use = np.array([-3, 0, 5, 25, 40, 2]), np.array([True, True, True, True, True, False])
+    out = np.empty((12, 6))
+    _kernels.depth_window(csd, start, use, out)
+    assert np.array_equal(out, naive.depth_window(csd, start, use, 12))
+    assert out[0, 0] == 0.0 and out[3, 0] == csd[0, 0] and (out[:, 4] == 0).all() and (out[:, 5] == 0).all()
+
+
 def test_despike_window_is_the_despiked_piece_of_the_record():
     rng = np.random.default_rng(4)
     a = rng.normal(0, 200, (6, 120)).astype(np.int16)
