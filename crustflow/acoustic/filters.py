@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import CrustflowError
-from . import _kernels
+from . import _filter_kernels, _kernels
 
 
 def median_filter(values: np.ndarray, size: tuple[int, int]) -> np.ndarray:
@@ -54,10 +54,10 @@ def otsu_threshold(values: np.ndarray, columns: np.ndarray, bins: int = 256) -> 
     if values.ndim != 2 or columns.shape != values.shape[1:] or not columns.any() or values.shape[0] == 0:
         raise CrustflowError(f"otsu_threshold: expected a 2-D array and a mask of its columns, some set; got "
                              f"{values.shape} and {columns.shape}")
-    first, last = _kernels.column_range(values, columns)
+    first, last = _filter_kernels.column_range(values, columns)
     if first == last:                                   # one value: skimage returns it
         return first
     edges = np.linspace(first, last, bins + 1, endpoint=True)
     counts = np.zeros(bins, np.int64)
-    _kernels.uniform_histogram(values, columns, first, last, edges, counts)
+    _filter_kernels.uniform_histogram(values, columns, first, last, edges, counts)
     return threshold_otsu(hist=(counts, (edges[:-1] + edges[1:]) / 2.0))
