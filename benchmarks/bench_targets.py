@@ -107,8 +107,8 @@ def rows(e: dict, s: dict | None, a: dict, r: dict, cores: int) -> list[tuple[st
                 f"{a['ratio']:.1f}× CPU ({a['stage_cpu_s']:.1f} vs {a['peer_cpu_s']:.1f} s), {a['wall_ratio']:.1f}× wall, "
                 f"{a['pings']:,} pings; the same thickness on {100 * a['within_0_1mm']:.1f} % of the pings both measure "
                 f"(within 0.1 mm), same detection {100 * a['same_detection']:.1f} %", a["ratio"] >= 10,
-                "both spend most of the frame in the same scipy.ndimage calls (median filters, closing); the numba "
-                "kernels (CSD, first echo, bounds, Viterbi) are a part of the stage only"))
+                "reading the pings (zstd of the ping files, and joining a frame's files) is a quarter of the stage's "
+                "CPU and the peer pays it too; the rest is spread over a dozen kernels (first echo and CSD the largest)"))
     c, ref = r["crustflow"], r["reference"]
     out.append(("the whole chain against a plain sequential numpy/pandas/scikit-learn script (`reference_chain`)",
                 f"script {r['cpu_ratio']:.2f}× the CPU of `crustflow process --sequential` ({r['reference_cpu_s']:.1f} vs "
