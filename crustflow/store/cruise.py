@@ -43,7 +43,7 @@ from .. import __version__
 from ..config import Config
 from ..errors import StoreError
 from ..sections import SectionTable
-from . import layout
+from . import layout, packed
 from .atomic import atomic_write_text
 from .layout import LAYOUT
 from .results import ResultStore
@@ -91,11 +91,23 @@ def _decoded_tile(store: "CruiseStore", part: str, names: list[str], cache: Orde
     missing = [n for n in names if n not in arrays]
     if missing:
         ds = store._open_plain(part)
-        arrays.update({n: ds[n].values for n in missing})
+        arrays.update({n: _part_array(store, part, ds[n], direct=cache is _PINGS) for n in missing})
     with _TILES_LOCK:
         while len(cache) > 1 and sum(a.nbytes for t in cache.values() for a in t.values()) > kept_bytes:
             cache.popitem(last=False)
     return arrays
+
+
+def _part_array(store: "CruiseStore", part: str, variable: xr.DataArray, *, direct: bool) -> np.ndarray:
+    """An input part's array as xarray reads it. With ``direct``, an array of one chunk of zarr's "bytes" +
+    "zstd" (how ingest writes a ping file's) is decoded by ``packed.read_array``, without zarr's machinery per
+    array and call (~7 ms of a ping file's ~30 ms, and ~2 ms per small array; #18), when it has no attributes
+    for xarray to decode and comes out the same dtype and shape; else by xarray."""
+    if direct and not variable.attrs:
+        values, _ = packed.read_array(store.path / part / str(variable.name), writable=True)
+        if values.dtype == variable.dtype and values.shape == variable.shape:
+            return values
+    return variable.values
 
 
 def _compressor():

@@ -210,9 +210,9 @@ def encode_files(ds) -> dict[str, bytes]:
     return files
 
 
-def read_array(path: Path) -> tuple[np.ndarray, list[str]]:
+def read_array(path: Path, *, writable: bool = False) -> tuple[np.ndarray, list[str]]:
     """(values, dimension names) of a zarr v3 array, decoded here when it is one chunk of "bytes" + "zstd" (as
-    :func:`array_files` writes it), else by zarr."""
+    :func:`array_files` writes it, and ingest its inputs), else by zarr; read-only unless ``writable``."""
     meta = json.loads((path / "zarr.json").read_text())
     dims = list(meta.get("dimension_names") or [])
     shape = tuple(meta["shape"])
@@ -231,7 +231,11 @@ def read_array(path: Path) -> tuple[np.ndarray, list[str]]:
     except FileNotFoundError:           # a chunk never written holds the fill value
         fill = np.nan if meta["fill_value"] == "NaN" else meta["fill_value"]
         return np.full(shape, fill, dtype), dims
-    values = np.frombuffer(_zstd().decode(raw), dtype=dtype.newbyteorder("<")).reshape(chunks)
+    if writable:
+        values = np.empty(chunks, dtype.newbyteorder("<"))
+        _zstd().decode(raw, out=values)
+    else:
+        values = np.frombuffer(_zstd().decode(raw), dtype=dtype.newbyteorder("<")).reshape(chunks)
     return values[tuple(slice(0, n) for n in shape)].astype(dtype, copy=False), dims
 
 
