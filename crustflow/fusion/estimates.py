@@ -46,7 +46,8 @@ def transect_estimate(dive: str, cells: xr.Dataset, windows: xr.Dataset, length_
            "area_m2": area, "thickness_mm_mean": _mean(thickness), "thickness_mm_sd": _sd(thickness),
            "cover_pct_mean": _mean(cover_series), "cover_pct_sd": _sd(cover_series),
            "mass_kg_m2_mean": mass_mean, "mass_kg_m2_sd": _sd(mass_series),
-           "total_t": mass_mean * area / 1000.0, "pings_with_thickness": int(len(thickness))}
+           "total_t": mass_mean * area / 1000.0, "pings_with_thickness": int(len(thickness)),
+           "pings_sigma_uncalibrated": _uncalibrated(ping_thickness, windows)}
     valid_cells = set(zip(cells.ix.values[valid].tolist(), cells.iy.values[valid].tolist()))
     counts = {"total": int(windows.sizes["ping"]), "with_thickness": int(len(thickness)),
               "on_crust": int((windows.footprint_class.values == 0).sum())}
@@ -54,6 +55,14 @@ def transect_estimate(dive: str, cells: xr.Dataset, windows: xr.Dataset, length_
             "thickness": thickness, "cells": cells, "grid_codes": codes, "ping_counts": counts,
             "ping_x": windows.hit_x.values, "ping_y": windows.hit_y.values,
             "ping_thickness": ping_thickness, "ping_sigma": ping_sigma}
+
+
+def _uncalibrated(ping_thickness: np.ndarray, windows: xr.Dataset) -> int | None:
+    """How many of the pings with a thickness carry a sigma that is not calibrated (``ping_sigma_calibrated``
+    0: weak picks, other pickers); None for results written before fusion said so."""
+    if "ping_sigma_calibrated" not in windows:
+        return None
+    return int((np.isfinite(ping_thickness) & (windows.ping_sigma_calibrated.values == 0)).sum())
 
 
 def dive_maps(cells: xr.Dataset, config: Config) -> xr.Dataset:

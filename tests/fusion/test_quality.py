@@ -108,6 +108,11 @@ def test_windows_and_the_transect_carry_the_ping_sigma_and_leave_dropped_picks_o
     _, windows = fuse_section(cells, relative, cells, relative, config)
     # a plain pick's sigma is calibrated, a weak one's (under half its frame's median) is flagged as not
     assert windows.ping_sigma_calibrated.values.tolist() == [1, 0, 0]
+    fused, windows = fuse_section(cells, relative, cells, relative, Config())         # both picks kept
+    row = transect_estimate("D", fused, windows, 3.0, Config())["row"]
+    assert row["pings_with_thickness"] == 2 and row["pings_sigma_uncalibrated"] == 1   # the summary counts it
+    assert transect_estimate("D", fused, windows.drop_vars("ping_sigma_calibrated"), 3.0, Config())["row"][
+        "pings_sigma_uncalibrated"] is None                                            # results from before
     _, windows = fuse_section(cells, relative, cells, relative, config.model_copy(update={"picker": "hough"}))
     assert windows.ping_sigma_calibrated.values.tolist() == [0, 0, 0]     # another picker: the constant sigma
 
