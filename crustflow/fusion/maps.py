@@ -253,19 +253,22 @@ CELL_VARS = ("class_code", "slope_deg")     # what fusion reads of the visual st
 PING_VARS = ("hit_x", "hit_y", "hit_z", "footprint_class", "thickness_mm", "column_mm", "quality", "quality_relative")
 
 
-def fuse_section(cells: xr.Dataset, pings: xr.Dataset | None, own: xr.Dataset, own_pings: xr.Dataset | None,
-                 config: Config) -> tuple[xr.Dataset, xr.Dataset]:
+def fuse_section(cells: xr.Dataset | None, pings: xr.Dataset | None, own: xr.Dataset, own_pings: xr.Dataset | None,
+                 config: Config, fused: tuple[CellGrid, dict[str, np.ndarray]] | None = None
+                 ) -> tuple[xr.Dataset, xr.Dataset]:
     """Fused cells of one section (``own``) and the moving window at each of its pings (``own_pings``).
 
     ``cells`` and ``pings`` hold those of every section within ``section_halo_m`` (at least d_th), so each
-    window sees all of its cells and the values equal those of a fusion of the whole dive.
+    window sees all of its cells and the values equal those of a fusion of the whole dive. ``fused``, the
+    grid and maps of :func:`fuse_cells` already computed over cells that hold the same within 2 d_th of the
+    section's (shared by the sections of a batch, ``crustflow.stages.fusion``), is sampled instead.
     """
     n_own_pings = 0 if own_pings is None else own_pings.sizes["ping"]
-    if cells.sizes["cell"] == 0:
+    if fused is None and cells.sizes["cell"] == 0:
         values = {name: np.full(own.sizes["cell"], np.nan) for name in FUSED_ATTRS}
         window_values = {name: np.full(n_own_pings, np.nan) for name in FUSED_ATTRS}
     else:
-        grid, maps = fuse_cells(cells, pings, config)
+        grid, maps = fused or fuse_cells(cells, pings, config)
         values = sample_grid(grid, maps, own.ix.values, own.iy.values)
         window_values = {name: np.empty(0) for name in FUSED_ATTRS}
         if own_pings is not None:
