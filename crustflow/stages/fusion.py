@@ -11,7 +11,8 @@ import xarray as xr
 from ..config import Config
 from ..errors import IncompleteDataError
 from ..fusion.estimates import dive_maps
-from ..fusion.maps import CELL_VARS, PING_VARS, fuse_section
+from ..fusion.maps import CELL_VARS, PING_VARS, fuse_cells, fuse_section
+from ..grid import cell_index
 from ..store import CruiseStore, has_pings, is_done, read_record
 from .inputs import section_neighbours
 
@@ -20,25 +21,145 @@ def section_fusion(store: CruiseStore, dive: str, section: int, config: Config,
                    keys: dict[str, dict[str, str]] | None = None) -> tuple[xr.Dataset, xr.Dataset]:
     """Fused cells of one section and the moving window at each of its pings, from the visual and
     acoustic results of every section within the halo (given their records' ``keys`` per stage and
-    section, each neighbour's results are read once per process)."""
+    section, each neighbour's results are read once per process, and the sections of one acoustic frame
+    share one fused grid: :func:`batch_grid`)."""
     near = section_neighbours(store, dive, section, config)
     keys = keys or {}
     visual_keys, acoustic_keys = keys.get("visual", {}), keys.get("acoustic", {})
     with_pings = [j for j in near if has_pings(store, dive, j)]
-    # the halo's arrays joined once by the store (as xarray.concat would join them), each neighbour read once
-    cells = store.section_results(dive, "visual", near, "cell", names=list(CELL_VARS), keys=visual_keys,
-                                  decode_times=True, combine_attrs="override")
-    pings = store.section_results(dive, "acoustic", with_pings, "ping", "pings", list(PING_VARS), keys=acoustic_keys,
-                                  decode_times=True, combine_attrs="override") if with_pings else None
     own_cells = store.section_result(dive, "visual", section, list(CELL_VARS), visual_keys.get(str(section)))
     own_pings = store.section_result(dive, "acoustic", section, list(PING_VARS), acoustic_keys.get(str(section)),
                                      "pings") if section in with_pings else None
-    fused_cells, windows = fuse_section(cells, pings, own_cells, own_pings, config)
+    fused = batch_grid(store, dive, section, near, reach_box(own_cells, own_pings, config), config) if keys else None
+    cells = pings = None
+    if fused is None:
+        # the halo's arrays joined once by the store (as xarray.concat would join them), each neighbour read once
+        cells = store.section_results(dive, "visual", near, "cell", names=list(CELL_VARS), keys=visual_keys,
+                                      decode_times=True, combine_attrs="override")
+        pings = store.section_results(dive, "acoustic", with_pings, "ping", "pings", list(PING_VARS),
+                                      keys=acoustic_keys, decode_times=True,
+                                      combine_attrs="override") if with_pings else None
+        cells, pings = within_reach(cells, pings, reach_box(own_cells, own_pings, config), config)
+    fused_cells, windows = fuse_section(cells, pings, own_cells, own_pings, config, fused)
     record = {"dive": dive, "section": section, **config.as_record()}
     record["config"] = json.dumps(record["config"])
     fused_cells.attrs = dict(record)
     windows.attrs = dict(record)
     return fused_cells, windows
+
+
+# --- what a section's fused values depend on (#18) -------------------------------------
+# A fused value at a cell is a window sum over the cells within d_th; a cell's mass is a window over the
+# extrapolated thickness of the cells within d_th, each a window of its own. So the values at a section's
+# own cells and own pings' footprint cells depend on the cells and pings within 2 d_th of them alone: those
+# inside the section's "reach box" (its targets' bounding box on the grid, grown by 2 d_th). Fusing only
+# those gives the same values, to the bit (every window sum covers the same cells in the same order, and
+# the grid beyond them is zeros either way), on a grid the size of the section rather than of its halo.
+def reach_box(own_cells: xr.Dataset, own_pings: xr.Dataset | None, config: Config) -> tuple[int, int, int, int] | None:
+    """(x0, x1, y0, y1), inclusive grid indices, of the section's reach box; None when it has nothing of its own
+    to fuse (then its values are NaN, or none, whatever the halo)."""
+    ix, iy = [own_cells.ix.values], [own_cells.iy.values]
+    if own_pings is not None:
+        px, py, _ = _footprints(own_pings, config)
+        ix.append(px)
+        iy.append(py)
+    return _box(np.concatenate(ix), np.concatenate(iy), config)
+
+
+def _box(ix: np.ndarray, iy: np.ndarray, config: Config) -> tuple[int, int, int, int] | None:
+    if len(ix) == 0:
+        return None
+    reach = 2 * int(np.ceil(config.window_of_influence_m / config.cell_size_m))
+    return int(ix.min()) - reach, int(ix.max()) + reach, int(iy.min()) - reach, int(iy.max()) + reach
+
+
+def _footprints(pings: xr.Dataset, config: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(ix, iy) of the cells the pings' footprints hit, and which pings have one (as fusion counts them)."""
+    if not pings.sizes["ping"] or "hit_x" not in pings:         # else fuse_cells says what is missing
+        return np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0, np.int64)
+    hit = np.flatnonzero(np.isfinite(pings.hit_x.values))
+    px, py = cell_index(pings.hit_x.values[hit], pings.hit_y.values[hit], config.cell_size_m)
+    return px, py, hit
+
+
+def _inside(box: tuple[int, int, int, int], cx: np.ndarray, cy: np.ndarray) -> np.ndarray:
+    return (cx >= box[0]) & (cx <= box[1]) & (cy >= box[2]) & (cy <= box[3])
+
+
+def within_reach(cells: xr.Dataset, pings: xr.Dataset | None, box: tuple[int, int, int, int] | None,
+                 config: Config) -> tuple[xr.Dataset, xr.Dataset | None]:
+    """The cells and pings inside a reach box (see above; all of them without a box). A 1 m section fused
+    7 m of its halo's cells without it."""
+    if box is None:
+        return cells, pings
+    cells = cells.isel(cell=np.flatnonzero(_inside(box, cells.ix.values, cells.iy.values)))
+    if pings is not None and "hit_x" in pings:
+        px, py, hit = _footprints(pings, config)
+        pings = pings.isel(ping=hit[_inside(box, px, py)])
+    return cells, pings
+
+
+def batch_grid(store: CruiseStore, dive: str, section: int, near: list[int], box, config: Config):
+    """The fused grid (``fuse_cells``' grid and maps) of the sections that start in the section's acoustic frame
+    (a batch of ``crustflow.pipeline.batches``: one thread or task), computed once for them all and given to each
+    of them when it holds the same inputs within the section's reach box as the section's own halo: no cell or
+    ping of a section outside the halo lies in it (one could at a sharp turn of the track). None when the
+    section has no batch to share, or that does not hold: then the section is fused on its own."""
+    batch = frame_sections(store, dive, section, config)
+    if len(batch) < 2 or box is None:
+        return None
+    union = sorted(set().union(*(section_neighbours(store, dive, k, config) for k in batch)))
+    records = {(stage, j): read_record(store, dive, stage, j) for stage in ("visual", "acoustic") for j in union}
+    if not all(is_done(rec) for rec in records.values()):
+        return None
+    key = ("fused-batch", dive, tuple(batch), config.config_hash(),
+           tuple(sorted((stage, j, rec["key"]) for (stage, j), rec in records.items())))
+    shared = store.memo(key, lambda: _fuse_batch(store, dive, batch, union, records, config))
+    if shared is None:
+        return None
+    grid, maps, (cell_ix, cell_iy, cell_from), (ping_ix, ping_iy, ping_from) = shared
+    foreign = [~np.isin(cell_from, near) & _inside(box, cell_ix, cell_iy),
+               ~np.isin(ping_from, near) & _inside(box, ping_ix, ping_iy)]
+    return None if any(f.any() for f in foreign) else (grid, maps)
+
+
+def frame_sections(store: CruiseStore, dive: str, section: int, config: Config) -> list[int]:
+    """The sections of the dive that start in the same acoustic frame as ``section`` (``pipeline.batches``)."""
+    starts = np.floor(store.section_bounds(dive).s_start_m / config.acoustic_frame_m)
+    return np.flatnonzero(starts == starts[section]).tolist()
+
+
+def _fuse_batch(store: CruiseStore, dive: str, batch: list[int], union: list[int], records: dict, config: Config):
+    """``batch_grid``'s shared part: the union of the batch's halos fused within the batch's reach box, with the
+    grid cells and footprints of the cells and pings in it and the section each came from (None when the records'
+    counts do not match what is stored, or nothing is in reach)."""
+    keys = {stage: {str(j): records[(stage, j)]["key"] for j in union} for stage in ("visual", "acoustic")}
+    with_pings = [j for j in union if records[("acoustic", j)]["summary"]["pings"] > 0]
+    cells = store.section_results(dive, "visual", union, "cell", names=list(CELL_VARS), keys=keys["visual"],
+                                  decode_times=True, combine_attrs="override")
+    pings = store.section_results(dive, "acoustic", with_pings, "ping", "pings", list(PING_VARS),
+                                  keys=keys["acoustic"], decode_times=True,
+                                  combine_attrs="override") if with_pings else None
+    cell_from = np.repeat(union, [records[("visual", j)]["summary"]["cells"] for j in union]).astype(np.int64)
+    ping_from = np.repeat(with_pings, [records[("acoustic", j)]["summary"]["pings"] for j in with_pings]).astype(np.int64)
+    if (len(cell_from) != cells.sizes["cell"] or len(ping_from) != (0 if pings is None else pings.sizes["ping"])
+            or (pings is not None and "hit_x" not in pings)):          # fused on its own, fuse_cells says why
+        return None
+    px, py, hit = _footprints(pings, config) if pings is not None else (np.empty(0, np.int64),) * 3
+    ping_from = ping_from[hit]
+    mine, own = np.isin(cell_from, batch), np.isin(ping_from, batch)
+    box = _box(np.concatenate([cells.ix.values[mine], px[own]]), np.concatenate([cells.iy.values[mine], py[own]]),
+               config)
+    if box is None:
+        return None
+    kept = np.flatnonzero(_inside(box, cells.ix.values, cells.iy.values))
+    cells = cells.isel(cell=kept)
+    if not cells.sizes["cell"]:
+        return None
+    inside = _inside(box, px, py)
+    pings = pings.isel(ping=hit[inside]) if pings is not None else None
+    grid, maps = fuse_cells(cells, pings, config)
+    return grid, maps, (cells.ix.values, cells.iy.values, cell_from[kept]), (px[inside], py[inside], ping_from[inside])
 
 
 def run(store: CruiseStore, dive: str, section: int, config: Config, model, inputs: dict) -> dict[str, Any]:
