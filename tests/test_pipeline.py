@@ -4,10 +4,12 @@ import json
 import shutil
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
 import xarray as xr
+import zarr
 from typer.testing import CliRunner
 
 from crustflow import pipeline
@@ -20,7 +22,7 @@ from crustflow.stages.fusion import dive_results
 from crustflow.fusion.maps import fuse_cells
 from crustflow.stages.ingest import ingest
 from crustflow.io.pings import read_pings
-from crustflow.store import CruiseStore, has_pings, layout, read_record, section_states
+from crustflow.store import CruiseStore, has_pings, hierarchy, layout, read_record, section_states
 from crustflow.io.writers import write_pings_nc
 from tests.builders import age
 from tests.conftest import SIM_CRUISE, fresh_store
@@ -157,6 +159,14 @@ def test_a_rerun_on_a_finished_cruise_imports_neither_cluster_nor_science(ten, m
     layout.product_record(store.path, "hierarchy").unlink()      # as if the last run was killed before it
     assert "IMPORTED [] EXIT 0" in rerun()
     assert consolidated.stat().st_mtime_ns > before and layout.product_record(store.path, "hierarchy").exists()
+    # crustflow gathers the consolidated metadata itself (#18): the same as zarr's own, node for node
+    ours = {name: json.loads((store.path / name / "zarr.json").read_text()) for name in hierarchy.TOP_GROUPS}
+    assert any(m.get("data_type") == "int8" for m in ours["results"]["consolidated_metadata"]["metadata"].values())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for name in hierarchy.TOP_GROUPS:
+            zarr.consolidate_metadata(str(store.path), path=name, zarr_format=3)
+    assert ours == {name: json.loads((store.path / name / "zarr.json").read_text()) for name in hierarchy.TOP_GROUPS}
 
 
 THREADED = """import sys

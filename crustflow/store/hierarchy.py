@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-import warnings
+import os
 from pathlib import Path
 from typing import Iterable
 
@@ -51,22 +51,53 @@ def describe(root: Path, groups: Iterable[str] = ()) -> None:
 
 def consolidate(root: Path, groups: Iterable[str] = ()) -> list[str]:
     """Describe the hierarchy (see :func:`describe`), then write consolidated metadata under each top-level
-    group; returns the groups consolidated."""
+    group; returns the groups consolidated.
+
+    The metadata is what ``zarr.consolidate_metadata`` writes (tested against it), gathered here by reading each
+    node's ``zarr.json``: zarr's walk through its event loop took ~1.5 s CPU for the 2,500 nodes of 1 m sections'
+    results, against ~0.1 s here (#18)."""
     root = Path(root)
     describe(root, groups)
     done = []
     for name in TOP_GROUPS:
-        if (root / name / "zarr.json").exists():
-            with warnings.catch_warnings():
-                # we write consolidated metadata knowingly (issue 17: readers other than crustflow), and the
-                # records beside the result groups are crustflow's own files, not zarr nodes
-                warnings.filterwarnings("ignore", message="Consolidated metadata is currently not part",
-                                        category=UserWarning)
-                warnings.filterwarnings("ignore", message="Object at .* is not recognized as a component",
-                                        category=UserWarning)
-                zarr.consolidate_metadata(str(root), path=name, zarr_format=3)
+        path = root / name / "zarr.json"
+        if path.exists():
+            meta = json.loads(path.read_text())
+            meta["consolidated_metadata"] = {"kind": "inline", "must_understand": False, "metadata": members(root / name)}
+            atomic_write_text(path, json.dumps(meta))
             done.append(name)
     return done
+
+
+def members(group: Path) -> dict[str, dict]:
+    """The metadata of every node below a group, by its path relative to the group, as zarr reads it: each
+    sub-group's with an empty inline ``consolidated_metadata``, and an array's ``bytes`` codec without an
+    endianness for one-byte data types. Folders without ``zarr.json`` (records, scratch) are not nodes."""
+    out: dict[str, dict] = {}
+
+    def walk(folder: Path, prefix: str) -> None:
+        with os.scandir(folder) as entries:
+            names = sorted(e.name for e in entries if e.is_dir())
+        for name in names:
+            try:
+                meta = json.loads((folder / name / "zarr.json").read_text())
+            except FileNotFoundError:
+                continue
+            out[prefix + name] = meta
+            if meta.get("node_type") == "group":
+                meta["consolidated_metadata"] = {"kind": "inline", "must_understand": False, "metadata": {}}
+                walk(folder / name, f"{prefix}{name}/")
+            else:
+                _one_byte_codecs(meta)
+
+    walk(group, "")
+    return out
+
+
+def _one_byte_codecs(meta: dict) -> None:
+    """zarr drops the ``bytes`` codec's endianness for one-byte data types when it reads an array's metadata."""
+    if meta.get("data_type") in ("bool", "int8", "uint8"):
+        meta["codecs"] = [{"name": "bytes"} if c.get("name") == "bytes" else c for c in meta.get("codecs", [])]
 
 
 def state_key(root: Path) -> str:
