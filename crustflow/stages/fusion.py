@@ -14,6 +14,7 @@ from ..fusion.estimates import dive_maps
 from ..fusion.maps import CELL_VARS, PING_VARS, fuse_cells, fuse_section
 from ..grid import cell_index
 from ..store import CruiseStore, has_pings, is_done, read_record
+from .batch import frame_sections, shared
 from .inputs import section_neighbours
 
 
@@ -112,21 +113,15 @@ def batch_grid(store: CruiseStore, dive: str, section: int, near: list[int], box
     records = {(stage, j): read_record(store, dive, stage, j) for stage in ("visual", "acoustic") for j in union}
     if not all(is_done(rec) for rec in records.values()):
         return None
-    key = ("fused-batch", dive, tuple(batch), config.config_hash(),
+    key = ("fused", str(store.path), dive, tuple(batch), config.config_hash(),
            tuple(sorted((stage, j, rec["key"]) for (stage, j), rec in records.items())))
-    shared = store.memo(key, lambda: _fuse_batch(store, dive, batch, union, records, config))
-    if shared is None:
+    fused = shared(key, lambda: _fuse_batch(store, dive, batch, union, records, config))
+    if fused is None:
         return None
-    grid, maps, (cell_ix, cell_iy, cell_from), (ping_ix, ping_iy, ping_from) = shared
+    grid, maps, (cell_ix, cell_iy, cell_from), (ping_ix, ping_iy, ping_from) = fused
     foreign = [~np.isin(cell_from, near) & _inside(box, cell_ix, cell_iy),
                ~np.isin(ping_from, near) & _inside(box, ping_ix, ping_iy)]
     return None if any(f.any() for f in foreign) else (grid, maps)
-
-
-def frame_sections(store: CruiseStore, dive: str, section: int, config: Config) -> list[int]:
-    """The sections of the dive that start in the same acoustic frame as ``section`` (``pipeline.batches``)."""
-    starts = np.floor(store.section_bounds(dive).s_start_m / config.acoustic_frame_m)
-    return np.flatnonzero(starts == starts[section]).tolist()
 
 
 def _fuse_batch(store: CruiseStore, dive: str, batch: list[int], union: list[int], records: dict, config: Config):
