@@ -68,9 +68,9 @@ def rows(e: dict, s: dict | None, a: dict, r: dict, cores: int) -> list[tuple[st
                         f"CPU ({1000 * m['per_section_stage_cpu_s']:.0f} ms CPU per extra section stage), "
                         f"{m['ratio']:.2f}× wall ({1000 * m['per_section_stage_s']:.0f} ms)",
                         m["cpu_ratio"] <= 1.5 and m["per_section_stage_cpu_s"] <= 0.05,
-                        "the 1 m sections' margins (cell features over the points of ±5 s around each section, "
-                        "fusion over a 3 m halo), the records and keys of each stage, and the result groups' files "
-                        "(packed since session 5: 2–5 ms CPU per group)"))
+                        "the extra stages' Python: records and keys (read again by the summary), the result groups' "
+                        "files (1.6–2.3 ms CPU each), xarray; on threads it holds the GIL (fusion per batch and the "
+                        "consolidation by crustflow since session 6)"))
     out.append(("fixed cost per run (server, cluster, kernels) ≤ 3 s",
                 f"{o['stages']} nearly empty section stages: default mode {o['default_cpu_s']:.1f} s CPU / "
                 f"{o['default_s']:.1f} s wall, `--sequential` {o['sequential_cpu_s']:.1f} s CPU / {o['sequential_s']:.1f} s:"
