@@ -129,13 +129,16 @@ def _fuse_batch(store: CruiseStore, dive: str, batch: list[int], union: list[int
     grid cells and footprints of the cells and pings in it and the section each came from (None when the records'
     counts do not match what is stored, or nothing is in reach)."""
     keys = {stage: {str(j): records[(stage, j)]["key"] for j in union} for stage in ("visual", "acoustic")}
-    with_pings = [j for j in union if records[("acoustic", j)]["summary"]["pings"] > 0]
+    with_pings = [j for j in union if records[("acoustic", j)]["summary"]["pings"] > 0]     # as has_pings
     cells = store.section_results(dive, "visual", union, "cell", names=list(CELL_VARS), keys=keys["visual"],
                                   decode_times=True, combine_attrs="override")
     pings = store.section_results(dive, "acoustic", with_pings, "ping", "pings", list(PING_VARS),
                                   keys=keys["acoustic"], decode_times=True,
                                   combine_attrs="override") if with_pings else None
-    cell_from = np.repeat(union, [records[("visual", j)]["summary"]["cells"] for j in union]).astype(np.int64)
+    counts = [records[("visual", j)]["summary"].get("cells") for j in union]
+    if None in counts:                                  # a record without its count: fused on its own
+        return None
+    cell_from = np.repeat(union, counts).astype(np.int64)
     ping_from = np.repeat(with_pings, [records[("acoustic", j)]["summary"]["pings"] for j in with_pings]).astype(np.int64)
     if (len(cell_from) != cells.sizes["cell"] or len(ping_from) != (0 if pings is None else pings.sizes["ping"])
             or (pings is not None and "hit_x" not in pings)):          # fused on its own, fuse_cells says why
