@@ -70,8 +70,12 @@ def clear_memo() -> None:
 
 
 # The point tiles this process decoded last, whole: a section reads its points with a margin of
-# ``section_margin_s`` on each side, so short sections read the same tiles again and again (issue #18).
-TILES_KEPT_BYTES = 256 << 20
+# ``section_margin_s`` on each side, so short sections read the same tiles again and again (issue #18). A
+# full-rate tile of a minute is ~32 MiB (x, y, z, time and colour of ~965,000 points): 128 MiB holds four, enough
+# for two section threads on neighbouring sections. On a full-rate 10-minute dive on two threads, with 1 m or 10 m
+# sections, no tile was decoded more often at 128 MiB than at 256 MiB (64 MiB decoded 2.6x as many arrays at
+# 1 m), and the process's peak was ~160 MiB lower (benchmarks/RESULTS.md).
+TILES_KEPT_BYTES = 128 << 20
 _TILES: OrderedDict = OrderedDict()
 _TILES_LOCK = threading.Lock()
 # The ping files likewise: an acoustic frame spans two or three of them (one chunk each), and the next frame
@@ -421,31 +425,43 @@ class CruiseStore(ResultStore):
             if variables is not None:                # only these are read (concatenating parts reads them all)
                 ds = ds[list(variables)]
             if bounded:
-                time = self._times(entry["part"])
-                if len(time) < 2 or bool(np.all(time[1:] >= time[:-1])):
-                    # parts are sorted by time (points at ingest): a slice, which a lazy read takes chunk by
-                    # chunk, where an index list would make dask shuffle the whole part
-                    lo = 0 if t0 is None else int(np.searchsorted(time, t0, side="left"))
-                    hi = len(time) if t1 is None else int(np.searchsorted(time, t1, side="left"))
-                    ds = ds.isel({dim: slice(lo, hi)})
-                    if kind in ("points", "pings"):     # the next sections read the same part: decoded once (#18)
-                        names = [n for n in ds.data_vars if ds[n].dims[:1] == (dim,)]
-                        cache = (_TILES, TILES_KEPT_BYTES) if kind == "points" else (_PINGS, PINGS_KEPT_BYTES)
-                        arrays = _decoded_tile(self, entry["part"], names, *cache)
-                        ds = ds.copy(data={name: arrays[name][lo:hi] if name in arrays else ds[name].data
-                                           for name in ds.data_vars})
-                else:
-                    keep = np.ones(len(time), bool)
-                    if t0 is not None:
-                        keep &= time >= t0
-                    if t1 is not None:
-                        keep &= time < t1
-                    ds = ds.isel({dim: np.flatnonzero(keep)})
+                ds = self._in_range(entry["part"], ds, kind, dim, t0, t1)
             pieces.append(ds)
         if not pieces:
             return None
         return xr.concat(pieces, dim=dim, data_vars="minimal", coords="minimal", compat="override",
                          combine_attrs="drop") if len(pieces) > 1 else pieces[0]
+
+    def _in_range(self, part: str, ds: xr.Dataset, kind: str, dim: str, t0: float | None,
+                  t1: float | None) -> xr.Dataset:
+        """The items of an input part with ``t0 <= time < t1``. A point tile's or ping file's arrays come from the
+        parts this process decoded last (``_decoded_tile``: the next sections read the same part, #18); a point
+        tile's time axis with them: a dive-hour's point times are ~440 MB, too many to keep for the whole run as the
+        pings' small time axes are."""
+        names = list(ds.data_vars)
+        along = [n for n in names if ds[n].dims[:1] == (dim,)]
+        if kind == "points":
+            arrays = _decoded_tile(self, part, list(dict.fromkeys([*along, "time"])))
+            time = arrays["time"]
+        elif kind == "pings":
+            arrays, time = _decoded_tile(self, part, along, _PINGS, PINGS_KEPT_BYTES), self._times(part)
+        else:
+            arrays, time = None, self._times(part)
+        if not self.memo(("sorted", part), lambda: len(time) < 2 or bool(np.all(time[1:] >= time[:-1]))):
+            keep = np.ones(len(time), bool)
+            if t0 is not None:
+                keep &= time >= t0
+            if t1 is not None:
+                keep &= time < t1
+            return ds.isel({dim: np.flatnonzero(keep)})
+        # parts are sorted by time (points at ingest): a slice, which a lazy read takes chunk by chunk, where an
+        # index list would make dask shuffle the whole part
+        lo = 0 if t0 is None else int(np.searchsorted(time, t0, side="left"))
+        hi = len(time) if t1 is None else int(np.searchsorted(time, t1, side="left"))
+        ds = ds.isel({dim: slice(lo, hi)})
+        if arrays is None:
+            return ds
+        return ds.copy(data={name: arrays[name][lo:hi] if name in arrays else ds[name].data for name in names})
 
     def points(self, dive: str, t0: float | None = None, t1: float | None = None,
                variables: list[str] | None = None) -> xr.Dataset | None:
