@@ -130,3 +130,29 @@ def stopped() -> None:
     if left:
         log.warning("stopped %d child process(es) left running: %s", len(left), ", ".join(map(str, left)))
     log.info("stopped")
+
+
+
+# glibc's mallopt parameter (malloc.h): the most malloc arenas a process creates
+M_ARENA_MAX = -8
+
+
+def one_malloc_arena() -> bool:
+    """This process's threads allocate from one glibc malloc arena, as ``MALLOC_ARENA_MAX=1`` would set (#18).
+
+    By default glibc gives each thread its own arena, and memory a section thread frees stays in its arena:
+    two section threads kept ~200-350 MiB more resident at full rate than one arena does, with no more CPU
+    (measured in ``benchmarks/RESULTS.md``). It must be set before the process starts threads (zarr's IO
+    thread is one): threads already on an arena keep it. An explicit ``MALLOC_ARENA_MAX`` is left as it is.
+    Returns whether it was set (False also where the C library is not glibc)."""
+    import ctypes
+    import ctypes.util
+    import os
+
+    if "MALLOC_ARENA_MAX" in os.environ:
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        return bool(libc.mallopt(M_ARENA_MAX, 1))
+    except (OSError, AttributeError):           # no such library or no mallopt (not glibc)
+        return False
