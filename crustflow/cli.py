@@ -46,6 +46,9 @@ def main(version: bool = typer.Option(False, "--version", callback=_version, is_
     import logging
     import os
 
+    from .products.lifecycle import one_malloc_arena
+
+    one_malloc_arena()          # before any thread starts: the section threads share one malloc arena (#18)
     level = (log_level.value if log_level else ("INFO" if verbose else "ERROR" if quiet else "WARNING")).upper()
     _log.update(level=level, chosen=bool(log_level or verbose or quiet))
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
