@@ -40,8 +40,18 @@ def local_cluster(workers: Optional[int] = None, env: Optional[dict[str, str]] =
     manager: closed on the way out, Ctrl-C and SIGTERM included, so no worker outlives the run."""
     from distributed import LocalCluster
 
-    return LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                        dashboard_address=":0", host="127.0.0.1", env=env or {})
+    n = workers or os.cpu_count() or 1
+    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                        host="127.0.0.1", env={**kernel_threads(n), **(env or {})})
+
+
+def kernel_threads(workers: int) -> dict[str, str]:
+    """The environment that gives each of ``workers`` local worker processes its share of the cores for numba's
+    parallel kernels (numba's default is every core in every process: two workers on 2 cores ran 4 kernel threads
+    at once, #18); nothing when ``NUMBA_NUM_THREADS`` is set already (the workers inherit it)."""
+    if "NUMBA_NUM_THREADS" in os.environ:
+        return {}
+    return {"NUMBA_NUM_THREADS": str(max(1, (os.cpu_count() or 1) // workers))}
 
 
 @contextlib.contextmanager
