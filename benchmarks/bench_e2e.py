@@ -153,11 +153,15 @@ def main(argv=None) -> dict:
                       "cpu_s": cpu, "rerun_cpu_s": rerun_cpu, "load": os.getloadavg()}
     print(json.dumps(out["process"], indent=1))
 
-    one, _, _ = process_seconds(store, args.repeats, "--workers", "1")
+    one, one_records, one_cpu = process_seconds(store, args.repeats, "--workers", "1")
     cores = os.cpu_count() or 1
-    # the main run went on threads of the CLI's process (#18): 1 -> N workers compares two local clusters
-    every = process_seconds(store, args.repeats, "--workers", str(cores))[0]
-    out["workers"] = {"one_s": one, "cores": cores, "all_s": every, "efficiency": one / (cores * every)}
+    # the main run went on threads of the CLI's process (#18): 1 -> N workers compares two local clusters; a
+    # record's peak_rss_mib is its process's ru_maxrss: the CLI's process (every section thread) on threads, the
+    # worker's own on a cluster
+    every, every_records, every_cpu = process_seconds(store, args.repeats, "--workers", str(cores))
+    out["workers"] = {"one_s": one, "cores": cores, "all_s": every, "efficiency": one / (cores * every),
+                      "one_cpu_s": one_cpu, "all_cpu_s": every_cpu,
+                      "peak_rss_mib_per_worker": max(r["peak_rss_mib"] for r in one_records + every_records)}
     scaling = []
     for factor in args.scaling:                 # fractions of the main dive (the 1x)
         minutes = args.minutes * factor

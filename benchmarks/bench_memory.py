@@ -32,12 +32,13 @@ MODES = {"threads": [], "sequential": ["--sequential"], "workers-1": ["--workers
          "workers-2": ["--workers", "2"]}
 
 
-def watched(args: list[str], env: dict) -> dict:
-    """Run ``args``; its wall time, the tree's CPU, and each process's CPU and peak RSS as sampled."""
+def watched(args: list[str], env: dict, cwd: Path | None = None) -> dict:
+    """Run ``args`` (in ``cwd``); its wall time, the tree's CPU, and each process's CPU and peak RSS as sampled."""
     import psutil
 
     cpu0, started = children_cpu(), time.perf_counter()
-    proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            cwd=cwd)
     root, seen = psutil.Process(proc.pid), {}
     while proc.poll() is None:
         try:
@@ -86,10 +87,10 @@ def waves(store: Path) -> dict:
 def one_run(store: Path, mode: str, code: Path | None) -> dict:
     reset(store)
     env = cli_env()
-    if code is not None:
+    if code is not None:                  # ``python -m`` puts the working directory first on the path
         env["PYTHONPATH"] = str(code)
     started = time.time()
-    out = watched(cli("process", "--store", store, "--model", "quick", *MODES[mode]), env)
+    out = watched(cli("process", "--store", store, "--model", "quick", *MODES[mode]), env, code)
     w = waves(store)
     out.update(w, before_waves_s=w.pop("waves_started_at") - started,
                after_waves_s=started + out["wall_s"] - w.pop("waves_ended_at"))
@@ -129,6 +130,10 @@ def sections(store: Path) -> list[dict]:
                          "rss_after_mib": round(mib("VmRSS")),
                          "tiles_mib": round(sum(a.nbytes for t in cruise._TILES.values() for a in t.values()) / 2 ** 20)})
     gc.collect()
+    kept = {}
+    for key, value in cruise._MEMO.items():      # what the process keeps for the run, by kind of memo entry
+        kept[key[1]] = kept.get(key[1], 0) + _array_bytes(value)
+    rows.append({"memo_mib": {k: round(v / 2 ** 20, 1) for k, v in kept.items() if v}, "memo_entries": len(cruise._MEMO)})
     end = mib("VmRSS")
     ctypes.CDLL("libc.so.6").malloc_trim(0)
     trimmed = mib("VmRSS")
@@ -141,6 +146,26 @@ def sections(store: Path) -> list[dict]:
     rows.append({"end_rss_mib": round(end), "after_malloc_trim_mib": round(trimmed),
                  "after_caches_cleared_mib": round(mib("VmRSS"))})
     return rows
+
+
+def _array_bytes(value, seen: set | None = None) -> int:
+    """The bytes of the numpy arrays a memoised value holds (xarray datasets, tuples, dicts, objects)."""
+    import numpy as np
+
+    seen = set() if seen is None else seen
+    if id(value) in seen:
+        return 0
+    seen.add(id(value))
+    if isinstance(value, np.ndarray):
+        return _array_bytes(value.base, seen) if isinstance(value.base, np.ndarray) else value.nbytes
+    if hasattr(value, "variables") and hasattr(value, "data_vars"):          # an xarray Dataset, loaded parts only
+        data = [v._data for v in value.variables.values()]
+        return sum(_array_bytes(d, seen) for d in data if isinstance(d, np.ndarray))
+    if isinstance(value, dict):
+        return sum(_array_bytes(v, seen) for v in value.values())
+    if isinstance(value, (list, tuple)):
+        return sum(_array_bytes(v, seen) for v in value)
+    return _array_bytes(vars(value), seen) if hasattr(value, "__dict__") else 0
 
 
 def main(argv=None) -> dict:

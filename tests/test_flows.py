@@ -228,3 +228,21 @@ def test_a_crustflow_error_inside_a_flow_prints_once_with_its_exit_code(prefect_
     assert "Traceback" not in out.stderr + out.stdout and "Encountered exception" not in out.stderr + out.stdout
     [run] = prefect_api.call("POST", "flow_runs/filter", {})
     assert run["state_type"] == "FAILED"                                     # the flow did run, and failed
+
+
+def test_each_local_worker_gets_its_share_of_the_cores_for_numba_kernels(monkeypatch):
+    import distributed
+
+    from flows import process
+
+    made = {}
+    monkeypatch.setattr(distributed, "LocalCluster", lambda **kw: made.update(kw))
+    monkeypatch.setattr(os, "cpu_count", lambda: 4)
+    monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
+    for workers, threads in ((None, "1"), (1, "4"), (2, "2"), (3, "1"), (8, "1")):
+        process.local_cluster(workers, {"PREFECT_API_URL": "http://127.0.0.1:1/api"})
+        assert made["env"] == {"NUMBA_NUM_THREADS": threads, "PREFECT_API_URL": "http://127.0.0.1:1/api"}
+        assert made["n_workers"] == (workers or 4) and made["threads_per_worker"] == 1
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "3")              # set by the user: the workers inherit it
+    process.local_cluster(2)
+    assert made["env"] == {}
