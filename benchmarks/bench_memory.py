@@ -10,7 +10,8 @@ store, in each mode asked for, with every process of its tree watched.
 - ``--workers N`` (a local dask cluster): each worker process's own ``ru_maxrss``, which every section record
   holds (``peak_rss_mib``), the highest of them; the CLI's process (client and scheduler) is given beside it.
 
-CPU is user + system of each process, sampled every 0.1 s (a process that ends is counted at its last sample; the
+``max_rss_mib`` is exact: the largest ``ru_maxrss`` of the CLI's process and its children (on threads, the CLI's
+process). CPU is user + system of each process, sampled every 0.1 s (a process that ends is counted at its last sample; the
 tree's total is exact, from ``getrusage(RUSAGE_CHILDREN)``). From the records: when the first section stage started
 and the last ended, so the run's wall time splits into the section waves and what the CLI's process does alone
 before and after them (imports, planning, starting the cluster, maps, summary). ``--code DIR`` runs another
@@ -23,6 +24,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -37,10 +39,10 @@ def watched(args: list[str], env: dict, cwd: Path | None = None) -> dict:
     import psutil
 
     cpu0, started = children_cpu(), time.perf_counter()
-    proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            cwd=cwd)
-    root, seen = psutil.Process(proc.pid), {}
-    while proc.poll() is None:
+    errors = tempfile.TemporaryFile("w+")        # not a pipe: a long run's progress output would fill it
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=errors, text=True, cwd=cwd)
+    root, seen, usage = psutil.Process(proc.pid), {}, None
+    while usage is None:
         try:
             tree = [root, *root.children(recursive=True)]
         except psutil.Error:
@@ -54,12 +56,17 @@ def watched(args: list[str], env: dict, cwd: Path | None = None) -> dict:
             except psutil.Error:
                 pass
         time.sleep(0.1)
+        pid, status, rusage = os.wait4(proc.pid, os.WNOHANG)
+        if pid:                  # its exact peak: the largest of the process's and its waited-for children's
+            usage, proc.returncode = rusage, os.waitstatus_to_exitcode(status)
     wall = time.perf_counter() - started
     if proc.returncode:
-        raise RuntimeError(f"{' '.join(args)} failed:\n{proc.stderr.read()[-3000:]}")
+        errors.seek(0)
+        raise RuntimeError(f"{' '.join(map(str, args))} failed:\n{errors.read()[-3000:]}")
     cli_pid = proc.pid
     workers = [e for pid, e in seen.items() if pid != cli_pid and e["cpu_s"] > 0.5]
-    return {"wall_s": wall, "cpu_s": children_cpu() - cpu0, "cli_cpu_s": seen.get(cli_pid, {}).get("cpu_s"),
+    return {"wall_s": wall, "cpu_s": children_cpu() - cpu0, "max_rss_mib": usage.ru_maxrss / 1024,
+            "cli_cpu_s": seen.get(cli_pid, {}).get("cpu_s"),
             "cli_rss_mib": seen.get(cli_pid, {}).get("rss_mib"),
             "workers_cpu_s": [round(e["cpu_s"], 2) for e in workers],
             "workers_rss_sampled_mib": [round(e["rss_mib"]) for e in workers]}

@@ -32,6 +32,14 @@ def test_the_end_to_end_suite_runs_on_a_tiny_dive(sim_model, tmp_path):
     assert parts["sections' visual stage"]["calls"] == parts["sections' fusion stage"]["calls"] == o["stages"] // 3
     assert split["total"]["cpu_s"] > sum(p["cpu_s"] for name, p in parts.items() if name != OUTSIDE) > 0
     assert split["total"]["imports_cpu_s"] > 0
+    from benchmarks import bench_memory                     # the same store: its last run's waves, then per section
+
+    w = bench_memory.waves(tmp_path / "main.zarr")
+    assert w["waves_s"] > 0 and w["stage_seconds"] > 0 and w["peak_rss_mib_records"] > 50
+    rows = bench_memory.main([str(tmp_path / "main.zarr"), "--sections"])["sections"]
+    assert {r["stage"] for r in rows[:-2]} == {"visual", "acoustic", "fusion"} and len(rows[:-2]) == 3 * p["sections"]
+    assert all(r["rss_after_mib"] > 0 and r["peak_above_mib"] >= 0 for r in rows[:-2])
+    assert rows[-1]["end_rss_mib"] >= rows[-1]["after_caches_cleared_mib"] > 0 and "memo_mib" in rows[-2]
 
 
 def test_the_section_length_suite_runs_on_a_tiny_cruise(sim_model, tmp_path):
