@@ -114,7 +114,7 @@ def sections(store: Path) -> list[dict]:
 
     from crustflow import pipeline
     from crustflow.products.lifecycle import one_malloc_arena
-    from crustflow.store import CruiseStore, cruise
+    from crustflow.store import CruiseStore, kept
 
     one_malloc_arena()
     reset(store)
@@ -135,16 +135,16 @@ def sections(store: Path) -> list[dict]:
             rows.append({"stage": stage, "section": k, "cpu_s": round(time.process_time() - c0, 2),
                          "rss_before_mib": round(before), "peak_above_mib": round(mib("VmHWM") - before),
                          "rss_after_mib": round(mib("VmRSS")),
-                         "tiles_mib": round(sum(a.nbytes for t in cruise._TILES.values() for a in t.values()) / 2 ** 20)})
+                         "tiles_mib": round(kept.decoded_bytes("points") / 2 ** 20)})
     gc.collect()
-    kept = {}
-    for key, value in cruise._MEMO.items():      # what the process keeps for the run, by kind of memo entry
-        kept[key[1]] = kept.get(key[1], 0) + _array_bytes(value)
-    rows.append({"memo_mib": {k: round(v / 2 ** 20, 1) for k, v in kept.items() if v}, "memo_entries": len(cruise._MEMO)})
+    held: dict[str, int] = {}
+    for key, value in kept._MEMO.items():      # what the process keeps for the run, by kind of memo entry
+        held[key[1]] = held.get(key[1], 0) + _array_bytes(value)
+    rows.append({"memo_mib": {k: round(v / 2 ** 20, 1) for k, v in held.items() if v}, "memo_entries": len(kept._MEMO)})
     end = mib("VmRSS")
     ctypes.CDLL("libc.so.6").malloc_trim(0)
     trimmed = mib("VmRSS")
-    cruise.clear_memo()
+    kept.clear()
     from crustflow.stages import acoustic
 
     acoustic._FRAMES.clear()

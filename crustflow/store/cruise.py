@@ -28,8 +28,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import threading
-from collections import OrderedDict
 from pathlib import Path
 from typing import Any, Callable
 
@@ -43,7 +41,7 @@ from .. import __version__
 from ..config import Config
 from ..errors import StoreError
 from ..sections import SectionTable
-from . import layout, packed
+from . import kept, layout, packed
 from .atomic import atomic_write_text
 from .layout import LAYOUT
 from .results import ResultStore
@@ -53,54 +51,6 @@ from .results import ResultStore
 xr = lazy_loader.load("xarray")
 
 POINT_CHUNK = 1 << 20          # ~1M points per chunk
-
-# What this process has read of immutable things, keyed by the store and a name that fixes the content (an input
-# part's name hashes its file, a result is named with the key of its record): opened parts, their time axes, the
-# section table of a nav part, a section's loaded results. A dask worker runs many sections of the same dive, so
-# each of these is read once per worker instead of once per section and stage (issue #18).
-MEMO_ENTRIES = 512
-_MEMO: OrderedDict = OrderedDict()
-
-
-def clear_memo() -> None:
-    """Forget what this process has read (tests; nothing else needs it: every key names immutable content)."""
-    _MEMO.clear()
-    _TILES.clear()
-    _PINGS.clear()
-
-
-# The point tiles this process decoded last, whole: a section reads its points with a margin of
-# ``section_margin_s`` on each side, so short sections read the same tiles again and again (issue #18). A
-# full-rate tile of a minute is ~32 MiB (x, y, z, time and colour of ~965,000 points): 128 MiB holds four, enough
-# for two section threads on neighbouring sections. On a full-rate 10-minute dive on two threads, with 1 m or 10 m
-# sections, no tile was decoded more often at 128 MiB than at 256 MiB (64 MiB decoded 2.6x as many arrays at
-# 1 m), and the process's peak was ~160 MiB lower (benchmarks/RESULTS.md).
-TILES_KEPT_BYTES = 128 << 20
-_TILES: OrderedDict = OrderedDict()
-_TILES_LOCK = threading.Lock()
-# The ping files likewise: an acoustic frame spans two or three of them (one chunk each), and the next frame
-# starts in the file where the last one ended (issue #18). A few files' worth: ~20 MB each at full rate.
-PINGS_KEPT_BYTES = 64 << 20
-_PINGS: OrderedDict = OrderedDict()
-
-
-def _decoded_tile(store: "CruiseStore", part: str, names: list[str], cache: OrderedDict = _TILES,
-                  kept_bytes: int = TILES_KEPT_BYTES) -> dict[str, np.ndarray]:
-    """Arrays ``names`` of a point tile (or of a ping file, with ``cache=_PINGS``), decoded once per process
-    while it is among the last ones read."""
-    key = (store._identity, part)
-    with _TILES_LOCK:
-        arrays = cache.setdefault(key, {})
-        cache.move_to_end(key)
-    missing = [n for n in names if n not in arrays]
-    if missing:
-        ds = store._open_plain(part)
-        arrays.update({n: _part_array(store, part, ds[n], direct=cache is _PINGS) for n in missing})
-    with _TILES_LOCK:
-        while len(cache) > 1 and sum(a.nbytes for t in cache.values() for a in t.values()) > kept_bytes:
-            cache.popitem(last=False)
-    return arrays
-
 
 def _part_array(store: "CruiseStore", part: str, variable: xr.DataArray, *, direct: bool) -> np.ndarray:
     """An input part's array as xarray reads it. With ``direct``, an array of one chunk of zarr's "bytes" +
@@ -154,17 +104,8 @@ class CruiseStore(ResultStore):
 
     def memo(self, key: tuple, compute: Callable[[], Any]) -> Any:
         """``compute()``, once per process for this store and ``key``; ``key`` must name immutable content
-        (a part name, a record key). The oldest of ``MEMO_ENTRIES`` values are forgotten."""
-        full = (self._identity, *key)
-        try:
-            _MEMO.move_to_end(full)
-            return _MEMO[full]
-        except KeyError:
-            pass
-        value = _MEMO[full] = compute()
-        while len(_MEMO) > MEMO_ENTRIES:
-            _MEMO.popitem(last=False)
-        return value
+        (a part name, a record key). Bounded (``crustflow.store.kept``)."""
+        return kept.memo((self._identity, *key), compute)
 
     # --- manifest -----------------------------------------------------------
     @property
@@ -435,16 +376,16 @@ class CruiseStore(ResultStore):
     def _in_range(self, part: str, ds: xr.Dataset, kind: str, dim: str, t0: float | None,
                   t1: float | None) -> xr.Dataset:
         """The items of an input part with ``t0 <= time < t1``. A point tile's or ping file's arrays come from the
-        parts this process decoded last (``_decoded_tile``: the next sections read the same part, #18); a point
+        parts this process decoded last (``crustflow.store.kept``: the next sections read the same part, #18); a point
         tile's time axis with them: a dive-hour's point times are ~440 MB, too many to keep for the whole run as the
         pings' small time axes are."""
         names = list(ds.data_vars)
         along = [n for n in names if ds[n].dims[:1] == (dim,)]
-        if kind == "points":
-            arrays = _decoded_tile(self, part, list(dict.fromkeys([*along, "time"])))
-            time = arrays["time"]
-        elif kind == "pings":
-            arrays, time = _decoded_tile(self, part, along, _PINGS, PINGS_KEPT_BYTES), self._times(part)
+        if kind in ("points", "pings"):       # the next sections read the same part: decoded once (#18)
+            wanted = list(dict.fromkeys([*along, "time"])) if kind == "points" else along
+            arrays = kept.decoded(kind, (self._identity, part), wanted, lambda missing: {
+                n: _part_array(self, part, self._open_plain(part)[n], direct=kind == "pings") for n in missing})
+            time = arrays["time"] if kind == "points" else self._times(part)
         else:
             arrays, time = None, self._times(part)
         if not self.memo(("sorted", part), lambda: len(time) < 2 or bool(np.all(time[1:] >= time[:-1]))):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from crustflow.stages.ingest import ingest
-from crustflow.store import CruiseStore, cruise
+from crustflow.store import CruiseStore, kept
 from tests.builders import build_cruise
 
 
@@ -16,7 +16,7 @@ def store(tmp_path_factory):
 
 
 def test_a_time_range_is_the_dive_cut_to_it_and_no_tile_time_axis_is_kept_beyond_the_decoded_tiles(store, monkeypatch):
-    cruise.clear_memo()
+    kept.clear()
     dive = store.dives()[0]
     whole = store.points(dive).load()
     t = whole.time.values
@@ -29,8 +29,8 @@ def test_a_time_range_is_the_dive_cut_to_it_and_no_tile_time_axis_is_kept_beyond
         only = store.points(dive, t0, t1, ["x", "z"])
         assert set(only.data_vars) == {"x", "z"} and np.array_equal(only.z.values, want.z.values)
     point_parts = {e["part"] for e in store.entries(dive, "points")}
-    assert not [k for k in cruise._MEMO if k[1] == "time" and k[2] in point_parts]      # nothing per tile for the run
-    assert len(cruise._TILES) == 3
-    monkeypatch.setattr(cruise, "TILES_KEPT_BYTES", 1)                                   # bounded: the last tile
+    assert not [k for k in kept._MEMO if k[1] == "time" and k[2] in point_parts]      # nothing per tile for the run
+    assert len(kept._TILES) == 3
+    monkeypatch.setattr(kept, "TILES_KEPT_BYTES", 1)                                   # bounded: the last tile
     got = store.points(dive, t[0], t[-1] + 1)
-    assert len(cruise._TILES) == 1 and np.array_equal(got.y.values, whole.y.values)
+    assert len(kept._TILES) == 1 and np.array_equal(got.y.values, whole.y.values)
