@@ -28,8 +28,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import threading
-from collections import OrderedDict
 from pathlib import Path
 from typing import Any, Callable
 
@@ -43,7 +41,7 @@ from .. import __version__
 from ..config import Config
 from ..errors import StoreError
 from ..sections import SectionTable
-from . import layout, packed
+from . import kept, layout, packed
 from .atomic import atomic_write_text
 from .layout import LAYOUT
 from .results import ResultStore
@@ -53,50 +51,6 @@ from .results import ResultStore
 xr = lazy_loader.load("xarray")
 
 POINT_CHUNK = 1 << 20          # ~1M points per chunk
-
-# What this process has read of immutable things, keyed by the store and a name that fixes the content (an input
-# part's name hashes its file, a result is named with the key of its record): opened parts, their time axes, the
-# section table of a nav part, a section's loaded results. A dask worker runs many sections of the same dive, so
-# each of these is read once per worker instead of once per section and stage (issue #18).
-MEMO_ENTRIES = 512
-_MEMO: OrderedDict = OrderedDict()
-
-
-def clear_memo() -> None:
-    """Forget what this process has read (tests; nothing else needs it: every key names immutable content)."""
-    _MEMO.clear()
-    _TILES.clear()
-    _PINGS.clear()
-
-
-# The point tiles this process decoded last, whole: a section reads its points with a margin of
-# ``section_margin_s`` on each side, so short sections read the same tiles again and again (issue #18).
-TILES_KEPT_BYTES = 256 << 20
-_TILES: OrderedDict = OrderedDict()
-_TILES_LOCK = threading.Lock()
-# The ping files likewise: an acoustic frame spans two or three of them (one chunk each), and the next frame
-# starts in the file where the last one ended (issue #18). A few files' worth: ~20 MB each at full rate.
-PINGS_KEPT_BYTES = 64 << 20
-_PINGS: OrderedDict = OrderedDict()
-
-
-def _decoded_tile(store: "CruiseStore", part: str, names: list[str], cache: OrderedDict = _TILES,
-                  kept_bytes: int = TILES_KEPT_BYTES) -> dict[str, np.ndarray]:
-    """Arrays ``names`` of a point tile (or of a ping file, with ``cache=_PINGS``), decoded once per process
-    while it is among the last ones read."""
-    key = (store._identity, part)
-    with _TILES_LOCK:
-        arrays = cache.setdefault(key, {})
-        cache.move_to_end(key)
-    missing = [n for n in names if n not in arrays]
-    if missing:
-        ds = store._open_plain(part)
-        arrays.update({n: _part_array(store, part, ds[n], direct=cache is _PINGS) for n in missing})
-    with _TILES_LOCK:
-        while len(cache) > 1 and sum(a.nbytes for t in cache.values() for a in t.values()) > kept_bytes:
-            cache.popitem(last=False)
-    return arrays
-
 
 def _part_array(store: "CruiseStore", part: str, variable: xr.DataArray, *, direct: bool) -> np.ndarray:
     """An input part's array as xarray reads it. With ``direct``, an array of one chunk of zarr's "bytes" +
@@ -150,17 +104,8 @@ class CruiseStore(ResultStore):
 
     def memo(self, key: tuple, compute: Callable[[], Any]) -> Any:
         """``compute()``, once per process for this store and ``key``; ``key`` must name immutable content
-        (a part name, a record key). The oldest of ``MEMO_ENTRIES`` values are forgotten."""
-        full = (self._identity, *key)
-        try:
-            _MEMO.move_to_end(full)
-            return _MEMO[full]
-        except KeyError:
-            pass
-        value = _MEMO[full] = compute()
-        while len(_MEMO) > MEMO_ENTRIES:
-            _MEMO.popitem(last=False)
-        return value
+        (a part name, a record key). Bounded (``crustflow.store.kept``)."""
+        return kept.memo((self._identity, *key), compute)
 
     # --- manifest -----------------------------------------------------------
     @property
@@ -421,31 +366,43 @@ class CruiseStore(ResultStore):
             if variables is not None:                # only these are read (concatenating parts reads them all)
                 ds = ds[list(variables)]
             if bounded:
-                time = self._times(entry["part"])
-                if len(time) < 2 or bool(np.all(time[1:] >= time[:-1])):
-                    # parts are sorted by time (points at ingest): a slice, which a lazy read takes chunk by
-                    # chunk, where an index list would make dask shuffle the whole part
-                    lo = 0 if t0 is None else int(np.searchsorted(time, t0, side="left"))
-                    hi = len(time) if t1 is None else int(np.searchsorted(time, t1, side="left"))
-                    ds = ds.isel({dim: slice(lo, hi)})
-                    if kind in ("points", "pings"):     # the next sections read the same part: decoded once (#18)
-                        names = [n for n in ds.data_vars if ds[n].dims[:1] == (dim,)]
-                        cache = (_TILES, TILES_KEPT_BYTES) if kind == "points" else (_PINGS, PINGS_KEPT_BYTES)
-                        arrays = _decoded_tile(self, entry["part"], names, *cache)
-                        ds = ds.copy(data={name: arrays[name][lo:hi] if name in arrays else ds[name].data
-                                           for name in ds.data_vars})
-                else:
-                    keep = np.ones(len(time), bool)
-                    if t0 is not None:
-                        keep &= time >= t0
-                    if t1 is not None:
-                        keep &= time < t1
-                    ds = ds.isel({dim: np.flatnonzero(keep)})
+                ds = self._in_range(entry["part"], ds, kind, dim, t0, t1)
             pieces.append(ds)
         if not pieces:
             return None
         return xr.concat(pieces, dim=dim, data_vars="minimal", coords="minimal", compat="override",
                          combine_attrs="drop") if len(pieces) > 1 else pieces[0]
+
+    def _in_range(self, part: str, ds: xr.Dataset, kind: str, dim: str, t0: float | None,
+                  t1: float | None) -> xr.Dataset:
+        """The items of an input part with ``t0 <= time < t1``. A point tile's or ping file's arrays come from the
+        parts this process decoded last (``crustflow.store.kept``: the next sections read the same part, #18); a point
+        tile's time axis with them: a dive-hour's point times are ~440 MB, too many to keep for the whole run as the
+        pings' small time axes are."""
+        names = list(ds.data_vars)
+        along = [n for n in names if ds[n].dims[:1] == (dim,)]
+        if kind in ("points", "pings"):       # the next sections read the same part: decoded once (#18)
+            wanted = list(dict.fromkeys([*along, "time"])) if kind == "points" else along
+            arrays = kept.decoded(kind, (self._identity, part), wanted, lambda missing: {
+                n: _part_array(self, part, self._open_plain(part)[n], direct=kind == "pings") for n in missing})
+            time = arrays["time"] if kind == "points" else self._times(part)
+        else:
+            arrays, time = None, self._times(part)
+        if not self.memo(("sorted", part), lambda: len(time) < 2 or bool(np.all(time[1:] >= time[:-1]))):
+            keep = np.ones(len(time), bool)
+            if t0 is not None:
+                keep &= time >= t0
+            if t1 is not None:
+                keep &= time < t1
+            return ds.isel({dim: np.flatnonzero(keep)})
+        # parts are sorted by time (points at ingest): a slice, which a lazy read takes chunk by chunk, where an
+        # index list would make dask shuffle the whole part
+        lo = 0 if t0 is None else int(np.searchsorted(time, t0, side="left"))
+        hi = len(time) if t1 is None else int(np.searchsorted(time, t1, side="left"))
+        ds = ds.isel({dim: slice(lo, hi)})
+        if arrays is None:
+            return ds
+        return ds.copy(data={name: arrays[name][lo:hi] if name in arrays else ds[name].data for name in names})
 
     def points(self, dive: str, t0: float | None = None, t1: float | None = None,
                variables: list[str] | None = None) -> xr.Dataset | None:
