@@ -132,7 +132,6 @@ def stopped() -> None:
     log.info("stopped")
 
 
-
 # glibc's mallopt parameter (malloc.h): the most malloc arenas a process creates
 M_ARENA_MAX = -8
 
