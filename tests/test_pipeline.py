@@ -75,7 +75,8 @@ def test_results_do_not_depend_on_the_section_length(cruise, model_path, ten, tm
             assert np.array_equal(win_a[name].values, win_b[name].values, equal_nan=True), (dive, name)
         assert np.isfinite(win_a.ping_thickness_mm.values).sum() > 500          # not vacuous: many measured pings
     # the 7 m sections share a fused grid per acoustic frame (#18); a section whose reach box holds cells of
-    # sections outside its halo is fused on its own (here: as if its halo were itself alone)
+    # sections outside its halo is fused on its own (here: as if its halo were itself alone), with the batch's
+    # thickness variogram, so the values, thickness_sigma_mm included, are the same either way
     dive = b.dives()[0]
     config = b.config()
     batch = next(k for k in range(b.n_sections(dive)) if len(frame_sections(b, dive, k, config)) > 1)
@@ -83,12 +84,12 @@ def test_results_do_not_depend_on_the_section_length(cruise, model_path, ten, tm
     own = b.section_result(dive, "visual", batch, ["class_code", "slope_deg"])
     box = fusion_stage.reach_box(own, None, config)
     near = fusion_stage.section_neighbours(b, dive, batch, config)
-    assert fusion_stage.batch_grid(b, dive, batch, near, box, config) is not None
-    assert fusion_stage.batch_grid(b, dive, batch, [batch], box, config) is None
+    assert fusion_stage.batch_grid(b, dive, batch, near, box, config)[2]
+    assert not fusion_stage.batch_grid(b, dive, batch, [batch], box, config)[2]
     shared = fusion_stage.section_fusion(b, dive, batch, config, keys)
-    alone = fusion_stage.section_fusion(b, dive, batch, config)           # no keys: fused on its own
+    alone = fusion_stage.section_fusion(b, dive, batch, config, keys, share=False)
     for x, y in zip(shared, alone):
-        assert x.identical(y)
+        xr.testing.assert_identical(x, y)
     summary_a = json.loads(a.summary_path.read_text())
     summary_b = json.loads(b.summary_path.read_text())
     for key in ("area_m2", "cover_pct", "thickness_mm", "mass_kg_m2"):

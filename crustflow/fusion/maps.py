@@ -134,10 +134,12 @@ def _extrapolate(grid: CellGrid, values: np.ndarray, weights: str, disc: np.ndar
 
 
 def thickness_error_parts(grid: CellGrid, thickness_mm: np.ndarray, config: Config, weights: str, disc: np.ndarray,
-                          cone: np.ndarray) -> dict[str, np.ndarray]:
+                          cone: np.ndarray, variogram_from: CellGrid | None = None) -> dict[str, np.ndarray]:
     """Per crust cell the variances (mm^2) of the fused thickness's picking, interpolation, sound-speed and
-    silent-pings errors (:mod:`crustflow.fusion.sigma_map`, the dive's own thickness variogram)."""
-    variogram = fit_variogram(grid.measured_mm, grid.variance_mm2, config)
+    silent-pings errors (:mod:`crustflow.fusion.sigma_map`), with the thickness variogram of the measured cells
+    of ``variogram_from`` (default: of ``grid``)."""
+    source = variogram_from or grid
+    variogram = fit_variogram(source.measured_mm, source.variance_mm2, config)
     return variance_parts(grid.measured_mm, grid.variance_mm2, grid.weight, grid.crust, thickness_mm, config, weights,
                           disc, cone, variogram, grid.pings, grid.silent_pings)
 
@@ -154,7 +156,8 @@ def vertical_column(grid: CellGrid, thickness_mm: np.ndarray, weights: str, conf
     return _extrapolate(grid, grid.measured_column_mm, weights, disc, cone)
 
 
-def fuse(grid: CellGrid, config: Config | None = None, *, weights: str | None = None) -> dict[str, np.ndarray]:
+def fuse(grid: CellGrid, config: Config | None = None, *, weights: str | None = None,
+         variogram_from: CellGrid | None = None) -> dict[str, np.ndarray]:
     """Per cell: thickness_mm normal to the seafloor (crust cells; 0 elsewhere, NaN where no measured cell
     is near) with its 1 sigma error ``thickness_sigma_mm`` (the parts ``Config.thickness_sigma_parts`` names:
     picking, interpolation, the crust sound speed's spread and the silent pings' bias,
@@ -162,14 +165,18 @@ def fuse(grid: CellGrid, config: Config | None = None, *, weights: str | None = 
 
     Mass per horizontal square metre is the density times the mean *vertical column* of the window
     (:func:`vertical_column`), not the thickness normal to the seafloor, which is cos(slope) smaller
-    (2.2 % at 12 degrees)."""
+    (2.2 % at 12 degrees).
+
+    The sigma's interpolation part uses the thickness variogram of ``variogram_from``'s measured cells (default:
+    ``grid``'s), so that grids cut differently from the same ground can share one (``fuse_section``)."""
     config = config or Config()
     weights = weights or config.fusion_weights
     if weights not in ("normalised", "thesis"):
         raise CrustflowError(f"weights must be 'normalised' or 'thesis', got {weights!r}")
     disc, cone = window_kernels(config.window_of_influence_m, config.cell_size_m)
     thickness = _extrapolate(grid, grid.measured_mm, weights, disc, cone)
-    sigma = thickness_sigma_mm(thickness_error_parts(grid, thickness, config, weights, disc, cone), config)
+    sigma = thickness_sigma_mm(thickness_error_parts(grid, thickness, config, weights, disc, cone, variogram_from),
+                               config)
     column = vertical_column(grid, thickness, weights, config, disc, cone)
     with np.errstate(invalid="ignore", divide="ignore"):
         n_j = _conv(grid.valid, disc)
@@ -199,10 +206,11 @@ def ping_picks(pings: xr.Dataset, config: Config) -> dict[str, np.ndarray]:
             "calibrated": sigma_calibrated(pings.quality.values, pings.thickness_mm.values, config, relative)}
 
 
-def fuse_cells(cells: xr.Dataset, pings: xr.Dataset | None, config: Config) -> tuple[CellGrid, dict[str, np.ndarray]]:
+def fuse_cells(cells: xr.Dataset, pings: xr.Dataset | None, config: Config,
+               variogram_from: CellGrid | None = None) -> tuple[CellGrid, dict[str, np.ndarray]]:
     """Rasterise classified cells (``ix``, ``iy``, ``class_code``) and ping thicknesses (``hit_x``, ``hit_y``,
     ``thickness_mm``, ``column_mm``, ``quality``) and fuse them (the same call serves a section with its halo
-    and a whole dive)."""
+    and a whole dive; ``variogram_from`` as :func:`fuse`)."""
     kwargs = {}
     pix = piy = None
     if pings is not None and pings.sizes["ping"]:
@@ -220,7 +228,7 @@ def fuse_cells(cells: xr.Dataset, pings: xr.Dataset | None, config: Config) -> t
     slope = cells.slope_deg.values if "slope_deg" in cells else None
     grid = rasterise(cells.ix.values, cells.iy.values, cells.class_code.values, pix, piy, halo=halo,
                      cell_slope_deg=slope, shared=config.picking_error_shared, **kwargs)
-    return grid, fuse(grid, config)
+    return grid, fuse(grid, config, variogram_from=variogram_from)
 
 
 def sample_grid(grid: CellGrid, maps: dict[str, np.ndarray], ix: np.ndarray, iy: np.ndarray) -> dict[str, np.ndarray]:
@@ -254,21 +262,22 @@ PING_VARS = ("hit_x", "hit_y", "hit_z", "footprint_class", "thickness_mm", "colu
 
 
 def fuse_section(cells: xr.Dataset | None, pings: xr.Dataset | None, own: xr.Dataset, own_pings: xr.Dataset | None,
-                 config: Config, fused: tuple[CellGrid, dict[str, np.ndarray]] | None = None
-                 ) -> tuple[xr.Dataset, xr.Dataset]:
+                 config: Config, fused: tuple[CellGrid, dict[str, np.ndarray]] | None = None,
+                 variogram_from: CellGrid | None = None) -> tuple[xr.Dataset, xr.Dataset]:
     """Fused cells of one section (``own``) and the moving window at each of its pings (``own_pings``).
 
     ``cells`` and ``pings`` hold those of every section within ``section_halo_m`` (at least d_th), so each
     window sees all of its cells and the values equal those of a fusion of the whole dive. ``fused``, the
     grid and maps of :func:`fuse_cells` already computed over cells that hold the same within 2 d_th of the
-    section's (shared by the sections of a batch, ``crustflow.stages.fusion``), is sampled instead.
+    section's (shared by the sections of a batch, ``crustflow.stages.fusion``), is sampled instead; else the
+    cells are fused with the thickness variogram of ``variogram_from`` (the batch's grid) when given.
     """
     n_own_pings = 0 if own_pings is None else own_pings.sizes["ping"]
     if fused is None and cells.sizes["cell"] == 0:
         values = {name: np.full(own.sizes["cell"], np.nan) for name in FUSED_ATTRS}
         window_values = {name: np.full(n_own_pings, np.nan) for name in FUSED_ATTRS}
     else:
-        grid, maps = fused or fuse_cells(cells, pings, config)
+        grid, maps = fused or fuse_cells(cells, pings, config, variogram_from)
         values = sample_grid(grid, maps, own.ix.values, own.iy.values)
         window_values = {name: np.empty(0) for name in FUSED_ATTRS}
         if own_pings is not None:

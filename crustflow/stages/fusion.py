@@ -19,11 +19,12 @@ from .inputs import section_neighbours
 
 
 def section_fusion(store: CruiseStore, dive: str, section: int, config: Config,
-                   keys: dict[str, dict[str, str]] | None = None) -> tuple[xr.Dataset, xr.Dataset]:
+                   keys: dict[str, dict[str, str]] | None = None, share: bool = True) -> tuple[xr.Dataset, xr.Dataset]:
     """Fused cells of one section and the moving window at each of its pings, from the visual and
     acoustic results of every section within the halo (given their records' ``keys`` per stage and
     section, each neighbour's results are read once per process, and the sections of one acoustic frame
-    share one fused grid: :func:`batch_grid`)."""
+    share one fused grid: :func:`batch_grid`; ``share=False`` fuses the section on its own all the same, with
+    the batch's thickness variogram, for the tests)."""
     near = section_neighbours(store, dive, section, config)
     keys = keys or {}
     visual_keys, acoustic_keys = keys.get("visual", {}), keys.get("acoustic", {})
@@ -31,7 +32,8 @@ def section_fusion(store: CruiseStore, dive: str, section: int, config: Config,
     own_cells = store.section_result(dive, "visual", section, list(CELL_VARS), visual_keys.get(str(section)))
     own_pings = store.section_result(dive, "acoustic", section, list(PING_VARS), acoustic_keys.get(str(section)),
                                      "pings") if section in with_pings else None
-    fused = batch_grid(store, dive, section, near, reach_box(own_cells, own_pings, config), config) if keys else None
+    batch = batch_grid(store, dive, section, near, reach_box(own_cells, own_pings, config), config) if keys else None
+    fused = batch[:2] if batch is not None and batch[2] and share else None
     cells = pings = None
     if fused is None:
         # the halo's arrays joined once by the store (as xarray.concat would join them), each neighbour read once
@@ -41,7 +43,8 @@ def section_fusion(store: CruiseStore, dive: str, section: int, config: Config,
                                       keys=acoustic_keys, decode_times=True,
                                       combine_attrs="override") if with_pings else None
         cells, pings = within_reach(cells, pings, reach_box(own_cells, own_pings, config), config)
-    fused_cells, windows = fuse_section(cells, pings, own_cells, own_pings, config, fused)
+    fused_cells, windows = fuse_section(cells, pings, own_cells, own_pings, config, fused,
+                                        None if batch is None else batch[0])
     record = {"dive": dive, "section": section, **config.as_record()}
     record["config"] = json.dumps(record["config"])
     fused_cells.attrs = dict(record)
@@ -102,10 +105,12 @@ def within_reach(cells: xr.Dataset, pings: xr.Dataset | None, box: tuple[int, in
 
 def batch_grid(store: CruiseStore, dive: str, section: int, near: list[int], box, config: Config):
     """The fused grid (``fuse_cells``' grid and maps) of the sections that start in the section's acoustic frame
-    (a batch of ``crustflow.pipeline.batches``: one thread or task), computed once for them all and given to each
-    of them when it holds the same inputs within the section's reach box as the section's own halo: no cell or
-    ping of a section outside the halo lies in it (one could at a sharp turn of the track). None when the
-    section has no batch to share, or that does not hold: then the section is fused on its own."""
+    (a batch of ``crustflow.pipeline.batches``: one thread or task), computed once for them all, and whether it
+    holds the same inputs within the section's reach box as the section's own halo: no cell or ping of a
+    section outside the halo lies in it (one could at a sharp turn of the track). Where it holds, the section
+    takes the batch's values; where not, it is fused on its own, with the batch grid's thickness variogram
+    (the sigma map's interpolation part) all the same, so that its values do not depend on which way it went.
+    None when the section has no batch (a section of its own, as at the default 10 m)."""
     batch = frame_sections(store, dive, section, config)
     if len(batch) < 2 or box is None:
         return None
@@ -121,7 +126,7 @@ def batch_grid(store: CruiseStore, dive: str, section: int, near: list[int], box
     grid, maps, (cell_ix, cell_iy, cell_from), (ping_ix, ping_iy, ping_from) = fused
     foreign = [~np.isin(cell_from, near) & _inside(box, cell_ix, cell_iy),
                ~np.isin(ping_from, near) & _inside(box, ping_ix, ping_iy)]
-    return None if any(f.any() for f in foreign) else (grid, maps)
+    return grid, maps, not any(f.any() for f in foreign)
 
 
 def _fuse_batch(store: CruiseStore, dive: str, batch: list[int], union: list[int], records: dict, config: Config):
