@@ -124,7 +124,18 @@ def _model_id(loaded) -> str:
 
 
 def peak_rss_mib() -> float:
-    """Peak resident memory of this process so far (a dask worker's, when run as a task)."""
+    """Peak resident memory of this process so far (a dask worker's, when run as a task): Linux's ``VmHWM``, the
+    high-water mark of this program's own memory. Not ``ru_maxrss``, which Linux carries over a fork and exec
+    from the parent: run from a parent holding 1 GiB, a 700 MiB run reported 1.1 GiB (bench_e2e's scaling runs
+    after its in-process floor read). ``ru_maxrss`` where there is no ``/proc`` (it is exact there when the
+    parent is small)."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
