@@ -15,8 +15,6 @@ import os
 from pathlib import Path
 from typing import Iterable
 
-import zarr
-
 from . import layout
 from .atomic import atomic_write_text
 
@@ -30,14 +28,16 @@ TOP_GROUPS = {
 
 
 def require_group(root: Path, group: str, description: str | None = None) -> None:
-    """Group metadata for ``group`` and every group above it (below the root) where it is missing."""
+    """Group metadata for ``group`` and every group above it (below the root) where it is missing: the
+    ``zarr.json`` that ``zarr.open_group(mode="a")`` writes, written here (zarr's call through its event loop
+    took ~2 ms per new section group, #18)."""
     parts = group.strip("/").split("/")
     for depth in range(1, len(parts) + 1):
-        prefix = "/".join(parts[:depth])
-        if not (root / prefix / "zarr.json").exists():
-            node = zarr.open_group(str(root / prefix), mode="a", zarr_format=3)
-            if description and depth == len(parts):
-                node.attrs["description"] = description
+        path = root / "/".join(parts[:depth]) / "zarr.json"
+        if not path.exists():
+            attributes = {"description": description} if description and depth == len(parts) else {}
+            atomic_write_text(path, json.dumps({"attributes": attributes, "zarr_format": 3, "node_type": "group"},
+                                               indent=2))
 
 
 def describe(root: Path, groups: Iterable[str] = ()) -> None:

@@ -193,7 +193,7 @@ def array_files(values: np.ndarray, dims: list[str], attributes: dict[str, Any])
             "chunk_key_encoding": {"name": "default", "configuration": {"separator": SEPARATOR}},
             "fill_value": _fill(values.dtype), "codecs": CODECS, "attributes": attributes,
             "dimension_names": dims, "zarr_format": 3, "node_type": "array", "storage_transformers": []}
-    files = {"zarr.json": json.dumps(meta, indent=2).encode()}
+    files = {"zarr.json": json.dumps(meta).encode()}       # one line: json's C encoder (indent= is pure Python)
     if values.size:
         raw = np.ascontiguousarray(values, dtype=values.dtype.newbyteorder("<")).tobytes()
         files[SEPARATOR.join(["c"] + ["0"] * values.ndim)] = _zstd().encode(raw)
@@ -204,7 +204,7 @@ def encode_files(ds) -> dict[str, bytes]:
     """The files of ``ds`` as a packed zarr v3 group: {path inside the group: bytes}."""
     arrays, attrs = pack(ds)
     files = {"zarr.json": json.dumps({"attributes": attrs, "zarr_format": 3, "consolidated_metadata": None,
-                                      "node_type": "group"}, indent=2).encode()}
+                                      "node_type": "group"}).encode()}
     for name, (values, dims, fields) in arrays.items():
         files.update({f"{name}/{key}": data for key, data in array_files(values, dims, {"fields": fields}).items()})
     return files
