@@ -163,7 +163,7 @@ class Config(BaseModel):
     picking_error_correlation_m: float = Field(0.21, gt=0, le=100, description="distance over which that correlation "
                                                "falls by e")
     # s6: what the thickness sigma map holds (crustflow.fusion.sigma_map): the picking error, the interpolation
-    # error from the dive's own thickness variogram (bins with fewer pairs than variogram_min_pairs are not
+    # error from the thickness variogram of the section's batch (bins with fewer pairs than variogram_min_pairs are not
     # fitted), the crust sound speed's spread (sound_speed_crust_sd_m_s, one bias shared by the dive's cells) and
     # an empirical term for the bias of the picks where many crust pings around a cell are silent
     thickness_sigma_parts: tuple[Literal["picking", "interpolation", "sound_speed", "silent"], ...] = Field(
@@ -174,8 +174,8 @@ class Config(BaseModel):
     silent_share_sigma_rel: float = Field(0.2, ge=0, le=10, description="the silent pings' part of the sigma map: "
                                           "this x the share of a window's crust pings without a thickness x T "
                                           "(fitted on simulator seeds 11-13)")
-    variogram_local_prior: float = Field(2.0, ge=0, description="the dive's variogram weighs as this many measured "
-                                         "cells against a window's own spread of thicknesses (inf: the dive's alone)")
+    variogram_local_prior: float = Field(2.0, ge=0, description="the fitted variogram weighs as this many measured "
+                                         "cells against a window's own spread of thicknesses (inf: the variogram alone)")
     fusion_min_quality: float = Field(0.0, ge=0, le=1000,
                                       description="stacked picks with a lower quality are left out of fusion (0: none)")
     column_from: Literal["cells", "pings"] = Field(

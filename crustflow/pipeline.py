@@ -35,6 +35,7 @@ import numpy as np
 from . import __version__
 from .errors import CrustflowError, StoreError
 from .sections import neighbours, overlapping, piece_range
+from .stages.batch import batch_halo
 from .stages.inputs import frame_table, model_ref, resolve_model, section_neighbours
 from .store import (CruiseStore, processed_dives, read_product_record, read_record, write_product_record,
                     write_record)
@@ -51,6 +52,15 @@ def _upstream(store: CruiseStore, dive: str, stage: str, sections: list[int]) ->
             raise CrustflowError(f"{dive} section {j}: its {stage} stage is {state}, needed by a neighbour")
         keys[str(j)] = rec["key"]
     return keys
+
+
+def _states(store: CruiseStore, dive: str, stage: str, sections: list[int]) -> dict[str, str]:
+    """Each section's key where its stage is done, else its status ("missing" without a record)."""
+    out = {}
+    for j in sections:
+        rec = read_record(store, dive, stage, j)
+        out[str(j)] = "missing" if rec is None else rec["key"] if rec["status"] == "done" else rec["status"]
+    return out
 
 
 def stage_inputs(store: CruiseStore, dive: str, section: int, stage: str, model_ref: str | None = None) -> dict[str, Any]:
@@ -77,8 +87,12 @@ def stage_inputs(store: CruiseStore, dive: str, section: int, stage: str, model_
                 "visual": _upstream(store, dive, "visual", near)}
     if stage == "fusion":
         near = section_neighbours(store, dive, section, config)
-        return {**common, "visual": _upstream(store, dive, "visual", near),
-                "acoustic": _upstream(store, dive, "acoustic", near)}
+        inputs = {**common, "visual": _upstream(store, dive, "visual", near),
+                  "acoustic": _upstream(store, dive, "acoustic", near)}
+        beyond = [j for j in batch_halo(store, dive, section, config) if j not in near]
+        if beyond:          # the batch's shared grid and thickness variogram are made from these too (#18)
+            inputs["batch"] = {stage: _states(store, dive, stage, beyond) for stage in ("visual", "acoustic")}
+        return inputs
     raise CrustflowError(f"unknown stage {stage!r}; stages are {STAGES}")
 
 

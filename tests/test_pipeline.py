@@ -19,12 +19,12 @@ from crustflow.cli import app
 from crustflow.errors import CrustflowError
 from crustflow.fusion.estimates import dive_maps
 from crustflow.stages import fusion as fusion_stage
-from crustflow.stages.batch import frame_sections
+from crustflow.stages.batch import batch_halo, frame_sections
 from crustflow.stages.fusion import dive_results
 from crustflow.fusion.maps import fuse_cells
 from crustflow.stages.ingest import ingest
 from crustflow.io.pings import read_pings
-from crustflow.store import CruiseStore, has_pings, hierarchy, layout, read_record, section_states
+from crustflow.store import CruiseStore, has_pings, hierarchy, layout, read_record, section_states, write_record
 from crustflow.io.writers import write_pings_nc
 from tests.builders import age
 from tests.conftest import SIM_CRUISE, fresh_store
@@ -84,12 +84,22 @@ def test_results_do_not_depend_on_the_section_length(cruise, model_path, ten, tm
     own = b.section_result(dive, "visual", batch, ["class_code", "slope_deg"])
     box = fusion_stage.reach_box(own, None, config)
     near = fusion_stage.section_neighbours(b, dive, batch, config)
-    assert fusion_stage.batch_grid(b, dive, batch, near, box, config)[2]
-    assert not fusion_stage.batch_grid(b, dive, batch, [batch], box, config)[2]
+    assert fusion_stage.batch_grid(b, dive, batch, near, box, config).same_inputs
+    assert not fusion_stage.batch_grid(b, dive, batch, [batch], box, config).same_inputs
     shared = fusion_stage.section_fusion(b, dive, batch, config, keys)
     alone = fusion_stage.section_fusion(b, dive, batch, config, keys, share=False)
     for x, y in zip(shared, alone):
         xr.testing.assert_identical(x, y)
+    # a section's fusion key covers the batch's sections beyond its own halo: they make the shared grid and the
+    # sigma's variogram, so a change there reruns it
+    k, j = next((k, j) for k in range(b.n_sections(dive)) for j in batch_halo(b, dive, k, config)
+                if j not in fusion_stage.section_neighbours(b, dive, k, config))
+    before = pipeline.current_key(b, dive, k, "fusion")
+    record = read_record(b, dive, "acoustic", j)
+    write_record(b, dive, "acoustic", j, {**record, "key": "changed"})
+    assert pipeline.current_key(b, dive, k, "fusion") != before
+    write_record(b, dive, "acoustic", j, record)
+    assert pipeline.current_key(b, dive, k, "fusion") == before
     summary_a = json.loads(a.summary_path.read_text())
     summary_b = json.loads(b.summary_path.read_text())
     for key in ("area_m2", "cover_pct", "thickness_mm", "mass_kg_m2"):

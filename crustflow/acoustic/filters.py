@@ -47,7 +47,8 @@ def binary_closing(binary: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
 
 def otsu_threshold(values: np.ndarray, columns: np.ndarray, bins: int = 256) -> float:
     """``skimage.filters.threshold_otsu(values[:, columns], nbins=bins)`` of a finite 2-D array: the histogram is
-    counted by a numba kernel as numpy counts it (without copying the columns out), then skimage's Otsu."""
+    counted by a numba kernel as numpy counts it (the columns are not gathered out, but a frame that is not
+    C-contiguous, as the stage's transposed one, is copied once), then skimage's Otsu."""
     from skimage.filters import threshold_otsu
 
     values, columns = np.ascontiguousarray(values, np.float64), np.asarray(columns, np.bool_)

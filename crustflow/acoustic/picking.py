@@ -317,8 +317,9 @@ def normal_rows(frame: np.ndarray, cos_refracted: np.ndarray, lead_rows: int) ->
     if frame.size == 0:
         return frame
     frame, cos = np.ascontiguousarray(frame, np.float64), np.asarray(cos_refracted, np.float64)
-    if not (np.isfinite(cos).all() and (cos > 0).all()):
-        raise CrustflowError("normal_rows: expected finite positive cosines")
+    if cos.shape != frame.shape[1:] or not (np.isfinite(cos).all() and (cos > 0).all()):
+        raise CrustflowError(f"normal_rows: expected a finite positive cosine per column of the {frame.shape} "
+                             f"frame, got {cos.shape}")
     out = np.empty(frame.shape)
     _pick_kernels.normal_rows(frame, cos, int(lead_rows), out)        # numpy's take_along_axis: tests/naive.py
     return out

@@ -68,7 +68,7 @@ def _uncalibrated(ping_thickness: np.ndarray, windows: xr.Dataset) -> int | None
 def dive_maps(cells: xr.Dataset, config: Config) -> xr.Dataset:
     """The 0.5 m maps of a dive: the mean of the 0.1 m values of each map cell (method.md §4), on a grid
     aligned to multiples of ``map_cell_size_m``; x and y are cell centres in the dive CRS. The thickness
-    map and its picking sigma average the crust cells only (NaN where a map cell has none)."""
+    map and its sigma average the crust cells only (NaN where a map cell has none)."""
     factor = int(round(config.map_cell_size_m / config.cell_size_m))
     if cells.sizes["cell"] == 0:                 # a dive without points (a camera that failed): empty maps
         empty = {name: (("x", "y"), np.empty((0, 0)), dict(FUSED_ATTRS[name])) for name in MAP_NAMES}

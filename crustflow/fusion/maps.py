@@ -250,7 +250,7 @@ FUSED_ATTRS = {"thickness_mm": {"units": "mm", "long_name": "crust thickness nor
                                                                "vertical column)"},
                "thickness_sigma_mm": {"units": "mm", "long_name": "1 sigma error of thickness_mm against the true "
                                                                   "thickness: picking (the picks' quality), interpolation "
-                                                                  "(the dive's variogram), the crust sound speed's "
+                                                                  "(the thickness variogram), the crust sound speed's "
                                                                   "spread and the silent pings' bias, as "
                                                                   "Config.thickness_sigma_parts says"}}
 MAP_NAMES = ("thickness_mm", "cover_pct", "mass_kg_m2", "thickness_sigma_mm")   # fused values averaged onto the 0.5 m maps
@@ -267,7 +267,8 @@ def fuse_section(cells: xr.Dataset | None, pings: xr.Dataset | None, own: xr.Dat
     """Fused cells of one section (``own``) and the moving window at each of its pings (``own_pings``).
 
     ``cells`` and ``pings`` hold those of every section within ``section_halo_m`` (at least d_th), so each
-    window sees all of its cells and the values equal those of a fusion of the whole dive. ``fused``, the
+    window sees all of its cells and the values equal those of a fusion of the whole dive (all but
+    ``thickness_sigma_mm``, whose variogram is fitted on the cells given). ``fused``, the
     grid and maps of :func:`fuse_cells` already computed over cells that hold the same within 2 d_th of the
     section's (shared by the sections of a batch, ``crustflow.stages.fusion``), is sampled instead; else the
     cells are fused with the thickness variogram of ``variogram_from`` (the batch's grid) when given.

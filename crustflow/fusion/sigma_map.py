@@ -10,8 +10,8 @@ and its error against the cell's true thickness ``T_k`` has four parts, whose va
 * **interpolation**: the true thickness changes across the window, so the mean of the measured cells is not
   the thickness at k. For a field with semivariogram ``gamma`` the variance of ``sum_a alpha_a (T_a - T_k)``
   is ``2 sum_a alpha_a gamma(d_ak) - sum_ab alpha_a alpha_b gamma(d_ab)`` (the estimation variance of a
-  weighted mean with weights summing to 1, as in ordinary kriging). ``gamma`` is the dive's own: the
-  semivariogram of the measured cells' thicknesses less what their picking errors add to it
+  weighted mean with weights summing to 1, as in ordinary kriging). ``gamma`` is the ground's own, fitted on one grid
+  (in the stage, the section's batch: README "interpolation"): the semivariogram of the measured cells' thicknesses less what their picking errors add to it
   (:func:`fit_variogram`), fitted as ``sill x (1 - exp(-d / L))``;
 * **sound speed**: the thickness comes from the travel time at one crust sound speed
   (``sound_speed_crust_m_s``), whose spread the config records (``sound_speed_crust_sd_m_s``, the thesis's
@@ -87,7 +87,7 @@ def fit_exponential(lag_m, gamma_mm2, pairs, min_pairs: int) -> tuple[float, flo
 
 
 def fit_variogram(measured_mm: np.ndarray, variance_mm2: np.ndarray, config: Config) -> tuple[float, float] | None:
-    """The dive's thickness semivariogram (sill mm^2, length m) from the measured cells of a grid (both
+    """The thickness semivariogram (sill mm^2, length m) of the measured cells of a grid (both
     (nx, ny); NaN where unmeasured or the variance is unknown), over lags up to twice d_th (the pairs a
     window holds); None when too few pairs (``variogram_min_pairs`` in every bin)."""
     ok = np.isfinite(measured_mm) & np.isfinite(variance_mm2)
@@ -146,7 +146,7 @@ def variance_parts(measured_mm: np.ndarray, variance_mm2: np.ndarray, weight: np
 
 
 def local_scale(sums: np.ndarray, picking_mm2: np.ndarray, model_mm2: np.ndarray, prior: float) -> np.ndarray:
-    """How much more (or less) the thickness varies in each window than the dive's variogram says: the
+    """How much more (or less) the thickness varies in each window than the grid's variogram says: the
     weighted spread of the window's measured thicknesses, ``sum_a alpha_a m_a^2 - (sum_a alpha_a m_a)^2``
     (= ``sum_ab alpha_a alpha_b (m_a - m_b)^2 / 2``), less what their picking errors give it
     (``sum_a alpha_a s_a^2 - picking_mm2``), over what the variogram gives it (``model_mm2``,

@@ -145,13 +145,12 @@ def one_malloc_arena() -> bool:
     thread is one): threads already on an arena keep it. An explicit ``MALLOC_ARENA_MAX`` is left as it is.
     Returns whether it was set (False also where the C library is not glibc)."""
     import ctypes
-    import ctypes.util
     import os
 
     if "MALLOC_ARENA_MAX" in os.environ:
         return False
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc = ctypes.CDLL(None)            # the C library this process has loaded (find_library runs ldconfig)
         return bool(libc.mallopt(M_ARENA_MAX, 1))
     except (OSError, AttributeError):           # no such library or no mallopt (not glibc)
         return False

@@ -13,6 +13,7 @@ import numpy as np
 
 from ..config import Config
 from ..store import CruiseStore
+from .inputs import section_neighbours
 
 _LAST = threading.local()
 
@@ -21,6 +22,15 @@ def frame_sections(store: CruiseStore, dive: str, section: int, config: Config) 
     """The sections of the dive that start in the same acoustic frame as ``section`` (its batch)."""
     starts = np.floor(store.section_bounds(dive).s_start_m / config.acoustic_frame_m)
     return np.flatnonzero(starts == starts[section]).tolist()
+
+
+def batch_halo(store: CruiseStore, dive: str, section: int, config: Config) -> list[int]:
+    """The sections within the halo of any section of ``section``'s batch: what the batch's shared fused grid
+    and thickness variogram are made from (empty for a batch of one section, as at the default 10 m)."""
+    batch = frame_sections(store, dive, section, config)
+    if len(batch) < 2:
+        return []
+    return sorted(set().union(*(section_neighbours(store, dive, k, config) for k in batch)))
 
 
 def shared(key: tuple, compute: Callable[[], Any]) -> Any:

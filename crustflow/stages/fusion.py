@@ -3,7 +3,7 @@ neighbours in, fused cells and the moving window at each ping out (thesis 3.4); 
 from __future__ import annotations
 
 import json
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import xarray as xr
@@ -11,10 +11,10 @@ import xarray as xr
 from ..config import Config
 from ..errors import IncompleteDataError
 from ..fusion.estimates import dive_maps
-from ..fusion.maps import CELL_VARS, PING_VARS, fuse_cells, fuse_section
+from ..fusion.maps import CELL_VARS, PING_VARS, CellGrid, fuse_cells, fuse_section
 from ..grid import cell_index
 from ..store import CruiseStore, has_pings, is_done, read_record
-from .batch import frame_sections, shared
+from .batch import batch_halo, frame_sections, shared
 from .inputs import section_neighbours
 
 
@@ -24,7 +24,8 @@ def section_fusion(store: CruiseStore, dive: str, section: int, config: Config,
     acoustic results of every section within the halo (given their records' ``keys`` per stage and
     section, each neighbour's results are read once per process, and the sections of one acoustic frame
     share one fused grid: :func:`batch_grid`; ``share=False`` fuses the section on its own all the same, with
-    the batch's thickness variogram, for the tests)."""
+    the batch's thickness variogram, for the tests). Without ``keys`` there is no batch: the section is fused
+    on its own with its own variogram, so its ``thickness_sigma_mm`` may differ from the stage's."""
     near = section_neighbours(store, dive, section, config)
     keys = keys or {}
     visual_keys, acoustic_keys = keys.get("visual", {}), keys.get("acoustic", {})
@@ -32,8 +33,9 @@ def section_fusion(store: CruiseStore, dive: str, section: int, config: Config,
     own_cells = store.section_result(dive, "visual", section, list(CELL_VARS), visual_keys.get(str(section)))
     own_pings = store.section_result(dive, "acoustic", section, list(PING_VARS), acoustic_keys.get(str(section)),
                                      "pings") if section in with_pings else None
-    batch = batch_grid(store, dive, section, near, reach_box(own_cells, own_pings, config), config) if keys else None
-    fused = batch[:2] if batch is not None and batch[2] and share else None
+    box = reach_box(own_cells, own_pings, config)
+    batch = batch_grid(store, dive, section, near, box, config) if keys else None
+    fused = (batch.grid, batch.maps) if batch is not None and batch.same_inputs and share else None
     cells = pings = None
     if fused is None:
         # the halo's arrays joined once by the store (as xarray.concat would join them), each neighbour read once
@@ -42,9 +44,9 @@ def section_fusion(store: CruiseStore, dive: str, section: int, config: Config,
         pings = store.section_results(dive, "acoustic", with_pings, "ping", "pings", list(PING_VARS),
                                       keys=acoustic_keys, decode_times=True,
                                       combine_attrs="override") if with_pings else None
-        cells, pings = within_reach(cells, pings, reach_box(own_cells, own_pings, config), config)
+        cells, pings = within_reach(cells, pings, box, config)
     fused_cells, windows = fuse_section(cells, pings, own_cells, own_pings, config, fused,
-                                        None if batch is None else batch[0])
+                                        None if batch is None else batch.grid)
     record = {"dive": dive, "section": section, **config.as_record()}
     record["config"] = json.dumps(record["config"])
     fused_cells.attrs = dict(record)
@@ -103,7 +105,16 @@ def within_reach(cells: xr.Dataset, pings: xr.Dataset | None, box: tuple[int, in
     return cells, pings
 
 
-def batch_grid(store: CruiseStore, dive: str, section: int, near: list[int], box, config: Config):
+class BatchGrid(NamedTuple):
+    """A batch's fused grid and maps (``fuse_cells``'), and whether they hold the same inputs as a section's own
+    halo within its reach box."""
+    grid: CellGrid
+    maps: dict[str, np.ndarray]
+    same_inputs: bool
+
+
+def batch_grid(store: CruiseStore, dive: str, section: int, near: list[int], box: tuple[int, int, int, int] | None,
+               config: Config) -> BatchGrid | None:
     """The fused grid (``fuse_cells``' grid and maps) of the sections that start in the section's acoustic frame
     (a batch of ``crustflow.pipeline.batches``: one thread or task), computed once for them all, and whether it
     holds the same inputs within the section's reach box as the section's own halo: no cell or ping of a
@@ -111,10 +122,10 @@ def batch_grid(store: CruiseStore, dive: str, section: int, near: list[int], box
     takes the batch's values; where not, it is fused on its own, with the batch grid's thickness variogram
     (the sigma map's interpolation part) all the same, so that its values do not depend on which way it went.
     None when the section has no batch (a section of its own, as at the default 10 m)."""
-    batch = frame_sections(store, dive, section, config)
-    if len(batch) < 2 or box is None:
+    union = batch_halo(store, dive, section, config)
+    if not union or box is None:
         return None
-    union = sorted(set().union(*(section_neighbours(store, dive, k, config) for k in batch)))
+    batch = frame_sections(store, dive, section, config)
     records = {(stage, j): read_record(store, dive, stage, j) for stage in ("visual", "acoustic") for j in union}
     if not all(is_done(rec) for rec in records.values()):
         return None
@@ -126,7 +137,7 @@ def batch_grid(store: CruiseStore, dive: str, section: int, near: list[int], box
     grid, maps, (cell_ix, cell_iy, cell_from), (ping_ix, ping_iy, ping_from) = fused
     foreign = [~np.isin(cell_from, near) & _inside(box, cell_ix, cell_iy),
                ~np.isin(ping_from, near) & _inside(box, ping_ix, ping_iy)]
-    return grid, maps, not any(f.any() for f in foreign)
+    return BatchGrid(grid, maps, not any(f.any() for f in foreign))
 
 
 def _fuse_batch(store: CruiseStore, dive: str, batch: list[int], union: list[int], records: dict, config: Config):

@@ -52,12 +52,18 @@ xr = lazy_loader.load("xarray")
 
 POINT_CHUNK = 1 << 20          # ~1M points per chunk
 
+# what xarray decodes an array by: an array with any of these is read through xarray
+DECODED = {"_FillValue", "missing_value", "scale_factor", "add_offset", "units", "calendar"}
+
+
 def _part_array(store: "CruiseStore", part: str, variable: xr.DataArray, *, direct: bool) -> np.ndarray:
     """An input part's array as xarray reads it. With ``direct``, an array of one chunk of zarr's "bytes" +
     "zstd" (how ingest writes a ping file's) is decoded by ``packed.read_array``, without zarr's machinery per
     array and call (~7 ms of a ping file's ~30 ms, and ~2 ms per small array; #18), when it has no attributes
-    for xarray to decode and comes out the same dtype and shape; else by xarray."""
-    if direct and not variable.attrs:
+    for xarray to decode (neither in its attributes nor, decoded already, in its encoding) and comes out the same
+    dtype and shape; else by xarray. The arrays are writable (numba kernels take them as they are) and are kept
+    by ``crustflow.store.kept`` for the next sections: nobody may change them in place."""
+    if direct and not variable.attrs and not (variable.encoding.keys() & DECODED):
         values, _ = packed.read_array(store.path / part / str(variable.name), writable=True)
         if values.dtype == variable.dtype and values.shape == variable.shape:
             return values

@@ -15,6 +15,7 @@ import os
 from pathlib import Path
 from typing import Iterable
 
+from ..errors import StoreError
 from . import layout
 from .atomic import atomic_write_text
 
@@ -54,8 +55,8 @@ def consolidate(root: Path, groups: Iterable[str] = ()) -> list[str]:
     group; returns the groups consolidated.
 
     The metadata is what ``zarr.consolidate_metadata`` writes (tested against it), gathered here by reading each
-    node's ``zarr.json``: zarr's walk through its event loop took ~1.5 s CPU for the 2,500 nodes of 1 m sections'
-    results, against ~0.1 s here (#18)."""
+    node's ``zarr.json``: zarr's walk through its event loop took 1.18 s CPU for the 2,900 nodes of the 1 m demo
+    store, against 0.33 s here (#18)."""
     root = Path(root)
     describe(root, groups)
     done = []
@@ -79,10 +80,14 @@ def members(group: Path) -> dict[str, dict]:
         with os.scandir(folder) as entries:
             names = sorted(e.name for e in entries if e.is_dir())
         for name in names:
+            path = folder / name / "zarr.json"
             try:
-                meta = json.loads((folder / name / "zarr.json").read_text())
+                meta = json.loads(path.read_text())
             except FileNotFoundError:
                 continue
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+                raise StoreError(f"{path}: not readable zarr metadata ({exc}); expected the JSON of a zarr v3 "
+                                 f"node (a damaged or foreign file inside the store)") from exc
             out[prefix + name] = meta
             if meta.get("node_type") == "group":
                 meta["consolidated_metadata"] = {"kind": "inline", "must_understand": False, "metadata": {}}

@@ -55,7 +55,8 @@ def memo(key: tuple, compute: Callable[[], Any]) -> Any:
 def decoded(kind: str, key: tuple, names: list[str], read: Callable[[list[str]], dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
     """Arrays ``names`` of the ``kind`` ("points" or "pings") part ``key``, decoded (by ``read(missing names)``)
     once per process while it is among the last ones read (``TILES_KEPT_BYTES``, ``PINGS_KEPT_BYTES``; the last
-    one is always kept)."""
+    one is always kept). Two threads that miss the same part at once both decode it (the same arrays; one
+    set is kept). The arrays are shared with every later reader: nobody may change them in place."""
     cache = _DECODED[kind]
     with _LOCK:
         arrays = cache.setdefault(key, {})
