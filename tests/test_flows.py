@@ -102,6 +102,20 @@ def test_a_real_scheduler_gives_the_local_results_even_when_a_worker_dies(sim_cr
     _same_results(local_run, store)
 
 
+def _session(sid: int) -> list:
+    """The processes of session ``sid`` (the run started with ``start_new_session``)."""
+    import psutil
+
+    out = []
+    for p in psutil.process_iter():
+        try:
+            if os.getsid(p.pid) == sid:
+                out.append(p)
+        except (ProcessLookupError, PermissionError):
+            pass
+    return out
+
+
 def test_a_killed_process_leaves_nothing_running_and_is_resumed_exactly(sim_cruise, sim_model, local_run, tmp_path):
     """`process --prefect` without a server (a temporary one for the run) killed with SIGKILL: its temporary
     Prefect server and its dask workers stop by themselves; a rerun computes exactly what was not done."""
@@ -117,7 +131,9 @@ def test_a_killed_process_leaves_nothing_running_and_is_resumed_exactly(sim_crui
         assert any("flows.server" in " ".join(c.cmdline()) for c in children), [c.cmdline() for c in children]
         proc.kill()                                          # the CLI alone: its children are on their own
         proc.wait(timeout=30)
-        _, alive = psutil.wait_procs(children, timeout=30)
+        # every process of the run's session, also those started after the snapshot above (a worker that came up
+        # late would otherwise write a record after done_before is counted)
+        _, alive = psutil.wait_procs(_session(proc.pid) + children, timeout=30)
         assert alive == [], f"left running after the CLI was killed: {[c.cmdline() for c in alive]}"
     finally:
         stop(proc, group=True)
@@ -128,7 +144,7 @@ def test_a_killed_process_leaves_nothing_running_and_is_resumed_exactly(sim_crui
                            capture_output=True, text=True, timeout=600)
     assert rerun.returncode == 0, rerun.stdout + rerun.stderr
     computed = 3 * n_sections - done_before
-    assert f"{computed} computed, {done_before} already done, 0 failed" in rerun.stdout
+    assert f"{computed} computed, {done_before} already done, 0 failed" in rerun.stdout, rerun.stdout
     _same_results(local_run, store)
 
 

@@ -318,7 +318,7 @@ def normal_rows(frame: np.ndarray, cos_refracted: np.ndarray, lead_rows: int) ->
         return frame
     frame, cos = np.ascontiguousarray(frame, np.float64), np.asarray(cos_refracted, np.float64)
     if cos.shape != frame.shape[1:] or not (np.isfinite(cos).all() and (cos > 0).all()):
-        raise CrustflowError(f"normal_rows: expected a finite positive cosine per column of the {frame.shape} "
+        raise CrustflowError(f"normal_rows: expected finite positive cosines, one per column of the {frame.shape} "
                              f"frame, got {cos.shape}")
     out = np.empty(frame.shape)
     _pick_kernels.normal_rows(frame, cos, int(lead_rows), out)        # numpy's take_along_axis: tests/naive.py
