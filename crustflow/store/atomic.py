@@ -10,18 +10,21 @@ from typing import Iterator
 
 
 @contextlib.contextmanager
-def atomic_output(path: str | Path, *, mode: int = 0o644) -> Iterator[Path]:
+def atomic_output(path: str | Path, *, mode: int = 0o644, durable: bool = True) -> Iterator[Path]:
     """A temporary path beside ``path`` to write to; on success it replaces ``path`` in one step, so readers
     see the old or the new file, never a mix. The file gets ``mode`` (readable by the other users of a
-    shared store, unlike ``mkstemp``'s 0600); on failure the temporary file is removed."""
+    shared store, unlike ``mkstemp``'s 0600); on failure the temporary file is removed. ``durable`` flushes it
+    to disk first (``fsync``); without, a power cut may lose it, as it may a result folder: for what crustflow
+    writes again when it is missing (a group's ``zarr.json``)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}")
     os.close(fd)
     try:
         yield Path(tmp)
-        with open(tmp, "rb") as stream:
-            os.fsync(stream.fileno())
+        if durable:
+            with open(tmp, "rb") as stream:
+                os.fsync(stream.fileno())
         os.chmod(tmp, mode)
         os.replace(tmp, path)
     except BaseException:
@@ -29,9 +32,9 @@ def atomic_output(path: str | Path, *, mode: int = 0o644) -> Iterator[Path]:
         raise
 
 
-def atomic_write_text(path: str | Path, text: str, *, mode: int = 0o644) -> None:
+def atomic_write_text(path: str | Path, text: str, *, mode: int = 0o644, durable: bool = True) -> None:
     """Write ``text`` to ``path`` atomically (see :func:`atomic_output`)."""
-    with atomic_output(path, mode=mode) as tmp:
+    with atomic_output(path, mode=mode, durable=durable) as tmp:
         tmp.write_text(text, encoding="utf-8")
 
 

@@ -31,14 +31,15 @@ TOP_GROUPS = {
 def require_group(root: Path, group: str, description: str | None = None) -> None:
     """Group metadata for ``group`` and every group above it (below the root) where it is missing: the
     ``zarr.json`` that ``zarr.open_group(mode="a")`` writes, written here (zarr's call through its event loop
-    took ~2 ms per new section group, #18)."""
+    took ~2 ms per new section group, #18), and like zarr's without an fsync: a write under the group writes it
+    again if a power cut lost it."""
     parts = group.strip("/").split("/")
     for depth in range(1, len(parts) + 1):
         path = root / "/".join(parts[:depth]) / "zarr.json"
         if not path.exists():
             attributes = {"description": description} if description and depth == len(parts) else {}
             atomic_write_text(path, json.dumps({"attributes": attributes, "zarr_format": 3, "node_type": "group"},
-                                               indent=2))
+                                               indent=2), durable=False)      # as zarr writes it: no fsync
 
 
 def describe(root: Path, groups: Iterable[str] = ()) -> None:

@@ -88,7 +88,7 @@ def product_record(root: Path, what: str, dive: str | None = None) -> Path:
 
 
 def record(root: Path, dive: str, stage: str, section: int) -> Path:
-    return root / RECORDS / dive / stage / f"s{section:05d}.json"
+    return Path(root).joinpath(RECORDS, dive, stage, f"s{section:05d}.json")          # one join (#18)
 
 
 def records(root: Path, dive: str | None = None, stage: str | None = None) -> Path:

@@ -11,12 +11,15 @@ from .cruise import CruiseStore
 
 
 def read_record(store: CruiseStore, dive: str, stage: str, section: int) -> dict[str, Any] | None:
+    """A section stage's record, or None without a readable one (read ~40 times per section stage at 1 m
+    sections: its neighbours' keys, #18)."""
     path = layout.record(store.path, dive, stage, section)
     try:
-        return json.loads(path.read_text())
+        with open(path, "rb") as stream:
+            return json.loads(stream.read())
     except FileNotFoundError:
         return None
-    except (OSError, json.JSONDecodeError):          # unreadable: as if never written
+    except (OSError, ValueError):          # unreadable, not UTF-8 or not JSON: as if never written
         return None
 
 
