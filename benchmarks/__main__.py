@@ -29,7 +29,7 @@ def e2e_lines(e: dict) -> list[str]:
     out.append(f"- scaling, log-log slope of wall time against dive length {sc['loglog_slope']:.2f}, of the time "
                f"inside sections {sc['loglog_slope_section_work']:.2f} (target 0.9-1.1)")
     out.append(f"- rerun on the finished cruise: {p['rerun_seconds']:.1f} s (target <= 3 s)")
-    out.append(f"- fixed cost of a run: {o['stages']} nearly empty section stages, default mode (local dask cluster) "
+    out.append(f"- fixed cost of a run: {o['stages']} nearly empty section stages, default mode (threads of one process) "
                f"{o['default_s']:.1f} s vs the same in one process (`--sequential`) {o['sequential_s']:.1f} s: "
                f"{o['per_run_s']:.1f} s per run (target <= 3 s); as the Prefect flow with a temporary server "
                f"(`--prefect`) {o['prefect_s']:.1f} s, the server {o['prefect_server_s']:.1f} s more")
@@ -91,7 +91,9 @@ def main() -> None:
         "bench_profile --minutes 10; peer_acoustic --minutes 10 --decimate 8 --repeats 3; reference_chain --minutes 10 "
         "--decimate 8"], f"Load average {os.getloadavg()[0]:.1f} at the end.")
     lines += ["", "## Block estimate against truth (issue #19)", ""] + eval_block.main(["--seeds", "10"])["lines"]
-    Path(__file__).with_name("RESULTS.md").write_text("\n".join(lines) + "\n")
+    results = Path(__file__).with_name("RESULTS.md")
+    kept = bench_targets.history(results.read_text()) if results.exists() else ""     # earlier sessions' tables
+    results.write_text("\n".join(lines) + "\n" + ("\n" + kept if kept else ""))
     print("\n".join(lines))
 
 

@@ -138,11 +138,28 @@ def section(e: dict, s: dict | None, profile: dict, a: dict, r: dict, commands: 
     return out
 
 
+HISTORY = "## Earlier measurements, by session"
+
+
+def history(text: str) -> str:
+    """The hand-written measurements of earlier sessions in a RESULTS.md: its ``### `` subsections after the
+    "Issue #18 targets" table, under the heading ``HISTORY`` ("" when there are none)."""
+    start = text.find(HEADING)
+    if start < 0:
+        return ""
+    found = re.search(r"^### ", text[start:], re.M)
+    if found is None:
+        return ""
+    kept = text[start + found.start():].rstrip("\n") + "\n"
+    return kept if kept.startswith(HISTORY) else f"{HISTORY}\n\n{kept}"
+
+
 def replace_section(results: Path, lines: list[str]) -> None:
-    """RESULTS.md with its "Issue #18 targets" section (up to the next ``## ``) replaced or appended."""
+    """RESULTS.md with its "Issue #18 targets" table (up to the next ``## `` or ``### ``: the earlier sessions'
+    subsections stay) replaced or appended."""
     text = results.read_text() if results.exists() else "# Benchmark results\n"
     new = "\n".join(lines) + "\n"
-    pattern = re.compile(rf"^{re.escape(HEADING)}\n.*?(?=^## |\Z)", re.S | re.M)
+    pattern = re.compile(rf"^{re.escape(HEADING)}\n.*?(?=^#{{2,3}} |\Z)", re.S | re.M)
     text = pattern.sub(lambda _: new + "\n", text) if pattern.search(text) else text.rstrip("\n") + "\n\n" + new
     results.write_text(text)
 

@@ -16,6 +16,13 @@ from .uncertainty import error_budget, sample_estimate
 from .windows import window_positions
 
 
+
+def nan_mean(values: np.ndarray) -> float:
+    """``np.nanmean`` of ``values``, NaN where all are NaN (a dive or section with none), without its warning."""
+    values = np.asarray(values, np.float64)
+    known = ~np.isnan(values)
+    return float(values[known].mean()) if known.any() else float("nan")
+
 def _sd(values: np.ndarray) -> float:
     values = values[np.isfinite(values)]
     return float(np.std(values, ddof=1)) if len(values) > 1 else float("nan")
@@ -116,9 +123,9 @@ def cruise_estimate(per_dive: list[dict[str, Any]], samples: xr.Dataset | None, 
     cover = np.concatenate([e["cover_series"] for e in per_dive])
     mass = np.concatenate([e["mass_series"] for e in per_dive])
     thickness = np.concatenate([e["thickness"] for e in per_dive])
-    cover_mean = float(np.nanmean(cover))
+    cover_mean = nan_mean(cover)
     thickness_mean = float(np.mean(thickness)) if len(thickness) else float("nan")
-    mass_mean = float(np.nanmean(mass))
+    mass_mean = nan_mean(mass)
     out: dict[str, Any] = {"transects": [e["row"] for e in per_dive], **config.as_record()}
     out["cruise"] = {"area_m2": area, "cover_pct_mean": cover_mean, "cover_pct_sd": float(np.nanstd(cover, ddof=1)),
                      "thickness_mm_mean": thickness_mean,

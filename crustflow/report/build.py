@@ -170,7 +170,7 @@ MAP_CAPTIONS = {"cover_pct": "Percentage cover within d_th of each cell (thesis 
                                       "four parts added in quadrature: the picking error (the calibrated quality "
                                       "of the picks near each cell, neighbouring picks' errors correlated), the "
                                       "interpolation error (how much the crust changes between a cell and the "
-                                      "measured cells around it: the dive's thickness variogram, scaled by each "
+                                      "measured cells around it: the thickness variogram of the section's batch, scaled by each "
                                       "window's own spread), the crust sound speed's spread (6.1 %, one bias "
                                       "shared by all cells: it does not average out) and a widening where many "
                                       "pings around a cell found no interface (the picks there are biased; "

@@ -10,7 +10,7 @@ import xarray as xr
 
 from ..config import Config
 from ..errors import IncompleteDataError
-from ..fusion.estimates import dive_maps
+from ..fusion.estimates import dive_maps, nan_mean
 from ..fusion.maps import CELL_VARS, PING_VARS, CellGrid, fuse_cells, fuse_section
 from ..grid import cell_index
 from ..store import CruiseStore, has_pings, is_done, read_record
@@ -184,7 +184,7 @@ def run(store: CruiseStore, dive: str, section: int, config: Config, model, inpu
     crust = cells.class_code.values == 0
     return {"cells": int(cells.sizes["cell"]), "windows": int(windows.sizes["ping"]),
             "crust_cells": int(crust.sum()),
-            "cover_pct_mean": float(np.nanmean(windows.cover_pct.values)) if windows.sizes["ping"] else None}
+            "cover_pct_mean": nan_mean(windows.cover_pct.values) if windows.sizes["ping"] else None}
 
 
 def open_fused(store: CruiseStore, dive: str, section: int, what: str) -> xr.Dataset:

@@ -193,3 +193,16 @@ def test_picks_that_share_a_stack_share_their_error_in_the_sigma_map():
     exact = naive.fuse(grid.valid, grid.crust, grid.measured_mm, weight=grid.weight, variance_mm2=grid.variance_mm2,
                        shared=c, correlation_m=config.picking_error_correlation_m)["thickness_sigma_mm"][20, 0]
     assert correlated == pytest.approx(exact)
+
+
+def test_nan_mean_is_nanmean_without_its_warning():
+    import warnings
+
+    from crustflow.fusion.estimates import nan_mean
+
+    values = np.array([1.0, np.nan, 4.0])
+    assert nan_mean(values) == np.nanmean(values) == 2.5
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")                  # np.nanmean would warn "Mean of empty slice"
+        assert np.isnan(nan_mean(np.array([np.nan, np.nan])))
+        assert np.isnan(nan_mean(np.array([])))
