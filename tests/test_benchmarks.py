@@ -108,3 +108,15 @@ def test_the_targets_section_replaces_itself(tmp_path):
     assert text.count(HEADING) == 1 and "second" in text and "first" not in text and "kept" in text
     runs = [{"minutes": m, "seconds": 2 * m} for m in (10, 15, 30, 60)]
     assert abs(_slope(runs, "seconds") - 1.0) < 1e-9 and _slope(runs[:2], "seconds") is None
+
+
+def test_the_targets_table_is_replaced_and_the_earlier_sessions_kept(tmp_path):
+    from benchmarks import bench_targets
+
+    results = tmp_path / "RESULTS.md"
+    results.write_text("# Benchmark results\n\n## Issue #18 targets\n\nold table\n\n### Session 6\n\nwhat guided it\n")
+    bench_targets.replace_section(results, ["## Issue #18 targets", "", "new table"])
+    text = results.read_text()
+    assert "new table" in text and "old table" not in text and text.index("new table") < text.index("### Session 6")
+    kept = bench_targets.history(text)
+    assert kept.startswith(bench_targets.HISTORY) and "what guided it" in kept and "new table" not in kept
