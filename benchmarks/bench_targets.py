@@ -134,7 +134,7 @@ def section(e: dict, s: dict | None, profile: dict, a: dict, r: dict, commands: 
     cores = os.cpu_count() or 1
     out = [HEADING, "", f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, {cores} cores. " + note, "",
            "Commands (each under `nice -n 10`):", "", *[f"- `{c}`" for c in commands], "", *table(e, s, a, r, cores), "",
-           "### The profile that guided the work", "", *profile_lines(profile, profile["what"])]
+           "**The profile that guided the work**", "", *profile_lines(profile, profile["what"])]   # no ###: see history
     return out
 
 
