@@ -43,24 +43,20 @@ from .store.layout import STAGES
 
 
 # --- inputs and keys ----------------------------------------------------------
-def _upstream(store: CruiseStore, dive: str, stage: str, sections: list[int]) -> dict[str, str]:
+def _upstream(store: CruiseStore, dive: str, stage: str, sections: list[int], *, required: bool = True) -> dict[str, str]:
+    """Each section's key of its ``stage``; a section not done raises when ``required``, else gives its status
+    ("missing" without a record)."""
     keys = {}
     for j in sections:
         rec = read_record(store, dive, stage, j)
-        if rec is None or rec["status"] != "done":
+        if rec is not None and rec["status"] == "done":
+            keys[str(j)] = rec["key"]
+        elif not required:
+            keys[str(j)] = "missing" if rec is None else rec["status"]
+        else:
             state = "not processed" if rec is None else f"failed ({rec['error'].splitlines()[0]})"
             raise CrustflowError(f"{dive} section {j}: its {stage} stage is {state}, needed by a neighbour")
-        keys[str(j)] = rec["key"]
     return keys
-
-
-def _states(store: CruiseStore, dive: str, stage: str, sections: list[int]) -> dict[str, str]:
-    """Each section's key where its stage is done, else its status ("missing" without a record)."""
-    out = {}
-    for j in sections:
-        rec = read_record(store, dive, stage, j)
-        out[str(j)] = "missing" if rec is None else rec["key"] if rec["status"] == "done" else rec["status"]
-    return out
 
 
 def stage_inputs(store: CruiseStore, dive: str, section: int, stage: str, model_ref: str | None = None) -> dict[str, Any]:
@@ -91,7 +87,8 @@ def stage_inputs(store: CruiseStore, dive: str, section: int, stage: str, model_
                   "acoustic": _upstream(store, dive, "acoustic", near)}
         beyond = [j for j in batch_halo(store, dive, section, config) if j not in near]
         if beyond:          # the batch's shared grid and thickness variogram are made from these too (#18)
-            inputs["batch"] = {stage: _states(store, dive, stage, beyond) for stage in ("visual", "acoustic")}
+            inputs["batch"] = {stage: _upstream(store, dive, stage, beyond, required=False)
+                               for stage in ("visual", "acoustic")}
         return inputs
     raise CrustflowError(f"unknown stage {stage!r}; stages are {STAGES}")
 

@@ -18,6 +18,7 @@ from typing import Iterable
 from ..errors import StoreError
 from . import layout
 from .atomic import atomic_write_text
+from .packed import group_json
 
 TOP_GROUPS = {
     "cruise": "cruise-wide ship files as immutable parts (samples.csv)",
@@ -38,8 +39,7 @@ def require_group(root: Path, group: str, description: str | None = None) -> Non
         path = root / "/".join(parts[:depth]) / "zarr.json"
         if not path.exists():
             attributes = {"description": description} if description and depth == len(parts) else {}
-            atomic_write_text(path, json.dumps({"attributes": attributes, "zarr_format": 3, "node_type": "group"},
-                                               indent=2), durable=False)      # as zarr writes it: no fsync
+            atomic_write_text(path, group_json(attributes), durable=False)      # as zarr writes it: no fsync
 
 
 def describe(root: Path, groups: Iterable[str] = ()) -> None:

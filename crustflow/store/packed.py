@@ -200,11 +200,16 @@ def array_files(values: np.ndarray, dims: list[str], attributes: dict[str, Any])
     return files
 
 
+def group_json(attributes: dict[str, Any]) -> str:
+    """A zarr v3 group's ``zarr.json`` (one line: json's C encoder; ``indent=`` is pure Python)."""
+    return json.dumps({"attributes": attributes, "zarr_format": 3, "consolidated_metadata": None,
+                       "node_type": "group"})
+
+
 def encode_files(ds) -> dict[str, bytes]:
     """The files of ``ds`` as a packed zarr v3 group: {path inside the group: bytes}."""
     arrays, attrs = pack(ds)
-    files = {"zarr.json": json.dumps({"attributes": attrs, "zarr_format": 3, "consolidated_metadata": None,
-                                      "node_type": "group"}).encode()}
+    files = {"zarr.json": group_json(attrs).encode()}
     for name, (values, dims, fields) in arrays.items():
         files.update({f"{name}/{key}": data for key, data in array_files(values, dims, {"fields": fields}).items()})
     return files
