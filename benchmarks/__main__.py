@@ -7,7 +7,7 @@ import platform
 from pathlib import Path
 
 from . import (bench_e2e, bench_ingest, bench_profile, bench_sections, bench_simulate, bench_targets, bench_visual,
-               eval_acoustic, eval_block, peer_acoustic, reference_chain)
+               bench_warm, eval_acoustic, eval_block, peer_acoustic, reference_chain)
 
 
 def e2e_lines(e: dict) -> list[str]:
@@ -78,6 +78,7 @@ def main() -> None:
     lines.append(f"- CSD kernel {c['kernel_pings_per_s']:,.0f} pings/s vs scipy.fft window peer "
                  f"{c['peer_pings_per_s']:,.0f} pings/s: {c['ratio']:.1f}x")
     e = bench_e2e.main(["--repeats", "3", "--scaling", str(10 / 60), "0.25", "0.5"])      # 10, 15, 30 and 60 minutes
+    e["warm"] = bench_warm.main(["--minutes", "15", "60", "--repeats", "3"])   # the same dives, in one process
     lines += ["", "## End to end (issues #9, #18), medians of 3 runs", ""] + e2e_lines(e)
     lines += ["", "## Ingest hardening (issue #15), medians of 3 interleaved runs", ""] + bench_ingest.lines(
         bench_ingest.main(["--repeats", "3"]))
@@ -87,7 +88,8 @@ def main() -> None:
     peer = peer_acoustic.main(["--minutes", "10", "--decimate", "8", "--repeats", "3"])
     chain = reference_chain.main(["--minutes", "10", "--decimate", "8"])
     lines += [""] + bench_targets.section(e, s, profile, peer, chain, [
-        "python -m benchmarks (make bench): bench_e2e --repeats 3 --scaling 0.1667 0.25 0.5; bench_sections --repeats 3; "
+        "python -m benchmarks (make bench): bench_e2e --repeats 3 --scaling 0.1667 0.25 0.5; bench_warm --minutes 15 60 "
+        "--repeats 3; bench_sections --repeats 3; "
         "bench_profile --minutes 10; peer_acoustic --minutes 10 --decimate 8 --repeats 3; reference_chain --minutes 10 "
         "--decimate 8"], f"Load average {os.getloadavg()[0]:.1f} at the end.")
     lines += ["", "## Block estimate against truth (issue #19)", ""] + eval_block.main(["--seeds", "10"])["lines"]

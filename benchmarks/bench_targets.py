@@ -1,5 +1,6 @@
 """Every target of issue #18 in one table (target, measured, met or missed, what bounds it), from the outputs
-of bench_e2e, bench_sections, bench_profile, peer_acoustic and reference_chain, and the profile's table.
+of bench_e2e, bench_warm, bench_sections, bench_profile, peer_acoustic and reference_chain, and the profile's
+table.
 
     python -m benchmarks.bench_targets [--minutes 60] [--repeats 1] [--no-sections]
 
@@ -91,6 +92,15 @@ def rows(e: dict, s: dict | None, a: dict, r: dict, cores: int) -> list[tuple[st
                 None if wall_slope is None else 0.9 <= wall_slope <= 1.1,
                 "" if wall_slope is None else "the fixed cost per run flattens it below 1" if wall_slope < 0.9
                 else f"the machine's load changed between the runs (wall); the CPU slope is {cpu_slope:.2f}"))
+    warm = e.get("warm")
+    if warm is not None:            # bench_warm: the same dives processed by one process that outlives its runs
+        wslope = _slope(warm["runs"], "seconds")
+        wsizes = ", ".join(f"{x['minutes']:g} min {x['seconds']:.1f} s ({x['cpu_s']:.1f} s CPU)" for x in warm["runs"])
+        out.append(("… the same slope in a process that outlives its runs (`watch`; `bench_warm`)",
+                    "not run" if wslope is None else f"{wsizes}: slope {wslope:.2f} wall, "
+                    f"{_slope(warm['runs'], 'cpu_s'):.2f} CPU", None if wslope is None else 0.9 <= wslope <= 1.1,
+                    "imports, kernels and the model are paid once by the process (its warm-up, "
+                    f"{warm['warm_up_s']:.0f} s); what is left per run is planning, the dive's maps and the summary"))
     w = e.get("workers")
     out.append(("1 → 2 workers ≥ 85 % efficient", "not run" if w is None else
                 f"1 worker {w['one_s']:.0f} s, {w['cores']} workers {w['all_s']:.0f} s: {100 * w['efficiency']:.0f} %",
@@ -165,7 +175,7 @@ def replace_section(results: Path, lines: list[str]) -> None:
 
 
 def main(argv=None) -> dict:
-    from . import bench_e2e, bench_profile, bench_sections, peer_acoustic, reference_chain
+    from . import bench_e2e, bench_profile, bench_sections, bench_warm, peer_acoustic, reference_chain
 
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--minutes", type=float, default=60.0, help="the main dive of bench_e2e")
@@ -185,6 +195,9 @@ def main(argv=None) -> dict:
     a = peer_acoustic.main(commands[1].split()[3:])
     r = reference_chain.main(commands[2].split()[3:])
     e = bench_e2e.main(commands[3].split()[3:])
+    commands.append(f"python -m benchmarks.bench_warm --minutes 15 {args.minutes:g} --repeats {args.repeats} "
+                    f"{' '.join(work)}")
+    e["warm"] = bench_warm.main(commands[-1].split()[3:])
     s = None
     if args.sections:
         commands.append(f"python -m benchmarks.bench_sections --repeats {args.repeats} {' '.join(work + model)}")

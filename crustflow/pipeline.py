@@ -43,6 +43,8 @@ from .store.layout import STAGES
 
 
 # --- inputs and keys ----------------------------------------------------------
+Planned = dict[tuple[str, int], dict[str, Any]]      # (dive, section) -> its stage inputs, found when a wave is planned
+
 def _upstream(store: CruiseStore, dive: str, stage: str, sections: list[int], *, required: bool = True) -> dict[str, str]:
     """Each section's key of its ``stage``; a section not done raises when ``required``, else gives its status
     ("missing" without a record)."""
@@ -113,8 +115,15 @@ RUNNERS: dict[str, Callable] = _Runners()
 
 def current_key(store: CruiseStore, dive: str, section: int, stage: str, model_ref: str | None = None) -> str | None:
     """The key the stage of a section would have now (None when its inputs are not ready)."""
+    inputs = current_inputs(store, dive, section, stage, model_ref)
+    return None if inputs is None else _key(inputs)
+
+
+def current_inputs(store: CruiseStore, dive: str, section: int, stage: str,
+                   model_ref: str | None = None) -> dict[str, Any] | None:
+    """:func:`stage_inputs` now (None when they are not ready: an upstream stage not done)."""
     try:
-        return _key(stage_inputs(store, dive, section, stage, model_ref if stage == "visual" else None))
+        return stage_inputs(store, dive, section, stage, model_ref if stage == "visual" else None)
     except CrustflowError:
         return None
 
@@ -151,8 +160,12 @@ def peak_rss_mib() -> float:
 
 
 def process_section(store: CruiseStore | str | Path, dive: str, section: int, stage: str, *,
-                    model: str | None = None, force: bool = False) -> dict[str, Any]:
+                    model: str | None = None, force: bool = False, inputs: dict[str, Any] | None = None) -> dict[str, Any]:
     """Run one stage of one section unless its record says it is done with the same inputs.
+
+    ``inputs`` are the stage's :func:`stage_inputs` as :func:`run_waves` found them when it planned the wave
+    (the wave before had finished, so they still hold): they are not computed a second time, which read ~40
+    records per section stage at 1 m sections (#18). Computed here when not given.
 
     Returns the record, with ``"skipped": True`` when nothing had to be done. A failure (bad data,
     a failed neighbour, a bug) is recorded with its reason and returned, not raised, so that the
@@ -162,11 +175,11 @@ def process_section(store: CruiseStore | str | Path, dive: str, section: int, st
     # arrays would otherwise go back to the cluster as tasks of their own, and the waiting task would
     # leave its thread to another section (oversubscribing the worker's cores and memory)
     with in_this_thread():
-        return _process_section(store, dive, section, stage, model=model, force=force)
+        return _process_section(store, dive, section, stage, model=model, force=force, inputs=inputs)
 
 
 def _process_section(store: CruiseStore | str | Path, dive: str, section: int, stage: str, *,
-                     model: str | None = None, force: bool = False) -> dict[str, Any]:
+                     model: str | None = None, force: bool = False, inputs: dict[str, Any] | None = None) -> dict[str, Any]:
     store = store if isinstance(store, CruiseStore) else CruiseStore(store)
     if stage not in STAGES:
         raise CrustflowError(f"unknown stage {stage!r}; stages are {STAGES}")
@@ -175,7 +188,8 @@ def _process_section(store: CruiseStore | str | Path, dive: str, section: int, s
     try:
         config = store.config()
         loaded = _model(store, model) if stage == "visual" else None
-        inputs = stage_inputs(store, dive, section, stage, _model_id(loaded) if loaded is not None else None)
+        if inputs is None:
+            inputs = stage_inputs(store, dive, section, stage, _model_id(loaded) if loaded is not None else None)
         key = _key(inputs)
         old = read_record(store, dive, stage, section)
         if not force and old and old["status"] == "done" and old["key"] == key:
@@ -207,10 +221,12 @@ def plan(store: CruiseStore, dives: list[str] | None = None) -> list[tuple[str, 
 
 
 def process_sections(store: CruiseStore | str | Path, dive: str, sections: list[int], stage: str, *,
-                     model: str | None = None) -> list[dict[str, Any]]:
-    """:func:`process_section` for each of ``sections`` (a batch, see :func:`batches`), in order, in this process."""
+                     model: str | None = None, planned: Planned | None = None) -> list[dict[str, Any]]:
+    """:func:`process_section` for each of ``sections`` (a batch, see :func:`batches`), in order, in this process,
+    with the inputs ``planned`` for them (:func:`run_waves`)."""
     store = store if isinstance(store, CruiseStore) else CruiseStore(store)
-    return [process_section(store, dive, k, stage, model=model) for k in sections]
+    planned = planned or {}
+    return [process_section(store, dive, k, stage, model=model, inputs=planned.get((dive, k))) for k in sections]
 
 
 def batches(store: CruiseStore, work: list[tuple[str, int]]) -> list[tuple[str, list[int]]]:
@@ -234,10 +250,13 @@ def batches(store: CruiseStore, work: list[tuple[str, int]]) -> list[tuple[str, 
 
 def sequential(store: CruiseStore) -> Callable:
     """Run a stage's sections one after another in this process (what ``run_waves`` does by default;
-    the flows pass a function that maps :func:`batches` over a dask cluster instead)."""
-    def run(stage: str, work: list[tuple[str, int]], model_path: str):
+    the flows pass a function that maps :func:`batches` over a dask cluster instead). Each runner is called as
+    ``run(stage, work, model_path, planned)``: ``planned`` holds the stage inputs that ``run_waves`` found for
+    ``work``, which a runner may hand on (:func:`process_section`) or leave to be found again."""
+    def run(stage: str, work: list[tuple[str, int]], model_path: str, planned: Planned | None = None):
+        planned = planned or {}
         for dive, k in work:
-            yield process_section(store, dive, k, stage, model=model_path)
+            yield process_section(store, dive, k, stage, model=model_path, inputs=planned.get((dive, k)))
 
     return run
 
@@ -245,10 +264,12 @@ def sequential(store: CruiseStore) -> Callable:
 def on_dask(client, store: str) -> Callable:
     """Run a stage's batches as tasks of a dask ``distributed.Client`` (without Prefect); yields the records
     as batches finish. A task that fails on the store's IO (``OSError``) is retried three times."""
-    def run(stage: str, work: list[tuple[str, int]], model_path: str):
+    def run(stage: str, work: list[tuple[str, int]], model_path: str, planned: Planned | None = None):
         from distributed import as_completed
 
+        planned = planned or {}
         futures = [client.submit(process_sections, store, dive, ks, stage, model=model_path, retries=3,
+                                 planned={(dive, k): planned[(dive, k)] for k in ks if (dive, k) in planned},
                                  key=f"{stage}-{dive}-s{ks[0]:05d}-{len(ks)}-{time.time_ns()}", pure=False)
                    for dive, ks in batches(CruiseStore(store), work)]
         for future in as_completed(futures):
@@ -338,18 +359,22 @@ def run_waves(store: CruiseStore, dives: list[str] | None = None, *, model: str 
     counts = {"done": 0, "skipped": 0, "failed": 0}
     failures: list[dict[str, Any]] = []
     for stage in STAGES:
-        todo = []
+        todo, planned = [], {}
         for dive, k in work:        # checked here, once the wave before has finished: no task for what is done
             old = read_record(store, dive, stage, k)
             if not rerun_failed and old and old["status"] == "failed":
                 _count(old, counts, failures)
-            elif old and old["status"] == "done" and old["key"] == current_key(store, dive, k, stage, ref):
+                continue
+            inputs = current_inputs(store, dive, k, stage, ref)
+            if old and old["status"] == "done" and inputs is not None and old["key"] == _key(inputs):
                 _count({**old, "skipped": True}, counts, failures)
                 if progress:
                     progress({**old, "skipped": True})
             else:
                 todo.append((dive, k))
-        for record in run_stage(stage, todo, model_path):
+                if inputs is not None:          # else the section finds out, and records, why they are not ready
+                    planned[(dive, k)] = inputs
+        for record in run_stage(stage, todo, model_path, planned):
             _count(record, counts, failures)
             if progress:
                 progress(record)

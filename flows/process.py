@@ -25,7 +25,9 @@ from .tasks import sections_task
 
 
 def _on_dask(store: str) -> Callable:
-    def run(stage: str, work: list[tuple[str, int]], model_path: str):
+    def run(stage: str, work: list[tuple[str, int]], model_path: str, planned=None):
+        # tasks get a store path, a dive and section numbers (their inputs are found again by the task): Prefect
+        # hashes a task's parameters for its cache key and shows them in the UI
         futures = [sections_task.submit(store, dive, ks, stage, model_path)
                    for dive, ks in batches(CruiseStore(store), work)]
         for future in as_completed(futures):

@@ -3,6 +3,7 @@
 Every part of each benchmark runs once on a tiny dive; the options that only repeat a part at other sizes or
 modes (more scaling sizes, the sequential mode of the section-length runs, the temporary Prefect server, whose
 path `tests/test_flows.py` covers) are cut to keep the suite's time."""
+import numpy as np
 import pytest
 
 pytestmark = pytest.mark.timeout(900)
@@ -95,6 +96,16 @@ def test_the_reference_script_gives_crustflow_s_transect(sim_model, tiny_work):
     assert abs(ours["pings_with_thickness"] - theirs["pings_with_thickness"]) <= 0.005 * ours["pings_with_thickness"]
     assert abs(ours["thickness_mm_mean"] - theirs["thickness_mm_mean"]) <= 0.001 * ours["thickness_mm_mean"]
     assert out["crustflow_cpu_s"] > 0 and out["reference_cpu_s"] > 0
+
+
+def test_the_long_lived_process_suite_runs_on_tiny_dives(sim_model, tmp_path):
+    from benchmarks import bench_warm
+
+    out = bench_warm.main(["--minutes", "0.5", "1", "--decimate", "16", "--repeats", "1", "--work", str(tmp_path),
+                           "--model", str(sim_model)])
+    assert [r["minutes"] for r in out["runs"]] == [0.5, 1.0] and out["warm_up_s"] > 0
+    assert all(r["seconds"] > 0 and r["cpu_s"] > 0 and r["section_work_s"] > 0 for r in out["runs"])
+    assert np.isfinite(out["loglog_slope"]) and np.isfinite(out["loglog_slope_section_work"])
 
 
 def test_the_targets_section_replaces_itself(tmp_path):

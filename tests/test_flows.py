@@ -137,14 +137,17 @@ def test_a_killed_process_leaves_nothing_running_and_is_resumed_exactly(sim_crui
         assert alive == [], f"left running after the CLI was killed: {[c.cmdline() for c in alive]}"
     finally:
         stop(proc, group=True)
-    done_before = len(_done_records(store))
+    before = {p: json.loads(p.read_text()) for p in _done_records(store)}
+    done_before = len(before)
     n_sections = sum(store.sections(d).sizes["section"] for d in store.dives())
     assert 4 <= done_before < 3 * n_sections
     rerun = subprocess.run(cli("process", "--store", store.path, "--model", sim_model), env=env, cwd=REPO,
                            capture_output=True, text=True, timeout=600)
     assert rerun.returncode == 0, rerun.stdout + rerun.stderr
     computed = 3 * n_sections - done_before
-    assert f"{computed} computed, {done_before} already done, 0 failed" in rerun.stdout, rerun.stdout
+    redone = {str(p.relative_to(store.path)): (rec["key"], rec["finished_at"], json.loads(p.read_text())["key"])
+              for p, rec in before.items() if json.loads(p.read_text())["finished_at"] != rec["finished_at"]}
+    assert f"{computed} computed, {done_before} already done, 0 failed" in rerun.stdout, (rerun.stdout, redone)
     _same_results(local_run, store)
 
 

@@ -16,7 +16,7 @@ import os
 from dataclasses import dataclass
 from typing import Callable
 
-from ..pipeline import batches, in_this_thread, process_sections
+from ..pipeline import Planned, batches, in_this_thread, process_sections
 from ..store import CruiseStore
 
 
@@ -66,7 +66,7 @@ def in_threads(store: CruiseStore, workers: int) -> Callable:
     cluster to start and no second import of the science. Nothing is pickled; a section's record is yielded as
     its batch finishes. On an interrupt the batches not started are dropped and the running ones finish (each
     writes its record whole), so a rerun redoes exactly what is missing."""
-    def run(stage: str, work: list[tuple[str, int]], model_path: str):
+    def run(stage: str, work: list[tuple[str, int]], model_path: str, planned: Planned | None = None):
         from concurrent.futures import ThreadPoolExecutor, as_completed
 
         threads = workers if threadsafe_kernels() else 1       # never two kernels at once on numba's workqueue
@@ -75,7 +75,7 @@ def in_threads(store: CruiseStore, workers: int) -> Callable:
         try:
             # one scheduler setting for the whole pool: dask.config.set is process-wide, not per thread
             with in_this_thread():
-                futures = [pool.submit(process_sections, store, dive, ks, stage, model=model_path)
+                futures = [pool.submit(process_sections, store, dive, ks, stage, model=model_path, planned=planned)
                            for dive, ks in batches(store, work)]
                 for future in as_completed(futures):
                     yield from future.result()

@@ -180,7 +180,7 @@ def run(store: CruiseStore, dive: str, section: int, config: Config, model, inpu
     frame_key = hashlib.sha256(f"{frame_inputs}|{frames.attrs['frame']}".encode()).hexdigest()[:20]
     store.write_frame(frames, dive, frames.attrs["frame"], frame_key)
     pings.attrs["frame"] = frames.attrs["frame"]
-    store.write_section_result(pings, dive, "acoustic", section, "pings")
+    store.write_section_results(dive, "acoustic", section, {"pings": pings})
     t = pings.thickness_mm.values
     return {"pings": int(pings.sizes["ping"]), "with_thickness": int(np.isfinite(t).sum()),
             "thickness_mm_mean": float(np.nanmean(t)) if np.isfinite(t).any() else None,

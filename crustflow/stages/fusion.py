@@ -19,10 +19,11 @@ from .inputs import section_neighbours
 
 
 def section_fusion(store: CruiseStore, dive: str, section: int, config: Config,
-                   keys: dict[str, dict[str, str]] | None = None, share: bool = True) -> tuple[xr.Dataset, xr.Dataset]:
+                   keys: dict[str, dict] | None = None, share: bool = True) -> tuple[xr.Dataset, xr.Dataset]:
     """Fused cells of one section and the moving window at each of its pings, from the visual and
     acoustic results of every section within the halo (given their records' ``keys`` per stage and
-    section, each neighbour's results are read once per process, and the sections of one acoustic frame
+    section, as the stage's inputs hold them with the batch's under ``batch``, each neighbour's results are
+    read once per process, and the sections of one acoustic frame
     share one fused grid: :func:`batch_grid`; ``share=False`` fuses the section on its own all the same, with
     the batch's thickness variogram, for the tests). Without ``keys`` there is no batch: the section is fused
     on its own with its own variogram, so its ``thickness_sigma_mm`` may differ from the stage's."""
@@ -34,7 +35,7 @@ def section_fusion(store: CruiseStore, dive: str, section: int, config: Config,
     own_pings = store.section_result(dive, "acoustic", section, list(PING_VARS), acoustic_keys.get(str(section)),
                                      "pings") if section in with_pings else None
     box = reach_box(own_cells, own_pings, config)
-    batch = batch_grid(store, dive, section, near, box, config) if keys else None
+    batch = batch_grid(store, dive, section, near, box, config, keys) if keys else None
     fused = (batch.grid, batch.maps) if batch is not None and batch.same_inputs and share else None
     cells = pings = None
     if fused is None:
@@ -114,24 +115,37 @@ class BatchGrid(NamedTuple):
 
 
 def batch_grid(store: CruiseStore, dive: str, section: int, near: list[int], box: tuple[int, int, int, int] | None,
-               config: Config) -> BatchGrid | None:
+               config: Config, keys: dict[str, dict] | None = None) -> BatchGrid | None:
     """The fused grid (``fuse_cells``' grid and maps) of the sections that start in the section's acoustic frame
     (a batch of ``crustflow.pipeline.batches``: one thread or task), computed once for them all, and whether it
     holds the same inputs within the section's reach box as the section's own halo: no cell or ping of a
     section outside the halo lies in it (one could at a sharp turn of the track). Where it holds, the section
     takes the batch's values; where not, it is fused on its own, with the batch grid's thickness variogram
     (the sigma map's interpolation part) all the same, so that its values do not depend on which way it went.
-    None when the section has no batch (a section of its own, as at the default 10 m)."""
+    None when the section has no batch (a section of its own, as at the default 10 m).
+
+    ``keys`` are the stage's inputs for the batch's sections: their records' keys by stage (``visual``,
+    ``acoustic``) and, for those beyond the section's halo, under ``batch`` (``crustflow.pipeline.stage_inputs``);
+    a section's record is read here only when ``keys`` do not give its key. The records themselves (their counts)
+    are read once per batch, with the grid."""
     union = batch_halo(store, dive, section, config)
     if not union or box is None:
         return None
     batch = frame_sections(store, dive, section, config)
-    records = {(stage, j): read_record(store, dive, stage, j) for stage in ("visual", "acoustic") for j in union}
-    if not all(is_done(rec) for rec in records.values()):
-        return None
+    keys = keys or {}
+    expected = {}
+    for stage in ("visual", "acoustic"):
+        for j in union:
+            state = keys.get(stage, {}).get(str(j)) or keys.get("batch", {}).get(stage, {}).get(str(j))
+            if state is None:
+                rec = read_record(store, dive, stage, j)
+                state = rec["key"] if is_done(rec) else None
+            if state is None:
+                return None
+            expected[(stage, j)] = state
     key = ("fused", str(store.path), dive, tuple(batch), config.config_hash(),
-           tuple(sorted((stage, j, rec["key"]) for (stage, j), rec in records.items())))
-    fused = shared(key, lambda: _fuse_batch(store, dive, batch, union, records, config))
+           tuple(sorted((stage, j, k) for (stage, j), k in expected.items())))
+    fused = shared(key, lambda: _fuse_batch(store, dive, batch, union, expected, config))
     if fused is None:
         return None
     grid, maps, (cell_ix, cell_iy, cell_from), (ping_ix, ping_iy, ping_from) = fused
@@ -140,10 +154,14 @@ def batch_grid(store: CruiseStore, dive: str, section: int, near: list[int], box
     return BatchGrid(grid, maps, not any(f.any() for f in foreign))
 
 
-def _fuse_batch(store: CruiseStore, dive: str, batch: list[int], union: list[int], records: dict, config: Config):
+def _fuse_batch(store: CruiseStore, dive: str, batch: list[int], union: list[int], expected: dict, config: Config):
     """``batch_grid``'s shared part: the union of the batch's halos fused within the batch's reach box, with the
-    grid cells and footprints of the cells and pings in it and the section each came from (None when the records'
-    counts do not match what is stored, or nothing is in reach)."""
+    grid cells and footprints of the cells and pings in it and the section each came from (None when a record is
+    not done with the ``expected`` key (a state such as "missing" never is), when the records' counts do not
+    match what is stored, or when nothing is in reach)."""
+    records = {(stage, j): read_record(store, dive, stage, j) for stage, j in expected}
+    if not all(is_done(rec) and rec["key"] == expected[item] for item, rec in records.items()):
+        return None
     keys = {stage: {str(j): records[(stage, j)]["key"] for j in union} for stage in ("visual", "acoustic")}
     with_pings = [j for j in union if records[("acoustic", j)]["summary"]["pings"] > 0]     # as has_pings
     cells = store.section_results(dive, "visual", union, "cell", names=list(CELL_VARS), keys=keys["visual"],
@@ -178,9 +196,9 @@ def _fuse_batch(store: CruiseStore, dive: str, batch: list[int], union: list[int
 
 def run(store: CruiseStore, dive: str, section: int, config: Config, model, inputs: dict) -> dict[str, Any]:
     """The fusion stage of one section, written."""
-    cells, windows = section_fusion(store, dive, section, config, {s: inputs[s] for s in ("visual", "acoustic")})
-    store.write_section_result(cells, dive, "fusion", section, "cells")
-    store.write_section_result(windows, dive, "fusion", section, "windows")
+    cells, windows = section_fusion(store, dive, section, config,
+                                    {s: inputs[s] for s in ("visual", "acoustic", "batch") if s in inputs})
+    store.write_section_results(dive, "fusion", section, {"cells": cells, "windows": windows})
     crust = cells.class_code.values == 0
     return {"cells": int(cells.sizes["cell"]), "windows": int(windows.sizes["ping"]),
             "crust_cells": int(crust.sum()),

@@ -45,17 +45,20 @@ def section_cells(store: CruiseStore, dive: str, section: int, config: Config | 
     t0 = float(sections["t_start"][section]) - config.section_margin_s
     t1 = float(sections["t_end"][section]) + config.section_margin_s
     points = store.points(dive, t0, t1)
-    if points is None or points.sizes["point"] == 0:
-        cells = cell_features(*(np.empty(0),) * 3, *(np.empty(0, np.uint8),) * 3, config=config)
-    else:
-        cells = cell_features(*(points[name].values for name in ("x", "y", "z", "red", "green", "blue")), config=config)
     tree, along = track or dive_track(store, dive)
-    _, nearest = tree.query(np.column_stack([cells.x.values, cells.y.values])) if cells.sizes["cell"] else (None, np.empty(0, int))
-    s = along[nearest] if cells.sizes["cell"] else np.empty(0)
     s_start, s_end = piece_range(sections["s_start_m"].values, sections["s_end_m"].values, section)
-    owned = (s >= s_start) & (s < s_end)
-    cells = cells.isel(cell=np.flatnonzero(owned))
-    cells = cells.assign_coords(along_track_m=("cell", s[owned]))
+
+    def owned(x: np.ndarray, y: np.ndarray):
+        """The cells whose nearest fix lies in the section, and their along-track distance."""
+        s = along[tree.query(np.column_stack([x, y]))[1]] if len(x) else np.empty(0)
+        mine = np.flatnonzero((s >= s_start) & (s < s_end))
+        return mine, {"along_track_m": (s[mine], {})}
+
+    if points is None or points.sizes["point"] == 0:
+        arrays = [np.empty(0)] * 3 + [np.empty(0, np.uint8)] * 3
+    else:
+        arrays = [points[name].values for name in ("x", "y", "z", "red", "green", "blue")]
+    cells = cell_features(*arrays, config=config, keep=owned)
     cells = _flag_colourless(cells, points, store.colourless_spans(dive), config)
     cells.attrs.update({"dive": dive, "section_id": str(sections["section_id"].values[section]), **config.as_record()})
     cells.attrs["config"] = dict(cells.attrs["config"])

@@ -83,10 +83,21 @@ class ResultStore:
         """A result as crustflow computes with it: times stay float seconds since the epoch."""
         return xr.open_zarr(str(self.path), group=group, zarr_format=3, consolidated=False, decode_times=False)
 
-    def write_section_result(self, ds: xr.Dataset, dive: str, stage: str, section: int, what: str | None = None) -> str:
+    def write_section_result(self, ds: xr.Dataset, dive: str, stage: str, section: int) -> str:
         """Write a section's result of a stage (``layout.result``) in the packed layout (``crustflow.store.packed``:
         a few arrays per group instead of one per variable), replacing the group whole, in one rename."""
-        return self._write_packed(ds, layout.result(dive, stage, section, what))
+        return self._write_packed(ds, layout.result(dive, stage, section))
+
+    def write_section_results(self, dive: str, stage: str, section: int, parts: dict[str, xr.Dataset]) -> str:
+        """Write a section's results of a stage that come in parts (the acoustic stage's ``pings``, the fusion
+        stage's ``cells`` and ``windows``): the section's group holding a packed group per part
+        (``layout.result(dive, stage, section, what)``), replacing the section's group whole in one rename, so a
+        reader finds all its parts of one run (#18: one folder to write, not a group each and their parent's
+        metadata)."""
+        files = {"zarr.json": packed.group_json({}).encode()}
+        for what, ds in parts.items():
+            files.update({f"{what}/{key}": data for key, data in packed.encode_files(_as_stored(ds)).items()})
+        return self._write_files(files, layout.result(dive, stage, section))
 
     def write_frame(self, ds: xr.Dataset, dive: str, frame: int, key: str) -> str:
         """Write an acoustic frame's intermediate frames (``layout.frame``) under ``key`` (what it was computed
@@ -108,10 +119,12 @@ class ResultStore:
             return {}
 
     def _write_packed(self, ds: xr.Dataset, group: str) -> str:
+        return self._write_files(packed.encode_files(_as_stored(ds)), group)
+
+    def _write_files(self, files: dict[str, bytes], group: str) -> str:
+        """A group's files ({path inside it: bytes}) written into the scratch folder, then renamed into place."""
         from .hierarchy import require_group
 
-        ds = _as_stored(ds)
-        files = packed.encode_files(ds)
         require_group(self.path, group.rsplit("/", 1)[0])
         with atomic_directory(self.path / group, scratch=layout.scratch(self.path)) as folder:
             for key, data in files.items():

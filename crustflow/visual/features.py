@@ -1,6 +1,8 @@
 """Cells on the global grid and their 13 geometric and colour features (thesis 3.2, method.md §1)."""
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 import xarray as xr
 
@@ -28,8 +30,8 @@ ZETA9 = tuple(FEATURES[i - 1] for i in (1, 3, 4, 6, 7, 8, 10, 11, 13))   # the t
 
 
 def cell_features(x, y, z, red, green, blue, *, cell_size: float | None = None, min_points: int | None = None,
-                  config: Config | None = None) -> xr.Dataset:
-    """Features f1-f13 of every cell the points fall in.
+                  config: Config | None = None, keep: Callable | None = None) -> xr.Dataset:
+    """Features f1-f13 of every cell the points fall in (of those ``keep`` chooses).
 
     Parameters
     ----------
@@ -37,6 +39,9 @@ def cell_features(x, y, z, red, green, blue, *, cell_size: float | None = None, 
         Point coordinates in the dive CRS (m), z elevation.
     red, green, blue : (n,) ndarray of uint8
     cell_size, min_points : defaults from ``config`` (0.1 m, 50 points)
+    keep : ``keep(centre_x, centre_y) -> (indices, coordinates)``, given the centres of every cell the points fall
+        in: the cells to compute (in that order) and extra coordinates of them ({name: (values, attrs)}). A
+        section's stage computes only the cells it owns, not those of the points in its margin (#18).
 
     Returns
     -------
@@ -63,15 +68,20 @@ def cell_features(x, y, z, red, green, blue, *, cell_size: float | None = None, 
     ix, iy = cell_index(arrays[0], arrays[1], cell_size)
     order, starts, counts = _cell_order(ix, iy)
     gathered = [v[order] for v in arrays] + [c[order] for c in colours]
+    cell_ix, cell_iy = ix[order[starts]], iy[order[starts]]
+    coords = {}
+    if keep is not None:
+        chosen, coords = keep((cell_ix + 0.5) * cell_size, (cell_iy + 0.5) * cell_size)
+        starts, counts, cell_ix, cell_iy = starts[chosen], counts[chosen], cell_ix[chosen], cell_iy[chosen]
     features = np.empty((len(starts), len(FEATURES)))
     valid = np.empty(len(starts), np.bool_)
     _kernels.cell_features(*gathered, starts, counts, int(min_points), features, valid)
-    cell_ix, cell_iy = ix[order[starts]], iy[order[starts]]
     ds = xr.Dataset(
         {name: ("cell", features[:, k], {"units": unit, "long_name": doc}) for k, (name, unit, doc) in enumerate(FEATURE_SPECS)},
         coords={"ix": ("cell", cell_ix), "iy": ("cell", cell_iy),
                 "x": ("cell", (cell_ix + 0.5) * cell_size, {"units": "m"}),
-                "y": ("cell", (cell_iy + 0.5) * cell_size, {"units": "m"})},
+                "y": ("cell", (cell_iy + 0.5) * cell_size, {"units": "m"}),
+                **{name: ("cell", values, attrs) for name, (values, attrs) in coords.items()}},
         attrs={"cell_size_m": cell_size, "min_points_per_cell": int(min_points)},
     )
     ds["n_points"] = ("cell", counts)

@@ -54,7 +54,10 @@ def store(tmp_path):
 
 def _both(store, ds, stage="acoustic", section=3, what="pings"):
     """``ds`` written in the packed layout (dive DIVE) and in the previous one (dive OLD, xarray's writer)."""
-    store.write_section_result(ds, DIVE, stage, section, what)
+    if what is None:
+        store.write_section_result(ds, DIVE, stage, section)
+    else:
+        store.write_section_results(DIVE, stage, section, {what: ds})
     store.write_result(ds, layout.result("OLD", stage, section, what))
 
 
@@ -134,6 +137,20 @@ def test_a_failed_write_leaves_the_previous_group_and_nothing_else(store, monkey
     assert not layout.scratch(store.path).exists()
 
 
+def test_a_section_of_parts_is_written_whole_and_zarr_opens_it(store):
+    cells, windows = _result(9, seed=1), _result(4, seed=2)
+    store.write_section_results(DIVE, "fusion", 5, {"cells": cells, "windows": windows})
+    section = zarr.open_group(str(store.path / layout.result(DIVE, "fusion", 5)), mode="r")
+    assert sorted(section.group_keys()) == ["cells", "windows"] and dict(section.attrs) == {}
+    for what, ds in (("cells", cells), ("windows", windows)):       # as xarray's writer gives them back
+        store.write_result(ds, layout.result("OLD", "fusion", 5, what))
+        assert_same(store.open_section_result(DIVE, "fusion", 5, what), store.open_section_result("OLD", "fusion", 5, what))
+    store.write_section_results(DIVE, "fusion", 5, {"cells": windows})        # replaced whole: no windows left
+    assert sorted(p.name for p in (store.path / layout.result(DIVE, "fusion", 5)).iterdir()) == ["cells", "zarr.json"]
+    assert_same(store.open_section_result(DIVE, "fusion", 5, "cells"), store.open_section_result("OLD", "fusion", 5, "windows"))
+    assert list(layout.scratch(store.path).iterdir()) == []
+
+
 def test_the_packed_table_names_every_variable_once():
     arrays, attrs = packed.pack(_result(5))
     table = attrs[packed.ATTR]["variables"]
@@ -155,7 +172,7 @@ def test_the_sections_of_a_frame_write_its_frames_once(store):
     np.testing.assert_array_equal(store.open_frame(DIVE, 2).spatial.values, frames.spatial.values)
     store.write_frame(frames * 2, DIVE, 2, "key-b")                       # computed from other inputs: replaced
     assert store.group_attrs(written)["frame_key"] == "key-b"
-    store.write_section_result(_result(4).assign_attrs(frame=2), DIVE, "acoustic", 7, "pings")
+    store.write_section_results(DIVE, "acoustic", 7, {"pings": _result(4).assign_attrs(frame=2)})
     np.testing.assert_array_equal(open_section_pings(store, DIVE, 7, "frames").spatial.values, 2 * frames.spatial.values)
     # a store of the previous layout: each section kept its own frames
     store.write_result(_result(4), layout.result("OLD", "acoustic", 7, "pings"))
