@@ -466,8 +466,8 @@ def _exit_if_partial(facts: dict, allow_partial: bool, *, quiet: bool = False) -
         for m in missing[:20]:
             where = m.get("file") or (f"section {m['section']}" if "section" in m else "")
             held = f" ({m['held']:,} {m.get('kind') or 'items'})" if m.get("held") else ""
-            err_console.print(f"  {escape(str(m.get('dive') or 'cruise'))} {escape(where)}: {escape(m['what'])}{held}: "
-                              f"{escape(str(m['reason']))}", highlight=False)
+            place = " ".join(p for p in (str(m.get("dive") or "cruise"), where) if p)
+            err_console.print(f"  {escape(place)}: {escape(m['what'])}{held}: {escape(str(m['reason']))}", highlight=False)
     code = exit_code(facts, allow_partial=allow_partial)
     if code:
         raise typer.Exit(code=code)
@@ -610,18 +610,26 @@ def sample_line(v: dict, radius_m: float) -> str:
 @app.command()
 def report(store: Path = typer.Option(..., "--store", help="The cruise store (after `process`)."),
            out: Path = typer.Option(..., "--out", help="Folder for report.html and its figures/."),
+           allow_partial: bool = typer.Option(False, "--allow-partial",
+                                              help="Exit 0 even when the estimate stands on partial data."),
            as_json: bool = typer.Option(False, "--json", help="Print what was written as JSON.")) -> None:
     """The survey report: maps, Tables 4.3 and 4.4, sampling, sample validation, a section gallery, the
-    classifier and the provenance, as one HTML file that opens from disk, with its figures."""
+    classifier and the provenance, as one HTML file that opens from disk, with its figures. On partial data
+    the report says so in a banner and the command exits 3 (unless --allow-partial)."""
+    import json
+
     from .store import CruiseStore
     from .report import build_report
 
     path = _call(build_report, _call(CruiseStore, store), out,
                  progress=lambda m: None if as_json else console.print(f"  drawing {m}", highlight=False))
+    facts = json.loads((path.parent / "summary.json").read_text())
     if _printed_json({"report": str(path), "figures": str(path.parent / "figures"),
-                      "summary": str(path.parent / "summary.json")}, as_json):
+                      "summary": str(path.parent / "summary.json"), "complete": facts.get("complete", False)}, as_json):
+        _exit_if_partial(facts, allow_partial, quiet=True)
         return
     console.print(f"wrote {path} (figures in {path.parent / 'figures'})", highlight=False)
+    _exit_if_partial(facts, allow_partial)
 
 
 def parse_duration(text: str) -> float:
@@ -715,9 +723,13 @@ def export(store: Path = typer.Option(..., "--store", help="The cruise store (af
            formats: str = typer.Option("cog,gpkg,csv", "--format", help="Comma-separated: cog (Cloud-Optimized "
                                        "GeoTIFFs), gpkg (a GeoPackage per dive), csv (tables with a .prj)."),
            compress: str = typer.Option("deflate", "--compress", help="COG compression: deflate or zstd."),
+           allow_partial: bool = typer.Option(False, "--allow-partial",
+                                              help="Exit 0 even when a dive's results stand on partial data."),
            as_json: bool = typer.Option(False, "--json", help="Print what was written as JSON.")) -> None:
     """For GIS: COGs in the dive CRS (class at 0.1 m; cover, thickness and mass per unit area at 0.5 m), a
-    GeoPackage (pings, windows, track, samples, labels, outline) and CSV tables with ISO-8601 UTC times."""
+    GeoPackage (pings, windows, track, samples, labels, outline) and CSV tables with ISO-8601 UTC times. Each
+    dive's folder gets completeness.json (what its results stand on), its GeoTIFFs a CRUSTFLOW_COMPLETE tag;
+    a dive on partial data makes the command exit 3 (unless --allow-partial)."""
     from .products.export import export_dive, parse_formats
     from .store import CruiseStore
 
@@ -727,11 +739,14 @@ def export(store: Path = typer.Option(..., "--store", help="The cruise store (af
     cruise_store = _call(CruiseStore, store)
     written = [_call(export_dive, cruise_store, d, out if len(dive) == 1 else out / d, formats=chosen, compress=compress)
                for d in dive]
+    facts = {"complete": all(w["complete"] for w in written), "missing": [m for w in written for m in w["missing"]]}
     if _printed_json(written, as_json):
+        _exit_if_partial(facts, allow_partial, quiet=True)
         return
     for w in written:
         console.print(f"{w['dive']} ({w['crs']}): " + ", ".join(Path(f).name for f in w["files"]) +
                       f" in {Path(w['files'][0]).parent}", highlight=False)
+    _exit_if_partial(facts, allow_partial)
 
 
 @app.command()

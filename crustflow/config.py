@@ -131,6 +131,18 @@ class Config(BaseModel):
                                                                           "the thesis")
     sample_min_pings: int = Field(3, ge=1, le=100000, description="fewer measured pings near a sample: no verdict")
     simulated_sampling_repeats: int = Field(50, ge=1, le=100000)
+    # --- what makes an estimate partial beyond missing files and sections (README "Exit codes"; not in the thesis)
+    partial_unseen_area_pct: float = Field(
+        1.0, ge=0, le=100, description="a dive is partial when more of its valid cells than this (%) lie beyond d_th "
+                                       "along track of every usable ping (one with a footprint and an echo): pings "
+                                       "flagged bad_pose, dropped or without an echo leave their stretch unmeasured")
+    partial_unknown_crust_pct: float = Field(
+        50.0, ge=0, le=100, description="a dive is partial when more of the crust cells in its area than this (%) have "
+                                        "no thickness measured within d_th (eq. 3.19 leaves them out of the mass; the "
+                                        "hard scenario's 10-minute dive has 29 %)")
+    partial_unclassified_pct: float = Field(
+        1.0, ge=0, le=100, description="a dive is partial when more of its cells with enough points than this (%) have "
+                                       "no class (tiles without colour, for a model that uses colour)")
     # --- #16 uncertainty from the data ----------------------------------------
     cover_correction: Literal["confusion", "none"] = Field(
         "confusion", description="correct the cover for the classifier's held-out confusion matrix (not in the thesis)")

@@ -151,7 +151,8 @@ def cruise_estimate(per_dive: list[dict[str, Any]], samples: xr.Dataset | None, 
     codes = np.concatenate([e["grid_codes"] for e in per_dive])
     out["cells"] = {"total": int(len(codes)), **{name: int((codes == code).sum()) for code, name in enumerate(CLASS_NAMES)},
                     "invalid": int((codes < 0).sum())}
-    out["pings"] = {k: int(sum(e["ping_counts"][k] for e in per_dive)) for k in ("total", "on_crust", "with_thickness")}
+    out["pings"] = {k: int(sum(e["ping_counts"].get(k, 0) for e in per_dive))
+                    for k in ("total", "on_crust", "with_thickness", "unusable")}
     if samples is not None and samples.sizes["sample"] >= 2:
         out["samples_estimate"] = sample_estimate(samples.thickness_mm.values, cover_b, area, config=config)
     out.update(_from_the_data(out, per_dive, samples, config, confusion))

@@ -144,7 +144,8 @@ def export_cog(data: dict[str, Any], out: Path, compress: str) -> list[Path]:
         written += write_cog(out / f"class_{config.cell_size_m:g}m.tif", grid,
                              transform=grid_transform(i0, j_top, config.cell_size_m), crs=crs, nodata=CLASS_NODATA,
                              description="seafloor class per cell: 0 crust, 1 nodules, 2 sediment; 255 no valid cell",
-                             units="class code", tags={f"CLASS_{k}": v for k, v in enumerate(CLASS_NAMES)},
+                             units="class code",
+                             tags={**{f"CLASS_{k}": v for k, v in enumerate(CLASS_NAMES)}, **data.get("tags", {})},
                              colormap={**colours, CLASS_NODATA: (0, 0, 0, 0)}, categories=list(CLASS_NAMES),
                              compress=compress, resampling="nearest")
     maps, size = data["maps"], config.map_cell_size_m
@@ -157,7 +158,7 @@ def export_cog(data: dict[str, Any], out: Path, compress: str) -> list[Path]:
             continue
         values = maps[name].values.T[::-1].astype(np.float32)      # (x, y) -> rows from north to south
         written += write_cog(out / f"{name}_{size:g}m.tif", values, transform=grid_transform(i0, j_top, size),
-                             crs=crs, nodata=float("nan"), units=units,
+                             crs=crs, nodata=float("nan"), units=units, tags=data.get("tags"),
                              description=maps[name].attrs.get("long_name", name) + f" on the {size:g} m grid",
                              compress=compress)
     return written
@@ -240,9 +241,15 @@ def _gpkg_layers(store: CruiseStore, dive: str, data: dict[str, Any], tmp: Path)
 def export_dive(store: CruiseStore, dive: str, out: str | Path, *, formats: tuple[str, ...] = FORMATS,
                 compress: str = "deflate") -> dict[str, Any]:
     """Write a dive's exports in ``formats`` (any of ``cog``, ``gpkg``, ``csv``) into ``out``."""
+    from .completeness import dumps_strict
+    from .summary import current_summary, dive_state
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     data = _load(store, dive)
+    # what the exported values stand on travels with them: a sidecar, and a tag of every GeoTIFF
+    state = dive_state(current_summary(store), dive)
+    data["tags"] = {"CRUSTFLOW_COMPLETE": "yes" if state["complete"] else "no (see completeness.json)"}
     written: list[Path] = []
     if "csv" in formats:
         written += export_csv(data, out)
@@ -250,4 +257,8 @@ def export_dive(store: CruiseStore, dive: str, out: str | Path, *, formats: tupl
         written += export_cog(data, out, compress)
     if "gpkg" in formats:
         written += export_gpkg(store, dive, data, out)
-    return {"dive": dive, "crs": data["crs"], "formats": list(formats), "files": [str(p) for p in written]}
+    sidecar = out / "completeness.json"
+    atomic_write_text(sidecar, dumps_strict(state, indent=1))
+    written.append(sidecar)
+    return {"dive": dive, "crs": data["crs"], "formats": list(formats), "files": [str(p) for p in written],
+            "complete": state["complete"], "missing": state["missing"]}

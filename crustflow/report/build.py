@@ -14,7 +14,7 @@ import xarray as xr
 from .. import __version__
 from ..classes import CLASS_NAMES
 from ..config import Config
-from ..errors import CrustflowError
+from ..errors import CrustflowError, IncompleteDataError
 from ..products.completeness import banner_html
 from ..products.summary import cruise_summary, write_summary
 from ..stages.acoustic import open_section_pings
@@ -122,7 +122,7 @@ def read_report_data(store: CruiseStore) -> ReportData:
     """The summary, maps, samples and window series of every fully processed dive."""
     dives = processed_dives(store)
     if not dives:
-        raise CrustflowError(f"{store.path}: no dive is fully processed yet; run `crustflow process` first")
+        raise IncompleteDataError(f"{store.path}: no dive is fully processed yet; run `crustflow process` first")
     samples = store.samples()
     return ReportData(dives=dives, config=store.config(), summary=cruise_summary(store, dives, scope=store.dives()),
                       manifest=store.manifest(), maps={d: store.open_maps(d).load() for d in dives},

@@ -203,5 +203,10 @@ class ResultStore:
 
     def open_maps(self, dive: str) -> xr.Dataset:
         """A dive's maps as crustflow computes with them: dimensions (x, y), both ascending."""
+        from ..errors import IncompleteDataError
+
+        if not (self.path / layout.maps(dive) / "zarr.json").exists():    # a run stopped after its last section
+            raise IncompleteDataError(f"{self.path}: dive {dive!r} has no maps yet ({layout.maps(dive)}); run "
+                                      "`crustflow process`, which writes them")
         maps = self.open_result(layout.maps(dive))
         return maps.isel(y=slice(None, None, -1)).transpose("x", "y", ...)
