@@ -48,6 +48,10 @@ def read_samples(path: str | Path, crs) -> Samples:
     if bad.any():
         i = int(np.argmax(bad))
         raise InputError(path, f"row {i + HEADER_ROWS + 1}, column 'thickness_mm'", f"expected 0-1000 mm, got {float(thickness[i])}")
+    crust = thickness[thickness > 0]
+    if len(crust) >= 2 and crust.max() < 1.0:      # crust is centimetres thick: every value under 1 mm is metres
+        raise InputError(path, "column 'thickness_mm'", f"expected millimetres, got {len(crust)} values of "
+                                                        f"{crust.min():g}-{crust.max():g}, all under 1 mm: metres?")
     collected = [""] * len(frame)
     if "collected" in frame.columns:
         text = frame["collected"].astype(str).str.strip()

@@ -96,3 +96,52 @@ def test_a_store_without_dives_or_maps_says_what_to_run(faulty, tmp_path):
     shutil.rmtree(copy / "results" / D01 / "maps")
     result = runner.invoke(app, ["export", "--store", str(copy), "--dive", D01, "--out", str(tmp_path / "z")])
     assert result.exit_code == 3 and "has no maps yet" in result.output and "crustflow process" in result.output
+
+
+class _Store:
+    """What ``measurement_entries`` asks of a store: a dive of one section, its ping files, its records, its cells."""
+
+    def __init__(self, valid, class_code, pings_in=100, pings_used=100, note=None):
+        import xarray as xr
+
+        self.cells = xr.Dataset({"valid": ("cell", valid), "class_code": ("cell", class_code)})
+        self.pings_in, self.record = pings_in, {"status": "done", "summary": {"pings": pings_used, "note": note}}
+
+    def n_sections(self, dive):
+        return 1
+
+    def entries(self, dive, kind):
+        return [{"n": self.pings_in}]
+
+    def section_results(self, dive, stage, sections, dim, names=None):
+        return self.cells
+
+
+def test_each_rule_of_a_partial_dive_and_its_threshold(monkeypatch):
+    import numpy as np
+    import xarray as xr
+
+    import crustflow.products.summary as summary
+    from crustflow.config import Config
+
+    monkeypatch.setattr(summary, "read_record", lambda store, dive, stage, k: store.record)
+    config = Config()
+    row = {"area_m2_all_cells": 10.0, "area_m2": 10.0}
+
+    def whats(store, seen_thickness, seen_codes, row=row):
+        seen = xr.Dataset({"class_code": ("cell", np.asarray(seen_codes)), "thickness_mm": ("cell", np.asarray(seen_thickness, float))})
+        return [e["what"] for e in summary.measurement_entries(store, "D", row, seen, {"dropped (all zeros)": 5}, config)]
+
+    fine = _Store(np.ones(100, bool), np.zeros(100, np.int8))
+    assert whats(fine, [60.0] * 4, [0] * 4) == []
+    assert whats(fine, [60.0, np.nan, np.nan, 60.0], [0] * 4) == []                     # half unknown: not more
+    assert whats(fine, [60.0, np.nan, np.nan, np.nan], [0] * 4) == ["crust of unknown thickness"]
+    assert whats(fine, [np.nan] * 3, [1, 2, 1]) == []                                   # no crust: nothing unknown
+    assert whats(fine, [60.0], [0], {"area_m2_all_cells": 10.0, "area_m2": 9.95}) == []  # 0.5 % of the cells unseen
+    assert whats(fine, [60.0], [0], {"area_m2_all_cells": 10.0, "area_m2": 9.8}) == ["track without usable pings"]
+    colourless = _Store(np.ones(100, bool), np.r_[np.full(98, 0), np.full(2, -1)].astype(np.int8))
+    assert whats(colourless, [60.0], [0]) == ["cells not classified"]                   # 2 % of 100 valid cells
+    assert whats(_Store(np.ones(100, bool), np.r_[np.full(99, 0), -1].astype(np.int8)), [60.0], [0]) == []
+    assert whats(_Store(np.ones(1, bool), np.zeros(1, np.int8), 100, 90), [60.0], [0]) == ["pings outside the sections"]
+    probe = _Store(np.ones(1, bool), np.zeros(1, np.int8), 0, 0, "no acoustic probe in dive.toml")
+    assert whats(probe, [], [], {"area_m2_all_cells": 10.0, "area_m2": 0.0}) == ["no acoustic probe"]
