@@ -31,7 +31,8 @@ def _runs(m: dict) -> tuple[dict, dict]:
     return runs.get(10.0, runs.get("10.0")), runs.get(1.0, runs.get("1.0"))
 
 
-def _slope(runs: list[dict], key: str, lo: float = 15.0, hi: float = 60.0) -> float | None:
+def loglog_slope(runs: list[dict], key: str, lo: float = 15.0, hi: float = 60.0) -> float | None:
+    """The log-log slope of ``key`` against the runs' dive minutes within [lo, hi] (None with fewer than two)."""
     inside = [r for r in runs if lo - 1e-9 <= r["minutes"] <= hi + 1e-9]
     if len(inside) < 2:
         return None
@@ -85,7 +86,7 @@ def rows(e: dict, s: dict | None, a: dict, r: dict, cores: int) -> list[tuple[st
                 "~2 s CPU, numba's first kernel ~0.5 s, the dive maps' read of every section's results, the "
                 "consolidated metadata, and the sections' own cost per stage; the local cluster, started when asked "
                 "for, is a nanny and a worker process per core, each importing the scientific stack"))
-    wall_slope, cpu_slope = _slope(sc, "seconds"), _slope(sc, "cpu_s")
+    wall_slope, cpu_slope = loglog_slope(sc, "seconds"), loglog_slope(sc, "cpu_s")
     sizes = ", ".join(f"{x['minutes']:g} min {x['seconds']:.0f} s ({x['cpu_s']:.0f} s CPU)" for x in sc)
     out.append(("scaling: log-log slope of wall time against dive length 0.9–1.1 between 15 and 60 minutes",
                 "not run" if wall_slope is None else f"{sizes}: slope {wall_slope:.2f} wall, {cpu_slope:.2f} CPU",
@@ -94,11 +95,11 @@ def rows(e: dict, s: dict | None, a: dict, r: dict, cores: int) -> list[tuple[st
                 else f"the machine's load changed between the runs (wall); the CPU slope is {cpu_slope:.2f}"))
     warm = e.get("warm")
     if warm is not None:            # bench_warm: the same dives processed by one process that outlives its runs
-        wslope = _slope(warm["runs"], "seconds")
+        wslope = loglog_slope(warm["runs"], "seconds")
         wsizes = ", ".join(f"{x['minutes']:g} min {x['seconds']:.1f} s ({x['cpu_s']:.1f} s CPU)" for x in warm["runs"])
         out.append(("… the same slope in a process that outlives its runs (`watch`; `bench_warm`)",
                     "not run" if wslope is None else f"{wsizes}: slope {wslope:.2f} wall, "
-                    f"{_slope(warm['runs'], 'cpu_s'):.2f} CPU", None if wslope is None else 0.9 <= wslope <= 1.1,
+                    f"{loglog_slope(warm['runs'], 'cpu_s'):.2f} CPU", None if wslope is None else 0.9 <= wslope <= 1.1,
                     "imports, kernels and the model are paid once by the process (its warm-up, "
                     f"{warm['warm_up_s']:.0f} s); what is left per run is planning, the dive's maps and the summary"))
     w = e.get("workers")

@@ -22,9 +22,8 @@ import os
 import time
 from pathlib import Path
 
-import numpy as np
-
 from .bench_e2e import dive
+from .bench_targets import loglog_slope
 from .runs import ingested, median, reset
 
 
@@ -55,10 +54,6 @@ def warm_runs(stores: dict[float, Path], repeats: int) -> list[dict]:
     return out
 
 
-def slope(runs: list[dict], field: str) -> float:
-    return float(np.polyfit(np.log([r["minutes"] for r in runs]), np.log([r[field] for r in runs]), 1)[0])
-
-
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--minutes", type=float, nargs="+", default=[15.0, 60.0])
@@ -80,8 +75,9 @@ def main(argv=None) -> dict:
     warm_up_s = time.perf_counter() - started
     runs = warm_runs(stores, args.repeats)
     out = {"cores": os.cpu_count(), "repeats": args.repeats, "warm_up_s": warm_up_s, "runs": runs,
-           "loglog_slope": slope(runs, "seconds"), "loglog_slope_cpu": slope(runs, "cpu_s"),
-           "loglog_slope_section_work": slope(runs, "section_work_s"), "load_end": os.getloadavg()}
+           **{f"loglog_slope{suffix}": loglog_slope(runs, field, 0.0, float("inf"))
+              for suffix, field in (("", "seconds"), ("_cpu", "cpu_s"), ("_section_work", "section_work_s"))},
+           "load_end": os.getloadavg()}
     print(json.dumps(out, indent=1))
     return out
 

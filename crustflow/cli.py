@@ -462,7 +462,7 @@ def _exit_if_partial(facts: dict, allow_partial: bool, *, quiet: bool = False) -
     if not quiet:
         missing = facts.get("missing", [])
         err_console.print(f"[bold yellow]incomplete:[/] this estimate stands on partial data ({len(missing)} missing); "
-                          "`crustflow status` says more", highlight=False)
+                          "`missing` in `crustflow summary --json` lists them all", highlight=False)
         for m in missing[:20]:
             where = m.get("file") or (f"section {m['section']}" if "section" in m else "")
             held = f" ({m['held']:,} {m.get('kind') or 'items'})" if m.get("held") else ""

@@ -136,6 +136,9 @@ class Config(BaseModel):
         1.0, ge=0, le=100, description="a dive is partial when more of its valid cells than this (%) lie beyond d_th "
                                        "along track of every usable ping (one with a footprint and an echo): pings "
                                        "flagged bad_pose, dropped or without an echo leave their stretch unmeasured")
+    partial_outside_pings_pct: float = Field(
+        1.0, ge=0, le=100, description="a dive is partial when more of its ingested pings than this (%) lie outside "
+                                       "its sections (before the navigation's first fix or after its last)")
     partial_unknown_crust_pct: float = Field(
         50.0, ge=0, le=100, description="a dive is partial when more of the crust cells in its area than this (%) have "
                                         "no thickness measured within d_th (eq. 3.19 leaves them out of the mass; the "

@@ -45,6 +45,7 @@ from .store.layout import STAGES
 # --- inputs and keys ----------------------------------------------------------
 Planned = dict[tuple[str, int], dict[str, Any]]      # (dive, section) -> its stage inputs, found when a wave is planned
 
+
 def _upstream(store: CruiseStore, dive: str, stage: str, sections: list[int], *, required: bool = True) -> dict[str, str]:
     """Each section's key of its ``stage``; a section not done raises when ``required``, else gives its status
     ("missing" without a record)."""
@@ -164,8 +165,10 @@ def process_section(store: CruiseStore | str | Path, dive: str, section: int, st
     """Run one stage of one section unless its record says it is done with the same inputs.
 
     ``inputs`` are the stage's :func:`stage_inputs` as :func:`run_waves` found them when it planned the wave
-    (the wave before had finished, so they still hold): they are not computed a second time, which read ~40
-    records per section stage at 1 m sections (#18). Computed here when not given.
+    (the wave before had finished, so its upstream keys still hold): they are not computed a second time, which
+    read ~40 records per section stage at 1 m sections (#18). Computed here when not given, or when the loaded
+    model is not the one they name. Parts ingested meanwhile (ingest holds its own lock) are not in them: the
+    record then names the older inputs, and the next run computes the section again, never skips it stale.
 
     Returns the record, with ``"skipped": True`` when nothing had to be done. A failure (bad data,
     a failed neighbour, a bug) is recorded with its reason and returned, not raised, so that the
@@ -188,8 +191,9 @@ def _process_section(store: CruiseStore | str | Path, dive: str, section: int, s
     try:
         config = store.config()
         loaded = _model(store, model) if stage == "visual" else None
-        if inputs is None:
-            inputs = stage_inputs(store, dive, section, stage, _model_id(loaded) if loaded is not None else None)
+        ref = _model_id(loaded) if loaded is not None else None
+        if inputs is None or inputs.get("model") != ref:
+            inputs = stage_inputs(store, dive, section, stage, ref)
         key = _key(inputs)
         old = read_record(store, dive, stage, section)
         if not force and old and old["status"] == "done" and old["key"] == key:
@@ -345,8 +349,8 @@ def run_waves(store: CruiseStore, dives: list[str] | None = None, *, model: str 
               run_stage: Callable | None = None) -> dict[str, Any]:
     """Every stage of every section (a wave per stage), then, when none failed, the dives' 0.5 m maps.
 
-    ``run_stage(stage, [(dive, section), ...], model_path)`` yields each section's record as it finishes
-    (default: :func:`sequential`); ``progress`` gets every record. With ``rerun_failed=False`` sections whose
+    ``run_stage(stage, [(dive, section), ...], model_path, planned)`` yields each section's record as it finishes
+    (default: :func:`sequential`; ``planned``: the sections' stage inputs as found here, which it may hand on); ``progress`` gets every record. With ``rerun_failed=False`` sections whose
     last run failed are left as they are. Returns counts per outcome, the failures and the number of
     sections. The caller holds the store's process lock (``crustflow.products.summary.process_cruise``).
     """

@@ -109,7 +109,7 @@ def test_the_long_lived_process_suite_runs_on_tiny_dives(sim_model, tmp_path):
 
 
 def test_the_targets_section_replaces_itself(tmp_path):
-    from benchmarks.bench_targets import HEADING, _slope, replace_section
+    from benchmarks.bench_targets import HEADING, loglog_slope, replace_section
 
     results = tmp_path / "RESULTS.md"
     results.write_text("# Benchmark results\n\n## Before\n\nkept\n")
@@ -118,7 +118,7 @@ def test_the_targets_section_replaces_itself(tmp_path):
     text = results.read_text()
     assert text.count(HEADING) == 1 and "second" in text and "first" not in text and "kept" in text
     runs = [{"minutes": m, "seconds": 2 * m} for m in (10, 15, 30, 60)]
-    assert abs(_slope(runs, "seconds") - 1.0) < 1e-9 and _slope(runs[:2], "seconds") is None
+    assert abs(loglog_slope(runs, "seconds") - 1.0) < 1e-9 and loglog_slope(runs[:2], "seconds") is None
 
 
 def test_the_targets_table_is_replaced_and_the_earlier_sessions_kept(tmp_path):

@@ -259,6 +259,7 @@ CRUST_ONLY = ("thickness_mm", "thickness_sigma_mm")   # map cells average these 
 
 CELL_VARS = ("class_code", "slope_deg")     # what fusion reads of the visual stage's cells
 PING_VARS = ("hit_x", "hit_y", "hit_z", "footprint_class", "thickness_mm", "column_mm", "quality", "quality_relative")
+WINDOW_FLAGS = ("dropped",)        # what the windows carry of their own pings' flags besides (the summary's area)
 
 
 def fuse_section(cells: xr.Dataset | None, pings: xr.Dataset | None, own: xr.Dataset, own_pings: xr.Dataset | None,
@@ -313,6 +314,8 @@ def _windows(pings: xr.Dataset | None, values: dict[str, np.ndarray], config: Co
                               for name, attrs in {**FUSED_ATTRS, **PICK_ATTRS}.items()}, coords={"time": ("ping", np.empty(0))})
         for name in PING_VARS:
             windows[PING_RENAMES.get(name, name)] = ("ping", np.empty(0, np.int8 if name == "footprint_class" else float))
+        for name in WINDOW_FLAGS:
+            windows[name] = ("ping", np.empty(0, bool))
         return windows
     picks = ping_picks(pings, config)
     windows = pings.rename(PING_RENAMES).assign(

@@ -1,10 +1,12 @@
 """What a summary stands on (issue #15): complete or not, what is missing, and the area the pings saw.
 
 A cruise estimate is *complete* when every dive has its ``COMPLETE`` marker, no file is
-pending, quarantined or skipped, and every section's three stages are done with the store's
-current inputs. Everything else is listed in ``missing`` (what, which file or section, why,
-and the pings or points a rejected file held), and the commands exit with
-:data:`EXIT_PARTIAL` unless told ``--allow-partial``.
+pending, quarantined or skipped, every section's three stages are done with the store's
+current inputs, and no processed dive's results stand on partial data (:func:`partial_entries`:
+pings that could not measure or were not used, crust mostly of unknown thickness, cells without
+a class). Everything else is listed in ``missing`` (what, which file or section, why, and the
+pings or points a rejected file held), and the commands exit with :data:`EXIT_PARTIAL` unless
+told ``--allow-partial``.
 
 Lost pings must not inflate a total: a dive's area is the area of the valid cells within the
 window of influence (``window_of_influence_m``, d_th) along track of a ping that survived, the
@@ -15,12 +17,14 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
+from ..config import Config
 from ..errors import ExitCode
 from ..pipeline import current_key
+from ..stages.inputs import NO_PROBE_NOTE
 from ..store import CruiseStore, read_record
 from ..store.layout import STAGES
 
@@ -82,6 +86,61 @@ def cruise_completeness(store: CruiseStore, dives: list[str] | None = None) -> d
     for d in names:
         missing += per_dive[d]["missing"]
     return {"complete": not missing, "missing": missing, "dives": per_dive}
+
+
+class Measurements(NamedTuple):
+    """What a processed dive's results say of what they stand on (``crustflow.products.summary.dive_measurements``)."""
+    pings_ingested: int
+    pings_used: int                 # the pings of the dive's sections (the others lie beyond the navigation)
+    no_probe: bool                  # dive.toml has no lever arm: the acoustic stage used no ping
+    area_m2_all_cells: float        # every valid cell
+    area_m2: float                  # the valid cells within d_th along track of a usable ping
+    ping_faults: dict[str, int]     # pings that could not measure, by fault
+    crust_cells: int                # in the area
+    crust_unknown: int              # of those, without a thickness measured within d_th
+    valid_cells: int                # cells with enough points
+    unclassified_cells: int         # of those, without a class
+
+
+def partial_entries(dive: str, m: Measurements, config: Config) -> list[dict[str, Any]]:
+    """``missing`` entries of a dive whose files are all in and whose sections are all done, but whose results
+    stand on partial data all the same (the thresholds are ``Config.partial_*``; README "What the summary stands
+    on"): pings not used (no probe) or outside the sections; a stretch of track without a usable ping; crust
+    mostly of unknown thickness; cells left without a class."""
+    out = []
+
+    def entry(what: str, reason: str, held: int | None = None, kind: str | None = None) -> None:
+        out.append({"dive": dive, "what": what, "reason": reason, "held": held, "kind": kind})
+
+    if m.no_probe:
+        entry("pings not used" if m.pings_ingested else "no acoustic probe",
+              "dive.toml has no [probe] section (lever_arm_m): " + ("its ingested pings cannot be placed on the "
+                                                                    "seafloor" if m.pings_ingested else
+                                                                    "the dive has no thickness") +
+              ", so it is in neither the area nor the tonnes", m.pings_ingested or None, "pings" if m.pings_ingested else None)
+    elif m.pings_ingested and 100 * (m.pings_ingested - m.pings_used) / m.pings_ingested > config.partial_outside_pings_pct:
+        entry("pings outside the sections", f"{m.pings_ingested - m.pings_used:,} of the {m.pings_ingested:,} ingested "
+                                            "pings lie outside the track's sections (before the navigation's first "
+                                            "fix or after its last) and are not used",
+              m.pings_ingested - m.pings_used, "pings")
+    unseen = m.area_m2_all_cells - m.area_m2
+    if not m.no_probe and m.area_m2_all_cells > 0 and 100 * unseen / m.area_m2_all_cells > config.partial_unseen_area_pct:
+        took = ", ".join(f"{v:,} {k}" for k, v in m.ping_faults.items() if v) or "no pings there"
+        entry("track without usable pings", f"{unseen:.1f} m² of the dive's {m.area_m2_all_cells:.1f} m² of valid cells "
+                                            f"lie beyond d_th along track of every usable ping ({took}); they are "
+                                            "left out of the area, and their windows out of the series",
+              sum(m.ping_faults.values()), "pings")
+    if m.crust_cells and 100 * m.crust_unknown / m.crust_cells > config.partial_unknown_crust_pct:
+        entry("crust of unknown thickness", f"{100 * m.crust_unknown / m.crust_cells:.0f} % of the crust cells in the "
+                                           "area have no thickness measured within d_th: the mass per unit area "
+                                           "leaves them out (eq. 3.19), so it stands on the rest",
+              m.crust_unknown, "cells")
+    if m.valid_cells and 100 * m.unclassified_cells / m.valid_cells > config.partial_unclassified_pct:
+        entry("cells not classified", f"{m.unclassified_cells:,} of the {m.valid_cells:,} cells with enough points have "
+                                     "no class (a feature the model needs is unknown: tiles without colour, for a "
+                                     "model that uses colour, are the usual cause); they are left out of the area",
+              m.unclassified_cells, "cells")
+    return out
 
 
 def exit_code(facts: dict[str, Any], *, allow_partial: bool) -> int:

@@ -249,6 +249,8 @@ def export_dive(store: CruiseStore, dive: str, out: str | Path, *, formats: tupl
     data = _load(store, dive)
     # what the exported values stand on travels with them: a sidecar, and a tag of every GeoTIFF
     state = dive_state(current_summary(store), dive)
+    sidecar = out / "completeness.json"
+    sidecar.unlink(missing_ok=True)     # a re-export killed midway leaves no earlier verdict beside the new files
     data["tags"] = {"CRUSTFLOW_COMPLETE": "yes" if state["complete"] else "no (see completeness.json)"}
     written: list[Path] = []
     if "csv" in formats:
@@ -257,7 +259,6 @@ def export_dive(store: CruiseStore, dive: str, out: str | Path, *, formats: tupl
         written += export_cog(data, out, compress)
     if "gpkg" in formats:
         written += export_gpkg(store, dive, data, out)
-    sidecar = out / "completeness.json"
     atomic_write_text(sidecar, dumps_strict(state, indent=1))
     written.append(sidecar)
     return {"dive": dive, "crs": data["crs"], "formats": list(formats), "files": [str(p) for p in written],

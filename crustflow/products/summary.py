@@ -12,9 +12,11 @@ import numpy as np
 from ..config import Config
 from ..errors import CrustflowError, IncompleteDataError
 from ..pipeline import in_this_thread, run_waves, summary_key
-from ..store import (CruiseStore, StoreLock, atomic_write_text, has_pings, processed_dives, read_product_record,
-                     read_record, write_product_record)
-from .completeness import covered_by_pings, cruise_completeness, dumps_strict, far_samples
+from ..store import (CruiseStore, StoreLock, atomic_write_text, processed_dives, read_product_record, read_record,
+                     write_product_record)
+from ..stages.inputs import NO_PROBE_NOTE
+from .completeness import (Measurements, covered_by_pings, cruise_completeness, dumps_strict, far_samples,
+                           partial_entries)
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -38,15 +40,16 @@ def cruise_summary(store: CruiseStore, dives: list[str] | None = None, *,
     per_dive, measured = [], {}
     for dive in names:
         cells, windows = dive_results(store, dive)
-        usable, faults = usable_pings(store, dive, windows)
-        seen, all_cells_m2 = _cells_the_pings_saw(store, dive, cells, windows, usable, config)
-        kept = windows if usable.all() else windows.isel(ping=np.flatnonzero(usable))
+        usable, faults = usable_pings(windows)
+        seen, all_cells_m2, in_reach = _cells_the_pings_saw(store, dive, cells, windows, usable, config)
+        # a window stands for the ground where a ping could measure; on a complete dive that is every window
+        kept = windows if in_reach.all() else windows.isel(ping=np.flatnonzero(in_reach))
         estimate = transect_estimate(dive, seen, kept, store.track_length_m(dive), config)
         estimate["row"]["area_m2_all_cells"] = all_cells_m2
         estimate["ping_counts"].update(total=int(windows.sizes["ping"]), unusable=int((~usable).sum()))
         estimate["row"]["pings_unusable"] = int((~usable).sum())
         per_dive.append(estimate)
-        measured[dive] = measurement_entries(store, dive, estimate["row"], seen, faults, config)
+        measured[dive] = partial_entries(dive, dive_measurements(store, dive, estimate["row"], seen, faults), config)
     samples, far = _samples_near_transects(store, names, config)
     facts = cruise_estimate(per_dive, samples, config, confusion=model_confusion(store, names))
     state = cruise_completeness(store, scope or names)
@@ -62,93 +65,49 @@ def cruise_summary(store: CruiseStore, dives: list[str] | None = None, *,
     return facts
 
 
-def usable_pings(store: CruiseStore, dive: str, windows: xr.Dataset) -> tuple[np.ndarray, dict[str, int]]:
-    """Which of a dive's pings (its windows, in order) could measure: a footprint (so a pose), and a record
-    that was neither dropped (all zeros) nor empty (no echo over its noise); and how many pings each fault
-    took. A probe that failed, or a gimbal that read NaN for a minute, leaves footprints on the terrain (#14)
-    whose windows hold the fused map, not a measurement: they neither stand for the area nor enter the series."""
-    usable = np.isfinite(windows.hit_x.values)
-    faults = {"without a footprint (bad pose)": int((~usable).sum())}
-    sections = [k for k in range(store.n_sections(dive)) if has_pings(store, dive, k)]
-    if not sections:
-        return usable, faults
-    try:
-        flags = store.section_results(dive, "acoustic", sections, "ping", "pings", names=["dropped", "empty"])
-    except (KeyError, FileNotFoundError):        # results written before these flags: footprints alone
-        return usable, faults
-    if flags.sizes["ping"] != windows.sizes["ping"]:
-        raise CrustflowError(f"{store.path}: dive {dive!r} has {windows.sizes['ping']} fused windows but "
-                             f"{flags.sizes['ping']} acoustic pings: run `crustflow process` again")
-    for name, what in (("dropped", "dropped (all zeros)"), ("empty", "without an echo")):
-        bad = flags[name].values.astype(bool) & usable
-        faults[what] = int(bad.sum())
-        usable &= ~bad
-    return usable, faults
+def usable_pings(windows: xr.Dataset) -> tuple[np.ndarray, dict[str, int]]:
+    """Which of a dive's pings (its windows) could measure, and how many pings each fault took: a usable ping has a
+    footprint (a pose, and a beam that met the terrain) and a record that was not dropped (all zeros). A probe that
+    recorded zeros, or a gimbal that read NaN for a minute, leaves pings whose windows hold the fused map of
+    others' picks, not a measurement (#15). A ping without an echo timed is usable: it is common over sediment,
+    and its window's cover is the camera's."""
+    footprint = np.isfinite(windows.hit_x.values)
+    dropped = windows.dropped.values.astype(bool) if "dropped" in windows else np.zeros(len(footprint), bool)
+    faults = {"without a footprint (bad pose)": int((~footprint).sum()), "dropped (all zeros)": int((dropped & footprint).sum())}
+    return footprint & ~dropped, faults
 
 
 def _cells_the_pings_saw(store: CruiseStore, dive: str, cells: xr.Dataset, windows: xr.Dataset, usable: np.ndarray,
-                         config: Config) -> tuple[xr.Dataset, float]:
-    """The cells within d_th along track of a usable ping (all of them on a complete dive), and the area of every
-    valid cell; a lost ping file, or a stretch of pings that could not measure, takes its track out of the area
-    (completeness)."""
+                         config: Config) -> tuple[xr.Dataset, float, np.ndarray]:
+    """The cells within d_th along track of a usable ping (all of them on a complete dive), the area of every valid
+    cell, and which windows lie within that reach; a lost ping file, or a stretch of pings that could not measure,
+    takes its track out of the area (completeness) and its windows out of the series."""
     track = store.nav_track(dive)
-    ping_along = np.interp(windows["time"].values[usable], track["time"].values, track["along_track_m"].values)
-    seen = covered_by_pings(cells["along_track_m"].values, ping_along, radius_m=config.window_of_influence_m)
+    along = np.interp(windows["time"].values, track["time"].values, track["along_track_m"].values)
+    seen = covered_by_pings(cells["along_track_m"].values, along[usable], radius_m=config.window_of_influence_m)
+    in_reach = covered_by_pings(along, along[usable], radius_m=config.window_of_influence_m)
     all_cells_m2 = float((cells.class_code.values >= 0).sum() * config.cell_size_m ** 2)
-    return (cells if seen.all() else cells.isel(cell=np.flatnonzero(seen))), all_cells_m2
+    return (cells if seen.all() else cells.isel(cell=np.flatnonzero(seen))), all_cells_m2, in_reach
 
 
-def measurement_entries(store: CruiseStore, dive: str, row: dict[str, Any], seen: xr.Dataset,
-                        faults: dict[str, int], config: Config) -> list[dict[str, Any]]:
-    """What a processed dive's results lack, as ``missing`` entries (``crustflow.products.completeness``): every
-    file may be in and every section done, and still the estimate stands on partial data. A dive is partial when
-    - its pings were not used: dive.toml has no probe (no lever arm), or some lie outside the sections (beyond
-      the navigation's first or last fix);
-    - a stretch of its track has no usable ping (``usable_pings``): more than ``partial_unseen_area_pct`` of its
-      valid cells are left out of the area;
-    - more than ``partial_unknown_crust_pct`` of the crust in its area has no thickness measured near it;
-    - more than ``partial_unclassified_pct`` of its cells with enough points have no class."""
-    out = []
-
-    def entry(what: str, reason: str, held: int | None = None, kind: str | None = None) -> None:
-        out.append({"dive": dive, "what": what, "reason": reason, "held": held, "kind": kind})
-
+def dive_measurements(store: CruiseStore, dive: str, row: dict[str, Any], seen: xr.Dataset,
+                      faults: dict[str, int]) -> Measurements:
+    """What :func:`crustflow.products.completeness.partial_entries` judges a processed dive by, read from its
+    records and results (each section's results once per process, given its record's key)."""
     n = store.n_sections(dive)
-    ingested = sum(int(e.get("n") or 0) for e in store.entries(dive, "pings"))
-    records = [read_record(store, dive, "acoustic", k) or {} for k in range(n)]
-    used = sum(int((r.get("summary") or {}).get("pings") or 0) for r in records)
-    no_probe = any((r.get("summary") or {}).get("note") == "no acoustic probe in dive.toml" for r in records)
-    if no_probe:
-        entry("pings not used" if ingested else "no acoustic probe",
-              "dive.toml has no [probe] section (lever_arm_m): " + ("its ingested pings cannot be placed on the seafloor"
-                                                                    if ingested else "the dive has no thickness") +
-              ", so it is not in the area or the tonnes", ingested or None, "pings" if ingested else None)
-    elif ingested > used:
-        entry("pings outside the sections", f"{ingested - used:,} of the {ingested:,} ingested pings lie outside the "
-                                             "track's sections (before the navigation's first fix or after its last) "
-                                             "and are not used", ingested - used, "pings")
-    all_m2, area_m2 = row["area_m2_all_cells"], row["area_m2"]
-    if all_m2 > 0 and 100 * (all_m2 - area_m2) / all_m2 > config.partial_unseen_area_pct and not no_probe:
-        took = ", ".join(f"{v:,} {k}" for k, v in faults.items() if v) or "no pings there"
-        entry("track without usable pings", f"{all_m2 - area_m2:.1f} m² of the dive's {all_m2:.1f} m² of valid cells "
-                                            f"lie beyond d_th along track of every usable ping ({took}); they are "
-                                            "left out of the area, and those pings out of the windows",
-              sum(faults.values()), "pings")
+    acoustic = [read_record(store, dive, "acoustic", k) or {} for k in range(n)]
+    visual = {str(k): (read_record(store, dive, "visual", k) or {}).get("key") for k in range(n)}
+    cells = store.section_results(dive, "visual", list(range(n)), "cell", names=["valid", "class_code"],
+                                  keys={k: v for k, v in visual.items() if v})
+    valid = cells.valid.values.astype(bool)
     crust = seen.class_code.values == 0
-    unknown = crust & ~np.isfinite(seen.thickness_mm.values)
-    if crust.any() and 100 * unknown.sum() / crust.sum() > config.partial_unknown_crust_pct:
-        entry("crust of unknown thickness", f"{100 * unknown.sum() / crust.sum():.0f} % of the crust cells in the area "
-                                           "have no thickness measured within d_th: the mass per unit area leaves "
-                                           "them out (eq. 3.19), so it stands on the rest", int(unknown.sum()), "cells")
-    visual = store.section_results(dive, "visual", list(range(n)), "cell", names=["valid", "class_code"])
-    valid = visual.valid.values.astype(bool)
-    unclassified = valid & (visual.class_code.values < 0)
-    if valid.any() and 100 * unclassified.sum() / valid.sum() > config.partial_unclassified_pct:
-        entry("cells not classified", f"{int(unclassified.sum()):,} of the {int(valid.sum()):,} cells with enough "
-                                     "points have no class (points of tiles without colour, for a model that uses "
-                                     "colour: see `crustflow status`); they are left out of the area",
-              int(unclassified.sum()), "cells")
-    return out
+    return Measurements(
+        pings_ingested=sum(int(e.get("n") or 0) for e in store.entries(dive, "pings")),
+        pings_used=sum(int((r.get("summary") or {}).get("pings") or 0) for r in acoustic),
+        no_probe=any((r.get("summary") or {}).get("note") == NO_PROBE_NOTE for r in acoustic),
+        area_m2_all_cells=row["area_m2_all_cells"], area_m2=row["area_m2"], ping_faults=faults,
+        crust_cells=int(crust.sum()), crust_unknown=int((crust & ~np.isfinite(seen.thickness_mm.values)).sum()),
+        valid_cells=int(valid.sum()), unclassified_cells=int((valid & (cells.class_code.values < 0)).sum()))
 
 
 def _samples_near_transects(store: CruiseStore, dives: list[str], config: Config):
@@ -224,11 +183,18 @@ def process_cruise(store: CruiseStore, dives: list[str] | None = None, *, model:
 def current_summary(store: CruiseStore) -> dict[str, Any]:
     """The store's summary as it stands now: ``summary.json`` when its record is current, else computed here
     (not written: the process lock's holder writes it)."""
-    key = summary_key(store)
+    facts = _stored_summary(store, summary_key(store))
+    if facts is None:
+        with in_this_thread():
+            facts = cruise_summary(store, processed_dives(store), scope=store.dives())
+    return facts
+
+
+def _stored_summary(store: CruiseStore, key: dict[str, Any]) -> dict[str, Any] | None:
+    """``summary.json`` when it was written under ``key`` (``crustflow.pipeline.summary_key``), else None."""
     if read_product_record(store, "summary") == key and store.summary_path.exists():
         return json.loads(store.summary_path.read_text())
-    with in_this_thread():
-        return cruise_summary(store, processed_dives(store), scope=store.dives())
+    return None
 
 
 def dive_state(facts: dict[str, Any], dive: str) -> dict[str, Any]:
@@ -241,8 +207,9 @@ def dive_state(facts: dict[str, Any], dive: str) -> dict[str, Any]:
 def _summary_once(store: CruiseStore) -> dict[str, Any]:
     """The store's summary, computed again only when what it is made from changed since it was written."""
     key = summary_key(store)
-    if read_product_record(store, "summary") == key and store.summary_path.exists():
-        return json.loads(store.summary_path.read_text())
+    facts = _stored_summary(store, key)
+    if facts is not None:
+        return facts
     with in_this_thread():
         facts = summarise_store(store)
     write_product_record(store, "summary", None, key)

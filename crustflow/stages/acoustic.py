@@ -16,7 +16,7 @@ from ..io.meta import GIMBAL_RANGE_DEG
 from ..io.pings import default_pulse
 from ..sections import overlapping, piece_range
 from ..store import CruiseStore, layout
-from .inputs import frame_table
+from .inputs import NO_PROBE_NOTE, frame_table
 
 if TYPE_CHECKING:
     from ..acoustic.thickness import Pose
@@ -168,7 +168,7 @@ def open_section_pings(store: CruiseStore, dive: str, section: int, what: str = 
 def run(store: CruiseStore, dive: str, section: int, config: Config, model, inputs: dict) -> dict[str, Any]:
     """The acoustic stage of one section: thickness per ping over the classes of the neighbours' cells, written."""
     if not store.dive_meta(dive).get("lever_arm_m"):
-        return {"pings": 0, "with_thickness": 0, "note": "no acoustic probe in dive.toml"}
+        return {"pings": 0, "with_thickness": 0, "note": NO_PROBE_NOTE}
     classes = _lazy(lambda: visual_classifier(store, dive, inputs["visual"]))   # built only if a frame is computed
     # what a frame is computed from: the same for every section in it (all but the section's own range)
     frame_inputs = json.dumps({k: v for k, v in inputs.items() if k != "section"}, sort_keys=True)

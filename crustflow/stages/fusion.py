@@ -11,7 +11,7 @@ import xarray as xr
 from ..config import Config
 from ..errors import IncompleteDataError
 from ..fusion.estimates import dive_maps, nan_mean
-from ..fusion.maps import CELL_VARS, PING_VARS, CellGrid, fuse_cells, fuse_section
+from ..fusion.maps import CELL_VARS, PING_VARS, WINDOW_FLAGS, CellGrid, fuse_cells, fuse_section
 from ..grid import cell_index
 from ..store import CruiseStore, has_pings, is_done, read_record
 from .batch import batch_halo, frame_sections, shared
@@ -32,8 +32,8 @@ def section_fusion(store: CruiseStore, dive: str, section: int, config: Config,
     visual_keys, acoustic_keys = keys.get("visual", {}), keys.get("acoustic", {})
     with_pings = [j for j in near if has_pings(store, dive, j)]
     own_cells = store.section_result(dive, "visual", section, list(CELL_VARS), visual_keys.get(str(section)))
-    own_pings = store.section_result(dive, "acoustic", section, list(PING_VARS), acoustic_keys.get(str(section)),
-                                     "pings") if section in with_pings else None
+    own_pings = store.section_result(dive, "acoustic", section, [*PING_VARS, *WINDOW_FLAGS],
+                                     acoustic_keys.get(str(section)), "pings") if section in with_pings else None
     box = reach_box(own_cells, own_pings, config)
     batch = batch_grid(store, dive, section, near, box, config, keys) if keys else None
     fused = (batch.grid, batch.maps) if batch is not None and batch.same_inputs and share else None

@@ -15,6 +15,7 @@ from ..sections import SectionTable, neighbours, section_table
 from ..store import CruiseStore
 
 MODEL_FORMAT = "crustflow-svm/1"
+NO_PROBE_NOTE = "no acoustic probe in dive.toml"     # an acoustic record's note where a dive has no lever arm
 
 
 def frame_table(store: CruiseStore, dive: str, config: Config | None = None) -> SectionTable:

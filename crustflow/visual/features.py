@@ -39,7 +39,8 @@ def cell_features(x, y, z, red, green, blue, *, cell_size: float | None = None, 
         Point coordinates in the dive CRS (m), z elevation.
     red, green, blue : (n,) ndarray of uint8
     cell_size, min_points : defaults from ``config`` (0.1 m, 50 points)
-    keep : ``keep(centre_x, centre_y) -> (indices, coordinates)``, given the centres of every cell the points fall
+    keep : callable, optional
+        ``keep(centre_x, centre_y) -> (indices, coordinates)``, given the centres of every cell the points fall
         in: the cells to compute (in that order) and extra coordinates of them ({name: (values, attrs)}). A
         section's stage computes only the cells it owns, not those of the points in its margin (#18).
 

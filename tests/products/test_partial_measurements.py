@@ -98,50 +98,49 @@ def test_a_store_without_dives_or_maps_says_what_to_run(faulty, tmp_path):
     assert result.exit_code == 3 and "has no maps yet" in result.output and "crustflow process" in result.output
 
 
-class _Store:
-    """What ``measurement_entries`` asks of a store: a dive of one section, its ping files, its records, its cells."""
-
-    def __init__(self, valid, class_code, pings_in=100, pings_used=100, note=None):
-        import xarray as xr
-
-        self.cells = xr.Dataset({"valid": ("cell", valid), "class_code": ("cell", class_code)})
-        self.pings_in, self.record = pings_in, {"status": "done", "summary": {"pings": pings_used, "note": note}}
-
-    def n_sections(self, dive):
-        return 1
-
-    def entries(self, dive, kind):
-        return [{"n": self.pings_in}]
-
-    def section_results(self, dive, stage, sections, dim, names=None):
-        return self.cells
-
-
-def test_each_rule_of_a_partial_dive_and_its_threshold(monkeypatch):
-    import numpy as np
-    import xarray as xr
-
-    import crustflow.products.summary as summary
+def test_each_rule_of_a_partial_dive_at_its_threshold():
     from crustflow.config import Config
+    from crustflow.products.completeness import Measurements, partial_entries
 
-    monkeypatch.setattr(summary, "read_record", lambda store, dive, stage, k: store.record)
-    config = Config()
-    row = {"area_m2_all_cells": 10.0, "area_m2": 10.0}
+    config = Config()          # 1 % unseen, 1 % outside, 50 % unknown crust, 1 % unclassified
+    fine = Measurements(pings_ingested=10000, pings_used=10000, no_probe=False, area_m2_all_cells=100.0,
+                        area_m2=100.0, ping_faults={"dropped (all zeros)": 3}, crust_cells=1000, crust_unknown=0,
+                        valid_cells=10000, unclassified_cells=0)
 
-    def whats(store, seen_thickness, seen_codes, row=row):
-        seen = xr.Dataset({"class_code": ("cell", np.asarray(seen_codes)), "thickness_mm": ("cell", np.asarray(seen_thickness, float))})
-        return [e["what"] for e in summary.measurement_entries(store, "D", row, seen, {"dropped (all zeros)": 5}, config)]
+    def whats(**change):
+        return [e["what"] for e in partial_entries("D", fine._replace(**change), config)]
 
-    fine = _Store(np.ones(100, bool), np.zeros(100, np.int8))
-    assert whats(fine, [60.0] * 4, [0] * 4) == []
-    assert whats(fine, [60.0, np.nan, np.nan, 60.0], [0] * 4) == []                     # half unknown: not more
-    assert whats(fine, [60.0, np.nan, np.nan, np.nan], [0] * 4) == ["crust of unknown thickness"]
-    assert whats(fine, [np.nan] * 3, [1, 2, 1]) == []                                   # no crust: nothing unknown
-    assert whats(fine, [60.0], [0], {"area_m2_all_cells": 10.0, "area_m2": 9.95}) == []  # 0.5 % of the cells unseen
-    assert whats(fine, [60.0], [0], {"area_m2_all_cells": 10.0, "area_m2": 9.8}) == ["track without usable pings"]
-    colourless = _Store(np.ones(100, bool), np.r_[np.full(98, 0), np.full(2, -1)].astype(np.int8))
-    assert whats(colourless, [60.0], [0]) == ["cells not classified"]                   # 2 % of 100 valid cells
-    assert whats(_Store(np.ones(100, bool), np.r_[np.full(99, 0), -1].astype(np.int8)), [60.0], [0]) == []
-    assert whats(_Store(np.ones(1, bool), np.zeros(1, np.int8), 100, 90), [60.0], [0]) == ["pings outside the sections"]
-    probe = _Store(np.ones(1, bool), np.zeros(1, np.int8), 0, 0, "no acoustic probe in dive.toml")
-    assert whats(probe, [], [], {"area_m2_all_cells": 10.0, "area_m2": 0.0}) == ["no acoustic probe"]
+    assert whats() == []
+    assert whats(area_m2=99.01) == [] and whats(area_m2=98.99) == ["track without usable pings"]
+    assert whats(pings_used=9901) == [] and whats(pings_used=9899) == ["pings outside the sections"]
+    assert whats(crust_unknown=500) == [] and whats(crust_unknown=501) == ["crust of unknown thickness"]
+    assert whats(unclassified_cells=100) == [] and whats(unclassified_cells=101) == ["cells not classified"]
+    assert whats(crust_cells=0, crust_unknown=0) == []                                  # no crust: nothing unknown
+    assert whats(no_probe=True, pings_used=0, area_m2=0.0) == ["pings not used"]         # not also "unseen"
+    assert whats(no_probe=True, pings_ingested=0, pings_used=0, area_m2=0.0) == ["no acoustic probe"]
+    [unseen] = partial_entries("D", fine._replace(area_m2=50.0), config)
+    assert "3 dropped (all zeros)" in unseen["reason"] and unseen["held"] == 3
+
+
+def test_on_a_complete_dive_every_window_and_cell_counts_as_before(sim_cruise, sim_model, tmp_path):
+    """The usable-ping rules change nothing where every ping could measure: the same windows, cells and total as
+    the estimate of all of them."""
+    from crustflow.fusion.estimates import transect_estimate
+    from crustflow.stages.fusion import dive_results
+
+    folder = tmp_path / SIM_CRUISE
+    shutil.copytree(sim_cruise, folder)
+    age(folder)
+    ingest(folder, tmp_path / "store.zarr", settle_s=0.0)
+    store = CruiseStore(tmp_path / "store.zarr")
+    process_cruise(store, [D01], model=str(sim_model))
+    facts = cruise_summary(store, [D01])
+    assert facts["complete"] is True and facts["missing"] == []
+    cells, windows = dive_results(store, D01)
+    assert windows.dropped.values.sum() > 0                       # the simulator drops a few pings: still usable ground
+    every = transect_estimate(D01, cells, windows, store.track_length_m(D01), store.config())["row"]
+    [row] = facts["transects"]
+    for name in ("area_m2", "cover_pct_mean", "mass_kg_m2_mean", "thickness_mm_mean", "total_t"):
+        assert row[name] == pytest.approx(every[name], rel=1e-12), name
+    assert row["area_m2"] == pytest.approx(row["area_m2_all_cells"], rel=1e-12)
+    assert 0 < row["pings_unusable"] < 0.01 * windows.sizes["ping"]

@@ -118,3 +118,26 @@ def test_far_apart_points_take_the_argsort_and_match_the_reference():
     y = np.r_[rng.uniform(0.01, 0.29, n), rng.uniform(0.01, 0.29, n)]
     ds = _compare(x, y, rng.normal(0, 0.01, 2 * n), *_colours(rng, 2 * n))
     assert ds.sizes["cell"] == 18 and ds.valid.all()
+
+
+def test_cells_kept_are_those_of_all_cells_chosen():
+    """``keep`` (a section's own cells): the chosen cells' features and coordinates as computing every cell and
+    selecting them, in the chooser's order, with its extra coordinate."""
+    rng = np.random.default_rng(7)
+    n = 20000
+    x, y = rng.uniform(0, 1.2, n), rng.uniform(0, 0.8, n)
+    z = 0.1 * x + rng.normal(0, 0.002, n)
+    colours = [rng.integers(0, 256, n).astype(np.uint8) for _ in range(3)]
+    every = cell_features(x, y, z, *colours)
+    chosen = np.flatnonzero(every.x.values < 0.6)[::2]
+
+    def keep(cx, cy):
+        np.testing.assert_array_equal(cx, every.x.values)                 # the centres of every cell, in order
+        return chosen, {"along_track_m": (10 * cx[chosen], {"units": "m"})}
+
+    kept = cell_features(x, y, z, *colours, keep=keep)
+    expected = every.isel(cell=chosen)
+    for name in expected.variables:
+        np.testing.assert_array_equal(kept[name].values, expected[name].values)
+    np.testing.assert_array_equal(kept.along_track_m.values, 10 * expected.x.values)
+    assert kept.along_track_m.attrs == {"units": "m"} and "along_track_m" in kept.coords
