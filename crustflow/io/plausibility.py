@@ -21,6 +21,12 @@ MAX_RECORD_DELAY_S = 2 * MAX_PROBE_RANGE_M / SLOWEST_WATER_M_S     # 28.6 ms
 MAX_OUTSIDE_NAV_S = 10.0       # a tile or ping file may run this far past the navigation's ends
 MAX_TRACK_DISTANCE_M = 25.0    # points lie within the swath (1.5 m) of the track; 25 m allows for drift
 TRACK_SAMPLE = 4096            # points of a tile checked against the track (a spread sample, not every point)
+# Vertically, a tile's points lie on the seafloor the navigation gives, z = -(depth + altitude): the pressure
+# depth is good to ~0.1 % of depth (1.5 m at 1,500 m), the DVL altitude to centimetres, the swath's cross-slope
+# adds under 1 m and a tile placed by its nearest fix (no times) up to 25 m off on a 10-20 deg flank a few metres
+# more. A flipped sign is off by twice the depth (kilometres), a depth given for an elevation or feet for metres
+# by hundreds of metres, an ellipsoid for sea level by tens: 10 m lies between the two.
+MAX_SEAFLOOR_OFFSET_M = 10.0
 
 
 def check_probe(path: Path, *, record_delay_s: float, pulse_frequency_hz: float, pulse: np.ndarray | None,
@@ -72,6 +78,27 @@ def check_near_track(path: Path, x: np.ndarray, y: np.ndarray, nav_x: np.ndarray
         i = int(np.argmax(far)) * step
         raise InputError(path, f"point {i}", f"expected points within {MAX_TRACK_DISTANCE_M:g} m of the dive's track, "
                          f"got one {float(distance.max()):,.0f} m away ({int(far.sum())} of {len(far)} checked points)")
+
+
+def check_near_seafloor(path: Path, z: np.ndarray, time: np.ndarray, nav_time: np.ndarray, nav_depth: np.ndarray,
+                        nav_altitude: np.ndarray) -> None:
+    """The tile's points lie within :data:`MAX_SEAFLOOR_OFFSET_M` of the seafloor the navigation gives at their
+    times, ``-(depth + altitude)`` (elevation, m, negative below sea level), as a median over a spread sample
+    of :data:`TRACK_SAMPLE` points: single outliers (a fish, a rock) do not reject a tile, a tile whose z has
+    another sign, unit or datum does. ``time`` is each point's own or, for untimed tiles, its nearest fix's."""
+    step = max(1, len(z) // TRACK_SAMPLE)
+    zs = np.asarray(z[::step], float)
+    seafloor = -(np.interp(time[::step], nav_time, nav_depth) + np.interp(time[::step], nav_time, nav_altitude))
+    offset = float(np.median(zs - seafloor))
+    if abs(offset) <= MAX_SEAFLOOR_OFFSET_M:
+        return
+    found, expected = float(np.median(zs)), float(np.median(seafloor))
+    flipped = abs(float(np.median(-zs - seafloor))) <= MAX_SEAFLOOR_OFFSET_M
+    hint = ("; the sign of z is flipped? z is an elevation, negative below sea level" if flipped
+            else "; z in another unit or vertical datum than the navigation's depth?")
+    raise InputError(path, "field 'z'", f"expected points on the seafloor the navigation gives, z = -(depth + altitude) "
+                     f"= {expected:.1f} m (median; within {MAX_SEAFLOOR_OFFSET_M:g} m), got a median z of {found:.1f} m, "
+                     f"{offset:+.1f} m off{hint}")
 
 
 def check_same_crs(path: Path, dive_crs: str, cruise_crs: str | None) -> None:

@@ -36,7 +36,7 @@ from ..io.points import NO_COLOUR_MESSAGE
 from ..io.plausibility import check_same_crs
 from ..store import CruiseStore, StoreLock
 from .ingest_files import FileIngest, IngestReport, Pending, Progress
-from .ingest_parts import SEGY_SUFFIXES, Track, labels_part, nav_part, pings_part, points_part, samples_part
+from .ingest_parts import SEGY_SUFFIXES, TRACK_FIELDS, Track, labels_part, nav_part, pings_part, points_part, samples_part
 
 __all__ = ["IngestReport", "cruise_stores", "find_cruises", "ingest", "ingest_cruise", "is_cruise_folder"]
 
@@ -181,14 +181,15 @@ class _CruiseIngest(FileIngest):
 
     # --- what each file becomes (crustflow.stages.ingest_parts) ----------------
     def _track(self, dive: str, what: str) -> Track:
-        """The dive's ingested navigation (sha, time, x, y), read once per run; tiles and pings wait for it."""
+        """The dive's ingested navigation (sha, time, x, y, depth, altitude), read once per run; tiles and pings
+        wait for it."""
         nav_entry = self.manifest["dives"][dive]["files"].get("nav.csv")
         if nav_entry is None:
             raise Pending(f"waits for nav.csv ({what} are checked against the track)")
         cached = self._tracks.get(dive)
-        if cached is None or cached[0] != nav_entry["sha256"]:
-            nav = self.store.nav_arrays(dive)
-            cached = (nav_entry["sha256"], nav["time"], nav["x"], nav["y"])
+        if cached is None or cached.sha256 != nav_entry["sha256"]:
+            nav = self.store.nav_arrays(dive, TRACK_FIELDS)
+            cached = Track(nav_entry["sha256"], *(nav[name] for name in TRACK_FIELDS))
             self._tracks[dive] = cached
         return cached
 

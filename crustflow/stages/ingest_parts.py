@@ -3,7 +3,7 @@ inputs it depends on). The rules of when a file is read live in :mod:`crustflow.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -12,7 +12,7 @@ from ..io.labels import read_labels
 from ..io.meta import DiveMeta
 from ..io.nav import read_nav
 from ..io.pings import read_pings
-from ..io.plausibility import check_in_nav_time, check_near_track, check_probe
+from ..io.plausibility import check_in_nav_time, check_near_seafloor, check_near_track, check_probe
 from ..io.points import read_tile
 from ..io.samples import read_samples
 from ..io.segy import read_segy_pings
@@ -20,7 +20,21 @@ from ..sections import section_table
 from ..store import POINT_CHUNK
 
 Part = tuple[dict, dict, dict, dict]      # arrays (name -> values, dims, chunks), attrs, facts, deps
-Track = tuple[str, np.ndarray, np.ndarray, np.ndarray]   # the ingested nav's sha256, time, x, y
+
+
+class Track(NamedTuple):
+    """The ingested navigation that tiles and ping files are checked against (and untimed tiles timed from)."""
+
+    sha256: str
+    time: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    depth: np.ndarray          # m, positive down
+    altitude: np.ndarray       # m above the seafloor (DVL)
+
+
+TRACK_FIELDS = Track._fields[1:]
+
 SEGY_SUFFIXES = (".sgy", ".segy")
 
 
@@ -43,11 +57,12 @@ def nav_part(path: Path, dive: str, meta: DiveMeta, config: Config, deps: dict) 
 
 
 def points_part(path: Path, track: Track) -> Part:
-    """A tile sorted by time, checked against the track; points without time get the nearest fix's."""
+    """A tile sorted by time, checked against the track (x/y near it, z near the seafloor under it); points
+    without time get the nearest fix's."""
     tile = read_tile(path)
     deps: dict[str, Any] = {}
     time = tile.time
-    nav_sha, nav_time, nav_x, nav_y = track
+    nav_sha, nav_time, nav_x, nav_y = track.sha256, track.time, track.x, track.y
     if time is not None:                  # times first: a position at a time outside the track means nothing
         check_in_nav_time(path, "point", float(time.min()), float(time.max()), nav_time[0], nav_time[-1])
     check_near_track(path, tile.x, tile.y, nav_x, nav_y, time=time, nav_time=nav_time)
@@ -57,6 +72,7 @@ def points_part(path: Path, track: Track) -> Part:
         _, nearest = cKDTree(np.column_stack([nav_x, nav_y])).query(np.column_stack([tile.x, tile.y]))
         time = nav_time[nearest]
         deps = {"nav": nav_sha}
+    check_near_seafloor(path, tile.z, time, nav_time, track.depth, track.altitude)
     order = np.argsort(time, kind="stable")
     columns = {name: getattr(tile, name) for name in ("x", "y", "z", "red", "green", "blue")}
     if not tile.has_colour:                       # zeros in the store; the part and manifest say it has none
@@ -77,7 +93,7 @@ def pings_part(path: Path, config: Config, track: Track, *, segy: dict | None = 
     pings = read_segy_pings(path, segy, config) if path.suffix.lower() in SEGY_SUFFIXES else read_pings(path, config)
     check_probe(path, record_delay_s=pings.record_delay_s, pulse_frequency_hz=pings.pulse_frequency_hz,
                 pulse=pings.pulse, config=config)
-    nav_time = track[1]
+    nav_time = track.time
     check_in_nav_time(path, "ping", float(pings.time[0]), float(pings.time[-1]), nav_time[0], nav_time[-1])
     n, n_samples = pings.amplitude.shape
     arrays = {"time": (pings.time, ("ping",), None),

@@ -89,6 +89,36 @@ def test_tile_far_from_the_track(cruise, tmp_path):
     assert "within 25 m of the dive's track" in error and "10,0" in error
 
 
+@pytest.mark.parametrize("with_time", [True, False])
+def test_tile_with_its_z_sign_flipped(cruise, tmp_path, with_time):
+    tile = read_ply(_tile(cruise))
+    tile.z = -tile.z
+    if not with_time:                    # timed from the nearest fix: checked against that fix's seafloor
+        tile.time = None
+    write_ply(_tile(cruise), tile)
+    error, _ = _quarantined(cruise, tmp_path, "points/tile_0000.ply")
+    assert error is not None and "tile_0000.ply: field 'z'" in error, error
+    assert re.search(r"z = -\(depth \+ altitude\) = -14\d\d\.\d m .*got a median z of 14\d\d\.\d m, \+29\d\d\.\d m off", error)
+    assert "sign of z is flipped" in error
+
+
+def test_tile_z_in_feet_or_off_by_tens_of_metres(cruise, tmp_path):
+    tile = read_ply(_tile(cruise))
+    z = tile.z.copy()
+    tile.z = z * 3.28084
+    write_ply(_tile(cruise), tile)
+    error, _ = _quarantined(cruise, tmp_path, "points/tile_0000.ply")
+    assert "field 'z'" in error and "another unit or vertical datum" in error
+    tile.z = z + 30.0                    # e.g. heights over the ellipsoid for heights over sea level
+    write_ply(_tile(cruise), tile)
+    error, _ = _quarantined(cruise, tmp_path, "points/tile_0000.ply")
+    assert "field 'z'" in error and "+30.0 m off" in error
+    tile.z = z + 3.0                     # within what instruments, slope and drift explain: ingested
+    write_ply(_tile(cruise), tile)
+    error, report = _quarantined(cruise, tmp_path, "points/tile_0000.ply")
+    assert error is None and f"{DIVE}/points/tile_0000.ply" in report.ingested + report.replaced
+
+
 def test_tile_times_two_days_off(cruise, tmp_path):
     tile = read_ply(_tile(cruise))
     tile.time += 2 * 86400
