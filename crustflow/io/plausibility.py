@@ -27,6 +27,19 @@ TRACK_SAMPLE = 4096            # points of a tile checked against the track (a s
 # more. A flipped sign is off by twice the depth (kilometres), a depth given for an elevation or feet for metres
 # by hundreds of metres, an ellipsoid for sea level by tens: 10 m lies between the two.
 MAX_SEAFLOOR_OFFSET_M = 10.0
+# Two ping files or tiles of a dive hold the same data twice when one has an item well inside the other's time
+# range. Files that follow each other may share the instant at their boundary: a ping (pings are 1 / ping_rate_hz
+# apart, so half an interval is the same ping), or for tiles a fix (untimed tiles take their nearest fixes'
+# times, and tiles that follow each other share those at their boundary, more in turns): 1 s, the navigation's
+# slowest rate.
+TOUCHING_PINGS_INTERVALS = 0.5
+TOUCHING_POINTS_S = 1.0
+# Tiles may also be cut by area: two tiles of one time then image different places. Overlapping tiles must also
+# image the same place: most (SAME_PLACE_SHARE) of a spread sample of one's points in the shared time within
+# SAME_PLACE_M of the other's there (laser-line points lie 1.4 x 6.7 mm apart; 5 cm allows for re-export's rounding
+# and re-timing; a tile boundary inside the swath puts only the points within 5 cm of it near the other tile's).
+SAME_PLACE_M = 0.05
+SAME_PLACE_SHARE = 0.5
 
 
 def check_probe(path: Path, *, record_delay_s: float, pulse_frequency_hz: float, pulse: np.ndarray | None,
@@ -99,6 +112,31 @@ def check_near_seafloor(path: Path, z: np.ndarray, time: np.ndarray, nav_time: n
     raise InputError(path, "field 'z'", f"expected points on the seafloor the navigation gives, z = -(depth + altitude) "
                      f"= {expected:.1f} m (median; within {MAX_SEAFLOOR_OFFSET_M:g} m), got a median z of {found:.1f} m, "
                      f"{offset:+.1f} m off{hint}")
+
+
+def reaches_into(times: np.ndarray, t0: float, t1: float, tolerance_s: float) -> bool:
+    """Whether any of ``times`` lies more than ``tolerance_s`` inside the range ``t0``-``t1``."""
+    return bool(np.any((times > t0 + tolerance_s) & (times < t1 - tolerance_s)))
+
+
+def time_ranges_overlap(times: np.ndarray, t0: float, t1: float, tolerance_s: float) -> bool:
+    """Whether a file of these item ``times`` and another whose items span ``t0``-``t1`` hold items of one time:
+    an item of either lies more than ``tolerance_s`` inside the other's range (files that only touch, sharing
+    their boundary instant, do not overlap; a file inside another does, however short)."""
+    b0, b1 = float(times.min()), float(times.max())
+    return reaches_into(times, t0, t1, tolerance_s) or reaches_into(np.array([t0, t1]), b0, b1, tolerance_s)
+
+
+def same_place_share(x: np.ndarray, y: np.ndarray, other_x: np.ndarray, other_y: np.ndarray) -> float:
+    """The share of a spread sample of points (x, y) with a point of the other set within :data:`SAME_PLACE_M`."""
+    if len(x) == 0 or len(other_x) == 0:
+        return 0.0
+    from scipy.spatial import cKDTree
+
+    step = max(1, len(x) // TRACK_SAMPLE)
+    distance, _ = cKDTree(np.column_stack([other_x, other_y])).query(
+        np.column_stack([x[::step], y[::step]]), distance_upper_bound=SAME_PLACE_M)
+    return float(np.mean(np.isfinite(distance)))
 
 
 def check_same_crs(path: Path, dive_crs: str, cruise_crs: str | None) -> None:

@@ -26,6 +26,7 @@ The rules for one file are :mod:`crustflow.stages.ingest_files`; what each kind 
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Callable
 
@@ -154,14 +155,14 @@ class _CruiseIngest(FileIngest):
                 if folder.is_symlink():
                     self.skip(dive, sub + "/", "symbolic link to a folder (pass --follow-symlinks to read it)")
                 continue
-            for path in sorted(folder.iterdir()):
+            for path in sorted(folder.iterdir(), key=_arrival):
                 if path.name.startswith(".") or path.suffix.lower() not in suffixes:
                     continue
                 calls[f"{sub}/{path.name}"] = self._data_file(dive, meta, sub, kind, path, complete, checked)
         for call in calls.values():
             call()
-        for name in self.stale_duplicates(dive):        # an original corrected after its duplicate was judged
-            if name in calls:
+        for name in self.stale_duplicates(dive) + self.stale_overlaps(dive):   # an original corrected after its
+            if name in calls:                                                  # duplicate or overlap was judged
                 calls[name]()
         labels = dive_dir / "labels.geojson"
         if labels.exists() or labels.is_symlink():
@@ -202,6 +203,15 @@ class _CruiseIngest(FileIngest):
 
     def _build_pings(self, path: Path, dive: str, segy: dict | None = None, deps: dict | None = None):
         return pings_part(path, self.config, self._track(dive, "ping times"), segy=segy, deps=deps)
+
+
+def _arrival(path: Path) -> tuple[int, str]:
+    """Files in the order they arrived (modification time, then name): of two files that hold the same data the
+    one that came first is ingested, the other is the duplicate or the overlap."""
+    try:
+        return os.lstat(path).st_mtime_ns, path.name
+    except OSError:
+        return 0, path.name
 
 
 def ingest_cruise(cruise_dir: str | Path, store_path: str | Path, *, settle_s: float = 2.0, wait_s: float = 0.0,

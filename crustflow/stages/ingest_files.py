@@ -20,9 +20,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
+
+from ..config import Config
 from ..errors import InputError
 from ..io.files import refusal
-from ..io.plausibility import items_held
+from ..io.plausibility import (SAME_PLACE_M, SAME_PLACE_SHARE, TOUCHING_PINGS_INTERVALS, TOUCHING_POINTS_S, items_held,
+                               same_place_share, time_ranges_overlap)
 from ..store import CruiseStore, atomic_write_text, layout
 
 Progress = Callable[[str, str, str, str], None]   # (event, dive or "", file, detail) -> None
@@ -66,6 +70,16 @@ class Pending(Exception):
     """The file is not ready yet; the message says why."""
 
 
+class OverlapError(InputError):
+    """A tile or ping file holding items of the time of another ingested file of its dive and kind: the same data
+    under a second name. ``of`` is that file, with the content (``of_sha256``) it overlapped: when that file
+    changes, the quarantined one is judged again."""
+
+    def __init__(self, path: Path, expected: str, of: str, of_sha256: str):
+        super().__init__(path, "times", expected)
+        self.of, self.of_sha256 = of, of_sha256
+
+
 def sha256_of(path: Path, size: int) -> str:
     """SHA-256 of the first ``size`` bytes (the size seen by ``stat``); a file that holds more is still growing."""
     digest = hashlib.sha256()
@@ -98,6 +112,7 @@ class FileIngest:
         self.progress = progress or (lambda *a: None)
         self.manifest = store.manifest()
         self.report = IngestReport(str(store.path))
+        self.config = Config()          # the cruise's, once its cruise.toml is read
         self.cache_path = store.path / layout.STAT_CACHE
         try:
             self.stat_cache: dict[str, list] = json.loads(self.cache_path.read_text())
@@ -189,7 +204,8 @@ class FileIngest:
                 self.report.unchanged += 1
                 return False
             q = quarantined.get(name)
-            if q and q["sha256"] == sha and q.get("deps", {}) == deps_before and q.get("checked", {}) == checked:
+            if q and q["sha256"] == sha and q.get("deps", {}) == deps_before and q.get("checked", {}) == checked \
+                    and not self._overlap_gone(files, q):
                 if pending.pop(name, None) is not None:
                     self.commit()
                 self.report.quarantined[label] = q["error"]
@@ -198,13 +214,17 @@ class FileIngest:
                 return False
             try:
                 arrays, attrs, facts, deps = build(path)
+                self._check_overlap(dive, files, name, path, kind, arrays, facts)
             except InputError as exc:
                 if not complete and old and old["sha256"] == sha:     # the same bytes, against changed inputs
                     raise Pending(f"fails its checks against the dive's changed inputs (quarantined, and the "
                                   f"ingested version withdrawn, if still so at COMPLETE): {exc}") from None
+                if not complete and isinstance(exc, OverlapError):
+                    raise Pending(f"{exc} (quarantined if still so at COMPLETE)") from None
                 if not complete:
                     raise Pending(f"does not parse yet: {exc}") from None
-                self._quarantine(dive, name, path, sha, str(exc), kind, deps_before, checked)
+                overlap = {"of": exc.of, "sha256": exc.of_sha256} if isinstance(exc, OverlapError) else None
+                self._quarantine(dive, name, path, sha, str(exc), kind, deps_before, checked, overlap)
                 return True
             after = path.stat()
             if (after.st_size, after.st_mtime_ns) != (stat.st_size, stat.st_mtime_ns):
@@ -272,6 +292,44 @@ class FileIngest:
         self.report.skipped[self.label(dive, name)] = why
         self.progress("skipped", dive or "", name, why)
 
+    def _check_overlap(self, dive: str | None, files: dict, name: str, path: Path, kind: str, arrays: dict,
+                       facts: dict) -> None:
+        """A tile or ping file must not hold items of the time of another ingested file of its dive and kind
+        (the same data under a second name, or shifted: counted twice); tiles must also image the same place
+        there (tiles cut by area share times, not places). A correction comes under the file's own name, which
+        is not compared with itself. Raises :class:`OverlapError` naming both files and both ranges."""
+        if kind not in ("pings", "points"):
+            return
+        times = arrays["time"][0]
+        b0, b1 = float(facts["t_min"]), float(facts["t_max"])
+        tolerance = TOUCHING_PINGS_INTERVALS / self.config.ping_rate_hz if kind == "pings" else TOUCHING_POINTS_S
+        for other, entry in sorted(files.items()):
+            if other == name or entry["kind"] != kind or "t_min" not in entry or entry["t_min"] > b1 or entry["t_max"] < b0:
+                continue
+            a0, a1 = float(entry["t_min"]), float(entry["t_max"])
+            if not time_ranges_overlap(times, a0, a1, tolerance):
+                continue
+            s0, s1 = max(a0, b0), min(a1, b1)
+            place = ""
+            if kind == "points":
+                theirs = self.store.part_window(entry["part"], s0, s1, ("x", "y"))
+                lo, hi = np.searchsorted(times, s0, "left"), np.searchsorted(times, s1, "right")
+                share = same_place_share(arrays["x"][0][lo:hi], arrays["y"][0][lo:hi], theirs["x"], theirs["y"])
+                if share < SAME_PLACE_SHARE:
+                    continue                    # one time, different places: a tile cut by area
+                place = f"; {share:.0%} of its points of that time lie within {SAME_PLACE_M * 100:g} cm of that tile's"
+            unit = "pings" if kind == "pings" else "points"
+            raise OverlapError(path, f"expected no {unit} of the time of another file of this dive (the same data "
+                               f"under a second name, counted twice; a correction is sent under the file's own name), "
+                               f"got {b0:.3f}-{b1:.3f} s, which overlaps {other}'s {a0:.3f}-{a1:.3f} s "
+                               f"({max(s1 - s0, 0.0):.3f} s shared{place})", other, entry["sha256"])
+
+    @staticmethod
+    def _overlap_gone(files: dict, quarantined: dict) -> bool:
+        """Whether the file a quarantined file overlapped has changed or gone since (then it is judged again)."""
+        overlap = quarantined.get("overlaps")
+        return overlap is not None and files.get(overlap["of"], {}).get("sha256") != overlap["sha256"]
+
     @staticmethod
     def _duplicate_of(files: dict, name: str, kind: str, sha: str) -> str | None:
         return next((other for other, e in sorted(files.items())
@@ -300,8 +358,14 @@ class FileIngest:
         return sorted(name for name, d in self.extra_state(dive, "duplicates").items()
                       if files.get(d["of"], {}).get("sha256") != d["sha256"])
 
+    def stale_overlaps(self, dive: str | None) -> list[str]:
+        """Files quarantined as overlapping another whose content has changed or gone since (corrected or
+        withdrawn later in the same run): judged again, so that overlaps converge in one run as duplicates do."""
+        files, _, quarantined = self.files_state(dive)
+        return sorted(name for name, q in quarantined.items() if self._overlap_gone(files, q))
+
     def _quarantine(self, dive: str | None, name: str, path: Path, sha: str, error: str, kind: str,
-                    deps: dict[str, Any], checked: dict[str, Any]) -> None:
+                    deps: dict[str, Any], checked: dict[str, Any], overlap: dict[str, str] | None = None) -> None:
         """A copy of the file and its error in the store; the version it replaces, if any, is withdrawn."""
         files, pending, quarantined = self.files_state(dive)
         target = layout.quarantine_copy(self.store.path, dive, name, sha)
@@ -316,7 +380,8 @@ class FileIngest:
         quarantined[name] = {"sha256": sha, "error": error, "copy": target.relative_to(self.store.path).as_posix(),
                              "at": now(), "kind": kind, "held": items_held(path, kind),
                              **({"deps": deps} if deps else {}), **({"checked": checked} if checked else {}),
-                             **({"withdrawn": withdrawn} if withdrawn else {})}
+                             **({"withdrawn": withdrawn} if withdrawn else {}),
+                             **({"overlaps": overlap} if overlap else {})}
         pending.pop(name, None)
         self.commit()
         label = self.label(dive, name)

@@ -326,6 +326,14 @@ class CruiseStore(ResultStore):
         group = zarr.open_group(str(self.path / entries[0]["part"]), mode="r", zarr_format=3)
         return {name: np.asarray(group[name][...]) for name in names}
 
+    def part_window(self, part: str, t0: float, t1: float, names: tuple[str, ...]) -> dict[str, np.ndarray]:
+        """Arrays of a time-sorted input part (a tile's, a ping file's) at ``t0 <= time <= t1``, read with zarr
+        alone (ingest's overlap check)."""
+        group = zarr.open_group(str(self.path / part), mode="r", zarr_format=3)
+        time = np.asarray(group["time"][...])
+        lo, hi = np.searchsorted(time, t0, "left"), np.searchsorted(time, t1, "right")
+        return {name: time[lo:hi] if name == "time" else np.asarray(group[name][lo:hi]) for name in names}
+
     def _section_part(self, dive: str) -> str:
         try:
             return self.nav_part(dive)

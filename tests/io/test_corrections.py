@@ -201,7 +201,7 @@ def test_a_duplicate_whose_original_is_corrected_is_ingested_in_the_same_run(cru
     age(cruise)
     report, _ = _ingest(cruise, tmp_path)
     assert report.duplicates == {"D01/pings/again.nc": "pings/pings_001.nc"}
-    write_pings_nc(pings / "pings_001.nc", make_pings(T0 + 10, seed=7))       # the original is corrected
+    write_pings_nc(pings / "pings_001.nc", make_pings(T0 + 30, seed=7))       # the original is corrected
     age(cruise)
     report, store = _ingest(cruise, tmp_path)
     assert sorted(report.ingested) == ["D01/pings/again.nc", "D01/pings/pings_001.nc"] and not report.duplicates
@@ -210,3 +210,25 @@ def test_a_duplicate_whose_original_is_corrected_is_ingested_in_the_same_run(cru
     assert not again.ingested and not again.duplicates
     files = _dive(store)["files"]
     assert files["pings/again.nc"]["sha256"] == files["pings/pings_001.nc"]["history"][0]["sha256"]
+
+
+def test_a_copy_of_the_old_version_overlaps_the_corrected_file_in_the_same_run(cruise, tmp_path):
+    """The duplicate's original corrected with pings of the same times: the copy of the old version now holds
+    pings of the corrected file's time (counted twice): judged again in that run, as an overlap; and when the
+    original is withdrawn later, the copy is judged again and ingested."""
+    pings = cruise / "D01" / "pings"
+    _ingest(cruise, tmp_path)
+    (pings / "again.nc").write_bytes((pings / "pings_001.nc").read_bytes())
+    age(cruise)
+    _ingest(cruise, tmp_path)
+    write_pings_nc(pings / "pings_001.nc", make_pings(T0 + 10, seed=7))       # corrected: the same times
+    age(cruise)
+    report, store = _ingest(cruise, tmp_path)
+    assert report.ingested == ["D01/pings/pings_001.nc"] and not report.duplicates
+    assert "which overlaps pings/pings_001.nc's" in report.quarantined["D01/pings/again.nc"]
+    assert store.pings("D01").sizes["ping"] == 40
+    (pings / "pings_001.nc").write_bytes(b"broken")                           # a correction that fails: withdrawn
+    age(cruise)
+    report, store = _ingest(cruise, tmp_path)
+    assert "D01/pings/pings_001.nc" in report.withdrawn and report.ingested == ["D01/pings/again.nc"]
+    assert "pings/again.nc" not in _dive(store)["quarantined"] and store.pings("D01").sizes["ping"] == 40

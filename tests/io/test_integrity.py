@@ -1,5 +1,6 @@
 """Issue #15 at ingest: duplicates by content, part names, lost parts, change detection, what files are read,
 settle time after COMPLETE, store errors and file modes. Each case on a one-minute decimated simulated dive."""
+import dataclasses
 import errno
 import os
 import shutil
@@ -7,6 +8,9 @@ import stat
 import threading
 import time
 
+import re
+
+import h5netcdf
 import numpy as np
 import pytest
 
@@ -54,6 +58,91 @@ def test_same_tile_under_a_second_name_is_a_duplicate_counted_once(cruise, tmp_p
     assert sum(e["n"] for e in store.manifest()["dives"][DIVE]["files"].values() if e["kind"] == "pings") == n_pings
     again, _ = _ingest(cruise, tmp_path)                       # a rerun changes nothing and says the same
     assert again.duplicates == report.duplicates and not again.ingested
+
+
+# --- the same data under another name, changed: overlap in time ------------------
+def _with_comment(ply: bytes) -> bytes:
+    """The same PLY with a comment line in its header (other bytes, the same points)."""
+    return ply.replace(b"format binary_little_endian 1.0\n", b"format binary_little_endian 1.0\ncomment resent\n", 1)
+
+
+def test_a_resent_ping_file_and_tile_with_changed_bytes_are_quarantined_as_overlaps(cruise, tmp_path):
+    report, store = _ingest(cruise, tmp_path)
+    n_points, n_pings = store.points(DIVE).sizes["point"], store.pings(DIVE).sizes["ping"]
+    pings, points = cruise / DIVE / "pings", cruise / DIVE / "points"
+    shutil.copyfile(pings / "pings_0000.nc", pings / "pings_0000_resent.nc")
+    with h5netcdf.File(pings / "pings_0000_resent.nc", "a") as nc:
+        nc.attrs["resent"] = "yes"                               # so its SHA-256 differs
+    (points / "tile_0000 (1).ply").write_bytes(_with_comment((points / "tile_0000.ply").read_bytes()))
+    age(cruise)
+    report, store = _ingest(cruise, tmp_path)
+    assert not report.duplicates and report.ingested == []
+    ping_error = report.quarantined[f"{DIVE}/pings/pings_0000_resent.nc"]
+    assert re.search(r"pings_0000_resent.nc: times: expected no pings of the time of another file of this dive.*"
+                     r"got (\d+\.\d{3})-(\d+\.\d{3}) s, which overlaps pings/pings_0000.nc's \1-\2 s", ping_error)
+    tile_error = report.quarantined[f"{DIVE}/points/tile_0000 (1).ply"]
+    assert "which overlaps points/tile_0000.ply's" in tile_error and "100% of its points of that time lie within 5 cm" in tile_error
+    assert store.points(DIVE).sizes["point"] == n_points and store.pings(DIVE).sizes["ping"] == n_pings
+    again, store = _ingest(cruise, tmp_path)                     # a rerun says the same and reads nothing
+    assert again.quarantined == report.quarantined and not again.ingested
+
+
+def test_a_ping_file_shifted_into_another_files_time_is_an_overlap_and_touching_files_are_not(cruise, tmp_path):
+    from crustflow.io.pings import read_pings
+    from crustflow.io.writers import write_pings_nc
+
+    pings = cruise / DIVE / "pings"
+    original = read_pings(pings / "pings_0000.nc")
+    shifted = read_pings(pings / "pings_0000.nc")
+    shifted.time = shifted.time - 8.0
+    write_pings_nc(pings / "pings_0001.nc", shifted)
+    age(cruise)
+    report, store = _ingest(cruise, tmp_path)
+    error = report.quarantined[f"{DIVE}/pings/pings_0001.nc"]
+    assert "which overlaps pings/pings_0000.nc's" in error and re.search(r"\((5[12]\.\d{3}) s shared\)", error)
+    assert store.pings(DIVE).sizes["ping"] == len(original)
+    # the file cut in two that share the ping at the cut (the second starts at the first's last instant): touching
+    k = len(original) // 2
+    for name, part in (("pings_0000.nc", slice(0, k + 1)), ("pings_0001.nc", slice(k, None))):
+        write_pings_nc(pings / name, dataclasses.replace(
+            original, time=original.time[part], amplitude=original.amplitude[part],
+            gimbal_roll=original.gimbal_roll[part], gimbal_pitch=original.gimbal_pitch[part]))
+    age(cruise)
+    report, store = _ingest(cruise, tmp_path)
+    assert sorted(report.ingested) == [f"{DIVE}/pings/pings_0000.nc", f"{DIVE}/pings/pings_0001.nc"]
+    assert not report.quarantined and store.pings(DIVE).sizes["ping"] == len(original) + 1
+
+
+def test_tiles_cut_by_area_share_times_and_are_both_ingested(cruise, tmp_path):
+    from crustflow.io.nav import read_nav
+    from crustflow.io.points import read_ply
+    from crustflow.io.writers import write_ply
+
+    points = cruise / DIVE / "points"
+    tile = read_ply(points / "tile_0000.ply")
+    nav = read_nav(cruise / DIVE / "nav.csv", "EPSG:32654")
+    (points / "tile_0000.ply").unlink()
+    # the track runs east: each laser line cut at the track, its north and south halves in two tiles of one time
+    north = tile.y > np.interp(tile.time, nav.time, nav.y)
+    for name, keep in (("tile_0000_north.ply", north), ("tile_0000_south.ply", ~north)):
+        write_ply(points / name, type(tile)(*(getattr(tile, n)[keep] for n in ("x", "y", "z", "red", "green", "blue")),
+                                            time=tile.time[keep]))
+    age(cruise)
+    report, store = _ingest(cruise, tmp_path)
+    assert {f"{DIVE}/points/tile_0000_north.ply", f"{DIVE}/points/tile_0000_south.ply"} <= set(report.ingested)
+    assert not report.quarantined
+    assert store.points(DIVE).sizes["point"] == len(tile)
+
+
+def test_of_two_new_files_with_the_same_data_the_one_that_arrived_first_is_ingested(cruise, tmp_path):
+    points = cruise / DIVE / "points"
+    (points / "tile_0000 (1).ply").write_bytes(_with_comment((points / "tile_0000.ply").read_bytes()))
+    age(cruise)
+    later = time.time() - 30                                     # the copy arrived after the original
+    os.utime(points / "tile_0000 (1).ply", (later, later))
+    report, _ = _ingest(cruise, tmp_path)
+    assert f"{DIVE}/points/tile_0000.ply" in report.ingested
+    assert "overlaps points/tile_0000.ply's" in report.quarantined[f"{DIVE}/points/tile_0000 (1).ply"]
 
 
 # --- part names and lost parts ---------------------------------------------
