@@ -1,6 +1,7 @@
 """Acoustic ping files (``pings/*.nc``, NetCDF4/HDF5)."""
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -43,6 +44,86 @@ def _attr(attrs, name: str, path: Path, default: float | None = None) -> float:
     return float(value[0])
 
 
+# The units the contract fixes (docs/formats.md), as a file may spell them in its variables' ``units`` attribute
+# (CF / UDUNITS spellings, case and surrounding blanks ignored). A variable without ``units`` is in the contract's
+# unit. Radians are converted to degrees (the one other unit an angle is given in, and unambiguous); any other
+# unit is rejected, naming the variable, its units and the expected ones.
+DEGREES = ("degree", "degrees", "deg", "arc_degree", "angular_degree", "°")
+RADIANS = ("radian", "radians", "rad")
+COUNTS = ("count", "counts", "adc count", "adc counts", "adc_counts", "1", "")
+SECONDS_SINCE_EPOCH = re.compile(r"^(s|sec|secs|second|seconds)( since 1970-0?1-0?1([ t]00:00(:00(\.0+)?)?)?"
+                                 r" ?(z|utc|gmt|\+00(:?00)?)?)?$")
+RAW = "amplitude"            # raw ADC counts: CF packing (scale_factor, add_offset) would make them something else
+PACKING = ("scale_factor", "add_offset")
+
+
+def _units(var) -> str | None:
+    """The variable's ``units`` attribute as lower-case text, or None when it has none."""
+    if "units" not in var.attrs:
+        return None
+    value = var.attrs["units"]
+    if isinstance(value, bytes):
+        value = value.decode("utf-8", "replace")
+    value = np.asarray(value).ravel()[0] if not isinstance(value, str) else value
+    return " ".join(str(value).strip().lower().split())
+
+
+def _check_units(path: Path, name: str, var, values: np.ndarray) -> np.ndarray:
+    """Values in the contract's unit: radians converted to degrees for the gimbal angles, anything else that
+    is not the contract's unit an error naming the variable, its units and the expected ones."""
+    units = _units(var)
+    if units is None:
+        return values
+    if name == "time":
+        if SECONDS_SINCE_EPOCH.match(units):
+            return values
+        expected = "seconds since 1970-01-01T00:00:00Z"
+    elif name == "amplitude":
+        if units in COUNTS:
+            return values
+        expected = "ADC counts ('counts', '1' or none)"
+    else:
+        if units in DEGREES:
+            return values
+        if units in RADIANS:
+            return np.degrees(values.astype(np.float64)).astype(values.dtype)
+        expected = "degrees ('degree', 'degrees', 'deg'; 'radians' are converted)"
+    raise InputError(path, f"variable {name!r}", f"expected units of {expected}, got units = {var.attrs['units']!r}")
+
+
+def _unpacked(path: Path, name: str, var, dtype: np.dtype) -> np.ndarray:
+    """The variable's values with CF packing applied (``raw * scale_factor + add_offset``) for the variables whose
+    contract is a physical value; ``amplitude``, raw counts by contract, is rejected when packed. Without packing
+    the stored type must be the contract's, in any byte order (values are returned in native order)."""
+    packing = {key: var.attrs[key] for key in PACKING if key in var.attrs}
+    if packing and name == RAW:
+        found = ", ".join(f"{key} = {_number(value)}" for key, value in packing.items())
+        raise InputError(path, f"variable {name!r}", f"expected raw ADC counts without CF packing, got {found} (the "
+                         f"values would not be counts; write the raw counts as int16)")
+    stored = var.dtype
+    if packing:
+        if stored.kind not in "iuf":
+            raise InputError(path, f"variable {name!r}", f"expected numbers to unpack with {', '.join(packing)}, got {stored}")
+        scale, offset = (_finite_attr(path, name, key, packing.get(key, default)) for key, default in
+                         (("scale_factor", 1.0), ("add_offset", 0.0)))
+        return (np.asarray(var[...]).astype(np.float64) * scale + offset).astype(dtype)
+    if stored.kind != dtype.kind or stored.itemsize != dtype.itemsize:
+        raise InputError(path, f"variable {name!r}", f"expected dtype {dtype} (either byte order), got {stored}")
+    return np.asarray(var[...]).astype(dtype, copy=False)
+
+
+def _number(value) -> str:
+    value = np.asarray(value).ravel()
+    return f"{value[0]:g}" if value.size == 1 and np.issubdtype(value.dtype, np.number) else repr(value.tolist())
+
+
+def _finite_attr(path: Path, name: str, key: str, value) -> float:
+    array = np.asarray(value).ravel()
+    if array.size != 1 or not np.issubdtype(array.dtype, np.number) or not np.isfinite(array[0]):
+        raise InputError(path, f"variable {name!r}, attribute {key!r}", f"expected one finite number, got {value!r}")
+    return float(array[0])
+
+
 def read_pings(path: str | Path, config: Config | None = None) -> PingFile:
     """Read and validate a ping file against the format and the dive's sample rate and record length."""
     import h5netcdf
@@ -67,9 +148,7 @@ def read_pings(path: str | Path, config: Config | None = None) -> PingFile:
                 var = nc.variables[name]
                 if tuple(var.dimensions) != dims:
                     raise InputError(path, f"variable {name!r}", f"expected dimensions {dims}, got {tuple(var.dimensions)}")
-                if var.dtype != np.dtype(dtype):
-                    raise InputError(path, f"variable {name!r}", f"expected dtype {np.dtype(dtype)}, got {var.dtype}")
-                arrays[name] = np.asarray(var[...])
+                arrays[name] = _check_units(path, name, var, _unpacked(path, name, var, np.dtype(dtype)))
             pulse = None
             if "pulse" in nc.variables:
                 pulse = np.asarray(nc.variables["pulse"][...], dtype=np.float32)

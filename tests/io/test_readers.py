@@ -372,6 +372,84 @@ def test_pings_gimbal_out_of_range_is_kept_for_the_ping_check(tmp_path):
     assert len(back) == len(pings) and back.gimbal_roll[2] == 20.0
 
 
+def _ping_units(path, **units):
+    with h5netcdf.File(path, "a") as nc:
+        for name, value in units.items():
+            nc.variables[name].attrs["units"] = value
+
+
+def test_pings_gimbal_angles_in_radians_are_converted_to_degrees(tmp_path):
+    pings = make_pings(1.5e9)
+    pings.gimbal_roll[:] = np.linspace(-10, 10, len(pings))
+    pings.gimbal_pitch[:] = np.linspace(20, -20, len(pings))
+    path = tmp_path / "p.nc"
+    radians = type(pings)(**{**pings.__dict__, "gimbal_roll": np.radians(pings.gimbal_roll).astype("f4"),
+                             "gimbal_pitch": np.radians(pings.gimbal_pitch).astype("f4")})
+    write_pings_nc(path, radians)
+    _ping_units(path, gimbal_roll="radians", gimbal_pitch="rad", time="seconds since 1970-01-01 00:00:00 UTC",
+                amplitude="counts")
+    back = read_pings(path)
+    np.testing.assert_allclose(back.gimbal_roll, pings.gimbal_roll, atol=1e-4)
+    np.testing.assert_allclose(back.gimbal_pitch, pings.gimbal_pitch, atol=1e-4)
+    assert back.gimbal_roll.dtype == np.float32
+    _ping_units(path, gimbal_roll="degrees", gimbal_pitch="degree")         # the contract's unit: as recorded
+    assert np.array_equal(read_pings(path).gimbal_roll, radians.gimbal_roll)
+
+
+@pytest.mark.parametrize("name, units, expected", [
+    ("gimbal_roll", "grad", r"variable 'gimbal_roll': expected units of degrees .*got units = 'grad'"),
+    ("gimbal_pitch", "arcminutes", r"variable 'gimbal_pitch': expected units of degrees"),
+    ("time", "days since 1970-01-01", r"variable 'time': expected units of seconds since 1970-01-01T00:00:00Z, "
+                                      r"got units = 'days since 1970-01-01'"),
+    ("time", "seconds since 2017-01-01", r"variable 'time': expected units of seconds since 1970"),
+    ("amplitude", "volts", r"variable 'amplitude': expected units of ADC counts"),
+])
+def test_pings_in_units_other_than_the_contracts_are_rejected(ping_file, name, units, expected):
+    _ping_units(ping_file, **{name: units})
+    with raises_naming(ping_file, expected):
+        read_pings(ping_file)
+
+
+def test_pings_packed_amplitude_is_rejected_and_packed_angles_are_unpacked(ping_file):
+    with h5netcdf.File(ping_file, "a") as nc:
+        nc.variables["amplitude"].attrs["scale_factor"] = 4.0
+    with raises_naming(ping_file, "variable 'amplitude'", "expected raw ADC counts without CF packing, got scale_factor = 4"):
+        read_pings(ping_file)
+    pings = make_pings(1.5e9)
+    path = ping_file.with_name("packed.nc")
+    roll = np.arange(len(pings), dtype="i2") * 50 - 300           # int16 hundredths of a degree, CF-packed
+    _write_nc(path, pings, gimbal_roll=roll)
+    with h5netcdf.File(path, "a") as nc:
+        nc.variables["gimbal_roll"].attrs["scale_factor"] = 0.01
+        nc.variables["gimbal_roll"].attrs["add_offset"] = 1.0
+    back = read_pings(path)
+    np.testing.assert_allclose(back.gimbal_roll, roll * 0.01 + 1.0, atol=1e-5)
+    assert back.gimbal_roll.dtype == np.float32
+
+
+def _write_nc(path, pings, **data):
+    """A ping file of these pings with some variables' stored values (and so types) replaced by ``data``."""
+    with h5netcdf.File(path, "w") as nc:
+        nc.dimensions = {"ping": len(pings), "sample": 8192}
+        for name in ("time", "amplitude", "gimbal_roll", "gimbal_pitch"):
+            dims = ("ping", "sample") if name == "amplitude" else ("ping",)
+            nc.create_variable(name, dims, data=data.get(name, getattr(pings, name)))
+        nc.attrs["sample_rate_hz"] = 2e6
+        nc.attrs["pulse_frequency_hz"] = 2e5
+
+
+def test_pings_big_endian_types_are_accepted(tmp_path):
+    pings = make_pings(1.5e9)
+    path = tmp_path / "p.nc"
+    _write_nc(path, pings, time=pings.time.astype(">f8"), amplitude=pings.amplitude.astype(">i2"),
+              gimbal_roll=pings.gimbal_roll.astype(">f4"), gimbal_pitch=pings.gimbal_pitch.astype(">f4"))
+    with h5netcdf.File(path, "r") as nc:
+        assert nc.variables["amplitude"].dtype == np.dtype(">i2")
+    back = read_pings(path)
+    assert np.array_equal(back.amplitude, pings.amplitude) and back.amplitude.dtype == np.dtype("=i2")
+    assert np.array_equal(back.time, pings.time) and back.time.dtype.isnative
+
+
 # --- labels and samples ---------------------------------------------------------
 def test_labels_unknown_class(tmp_path):
     path = tmp_path / "labels.geojson"
