@@ -1,7 +1,7 @@
 """``nav.csv``: vehicle navigation at (typically) 10 Hz."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +27,7 @@ class Nav:
     roll: np.ndarray
     pitch: np.ndarray
     heading: np.ndarray
+    warnings: list[str] = field(default_factory=list)     # what the reader did not use, and why (a cut last row)
 
     def __len__(self) -> int:
         return len(self.time)
@@ -43,7 +44,8 @@ class Nav:
 def read_nav(path: str | Path, crs: str) -> Nav:
     """Read and validate a ``nav.csv`` of a dive whose CRS is ``crs``."""
     path = Path(path)
-    frame = read_csv_text(path)
+    warnings: list[str] = []
+    frame = read_csv_text(path, warnings)
     require_columns(frame, path, ["time", "depth", "altitude", "roll", "pitch", "heading"])
     x, y = xy_columns(frame, path, projected_crs(crs, path, "dive crs"))
     cols = {name: numeric_column(frame, path, name) for name in ("time", "depth", "altitude", "roll", "pitch", "heading")}
@@ -61,7 +63,8 @@ def read_nav(path: str | Path, crs: str) -> Nav:
             raise InputError(path, f"row {i + HEADER_ROWS + 1}, column {name!r}", f"expected degrees within ±{limit:g}, got {float(cols[name][i])}")
     check_speed(cols["time"], np.asarray(x, float), np.asarray(y, float), path)
     return Nav(time=cols["time"], x=np.asarray(x, float), y=np.asarray(y, float), depth=cols["depth"],
-               altitude=cols["altitude"], roll=cols["roll"], pitch=cols["pitch"], heading=cols["heading"])
+               altitude=cols["altitude"], roll=cols["roll"], pitch=cols["pitch"], heading=cols["heading"],
+               warnings=warnings)
 
 
 def check_speed(time: np.ndarray, x: np.ndarray, y: np.ndarray, path: Path) -> None:

@@ -1,7 +1,7 @@
 """``samples.csv``: physical samples collected by ROV."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +20,7 @@ class Samples:
     thickness_mm: np.ndarray
     collected: list[str]          # ISO date or ""
     weight_kg: np.ndarray         # NaN where not given
+    warnings: list[str] = field(default_factory=list)     # what the reader did not use, and why (a cut last row)
 
     def __len__(self) -> int:
         return len(self.sample_id)
@@ -31,7 +32,8 @@ class Samples:
 def read_samples(path: str | Path, crs) -> Samples:
     """Read and validate ``samples.csv``; lat/lon are projected to ``crs``."""
     path = Path(path)
-    frame = read_csv_text(path)
+    warnings: list[str] = []
+    frame = read_csv_text(path, warnings)
     require_columns(frame, path, ["sample_id", "depth", "thickness_mm"])
     ids = frame["sample_id"].astype(str).str.strip()
     for i, value in enumerate(ids):
@@ -58,4 +60,5 @@ def read_samples(path: str | Path, crs) -> Samples:
             raise InputError(path, f"row {i + HEADER_ROWS + 1}, column 'collected'", f"expected an ISO date, got {text.iloc[i]!r}")
         collected = text.tolist()
     weight = numeric_column(frame, path, "weight_kg", required=False) if "weight_kg" in frame.columns else np.full(len(frame), np.nan)
-    return Samples(ids.tolist(), np.asarray(x, float), np.asarray(y, float), depth, thickness, collected, weight)
+    return Samples(ids.tolist(), np.asarray(x, float), np.asarray(y, float), depth, thickness, collected, weight,
+                   warnings)

@@ -15,9 +15,14 @@ from .meta import project_lonlat
 HEADER_ROWS = 1  # file line of data row i is i + HEADER_ROWS + 1
 
 
-def read_csv_text(path: Path) -> pd.DataFrame:
-    """All cells as text, so that type errors can be reported with their row."""
+def read_csv_text(path: Path, warnings: list[str] | None = None) -> pd.DataFrame:
+    """All cells as text, so that type errors can be reported with their row.
+
+    A file whose last line has no line end may have been cut inside that line (``...,59.048`` arriving as
+    ``...,59``): that row is not used, and a warning naming the file and the row is appended to ``warnings``."""
     text = read_bounded_text(path, MAX_CSV_BYTES)
+    tail = text[max(text.rfind("\n"), text.rfind("\r")) + 1:]
+    unterminated = bool(tail.strip()) and text.strip().count("\n") + text.strip().count("\r") > 0
     try:
         frame = pd.read_csv(io.StringIO(text), dtype=str, keep_default_na=False, skipinitialspace=True)
     except pd.errors.EmptyDataError:
@@ -25,14 +30,27 @@ def read_csv_text(path: Path) -> pd.DataFrame:
     except (pd.errors.ParserError, csv.Error, ValueError, OverflowError) as exc:
         raise InputError(path, "file", f"expected comma-separated values ({exc})") from None
     frame.columns = [str(c).strip() for c in frame.columns]
-    line_no = 0
+    line_no, short = 0, None
+
+    def bad_row(line: int, fields: int) -> InputError:
+        return InputError(path, f"row {line}", f"expected {len(frame.columns)} fields as in the header, got {fields} "
+                          f"(truncated or malformed row)")
     try:
         for line_no, row in enumerate(csv.reader(io.StringIO(text, newline="")), start=1):
+            if short is not None:             # a bad row that is not the last: the file is bad
+                raise bad_row(*short)
             if row and len(row) != len(frame.columns):
-                raise InputError(path, f"row {line_no}", f"expected {len(frame.columns)} fields as in the header, "
-                                 f"got {len(row)} (truncated or malformed row)")
+                short = (line_no, len(row))
     except csv.Error as exc:      # e.g. a field longer than the csv module's limit (131,072 characters)
         raise InputError(path, f"row {line_no + 1}", f"expected comma-separated values ({exc})") from None
+    if short is not None and not unterminated:  # the last row with its line end: bad; without one, cut (below)
+        raise bad_row(*short)
+    if unterminated and len(frame) > 0:
+        row = len(frame) - 1 + HEADER_ROWS + 1
+        frame = frame.iloc[:-1]
+        if warnings is not None:
+            warnings.append(f"{path}: row {row}: the last row has no line end, so the file may have been cut inside it: "
+                            f"the row is not used (a complete file ends with a line end)")
     duplicated = [c for c in frame.columns if list(frame.columns).count(c) > 1]
     if duplicated:
         raise InputError(path, f"column {duplicated[0]!r}", "expected each column once")

@@ -276,6 +276,9 @@ class FileIngest:
         self.commit()                                  # the part becomes visible here
         if old and old["part"] != part and old["part"] not in self.store.visible_parts(self.manifest):
             self.store.remove_part(old["part"])
+        if facts.get("warnings"):                    # ingested, without what its reader could not trust
+            self.report.warnings[label] = "; ".join(facts["warnings"])
+            self.progress("warning", dive or "", name, self.report.warnings[label])
         detail = ", ".join(f"{k}={v}" for k, v in facts.items() if k in ("n", "time_source"))
         if recheck:
             self.report.rechecked.append(label)        # same bytes, read again for a changed input (a corrected nav)

@@ -52,7 +52,8 @@ def nav_part(path: Path, dive: str, meta: DiveMeta, config: Config, deps: dict) 
              "units": {"time": "s", "x": "m", "y": "m", "depth": "m", "altitude": "m",
                        "roll": "deg", "pitch": "deg", "heading": "deg"}}
     facts = {"n": len(nav), "t_min": float(nav.time[0]), "t_max": float(nav.time[-1]),
-             "track_length_m": round(float(s[-1]), 3), "n_sections": len(table)}
+             "track_length_m": round(float(s[-1]), 3), "n_sections": len(table),
+             **({"warnings": nav.warnings} if nav.warnings else {})}
     return arrays, attrs, facts, deps
 
 
@@ -120,4 +121,5 @@ def samples_part(path: Path, crs: str | None) -> Part:
     samples = read_samples(path, crs)
     arrays = {name: (getattr(samples, name), ("sample",), None)
               for name in ("x", "y", "depth", "thickness_mm", "weight_kg")}
-    return arrays, {**samples.to_attrs(), "crs": crs}, {"n": len(samples)}, {"crs": crs}
+    facts = {"n": len(samples), **({"warnings": samples.warnings} if samples.warnings else {})}
+    return arrays, {**samples.to_attrs(), "crs": crs}, facts, {"crs": crs}

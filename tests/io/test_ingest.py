@@ -270,3 +270,19 @@ def test_sigkill_at_any_point_then_rerun_matches_uninterrupted(kill_cruise, tmp_
     assert store_content(store_path) == reference
     store = CruiseStore(store_path)
     assert store.parts_on_disk() == store.visible_parts()  # nothing doubled, no orphans
+
+
+def test_a_nav_and_samples_cut_inside_their_last_field_are_ingested_without_that_row(cruise, tmp_path):
+    nav, samples = cruise / "D01" / "nav.csv", cruise / "samples.csv"
+    nav.write_text(nav.read_text().rstrip("\n")[:-4])              # ...,90.000 cut to ...,90.
+    samples.write_text(samples.read_text().rstrip("\n")[:-2])      # ...,80.0 cut to ...,80
+    age(cruise)
+    events = []
+    [report] = ingest(cruise, tmp_path / "store.zarr", progress=lambda *e: events.append(e))
+    assert "row 3001: the last row has no line end" in report.warnings["D01/nav.csv"]
+    assert "samples.csv: row 3: the last row has no line end" in report.warnings["samples.csv"]
+    assert ("warning", "D01", "nav.csv", report.warnings["D01/nav.csv"]) in events
+    manifest = CruiseStore(tmp_path / "store.zarr").manifest()
+    assert manifest["dives"]["D01"]["files"]["nav.csv"]["n"] == 2999
+    assert manifest["dives"]["D01"]["files"]["nav.csv"]["warnings"] == [report.warnings["D01/nav.csv"]]
+    assert manifest["cruise_files"]["samples.csv"]["n"] == 1

@@ -81,11 +81,28 @@ def test_nav_nan_in_required_field(nav_file):
         read_nav(nav_file, CRS)
 
 
-def test_nav_truncated(nav_file):
+def test_nav_truncated_inside_a_row_drops_that_row_with_a_warning(nav_file):
     text = nav_file.read_text()
     nav_file.write_text(text[: len(text) // 2].rsplit(",", 3)[0])  # cut in the middle of a row
-    with raises_naming(nav_file, r"row 151", "expected 8 fields", "truncated"):
+    nav = read_nav(nav_file, CRS)
+    assert len(nav) == 149
+    assert nav.warnings == [f"{nav_file}: row 151: the last row has no line end, so the file may have been cut inside "
+                            f"it: the row is not used (a complete file ends with a line end)"]
+    lines = text.splitlines()                                      # a short row with its line end: the file is bad
+    lines[40] = lines[40].rsplit(",", 2)[0]
+    nav_file.write_text("\n".join(lines) + "\n")
+    with raises_naming(nav_file, r"row 41", "expected 8 fields", "truncated"):
         read_nav(nav_file, CRS)
+
+
+def test_nav_cut_inside_its_last_field_drops_the_last_row(nav_file):
+    text = nav_file.read_text()
+    nav_file.write_text(text.rstrip("\n")[:-4])                   # ...,90.000 cut to ...,90.
+    nav = read_nav(nav_file, CRS)
+    assert len(nav) == 299 and nav.time[-1] == make_nav(30).time[-2]
+    assert "row 301: the last row has no line end" in nav.warnings[0]
+    nav_file.write_text(text)                                      # complete, with its final line end: every row
+    assert len(read_nav(nav_file, CRS)) == 300 and read_nav(nav_file, CRS).warnings == []
 
 
 def test_nav_lat_lon_is_projected(tmp_path):
@@ -493,6 +510,16 @@ def test_samples_bad_date(tmp_path):
     path = tmp_path / "samples.csv"
     path.write_text("sample_id,x,y,depth,thickness_mm,collected\nS1,1,2,1400,60,2017-13-45\n")
     with raises_naming(path, r"row 2, column 'collected'", "ISO date"):
+        read_samples(path, None)
+
+
+def test_samples_without_a_final_line_end_drop_their_last_row(tmp_path):
+    path = tmp_path / "samples.csv"
+    path.write_text("sample_id,x,y,depth,thickness_mm\nS1,1,2,1400,60\nS2,1,2,1400,6")     # 65 cut to 6
+    samples = read_samples(path, None)
+    assert samples.sample_id == ["S1"] and "row 3: the last row has no line end" in samples.warnings[0]
+    path.write_text("sample_id,x,y,depth,thickness_mm\nS1,1,2,1400,6")
+    with raises_naming(path, "file", "at least one data row"):
         read_samples(path, None)
 
 
