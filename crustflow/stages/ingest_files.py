@@ -67,7 +67,12 @@ class IngestReport:
 
 
 class Pending(Exception):
-    """The file is not ready yet; the message says why."""
+    """The file is not ready yet; the message says why. ``seen`` is the file's state (size, mtime, ctime, inode)
+    when its modification time lay in the future, kept with the pending entry to see it unchanged next time."""
+
+    def __init__(self, reason: str, seen: list[int] | None = None):
+        super().__init__(reason)
+        self.seen = seen
 
 
 class OverlapError(InputError):
@@ -156,10 +161,21 @@ class FileIngest:
         self.stat_cache[key] = [*facts, sha]
         return sha
 
-    def _settled_stat(self, path: Path, complete: bool):
+    def _settled_stat(self, path: Path, complete: bool, pending: dict | None = None):
         """The file's stat once it has not changed for ``settle_s``. Before ``COMPLETE`` a fresh file stays
-        pending; after it, ingest waits out the rest of the settle time (a file may still be arriving)."""
+        pending; after it, ingest waits out the rest of the settle time (a file may still be arriving).
+
+        A modification time in the future (the ship's clock ahead of this machine's) says nothing of the file's
+        age. Such a file is settled once this machine has seen it unchanged (size, mtime, ctime, inode) for
+        ``settle_s``: across two ingests (the state seen is kept with its pending entry) or, after ``COMPLETE``,
+        across the wait. A file read before in its present state (the stat cache) is settled."""
         stat = path.stat()
+        facts = [stat.st_size, stat.st_mtime_ns, stat.st_ctime_ns, stat.st_ino]
+        if self.stat_cache.get(str(path.resolve()), [])[:-1] == facts:
+            return stat                 # hashed once settled, and unchanged since
+        seen = (pending or {}).get("seen")
+        if seen == facts and _time.time() - float(pending.get("seen_at", _time.time())) >= self.settle_s:
+            return stat                 # unchanged since the last ingest, settle_s ago or more
         for _ in range(3):
             age = _time.time() - stat.st_mtime
             if age >= self.settle_s:
@@ -167,8 +183,15 @@ class FileIngest:
             if not complete:
                 break
             _time.sleep(min(self.settle_s - age, self.settle_s))
-            stat = path.stat()
-        raise Pending(f"still being written (modified {_time.time() - stat.st_mtime:.1f} s ago)")
+            before, stat = facts, path.stat()
+            facts = [stat.st_size, stat.st_mtime_ns, stat.st_ctime_ns, stat.st_ino]
+            if age < 0 and facts == before:
+                return stat             # in the future, but unchanged over settle_s of this machine's clock
+        age = _time.time() - stat.st_mtime
+        if age < 0:
+            raise Pending(f"its modification time is {-age:.1f} s in the future: the ship's clock is ahead of this "
+                          f"machine's? It is taken once unchanged for {self.settle_s:g} s (at the next ingest)", facts)
+        raise Pending(f"still being written (modified {age:.1f} s ago)")
 
     # --- one file ---------------------------------------------------------------
     def handle(self, dive: str | None, name: str, path: Path, kind: str, complete: bool, build: Build,
@@ -187,7 +210,7 @@ class FileIngest:
             self.commit()
         deps_before, checked = deps_before or {}, checked or {}
         try:
-            stat = self._settled_stat(path, complete)
+            stat = self._settled_stat(path, complete, pending.get(name))
             sha = self._hash(path, stat)
             old = files.get(name)
             original = None if old and old["sha256"] == sha else self._duplicate_of(files, name, kind, sha)
@@ -230,7 +253,7 @@ class FileIngest:
             if (after.st_size, after.st_mtime_ns) != (stat.st_size, stat.st_mtime_ns):
                 raise Pending("changed while being read")
         except Pending as why:
-            self.mark_pending(dive, name, str(why))
+            self.mark_pending(dive, name, str(why), why.seen)
             return False
         except OSError as exc:          # a ship file we may not read (permissions, a vanished file)
             if str(exc.filename or "").startswith(str(self.store.path)):
@@ -394,10 +417,16 @@ class FileIngest:
             self.report.withdrawn[label] = _withdrawn_reason(withdrawn)
             self.progress("withdrawn", dive or "", name, self.report.withdrawn[label])
 
-    def mark_pending(self, dive: str | None, name: str, reason: str) -> None:
+    def mark_pending(self, dive: str | None, name: str, reason: str, seen: list[int] | None = None) -> None:
+        """A pending entry with its reason; ``seen``, the state of a file with a future modification time, is
+        kept with when it was first seen so (the next ingest takes the file if it is unchanged)."""
         pending = self.files_state(dive)[1]
-        if pending.get(name) != {"reason": reason}:
-            pending[name] = {"reason": reason}
+        entry: dict[str, Any] = {"reason": reason}
+        if seen is not None:
+            old = pending.get(name) or {}
+            entry.update(seen=seen, seen_at=old["seen_at"] if old.get("seen") == seen else round(_time.time(), 3))
+        if pending.get(name) != entry:
+            pending[name] = entry
             self.commit()
         self.report.pending[self.label(dive, name)] = reason
         self.progress("pending", dive or "", name, reason)

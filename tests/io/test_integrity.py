@@ -240,6 +240,49 @@ def test_a_file_still_arriving_after_complete_waits_for_the_settle_time(cruise, 
     assert f"{DIVE}/pings/pings_0000.nc" in report.ingested and not report.quarantined
 
 
+def _in_the_future(path, seconds=600.0):
+    ahead = time.time() + seconds                            # the ship's clock is ahead of this machine's
+    os.utime(path, (ahead, ahead))
+
+
+def test_a_file_from_a_clock_ahead_is_pending_with_the_skew_named_and_taken_once_unchanged(cruise, tmp_path):
+    (cruise / DIVE / "COMPLETE").unlink()
+    ping = cruise / DIVE / "pings" / "pings_0000.nc"
+    _in_the_future(ping)
+    [report] = ingest(cruise, tmp_path / "store.zarr", settle_s=30.0)
+    reason = report.pending[f"{DIVE}/pings/pings_0000.nc"]
+    assert re.fullmatch(r"its modification time is 59\d\.\d s in the future: the ship's clock is ahead of this "
+                        r"machine's\? It is taken once unchanged for 30 s \(at the next ingest\)", reason), reason
+    [report] = ingest(cruise, tmp_path / "store.zarr", settle_s=30.0)  # at once: not yet seen unchanged for 30 s
+    assert f"{DIVE}/pings/pings_0000.nc" in report.pending
+    time.sleep(0.6)
+    [report] = ingest(cruise, tmp_path / "store.zarr", settle_s=0.5)   # seen unchanged for 0.5 s and more
+    assert report.ingested == [f"{DIVE}/pings/pings_0000.nc"] and not report.pending
+    [again] = ingest(cruise, tmp_path / "store.zarr", settle_s=0.5)    # still in the future: read before, unchanged
+    assert not again.ingested and not again.pending
+
+
+def test_a_file_from_a_clock_ahead_that_changes_between_ingests_stays_pending(cruise, tmp_path):
+    (cruise / DIVE / "COMPLETE").unlink()
+    ping = cruise / DIVE / "pings" / "pings_0000.nc"
+    data = ping.read_bytes()
+    ping.write_bytes(data[: len(data) // 2])                 # still arriving, stamped by a clock ahead
+    _in_the_future(ping)
+    ingest(cruise, tmp_path / "store.zarr", settle_s=0.2)
+    time.sleep(0.3)
+    ping.write_bytes(data)
+    _in_the_future(ping)
+    [report] = ingest(cruise, tmp_path / "store.zarr", settle_s=0.2)
+    assert "in the future" in report.pending[f"{DIVE}/pings/pings_0000.nc"]
+
+
+def test_after_complete_a_file_from_a_clock_ahead_is_taken_once_unchanged_over_the_settle_time(cruise, tmp_path):
+    ping = cruise / DIVE / "pings" / "pings_0000.nc"
+    _in_the_future(ping)
+    [report] = ingest(cruise, tmp_path / "store.zarr", settle_s=0.5)
+    assert f"{DIVE}/pings/pings_0000.nc" in report.ingested and not report.pending
+
+
 # --- store errors and modes -------------------------------------------------
 def test_read_only_store_is_a_one_line_error(cruise, tmp_path, monkeypatch):
     from filelock import FileLock
