@@ -26,6 +26,22 @@ class Labels:
              "geometry": {"type": "Polygon", "coordinates": [ring.tolist() for ring in rings]}}
             for rings, c in zip(self.polygons, self.classes)]}
 
+    def vertices(self) -> np.ndarray:
+        """Every ring's positions, (n, 2)."""
+        return np.vstack([ring for rings in self.polygons for ring in rings]) if self.polygons else np.empty((0, 2))
+
+    def in_lonlat_range(self) -> bool:
+        """Whether every position could be WGS84 degrees (``|x| <= 180``, ``|y| <= 90``), as RFC 7946 writes GeoJSON."""
+        xy = self.vertices()
+        return len(xy) > 0 and bool(np.all(np.abs(xy[:, 0]) <= 180.0) and np.all(np.abs(xy[:, 1]) <= 90.0))
+
+    def projected_from_lonlat(self, crs) -> "Labels":
+        """The polygons read as WGS84 longitude/latitude, projected to ``crs``."""
+        from .meta import project_lonlat
+
+        return Labels([[np.column_stack(project_lonlat(ring[:, 0], ring[:, 1], crs)) for ring in rings]
+                       for rings in self.polygons], self.classes, list(self.repairs))
+
     def label_points(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Class code of the polygon holding each point, UNLABELLED where none (later polygons win)."""
         from matplotlib.path import Path as MplPath

@@ -139,6 +139,33 @@ def same_place_share(x: np.ndarray, y: np.ndarray, other_x: np.ndarray, other_y:
     return float(np.mean(np.isfinite(distance)))
 
 
+def check_labels_near_track(path: Path, labels, nav_x: np.ndarray, nav_y: np.ndarray, crs: str, *,
+                            read_as_lonlat: bool = False) -> None:
+    """Some label polygon lies over the dive's track: a vertex within :data:`MAX_TRACK_DISTANCE_M` of a fix, or a
+    fix inside a polygon. Labels of another dive, or in another CRS, would label no cell (``train`` would find
+    none) and are rejected here, where the file can be named."""
+    from scipy.spatial import cKDTree
+
+    xy = labels.vertices()
+    if len(xy) == 0:
+        return
+    step = max(1, len(nav_x) // (16 * TRACK_SAMPLE))
+    fixes = np.column_stack([nav_x[::step], nav_y[::step]])
+    distance, _ = cKDTree(fixes).query(xy, distance_upper_bound=MAX_TRACK_DISTANCE_M)
+    if np.isfinite(distance).any() or (labels.label_points(fixes[:, 0], fixes[:, 1]) >= 0).any():
+        return
+    swapped = bool(np.all(np.abs(xy[:, 0]) <= 90.0) and np.all(np.abs(xy[:, 1]) <= 180.0))
+    if read_as_lonlat or swapped:
+        hint = (f"{'; read as WGS84 longitude/latitude (RFC 7946) and projected' if read_as_lonlat else ''}: WGS84 "
+                f"degrees in [latitude, longitude] order? GeoJSON positions are [longitude, latitude]")
+    else:
+        hint = ": labels of another dive, or in another CRS?"
+    raise InputError(path, "coordinates", f"expected polygons in the dive CRS {crs} over the dive's track (x "
+                     f"{nav_x.min():.0f}-{nav_x.max():.0f}, y {nav_y.min():.0f}-{nav_y.max():.0f} m), got none within "
+                     f"{MAX_TRACK_DISTANCE_M:g} m of it (polygons x {xy[:, 0].min():.6g}-{xy[:, 0].max():.6g}, "
+                     f"y {xy[:, 1].min():.6g}-{xy[:, 1].max():.6g}){hint}")
+
+
 def check_same_crs(path: Path, dive_crs: str, cruise_crs: str | None) -> None:
     """A dive's CRS equals the cruise's when the cruise names one."""
     if cruise_crs is None:

@@ -166,7 +166,9 @@ class _CruiseIngest(FileIngest):
                 calls[name]()
         labels = dive_dir / "labels.geojson"
         if labels.exists() or labels.is_symlink():
-            self.handle(dive, "labels.geojson", labels, "labels", complete, labels_part)
+            # in the dive CRS (projected from WGS84 when it can only be that) and over the track: checked against the nav
+            self.handle(dive, "labels.geojson", labels, "labels", complete,
+                        lambda p: labels_part(p, meta.crs, self._track(dive, "label polygons")), {"crs": meta.crs}, checked)
 
     def _data_file(self, dive: str, meta: DiveMeta, sub: str, kind: str, path: Path, complete: bool,
                    checked: dict) -> Callable[[], bool]:

@@ -9,10 +9,11 @@ import numpy as np
 
 from ..config import Config
 from ..io.labels import read_labels
-from ..io.meta import DiveMeta
+from ..io.meta import DiveMeta, projected_crs
 from ..io.nav import read_nav
 from ..io.pings import read_pings
-from ..io.plausibility import check_in_nav_time, check_near_seafloor, check_near_track, check_probe
+from ..io.plausibility import (check_in_nav_time, check_labels_near_track, check_near_seafloor, check_near_track,
+                               check_probe)
 from ..io.points import read_tile
 from ..io.samples import read_samples
 from ..io.segy import read_segy_pings
@@ -110,11 +111,21 @@ def pings_part(path: Path, config: Config, track: Track, *, segy: dict | None = 
     return arrays, attrs, facts, deps or {}
 
 
-def labels_part(path: Path) -> Part:
-    """The label polygons as GeoJSON attributes; what the reader repaired is said in the facts."""
+def labels_part(path: Path, crs: str, track: Track) -> Part:
+    """The label polygons as GeoJSON attributes, in the dive CRS, over the dive's track; what the reader repaired
+    is said in the facts. Positions that can only be WGS84 degrees (all within +-180, +-90 while the track is in
+    projected metres beyond that: RFC 7946's GeoJSON) are projected to the dive CRS, and a warning says so."""
     labels = read_labels(path)
-    facts = {"n": len(labels.classes), **({"repaired": labels.repairs} if labels.repairs else {})}
-    return {}, {"geojson": labels.to_geojson()}, facts, {}
+    warnings = []
+    in_lonlat = labels.in_lonlat_range() and not (np.abs(track.x).max() <= 180.0 and np.abs(track.y).max() <= 90.0)
+    if in_lonlat:
+        labels = labels.projected_from_lonlat(projected_crs(crs, path, "dive crs"))
+        warnings.append(f"{path}: coordinates are WGS84 longitude/latitude degrees (as RFC 7946 writes GeoJSON), not "
+                        f"the dive CRS {crs} of the format: projected to it")
+    check_labels_near_track(path, labels, track.x, track.y, crs, read_as_lonlat=in_lonlat)
+    facts = {"n": len(labels.classes), **({"repaired": labels.repairs} if labels.repairs else {}),
+             **({"projected_from": "EPSG:4326", "warnings": warnings} if in_lonlat else {})}
+    return {}, {"geojson": labels.to_geojson()}, facts, {"crs": crs}
 
 
 def samples_part(path: Path, crs: str | None) -> Part:

@@ -6,7 +6,10 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ..errors import CrustflowError
+from ..io.labels import parse_labels
 from ..io.meta import check_id
+from ..io.plausibility import MAX_TRACK_DISTANCE_M
 from ..store import CruiseStore, atomic_directory
 from ..visual.classifier import SvmModel, fit_svm, scores
 from ..visual.features import FEATURES, feature_matrix
@@ -28,10 +31,12 @@ def train_model(store: CruiseStore, dive: str, *, cv_dive: str | None = None, cv
     name = check_id(name or datetime.datetime.now(datetime.timezone.utc).strftime("svm-%Y%m%dT%H%M%S"), "--name", "model name")
     cells_a, y_a = labelled_cells(store, dive)
     x_a = feature_matrix(cells_a)
+    check_labelled(store, dive, cells_a, y_a, x_a, MIN_TRAINING_CELLS)
     x_b = y_b = None
     if cv_dive:
         cells_b, y_b = labelled_cells(cv_store or store, cv_dive)
         x_b = feature_matrix(cells_b)
+        check_labelled(cv_store or store, cv_dive, cells_b, y_b, x_b, 1)
     split = make_split(x_a, y_a, x_b, y_b, config, np.random.default_rng(seed))
     progress(split.note)
     report = select(split, search, config=config, seed=seed, scheduler=scheduler, progress=progress)
@@ -58,6 +63,43 @@ def train_model(store: CruiseStore, dive: str, *, cv_dive: str | None = None, cv
     with atomic_directory(store.model_path(name)) as folder:
         model.save(folder)
     return model
+
+
+MIN_TRAINING_CELLS = 20       # make_split's floor: fewer labelled valid cells cannot be split and scored
+
+
+def check_labelled(store: CruiseStore, dive: str, cells, y: np.ndarray, x: np.ndarray, minimum: int) -> None:
+    """At least ``minimum`` labelled cells with every feature, else an error naming the dive, its labels.geojson
+    and the likely reason: polygons away from the cells (another CRS, another dive), polygons beside the swath,
+    or labelled cells without valid features (no colour, too few points)."""
+    valid = (y >= 0) & np.isfinite(x).all(1)
+    n = int(valid.sum())
+    if n >= minimum:
+        return
+    labels = parse_labels(store.labels_geojson(dive), "labels.geojson")
+    xy, cx, cy = labels.vertices(), cells.x.values, cells.y.values
+    labelled = int((y >= 0).sum())
+    where = (f"polygons x {xy[:, 0].min():.6g}-{xy[:, 0].max():.6g}, y {xy[:, 1].min():.6g}-{xy[:, 1].max():.6g}"
+             if len(xy) else "no polygons")
+    cells_at = (f"the cells x {cx.min():.0f}-{cx.max():.0f}, y {cy.min():.0f}-{cy.max():.0f}" if len(cx) else "no cells")
+    if labelled == 0 and len(xy) and len(cx):
+        from scipy.spatial import cKDTree
+
+        gap = float(cKDTree(np.column_stack([cx, cy])).query(xy)[0].min())
+        if gap > MAX_TRACK_DISTANCE_M:
+            reason = (f"its polygons lie {gap:,.0f} m from the nearest cell ({where}; {cells_at}): labels of another "
+                      f"dive, or in another CRS than the dive's {store.dive_crs(dive)}?")
+        else:
+            reason = (f"no cell centre lies in its polygons, which come within {gap:.1f} m of the cells ({where}; "
+                      f"{cells_at}): polygons beside the swath, or shifted?")
+    elif labelled == 0:
+        reason = f"no cell centre lies in its polygons ({where}; {cells_at})"
+    else:
+        reason = (f"{labelled} cells lie in its polygons, {n} with every feature (the colour features need tiles with "
+                  f"colour; a cell needs {store.config().min_points_per_cell} points)")
+    raise CrustflowError(f"{store.path}: dive {dive!r} has {n} labelled valid cells from its labels.geojson "
+                         f"({len(labels.classes)} polygons); at least {minimum} needed to "
+                         f"{'train' if minimum > 1 else 'cross-validate'}: {reason}")
 
 
 def _compact(record: dict) -> dict:

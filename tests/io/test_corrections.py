@@ -126,13 +126,14 @@ def test_a_nav_correction_rechecks_tiles_and_pings_and_reruns_only_that_dives_se
     d = "N01-D01/"
     assert report.replaced == [d + "nav.csv"]
     assert report.ingested == [d + "nav.csv", d + "points/tile_001.ply"]    # re-timed from the new track
-    assert sorted(report.rechecked) == [d + "pings/pings_000.nc", d + "points/tile_000.ply", d + "points/tile_002.las"]
+    assert sorted(report.rechecked) == [d + "labels.geojson", d + "pings/pings_000.nc", d + "points/tile_000.ply",
+                                        d + "points/tile_002.las"]          # labels: still over the track
     assert report.ready_dives() == ["N01-D01"]
     files = store.manifest()["dives"]["N01-D01"]["files"]
     nav_sha = files["nav.csv"]["sha256"]
-    for name in ("points/tile_000.ply", "points/tile_001.ply", "points/tile_002.las", PINGS):
+    for name in ("points/tile_000.ply", "points/tile_001.ply", "points/tile_002.las", PINGS, "labels.geojson"):
         assert files[name]["checked"] == {"nav": nav_sha}
-    for name in ("points/tile_000.ply", "points/tile_002.las", PINGS):   # checked again, bytes and part unchanged
+    for name in ("points/tile_000.ply", "points/tile_002.las", PINGS, "labels.geojson"):   # bytes and part unchanged
         assert files[name]["part"] == before[name]["part"]
     assert files["points/tile_001.ply"]["part"] != before["points/tile_001.ply"]["part"]
     assert store.manifest()["dives"]["N01-D02"]["files"] == other          # the other dive untouched

@@ -11,7 +11,7 @@ import pytest
 
 from crustflow.errors import InputError
 from crustflow.stages.ingest import ingest
-from crustflow.io.labels import read_labels
+from crustflow.io.labels import parse_labels, read_labels
 from crustflow.io.meta import read_cruise_toml, read_dive_toml
 from crustflow.io.points import read_las, read_ply
 from crustflow.io.samples import read_samples
@@ -228,6 +228,71 @@ def test_self_intersecting_ring_is_rejected_and_unclosed_is_repaired(cruise, tmp
     [report] = ingest(cruise, tmp_path / "store.zarr", settle_s=0.0)
     entry = CruiseStore(tmp_path / "store.zarr").manifest()["dives"][DIVE]["files"]["labels.geojson"]
     assert entry["repaired"] == labels.repairs
+
+
+def _to_lonlat(cruise, swap=False):
+    """The dive's labels written as RFC 7946 GeoJSON: WGS84 [longitude, latitude] (or [latitude, longitude])."""
+    import pyproj
+
+    to_ll = pyproj.Transformer.from_crs("EPSG:32654", "EPSG:4326", always_xy=True)
+    doc = json.loads(_labels(cruise).read_text())
+    for feature in doc["features"]:
+        geometry = feature["geometry"]
+        polygons = [geometry["coordinates"]] if geometry["type"] == "Polygon" else geometry["coordinates"]
+        for rings in polygons:
+            for ring in rings:
+                for position in ring:
+                    lon, lat = to_ll.transform(*position[:2])
+                    position[:2] = [lat, lon] if swap else [lon, lat]
+    _labels(cruise).write_text(json.dumps(doc))
+
+
+def test_labels_in_wgs84_lon_lat_are_projected_to_the_dive_crs_with_a_warning(cruise, tmp_path):
+    original = read_labels(_labels(cruise))
+    _to_lonlat(cruise)
+    error, report = _quarantined(cruise, tmp_path, "labels.geojson")
+    assert error is None
+    assert "WGS84 longitude/latitude degrees (as RFC 7946 writes GeoJSON)" in report.warnings[f"{DIVE}/labels.geojson"]
+    store = CruiseStore(tmp_path / "store.zarr")
+    assert store.manifest()["dives"][DIVE]["files"]["labels.geojson"]["projected_from"] == "EPSG:4326"
+    stored = parse_labels(store.labels_geojson(DIVE))
+    for rings, want in zip(stored.polygons, original.polygons):
+        np.testing.assert_allclose(rings[0], want[0], atol=0.01)           # back in metres, to the centimetre
+
+
+def test_labels_away_from_the_track_are_quarantined(sim_dive, cruise, tmp_path):
+    _to_lonlat(cruise, swap=True)                                           # [latitude, longitude]: lands far away
+    error, _ = _quarantined(cruise, tmp_path, "labels.geojson")
+    assert "labels.geojson: coordinates: expected polygons in the dive CRS EPSG:32654 over the dive's track" in error
+    assert "WGS84 degrees in [latitude, longitude] order? GeoJSON positions are [longitude, latitude]" in error
+    doc = json.loads((sim_dive / DIVE / "labels.geojson").read_text())      # in metres, but 10 km east
+    for feature in doc["features"]:
+        for ring in feature["geometry"]["coordinates"]:
+            for position in ring:
+                position[0] += 10_000.0
+    _labels(cruise).write_text(json.dumps(doc))
+    error, _ = _quarantined(cruise, tmp_path, "labels.geojson")
+    assert "got none within 25 m of it" in error and "labels of another dive, or in another CRS?" in error
+
+
+def test_train_on_labels_beside_the_swath_names_the_dive_the_labels_and_the_likely_reason(sim_dive, cruise, tmp_path):
+    from crustflow.errors import CrustflowError
+    from crustflow.stages.training import train_model
+
+    doc = json.loads(_labels(cruise).read_text())                           # 15 m north: near the track, over no cell
+    for feature in doc["features"]:
+        for ring in feature["geometry"]["coordinates"]:
+            for position in ring:
+                position[1] += 15.0
+    _labels(cruise).write_text(json.dumps(doc))
+    error, _ = _quarantined(cruise, tmp_path, "labels.geojson")
+    assert error is None
+    with pytest.raises(CrustflowError) as info:
+        train_model(CruiseStore(tmp_path / "store.zarr"), DIVE, name="m", scheduler="threads")
+    message = str(info.value)
+    assert f"dive '{DIVE}' has 0 labelled valid cells from its labels.geojson ({len(doc['features'])} polygons)" in message
+    assert re.search(r"no cell centre lies in its polygons, which come within 1\d\.\d m of the cells", message), message
+    assert "polygons beside the swath, or shifted?" in message
 
 
 def test_simulated_labels_pass_the_ring_checks(sim_dive):
