@@ -124,12 +124,31 @@ def _finite_attr(path: Path, name: str, key: str, value) -> float:
     return float(array[0])
 
 
+# NetCDF3 ("classic", 64-bit offset, 64-bit data: CDF-1, -2, -5) begins with these bytes; NetCDF4 is HDF5
+NETCDF3_SIGNATURES = {b"CDF\x01": "classic", b"CDF\x02": "64-bit offset", b"CDF\x05": "64-bit data (CDF-5)"}
+
+
+def _check_signature(path: Path) -> None:
+    """An empty file and a NetCDF3 file are said as such, not as a NetCDF4 file cut short."""
+    try:
+        with open(path, "rb") as stream:
+            head = stream.read(4)
+    except OSError:
+        return                          # said by the reader below
+    if not head:
+        raise InputError(path, "file", "expected a NetCDF4/HDF5 file, got an empty file (0 bytes)")
+    if head in NETCDF3_SIGNATURES:
+        raise InputError(path, "file", f"expected NetCDF4/HDF5, got NetCDF3 {NETCDF3_SIGNATURES[head]} format "
+                         f"(convert it, e.g. nccopy -k nc4 in.nc out.nc)")
+
+
 def read_pings(path: str | Path, config: Config | None = None) -> PingFile:
     """Read and validate a ping file against the format and the dive's sample rate and record length."""
     import h5netcdf
 
     config = config or Config()
     path = Path(path)
+    _check_signature(path)
     try:
         handle = h5netcdf.File(path, "r")
     except (OSError, ValueError, KeyError) as exc:

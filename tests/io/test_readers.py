@@ -338,6 +338,24 @@ def test_pings_truncated(ping_file):
         read_pings(ping_file)
 
 
+def test_pings_empty_and_netcdf3_files_are_named_as_such(tmp_path):
+    import scipy.io
+
+    empty = tmp_path / "empty.nc"
+    empty.write_bytes(b"")
+    with raises_naming(empty, "file: expected a NetCDF4/HDF5 file, got an empty file \\(0 bytes\\)"):
+        read_pings(empty)
+    classic = tmp_path / "classic.nc"
+    with scipy.io.netcdf_file(classic, "w") as nc:                # NetCDF3 classic, as older tools write
+        nc.createDimension("ping", 2)
+        nc.createVariable("time", "d", ("ping",))[:] = [1.0, 2.0]
+    with raises_naming(classic, "file: expected NetCDF4/HDF5, got NetCDF3 classic format"):
+        read_pings(classic)
+    with pytest.raises(InputError) as info:
+        read_pings(classic)
+    assert "signature" not in str(info.value) and "complete" not in str(info.value)
+
+
 def test_pings_non_increasing_time(tmp_path):
     pings = make_pings(1.5e9)
     pings.time[5] = pings.time[4]
