@@ -26,6 +26,7 @@ The rules for one file are :mod:`crustflow.stages.ingest_files`; what each kind 
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Callable
 
@@ -36,7 +37,7 @@ from ..io.points import NO_COLOUR_MESSAGE
 from ..io.plausibility import check_same_crs
 from ..store import CruiseStore, StoreLock
 from .ingest_files import FileIngest, IngestReport, Pending, Progress
-from .ingest_parts import SEGY_SUFFIXES, Track, labels_part, nav_part, pings_part, points_part, samples_part
+from .ingest_parts import SEGY_SUFFIXES, TRACK_FIELDS, Track, labels_part, nav_part, pings_part, points_part, samples_part
 
 __all__ = ["IngestReport", "cruise_stores", "find_cruises", "ingest", "ingest_cruise", "is_cruise_folder"]
 
@@ -154,18 +155,20 @@ class _CruiseIngest(FileIngest):
                 if folder.is_symlink():
                     self.skip(dive, sub + "/", "symbolic link to a folder (pass --follow-symlinks to read it)")
                 continue
-            for path in sorted(folder.iterdir()):
+            for path in sorted(folder.iterdir(), key=_arrival):
                 if path.name.startswith(".") or path.suffix.lower() not in suffixes:
                     continue
                 calls[f"{sub}/{path.name}"] = self._data_file(dive, meta, sub, kind, path, complete, checked)
         for call in calls.values():
             call()
-        for name in self.stale_duplicates(dive):        # an original corrected after its duplicate was judged
-            if name in calls:
+        for name in self.stale_duplicates(dive) + self.stale_overlaps(dive):   # an original corrected after its
+            if name in calls:                                                  # duplicate or overlap was judged
                 calls[name]()
         labels = dive_dir / "labels.geojson"
         if labels.exists() or labels.is_symlink():
-            self.handle(dive, "labels.geojson", labels, "labels", complete, labels_part)
+            # in the dive CRS (projected from WGS84 when it can only be that) and over the track: checked against the nav
+            self.handle(dive, "labels.geojson", labels, "labels", complete,
+                        lambda p: labels_part(p, meta.crs, self._track(dive, "label polygons")), {"crs": meta.crs}, checked)
 
     def _data_file(self, dive: str, meta: DiveMeta, sub: str, kind: str, path: Path, complete: bool,
                    checked: dict) -> Callable[[], bool]:
@@ -181,14 +184,15 @@ class _CruiseIngest(FileIngest):
 
     # --- what each file becomes (crustflow.stages.ingest_parts) ----------------
     def _track(self, dive: str, what: str) -> Track:
-        """The dive's ingested navigation (sha, time, x, y), read once per run; tiles and pings wait for it."""
+        """The dive's ingested navigation (sha, time, x, y, depth, altitude), read once per run; tiles and pings
+        wait for it."""
         nav_entry = self.manifest["dives"][dive]["files"].get("nav.csv")
         if nav_entry is None:
             raise Pending(f"waits for nav.csv ({what} are checked against the track)")
         cached = self._tracks.get(dive)
-        if cached is None or cached[0] != nav_entry["sha256"]:
-            nav = self.store.nav_arrays(dive)
-            cached = (nav_entry["sha256"], nav["time"], nav["x"], nav["y"])
+        if cached is None or cached.sha256 != nav_entry["sha256"]:
+            nav = self.store.nav_arrays(dive, TRACK_FIELDS)
+            cached = Track(nav_entry["sha256"], *(nav[name] for name in TRACK_FIELDS))
             self._tracks[dive] = cached
         return cached
 
@@ -201,6 +205,15 @@ class _CruiseIngest(FileIngest):
 
     def _build_pings(self, path: Path, dive: str, segy: dict | None = None, deps: dict | None = None):
         return pings_part(path, self.config, self._track(dive, "ping times"), segy=segy, deps=deps)
+
+
+def _arrival(path: Path) -> tuple[int, str]:
+    """Files in the order they arrived (modification time, then name): of two files that hold the same data the
+    one that came first is ingested, the other is the duplicate or the overlap."""
+    try:
+        return os.lstat(path).st_mtime_ns, path.name
+    except OSError:
+        return 0, path.name
 
 
 def ingest_cruise(cruise_dir: str | Path, store_path: str | Path, *, settle_s: float = 2.0, wait_s: float = 0.0,

@@ -126,13 +126,14 @@ def test_a_nav_correction_rechecks_tiles_and_pings_and_reruns_only_that_dives_se
     d = "N01-D01/"
     assert report.replaced == [d + "nav.csv"]
     assert report.ingested == [d + "nav.csv", d + "points/tile_001.ply"]    # re-timed from the new track
-    assert sorted(report.rechecked) == [d + "pings/pings_000.nc", d + "points/tile_000.ply", d + "points/tile_002.las"]
+    assert sorted(report.rechecked) == [d + "labels.geojson", d + "pings/pings_000.nc", d + "points/tile_000.ply",
+                                        d + "points/tile_002.las"]          # labels: still over the track
     assert report.ready_dives() == ["N01-D01"]
     files = store.manifest()["dives"]["N01-D01"]["files"]
     nav_sha = files["nav.csv"]["sha256"]
-    for name in ("points/tile_000.ply", "points/tile_001.ply", "points/tile_002.las", PINGS):
+    for name in ("points/tile_000.ply", "points/tile_001.ply", "points/tile_002.las", PINGS, "labels.geojson"):
         assert files[name]["checked"] == {"nav": nav_sha}
-    for name in ("points/tile_000.ply", "points/tile_002.las", PINGS):   # checked again, bytes and part unchanged
+    for name in ("points/tile_000.ply", "points/tile_002.las", PINGS, "labels.geojson"):   # bytes and part unchanged
         assert files[name]["part"] == before[name]["part"]
     assert files["points/tile_001.ply"]["part"] != before["points/tile_001.ply"]["part"]
     assert store.manifest()["dives"]["N01-D02"]["files"] == other          # the other dive untouched
@@ -201,7 +202,7 @@ def test_a_duplicate_whose_original_is_corrected_is_ingested_in_the_same_run(cru
     age(cruise)
     report, _ = _ingest(cruise, tmp_path)
     assert report.duplicates == {"D01/pings/again.nc": "pings/pings_001.nc"}
-    write_pings_nc(pings / "pings_001.nc", make_pings(T0 + 10, seed=7))       # the original is corrected
+    write_pings_nc(pings / "pings_001.nc", make_pings(T0 + 30, seed=7))       # the original is corrected
     age(cruise)
     report, store = _ingest(cruise, tmp_path)
     assert sorted(report.ingested) == ["D01/pings/again.nc", "D01/pings/pings_001.nc"] and not report.duplicates
@@ -210,3 +211,25 @@ def test_a_duplicate_whose_original_is_corrected_is_ingested_in_the_same_run(cru
     assert not again.ingested and not again.duplicates
     files = _dive(store)["files"]
     assert files["pings/again.nc"]["sha256"] == files["pings/pings_001.nc"]["history"][0]["sha256"]
+
+
+def test_a_copy_of_the_old_version_overlaps_the_corrected_file_in_the_same_run(cruise, tmp_path):
+    """The duplicate's original corrected with pings of the same times: the copy of the old version now holds
+    pings of the corrected file's time (counted twice): judged again in that run, as an overlap; and when the
+    original is withdrawn later, the copy is judged again and ingested."""
+    pings = cruise / "D01" / "pings"
+    _ingest(cruise, tmp_path)
+    (pings / "again.nc").write_bytes((pings / "pings_001.nc").read_bytes())
+    age(cruise)
+    _ingest(cruise, tmp_path)
+    write_pings_nc(pings / "pings_001.nc", make_pings(T0 + 10, seed=7))       # corrected: the same times
+    age(cruise)
+    report, store = _ingest(cruise, tmp_path)
+    assert report.ingested == ["D01/pings/pings_001.nc"] and not report.duplicates
+    assert "which overlaps pings/pings_001.nc's" in report.quarantined["D01/pings/again.nc"]
+    assert store.pings("D01").sizes["ping"] == 40
+    (pings / "pings_001.nc").write_bytes(b"broken")                           # a correction that fails: withdrawn
+    age(cruise)
+    report, store = _ingest(cruise, tmp_path)
+    assert "D01/pings/pings_001.nc" in report.withdrawn and report.ingested == ["D01/pings/again.nc"]
+    assert "pings/again.nc" not in _dive(store)["quarantined"] and store.pings("D01").sizes["ping"] == 40

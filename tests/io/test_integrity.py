@@ -1,5 +1,6 @@
 """Issue #15 at ingest: duplicates by content, part names, lost parts, change detection, what files are read,
 settle time after COMPLETE, store errors and file modes. Each case on a one-minute decimated simulated dive."""
+import dataclasses
 import errno
 import os
 import shutil
@@ -7,6 +8,9 @@ import stat
 import threading
 import time
 
+import re
+
+import h5netcdf
 import numpy as np
 import pytest
 
@@ -54,6 +58,91 @@ def test_same_tile_under_a_second_name_is_a_duplicate_counted_once(cruise, tmp_p
     assert sum(e["n"] for e in store.manifest()["dives"][DIVE]["files"].values() if e["kind"] == "pings") == n_pings
     again, _ = _ingest(cruise, tmp_path)                       # a rerun changes nothing and says the same
     assert again.duplicates == report.duplicates and not again.ingested
+
+
+# --- the same data under another name, changed: overlap in time ------------------
+def _with_comment(ply: bytes) -> bytes:
+    """The same PLY with a comment line in its header (other bytes, the same points)."""
+    return ply.replace(b"format binary_little_endian 1.0\n", b"format binary_little_endian 1.0\ncomment resent\n", 1)
+
+
+def test_a_resent_ping_file_and_tile_with_changed_bytes_are_quarantined_as_overlaps(cruise, tmp_path):
+    report, store = _ingest(cruise, tmp_path)
+    n_points, n_pings = store.points(DIVE).sizes["point"], store.pings(DIVE).sizes["ping"]
+    pings, points = cruise / DIVE / "pings", cruise / DIVE / "points"
+    shutil.copyfile(pings / "pings_0000.nc", pings / "pings_0000_resent.nc")
+    with h5netcdf.File(pings / "pings_0000_resent.nc", "a") as nc:
+        nc.attrs["resent"] = "yes"                               # so its SHA-256 differs
+    (points / "tile_0000 (1).ply").write_bytes(_with_comment((points / "tile_0000.ply").read_bytes()))
+    age(cruise)
+    report, store = _ingest(cruise, tmp_path)
+    assert not report.duplicates and report.ingested == []
+    ping_error = report.quarantined[f"{DIVE}/pings/pings_0000_resent.nc"]
+    assert re.search(r"pings_0000_resent.nc: times: expected no pings of the time of another file of this dive.*"
+                     r"got (\d+\.\d{3})-(\d+\.\d{3}) s, which overlaps pings/pings_0000.nc's \1-\2 s", ping_error)
+    tile_error = report.quarantined[f"{DIVE}/points/tile_0000 (1).ply"]
+    assert "which overlaps points/tile_0000.ply's" in tile_error and "100% of its points of that time lie within 5 cm" in tile_error
+    assert store.points(DIVE).sizes["point"] == n_points and store.pings(DIVE).sizes["ping"] == n_pings
+    again, store = _ingest(cruise, tmp_path)                     # a rerun says the same and reads nothing
+    assert again.quarantined == report.quarantined and not again.ingested
+
+
+def test_a_ping_file_shifted_into_another_files_time_is_an_overlap_and_touching_files_are_not(cruise, tmp_path):
+    from crustflow.io.pings import read_pings
+    from crustflow.io.writers import write_pings_nc
+
+    pings = cruise / DIVE / "pings"
+    original = read_pings(pings / "pings_0000.nc")
+    shifted = read_pings(pings / "pings_0000.nc")
+    shifted.time = shifted.time - 8.0
+    write_pings_nc(pings / "pings_0001.nc", shifted)
+    age(cruise)
+    report, store = _ingest(cruise, tmp_path)
+    error = report.quarantined[f"{DIVE}/pings/pings_0001.nc"]
+    assert "which overlaps pings/pings_0000.nc's" in error and re.search(r"\((5[12]\.\d{3}) s shared\)", error)
+    assert store.pings(DIVE).sizes["ping"] == len(original)
+    # the file cut in two that share the ping at the cut (the second starts at the first's last instant): touching
+    k = len(original) // 2
+    for name, part in (("pings_0000.nc", slice(0, k + 1)), ("pings_0001.nc", slice(k, None))):
+        write_pings_nc(pings / name, dataclasses.replace(
+            original, time=original.time[part], amplitude=original.amplitude[part],
+            gimbal_roll=original.gimbal_roll[part], gimbal_pitch=original.gimbal_pitch[part]))
+    age(cruise)
+    report, store = _ingest(cruise, tmp_path)
+    assert sorted(report.ingested) == [f"{DIVE}/pings/pings_0000.nc", f"{DIVE}/pings/pings_0001.nc"]
+    assert not report.quarantined and store.pings(DIVE).sizes["ping"] == len(original) + 1
+
+
+def test_tiles_cut_by_area_share_times_and_are_both_ingested(cruise, tmp_path):
+    from crustflow.io.nav import read_nav
+    from crustflow.io.points import read_ply
+    from crustflow.io.writers import write_ply
+
+    points = cruise / DIVE / "points"
+    tile = read_ply(points / "tile_0000.ply")
+    nav = read_nav(cruise / DIVE / "nav.csv", "EPSG:32654")
+    (points / "tile_0000.ply").unlink()
+    # the track runs east: each laser line cut at the track, its north and south halves in two tiles of one time
+    north = tile.y > np.interp(tile.time, nav.time, nav.y)
+    for name, keep in (("tile_0000_north.ply", north), ("tile_0000_south.ply", ~north)):
+        write_ply(points / name, type(tile)(*(getattr(tile, n)[keep] for n in ("x", "y", "z", "red", "green", "blue")),
+                                            time=tile.time[keep]))
+    age(cruise)
+    report, store = _ingest(cruise, tmp_path)
+    assert {f"{DIVE}/points/tile_0000_north.ply", f"{DIVE}/points/tile_0000_south.ply"} <= set(report.ingested)
+    assert not report.quarantined
+    assert store.points(DIVE).sizes["point"] == len(tile)
+
+
+def test_of_two_new_files_with_the_same_data_the_one_that_arrived_first_is_ingested(cruise, tmp_path):
+    points = cruise / DIVE / "points"
+    (points / "tile_0000 (1).ply").write_bytes(_with_comment((points / "tile_0000.ply").read_bytes()))
+    age(cruise)
+    later = time.time() - 30                                     # the copy arrived after the original
+    os.utime(points / "tile_0000 (1).ply", (later, later))
+    report, _ = _ingest(cruise, tmp_path)
+    assert f"{DIVE}/points/tile_0000.ply" in report.ingested
+    assert "overlaps points/tile_0000.ply's" in report.quarantined[f"{DIVE}/points/tile_0000 (1).ply"]
 
 
 # --- part names and lost parts ---------------------------------------------
@@ -149,6 +238,49 @@ def test_a_file_still_arriving_after_complete_waits_for_the_settle_time(cruise, 
     [report] = ingest(cruise, tmp_path / "store.zarr", settle_s=3.0)
     copier.join()
     assert f"{DIVE}/pings/pings_0000.nc" in report.ingested and not report.quarantined
+
+
+def _in_the_future(path, seconds=600.0):
+    ahead = time.time() + seconds                            # the ship's clock is ahead of this machine's
+    os.utime(path, (ahead, ahead))
+
+
+def test_a_file_from_a_clock_ahead_is_pending_with_the_skew_named_and_taken_once_unchanged(cruise, tmp_path):
+    (cruise / DIVE / "COMPLETE").unlink()
+    ping = cruise / DIVE / "pings" / "pings_0000.nc"
+    _in_the_future(ping)
+    [report] = ingest(cruise, tmp_path / "store.zarr", settle_s=30.0)
+    reason = report.pending[f"{DIVE}/pings/pings_0000.nc"]
+    assert re.fullmatch(r"its modification time is 59\d\.\d s in the future: the ship's clock is ahead of this "
+                        r"machine's\? It is taken once unchanged for 30 s \(at the next ingest\)", reason), reason
+    [report] = ingest(cruise, tmp_path / "store.zarr", settle_s=30.0)  # at once: not yet seen unchanged for 30 s
+    assert f"{DIVE}/pings/pings_0000.nc" in report.pending
+    time.sleep(0.6)
+    [report] = ingest(cruise, tmp_path / "store.zarr", settle_s=0.5)   # seen unchanged for 0.5 s and more
+    assert report.ingested == [f"{DIVE}/pings/pings_0000.nc"] and not report.pending
+    [again] = ingest(cruise, tmp_path / "store.zarr", settle_s=0.5)    # still in the future: read before, unchanged
+    assert not again.ingested and not again.pending
+
+
+def test_a_file_from_a_clock_ahead_that_changes_between_ingests_stays_pending(cruise, tmp_path):
+    (cruise / DIVE / "COMPLETE").unlink()
+    ping = cruise / DIVE / "pings" / "pings_0000.nc"
+    data = ping.read_bytes()
+    ping.write_bytes(data[: len(data) // 2])                 # still arriving, stamped by a clock ahead
+    _in_the_future(ping)
+    ingest(cruise, tmp_path / "store.zarr", settle_s=0.2)
+    time.sleep(0.3)
+    ping.write_bytes(data)
+    _in_the_future(ping)
+    [report] = ingest(cruise, tmp_path / "store.zarr", settle_s=0.2)
+    assert "in the future" in report.pending[f"{DIVE}/pings/pings_0000.nc"]
+
+
+def test_after_complete_a_file_from_a_clock_ahead_is_taken_once_unchanged_over_the_settle_time(cruise, tmp_path):
+    ping = cruise / DIVE / "pings" / "pings_0000.nc"
+    _in_the_future(ping)
+    [report] = ingest(cruise, tmp_path / "store.zarr", settle_s=0.5)
+    assert f"{DIVE}/pings/pings_0000.nc" in report.ingested and not report.pending
 
 
 # --- store errors and modes -------------------------------------------------
