@@ -4,6 +4,7 @@ serving the ingest."""
 import contextlib
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -16,7 +17,7 @@ import pytest
 from crustflow.stages.fusion import dive_results
 from crustflow.stages.ingest import ingest
 from crustflow.store import layout
-from tests.builders import T0, age, build_cruise, make_nav, make_pings, make_tile
+from tests.builders import T0, age, build_cruise, make_pings
 from tests.conftest import fresh_store
 from tests.processes import REPO, clean_env, cli, stop, wait_for
 
@@ -154,6 +155,8 @@ def test_a_killed_process_leaves_nothing_running_and_is_resumed_exactly(sim_crui
 def test_a_prefect_server_serves_the_ingest_deployment(prefect_api, tmp_path):
     env = clean_env(tmp_path, prefect_api.api_url)
     cruise = build_cruise(tmp_path / "incoming", cruise="W01", dives=("W01-D01",), complete=False)
+    later = tmp_path / "tile_001.ply"                # a tile the ship copies later: held back until then
+    (cruise / "W01-D01" / "points" / "tile_001.ply").rename(later)
     store_path = tmp_path / "W01.zarr"
     log = tmp_path / "watch.log"
     with open(log, "w") as out:
@@ -166,19 +169,20 @@ def test_a_prefect_server_serves_the_ingest_deployment(prefect_api, tmp_path):
             except (OSError, ValueError):
                 return None
 
-        wait_for(lambda: (m := manifest()) and len(m["dives"].get("W01-D01", {}).get("files", {})) >= 8, 120,
+        wait_for(lambda: (m := manifest()) and len(m["dives"].get("W01-D01", {}).get("files", {})) >= 7, 120,
                  "the first scheduled ingest", proc=watch, log=log)
         assert {d["name"] for d in prefect_api.deployments()} == {"watch-every", "process-on-demand"}
         dive = cruise / "W01-D01"
-        from crustflow.io.writers import write_pings_nc, write_ply
+        from crustflow.io.writers import write_pings_nc
 
         write_pings_nc(dive / "pings" / "pings_009.nc", make_pings(T0 + 200, seed=9))
-        write_ply(dive / "points" / "tile_009.ply", make_tile(make_nav(), T0 + 100, T0 + 200, 3000, seed=9))
+        # new data, not a copy of ingested times (an overlapping tile would be held as a duplicate of them)
+        shutil.copyfile(later, dive / "points" / "tile_009.ply")
         age(cruise)
         files = wait_for(lambda: (m := manifest()) and {"pings/pings_009.nc", "points/tile_009.ply"}
                          <= set(m["dives"]["W01-D01"]["files"]) and m["dives"]["W01-D01"]["files"], 120,
                          "the new ping file and tile in the store", proc=watch, log=log)
-        assert files["pings/pings_009.nc"]["n"] == 20 and files["points/tile_009.ply"]["n"] == 3000
+        assert files["pings/pings_009.nc"]["n"] == 20 and files["points/tile_009.ply"]["n"] == 4000
         assert stop(watch) == 0, log.read_text()[-3000:]
     finally:
         stop(watch, group=True)
