@@ -260,17 +260,22 @@ def test_labels_in_wgs84_lon_lat_are_projected_to_the_dive_crs_with_a_warning(cr
         np.testing.assert_allclose(rings[0], want[0], atol=0.01)           # back in metres, to the centimetre
 
 
+def _shifted_labels(cruise, doc: dict, dx: float = 0.0, dy: float = 0.0) -> None:
+    """The cruise's labels written as ``doc`` moved by (dx, dy) metres."""
+    for feature in doc["features"]:
+        for ring in feature["geometry"]["coordinates"]:
+            for position in ring:
+                position[0] += dx
+                position[1] += dy
+    _labels(cruise).write_text(json.dumps(doc))
+
+
 def test_labels_away_from_the_track_are_quarantined(sim_dive, cruise, tmp_path):
     _to_lonlat(cruise, swap=True)                                           # [latitude, longitude]: lands far away
     error, _ = _quarantined(cruise, tmp_path, "labels.geojson")
     assert "labels.geojson: coordinates: expected polygons in the dive CRS EPSG:32654 over the dive's track" in error
     assert "WGS84 degrees in [latitude, longitude] order? GeoJSON positions are [longitude, latitude]" in error
-    doc = json.loads((sim_dive / DIVE / "labels.geojson").read_text())      # in metres, but 10 km east
-    for feature in doc["features"]:
-        for ring in feature["geometry"]["coordinates"]:
-            for position in ring:
-                position[0] += 10_000.0
-    _labels(cruise).write_text(json.dumps(doc))
+    _shifted_labels(cruise, json.loads((sim_dive / DIVE / "labels.geojson").read_text()), dx=10_000.0)  # 10 km east
     error, _ = _quarantined(cruise, tmp_path, "labels.geojson")
     assert "got none within 25 m of it" in error and "labels of another dive, or in another CRS?" in error
 
@@ -279,12 +284,8 @@ def test_train_on_labels_beside_the_swath_names_the_dive_the_labels_and_the_like
     from crustflow.errors import CrustflowError
     from crustflow.stages.training import train_model
 
-    doc = json.loads(_labels(cruise).read_text())                           # 15 m north: near the track, over no cell
-    for feature in doc["features"]:
-        for ring in feature["geometry"]["coordinates"]:
-            for position in ring:
-                position[1] += 15.0
-    _labels(cruise).write_text(json.dumps(doc))
+    doc = json.loads(_labels(cruise).read_text())
+    _shifted_labels(cruise, doc, dy=15.0)                                   # 15 m north: near the track, over no cell
     error, _ = _quarantined(cruise, tmp_path, "labels.geojson")
     assert error is None
     with pytest.raises(CrustflowError) as info:
