@@ -32,8 +32,11 @@ def section_fusion(store: CruiseStore, dive: str, section: int, config: Config,
     visual_keys, acoustic_keys = keys.get("visual", {}), keys.get("acoustic", {})
     with_pings = [j for j in near if has_pings(store, dive, j)]
     own_cells = store.section_result(dive, "visual", section, list(CELL_VARS), visual_keys.get(str(section)))
+    # the pings' times stay the stored float seconds: decoded to datetimes and encoded again for the windows they
+    # cost ~1 ms a section (#18) and came back 1 ulp off on a tenth of the pings
     own_pings = store.section_result(dive, "acoustic", section, [*PING_VARS, *WINDOW_FLAGS],
-                                     acoustic_keys.get(str(section)), "pings") if section in with_pings else None
+                                     acoustic_keys.get(str(section)), "pings",
+                                     decode_times=False) if section in with_pings else None
     box = reach_box(own_cells, own_pings, config)
     batch = batch_grid(store, dive, section, near, box, config, keys) if keys else None
     fused = (batch.grid, batch.maps) if batch is not None and batch.same_inputs and share else None
@@ -41,9 +44,9 @@ def section_fusion(store: CruiseStore, dive: str, section: int, config: Config,
     if fused is None:
         # the halo's arrays joined once by the store (as xarray.concat would join them), each neighbour read once
         cells = store.section_results(dive, "visual", near, "cell", names=list(CELL_VARS), keys=visual_keys,
-                                      decode_times=True, combine_attrs="override")
+                                      decode_times=False, combine_attrs="override")
         pings = store.section_results(dive, "acoustic", with_pings, "ping", "pings", list(PING_VARS),
-                                      keys=acoustic_keys, decode_times=True,
+                                      keys=acoustic_keys, decode_times=False,
                                       combine_attrs="override") if with_pings else None
         cells, pings = within_reach(cells, pings, box, config)
     fused_cells, windows = fuse_section(cells, pings, own_cells, own_pings, config, fused,
@@ -165,9 +168,9 @@ def _fuse_batch(store: CruiseStore, dive: str, batch: list[int], union: list[int
     keys = {stage: {str(j): records[(stage, j)]["key"] for j in union} for stage in ("visual", "acoustic")}
     with_pings = [j for j in union if records[("acoustic", j)]["summary"]["pings"] > 0]     # as has_pings
     cells = store.section_results(dive, "visual", union, "cell", names=list(CELL_VARS), keys=keys["visual"],
-                                  decode_times=True, combine_attrs="override")
+                                  decode_times=False, combine_attrs="override")
     pings = store.section_results(dive, "acoustic", with_pings, "ping", "pings", list(PING_VARS),
-                                  keys=keys["acoustic"], decode_times=True,
+                                  keys=keys["acoustic"], decode_times=False,
                                   combine_attrs="override") if with_pings else None
     counts = [records[("visual", j)]["summary"].get("cells") for j in union]
     if None in counts:                                  # a record without its count: fused on its own

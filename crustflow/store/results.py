@@ -157,11 +157,11 @@ class ResultStore:
         return self._section_group(dive, stage, section, what, None, decode_times=False)
 
     def section_result(self, dive: str, stage: str, section: int, names: list[str], key: str | None = None,
-                       what: str | None = None) -> xr.Dataset:
-        """Variables ``names`` of a section's result of a stage, loaded, with times decoded. With the ``key`` of
-        the record that result was written under, read once per process (a neighbour's result serves every
-        section of its halo)."""
-        return self._section_group(dive, stage, section, what, list(names), decode_times=True, key=key)
+                       what: str | None = None, *, decode_times: bool = True) -> xr.Dataset:
+        """Variables ``names`` of a section's result of a stage, loaded, with times decoded (unless
+        ``decode_times=False``: float seconds since the epoch, as stored). With the ``key`` of the record that
+        result was written under, read once per process (a neighbour's result serves every section of its halo)."""
+        return self._section_group(dive, stage, section, what, list(names), decode_times=decode_times, key=key)
 
     def section_results(self, dive: str, stage: str, sections: list[int], dim: str, what: str | None = None,
                         names: list[str] | None = None, *, keys: dict[str, str] | None = None,
