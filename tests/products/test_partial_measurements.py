@@ -83,8 +83,15 @@ def test_summary_report_and_export_exit_3_on_such_data(faulty, tmp_path):
     state = json.loads((tmp_path / "x" / "completeness.json").read_text())
     assert state["complete"] is False and {m["what"] for m in state["missing"]} >= {"track without usable pings"}
     allowed = runner.invoke(app, ["export", "--store", str(faulty.path), "--dive", D01, "--out", str(tmp_path / "y"),
-                                  "--format", "csv", "--allow-partial"])
+                                  "--format", "cog", "--allow-partial"])
     assert allowed.exit_code == 0, allowed.output
+    import rasterio
+
+    tiffs = sorted((tmp_path / "y").glob("*.tif"))
+    assert tiffs
+    for tiff in tiffs:                                   # the verdict travels with every raster
+        with rasterio.open(tiff) as raster:
+            assert raster.tags(1)["CRUSTFLOW_COMPLETE"] == "no (see completeness.json)", tiff.name
 
 
 def test_a_store_without_dives_or_maps_says_what_to_run(faulty, tmp_path):
