@@ -731,14 +731,16 @@ def export(store: Path = typer.Option(..., "--store", help="The cruise store (af
     dive's folder gets completeness.json (what its results stand on), its GeoTIFFs a CRUSTFLOW_COMPLETE tag;
     a dive on partial data makes the command exit 3 (unless --allow-partial)."""
     from .products.export import export_dive, parse_formats
+    from .products.summary import current_summary
     from .store import CruiseStore
 
     chosen = _call(parse_formats, formats)
     if compress not in ("deflate", "zstd"):
         _fail(CrustflowError(f"--compress: expected deflate or zstd, got {compress!r}"))
     cruise_store = _call(CruiseStore, store)
-    written = [_call(export_dive, cruise_store, d, out if len(dive) == 1 else out / d, formats=chosen, compress=compress)
-               for d in dive]
+    summary = _call(current_summary, cruise_store)          # once for every dive exported
+    written = [_call(export_dive, cruise_store, d, out if len(dive) == 1 else out / d, formats=chosen, compress=compress,
+                     facts=summary) for d in dive]
     facts = {"complete": all(w["complete"] for w in written), "missing": [m for w in written for m in w["missing"]]}
     if _printed_json(written, as_json):
         _exit_if_partial(facts, allow_partial, quiet=True)

@@ -350,8 +350,8 @@ def run_waves(store: CruiseStore, dives: list[str] | None = None, *, model: str 
     """Every stage of every section (a wave per stage), then, when none failed, the dives' 0.5 m maps.
 
     ``run_stage(stage, [(dive, section), ...], model_path, planned)`` yields each section's record as it finishes
-    (default: :func:`sequential`; ``planned``: the sections' stage inputs as found here, which it may hand on); ``progress`` gets every record. With ``rerun_failed=False`` sections whose
-    last run failed are left as they are. Returns counts per outcome, the failures and the number of
+    (default: :func:`sequential`; ``planned``: the sections' stage inputs as found here, which it may hand on);
+    ``progress`` gets every record. With ``rerun_failed=False`` sections whose last run failed are left as they are. Returns counts per outcome, the failures and the number of
     sections. The caller holds the store's process lock (``crustflow.products.summary.process_cruise``).
     """
     dives = dives or store.usable_dives()

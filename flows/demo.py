@@ -27,6 +27,6 @@ def demo(out: str = "stores/demo", cruise: str = "DEMO01", dives: int = 3, minut
     model = train(store, f"{cruise}-D02", cv_dive=f"{cruise}-D01", name="demo")
     result = process(store, None, model)
     for dive in CruiseStore(store).dives():
-        export_dive(CruiseStore(store), dive, out_path / "exports" / dive)
+        export_dive(CruiseStore(store), dive, out_path / "exports" / dive, facts=result["summary"])
     report(store, str(out_path / "report"))
     return result["summary"]

@@ -239,8 +239,10 @@ def _gpkg_layers(store: CruiseStore, dive: str, data: dict[str, Any], tmp: Path)
 
 
 def export_dive(store: CruiseStore, dive: str, out: str | Path, *, formats: tuple[str, ...] = FORMATS,
-                compress: str = "deflate") -> dict[str, Any]:
-    """Write a dive's exports in ``formats`` (any of ``cog``, ``gpkg``, ``csv``) into ``out``."""
+                compress: str = "deflate", facts: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Write a dive's exports in ``formats`` (any of ``cog``, ``gpkg``, ``csv``) into ``out``; what they stand on
+    comes from the store's summary ``facts`` (``crustflow.products.summary.current_summary``: found here when not
+    given, once per call; give it when exporting several dives)."""
     from .completeness import dumps_strict
     from .summary import current_summary, dive_state
 
@@ -248,7 +250,7 @@ def export_dive(store: CruiseStore, dive: str, out: str | Path, *, formats: tupl
     out.mkdir(parents=True, exist_ok=True)
     data = _load(store, dive)
     # what the exported values stand on travels with them: a sidecar, and a tag of every GeoTIFF
-    state = dive_state(current_summary(store), dive)
+    state = dive_state(facts if facts is not None else current_summary(store), dive)
     sidecar = out / "completeness.json"
     sidecar.unlink(missing_ok=True)     # a re-export killed midway leaves no earlier verdict beside the new files
     data["tags"] = {"CRUSTFLOW_COMPLETE": "yes" if state["complete"] else "no (see completeness.json)"}

@@ -46,8 +46,9 @@ def cruise_summary(store: CruiseStore, dives: list[str] | None = None, *,
         kept = windows if in_reach.all() else windows.isel(ping=np.flatnonzero(in_reach))
         estimate = transect_estimate(dive, seen, kept, store.track_length_m(dive), config)
         estimate["row"]["area_m2_all_cells"] = all_cells_m2
-        estimate["ping_counts"].update(total=int(windows.sizes["ping"]), unusable=int((~usable).sum()))
-        estimate["row"]["pings_unusable"] = int((~usable).sum())
+        unusable = int((~usable).sum())
+        estimate["ping_counts"].update(total=int(windows.sizes["ping"]), unusable=unusable)
+        estimate["row"]["pings_unusable"] = unusable
         per_dive.append(estimate)
         measured[dive] = partial_entries(dive, dive_measurements(store, dive, estimate["row"], seen, faults), config)
     samples, far = _samples_near_transects(store, names, config)
