@@ -7,6 +7,7 @@ sections); a cruise overrides them in the ``[constants]`` table of its
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import tomllib
@@ -290,9 +291,21 @@ class Config(BaseModel):
         return self.model_dump()
 
     def config_hash(self) -> str:
-        """SHA-256 (hex, 16 chars) of the canonical JSON of every value."""
+        """SHA-256 (hex, 16 chars) of the canonical JSON of every value (computed once per object: it is asked
+        for a few times per section stage, ~0.3 ms each, #18)."""
+        return self._config_hash
+
+    @functools.cached_property
+    def _config_hash(self) -> str:
         canonical = json.dumps(self.values(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(canonical.encode()).hexdigest()[:16]
+
+    def model_copy(self, *, update: dict[str, Any] | None = None, deep: bool = False) -> "Config":
+        """pydantic's copy without the hash of the values copied from (pydantic copies the object's ``__dict__``,
+        where the hash is kept)."""
+        copy = super().model_copy(update=update, deep=deep)
+        copy.__dict__.pop("_config_hash", None)
+        return copy
 
     def as_record(self) -> dict[str, Any]:
         """What every result stores: the values and their hash."""

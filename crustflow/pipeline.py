@@ -37,8 +37,8 @@ from .errors import CrustflowError, StoreError
 from .sections import neighbours, overlapping, piece_range
 from .stages.batch import batch_halo
 from .stages.inputs import frame_table, model_ref, resolve_model, section_neighbours
-from .store import (CruiseStore, processed_dives, read_product_record, read_record, write_product_record,
-                    write_record)
+from .store import (CruiseStore, processed_dives, read_product_record, read_record, records_snapshot,
+                    write_product_record, write_record)
 from .store.layout import STAGES
 
 
@@ -298,10 +298,11 @@ def pending_work(store: CruiseStore, dives: list[str] | None = None, model: str 
     dives = dives or store.usable_dives()
     ref = model_ref(resolve_model(store, model))
     work = plan(store, dives)
-    for stage in STAGES:
-        todo = [(dive, k) for dive, k in work if not _up_to_date(store, dive, k, stage, ref)]
-        if todo:
-            return len(todo), sum(_span_s(store, dive, k) for dive, k in todo)
+    with records_snapshot():
+        for stage in STAGES:
+            todo = [(dive, k) for dive, k in work if not _up_to_date(store, dive, k, stage, ref)]
+            if todo:
+                return len(todo), sum(_span_s(store, dive, k) for dive, k in todo)
     return 0, 0.0
 
 
@@ -312,8 +313,10 @@ def _span_s(store: CruiseStore, dive: str, k: int) -> float:
 
 def products_stale(store: CruiseStore, dives: list[str] | None = None) -> list[str]:
     """Which of the dives' maps and the summary are not up to date with the sections' records."""
-    stale = [f"{d} maps" for d in dives or store.usable_dives() if read_product_record(store, "maps", d) != maps_key(store, d)]
-    return stale + (["summary"] if read_product_record(store, "summary") != summary_key(store) else [])
+    with records_snapshot():
+        stale = [f"{d} maps" for d in dives or store.usable_dives()
+                 if read_product_record(store, "maps", d) != maps_key(store, d)]
+        return stale + (["summary"] if read_product_record(store, "summary") != summary_key(store) else [])
 
 
 def _up_to_date(store: CruiseStore, dive: str, k: int, stage: str, ref: str) -> bool:
@@ -364,20 +367,22 @@ def run_waves(store: CruiseStore, dives: list[str] | None = None, *, model: str 
     failures: list[dict[str, Any]] = []
     for stage in STAGES:
         todo, planned = [], {}
-        for dive, k in work:        # checked here, once the wave before has finished: no task for what is done
-            old = read_record(store, dive, stage, k)
-            if not rerun_failed and old and old["status"] == "failed":
-                _count(old, counts, failures)
-                continue
-            inputs = current_inputs(store, dive, k, stage, ref)
-            if old and old["status"] == "done" and inputs is not None and old["key"] == _key(inputs):
-                _count({**old, "skipped": True}, counts, failures)
-                if progress:
-                    progress({**old, "skipped": True})
-            else:
-                todo.append((dive, k))
-                if inputs is not None:          # else the section finds out, and records, why they are not ready
-                    planned[(dive, k)] = inputs
+        # checked here, once the wave before has finished (no section runs meanwhile): no task for what is done
+        with records_snapshot():
+            for dive, k in work:
+                old = read_record(store, dive, stage, k)
+                if not rerun_failed and old and old["status"] == "failed":
+                    _count(old, counts, failures)
+                    continue
+                inputs = current_inputs(store, dive, k, stage, ref)
+                if old and old["status"] == "done" and inputs is not None and old["key"] == _key(inputs):
+                    _count({**old, "skipped": True}, counts, failures)
+                    if progress:
+                        progress({**old, "skipped": True})
+                else:
+                    todo.append((dive, k))
+                    if inputs is not None:      # else the section finds out, and records, why they are not ready
+                        planned[(dive, k)] = inputs
         for record in run_stage(stage, todo, model_path, planned):
             _count(record, counts, failures)
             if progress:

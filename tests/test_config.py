@@ -45,6 +45,15 @@ def test_hash_is_stable_and_follows_values():
     assert Config.from_mapping(record["config"]) == c
 
 
+def test_a_copy_with_other_values_has_their_hash():
+    # the hash is kept on the object once computed; pydantic's model_copy copies what the object keeps
+    a = Config()
+    a.config_hash()
+    c = a.model_copy(update={"section_length_m": 12.0})
+    assert c.config_hash() == Config.from_mapping({"section_length_m": 12.0}).config_hash() != a.config_hash()
+    assert "_config_hash" not in c.values() and c == Config.from_mapping({"section_length_m": 12.0})
+
+
 def test_config_is_immutable():
     with pytest.raises(Exception):
         Config().cell_size_m = 0.2

@@ -318,11 +318,13 @@ def _windows(pings: xr.Dataset | None, values: dict[str, np.ndarray], config: Co
             windows[name] = ("ping", np.empty(0, bool))
         return windows
     picks = ping_picks(pings, config)
-    windows = pings.rename(PING_RENAMES).assign(
-        {name: ("ping", values[name], FUSED_ATTRS[name]) for name in FUSED_ATTRS}).assign(
-        {"ping_sigma_mm": ("ping", picks["sigma_mm"], PICK_ATTRS["ping_sigma_mm"]),
+    own = {PING_RENAMES.get(name, name): pings.variables[name] for name in pings.data_vars}
+    own["ping_thickness_mm"] = own["ping_thickness_mm"].copy(deep=False)
+    own["ping_thickness_mm"].attrs = {"units": "mm", "long_name": "thickness normal to the seafloor measured by this ping"}
+    # one Dataset built from the pings' variables and the new ones: each assign merges the whole Dataset (#18)
+    return xr.Dataset(
+        {**own, **{name: ("ping", values[name], FUSED_ATTRS[name]) for name in FUSED_ATTRS},
+         "ping_sigma_mm": ("ping", picks["sigma_mm"], PICK_ATTRS["ping_sigma_mm"]),
          "ping_weight": ("ping", picks["weight"], PICK_ATTRS["ping_weight"]),
-         "ping_sigma_calibrated": ("ping", picks["calibrated"].astype(np.int8), PICK_ATTRS["ping_sigma_calibrated"])})
-    windows["ping_thickness_mm"].attrs = {"units": "mm", "long_name": "thickness normal to the seafloor measured by "
-                                                                      "this ping"}
-    return windows
+         "ping_sigma_calibrated": ("ping", picks["calibrated"].astype(np.int8), PICK_ATTRS["ping_sigma_calibrated"])},
+        coords={PING_RENAMES.get(name, name): pings.variables[name] for name in pings.coords}, attrs=pings.attrs)

@@ -25,7 +25,7 @@ from ..config import Config
 from ..errors import ExitCode
 from ..pipeline import current_key
 from ..stages.inputs import NO_PROBE_NOTE
-from ..store import CruiseStore, read_record
+from ..store import CruiseStore, read_record, records_snapshot
 from ..store.layout import STAGES
 
 EXIT_PARTIAL = int(ExitCode.INCOMPLETE)    # 3: the estimate stands on incomplete data (crustflow.errors.ExitCode)
@@ -81,7 +81,8 @@ def cruise_completeness(store: CruiseStore, dives: list[str] | None = None) -> d
     """Per dive and for the cruise: ``complete`` and ``missing`` (cruise files such as samples.csv too)."""
     manifest = store.manifest()
     names = dives or sorted(manifest["dives"])
-    per_dive = {d: dive_completeness(store, d) for d in names}
+    with records_snapshot():        # each section's record once, not again for each neighbour's key
+        per_dive = {d: dive_completeness(store, d) for d in names}
     missing = _file_entries(None, manifest.get("cruise_state", {}))
     for d in names:
         missing += per_dive[d]["missing"]

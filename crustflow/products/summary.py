@@ -13,7 +13,7 @@ from ..config import Config
 from ..errors import CrustflowError, IncompleteDataError
 from ..pipeline import in_this_thread, run_waves, summary_key
 from ..store import (CruiseStore, StoreLock, atomic_write_text, processed_dives, read_product_record, read_record,
-                     write_product_record)
+                     records_snapshot, write_product_record)
 from ..stages.inputs import NO_PROBE_NOTE
 from .completeness import (Measurements, covered_by_pings, cruise_completeness, dumps_strict, far_samples,
                            partial_entries)
@@ -184,10 +184,11 @@ def process_cruise(store: CruiseStore, dives: list[str] | None = None, *, model:
 def current_summary(store: CruiseStore) -> dict[str, Any]:
     """The store's summary as it stands now: ``summary.json`` when its record is current, else computed here
     (not written: the process lock's holder writes it)."""
-    facts = _stored_summary(store, summary_key(store))
-    if facts is None:
-        with in_this_thread():
-            facts = cruise_summary(store, processed_dives(store), scope=store.dives())
+    with records_snapshot():
+        facts = _stored_summary(store, summary_key(store))
+        if facts is None:
+            with in_this_thread():
+                facts = cruise_summary(store, processed_dives(store), scope=store.dives())
     return facts
 
 
@@ -207,11 +208,12 @@ def dive_state(facts: dict[str, Any], dive: str) -> dict[str, Any]:
 
 def _summary_once(store: CruiseStore) -> dict[str, Any]:
     """The store's summary, computed again only when what it is made from changed since it was written."""
-    key = summary_key(store)
-    facts = _stored_summary(store, key)
-    if facts is not None:
-        return facts
-    with in_this_thread():
-        facts = summarise_store(store)
+    with records_snapshot():            # the caller holds the process lock: no record changes meanwhile
+        key = summary_key(store)
+        facts = _stored_summary(store, key)
+        if facts is not None:
+            return facts
+        with in_this_thread():
+            facts = summarise_store(store)
     write_product_record(store, "summary", None, key)
     return facts

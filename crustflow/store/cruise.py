@@ -232,8 +232,14 @@ class CruiseStore(ResultStore):
 
     # --- reading ----------------------------------------------------------
     def config(self) -> Config:
-        cruise = self._view().get("cruise") or {}
-        return Config.from_mapping(cruise.get("config") or {}, source=f"{self.manifest_path} cruise.config")
+        """The cruise's constants, validated again only when the manifest was replaced."""
+        view = self._view()
+        of, config = getattr(self, "_config_cache", (None, None))
+        if of is not view:          # one tuple: a thread never takes another view's config
+            cruise = view.get("cruise") or {}
+            config = Config.from_mapping(cruise.get("config") or {}, source=f"{self.manifest_path} cruise.config")
+            self._config_cache = (view, config)
+        return config
 
     def dives(self) -> list[str]:
         return sorted(self._view()["dives"])

@@ -2,29 +2,61 @@
 section (see ``crustflow.pipeline``)."""
 from __future__ import annotations
 
+import contextlib
 import json
-from typing import Any
+import threading
+from typing import Any, Iterator
 
 from . import layout
 from .atomic import atomic_write_text
 from .cruise import CruiseStore
 
 
+_SNAPSHOT = threading.local()
+
+
+@contextlib.contextmanager
+def records_snapshot() -> Iterator[None]:
+    """Inside it, each record this thread reads is read from its file once (:func:`read_record`): for deciding
+    from the records (a wave's work, whether sections are stale, the summary), which reads each section's
+    record once for itself and again for each neighbour that names its key: ~30 times per section at 1 m
+    sections (#18). Only where nothing else writes records meanwhile: the caller holds the store's process lock,
+    or no section runs in between. A record this thread writes is read again. Re-entrant."""
+    if getattr(_SNAPSHOT, "records", None) is not None:
+        yield
+        return
+    _SNAPSHOT.records = {}
+    try:
+        yield
+    finally:
+        _SNAPSHOT.records = None
+
+
 def read_record(store: CruiseStore, dive: str, stage: str, section: int) -> dict[str, Any] | None:
-    """A section stage's record, or None without a readable one (read ~40 times per section stage at 1 m
-    sections: its neighbours' keys, #18)."""
+    """A section stage's record, or None without a readable one (from this thread's :func:`records_snapshot`
+    when one is open)."""
+    seen = getattr(_SNAPSHOT, "records", None)
+    item = (store.path, dive, stage, section)
+    if seen is not None and item in seen:
+        return seen[item]
     path = layout.record(store.path, dive, stage, section)
     try:
         with open(path, "rb") as stream:
-            return json.loads(stream.read())
+            record = json.loads(stream.read())
     except FileNotFoundError:
-        return None
+        record = None
     except (OSError, ValueError):          # unreadable, not UTF-8 or not JSON: as if never written
-        return None
+        record = None
+    if seen is not None:
+        seen[item] = record
+    return record
 
 
 def write_record(store: CruiseStore, dive: str, stage: str, section: int, record: dict[str, Any]) -> None:
     atomic_write_text(layout.record(store.path, dive, stage, section), json.dumps(record, indent=1, sort_keys=True))
+    seen = getattr(_SNAPSHOT, "records", None)
+    if seen is not None:
+        seen.pop((store.path, dive, stage, section), None)
 
 
 def read_product_record(store: CruiseStore, what: str, dive: str | None = None) -> dict[str, Any] | None:

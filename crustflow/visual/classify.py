@@ -15,18 +15,20 @@ def classify_cells(cells: xr.Dataset, model: SvmModel, *, probabilities: bool = 
     codes = np.full(cells.sizes["cell"], INVALID, np.int8)
     if ok.any():
         codes[ok] = model.predict(x[ok])
-    out = cells.assign(class_code=("cell", codes, flag_attrs()))
+    added = {"class_code": xr.Variable("cell", codes, flag_attrs())}
+    coords = {}
     if probabilities:
         proba = np.full((cells.sizes["cell"], len(CLASS_NAMES)), np.nan)
         if ok.any():
             proba[ok] = model.predict_proba(x[ok])
-        out["probability"] = (("cell", "class"), proba)
+        added["probability"] = xr.Variable(("cell", "class"), proba)
         # class codes with CF flag attributes rather than strings (zarr v3 has no stable string type)
-        out = out.assign_coords({"class": ("class", np.arange(len(CLASS_NAMES), dtype=np.int8),
-                                           {"flag_values": list(range(len(CLASS_NAMES))),
-                                            "flag_meanings": " ".join(CLASS_NAMES)})})
-    out.attrs["model"] = model.metadata.get("name", "")
-    return out
+        coords["class"] = xr.Variable("class", np.arange(len(CLASS_NAMES), dtype=np.int8),
+                                      {"flag_values": list(range(len(CLASS_NAMES))), "flag_meanings": " ".join(CLASS_NAMES)})
+    # one Dataset built from the cells' variables and the new ones: each assign merges the whole Dataset (#18)
+    return xr.Dataset({**{name: cells.variables[name] for name in cells.data_vars}, **added},
+                      coords={**{name: cells.variables[name] for name in cells.coords}, **coords},
+                      attrs={**cells.attrs, "model": model.metadata.get("name", "")})
 
 
 def percent_cover(cells: xr.Dataset) -> float:

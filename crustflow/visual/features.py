@@ -77,17 +77,16 @@ def cell_features(x, y, z, red, green, blue, *, cell_size: float | None = None, 
     features = np.empty((len(starts), len(FEATURES)))
     valid = np.empty(len(starts), np.bool_)
     _kernels.cell_features(*gathered, starts, counts, int(min_points), features, valid)
-    ds = xr.Dataset(
-        {name: ("cell", features[:, k], {"units": unit, "long_name": doc}) for k, (name, unit, doc) in enumerate(FEATURE_SPECS)},
+    return xr.Dataset(          # built in one call: each later assignment merges the whole Dataset again (#18)
+        {**{name: ("cell", features[:, k], {"units": unit, "long_name": doc})
+            for k, (name, unit, doc) in enumerate(FEATURE_SPECS)},
+         "n_points": ("cell", counts), "valid": ("cell", valid)},
         coords={"ix": ("cell", cell_ix), "iy": ("cell", cell_iy),
                 "x": ("cell", (cell_ix + 0.5) * cell_size, {"units": "m"}),
                 "y": ("cell", (cell_iy + 0.5) * cell_size, {"units": "m"}),
                 **{name: ("cell", values, attrs) for name, (values, attrs) in coords.items()}},
         attrs={"cell_size_m": cell_size, "min_points_per_cell": int(min_points)},
     )
-    ds["n_points"] = ("cell", counts)
-    ds["valid"] = ("cell", valid)
-    return ds
 
 
 def _cell_order(ix: np.ndarray, iy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
