@@ -49,11 +49,10 @@ def visual_classifier(store: CruiseStore, dive: str, sections: list[int] | dict[
 def range_terrain(store: CruiseStore, dive: str, t0: float, t1: float, config: Config) -> Terrain | None:
     """The seafloor of the point cloud around pings in [t0, t1): mean elevation per cell of the points
     recorded within ``section_margin_s`` of that range (the swath the footprints fall in)."""
-    points = store.points(dive, t0 - config.section_margin_s, t1 + config.section_margin_s, ["x", "y", "z"])
-    if points is None or points.sizes["point"] == 0:
+    points = store.point_arrays(dive, t0 - config.section_margin_s, t1 + config.section_margin_s, ["x", "y", "z"])
+    if points is None or len(points["x"]) == 0:
         return None
-    points = points.load()
-    return terrain_from_points(points.x.values, points.y.values, points.z.values, config.cell_size_m)
+    return terrain_from_points(points["x"], points["y"], points["z"], config.cell_size_m)
 
 
 def range_acoustic(store: CruiseStore, dive: str, t0: float, t1: float, footprint_class: Callable, *,

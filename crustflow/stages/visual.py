@@ -44,7 +44,7 @@ def section_cells(store: CruiseStore, dive: str, section: int, config: Config | 
     sections = store.sections(dive)
     t0 = float(sections["t_start"][section]) - config.section_margin_s
     t1 = float(sections["t_end"][section]) + config.section_margin_s
-    points = store.points(dive, t0, t1)
+    points = store.point_arrays(dive, t0, t1, ["x", "y", "z", "red", "green", "blue", "time"])
     tree, along = track or dive_track(store, dive)
     s_start, s_end = piece_range(sections["s_start_m"].values, sections["s_end_m"].values, section)
 
@@ -54,29 +54,31 @@ def section_cells(store: CruiseStore, dive: str, section: int, config: Config | 
         mine = np.flatnonzero((s >= s_start) & (s < s_end))
         return mine, {"along_track_m": (s[mine], {})}
 
-    if points is None or points.sizes["point"] == 0:
-        arrays = [np.empty(0)] * 3 + [np.empty(0, np.uint8)] * 3
-    else:
-        arrays = [points[name].values for name in ("x", "y", "z", "red", "green", "blue")]
-    cells = cell_features(*arrays, config=config, keep=owned)
+    if points is None:
+        points = {**{name: np.empty(0) for name in ("x", "y", "z", "time")},
+                  **{name: np.empty(0, np.uint8) for name in ("red", "green", "blue")}}
+    cells = cell_features(*(points[name] for name in ("x", "y", "z", "red", "green", "blue")), config=config,
+                          keep=owned)
     cells = _flag_colourless(cells, points, store.colourless_spans(dive), config)
     cells.attrs.update({"dive": dive, "section_id": str(sections["section_id"].values[section]), **config.as_record()})
     cells.attrs["config"] = dict(cells.attrs["config"])
     return cells
 
 
-def _flag_colourless(cells: xr.Dataset, points, spans: list[tuple[float, float]], config: Config) -> xr.Dataset:
-    """Colour features (f5-f13) NaN in every cell holding points of a tile without colour: its stored colour is
-    zeros, not a measurement; such cells cannot be classified by a model that needs colour (docs/formats.md)."""
-    if not spans or points is None or points.sizes["point"] == 0:
+def _flag_colourless(cells: xr.Dataset, points: dict[str, np.ndarray], spans: list[tuple[float, float]],
+                     config: Config) -> xr.Dataset:
+    """Colour features (f5-f13) NaN in every cell holding points (``x``, ``y``, ``time`` arrays) of a tile without
+    colour: its stored colour is zeros, not a measurement; such cells cannot be classified by a model that needs
+    colour (docs/formats.md)."""
+    time = points["time"]
+    if not spans or len(time) == 0:
         return cells
-    time = points["time"].values
     colourless = np.zeros(len(time), bool)
     for t_min, t_max in spans:
         colourless |= (time >= t_min) & (time <= t_max)
     if not colourless.any():
         return cells
-    ix, iy = cell_index(points["x"].values[colourless], points["y"].values[colourless], config.cell_size_m)
+    ix, iy = cell_index(points["x"][colourless], points["y"][colourless], config.cell_size_m)
     hit = np.isin(cells.ix.values.astype(np.int64) * (1 << 32) + cells.iy.values.astype(np.int64),
                   ix.astype(np.int64) * (1 << 32) + iy.astype(np.int64))
     cells = cells.copy()

@@ -408,21 +408,45 @@ class CruiseStore(ResultStore):
             time = arrays["time"] if kind == "points" else self._times(part)
         else:
             arrays, time = None, self._times(part)
+        chosen = self._time_range(part, time, t0, t1)
+        ds = ds.isel({dim: chosen})
+        if arrays is None or not isinstance(chosen, slice):
+            return ds
+        return ds.copy(data={name: arrays[name][chosen] if name in arrays else ds[name].data for name in names})
+
+    def _time_range(self, part: str, time: np.ndarray, t0: float | None, t1: float | None) -> slice | np.ndarray:
+        """The items of a part with ``t0 <= time < t1``: a slice of a part sorted by time (points are, from ingest),
+        which a lazy read takes chunk by chunk where an index list would make dask shuffle the whole part; else
+        their indices."""
         if not self.memo(("sorted", part), lambda: len(time) < 2 or bool(np.all(time[1:] >= time[:-1]))):
             keep = np.ones(len(time), bool)
             if t0 is not None:
                 keep &= time >= t0
             if t1 is not None:
                 keep &= time < t1
-            return ds.isel({dim: np.flatnonzero(keep)})
-        # parts are sorted by time (points at ingest): a slice, which a lazy read takes chunk by chunk, where an
-        # index list would make dask shuffle the whole part
+            return np.flatnonzero(keep)
         lo = 0 if t0 is None else int(np.searchsorted(time, t0, side="left"))
         hi = len(time) if t1 is None else int(np.searchsorted(time, t1, side="left"))
-        ds = ds.isel({dim: slice(lo, hi)})
-        if arrays is None:
-            return ds
-        return ds.copy(data={name: arrays[name][lo:hi] if name in arrays else ds[name].data for name in names})
+        return slice(lo, hi)
+
+    def point_arrays(self, dive: str, t0: float, t1: float, names: list[str]) -> dict[str, np.ndarray] | None:
+        """The arrays ``names`` of the dive's points with ``t0 <= time < t1``, joined over its tiles in time order:
+        what :meth:`points` holds for a time range, as numpy arrays, without a Dataset per tile and section (a
+        section's visual stage: ~1.5 ms of a 1 m section's ~7, #18). From the tiles this process decoded last, as
+        :meth:`points` reads them. None without a tile in the range."""
+        wanted = list(dict.fromkeys([*names, "time"]))
+        pieces = []
+        for entry in self.entries(dive, "points"):
+            if entry["t_max"] < t0 or entry["t_min"] >= t1:
+                continue
+            part = entry["part"]
+            arrays = kept.decoded("points", (self._identity, part), wanted, lambda missing: {
+                n: _part_array(self, part, self._open_plain(part)[n], direct=False) for n in missing})
+            chosen = self._time_range(part, arrays["time"], t0, t1)
+            pieces.append({n: arrays[n][chosen] for n in names})
+        if not pieces:
+            return None
+        return {n: np.concatenate([piece[n] for piece in pieces]) if len(pieces) > 1 else pieces[0][n] for n in names}
 
     def points(self, dive: str, t0: float | None = None, t1: float | None = None,
                variables: list[str] | None = None) -> xr.Dataset | None:

@@ -28,9 +28,17 @@ def test_a_time_range_is_the_dive_cut_to_it_and_no_tile_time_axis_is_kept_beyond
             np.testing.assert_array_equal(got[name].values, want[name].values, err_msg=name)
         only = store.points(dive, t0, t1, ["x", "z"])
         assert set(only.data_vars) == {"x", "z"} and np.array_equal(only.z.values, want.z.values)
+        arrays = store.point_arrays(dive, t0, t1, ["x", "y", "red", "time"])        # the same, without xarray
+        assert set(arrays) == {"x", "y", "red", "time"}
+        for name, values in arrays.items():
+            np.testing.assert_array_equal(values, want[name].values, err_msg=name)
+            assert values.dtype == want[name].dtype
+    assert store.point_arrays(dive, t[-1] + 10, t[-1] + 20, ["x"]) is None
     point_parts = {e["part"] for e in store.entries(dive, "points")}
     assert not [k for k in kept._MEMO if k[1] == "time" and k[2] in point_parts]      # nothing per tile for the run
     assert len(kept._TILES) == 3
     monkeypatch.setattr(kept, "TILES_KEPT_BYTES", 1)                                   # bounded: the last tile
     got = store.points(dive, t[0], t[-1] + 1)
     assert len(kept._TILES) == 1 and np.array_equal(got.y.values, whole.y.values)
+    assert np.array_equal(store.point_arrays(dive, t[0], t[-1] + 1, ["y"])["y"], whole.y.values)
+    assert len(kept._TILES) == 1
