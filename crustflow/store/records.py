@@ -20,8 +20,10 @@ def records_snapshot() -> Iterator[None]:
     """Inside it, each record this thread reads is read from its file once (:func:`read_record`): for deciding
     from the records (a wave's work, whether sections are stale, the summary), which reads each section's
     record once for itself and again for each neighbour that names its key: ~30 times per section at 1 m
-    sections (#18). Only where nothing else writes records meanwhile: the caller holds the store's process lock,
-    or no section runs in between. A record this thread writes is read again. Re-entrant."""
+    sections (#18). A record another thread or process writes meanwhile is seen as it was when first read: the
+    decision is the one taken a moment earlier, on one consistent view (read file by file, it could mix an old
+    and a new state of one record). The process lock's holder decides between waves, when no section runs. A
+    record this thread writes is read again. Re-entrant."""
     if getattr(_SNAPSHOT, "records", None) is not None:
         yield
         return
