@@ -16,11 +16,17 @@ from crustflow.io.writers import (write_cruise_toml, write_dive_toml, write_las,
 CRS = "EPSG:32654"
 T0 = 1.5e9
 X0, Y0 = 500000.0, 3500000.0
+DIVE_SPACING_S = 86400.0       # the k-th dive of a built cruise starts k days after T0: one vehicle, one dive a day
 
 
-def make_nav(seconds: float = 300.0, rate_hz: float = 10.0, speed_m_s: float = 0.1) -> Nav:
-    t = T0 + np.arange(int(seconds * rate_hz)) / rate_hz
-    s = (t - T0) * speed_m_s
+def dive_start(k: int) -> float:
+    """Start time of the k-th dive (0-based) of :func:`build_cruise`: two dives of one vehicle never share a time."""
+    return T0 + k * DIVE_SPACING_S
+
+
+def make_nav(seconds: float = 300.0, rate_hz: float = 10.0, speed_m_s: float = 0.1, *, t0: float = T0) -> Nav:
+    t = t0 + np.arange(int(seconds * rate_hz)) / rate_hz
+    s = (t - t0) * speed_m_s
     n = len(t)
     return Nav(time=t, x=X0 + s, y=Y0 + 0.2 * np.sin(s / 5), depth=np.full(n, 1450.0), altitude=np.full(n, 1.5),
                roll=np.zeros(n), pitch=np.zeros(n), heading=np.full(n, 90.0))
@@ -70,7 +76,8 @@ def settled_one_dive_cruise(root: Path, cruise: str, seed: int) -> Path:
 def build_cruise(root: Path, *, cruise: str = "TEST01", dives=("D01",), complete: bool = True,
                  seconds: float = 300.0, points_per_tile: int = 4000, ping_files: int = 2) -> Path:
     """A cruise folder: cruise.toml, samples.csv and, per dive, dive.toml, nav, a PLY with time, a PLY without,
-    a LAS tile, ping files and labels."""
+    a LAS tile, ping files and labels. The dives follow the same track, each a day after the one before
+    (:func:`dive_start`)."""
     folder = Path(root) / cruise
     folder.mkdir(parents=True)
     write_cruise_toml(folder / "cruise.toml", cruise, CRS, {"section_length_m": 10.0})
@@ -79,15 +86,16 @@ def build_cruise(root: Path, *, cruise: str = "TEST01", dives=("D01",), complete
         (d / "points").mkdir(parents=True)
         (d / "pings").mkdir()
         write_dive_toml(d / "dive.toml", dive, cruise, crs=CRS)
-        nav = make_nav(seconds)
+        t0 = dive_start(k)
+        nav = make_nav(seconds, t0=t0)
         write_nav_csv(d / "nav.csv", nav)
         third = seconds / 3
-        write_ply(d / "points" / "tile_000.ply", make_tile(nav, T0, T0 + third, points_per_tile, seed=1 + k))
-        write_ply(d / "points" / "tile_001.ply", make_tile(nav, T0 + third, T0 + 2 * third, points_per_tile,
+        write_ply(d / "points" / "tile_000.ply", make_tile(nav, t0, t0 + third, points_per_tile, seed=1 + k))
+        write_ply(d / "points" / "tile_001.ply", make_tile(nav, t0 + third, t0 + 2 * third, points_per_tile,
                                                            with_time=False, seed=2 + k))
-        write_las(d / "points" / "tile_002.las", make_tile(nav, T0 + 2 * third, T0 + seconds - 1, points_per_tile, seed=3 + k))
+        write_las(d / "points" / "tile_002.las", make_tile(nav, t0 + 2 * third, t0 + seconds - 1, points_per_tile, seed=3 + k))
         for f in range(ping_files):
-            write_pings_nc(d / "pings" / f"pings_{f:03d}.nc", make_pings(T0 + 10 * f, seed=f))
+            write_pings_nc(d / "pings" / f"pings_{f:03d}.nc", make_pings(t0 + 10 * f, seed=f))
         write_labels(d / "labels.geojson", Labels([[square(X0, Y0 - 1, 10)], [square(X0 + 10, Y0 - 1, 10)]],
                                                   np.array([0, 2], np.int8)))
         if complete:

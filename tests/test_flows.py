@@ -17,7 +17,7 @@ import pytest
 from crustflow.stages.fusion import dive_results
 from crustflow.stages.ingest import ingest
 from crustflow.store import layout
-from tests.builders import T0, age, build_cruise, make_pings
+from tests.builders import T0, age, build_cruise, dive_start, make_pings
 from tests.conftest import fresh_store
 from tests.processes import REPO, clean_env, cli, stop, wait_for
 
@@ -199,7 +199,7 @@ def test_ingest_hands_on_exactly_the_dives_it_made_ready(tmp_path):
     from crustflow.io.writers import write_pings_nc
 
     write_pings_nc(cruise / "R01-D01" / "pings" / "pings_009.nc", make_pings(T0 + 100, seed=3))
-    write_pings_nc(cruise / "R01-D02" / "pings" / "pings_009.nc", make_pings(T0 + 100, seed=4))
+    write_pings_nc(cruise / "R01-D02" / "pings" / "pings_009.nc", make_pings(dive_start(1) + 100, seed=4))
     age(cruise)
     later = ingest(cruise, tmp_path / "R01.zarr")[0]
     assert later.ready_dives() == ["R01-D01"]                            # new file on a complete dive only

@@ -108,9 +108,9 @@ def test_failed_sections_are_a_failure_with_their_exit_code_and_new_files_retry(
     assert state["error"].startswith("2 section stage(s) failed, first acoustic section 0: no pings")
     process.section_failures = 0
     from crustflow.io.writers import write_pings_nc
-    from tests.builders import T0, make_pings
+    from tests.builders import dive_start, make_pings
 
-    write_pings_nc(ship / "W01-D02" / "pings" / "pings_009.nc", make_pings(T0 + 30, seed=9))   # a re-sent file
+    write_pings_nc(ship / "W01-D02" / "pings" / "pings_009.nc", make_pings(dive_start(1) + 30, seed=9))   # a re-sent file
     age(ship)
     watcher.tick()
     assert _states(store_path)["W01-D02"]["state"] == "processed" and len(process.calls) == 2
