@@ -146,6 +146,13 @@ class Config(BaseModel):
     partial_unclassified_pct: float = Field(
         1.0, ge=0, le=100, description="a dive is partial when more of its cells with enough points than this (%) have "
                                        "no class (tiles without colour, for a model that uses colour)")
+    # --- ingest: checks across a cruise's dives (issue #15, docs/formats.md "nav.csv"; not in the thesis) -----
+    dive_overlap_tolerance_s: float = Field(
+        1.0, ge=0, le=3600, description="two dives of one vehicle whose navigations share more time than this overlap "
+                                        "(fixes come at least every 1 s: dives that follow each other share at most one)")
+    same_track_m: float = Field(
+        1.0, gt=0, le=1000, description="two dives at one time whose positions at the shared fixes lie this close "
+                                        "(median) are one dive delivered twice, whatever vehicles they name")
     # --- #16 uncertainty from the data ----------------------------------------
     cover_correction: Literal["confusion", "none"] = Field(
         "confusion", description="correct the cover for the classifier's held-out confusion matrix (not in the thesis)")

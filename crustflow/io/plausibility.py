@@ -200,3 +200,33 @@ def items_held(path: Path, kind: str) -> int | None:
     except Exception:  # noqa: BLE001 - a best-effort count of a file already known to be broken
         return None
     return None
+
+
+def shared_time_s(a0: float, a1: float, b0: float, b1: float) -> float:
+    """Length of the time two ranges share (0 when they are apart)."""
+    return max(0.0, min(a1, b1) - max(a0, b0))
+
+
+def dives_overlap(time: np.ndarray, x: np.ndarray, y: np.ndarray, vehicle: str, other_time: np.ndarray,
+                  other_x: np.ndarray, other_y: np.ndarray, other_vehicle: str, *, tolerance_s: float,
+                  same_track_m: float) -> str | None:
+    """Why two dives' navigations cannot both be counted, or None when they can.
+
+    One vehicle flies one dive at a time: two dives of one vehicle (or of which either names none) that share
+    more than ``tolerance_s`` of time are one dive delivered twice (a copied folder under a second id). Two
+    vehicles may dive at one time, but not on one track: whatever they name, dives whose positions at the shared
+    fixes lie within ``same_track_m`` (median) of each other are the same dive too."""
+    s0, s1 = max(time[0], other_time[0]), min(time[-1], other_time[-1])
+    if s1 - s0 <= tolerance_s:
+        return None
+    if not vehicle or not other_vehicle or vehicle == other_vehicle:
+        return (f"vehicle {vehicle!r}, which flies one dive at a time" if vehicle == other_vehicle else
+                "a vehicle not named in dive.toml, so compared with every dive of the cruise")
+    shared = (time >= s0) & (time <= s1)
+    apart = np.hypot(x[shared] - np.interp(time[shared], other_time, other_x),
+                     y[shared] - np.interp(time[shared], other_time, other_y))
+    median = float(np.median(apart)) if len(apart) else np.inf
+    if median > same_track_m:
+        return None
+    return (f"the same track (median {median:.2f} m from its positions at the shared fixes, within "
+            f"{same_track_m:g} m), although the vehicles named differ ({vehicle!r}, {other_vehicle!r})")

@@ -34,9 +34,9 @@ from ..errors import CrustflowError, InputError, StoreError
 from ..io.files import is_dir_here, refusal
 from ..io.meta import DiveMeta, check_id, read_cruise_toml, read_dive_toml
 from ..io.points import NO_COLOUR_MESSAGE
-from ..io.plausibility import check_same_crs
+from ..io.plausibility import check_same_crs, dives_overlap, shared_time_s
 from ..store import CruiseStore, StoreLock
-from .ingest_files import FileIngest, IngestReport, Pending, Progress
+from .ingest_files import FileIngest, IngestReport, OverlapError, Pending, Progress
 from .ingest_parts import SEGY_SUFFIXES, TRACK_FIELDS, Track, labels_part, nav_part, pings_part, points_part, samples_part
 
 __all__ = ["IngestReport", "cruise_stores", "find_cruises", "ingest", "ingest_cruise", "is_cruise_folder"]
@@ -144,7 +144,7 @@ class _CruiseIngest(FileIngest):
         nav_path = dive_dir / "nav.csv"
         if nav_path.exists() or nav_path.is_symlink():
             deps = {"section_length_m": self.config.section_length_m, "crs": meta.crs}
-            self.handle(dive, "nav.csv", nav_path, "nav", complete, lambda p: nav_part(p, dive, meta, self.config, deps), deps)
+            self.handle(dive, "nav.csv", nav_path, "nav", complete, lambda p: self._build_nav(p, dive, meta, deps), deps)
         else:
             self.mark_pending(dive, "nav.csv", "waiting for nav.csv")
         checked = {"nav": info["files"].get("nav.csv", {}).get("sha256")}    # tiles and pings: checked against it
@@ -195,6 +195,34 @@ class _CruiseIngest(FileIngest):
             cached = Track(nav_entry["sha256"], *(nav[name] for name in TRACK_FIELDS))
             self._tracks[dive] = cached
         return cached
+
+    def _build_nav(self, path: Path, dive: str, meta: DiveMeta, deps: dict):
+        part = nav_part(path, dive, meta, self.config, deps)
+        self._check_other_dives(path, dive, meta, part[0]["time"][0], part[0]["x"][0], part[0]["y"][0])
+        return part
+
+    def _check_other_dives(self, path: Path, dive: str, meta: DiveMeta, time, x, y) -> None:
+        """A nav.csv must not be of the time of another ingested dive of its vehicle, nor on another dive's track at
+        its time (``crustflow.io.plausibility.dives_overlap``): that is one dive delivered twice under two ids, and
+        its tonnes would be counted twice. The dive ingested first is kept; the other's nav.csv is quarantined (an
+        :class:`OverlapError` naming both dives and both time ranges), which stops that dive."""
+        for other, info in sorted(self.manifest["dives"].items()):
+            entry = info["files"].get("nav.csv")
+            if other == dive or entry is None or not info.get("meta") or \
+                    shared_time_s(time[0], time[-1], entry["t_min"], entry["t_max"]) <= self.config.dive_overlap_tolerance_s:
+                continue
+            theirs = self.store.nav_arrays(other, ("time", "x", "y"))
+            why = dives_overlap(time, x, y, meta.vehicle, theirs["time"], theirs["x"], theirs["y"],
+                                info["meta"].get("vehicle", ""), tolerance_s=self.config.dive_overlap_tolerance_s,
+                                same_track_m=self.config.same_track_m)
+            if why is None:
+                continue
+            a0, a1 = entry["t_min"], entry["t_max"]
+            raise OverlapError(path, f"expected no navigation of the time of another dive of {why} (one dive "
+                               f"delivered twice under two ids would be counted twice), got {time[0]:.3f}-"
+                               f"{time[-1]:.3f} s, which overlaps {other}/nav.csv's {a0:.3f}-{a1:.3f} s "
+                               f"({shared_time_s(time[0], time[-1], a0, a1):.3f} s shared); {other} is kept, "
+                               f"this dive {dive} waits for a nav.csv of its own", "nav.csv", entry["sha256"], other)
 
     def _build_points(self, path: Path, dive: str):
         part = points_part(path, self._track(dive, "point times and positions"))

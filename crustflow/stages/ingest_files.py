@@ -76,13 +76,18 @@ class Pending(Exception):
 
 
 class OverlapError(InputError):
-    """A tile or ping file holding items of the time of another ingested file of its dive and kind: the same data
-    under a second name. ``of`` is that file, with the content (``of_sha256``) it overlapped: when that file
-    changes, the quarantined one is judged again."""
+    """A tile or ping file holding items of the time of another ingested file of its dive and kind, or a nav.csv
+    of the time of another dive of its vehicle: the same data under a second name. ``of`` is that file (of the
+    dive ``of_dive``, when another), with the content (``of_sha256``) it overlapped: when that file changes, the
+    quarantined one is judged again."""
 
-    def __init__(self, path: Path, expected: str, of: str, of_sha256: str):
+    def __init__(self, path: Path, expected: str, of: str, of_sha256: str, of_dive: str | None = None):
         super().__init__(path, "times", expected)
-        self.of, self.of_sha256 = of, of_sha256
+        self.of, self.of_sha256, self.of_dive = of, of_sha256, of_dive
+
+    def record(self) -> dict[str, str]:
+        """What the quarantine entry keeps of the file overlapped (``overlaps``)."""
+        return {"of": self.of, "sha256": self.of_sha256, **({"dive": self.of_dive} if self.of_dive else {})}
 
 
 def sha256_of(path: Path, size: int) -> str:
@@ -246,7 +251,7 @@ class FileIngest:
                     raise Pending(f"{exc} (quarantined if still so at COMPLETE)") from None
                 if not complete:
                     raise Pending(f"does not parse yet: {exc}") from None
-                overlap = {"of": exc.of, "sha256": exc.of_sha256} if isinstance(exc, OverlapError) else None
+                overlap = exc.record() if isinstance(exc, OverlapError) else None
                 self._quarantine(dive, name, path, sha, str(exc), kind, deps_before, checked, overlap)
                 return True
             after = path.stat()
@@ -350,11 +355,15 @@ class FileIngest:
                                f"got {b0:.3f}-{b1:.3f} s, which overlaps {other}'s {a0:.3f}-{a1:.3f} s "
                                f"({max(s1 - s0, 0.0):.3f} s shared{place})", other, entry["sha256"])
 
-    @staticmethod
-    def _overlap_gone(files: dict, quarantined: dict) -> bool:
-        """Whether the file a quarantined file overlapped has changed or gone since (then it is judged again)."""
+    def _overlap_gone(self, files: dict, quarantined: dict) -> bool:
+        """Whether the file a quarantined file overlapped (of its dive, or of another) has changed or gone since
+        (then it is judged again)."""
         overlap = quarantined.get("overlaps")
-        return overlap is not None and files.get(overlap["of"], {}).get("sha256") != overlap["sha256"]
+        if overlap is None:
+            return False
+        if "dive" in overlap:
+            files = self.manifest["dives"].get(overlap["dive"], {}).get("files", {})
+        return files.get(overlap["of"], {}).get("sha256") != overlap["sha256"]
 
     @staticmethod
     def _duplicate_of(files: dict, name: str, kind: str, sha: str) -> str | None:
