@@ -153,6 +153,15 @@ class Config(BaseModel):
     same_track_m: float = Field(
         1.0, gt=0, le=1000, description="two dives at one time whose positions at the shared fixes lie this close "
                                         "(median) are one dive delivered twice, whatever vehicles they name")
+    # a positioning dropout holds the last fix while time runs on; a vehicle standing still logs its positioning's
+    # noise, not one value to 0.1 mm for seconds
+    nav_frozen_min_s: float = Field(10.0, gt=0, le=86400, description="fixes at one position (x and y unchanged) "
+                                    "for this long or longer are a frozen navigation: flagged, and the dive partial")
+    nav_frozen_max_pct: float = Field(50.0, gt=0, le=100, description="a nav.csv frozen over more of its time than "
+                                      "this (%) is not a track: quarantined")
+    nav_area_margin_deg: float = Field(5.0, ge=0, le=180, description="fixes farther than this (degrees of longitude "
+                                       "or latitude) outside the dive CRS's area of use quarantine the nav.csv "
+                                       "(x and y exchanged, another CRS)")
     # --- #16 uncertainty from the data ----------------------------------------
     cover_correction: Literal["confusion", "none"] = Field(
         "confusion", description="correct the cover for the classifier's held-out confusion matrix (not in the thesis)")

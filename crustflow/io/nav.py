@@ -78,3 +78,67 @@ def check_speed(time: np.ndarray, x: np.ndarray, y: np.ndarray, path: Path) -> N
         raise InputError(path, f"row {i + HEADER_ROWS + 1}, columns 'x', 'y'",
                          f"expected a vehicle speed of at most {MAX_SPEED_M_S:g} m/s, got a jump of "
                          f"{float(np.hypot(x[i] - x[i - 1], y[i] - y[i - 1])):.1f} m in {float(time[i] - time[i - 1]):.3f} s")
+
+
+def frozen_stretches(path: Path, nav: Nav, *, min_s: float, max_pct: float) -> list[dict]:
+    """The stretches of fixes at one position (x and y unchanged) while time runs on for ``min_s`` or more: a
+    positioning dropout that held its last fix. Each is flagged (file rows, times, the position held); a file
+    frozen over more than ``max_pct`` of its time is not a track and is an error naming its rows."""
+    if len(nav) < 2:
+        return []
+    same = (np.diff(nav.x) == 0) & (np.diff(nav.y) == 0)
+    edges = np.diff(np.concatenate([[0], same.astype(np.int8), [0]]))
+    runs = [(int(a), int(b)) for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1))
+            if nav.time[b] - nav.time[a] >= min_s]          # fixes a..b share one position
+    stretches = [{"rows": [a + HEADER_ROWS + 1, b + HEADER_ROWS + 1], "n": b - a + 1,
+                  "t_min": float(nav.time[a]), "t_max": float(nav.time[b]),
+                  "x": float(nav.x[a]), "y": float(nav.y[a])} for a, b in runs]
+    frozen_s = sum(s["t_max"] - s["t_min"] for s in stretches)
+    duration_s = float(nav.time[-1] - nav.time[0])
+    if stretches and 100 * frozen_s / duration_s > max_pct:
+        rows = ", ".join(f"{s['rows'][0]}-{s['rows'][1]}" for s in stretches[:5]) + (", ..." if len(stretches) > 5 else "")
+        raise InputError(path, f"rows {rows}, columns 'x', 'y'",
+                         f"expected the positions of a moving vehicle, got x and y unchanged over {frozen_s:.1f} s of "
+                         f"the file's {duration_s:.1f} s ({100 * frozen_s / duration_s:.0f} %, more than "
+                         f"{max_pct:g} %; first at x = {stretches[0]['x']:.3f}, y = {stretches[0]['y']:.3f}) while "
+                         f"time runs on: a frozen navigation (a positioning dropout holding its last fix?)")
+    return stretches
+
+
+def frozen_message(stretch: dict) -> str:
+    """How a frozen stretch is said (ingest's warning, the summary's missing entry)."""
+    return (f"rows {stretch['rows'][0]}-{stretch['rows'][1]} ({stretch['t_min']:.3f}-{stretch['t_max']:.3f} s, "
+            f"{stretch['t_max'] - stretch['t_min']:.1f} s): x, y unchanged at ({stretch['x']:.3f}, {stretch['y']:.3f}) "
+            f"while time runs on: a frozen navigation places that stretch's pings and points at one position")
+
+
+def check_in_crs_area(path: Path, nav: Nav, crs: str, *, margin_deg: float) -> None:
+    """Every fix lies within the dive CRS's area of use (widened by ``margin_deg``): a track elsewhere is in
+    another CRS, or has x and y exchanged (easting and northing columns swapped), which the error says when the
+    exchanged positions would fit. A CRS without an area of use (a local one) is not checked."""
+    import pyproj
+
+    projected = pyproj.CRS.from_user_input(crs)
+    area = projected.area_of_use
+    if area is None or len(nav) == 0:
+        return
+    to_degrees = pyproj.Transformer.from_crs(projected, projected.geodetic_crs, always_xy=True)
+
+    def inside(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        lon, lat = to_degrees.transform(x, y, errcheck=False)
+        lon, lat = np.asarray(lon, float), np.asarray(lat, float)
+        return ((lon >= area.west - margin_deg) & (lon <= area.east + margin_deg)
+                & (lat >= area.south - margin_deg) & (lat <= area.north + margin_deg))
+
+    ok = inside(nav.x, nav.y)
+    if ok.all():
+        return
+    i = int(np.argmin(ok))
+    swapped = bool(inside(nav.y, nav.x).all())
+    hint = ("; with x and y exchanged every fix would lie inside it: easting and northing columns swapped?"
+            if swapped else ": positions in another CRS?")
+    raise InputError(path, f"row {i + HEADER_ROWS + 1}, columns 'x', 'y'",
+                     f"expected positions in the dive CRS {crs} within its area of use ({area.west:g} to "
+                     f"{area.east:g} deg E, {area.south:g} to {area.north:g} deg N, give or take {margin_deg:g} deg), "
+                     f"got x = {float(nav.x[i]):.3f}, y = {float(nav.y[i]):.3f} (track x {nav.x.min():.0f}-"
+                     f"{nav.x.max():.0f}, y {nav.y.min():.0f}-{nav.y.max():.0f} m), outside it{hint}")

@@ -1,7 +1,7 @@
 """What a summary stands on (issue #15): complete or not, what is missing, and the area the pings saw.
 
 A cruise estimate is *complete* when every dive has its ``COMPLETE`` marker, no file is
-pending, quarantined or skipped, every section's three stages are done with the store's
+pending, quarantined or skipped, no stretch of a navigation is frozen, every section's three stages are done with the store's
 current inputs, and no processed dive's results stand on partial data (:func:`partial_entries`:
 pings that could not measure or were not used, crust mostly of unknown thickness, cells without
 a class). Everything else is listed in ``missing`` (what, which file or section, why, and the
@@ -23,6 +23,7 @@ import numpy as np
 
 from ..config import Config
 from ..errors import ExitCode
+from ..io.nav import frozen_message
 from ..pipeline import current_key
 from ..stages.inputs import NO_PROBE_NOTE
 from ..store import CruiseStore, read_record
@@ -71,6 +72,8 @@ def dive_completeness(store: CruiseStore, dive: str) -> dict[str, Any]:
         missing.append({"dive": dive, "what": "dive not complete", "reason": "no COMPLETE marker in the dive folder"})
     missing += _file_entries(dive, info)
     if "nav.csv" in info["files"]:
+        missing += [{"dive": dive, "file": "nav.csv", "what": "navigation frozen", "reason": frozen_message(stretch),
+                     "held": stretch["n"], "kind": "fixes"} for stretch in info["files"]["nav.csv"].get("frozen", [])]
         missing += _section_entries(store, dive)
     else:
         missing.append({"dive": dive, "file": "nav.csv", "what": "no navigation", "reason": "nav.csv not ingested"})

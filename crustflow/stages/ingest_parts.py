@@ -10,7 +10,7 @@ import numpy as np
 from ..config import Config
 from ..io.labels import read_labels
 from ..io.meta import DiveMeta, projected_crs
-from ..io.nav import read_nav
+from ..io.nav import check_in_crs_area, frozen_message, frozen_stretches, read_nav
 from ..io.pings import read_pings
 from ..io.plausibility import (check_in_nav_time, check_labels_near_track, check_near_seafloor, check_near_track,
                                check_probe)
@@ -40,8 +40,12 @@ SEGY_SUFFIXES = (".sgy", ".segy")
 
 
 def nav_part(path: Path, dive: str, meta: DiveMeta, config: Config, deps: dict) -> Part:
-    """The fixes and the dive's section table."""
+    """The fixes and the dive's section table; a track outside the CRS's area (x and y exchanged) or frozen over
+    most of its time is an error, shorter frozen stretches are flagged in the facts (``frozen``)."""
     nav = read_nav(path, meta.crs)
+    check_in_crs_area(path, nav, meta.crs, margin_deg=config.nav_area_margin_deg)
+    frozen = frozen_stretches(path, nav, min_s=config.nav_frozen_min_s, max_pct=config.nav_frozen_max_pct)
+    warnings = [*nav.warnings, *(f"{path}: {frozen_message(stretch)}" for stretch in frozen)]
     s = nav.along_track_m()
     table = section_table(dive, nav.time, s, config.section_length_m)
     arrays = {name: (values, ("fix",), None) for name, values in nav.arrays().items()}
@@ -54,7 +58,7 @@ def nav_part(path: Path, dive: str, meta: DiveMeta, config: Config, deps: dict) 
                        "roll": "deg", "pitch": "deg", "heading": "deg"}}
     facts = {"n": len(nav), "t_min": float(nav.time[0]), "t_max": float(nav.time[-1]),
              "track_length_m": round(float(s[-1]), 3), "n_sections": len(table),
-             **({"warnings": nav.warnings} if nav.warnings else {})}
+             **({"frozen": frozen} if frozen else {}), **({"warnings": warnings} if warnings else {})}
     return arrays, attrs, facts, deps
 
 
