@@ -131,6 +131,8 @@ class Config(BaseModel):
                                                                           "the thesis")
     sample_min_pings: int = Field(3, ge=1, le=100000, description="fewer measured pings near a sample: no verdict")
     simulated_sampling_repeats: int = Field(50, ge=1, le=100000)
+    sample_bias_level: float = Field(0.95, gt=0, lt=1, description="level of the Student-t interval of the cruise's "
+                                     "sample bias; one that excludes 0 is significant, and the summary doubtful")
     # --- what makes an estimate partial beyond missing files and sections (README "Exit codes"; not in the thesis)
     partial_unseen_area_pct: float = Field(
         1.0, ge=0, le=100, description="a dive is partial when more of its valid cells than this (%) lie beyond d_th "

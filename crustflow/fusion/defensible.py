@@ -47,7 +47,7 @@ def validation_rows(samples: dict[str, np.ndarray] | None, transects: Sequence[T
                             min_pings=config.sample_min_pings,
                             sound_speed_rel_sd=config.sound_speed_crust_sd_m_s / config.sound_speed_crust_m_s,
                             cell_m=config.cell_size_m)
-    return rows, cruise_bias(rows)
+    return rows, cruise_bias(rows, level=config.sample_bias_level)
 
 
 def defensible_estimates(summary: dict[str, Any], transects: Sequence[Transect],

@@ -4,7 +4,8 @@ A cruise estimate is *complete* when every dive has its ``COMPLETE`` marker, no 
 pending, quarantined or skipped, no stretch of a navigation is frozen, every section's three stages are done with the store's
 current inputs, and no processed dive's results stand on partial data (:func:`partial_entries`:
 pings that could not measure or were not used, crust mostly of unknown thickness, cells without
-a class). Everything else is listed in ``missing`` (what, which file or section, why, and the
+a class), and the estimates do not differ significantly from the physical samples
+(:func:`sample_bias_entries`). Everything else is listed in ``missing`` (what, which file or section, why, and the
 pings or points a rejected file held), and the commands exit with :data:`EXIT_PARTIAL` unless
 told ``--allow-partial``.
 
@@ -144,6 +145,24 @@ def partial_entries(dive: str, m: Measurements, config: Config) -> list[dict[str
                                      "model that uses colour, are the usual cause); they are left out of the area",
               m.unclassified_cells, "cells")
     return out
+
+
+EVERY_DIVE = "every dive"      # ``applies_to`` of a cruise entry that every dive's results stand on
+
+
+def sample_bias_entries(bias: dict[str, Any] | None) -> list[dict[str, Any]]:
+    """The ``missing`` entry of a cruise whose estimates differ significantly from its physical samples: the
+    mean difference (sample - estimate) over the judged samples, whose interval (``Config.sample_bias_level``)
+    excludes 0 (:func:`crustflow.fusion.validation.cruise_bias`). The thickness, and so the tonnes, of every
+    dive may be biased: doubtful data, as partial data is (README "What the summary stands on")."""
+    if not bias or not bias.get("significant"):
+        return []
+    lo, hi = bias["interval_mm"]
+    return [{"dive": None, "file": "samples.csv", "what": "significant sample bias", "applies_to": EVERY_DIVE,
+             "reason": f"the physical samples differ from the estimates by {bias['mean_mm']:+.1f} mm on average "
+                       f"(sample - estimate over {bias['n']} judged samples; {100 * bias['level']:g} % interval "
+                       f"{lo:+.1f} to {hi:+.1f} mm, which excludes 0): the thickness, and so the tonnes, of every "
+                       "dive may be biased", "held": bias["n"], "kind": "samples"}]
 
 
 def exit_code(facts: dict[str, Any], *, allow_partial: bool) -> int:

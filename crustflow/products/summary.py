@@ -15,8 +15,8 @@ from ..pipeline import in_this_thread, run_waves, summary_key
 from ..store import (CruiseStore, StoreLock, atomic_write_text, processed_dives, read_product_record, read_record,
                      write_product_record)
 from ..stages.inputs import NO_PROBE_NOTE
-from .completeness import (Measurements, covered_by_pings, cruise_completeness, dumps_strict, far_samples,
-                           partial_entries)
+from .completeness import (EVERY_DIVE, Measurements, covered_by_pings, cruise_completeness, dumps_strict,
+                           far_samples, partial_entries, sample_bias_entries)
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -60,6 +60,13 @@ def cruise_summary(store: CruiseStore, dives: list[str] | None = None, *,
             state["dives"][dive]["complete"] = False
             state["missing"] += entries
             state["complete"] = False
+    bias = sample_bias_entries(facts.get("sample_bias"))       # doubtful for every dive: said once, for the cruise
+    if bias:
+        state["missing"] += bias
+        state["complete"] = False
+        for dive_facts in state["dives"].values():
+            dive_facts["missing"] += bias
+            dive_facts["complete"] = False
     for row in facts["transects"]:
         row["complete"] = state["dives"][row["dive"]]["complete"] if row["dive"] in state["dives"] else None
     facts.update(complete=state["complete"], missing=state["missing"], samples_far=far)
@@ -200,8 +207,9 @@ def _stored_summary(store: CruiseStore, key: dict[str, Any]) -> dict[str, Any] |
 
 def dive_state(facts: dict[str, Any], dive: str) -> dict[str, Any]:
     """``{"complete", "missing"}`` of one dive in a summary's facts (the cruise's own entries, e.g. a quarantined
-    samples.csv, are the cruise's, not the dive's)."""
-    missing = [m for m in facts.get("missing", []) if m.get("dive") == dive]
+    samples.csv, are the cruise's, not the dive's; those that every dive stands on, a significant sample bias,
+    are each dive's too)."""
+    missing = [m for m in facts.get("missing", []) if m.get("dive") == dive or m.get("applies_to") == EVERY_DIVE]
     return {"dive": dive, "complete": not missing, "missing": missing}
 
 
