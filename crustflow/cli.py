@@ -220,6 +220,11 @@ def status(store: Path = typer.Option(Path("stores/cruise.zarr"), "--store", hel
         for name, reason in d["pending"].items():
             console.print(f"[yellow]pending[/] {escape(d['dive'])}/{escape(name)}: {escape(reason)}", highlight=False)
         for name, reason in d["quarantined"].items():
+            if name in d.get("overlaps", {}):     # a copy of data already in: said as such, not as missing data
+                console.print(f"[yellow]overlap[/] {escape(d['dive'])}/{escape(name)}: a copy of "
+                              f"{escape(d['overlaps'][name])}'s data (ingested, counted once; not missing), left out: "
+                              f"{escape(reason)}", highlight=False)
+                continue
             console.print(f"[red]quarantined[/] {escape(d['dive'])}/{escape(name)}: {escape(reason)}", highlight=False)
         for name, reason in d.get("skipped", {}).items():
             console.print(f"[yellow]skipped[/] {escape(d['dive'])}/{escape(name)}: {escape(reason)}", highlight=False)

@@ -33,9 +33,26 @@ from ..store.layout import STAGES
 EXIT_PARTIAL = int(ExitCode.INCOMPLETE)    # 3: the estimate stands on incomplete data (crustflow.errors.ExitCode)
 
 
+def overlap_of(quarantined: dict[str, Any]) -> str | None:
+    """The file whose data a file quarantined as an overlap holds (``D01/nav.csv`` when of another dive), or None:
+    such a file is a copy, not missing data. One whose own ingested version it withdrew leaves that version's
+    data missing, so it is said as quarantined."""
+    overlap = quarantined.get("overlaps")
+    if overlap is None or quarantined.get("withdrawn"):
+        return None
+    return f"{overlap['dive']}/{overlap['of']}" if overlap.get("dive") else overlap["of"]
+
+
 def _file_entries(dive: str | None, state: dict[str, Any]) -> list[dict[str, Any]]:
     out = []
     for name, q in sorted(state.get("quarantined", {}).items()):
+        of = overlap_of(q)
+        if of is not None:          # the same data under a second name: counted once, nothing lost (exit 3 all the same)
+            items = {"pings": "pings", "points": "points", "nav": "navigation"}.get(q.get("kind"), "data")
+            out.append({"dive": dive, "file": name, "what": "overlap", "of": of, "kind": q.get("kind"), "held": None,
+                        "reason": f"not missing data: it holds {items} of the time of {of}, which is ingested and "
+                                  f"counted once; this copy is left out so as not to count them twice ({q['error']})"})
+            continue
         out.append({"dive": dive, "file": name, "what": "quarantined", "reason": q["error"],
                     "kind": q.get("kind"), "held": q.get("held")})
     for name, p in sorted(state.get("pending", {}).items()):

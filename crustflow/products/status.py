@@ -4,6 +4,7 @@ from __future__ import annotations
 from typing import Any
 
 from ..stages.training import list_models
+from .completeness import overlap_of
 from ..store import CruiseStore, section_states
 from ..store.layout import STAGES
 from .watch_state import WAITING_FOR_MODEL, read_watch_state, watcher_status
@@ -52,6 +53,7 @@ def store_status(store: CruiseStore) -> dict[str, Any]:
             "quarantined": {name: q["error"] for name, q in sorted(info["quarantined"].items())},
             "skipped": dict(sorted(info.get("skipped", {}).items())),
             "duplicates": {name: d["of"] for name, d in sorted(info.get("duplicates", {}).items())},
+            "overlaps": {name: overlap_of(q) for name, q in sorted(info["quarantined"].items()) if overlap_of(q)},
             "point_tiles": len(by_kind("points")),
             "points": sum(e["n"] for e in by_kind("points")),
             "ping_files": len(by_kind("pings")),

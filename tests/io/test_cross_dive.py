@@ -37,6 +37,9 @@ def test_a_dive_delivered_twice_under_another_id_is_quarantined_naming_both_dive
     state = cruise_completeness(store)                         # D03: its nav.csv quarantined, and no navigation
     assert [m["file"] for m in state["dives"]["X01-D03"]["missing"] if m.get("file") == "nav.csv"] == ["nav.csv"] * 2
     assert not any(m.get("file") for m in state["dives"]["X01-D01"]["missing"])
+    [overlap] = [m for m in state["missing"] if m["what"] == "overlap"]
+    assert overlap["dive"] == "X01-D03" and overlap["of"] == "X01-D01/nav.csv"
+    assert overlap["reason"].startswith("not missing data: it holds navigation of the time of X01-D01/nav.csv")
     [again] = ingest(cruise, tmp_path / "s.zarr")                              # judged once, not re-read
     assert again.quarantined["X01-D03/nav.csv"] == error and not again.ingested
 

@@ -87,6 +87,31 @@ def test_a_resent_ping_file_and_tile_with_changed_bytes_are_quarantined_as_overl
     assert again.quarantined == report.quarantined and not again.ingested
 
 
+def test_an_overlap_is_said_as_the_copy_of_its_file_not_as_missing_data(cruise, tmp_path):
+    from typer.testing import CliRunner
+
+    from crustflow.cli import app
+    from crustflow.products.completeness import cruise_completeness
+    from crustflow.products.status import store_status
+
+    pings = cruise / DIVE / "pings"
+    shutil.copyfile(pings / "pings_0000.nc", pings / "pings_0000_resent.nc")
+    with h5netcdf.File(pings / "pings_0000_resent.nc", "a") as nc:
+        nc.attrs["resent"] = "yes"
+    os.utime(pings / "pings_0000_resent.nc", (time.time() - 30, time.time() - 30))   # arrived after the original
+    report, store = _ingest(cruise, tmp_path)
+    assert f"{DIVE}/pings/pings_0000_resent.nc" in report.quarantined
+    state = cruise_completeness(store)
+    assert state["complete"] is False                                  # still exit 3: the ship sent a doubtful file
+    [entry] = [m for m in state["missing"] if m.get("file") == "pings/pings_0000_resent.nc"]
+    assert entry["what"] == "overlap" and entry["of"] == "pings/pings_0000.nc" and entry["held"] is None
+    assert entry["reason"].startswith("not missing data: it holds pings of the time of pings/pings_0000.nc")
+    [dive] = store_status(store)["dives"]
+    assert dive["overlaps"] == {"pings/pings_0000_resent.nc": "pings/pings_0000.nc"}
+    shown = CliRunner().invoke(app, ["status", "--store", str(store.path)]).output
+    assert f"overlap {DIVE}/pings/pings_0000_resent.nc: a copy of pings/pings_0000.nc's data" in " ".join(shown.split())
+
+
 def test_a_ping_file_shifted_into_another_files_time_is_an_overlap_and_touching_files_are_not(cruise, tmp_path):
     from crustflow.io.pings import read_pings
     from crustflow.io.writers import write_pings_nc
