@@ -24,7 +24,6 @@ import numpy as np
 
 from ..config import Config
 from ..errors import ExitCode
-from ..io.nav import frozen_message
 from ..pipeline import current_key
 from ..stages.inputs import NO_PROBE_NOTE
 from ..store import CruiseStore, read_record
@@ -82,6 +81,18 @@ def _section_entries(store: CruiseStore, dive: str) -> list[dict[str, Any]]:
     return out
 
 
+def _frozen_entries(dive: str, nav_entry: dict[str, Any]) -> list[dict[str, Any]]:
+    """The stretches of the dive's navigation that ingest found frozen at one position (its manifest entry's
+    ``frozen``): the pings and points there stand on one position."""
+    stretches = nav_entry.get("frozen", [])
+    if not stretches:
+        return []
+    from ..io.nav import frozen_message      # with the CSV reader (pandas): only when there is one to say (#18)
+
+    return [{"dive": dive, "file": "nav.csv", "what": "navigation frozen", "reason": frozen_message(stretch),
+             "held": stretch["n"], "kind": "fixes"} for stretch in stretches]
+
+
 def dive_completeness(store: CruiseStore, dive: str) -> dict[str, Any]:
     """``{"complete": bool, "missing": [...]}`` of one dive."""
     info = store.manifest()["dives"][dive]
@@ -90,8 +101,7 @@ def dive_completeness(store: CruiseStore, dive: str) -> dict[str, Any]:
         missing.append({"dive": dive, "what": "dive not complete", "reason": "no COMPLETE marker in the dive folder"})
     missing += _file_entries(dive, info)
     if "nav.csv" in info["files"]:
-        missing += [{"dive": dive, "file": "nav.csv", "what": "navigation frozen", "reason": frozen_message(stretch),
-                     "held": stretch["n"], "kind": "fixes"} for stretch in info["files"]["nav.csv"].get("frozen", [])]
+        missing += _frozen_entries(dive, info["files"]["nav.csv"])
         missing += _section_entries(store, dive)
     else:
         missing.append({"dive": dive, "file": "nav.csv", "what": "no navigation", "reason": "nav.csv not ingested"})
