@@ -132,6 +132,8 @@ class Config(BaseModel):
                                                                           "the thesis")
     sample_min_pings: int = Field(3, ge=1, le=100000, description="fewer measured pings near a sample: no verdict")
     simulated_sampling_repeats: int = Field(50, ge=1, le=100000)
+    sample_bias_level: float = Field(0.95, gt=0, lt=1, description="level of the Student-t interval of the cruise's "
+                                     "sample bias; one that excludes 0 is significant, and the summary doubtful")
     # --- what makes an estimate partial beyond missing files and sections (README "Exit codes"; not in the thesis)
     partial_unseen_area_pct: float = Field(
         1.0, ge=0, le=100, description="a dive is partial when more of its valid cells than this (%) lie beyond d_th "
@@ -147,6 +149,22 @@ class Config(BaseModel):
     partial_unclassified_pct: float = Field(
         1.0, ge=0, le=100, description="a dive is partial when more of its cells with enough points than this (%) have "
                                        "no class (tiles without colour, for a model that uses colour)")
+    # --- ingest: checks across a cruise's dives (issue #15, docs/formats.md "nav.csv"; not in the thesis) -----
+    dive_overlap_tolerance_s: float = Field(
+        1.0, ge=0, le=3600, description="two dives of one vehicle whose navigations share more time than this overlap "
+                                        "(fixes come at least every 1 s: dives that follow each other share at most one)")
+    same_track_m: float = Field(
+        1.0, gt=0, le=1000, description="two dives at one time whose positions at the shared fixes lie this close "
+                                        "(median) are one dive delivered twice, whatever vehicles they name")
+    # a positioning dropout holds the last fix while time runs on; a vehicle standing still logs its positioning's
+    # noise, not one value to 0.1 mm for seconds
+    nav_frozen_min_s: float = Field(10.0, gt=0, le=86400, description="fixes at one position (x and y unchanged) "
+                                    "for this long or longer are a frozen navigation: flagged, and the dive partial")
+    nav_frozen_max_pct: float = Field(50.0, gt=0, le=100, description="a nav.csv frozen over more of its time than "
+                                      "this (%) is not a track: quarantined")
+    nav_area_margin_deg: float = Field(5.0, ge=0, le=180, description="fixes farther than this (degrees of longitude "
+                                       "or latitude) outside the dive CRS's area of use quarantine the nav.csv "
+                                       "(x and y exchanged, another CRS)")
     # --- #16 uncertainty from the data ----------------------------------------
     cover_correction: Literal["confusion", "none"] = Field(
         "confusion", description="correct the cover for the classifier's held-out confusion matrix (not in the thesis)")

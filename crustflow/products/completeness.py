@@ -1,10 +1,11 @@
 """What a summary stands on (issue #15): complete or not, what is missing, and the area the pings saw.
 
 A cruise estimate is *complete* when every dive has its ``COMPLETE`` marker, no file is
-pending, quarantined or skipped, every section's three stages are done with the store's
+pending, quarantined or skipped, no stretch of a navigation is frozen, every section's three stages are done with the store's
 current inputs, and no processed dive's results stand on partial data (:func:`partial_entries`:
 pings that could not measure or were not used, crust mostly of unknown thickness, cells without
-a class). Everything else is listed in ``missing`` (what, which file or section, why, and the
+a class), and the estimates do not differ significantly from the physical samples
+(:func:`sample_bias_entries`). Everything else is listed in ``missing`` (what, which file or section, why, and the
 pings or points a rejected file held), and the commands exit with :data:`EXIT_PARTIAL` unless
 told ``--allow-partial``.
 
@@ -31,9 +32,26 @@ from ..store.layout import STAGES
 EXIT_PARTIAL = int(ExitCode.INCOMPLETE)    # 3: the estimate stands on incomplete data (crustflow.errors.ExitCode)
 
 
+def overlap_of(quarantined: dict[str, Any]) -> str | None:
+    """The file whose data a file quarantined as an overlap holds (``D01/nav.csv`` when of another dive), or None:
+    such a file is a copy, not missing data. One whose own ingested version it withdrew leaves that version's
+    data missing, so it is said as quarantined."""
+    overlap = quarantined.get("overlaps")
+    if overlap is None or quarantined.get("withdrawn"):
+        return None
+    return f"{overlap['dive']}/{overlap['of']}" if overlap.get("dive") else overlap["of"]
+
+
 def _file_entries(dive: str | None, state: dict[str, Any]) -> list[dict[str, Any]]:
     out = []
     for name, q in sorted(state.get("quarantined", {}).items()):
+        of = overlap_of(q)
+        if of is not None:          # the same data under a second name: counted once, nothing lost (exit 3 all the same)
+            items = {"pings": "pings", "points": "points", "nav": "navigation"}.get(q.get("kind"), "data")
+            out.append({"dive": dive, "file": name, "what": "overlap", "of": of, "kind": q.get("kind"), "held": None,
+                        "reason": f"not missing data: it holds {items} of the time of {of}, which is ingested and "
+                                  f"counted once; this copy is left out so as not to count them twice ({q['error']})"})
+            continue
         out.append({"dive": dive, "file": name, "what": "quarantined", "reason": q["error"],
                     "kind": q.get("kind"), "held": q.get("held")})
     for name, p in sorted(state.get("pending", {}).items()):
@@ -63,6 +81,18 @@ def _section_entries(store: CruiseStore, dive: str) -> list[dict[str, Any]]:
     return out
 
 
+def _frozen_entries(dive: str, nav_entry: dict[str, Any]) -> list[dict[str, Any]]:
+    """The stretches of the dive's navigation that ingest found frozen at one position (its manifest entry's
+    ``frozen``): the pings and points there stand on one position."""
+    stretches = nav_entry.get("frozen", [])
+    if not stretches:
+        return []
+    from ..io.nav import frozen_message      # with the CSV reader (pandas): only when there is one to say (#18)
+
+    return [{"dive": dive, "file": "nav.csv", "what": "navigation frozen", "reason": frozen_message(stretch),
+             "held": stretch["n"], "kind": "fixes"} for stretch in stretches]
+
+
 def dive_completeness(store: CruiseStore, dive: str) -> dict[str, Any]:
     """``{"complete": bool, "missing": [...]}`` of one dive."""
     info = store.manifest()["dives"][dive]
@@ -71,6 +101,7 @@ def dive_completeness(store: CruiseStore, dive: str) -> dict[str, Any]:
         missing.append({"dive": dive, "what": "dive not complete", "reason": "no COMPLETE marker in the dive folder"})
     missing += _file_entries(dive, info)
     if "nav.csv" in info["files"]:
+        missing += _frozen_entries(dive, info["files"]["nav.csv"])
         missing += _section_entries(store, dive)
     else:
         missing.append({"dive": dive, "file": "nav.csv", "what": "no navigation", "reason": "nav.csv not ingested"})
@@ -142,6 +173,24 @@ def partial_entries(dive: str, m: Measurements, config: Config) -> list[dict[str
                                      "model that uses colour, are the usual cause); they are left out of the area",
               m.unclassified_cells, "cells")
     return out
+
+
+EVERY_DIVE = "every dive"      # ``applies_to`` of a cruise entry that every dive's results stand on
+
+
+def sample_bias_entries(bias: dict[str, Any] | None) -> list[dict[str, Any]]:
+    """The ``missing`` entry of a cruise whose estimates differ significantly from its physical samples: the
+    mean difference (sample - estimate) over the judged samples, whose interval (``Config.sample_bias_level``)
+    excludes 0 (:func:`crustflow.fusion.validation.cruise_bias`). The thickness, and so the tonnes, of every
+    dive may be biased: doubtful data, as partial data is (README "What the summary stands on")."""
+    if not bias or not bias.get("significant"):
+        return []
+    lo, hi = bias["interval_mm"]
+    return [{"dive": None, "file": "samples.csv", "what": "significant sample bias", "applies_to": EVERY_DIVE,
+             "reason": f"the physical samples differ from the estimates by {bias['mean_mm']:+.1f} mm on average "
+                       f"(sample - estimate over {bias['n']} judged samples; {100 * bias['level']:g} % interval "
+                       f"{lo:+.1f} to {hi:+.1f} mm, which excludes 0): the thickness, and so the tonnes, of every "
+                       "dive may be biased", "held": bias["n"], "kind": "samples"}]
 
 
 def exit_code(facts: dict[str, Any], *, allow_partial: bool) -> int:
