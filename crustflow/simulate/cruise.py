@@ -367,7 +367,7 @@ def simulate_cruise(out: str | Path, cruise: str, *, dives: int = 2, minutes: fl
 
 
 def _write_samples(path: Path, truth_path: Path, scene: Scene, tracks: list[Track], rng: np.random.Generator) -> None:
-    """7-30 crust samples within 10 m of the transects; measured thickness = truth + 5 mm error."""
+    """7-30 crust samples within 10 m of the transects; measured thickness = truth + a normal error of sd 5 mm."""
     wanted = int(np.clip(4 * len(tracks) + 3, 7, 30))
     xs, ys, truth = [], [], []
     for _ in range(200 * wanted):
