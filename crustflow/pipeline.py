@@ -272,32 +272,14 @@ def on_dask(client, store: str) -> Callable:
         from distributed import as_completed
 
         planned = planned or {}
-        cut = batches(CruiseStore(store), work)
-        places = contiguous_workers(CruiseStore(store), cut, sorted(client.scheduler_info()["workers"]))
         futures = [client.submit(process_sections, store, dive, ks, stage, model=model_path, retries=3,
                                  planned={(dive, k): planned[(dive, k)] for k in ks if (dive, k) in planned},
-                                 key=f"{stage}-{dive}-s{ks[0]:05d}-{len(ks)}-{time.time_ns()}", pure=False,
-                                 workers=place, allow_other_workers=place is not None)
-                   for (dive, ks), place in zip(cut, places)]
+                                 key=f"{stage}-{dive}-s{ks[0]:05d}-{len(ks)}-{time.time_ns()}", pure=False)
+                   for dive, ks in batches(CruiseStore(store), work)]
         for future in as_completed(futures):
             yield from future.result()
 
     return run
-
-
-def contiguous_workers(store: CruiseStore, cut: list[tuple[str, list[int]]], workers: list[str]) -> list[str | None]:
-    """A preferred worker for each batch: the batches, in track order, cut into one run of consecutive batches per
-    worker, of about the same length of dive each. A section reads its points and pings with a margin, and its
-    neighbours' results; a worker keeps the tiles and ping files it decoded last (``crustflow.store.kept``). With
-    the batches dealt out one by one, both of two workers decoded nearly every tile of the dive (#18); in runs,
-    only those at the runs' ends. A preference only (``allow_other_workers``): a worker that runs out of work
-    takes the others' (dask's work stealing). None for each batch without workers to name."""
-    if len(workers) < 2:
-        return [None] * len(cut)
-    spans = np.array([sum(_span_s(store, dive, k) for k in ks) for dive, ks in cut], float)
-    middle = np.cumsum(spans) - spans / 2
-    share = middle / max(float(spans.sum()), 1e-9)
-    return [workers[min(int(f * len(workers)), len(workers) - 1)] for f in share]
 
 
 # --- what is left to do, decided from the records alone -----------------------------
