@@ -19,10 +19,11 @@ def sim_cruise(tmp_path_factory):
     return simulate_cruise(root / "in", SIM_CRUISE, dives=2, minutes=4, seed=4, decimate=8, labels=True)
 
 
-def fresh_store(cruise, root, name, constants=None):
-    """A copy of the ship folder (cruise.toml constants appended) ingested into ``root/name/store.zarr``."""
+def fresh_store(cruise, root, name, constants=None, leave_out=()):
+    """A copy of the ship folder (cruise.toml constants appended; without the dive folders ``leave_out``) ingested
+    into ``root/name/store.zarr``."""
     folder = root / name / SIM_CRUISE
-    shutil.copytree(cruise, folder)
+    shutil.copytree(cruise, folder, ignore=shutil.ignore_patterns(*leave_out) if leave_out else None)
     if constants:
         with open(folder / "cruise.toml", "a") as stream:
             stream.write("\n[constants]\n" + "".join(f"{k} = {v}\n" for k, v in constants.items()))

@@ -2,7 +2,6 @@
 `summary`, `report` and `export` exit 3 unless --allow-partial (the hostile-input audit of session 8 found the
 bias reported with exit 0). One dive of the session's simulated cruise, processed once."""
 import json
-import shutil
 
 import numpy as np
 import pytest
@@ -12,9 +11,8 @@ from crustflow.cli import app
 from crustflow.io.writers import write_samples_csv
 from crustflow.products.summary import cruise_summary, process_cruise
 from crustflow.stages.ingest import ingest
-from crustflow.store import CruiseStore
 from tests.builders import age
-from tests.conftest import SIM_CRUISE
+from tests.conftest import SIM_CRUISE, fresh_store
 
 D01 = f"{SIM_CRUISE}-D01"
 runner = CliRunner()
@@ -23,12 +21,7 @@ runner = CliRunner()
 @pytest.fixture(scope="module")
 def one_dive(sim_cruise, sim_model, tmp_path_factory):
     """The simulated cruise's D01 alone, processed; the ship folder and the store."""
-    root = tmp_path_factory.mktemp("bias")
-    folder = root / SIM_CRUISE
-    shutil.copytree(sim_cruise, folder, ignore=shutil.ignore_patterns(f"{SIM_CRUISE}-D02"))
-    age(folder)
-    ingest(folder, root / "store.zarr", settle_s=0.0)
-    store = CruiseStore(root / "store.zarr")
+    store, folder = fresh_store(sim_cruise, tmp_path_factory.mktemp("bias"), "b", leave_out=(f"{SIM_CRUISE}-D02",))
     assert not process_cruise(store, model=str(sim_model))["failures"]
     return folder, store
 
