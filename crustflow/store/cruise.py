@@ -289,6 +289,13 @@ class CruiseStore(ResultStore):
     def n_sections(self, dive: str) -> int:
         return len(self.section_bounds(dive))
 
+    def check_section(self, dive: str, section: int) -> None:
+        """Raise :class:`StoreError` unless the store has ``dive`` and the dive has section ``section``."""
+        n = self.n_sections(dive)
+        if not 0 <= section < n:
+            has = f"its sections are 0-{n - 1}" if n else "it has no sections"
+            raise StoreError(f"{self.path}: dive {dive!r} has no section {section}; {has}")
+
     def _open(self, part: str) -> xr.Dataset:
         """An input part, lazily (opened once per process: parts are immutable). A shallow copy, so that a
         caller's ``load()`` does not pin the arrays in the memo."""
@@ -341,6 +348,7 @@ class CruiseStore(ResultStore):
         return {name: time[lo:hi] if name == "time" else np.asarray(group[name][lo:hi]) for name in names}
 
     def _section_part(self, dive: str) -> str:
+        self._dive(dive)            # a dive the store has not is said as such, not as one without navigation
         try:
             return self.nav_part(dive)
         except StoreError:

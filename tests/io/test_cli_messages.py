@@ -1,7 +1,9 @@
 """Issue #15 at the command line: messages keep their [brackets], links are followed only when asked."""
+import pytest
 from typer.testing import CliRunner
 
 from crustflow.cli import app
+from crustflow.errors import ExitCode
 from tests.builders import age, build_cruise
 
 runner = CliRunner()
@@ -28,3 +30,18 @@ def test_skipped_links_are_said_and_followed_on_request(tmp_path):
     assert "skipped D01/points/tile_000.ply: symbolic link" in status.output
     result = runner.invoke(app, ["ingest", str(cruise), "--store", str(store), "--follow-symlinks"])
     assert result.exit_code == 0 and "1 ingested" in result.output and "0 skipped" in result.output
+
+
+@pytest.fixture(scope="module")
+def ingested(tmp_path_factory):
+    """An ingested, unprocessed store of one dive D01 (4 sections)."""
+    root = tmp_path_factory.mktemp("messages")
+    store = root / "s.zarr"
+    assert runner.invoke(app, ["ingest", str(build_cruise(root / "in")), "--store", str(store)]).exit_code == 0
+    return store
+
+
+def test_summary_of_an_unknown_dive_lists_the_dives(ingested):
+    result = runner.invoke(app, ["summary", "--store", str(ingested), "--dive", "D9"])
+    assert result.exit_code == ExitCode.BAD_INPUT
+    assert "no dive 'D9'; dives are ['D01']" in result.output and "navigation" not in result.output
