@@ -13,7 +13,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from . import __version__
-from .errors import CrustflowError, ExitCode, exit_code
+from .errors import CrustflowError, ExitCode, IncompleteDataError, exit_code
 
 LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
 LogLevel = enum.Enum("LogLevel", {name: name for name in LOG_LEVELS}, type=str)
@@ -500,7 +500,8 @@ def _report_process(result) -> None:
 
 @app.command()
 def frames(store: Path = typer.Option(..., "--store", help="The cruise store (after `process`)."),
-           dive: str = typer.Option(..., "--dive"), section: int = typer.Option(0, "--section", min=0),
+           dive: str = typer.Option(..., "--dive", help="The dive (`crustflow status` lists them)."),
+           section: int = typer.Option(0, "--section", min=0, help="Index of the section in the dive (0, 1, ...)."),
            out: Path = typer.Option(Path("figures"), "--out", help="Folder for the PNG figures.")) -> None:
     """Draw a section's acoustic frames: the CSD frame and signal region (Fig. 3-13), the spatial frame
     with the picked interface and the thickness profile (Fig. 3-15)."""
@@ -508,11 +509,14 @@ def frames(store: Path = typer.Option(..., "--store", help="The cruise store (af
     from .stages.acoustic import open_section_pings
     from .store import CruiseStore
 
+    cruise_store = _call(CruiseStore, store)
+    _call(cruise_store.check_section, dive, section)      # a dive or section the store has not is bad input
     try:
-        cruise_store = CruiseStore(store)
         pings = open_section_pings(cruise_store, dive, section).load()
         frame = open_section_pings(cruise_store, dive, section, "frames").load()
-    except (CrustflowError, FileNotFoundError, KeyError) as exc:
+    except FileNotFoundError:
+        _fail(IncompleteDataError(f"{store}: no acoustic results for {dive} section {section} yet (run `crustflow process`)"))
+    except (CrustflowError, KeyError) as exc:
         _fail(CrustflowError(f"{store}: no acoustic results for {dive} section {section} (run `crustflow process`): {exc}"))
     title = f"{dive} section {section}"
     paths = [frame_steps(frame, pings, out / f"{dive}_s{section:05d}_frame.png", title=title),

@@ -41,6 +41,28 @@ def ingested(tmp_path_factory):
     return store
 
 
+def test_frames_of_a_section_the_dive_has_not_names_its_sections(ingested, tmp_path):
+    result = runner.invoke(app, ["frames", "--store", str(ingested), "--dive", "D01", "--section", "99",
+                                 "--out", str(tmp_path / "f")])
+    assert result.exit_code == ExitCode.BAD_INPUT
+    assert "dive 'D01' has no section 99; its sections are 0-3" in result.output
+    assert "Errno" not in result.output and "process" not in result.output
+
+
+def test_frames_of_an_unknown_dive_lists_the_dives(ingested, tmp_path):
+    result = runner.invoke(app, ["frames", "--store", str(ingested), "--dive", "D9", "--out", str(tmp_path / "f")])
+    assert result.exit_code == ExitCode.BAD_INPUT
+    assert "no dive 'D9'; dives are ['D01']" in result.output
+
+
+def test_frames_of_a_section_not_processed_yet_is_incomplete_data(ingested, tmp_path):
+    result = runner.invoke(app, ["frames", "--store", str(ingested), "--dive", "D01", "--section", "1",
+                                 "--out", str(tmp_path / "f")])
+    assert result.exit_code == ExitCode.INCOMPLETE
+    assert "no acoustic results for D01 section 1 yet (run `crustflow process`)" in result.output
+    assert "Errno" not in result.output
+
+
 def test_summary_of_an_unknown_dive_lists_the_dives(ingested):
     result = runner.invoke(app, ["summary", "--store", str(ingested), "--dive", "D9"])
     assert result.exit_code == ExitCode.BAD_INPUT
