@@ -40,7 +40,7 @@ def test_summary_of_an_unprocessed_store_is_incomplete_data(tmp_path):
     cruise = build_cruise(tmp_path / "in")
     assert runner.invoke(app, ["ingest", str(cruise), "--store", str(tmp_path / "s.zarr")]).exit_code == 0
     result = runner.invoke(app, ["summary", "--store", str(tmp_path / "s.zarr")])
-    assert result.exit_code == 3 and "not fully processed" in result.output
+    assert result.exit_code == 3 and "dive 'D01' is not processed yet; run `crustflow process`" in result.output
 
 
 def test_a_failed_section_exits_4():

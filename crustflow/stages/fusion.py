@@ -14,6 +14,7 @@ from ..fusion.estimates import dive_maps, nan_mean
 from ..fusion.maps import CELL_VARS, PING_VARS, WINDOW_FLAGS, CellGrid, fuse_cells, fuse_section
 from ..grid import cell_index
 from ..store import CruiseStore, has_pings, is_done, read_record
+from ..store.layout import STAGES
 from .batch import batch_halo, frame_sections, shared
 from .inputs import section_neighbours
 
@@ -213,16 +214,26 @@ def open_fused(store: CruiseStore, dive: str, section: int, what: str) -> xr.Dat
     return store.open_section_result(dive, "fusion", section, what)
 
 
+def require_processed(store: CruiseStore, dive: str) -> list[dict[str, Any]]:
+    """The fusion records of the dive's sections, every one done; else :class:`IncompleteDataError` saying
+    whether the dive was never processed (no stage of any section has run) or how much is left."""
+    n = store.n_sections(dive)
+    records = [read_record(store, dive, "fusion", k) for k in range(n)]
+    missing = [k for k, rec in enumerate(records) if not is_done(rec)]
+    if not missing:
+        return records
+    if len(missing) == n and not any(read_record(store, dive, stage, k) for stage in STAGES for k in range(n)):
+        raise IncompleteDataError(f"{store.path}: dive {dive!r} is not processed yet; run `crustflow process`")
+    raise IncompleteDataError(f"{store.path}: dive {dive!r} is not fully processed ({len(missing)} of {n} sections "
+                              f"lack their fusion stage, first {missing[0]}); run `crustflow process`")
+
+
 def dive_results(store: CruiseStore, dive: str) -> tuple[xr.Dataset, xr.Dataset]:
     """The fused cells and the window series of every section of a dive (after ``crustflow process``), read
     once per process for the keys of its sections' fusion records (the dive's maps and the summary of a run
     both need them, #18)."""
-    n = store.n_sections(dive)
-    records = [read_record(store, dive, "fusion", k) for k in range(n)]
-    missing = [k for k, rec in enumerate(records) if not is_done(rec)]
-    if missing:
-        raise IncompleteDataError(f"{store.path}: dive {dive!r} is not fully processed ({len(missing)} of {n} sections "
-                             f"lack their fusion stage, first {missing[0]}); run `crustflow process`")
+    records = require_processed(store, dive)
+    n = len(records)
 
     def load() -> tuple[xr.Dataset, xr.Dataset]:
         cells = store.section_results(dive, "fusion", list(range(n)), "cell", "cells")      # packed: joined as arrays

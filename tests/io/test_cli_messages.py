@@ -34,10 +34,11 @@ def test_skipped_links_are_said_and_followed_on_request(tmp_path):
 
 @pytest.fixture(scope="module")
 def ingested(tmp_path_factory):
-    """An ingested, unprocessed store of one dive D01 (4 sections)."""
+    """An ingested, unprocessed store of dives D01 and D02 (4 sections each)."""
     root = tmp_path_factory.mktemp("messages")
     store = root / "s.zarr"
-    assert runner.invoke(app, ["ingest", str(build_cruise(root / "in")), "--store", str(store)]).exit_code == 0
+    cruise = build_cruise(root / "in", dives=("D01", "D02"))
+    assert runner.invoke(app, ["ingest", str(cruise), "--store", str(store)]).exit_code == 0
     return store
 
 
@@ -52,7 +53,7 @@ def test_frames_of_a_section_the_dive_has_not_names_its_sections(ingested, tmp_p
 def test_frames_of_an_unknown_dive_lists_the_dives(ingested, tmp_path):
     result = runner.invoke(app, ["frames", "--store", str(ingested), "--dive", "D9", "--out", str(tmp_path / "f")])
     assert result.exit_code == ExitCode.BAD_INPUT
-    assert "no dive 'D9'; dives are ['D01']" in result.output
+    assert "no dive 'D9'; dives are ['D01', 'D02']" in result.output
 
 
 def test_frames_of_a_section_not_processed_yet_is_incomplete_data(ingested, tmp_path):
@@ -66,4 +67,23 @@ def test_frames_of_a_section_not_processed_yet_is_incomplete_data(ingested, tmp_
 def test_summary_of_an_unknown_dive_lists_the_dives(ingested):
     result = runner.invoke(app, ["summary", "--store", str(ingested), "--dive", "D9"])
     assert result.exit_code == ExitCode.BAD_INPUT
-    assert "no dive 'D9'; dives are ['D01']" in result.output and "navigation" not in result.output
+    assert "no dive 'D9'; dives are ['D01', 'D02']" in result.output and "navigation" not in result.output
+
+
+def test_summary_of_a_dive_never_processed_says_it_is_not_processed_yet(ingested):
+    result = runner.invoke(app, ["summary", "--store", str(ingested), "--dive", "D02"])
+    assert result.exit_code == ExitCode.INCOMPLETE
+    assert "dive 'D02' is not processed yet; run `crustflow process`" in result.output
+    assert "lack their fusion stage" not in result.output
+
+
+def test_summary_of_a_dive_partly_processed_says_how_much_is_left(tmp_path):
+    from crustflow.store import CruiseStore
+    from crustflow.store.records import write_record
+
+    store = tmp_path / "s.zarr"
+    assert runner.invoke(app, ["ingest", str(build_cruise(tmp_path / "in")), "--store", str(store)]).exit_code == 0
+    write_record(CruiseStore(store), "D01", "visual", 0, {"status": "failed", "error": "a test"})
+    result = runner.invoke(app, ["summary", "--store", str(store), "--dive", "D01"])
+    assert result.exit_code == ExitCode.INCOMPLETE
+    assert "dive 'D01' is not fully processed (4 of 4 sections lack their fusion stage, first 0)" in result.output
