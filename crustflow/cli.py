@@ -541,6 +541,8 @@ def summary(store: Path = typer.Option(..., "--store", help="The cruise store (a
     from .store import CruiseStore, processed_dives
 
     def facts_of(cruise_store):
+        for d in dive or []:                    # a typo is said before any dive's state
+            cruise_store.check_dive(d)
         # without --dive: the processed dives, judged complete over every dive of the store (issue #15)
         chosen = dive or processed_dives(cruise_store) or None
         return cruise_summary(cruise_store, chosen, scope=dive or cruise_store.dives())
@@ -741,12 +743,17 @@ def export(store: Path = typer.Option(..., "--store", help="The cruise store (af
     a dive on partial data makes the command exit 3 (unless --allow-partial)."""
     from .products.export import export_dive, parse_formats
     from .products.summary import current_summary
+    from .stages.fusion import require_processed
     from .store import CruiseStore
 
     chosen = _call(parse_formats, formats)
     if compress not in ("deflate", "zstd"):
         _fail(CrustflowError(f"--compress: expected deflate or zstd, got {compress!r}"))
     cruise_store = _call(CruiseStore, store)
+    for d in dive:                                          # every named dive, before anything is read or written
+        _call(cruise_store.check_dive, d)
+    for d in dive:
+        _call(require_processed, cruise_store, d)
     summary = _call(current_summary, cruise_store)          # once for every dive exported
     written = [_call(export_dive, cruise_store, d, out if len(dive) == 1 else out / d, formats=chosen, compress=compress,
                      facts=summary) for d in dive]

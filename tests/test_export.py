@@ -198,3 +198,22 @@ def test_python_api_at_the_package_top(exported):
     stored = json.loads(store.summary_path.read_text())
     assert facts["area_m2"] == stored["area_m2"] and facts["mass_t"] == stored["mass_t"]
     assert callable(crustflow.ingest) and callable(crustflow.train) and callable(crustflow.process)
+
+
+def test_a_failed_export_creates_no_folder_and_keeps_what_was_there(tmp_path):
+    from crustflow.errors import IncompleteDataError
+    from crustflow.products.export import export_dive
+    from crustflow.stages.ingest import ingest
+    from crustflow.store import CruiseStore
+    from tests.builders import build_cruise
+
+    ingest(build_cruise(tmp_path / "in"), tmp_path / "s.zarr")
+    store = CruiseStore(tmp_path / "s.zarr")
+    with pytest.raises(IncompleteDataError, match="not processed yet"):
+        export_dive(store, "D01", tmp_path / "new" / "D01", facts={})
+    assert not (tmp_path / "new").exists()
+    (tmp_path / "old").mkdir()
+    (tmp_path / "old" / "notes.txt").write_text("mine")
+    with pytest.raises(IncompleteDataError):
+        export_dive(store, "D01", tmp_path / "old", facts={})
+    assert [p.name for p in (tmp_path / "old").iterdir()] == ["notes.txt"]

@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import csv
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -247,21 +248,37 @@ def export_dive(store: CruiseStore, dive: str, out: str | Path, *, formats: tupl
     from .summary import current_summary, dive_state
 
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     data = _load(store, dive)
     # what the exported values stand on travels with them: a sidecar, and a tag of every GeoTIFF
     state = dive_state(facts if facts is not None else current_summary(store), dive)
+    new_folder = _first_missing(out)    # made here only now that there is something to write
+    out.mkdir(parents=True, exist_ok=True)
     sidecar = out / "completeness.json"
     sidecar.unlink(missing_ok=True)     # a re-export killed midway leaves no earlier verdict beside the new files
     data["tags"] = {"CRUSTFLOW_COMPLETE": "yes" if state["complete"] else "no (see completeness.json)"}
     written: list[Path] = []
-    if "csv" in formats:
-        written += export_csv(data, out)
-    if "cog" in formats:
-        written += export_cog(data, out, compress)
-    if "gpkg" in formats:
-        written += export_gpkg(store, dive, data, out)
-    atomic_write_text(sidecar, dumps_strict(state, indent=1))
+    try:
+        if "csv" in formats:
+            written += export_csv(data, out)
+        if "cog" in formats:
+            written += export_cog(data, out, compress)
+        if "gpkg" in formats:
+            written += export_gpkg(store, dive, data, out)
+        atomic_write_text(sidecar, dumps_strict(state, indent=1))
+    except BaseException:
+        if new_folder is not None:      # what this export created goes; a folder that was there stays
+            shutil.rmtree(new_folder, ignore_errors=True)
+        raise
     written.append(sidecar)
     return {"dive": dive, "crs": data["crs"], "formats": list(formats), "files": [str(p) for p in written],
             "complete": state["complete"], "missing": state["missing"]}
+
+
+def _first_missing(folder: Path) -> Path | None:
+    """The outermost of ``folder`` and its parents that does not exist yet (None when ``folder`` exists)."""
+    missing = None
+    for path in (folder, *folder.parents):
+        if path.exists():
+            return missing
+        missing = path
+    return missing

@@ -250,6 +250,10 @@ class CruiseStore(ResultStore):
         except KeyError:
             raise StoreError(f"{self.path}: no dive {dive!r}; dives are {self.dives()}") from None
 
+    def check_dive(self, dive: str) -> None:
+        """Raise :class:`StoreError` (naming the dives there are) unless the store has ``dive``."""
+        self._dive(dive)
+
     def usable(self, dive: str) -> bool:
         """Whether the dive can be processed: its dive.toml and nav.csv are ingested and in use (not still
         awaited, nor withdrawn by a correction that failed)."""
@@ -348,7 +352,7 @@ class CruiseStore(ResultStore):
         return {name: time[lo:hi] if name == "time" else np.asarray(group[name][lo:hi]) for name in names}
 
     def _section_part(self, dive: str) -> str:
-        self._dive(dive)            # a dive the store has not is said as such, not as one without navigation
+        self.check_dive(dive)       # a dive the store has not is said as such, not as one without navigation
         try:
             return self.nav_part(dive)
         except StoreError:

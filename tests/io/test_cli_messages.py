@@ -77,6 +77,22 @@ def test_summary_of_a_dive_never_processed_says_it_is_not_processed_yet(ingested
     assert "lack their fusion stage" not in result.output
 
 
+def test_export_of_an_unknown_dive_names_it_and_creates_no_folder(ingested, tmp_path):
+    out = tmp_path / "ex1"
+    result = runner.invoke(app, ["export", "--store", str(ingested), "--dive", "D01", "--dive", "D09", "--out", str(out)])
+    assert result.exit_code == ExitCode.BAD_INPUT
+    assert "no dive 'D09'; dives are ['D01', 'D02']" in result.output
+    assert not out.exists()
+
+
+def test_export_of_an_unprocessed_dive_names_that_dive(ingested, tmp_path):
+    out = tmp_path / "ex1"
+    result = runner.invoke(app, ["export", "--store", str(ingested), "--dive", "D02", "--out", str(out)])
+    assert result.exit_code == ExitCode.INCOMPLETE
+    assert "dive 'D02' is not processed yet" in result.output and "D01" not in result.output
+    assert not out.exists()
+
+
 def test_summary_of_a_dive_partly_processed_says_how_much_is_left(tmp_path):
     from crustflow.store import CruiseStore
     from crustflow.store.records import write_record
