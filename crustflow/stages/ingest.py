@@ -53,8 +53,10 @@ def is_cruise_folder(path: Path) -> bool:
 def find_cruises(incoming: Path) -> list[Path]:
     """``incoming`` itself if it is a cruise folder, else its cruise subfolders."""
     incoming = Path(incoming)
+    if not incoming.exists():
+        raise CrustflowError(f"{incoming}: no such folder (expected a cruise folder, or a folder of cruises)")
     if not incoming.is_dir():
-        raise InputError(incoming, "folder", "expected a cruise folder or a folder of cruises")
+        raise CrustflowError(f"{incoming}: not a folder; expected a cruise folder or a folder of cruises")
     if is_cruise_folder(incoming):
         return [incoming]
     return sorted(d for d in incoming.iterdir() if d.is_dir() and not d.name.startswith(".") and is_cruise_folder(d))

@@ -103,3 +103,17 @@ def test_summary_of_a_dive_partly_processed_says_how_much_is_left(tmp_path):
     result = runner.invoke(app, ["summary", "--store", str(store), "--dive", "D01"])
     assert result.exit_code == ExitCode.INCOMPLETE
     assert "dive 'D01' is not fully processed (4 of 4 sections lack their fusion stage, first 0)" in result.output
+
+
+def test_ingest_of_a_folder_that_does_not_exist_says_so(tmp_path):
+    result = runner.invoke(app, ["ingest", str(tmp_path / "incoming" / "OWN7"), "--store", str(tmp_path / "s.zarr")])
+    assert result.exit_code == ExitCode.BAD_INPUT
+    assert f"{tmp_path / 'incoming' / 'OWN7'}: no such folder" in result.output
+    assert not (tmp_path / "s.zarr").exists()
+
+
+def test_ingest_of_a_file_says_it_is_not_a_folder(tmp_path):
+    (tmp_path / "nav.csv").write_text("time\n")
+    result = runner.invoke(app, ["ingest", str(tmp_path / "nav.csv"), "--store", str(tmp_path / "s.zarr")])
+    assert result.exit_code == ExitCode.BAD_INPUT
+    assert "nav.csv: not a folder; expected a cruise folder or a folder of cruises" in result.output
