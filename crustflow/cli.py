@@ -269,7 +269,7 @@ def train(store: Path = typer.Option(..., "--store", help="The cruise store."),
           dive: str = typer.Option(..., "--dive", help="Labelled dive A to train and test on."),
           cv_dive: Optional[str] = typer.Option(None, "--cv-dive", help="Labelled dive B for cross-validation."),
           cv_store: Optional[Path] = typer.Option(None, "--cv-store", help="Store holding dive B, if another cruise's."),
-          name: Optional[str] = typer.Option(None, "--name", help="Model name (default: a dated id)."),
+          name: Optional[str] = typer.Option(None, "--name", help="Model name (default: a dated id); a model of that name is replaced."),
           search: Search = typer.Option("quick", "--search", help="quick (minutes on 2 cores) or full (the thesis's exhaustive search)."),
           seed: int = typer.Option(0, help="Seed of the split and the random search."),
           scheduler: str = typer.Option("processes", help="Dask scheduler: processes, threads, or a tcp:// address."),
@@ -285,6 +285,7 @@ def train(store: Path = typer.Option(..., "--store", help="The cruise store."),
         console.quiet = True                          # progress lines would break the JSON
     try:
         cruise_store = CruiseStore(store)
+        replacing = bool(name) and cruise_store.model_path(name).exists()       # said once the new one is stored
         model = train_model(cruise_store, dive, cv_dive=cv_dive, cv_store=CruiseStore(cv_store) if cv_store else None, name=name, search=search.value, seed=seed, scheduler=scheduler,
                             progress=lambda message: console.print(f"  {message}", highlight=False))
         folder = figures or layout.model_figures(cruise_store.path, model.metadata["name"])
@@ -296,6 +297,8 @@ def train(store: Path = typer.Option(..., "--store", help="The cruise store."),
         console.quiet = False
         _printed_json({"model": m, "figures": [str(p) for p in paths]}, True)
         return
+    if replacing:
+        console.print(f"model {m['name']!r} replaced the earlier model of that name", highlight=False)
     console.print(f"model {m['name']}: {model.kernel}, C={model.C:.3g}, gamma={model.gamma:.3g}, "
                   f"features {', '.join(model.features)}", highlight=False)
     if m["cv_is_test_split"]:

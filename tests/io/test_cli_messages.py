@@ -117,3 +117,32 @@ def test_ingest_of_a_file_says_it_is_not_a_folder(tmp_path):
     result = runner.invoke(app, ["ingest", str(tmp_path / "nav.csv"), "--store", str(tmp_path / "s.zarr")])
     assert result.exit_code == ExitCode.BAD_INPUT
     assert "nav.csv: not a folder; expected a cruise folder or a folder of cruises" in result.output
+
+
+def _fake_training(monkeypatch):
+    """train_model and its figures stood in for: the command's printing is under test, not the search."""
+    from types import SimpleNamespace
+
+    import crustflow.products.training_figures
+    import crustflow.stages.training
+
+    def train_model(store, dive, *, name, **_):
+        store.model_path(name).mkdir(parents=True, exist_ok=True)
+        score = {"crust_f1": 1.0, "crust_precision": 1.0, "crust_recall": 1.0, "accuracy": 1.0, "n": 1, "confusion": []}
+        metadata = {"name": name, "cv_is_test_split": False, "scores": dict.fromkeys(("train", "test", "cv"), score),
+                    "before": {"cv": score}, "zeta9_tuned": {"cv": score}}
+        return SimpleNamespace(metadata=metadata, kernel="poly", C=1.0, gamma=1.0, features=["f1"])
+
+    monkeypatch.setattr(crustflow.stages.training, "train_model", train_model)
+    monkeypatch.setattr(crustflow.products.training_figures, "training_figures", lambda *args: [])
+
+
+def test_training_again_under_a_name_says_the_model_was_replaced(ingested, monkeypatch):
+    _fake_training(monkeypatch)
+    args = ["train", "--store", str(ingested), "--dive", "D01", "--name", "twice"]
+    first = runner.invoke(app, args)
+    assert first.exit_code == 0, first.output
+    assert "replaced" not in first.output
+    second = runner.invoke(app, args)
+    assert second.exit_code == 0, second.output
+    assert "model 'twice' replaced the earlier model of that name" in second.output
