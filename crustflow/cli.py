@@ -117,7 +117,7 @@ def simulate(out: Path = typer.Argument(..., help="Folder to write <cruise>/ (sh
                                                       "--dives); write its polygon and truth (0: crossing dives)."),
              block_spacing: float = typer.Option(20.0, "--block-spacing", min=1.0, help="Block transect spacing, m."),
              ping_format: str = typer.Option("netcdf", "--ping-format", help="Ping files as netcdf (pings/*.nc) or segy "
-                                                                            "(pings/*.sgy, with [pings.segy] in dive.toml).")
+                                                                            "(pings/*.sgy, with \\[pings.segy] in dive.toml).")
              ) -> None:
     """Write a simulated cruise in the ship formats, with ground truth beside it."""
     import time
@@ -356,11 +356,12 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
                                                         "PREFECT_API_URL names a server; without one, a temporary "
                                                         "server for the run), or straight on dask.")) -> None:
     """Per section: cells and classes (visual), thickness per ping (acoustic), thickness, cover and mass
-    maps (fusion); then the dives' 0.5 m maps and the cruise summary, on a dask cluster (as the Prefect flow
-    `process` when a Prefect server is configured). Sections already done with the same inputs, config and
-    model are skipped; when nothing is left to do, no cluster is started. A run goes on a thread per core of
-    this process, not a local cluster, unless --workers, --scheduler or --prefect asks for one (on 2 cores the
-    threads were faster at every dive length measured); the output says which."""
+    maps (fusion); then the dives' 0.5 m maps and the cruise summary: on threads of this process by default
+    (a thread per core), on a local dask cluster with --workers N, on a running dask scheduler with
+    --scheduler, or as the Prefect flow `process` with --prefect or when a Prefect server is configured.
+    Sections already done with the same inputs, config and model are skipped; when nothing is left to do, no
+    cluster is started. On 2 cores the threads were faster than a local cluster at every dive length
+    measured; the output says which way a run goes."""
     import os
 
     from .pipeline import pending_work

@@ -45,3 +45,28 @@ def test_ingest_then_status_json_and_table(tmp_path):
 def test_status_of_a_missing_store_is_a_clear_error(tmp_path):
     result = runner.invoke(app, ["status", "--store", str(tmp_path / "nothing")])
     assert result.exit_code == 2 and "not a crustflow store" in result.output
+
+
+def _help(command: str) -> str:
+    """``command --help`` with its lines joined: what a reader sees, whatever the terminal width."""
+    result = runner.invoke(app, [command, "--help"])
+    assert result.exit_code == 0
+    return " ".join(word for word in result.output.split() if word != "│")
+
+
+def test_every_option_has_help():
+    import typer.main
+
+    bare = [f"{name} {p.name}" for name, command in typer.main.get_command(app).commands.items()
+            for p in command.params if not p.help]
+    assert bare == []
+
+
+def test_help_keeps_square_brackets():
+    assert "with [pings.segy] in dive.toml" in _help("simulate")
+
+
+def test_process_help_says_first_where_it_runs():
+    text = _help("process")
+    assert "on threads of this process by default" in text.split(". ")[0]
+    assert "dask cluster" not in text.split(". ")[0].split("by default")[0]
