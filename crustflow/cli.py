@@ -140,8 +140,15 @@ def simulate(out: Path = typer.Argument(..., help="Folder to write <cruise>/ (sh
                   highlight=False)
 
 
+def _defaulted(ctx: typer.Context, option: str) -> bool:
+    """Whether ``option`` took its default (not given, nor from an environment variable)."""
+    source = ctx.get_parameter_source(option)
+    return source is not None and source.name in ("DEFAULT", "DEFAULT_MAP")
+
+
 @app.command()
-def ingest(incoming: Path = typer.Argument(..., help="A cruise folder, or a folder of cruise folders."),
+def ingest(ctx: typer.Context,
+           incoming: Path = typer.Argument(..., help="A cruise folder, or a folder of cruise folders."),
            store: Path = typer.Option(Path("stores/cruise.zarr"), "--store",
                                       help="Store of the cruise (for a folder of cruises: folder of stores <cruise>.zarr)."),
            settle: float = typer.Option(2.0, help="Seconds a file must be unmodified before it is read (dives without COMPLETE)."),
@@ -159,6 +166,8 @@ def ingest(incoming: Path = typer.Argument(..., help="A cruise folder, or a fold
             console.print(f"[{colour}]{event:>11}[/] {escape(dive + '/' if dive else '')}{escape(name)}  {escape(detail)}",
                           highlight=False)
 
+    if _defaulted(ctx, "store") and not as_json:
+        console.print(f"store {store.resolve()} (the default --store)", highlight=False)   # no surprise where it went
     try:
         reports = run_ingest(incoming, store, settle_s=settle, wait_s=wait, progress=progress,
                              follow_symlinks=follow_symlinks)

@@ -146,3 +146,13 @@ def test_training_again_under_a_name_says_the_model_was_replaced(ingested, monke
     second = runner.invoke(app, args)
     assert second.exit_code == 0, second.output
     assert "model 'twice' replaced the earlier model of that name" in second.output
+
+
+def test_ingest_into_the_default_store_says_where_it_wrote(tmp_path, monkeypatch):
+    cruise = build_cruise(tmp_path / "in")
+    monkeypatch.chdir(tmp_path)
+    result = runner.invoke(app, ["ingest", str(cruise)])
+    assert result.exit_code == 0, result.output
+    assert f"store {tmp_path / 'stores' / 'cruise.zarr'} (the default --store)" in result.output
+    given = runner.invoke(app, ["ingest", str(cruise), "--store", str(tmp_path / "s.zarr")])
+    assert given.exit_code == 0 and "(the default --store)" not in given.output
