@@ -770,7 +770,7 @@ def export(store: Path = typer.Option(..., "--store", help="The cruise store (af
     summary = _call(current_summary, cruise_store)          # once for every dive exported
     written = [_call(export_dive, cruise_store, d, out if len(dive) == 1 else out / d, formats=chosen, compress=compress,
                      facts=summary) for d in dive]
-    facts = {"complete": all(w["complete"] for w in written), "missing": [m for w in written for m in w["missing"]]}
+    facts = _export_facts(written)
     if _printed_json(written, as_json):
         _exit_if_partial(facts, allow_partial, quiet=True)
         return
@@ -778,6 +778,19 @@ def export(store: Path = typer.Option(..., "--store", help="The cruise store (af
         console.print(f"{w['dive']} ({w['crs']}): " + ", ".join(Path(f).name for f in w["files"]) +
                       f" in {Path(w['files'][0]).parent}", highlight=False)
     _exit_if_partial(facts, allow_partial)
+
+
+def _export_facts(written: list[dict]) -> dict:
+    """What the exported dives stand on together: an entry that every dive shares (a sample bias) once."""
+    import json
+
+    missing, seen = [], set()
+    for m in (m for w in written for m in w["missing"]):
+        key = json.dumps(m, sort_keys=True, default=str)
+        if key not in seen:
+            seen.add(key)
+            missing.append(m)
+    return {"complete": all(w["complete"] for w in written), "missing": missing}
 
 
 @app.command()

@@ -54,3 +54,12 @@ def test_log_level_is_a_choice():
     result = runner.invoke(app, ["--log-level", "LOUD", "status", "--help"])
     assert result.exit_code == 2 and "LOUD" in result.output
     assert runner.invoke(app, ["--log-level", "debug", "status", "--help"]).exit_code == 0
+
+
+def test_an_export_of_several_dives_lists_an_entry_every_dive_shares_once():
+    from crustflow.cli import _export_facts
+
+    bias = {"dive": None, "what": "samples.csv", "reason": "significant sample bias", "applies_to": "every dive"}
+    own = {"dive": "D02", "section": 3, "what": "section", "reason": "failed"}
+    facts = _export_facts([{"complete": False, "missing": [bias]}, {"complete": False, "missing": [bias, own]}])
+    assert facts == {"complete": False, "missing": [bias, own]}
