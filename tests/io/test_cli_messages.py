@@ -1,4 +1,5 @@
-"""Issue #15 at the command line: messages keep their [brackets], links are followed only when asked."""
+"""Messages at the command line: [brackets] kept, links followed only when asked (issue #15); a dive, section or
+folder that is not there named as such, a dive not processed yet said so, a replaced model and a default store said."""
 import pytest
 from typer.testing import CliRunner
 
