@@ -13,7 +13,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from . import __version__
-from .errors import CrustflowError, ExitCode, exit_code
+from .errors import CrustflowError, ExitCode, IncompleteDataError, exit_code
 
 LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
 LogLevel = enum.Enum("LogLevel", {name: name for name in LOG_LEVELS}, type=str)
@@ -117,7 +117,7 @@ def simulate(out: Path = typer.Argument(..., help="Folder to write <cruise>/ (sh
                                                       "--dives); write its polygon and truth (0: crossing dives)."),
              block_spacing: float = typer.Option(20.0, "--block-spacing", min=1.0, help="Block transect spacing, m."),
              ping_format: str = typer.Option("netcdf", "--ping-format", help="Ping files as netcdf (pings/*.nc) or segy "
-                                                                            "(pings/*.sgy, with [pings.segy] in dive.toml).")
+                                                                            "(pings/*.sgy, with \\[pings.segy] in dive.toml).")
              ) -> None:
     """Write a simulated cruise in the ship formats, with ground truth beside it."""
     import time
@@ -140,8 +140,15 @@ def simulate(out: Path = typer.Argument(..., help="Folder to write <cruise>/ (sh
                   highlight=False)
 
 
+def _defaulted(ctx: typer.Context, option: str) -> bool:
+    """Whether ``option`` took its default (not given, nor from an environment variable)."""
+    source = ctx.get_parameter_source(option)
+    return source is not None and source.name in ("DEFAULT", "DEFAULT_MAP")
+
+
 @app.command()
-def ingest(incoming: Path = typer.Argument(..., help="A cruise folder, or a folder of cruise folders."),
+def ingest(ctx: typer.Context,
+           incoming: Path = typer.Argument(..., help="A cruise folder, or a folder of cruise folders."),
            store: Path = typer.Option(Path("stores/cruise.zarr"), "--store",
                                       help="Store of the cruise (for a folder of cruises: folder of stores <cruise>.zarr)."),
            settle: float = typer.Option(2.0, help="Seconds a file must be unmodified before it is read (dives without COMPLETE)."),
@@ -159,6 +166,8 @@ def ingest(incoming: Path = typer.Argument(..., help="A cruise folder, or a fold
             console.print(f"[{colour}]{event:>11}[/] {escape(dive + '/' if dive else '')}{escape(name)}  {escape(detail)}",
                           highlight=False)
 
+    if _defaulted(ctx, "store") and not as_json:
+        console.print(f"store {store.resolve()} (the default --store)", highlight=False)   # no surprise where it went
     try:
         reports = run_ingest(incoming, store, settle_s=settle, wait_s=wait, progress=progress,
                              follow_symlinks=follow_symlinks)
@@ -269,7 +278,7 @@ def train(store: Path = typer.Option(..., "--store", help="The cruise store."),
           dive: str = typer.Option(..., "--dive", help="Labelled dive A to train and test on."),
           cv_dive: Optional[str] = typer.Option(None, "--cv-dive", help="Labelled dive B for cross-validation."),
           cv_store: Optional[Path] = typer.Option(None, "--cv-store", help="Store holding dive B, if another cruise's."),
-          name: Optional[str] = typer.Option(None, "--name", help="Model name (default: a dated id)."),
+          name: Optional[str] = typer.Option(None, "--name", help="Model name (default: a dated id); a model of that name is replaced."),
           search: Search = typer.Option("quick", "--search", help="quick (minutes on 2 cores) or full (the thesis's exhaustive search)."),
           seed: int = typer.Option(0, help="Seed of the split and the random search."),
           scheduler: str = typer.Option("processes", help="Dask scheduler: processes, threads, or a tcp:// address."),
@@ -285,6 +294,7 @@ def train(store: Path = typer.Option(..., "--store", help="The cruise store."),
         console.quiet = True                          # progress lines would break the JSON
     try:
         cruise_store = CruiseStore(store)
+        replacing = bool(name) and cruise_store.model_path(name).exists()       # said once the new one is stored
         model = train_model(cruise_store, dive, cv_dive=cv_dive, cv_store=CruiseStore(cv_store) if cv_store else None, name=name, search=search.value, seed=seed, scheduler=scheduler,
                             progress=lambda message: console.print(f"  {message}", highlight=False))
         folder = figures or layout.model_figures(cruise_store.path, model.metadata["name"])
@@ -296,6 +306,8 @@ def train(store: Path = typer.Option(..., "--store", help="The cruise store."),
         console.quiet = False
         _printed_json({"model": m, "figures": [str(p) for p in paths]}, True)
         return
+    if replacing:
+        console.print(f"model {m['name']!r} replaced the earlier model of that name", highlight=False)
     console.print(f"model {m['name']}: {model.kernel}, C={model.C:.3g}, gamma={model.gamma:.3g}, "
                   f"features {', '.join(model.features)}", highlight=False)
     if m["cv_is_test_split"]:
@@ -353,11 +365,12 @@ def process(store: Path = typer.Option(..., "--store", help="The cruise store.")
                                                         "PREFECT_API_URL names a server; without one, a temporary "
                                                         "server for the run), or straight on dask.")) -> None:
     """Per section: cells and classes (visual), thickness per ping (acoustic), thickness, cover and mass
-    maps (fusion); then the dives' 0.5 m maps and the cruise summary, on a dask cluster (as the Prefect flow
-    `process` when a Prefect server is configured). Sections already done with the same inputs, config and
-    model are skipped; when nothing is left to do, no cluster is started. A run goes on a thread per core of
-    this process, not a local cluster, unless --workers, --scheduler or --prefect asks for one (on 2 cores the
-    threads were faster at every dive length measured); the output says which."""
+    maps (fusion); then the dives' 0.5 m maps and the cruise summary: on threads of this process by default
+    (a thread per core), on a local dask cluster with --workers N, on a running dask scheduler with
+    --scheduler, or as the Prefect flow `process` with --prefect or when a Prefect server is configured.
+    Sections already done with the same inputs, config and model are skipped; when nothing is left to do, no
+    cluster is started. On 2 cores the threads were faster than a local cluster at every dive length
+    measured; the output says which way a run goes."""
     import os
 
     from .pipeline import pending_work
@@ -500,7 +513,8 @@ def _report_process(result) -> None:
 
 @app.command()
 def frames(store: Path = typer.Option(..., "--store", help="The cruise store (after `process`)."),
-           dive: str = typer.Option(..., "--dive"), section: int = typer.Option(0, "--section", min=0),
+           dive: str = typer.Option(..., "--dive", help="The dive (`crustflow status` lists them)."),
+           section: int = typer.Option(0, "--section", min=0, help="Index of the section in the dive (0, 1, ...)."),
            out: Path = typer.Option(Path("figures"), "--out", help="Folder for the PNG figures.")) -> None:
     """Draw a section's acoustic frames: the CSD frame and signal region (Fig. 3-13), the spatial frame
     with the picked interface and the thickness profile (Fig. 3-15)."""
@@ -508,11 +522,14 @@ def frames(store: Path = typer.Option(..., "--store", help="The cruise store (af
     from .stages.acoustic import open_section_pings
     from .store import CruiseStore
 
+    cruise_store = _call(CruiseStore, store)
+    _call(cruise_store.check_section, dive, section)      # a dive or section the store has not is bad input
     try:
-        cruise_store = CruiseStore(store)
         pings = open_section_pings(cruise_store, dive, section).load()
         frame = open_section_pings(cruise_store, dive, section, "frames").load()
-    except (CrustflowError, FileNotFoundError, KeyError) as exc:
+    except FileNotFoundError:
+        _fail(IncompleteDataError(f"{store}: no acoustic results for {dive} section {section} yet (run `crustflow process`)"))
+    except (CrustflowError, KeyError) as exc:
         _fail(CrustflowError(f"{store}: no acoustic results for {dive} section {section} (run `crustflow process`): {exc}"))
     title = f"{dive} section {section}"
     paths = [frame_steps(frame, pings, out / f"{dive}_s{section:05d}_frame.png", title=title),
@@ -537,6 +554,8 @@ def summary(store: Path = typer.Option(..., "--store", help="The cruise store (a
     from .store import CruiseStore, processed_dives
 
     def facts_of(cruise_store):
+        for d in dive or []:                    # a typo is said before any dive's state
+            cruise_store.check_dive(d)
         # without --dive: the processed dives, judged complete over every dive of the store (issue #15)
         chosen = dive or processed_dives(cruise_store) or None
         return cruise_summary(cruise_store, chosen, scope=dive or cruise_store.dives())
@@ -737,16 +756,21 @@ def export(store: Path = typer.Option(..., "--store", help="The cruise store (af
     a dive on partial data makes the command exit 3 (unless --allow-partial)."""
     from .products.export import export_dive, parse_formats
     from .products.summary import current_summary
+    from .stages.fusion import require_processed
     from .store import CruiseStore
 
     chosen = _call(parse_formats, formats)
     if compress not in ("deflate", "zstd"):
         _fail(CrustflowError(f"--compress: expected deflate or zstd, got {compress!r}"))
     cruise_store = _call(CruiseStore, store)
+    for d in dive:                                          # every named dive, before anything is read or written
+        _call(cruise_store.check_dive, d)
+    for d in dive:
+        _call(require_processed, cruise_store, d)
     summary = _call(current_summary, cruise_store)          # once for every dive exported
     written = [_call(export_dive, cruise_store, d, out if len(dive) == 1 else out / d, formats=chosen, compress=compress,
                      facts=summary) for d in dive]
-    facts = {"complete": all(w["complete"] for w in written), "missing": [m for w in written for m in w["missing"]]}
+    facts = _export_facts(written)
     if _printed_json(written, as_json):
         _exit_if_partial(facts, allow_partial, quiet=True)
         return
@@ -754,6 +778,19 @@ def export(store: Path = typer.Option(..., "--store", help="The cruise store (af
         console.print(f"{w['dive']} ({w['crs']}): " + ", ".join(Path(f).name for f in w["files"]) +
                       f" in {Path(w['files'][0]).parent}", highlight=False)
     _exit_if_partial(facts, allow_partial)
+
+
+def _export_facts(written: list[dict]) -> dict:
+    """What the exported dives stand on together: an entry that every dive shares (a sample bias) once."""
+    import json
+
+    missing, seen = [], set()
+    for m in (m for w in written for m in w["missing"]):
+        key = json.dumps(m, sort_keys=True, default=str)
+        if key not in seen:
+            seen.add(key)
+            missing.append(m)
+    return {"complete": all(w["complete"] for w in written), "missing": missing}
 
 
 @app.command()

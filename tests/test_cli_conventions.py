@@ -40,7 +40,7 @@ def test_summary_of_an_unprocessed_store_is_incomplete_data(tmp_path):
     cruise = build_cruise(tmp_path / "in")
     assert runner.invoke(app, ["ingest", str(cruise), "--store", str(tmp_path / "s.zarr")]).exit_code == 0
     result = runner.invoke(app, ["summary", "--store", str(tmp_path / "s.zarr")])
-    assert result.exit_code == 3 and "not fully processed" in result.output
+    assert result.exit_code == 3 and "dive 'D01' is not processed yet; run `crustflow process`" in result.output
 
 
 def test_a_failed_section_exits_4():
@@ -54,3 +54,12 @@ def test_log_level_is_a_choice():
     result = runner.invoke(app, ["--log-level", "LOUD", "status", "--help"])
     assert result.exit_code == 2 and "LOUD" in result.output
     assert runner.invoke(app, ["--log-level", "debug", "status", "--help"]).exit_code == 0
+
+
+def test_an_export_of_several_dives_lists_an_entry_every_dive_shares_once():
+    from crustflow.cli import _export_facts
+
+    bias = {"dive": None, "what": "samples.csv", "reason": "significant sample bias", "applies_to": "every dive"}
+    own = {"dive": "D02", "section": 3, "what": "section", "reason": "failed"}
+    facts = _export_facts([{"complete": False, "missing": [bias]}, {"complete": False, "missing": [bias, own]}])
+    assert facts == {"complete": False, "missing": [bias, own]}
