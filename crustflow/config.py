@@ -63,6 +63,13 @@ class Config(BaseModel):
     selection_split: Literal["test", "cv"] = Field(
         "test", description="split that chooses the feature set (hyper-parameters: always the test split); 'cv' is "
                             "the thesis, and makes the CV score optimistic")
+    # what `crustflow train` warns of (not in the thesis): a kept model that CV scores worse, a class CV does not back
+    cv_crust_f1_margin: float = Field(
+        0.02, ge=0, le=1, description="train warns when another candidate's CV crust F1 beats the kept model's by "
+                                      "more than this (the kept one chosen on selection_split = 'test')")
+    cv_recall_warn_pct: float = Field(
+        50.0, ge=0, le=100, description="train warns of each class whose CV recall (% of its CV cells called it) is "
+                                        "below this, or which has no CV cells: its map is not validated")
 
     # --- §3 thickness ---------------------------------------------------------
     acoustic_frame_m: float = Field(10.0, ge=1.0, le=1000.0,
@@ -162,6 +169,10 @@ class Config(BaseModel):
                                     "for this long or longer are a frozen navigation: flagged, and the dive partial")
     nav_frozen_max_pct: float = Field(50.0, gt=0, le=100, description="a nav.csv frozen over more of its time than "
                                       "this (%) is not a track: quarantined")
+    # a lost ping file leaves a stretch of navigated track without a ping; at 20 Hz a probe pings every 0.05 s
+    ping_gap_min_s: float = Field(2.0, gt=0, le=86400, description="a stretch of navigated track this long or longer "
+                                  "without a ping is a gap in the pings (a ping file missing?): flagged, and the dive "
+                                  "partial; gaps inside a ping file are found at ingest, with the value of that time")
     nav_area_margin_deg: float = Field(5.0, ge=0, le=180, description="fixes farther than this (degrees of longitude "
                                        "or latitude) outside the dive CRS's area of use quarantine the nav.csv "
                                        "(x and y exchanged, another CRS)")
@@ -250,6 +261,8 @@ class Config(BaseModel):
             raise ValueError("thickness_min_mm must be below thickness_max_mm")
         if self.section_halo_m < self.window_of_influence_m:
             raise ValueError("section_halo_m must be at least window_of_influence_m (d_th)")
+        if self.ping_gap_min_s < 10 / self.ping_rate_hz:     # a few pings lost in a row are not a gap of track
+            raise ValueError("ping_gap_min_s must be at least 10 ping intervals (10 / ping_rate_hz)")
         if self.map_cell_size_m < self.cell_size_m:
             raise ValueError("map_cell_size_m must not be finer than cell_size_m")
         if abs(self.block_cell_m / self.map_cell_size_m - round(self.block_cell_m / self.map_cell_size_m)) > 1e-9:

@@ -74,13 +74,16 @@ def settled_one_dive_cruise(root: Path, cruise: str, seed: int) -> Path:
 
 
 def build_cruise(root: Path, *, cruise: str = "TEST01", dives=("D01",), complete: bool = True,
-                 seconds: float = 300.0, points_per_tile: int = 4000, ping_files: int = 2) -> Path:
+                 seconds: float = 300.0, points_per_tile: int = 4000, ping_files: int = 2,
+                 constants: dict | None = None) -> Path:
     """A cruise folder: cruise.toml, samples.csv and, per dive, dive.toml, nav, a PLY with time, a PLY without,
     a LAS tile, ping files and labels. The dives follow the same track, each a day after the one before
-    (:func:`dive_start`)."""
+    (:func:`dive_start`). Its ping files hold 1 s of pings each (at 0 s and 10 s) over a 300 s track: gaps in
+    the pings are not what these cruises test, so ``ping_gap_min_s`` is a day unless ``constants`` say otherwise."""
     folder = Path(root) / cruise
     folder.mkdir(parents=True)
-    write_cruise_toml(folder / "cruise.toml", cruise, CRS, {"section_length_m": 10.0})
+    write_cruise_toml(folder / "cruise.toml", cruise, CRS,
+                      {"section_length_m": 10.0, "ping_gap_min_s": 86400.0, **(constants or {})})
     for k, dive in enumerate(dives):
         d = folder / dive
         (d / "points").mkdir(parents=True)

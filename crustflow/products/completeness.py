@@ -93,6 +93,80 @@ def _frozen_entries(dive: str, nav_entry: dict[str, Any]) -> list[dict[str, Any]
              "held": stretch["n"], "kind": "fixes"} for stretch in stretches]
 
 
+PING_GAP = "pings missing"       # ``what`` of a stretch of navigated track without a ping
+
+
+def ping_gaps(ping_files: list[dict[str, Any]], nav_t_min: float, nav_t_max: float, *,
+              min_gap_s: float) -> list[dict[str, float]]:
+    """The stretches of the navigation's time, ``min_gap_s`` or longer, without a ping: between two ping files,
+    inside one (its manifest entry's ``gaps``, found at ingest), or before the first and after the last while the
+    navigation goes on. ``ping_files`` are a dive's ping entries (``t_min``, ``t_max``, optional ``gaps``); each
+    gap is ``{"t_start", "t_end", "duration_s"}``, the times of the last fix or ping before it and the first after."""
+    spans = sorted((float(e["t_min"]), float(e["t_max"])) for e in ping_files if "t_min" in e)
+    if not spans:
+        return []
+    bounds = [(nav_t_min, spans[0][0])]
+    covered_until = spans[0][1]
+    for t_min, t_max in spans[1:]:
+        bounds.append((covered_until, t_min))
+        covered_until = max(covered_until, t_max)
+    bounds.append((covered_until, nav_t_max))
+    bounds += [(float(a), float(b)) for e in ping_files for a, b in e.get("gaps", [])]
+    return [{"t_start": a, "t_end": b, "duration_s": b - a} for a, b in sorted(bounds) if b - a >= min_gap_s]
+
+
+def _pings_in(gap: dict[str, float], ping_rate_hz: float) -> int:
+    """The pings a gap between two pings (or fixes) would hold at the probe's rate."""
+    return max(round(gap["duration_s"] * ping_rate_hz) - 1, 0)
+
+
+def _clock(t_s: float) -> str:
+    import datetime as dt
+
+    return dt.datetime.fromtimestamp(t_s, dt.timezone.utc).strftime("%H:%M:%S")
+
+
+def ping_gap_message(gap: dict[str, float], *, ping_rate_hz: float, area_m2: float | None = None,
+                     held_back: int = 0) -> str:
+    """How a gap in the pings is said (the summary's missing entry, with the area it leaves without thickness once
+    the dive is processed); ``held_back``: the dive's ping files quarantined or pending, which may hold it."""
+    expected = _pings_in(gap, ping_rate_hz)
+    cause = (f"a ping file missing, or in one of the dive's {held_back} quarantined or pending ping files?"
+             if held_back else "a ping file missing?")
+    area = "" if area_m2 is None else (f"; {area_m2:.1f} m² of valid cells there have no ping within d_th: "
+                                       "without thickness, they are left out of the area and the tonnes")
+    return (f"no pings from {_clock(gap['t_start'])} to {_clock(gap['t_end'])} UTC ({gap['duration_s']:.0f} s, "
+            f"~{expected:,} pings at {ping_rate_hz:g} Hz) while the navigation goes on: {cause}{area}")
+
+
+def ping_gap_entries(dive: str, gaps: list[dict[str, float]], ping_rate_hz: float,
+                     areas_m2: list[float] | None = None, *, held_back: int = 0) -> list[dict[str, Any]]:
+    """The ``missing`` entries of a dive's gaps in the pings (``held``: the pings the gap would hold at the probe's
+    rate, ``area_m2``: the valid cells it leaves without thickness, when known). No file is named: none is at
+    fault, one is absent."""
+    areas = areas_m2 if areas_m2 is not None else [None] * len(gaps)
+    return [{"dive": dive, "what": PING_GAP, "kind": "pings expected",
+             "held": _pings_in(gap, ping_rate_hz), **gap, **({} if area is None else {"area_m2": area}),
+             "reason": ping_gap_message(gap, ping_rate_hz=ping_rate_hz, area_m2=area, held_back=held_back)}
+            for gap, area in zip(gaps, areas)]
+
+
+def held_back_ping_files(info: dict[str, Any]) -> int:
+    """How many of a dive's ping files (its manifest entry ``info``) are quarantined or pending."""
+    quarantined = sum(q.get("kind") == "pings" and overlap_of(q) is None for q in info.get("quarantined", {}).values())
+    return quarantined + sum(name.startswith("pings/") for name in info.get("pending", {}))
+
+
+def dive_ping_gaps(store: CruiseStore, dive: str) -> list[dict[str, float]]:
+    """The gaps in a dive's ingested pings (:func:`ping_gaps` over its manifest entries; none without a
+    navigation or without a probe, whose pings are not used at all)."""
+    nav = store.manifest()["dives"][dive]["files"].get("nav.csv")
+    if nav is None or (store.dive_meta(dive) or {}).get("lever_arm_m") is None:
+        return []
+    return ping_gaps(store.entries(dive, "pings"), nav["t_min"], nav["t_max"],
+                     min_gap_s=store.config().ping_gap_min_s)
+
+
 def dive_completeness(store: CruiseStore, dive: str) -> dict[str, Any]:
     """``{"complete": bool, "missing": [...]}`` of one dive."""
     info = store.manifest()["dives"][dive]
@@ -102,6 +176,8 @@ def dive_completeness(store: CruiseStore, dive: str) -> dict[str, Any]:
     missing += _file_entries(dive, info)
     if "nav.csv" in info["files"]:
         missing += _frozen_entries(dive, info["files"]["nav.csv"])
+        missing += ping_gap_entries(dive, dive_ping_gaps(store, dive), store.config().ping_rate_hz,
+                                    held_back=held_back_ping_files(info))
         missing += _section_entries(store, dive)
     else:
         missing.append({"dive": dive, "file": "nav.csv", "what": "no navigation", "reason": "nav.csv not ingested"})
@@ -132,6 +208,7 @@ class Measurements(NamedTuple):
     crust_unknown: int              # of those, without a thickness measured within d_th
     valid_cells: int                # cells with enough points
     unclassified_cells: int         # of those, without a class
+    area_m2_ping_gaps: float = 0.0  # of the cells no usable ping saw, those in a gap of the pings (own entries)
 
 
 def partial_entries(dive: str, m: Measurements, config: Config) -> list[dict[str, Any]]:
@@ -155,12 +232,13 @@ def partial_entries(dive: str, m: Measurements, config: Config) -> list[dict[str
                                             "pings lie outside the track's sections (before the navigation's first "
                                             "fix or after its last) and are not used",
               m.pings_ingested - m.pings_used, "pings")
-    unseen = m.area_m2_all_cells - m.area_m2
+    unseen = m.area_m2_all_cells - m.area_m2 - m.area_m2_ping_gaps      # a gap in the pings has its own entry
     if not m.no_probe and m.area_m2_all_cells > 0 and 100 * unseen / m.area_m2_all_cells > config.partial_unseen_area_pct:
         took = ", ".join(f"{v:,} {k}" for k, v in m.ping_faults.items() if v) or "no pings there"
         entry("track without usable pings", f"{unseen:.1f} m² of the dive's {m.area_m2_all_cells:.1f} m² of valid cells "
-                                            f"lie beyond d_th along track of every usable ping ({took}); they are "
-                                            "left out of the area, and their windows out of the series",
+                                            "lie beyond d_th along track of every usable ping, where pings are "
+                                            f"there but could not measure ({took}); they are left out of the area, "
+                                            "and their windows out of the series",
               sum(m.ping_faults.values()), "pings")
     if m.crust_cells and 100 * m.crust_unknown / m.crust_cells > config.partial_unknown_crust_pct:
         entry("crust of unknown thickness", f"{100 * m.crust_unknown / m.crust_cells:.0f} % of the crust cells in the "
@@ -214,6 +292,14 @@ def covered_by_pings(cell_along_m: np.ndarray, ping_along_m: np.ndarray, *, radi
     left = np.clip(right - 1, 0, len(pings) - 1)
     nearest = np.minimum(np.abs(pings[right] - cells), np.abs(pings[left] - cells))
     return nearest <= radius_m
+
+
+def ping_gap_areas_m2(unseen_cell_along_m: np.ndarray, gap_along_m: list[tuple[float, float]], *,
+                      cell_area_m2: float) -> list[float]:
+    """The area of the valid cells no usable ping saw (``unseen_cell_along_m``: their along-track distances) within
+    each gap in the pings (``gap_along_m``: the along-track distances of its ends)."""
+    cells = np.asarray(unseen_cell_along_m, float)
+    return [float(((cells >= a) & (cells <= b)).sum() * cell_area_m2) for a, b in gap_along_m]
 
 
 def far_samples(sample_x: np.ndarray, sample_y: np.ndarray, tracks: list[tuple[np.ndarray, np.ndarray]], *,

@@ -4,7 +4,7 @@ from __future__ import annotations
 from typing import Any
 
 from ..stages.training import list_models
-from .completeness import overlap_of
+from .completeness import dive_ping_gaps, overlap_of
 from ..store import CruiseStore, section_states
 from ..store.layout import STAGES
 from .watch_state import WAITING_FOR_MODEL, read_watch_state, watcher_status
@@ -30,6 +30,13 @@ def _watch(entry: dict[str, Any] | None, complete: bool, stages: dict, has_model
     if complete and unprocessed and not has_model:
         return {"state": WAITING_FOR_MODEL, "reason": "no trained model in the store"}
     return None
+
+
+def _ping_gaps(store: CruiseStore, dive: str) -> dict[str, Any]:
+    """How many stretches of the dive's navigated track have no ping (a ping file missing?), the longest, and each."""
+    gaps = dive_ping_gaps(store, dive)
+    return {"ping_gaps": len(gaps), "longest_ping_gap_s": max((g["duration_s"] for g in gaps), default=None),
+            "ping_gap_spans": [[g["t_start"], g["t_end"]] for g in gaps]}
 
 
 def store_status(store: CruiseStore) -> dict[str, Any]:
@@ -58,6 +65,7 @@ def store_status(store: CruiseStore) -> dict[str, Any]:
             "points": sum(e["n"] for e in by_kind("points")),
             "ping_files": len(by_kind("pings")),
             "pings": sum(e["n"] for e in by_kind("pings")),
+            **_ping_gaps(store, dive),
             "t_start": min((e["t_min"] for e in timed), default=None),
             "t_end": max((e["t_max"] for e in timed), default=None),
             "track_length_m": nav["track_length_m"] if nav else None,

@@ -15,8 +15,10 @@ from ..pipeline import in_this_thread, run_waves, summary_key
 from ..store import (CruiseStore, StoreLock, atomic_write_text, processed_dives, read_product_record, read_record,
                      records_snapshot, write_product_record)
 from ..stages.inputs import NO_PROBE_NOTE
-from .completeness import (EVERY_DIVE, Measurements, covered_by_pings, cruise_completeness, dumps_strict,
-                           far_samples, partial_entries, sample_bias_entries)
+from .completeness import (EVERY_DIVE, PING_GAP, Measurements, covered_by_pings, cruise_completeness, dive_ping_gaps,
+                           dumps_strict, far_samples, held_back_ping_files, partial_entries, ping_gap_areas_m2,
+                           ping_gap_entries,
+                           sample_bias_entries)
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -37,11 +39,12 @@ def cruise_summary(store: CruiseStore, dives: list[str] | None = None, *,
     names = dives or store.dives()
     if not names:
         raise IncompleteDataError(f"{store.path}: the store has no dive yet; `crustflow ingest` the ship's folder")
-    per_dive, measured = [], {}
+    per_dive, measured, gap_entries = [], {}, {}
     for dive in names:
         cells, windows = dive_results(store, dive)
         usable, faults = usable_pings(windows)
-        seen, all_cells_m2, in_reach = _cells_the_pings_saw(store, dive, cells, windows, usable, config)
+        seen, all_cells_m2, in_reach, seen_cell = _cells_the_pings_saw(store, dive, cells, windows, usable, config)
+        gap_entries[dive] = _ping_gap_entries(store, dive, cells, seen_cell, config)
         # a window stands for the ground where a ping could measure; on a complete dive that is every window
         kept = windows if in_reach.all() else windows.isel(ping=np.flatnonzero(in_reach))
         estimate = transect_estimate(dive, seen, kept, store.track_length_m(dive), config)
@@ -50,10 +53,14 @@ def cruise_summary(store: CruiseStore, dives: list[str] | None = None, *,
         estimate["ping_counts"].update(total=int(windows.sizes["ping"]), unusable=unusable)
         estimate["row"]["pings_unusable"] = unusable
         per_dive.append(estimate)
-        measured[dive] = partial_entries(dive, dive_measurements(store, dive, estimate["row"], seen, faults), config)
+        gap_area_m2 = sum(e["area_m2"] for e in gap_entries[dive])
+        measured[dive] = partial_entries(dive, dive_measurements(store, dive, estimate["row"], seen, faults,
+                                                                 gap_area_m2), config)
     samples, far = _samples_near_transects(store, names, config)
     facts = cruise_estimate(per_dive, samples, config, confusion=model_confusion(store, names))
     state = cruise_completeness(store, scope or names)
+    for dive, entries in gap_entries.items():       # the gaps in the pings, said with the area they leave
+        _replace_ping_gaps(state, dive, entries)
     for dive, entries in measured.items():          # what the results say they lack (#15, the hostile-input audit)
         if entries and dive in state["dives"]:
             state["dives"][dive]["missing"] += entries
@@ -86,20 +93,47 @@ def usable_pings(windows: xr.Dataset) -> tuple[np.ndarray, dict[str, int]]:
 
 
 def _cells_the_pings_saw(store: CruiseStore, dive: str, cells: xr.Dataset, windows: xr.Dataset, usable: np.ndarray,
-                         config: Config) -> tuple[xr.Dataset, float, np.ndarray]:
+                         config: Config) -> tuple[xr.Dataset, float, np.ndarray, np.ndarray]:
     """The cells within d_th along track of a usable ping (all of them on a complete dive), the area of every valid
-    cell, and which windows lie within that reach; a lost ping file, or a stretch of pings that could not measure,
+    cell, which windows lie within that reach, and which cells do; a lost ping file, or a stretch of pings that could not measure,
     takes its track out of the area (completeness) and its windows out of the series."""
     track = store.nav_track(dive)
     along = np.interp(windows["time"].values, track["time"].values, track["along_track_m"].values)
     seen = covered_by_pings(cells["along_track_m"].values, along[usable], radius_m=config.window_of_influence_m)
     in_reach = covered_by_pings(along, along[usable], radius_m=config.window_of_influence_m)
     all_cells_m2 = float((cells.class_code.values >= 0).sum() * config.cell_size_m ** 2)
-    return (cells if seen.all() else cells.isel(cell=np.flatnonzero(seen))), all_cells_m2, in_reach
+    return (cells if seen.all() else cells.isel(cell=np.flatnonzero(seen))), all_cells_m2, in_reach, seen
+
+
+def _ping_gap_entries(store: CruiseStore, dive: str, cells: xr.Dataset, seen_cell: np.ndarray,
+                      config: Config) -> list[dict[str, Any]]:
+    """The ``missing`` entries of the dive's gaps in the pings, each with the area of valid cells it leaves
+    without a ping within d_th (the valid cells no usable ping saw, along track between the gap's ends)."""
+    gaps = dive_ping_gaps(store, dive)
+    if not gaps:
+        return []
+    track = store.nav_track(dive)
+    ends = [tuple(np.interp([g["t_start"], g["t_end"]], track["time"].values, track["along_track_m"].values))
+            for g in gaps]
+    unseen = (cells.class_code.values >= 0) & ~seen_cell
+    areas = ping_gap_areas_m2(cells["along_track_m"].values[unseen], ends, cell_area_m2=config.cell_size_m ** 2)
+    return ping_gap_entries(dive, gaps, config.ping_rate_hz, areas,
+                            held_back=held_back_ping_files(store.manifest()["dives"][dive]))
+
+
+def _replace_ping_gaps(state: dict[str, Any], dive: str, entries: list[dict[str, Any]]) -> None:
+    """The dive's gap entries of ``state`` (said from the manifest, without an area) replaced, in place, by those of
+    ``entries`` (the same gaps, with their areas)."""
+    with_area = {(e["t_start"], e["t_end"]): e for e in entries}
+    swap = lambda m: with_area.get((m.get("t_start"), m.get("t_end")), m) \
+        if m.get("dive") == dive and m["what"] == PING_GAP else m  # noqa: E731
+    state["missing"] = [swap(m) for m in state["missing"]]
+    if dive in state["dives"]:
+        state["dives"][dive]["missing"] = [swap(m) for m in state["dives"][dive]["missing"]]
 
 
 def dive_measurements(store: CruiseStore, dive: str, row: dict[str, Any], seen: xr.Dataset,
-                      faults: dict[str, int]) -> Measurements:
+                      faults: dict[str, int], gap_area_m2: float = 0.0) -> Measurements:
     """What :func:`crustflow.products.completeness.partial_entries` judges a processed dive by, read from its
     records and results (each section's results once per process, given its record's key)."""
     n = store.n_sections(dive)
@@ -113,7 +147,8 @@ def dive_measurements(store: CruiseStore, dive: str, row: dict[str, Any], seen: 
         pings_ingested=sum(int(e.get("n") or 0) for e in store.entries(dive, "pings")),
         pings_used=sum(int((r.get("summary") or {}).get("pings") or 0) for r in acoustic),
         no_probe=any((r.get("summary") or {}).get("note") == NO_PROBE_NOTE for r in acoustic),
-        area_m2_all_cells=row["area_m2_all_cells"], area_m2=row["area_m2"], ping_faults=faults,
+        area_m2_all_cells=row["area_m2_all_cells"], area_m2=row["area_m2"], area_m2_ping_gaps=gap_area_m2,
+        ping_faults=faults,
         crust_cells=int(crust.sum()), crust_unknown=int((crust & ~np.isfinite(seen.thickness_mm.values)).sum()),
         valid_cells=int(valid.sum()), unclassified_cells=int((valid & (cells.class_code.values < 0)).sum()))
 

@@ -111,7 +111,9 @@ def pings_part(path: Path, config: Config, track: Track, *, segy: dict | None = 
     attrs = {"source": path.name, "sample_rate_hz": pings.sample_rate_hz, "record_delay_s": pings.record_delay_s,
              "pulse_frequency_hz": pings.pulse_frequency_hz, "has_pulse": pings.pulse is not None,
              "units": {"time": "s", "amplitude": "ADC counts", "gimbal_roll": "deg", "gimbal_pitch": "deg"}}
-    facts = {"n": n, "t_min": float(pings.time[0]), "t_max": float(pings.time[-1])}
+    gaps = [[float(pings.time[i]), float(pings.time[i + 1])]
+            for i in np.flatnonzero(np.diff(pings.time) >= config.ping_gap_min_s)]
+    facts = {"n": n, "t_min": float(pings.time[0]), "t_max": float(pings.time[-1]), **({"gaps": gaps} if gaps else {})}
     return arrays, attrs, facts, deps or {}
 
 

@@ -2,11 +2,14 @@
 import json
 
 import numpy as np
+import pytest
 
 from crustflow.stages.ingest import ingest
 from crustflow.store import CruiseStore
 from crustflow.products.completeness import (EXIT_PARTIAL, covered_by_pings, cruise_completeness, dumps_strict,
-                                             exit_code, far_samples, strict)
+                                             exit_code, far_samples, ping_gap_areas_m2, ping_gap_entries, ping_gaps,
+                                             strict)
+from crustflow.products.status import store_status
 from tests.builders import age, build_cruise
 
 
@@ -68,3 +71,49 @@ def test_a_store_with_nothing_missing_but_unprocessed_sections_is_not_complete(t
     assert not facts["complete"]
     assert {m["what"] for m in facts["missing"]} == {"section not processed"}
     assert len(facts["missing"]) == CruiseStore(tmp_path / "s.zarr").sections("D01").sizes["section"]
+
+
+def test_ping_gaps_are_the_stretches_of_navigated_time_without_a_ping():
+    files = [{"t_min": 0.0, "t_max": 59.95}, {"t_min": 120.0, "t_max": 179.95, "gaps": [[130.0, 135.0]]},
+             {"t_min": 60.0, "t_max": 62.0}]                       # in any order; one with a gap inside
+    gaps = ping_gaps(files, -5.0, 185.0, min_gap_s=2.0)
+    assert [(g["t_start"], g["t_end"]) for g in gaps] == [(-5.0, 0.0), (62.0, 120.0), (130.0, 135.0), (179.95, 185.0)]
+    assert gaps[1]["duration_s"] == pytest.approx(58.0)
+    assert ping_gaps(files, 0.0, 180.0, min_gap_s=2.0)[0]["t_start"] == 62.0     # 0.05 s at either end is no gap
+    assert ping_gaps([], 0.0, 180.0, min_gap_s=2.0) == []
+
+
+def test_a_ping_gap_is_said_with_its_times_the_pings_it_would_hold_and_its_area():
+    start = 1500595200.0                                            # 2017-07-21 00:00:00 UTC
+    gap = {"t_start": start + 119.95, "t_end": start + 180.0, "duration_s": 60.05}
+    [entry] = ping_gap_entries("D02", [gap], 20.0, [6.1])
+    assert entry["what"] == "pings missing" and entry["held"] == 1200 and entry["area_m2"] == 6.1
+    assert entry["reason"].startswith("no pings from 00:01:59 to 00:03:00 UTC (60 s, ~1,200 pings at 20 Hz)")
+    assert "a ping file missing?" in entry["reason"] and "6.1 m²" in entry["reason"]
+    assert ping_gap_areas_m2(np.array([1.0, 5.0, 5.5, 9.0]), [(4.0, 6.0), (20.0, 30.0)], cell_area_m2=0.01) == \
+        [pytest.approx(0.02), 0.0]
+
+
+def test_a_dive_whose_pings_stop_while_its_navigation_goes_on_is_not_complete(tmp_path):
+    cruise = build_cruise(tmp_path / "in", constants={"ping_gap_min_s": 2.0})   # pings at 0-1 s, 10-11 s of 300 s
+    [report] = ingest(cruise, tmp_path / "s.zarr", settle_s=0.0)
+    store = CruiseStore(tmp_path / "s.zarr")
+    gaps = [m for m in cruise_completeness(store)["dives"]["D01"]["missing"] if m["what"] == "pings missing"]
+    assert [round(g["duration_s"]) for g in gaps] == [9, 289]
+    assert gaps[0]["held"] == 180 and "a ping file missing?" in gaps[0]["reason"]
+    [dive] = store_status(store)["dives"]
+    assert dive["ping_gaps"] == 2 and dive["longest_ping_gap_s"] == pytest.approx(gaps[1]["duration_s"])
+
+
+def test_ingest_records_a_gap_inside_a_ping_file(tmp_path):
+    from crustflow.io.writers import write_pings_nc
+    from tests.builders import dive_start, make_pings
+
+    cruise = build_cruise(tmp_path / "in", constants={"ping_gap_min_s": 2.0})
+    pings = make_pings(dive_start(0) + 10, n=40)
+    pings.time[20:] += 5.0                                           # the probe paused 5 s inside the file
+    write_pings_nc(cruise / "D01" / "pings" / "pings_001.nc", pings)
+    age(cruise)
+    ingest(cruise, tmp_path / "s.zarr", settle_s=0.0)
+    [entry] = [e for e in CruiseStore(tmp_path / "s.zarr").entries("D01", "pings") if e.get("gaps")]
+    assert entry["gaps"] == [[pytest.approx(pings.time[19]), pytest.approx(pings.time[20])]]

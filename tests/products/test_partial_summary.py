@@ -72,3 +72,15 @@ def test_the_report_banner_names_what_is_missing(partial):
     assert "Incomplete data" in banner and "pings/pings_0001.nc" in banner
     assert f"{SIM_CRUISE}-D02" in banner                       # the other dive was never processed
     assert banner_html({**facts, "complete": True}) == ""
+
+
+def test_the_lost_minute_of_pings_is_said_as_a_gap_not_blamed_on_dropped_pings(partial):
+    from crustflow.products.summary import cruise_summary
+
+    facts = cruise_summary(partial, [DIVE])
+    [gap] = [m for m in facts["missing"] if m["what"] == "pings missing"]
+    assert gap["dive"] == DIVE and gap["duration_s"] == pytest.approx(60, abs=1) and gap["held"] == pytest.approx(1200, abs=2)
+    assert "quarantined or pending ping files?" in gap["reason"]          # the truncated file may hold them
+    row = facts["transects"][0]
+    assert gap["area_m2"] == pytest.approx(row["area_m2_all_cells"] - row["area_m2"], rel=0.05)
+    assert "track without usable pings" not in {m["what"] for m in facts["missing"]}   # the gap's area is said once
