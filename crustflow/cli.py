@@ -277,7 +277,7 @@ def train(store: Path = typer.Option(..., "--store", help="The cruise store."),
           as_json: bool = typer.Option(False, "--json", help="Print the model's metadata and figures as JSON.")) -> None:
     """Select features and hyper-parameters, train the SVM on dive A, score it, store it as a model."""
     from .products.training_figures import training_figures
-    from .stages.training import train_model
+    from .stages.training import train_model, training_checks
     from .store import CruiseStore, layout
 
     _check_scheduler(scheduler)
@@ -307,7 +307,36 @@ def train(store: Path = typer.Option(..., "--store", help="The cruise store."),
     console.print(f"  confusion (cv, rows true crust/nodules/sediment): {m['scores']['cv']['confusion']}", highlight=False)
     console.print(f"  thesis zeta-9 set: CV crust F1 {m['before']['cv']['crust_f1']:.3f} with default parameters, "
                   f"{m['zeta9_tuned']['cv']['crust_f1']:.3f} tuned", highlight=False)
+    _print_training_checks(training_checks(m, cruise_store.config()))
     console.print(f"figures: {', '.join(str(p) for p in paths)}", highlight=False)
+
+
+def _print_training_checks(checks: dict) -> None:
+    """The train command's warnings: a candidate CV scores better than the kept model, classes CV does not back."""
+    from .classes import code_name
+
+    better = checks["better_on_cv"]
+    if better is not None:
+        what = ", ".join(str(v) for v in (better.get("kernel"), f"{len(better.get('features', []))} features",
+                                          better.get("family") or better.get("stage")) if v)
+        console.print(f"[yellow]warning:[/] the kept model's CV crust F1 is {checks['kept_cv_crust_f1']:.3f}, another "
+                      f"candidate's {better['cv_crust_f1']:.3f} ({escape(what)}): the model was chosen on the "
+                      f"{checks['selection_split']} split and the CV dive only scores; to choose the feature set on CV "
+                      "instead, set selection_split = \"cv\" in cruise.toml's \\[constants] (its CV score is then "
+                      "optimistic)", highlight=False)
+    on = f"CV dive {checks['validated_on']}" if checks["validated_on"] != "test split" else "test split"
+    for weak in checks["weak_classes"]:
+        name = code_name(weak["code"])
+        if weak["recall_pct"] is None:
+            said = f"has no cells on the {escape(on)}: the {name} map is not validated"
+        else:
+            went = ", ".join(f"{n:,} as {code_name(c)}" for c, n in weak["called"].items())
+            said = (f"has a CV recall of {weak['recall_pct']:.0f} % ({weak['n'] - sum(weak['called'].values()):,} of "
+                    f"{weak['n']:,} cells; {went}): the {name} map is largely wrong")
+        crust = (f"; the crust results (cover, thickness, tonnes) are unaffected: crust CV recall "
+                 f"{checks['crust_recall_pct']:.0f} %, precision {checks['crust_precision_pct']:.0f} %"
+                 if checks["crust_ok"] and weak["code"] != 0 else "")
+        console.print(f"[yellow]warning:[/] class {name} {said}{crust}", highlight=False)
 
 
 @app.command()

@@ -217,3 +217,28 @@ def select(split: Split, mode: str = "quick", *, config: Config | None = None, s
                                                                  else "the feature set was chosen on the CV dive"))}
     return {"baseline_zeta9": baseline, "zeta9_tuned": zeta9_tuned, "feature_search": feature_records,
             "winner_feature_set": winner_set, "hyper_search": hyper_records, "winner": best, "selection": selection}
+
+
+def better_on_cv(kept_cv_crust_f1: float, candidates: list[dict], *, margin: float) -> dict | None:
+    """The candidate (a search record with ``cv_crust_f1``) whose CV crust F1 beats the kept model's by more than
+    ``margin``, the best such, or None. The kept model is chosen on the test split (``selection_split = "test"``):
+    the best of many candidates on CV is optimistic, hence the margin."""
+    scored = [r for r in candidates if r.get("cv_crust_f1") is not None]
+    if not scored:
+        return None
+    best = max(scored, key=lambda r: r["cv_crust_f1"])
+    return best if best["cv_crust_f1"] - kept_cv_crust_f1 > margin else None
+
+
+def weak_classes(confusion: list[list[int]], *, min_recall_pct: float) -> list[dict]:
+    """The classes of a held-out confusion matrix (rows true, columns predicted, in class-code order) whose recall
+    is below ``min_recall_pct`` or which have no cells: ``{"code", "n", "recall_pct" (None without cells),
+    "called": {code: cells}}`` (where its cells went)."""
+    out = []
+    for code, row in enumerate(np.asarray(confusion, int)):
+        n = int(row.sum())
+        recall_pct = float(100.0 * row[code] / n) if n else None
+        if recall_pct is None or recall_pct < min_recall_pct:
+            out.append({"code": code, "n": n, "recall_pct": recall_pct,
+                        "called": {c: int(k) for c, k in enumerate(row) if c != code and k}})
+    return out

@@ -193,3 +193,43 @@ def test_summary_after_process(store, trained):
     assert sum(facts["sample_bias"]["verdicts"].values()) == len(validation)
     table = CliRunner().invoke(app, ["summary", "--store", str(store.path)])
     assert table.exit_code == 0 and "Table 4.3" in table.output
+
+
+def _metadata(cv_f1: float, confusion, candidate_f1: float = 0.95) -> dict:
+    cv = {"crust_f1": cv_f1, "crust_recall": 0.99, "crust_precision": 0.99, "confusion": confusion}
+    return {"scores": {"cv": cv}, "cv_dive": "B", "cv_is_test_split": False, "selection": {"feature_set_on": "test"},
+            "feature_search": [{"features": ["a"], "kernel": "poly", "family": "image", "cv_crust_f1": candidate_f1}],
+            "hyper_search": [{"features": ["a"], "kernel": "rbf", "stage": "grid", "test_crust_f1": 0.99}]}
+
+
+def test_train_warns_when_another_candidate_scores_better_on_cv():
+    from crustflow.stages.training import training_checks
+
+    fine = [[100, 0, 0], [0, 100, 0], [0, 0, 100]]
+    checks = training_checks(_metadata(0.90, fine), Config())
+    assert checks["better_on_cv"]["cv_crust_f1"] == 0.95 and checks["kept_cv_crust_f1"] == 0.90
+    assert training_checks(_metadata(0.94, fine), Config())["better_on_cv"] is None        # within the margin
+    assert training_checks({**_metadata(0.90, fine), "cv_is_test_split": True}, Config())["better_on_cv"] is None
+    output = _printed_checks(checks)
+    assert "0.900" in output and "0.950" in output and 'selection_split = "cv"' in output and "[constants]" in output
+
+
+def test_train_warns_of_each_class_cv_does_not_back_and_says_crust_stands():
+    from crustflow.stages.training import training_checks
+
+    checks = training_checks(_metadata(0.996, [[2904, 19, 5], [0, 0, 0], [1, 351, 121]]), Config())
+    assert [(w["code"], w["n"]) for w in checks["weak_classes"]] == [(1, 0), (2, 473)]
+    assert checks["weak_classes"][1]["recall_pct"] == pytest.approx(25.6, abs=0.1) and checks["crust_ok"]
+    output = _printed_checks(checks)
+    assert "the nodules map is not validated" in output and "CV recall of 26 %" in output
+    assert "351 as nodules" in output and output.count("crust results (cover, thickness, tonnes) are unaffected") == 2
+    bad_crust = training_checks(_metadata(0.5, [[10, 90, 0], [0, 100, 0], [0, 0, 100]]), Config())
+    assert not bad_crust["crust_ok"] and "unaffected" not in _printed_checks(bad_crust)
+
+
+def _printed_checks(checks: dict) -> str:
+    from crustflow import cli
+
+    with cli.console.capture() as captured:
+        cli._print_training_checks(checks)
+    return " ".join(captured.get().split())
