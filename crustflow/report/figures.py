@@ -30,6 +30,18 @@ def _scale_bar(ax, extent_m: float) -> None:
     ax.add_artist(AnchoredSizeBar(ax.transData, length, label, "lower right", pad=0.5, frameon=True, size_vertical=0))
 
 
+CLIPPED_PERCENTILES = (1, 99)      # the overview maps' colour scale where MAP_LABELS gives no limits
+
+
+def colour_extend(values: np.ndarray, vmin: float, vmax: float) -> str:
+    """matplotlib's colour-bar ``extend`` for ``values`` drawn between ``vmin`` and ``vmax``: an arrow on each side
+    where some were clipped ("neither", "min", "max" or "both")."""
+    values = np.asarray(values, float)
+    values = values[np.isfinite(values)]
+    low, high = bool((values < vmin).any()), bool((values > vmax).any())
+    return {(False, False): "neither", (True, False): "min", (False, True): "max", (True, True): "both"}[(low, high)]
+
+
 def overview_map(maps: dict[str, xr.Dataset], name: str, samples: xr.Dataset | None, crs: str, path: Path) -> Path:
     """All transects' 0.5 m map of ``name`` (thesis Figs. 4-9 to 4-11), sample locations as triangles.
 
@@ -57,7 +69,8 @@ def overview_map(maps: dict[str, xr.Dataset], name: str, samples: xr.Dataset | N
     metres_per_point = width / (ax.get_window_extent().width * 72 / fig.dpi)
     cell = float(next(iter(maps.values())).attrs.get("map_cell_size_m", 0.5))
     side_pt = max(cell / metres_per_point, 2.5)
-    vmin, vmax = limits or (np.nanpercentile(values[ok], 1) if ok.any() else 0, np.nanpercentile(values[ok], 99) if ok.any() else 1)
+    low, high = CLIPPED_PERCENTILES
+    vmin, vmax = limits or ((np.nanpercentile(values[ok], low), np.nanpercentile(values[ok], high)) if ok.any() else (0, 1))
     # surveyed map cells without a value (e.g. crust too far from any measured ping) in light grey
     ax.scatter(xs[~ok], ys[~ok], s=side_pt ** 2, marker="s", c="#dddddd", linewidths=0)
     art = ax.scatter(xs[ok], ys[ok], s=side_pt ** 2, marker="s", c=values[ok], cmap=cmap, vmin=vmin, vmax=vmax,
@@ -74,7 +87,8 @@ def overview_map(maps: dict[str, xr.Dataset], name: str, samples: xr.Dataset | N
         for sid, sx, sy in zip(samples.sample_id.values, samples.x.values, samples.y.values):
             ax.annotate(str(sid), (sx, sy), xytext=(5, -3), textcoords="offset points", fontsize=7, zorder=6)
         ax.legend(loc="upper right", fontsize=8)
-    fig.colorbar(art, ax=ax, label=label, shrink=0.8)
+    # a clipped scale says so: arrows where values lie beyond it (the caption says which percentiles)
+    fig.colorbar(art, ax=ax, label=label, shrink=0.8, extend=colour_extend(values[ok], vmin, vmax))
     ax.set_xlabel(f"easting (m, {crs})")
     ax.set_ylabel(f"northing (m, {crs})")
     ax.ticklabel_format(useOffset=False, style="plain")
@@ -118,19 +132,28 @@ def sample_profiles(rows: list[dict], ping_x: np.ndarray, ping_y: np.ndarray, th
                     radius_m: float, path: Path) -> Path | None:
     """For each sample with measurements nearby: their thickness against distance, the sample's as a line
     (thesis Figs. 4-12 to 4-16)."""
+    fig = sample_profiles_figure(rows, ping_x, ping_y, thickness_mm, radius_m)
+    return None if fig is None else save(fig, path, dpi=PRINT_DPI)
+
+
+def sample_profiles_figure(rows: list[dict], ping_x: np.ndarray, ping_y: np.ndarray, thickness_mm: np.ndarray,
+                           radius_m: float):
+    """The figure of :func:`sample_profiles` (None without a sample with measurements nearby); each panel's legend
+    lies below it, off the data, and names every band."""
     near = [r for r in rows if r.get("n")]
     if not near:
         return None
     plt = pyplot()
     cols = min(3, len(near))
     nrows = int(np.ceil(len(near) / cols))
-    fig, axes = plt.subplots(nrows, cols, figsize=(4.2 * cols, 3.2 * nrows), squeeze=False)
+    fig, axes = plt.subplots(nrows, cols, figsize=(4.2 * cols, 4.2 * nrows), squeeze=False)
     ok = np.isfinite(thickness_mm) & np.isfinite(ping_x)
     for ax, r in zip(axes.ravel(), near):
         d = np.hypot(ping_x[ok] - r["x"], ping_y[ok] - r["y"])
         inside = d <= radius_m
         ax.plot(d[inside], thickness_mm[ok][inside], ".", markersize=2, color="tab:blue", label="measured (pings)")
-        ax.axhspan(r["min_mm"], r["max_mm"], color="tab:blue", alpha=0.08)
+        ax.axhspan(r["min_mm"], r["max_mm"], color="tab:blue", alpha=0.08,
+                   label=f"measured range {r['min_mm']:.1f}-{r['max_mm']:.1f} mm")
         ax.axhline(r["thickness_mm"], color="tab:red", linewidth=1.5, label=f"sample {r['thickness_mm']:.1f} mm")
         if r.get("estimate_mm") is not None:
             ax.axhspan(r["estimate_mm"] - 2 * r["se_mm"], r["estimate_mm"] + 2 * r["se_mm"], color="tab:orange", alpha=0.2,
@@ -140,11 +163,11 @@ def sample_profiles(rows: list[dict], ping_x: np.ndarray, ping_y: np.ndarray, th
         ax.set_ylabel("thickness (mm)")
         z = f", z = {r['z']:+.1f}" if r.get("z") is not None else ""
         ax.set_title(f"{r['sample_id']}: {r.get('verdict', '')}{z}", fontsize=9)
-        ax.legend(fontsize=7, loc="upper right")
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2, frameon=False)
     for ax in axes.ravel()[len(near):]:
         ax.set_visible(False)
     fig.tight_layout()
-    return save(fig, path, dpi=PRINT_DPI)
+    return fig
 
 
 def _along_across(x: np.ndarray, y: np.ndarray):
