@@ -198,3 +198,22 @@ def test_python_api_at_the_package_top(exported):
     stored = json.loads(store.summary_path.read_text())
     assert facts["area_m2"] == stored["area_m2"] and facts["mass_t"] == stored["mass_t"]
     assert callable(crustflow.ingest) and callable(crustflow.train) and callable(crustflow.process)
+
+
+def test_the_geopackage_pings_layer_has_every_per_ping_field_with_its_codes_described(exported):
+    import pyogrio
+
+    store, out = exported
+    path = out / f"{DIVE}.gpkg"
+    meta, _, _, fields = pyogrio.raw.read(path, layer="pings")
+    columns = dict(zip(meta["fields"], fields))
+    pings = xr_pings(store)
+    for name in ("column_mm", "footprint_source", "quality_relative", "no_thickness_reason", "stack_length_m",
+                 "cos_incidence", "pose_clipped", "bad_pose"):
+        assert name in columns, name
+    np.testing.assert_array_equal(columns["no_thickness_reason"], pings.no_thickness_reason.values)
+    np.testing.assert_array_equal(columns["footprint_source"], pings.footprint_source.values)
+    np.testing.assert_array_equal(columns["bad_pose"].astype(bool), pings.bad_pose.values)
+    description = pyogrio.read_info(path, layer="pings")["layer_metadata"] or {}
+    text = " ".join(str(v) for v in description.values())
+    assert "no_thickness_reason: 0 measured, 1 not crust" in text and "footprint_source: 0 none, 1 echo" in text

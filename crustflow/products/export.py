@@ -34,6 +34,10 @@ PING_COLUMNS = {"hit_x": "x_m", "hit_y": "y_m", "thickness_mm": "thickness_mm", 
                 "quality": "quality_ratio", "seafloor_twt_s": "seafloor_twt_s", "cover_pct": "cover_pct",
                 "mass_kg_m2": "mass_kg_m2"}
 FLAGS = ("buried_crust", "dropped", "saturated", "empty")
+# the GeoPackage's further per-ping fields: measurements, and codes whose meanings its layer description gives
+GPKG_PING_VALUES = ("column_mm", "quality_relative", "stack_length_m", "cos_incidence")
+GPKG_PING_CODES = ("footprint_source", "no_thickness_reason")
+GPKG_PING_FLAGS = ("pose_clipped", "bad_pose")
 
 
 def parse_formats(text: str) -> tuple[str, ...]:
@@ -175,7 +179,21 @@ def _ping_fields(ds: xr.Dataset) -> dict[str, np.ndarray]:
     for flag in FLAGS:
         if flag in ds:
             fields[flag] = ds[flag].values.astype(bool)
+    fields.update({name: ds[name].values.astype(np.float64) for name in GPKG_PING_VALUES if name in ds})
+    fields.update({name: ds[name].values.astype(np.int16) for name in GPKG_PING_CODES if name in ds})
+    fields.update({name: ds[name].values.astype(bool) for name in GPKG_PING_FLAGS if name in ds})
     return fields
+
+
+def _code_meanings(ds: xr.Dataset) -> str:
+    """What the coded per-ping fields' integers mean (their CF flag attributes), for a layer's description."""
+    said = ["class_code: -1 unknown, 0 crust, 1 nodules, 2 sediment"]
+    for name in GPKG_PING_CODES:
+        if name in ds and "flag_values" in ds[name].attrs:
+            meanings = ds[name].attrs["flag_meanings"]
+            meanings = meanings.split("; ") if "; " in meanings else meanings.split()
+            said.append(f"{name}: " + ", ".join(f"{v} {m}" for v, m in zip(ds[name].attrs["flag_values"], meanings)))
+    return "; ".join(said)
 
 
 def _outline(data: dict[str, Any]) -> bytes | None:
@@ -206,7 +224,7 @@ def _gpkg_layers(store: CruiseStore, dive: str, data: dict[str, Any], tmp: Path)
     for name, ds in (("pings", data["pings"]), ("windows", data["windows"])):
         if ds is not None and ds.sizes["ping"]:
             write_layer(tmp, name, points_wkb(ds.hit_x.values, ds.hit_y.values), "Point", _ping_fields(ds), crs,
-                        description=f"{name} of dive {dive}: seafloor hit point of each ping")
+                        description=f"{name} of dive {dive}: seafloor hit point of each ping; {_code_meanings(ds)}")
     track, sections = store.nav_track(dive), store.sections(dive).load()
     lines, times, along = [], track.time.values, track.along_track_m.values
     for k in range(sections.sizes["section"]):
