@@ -234,6 +234,10 @@ def status(store: Path = typer.Option(Path("stores/cruise.zarr"), "--store", hel
         for f in d["failed_sections"]:
             console.print(f"[red]failed[/] {escape(d['dive'])} section {f['section']} {f['stage']}: {escape(f['error'])}",
                           highlight=False)
+        if d.get("ping_gaps"):
+            console.print(f"[yellow]ping gaps[/] {escape(d['dive'])}: {d['ping_gaps']} stretch(es) of navigated track "
+                          f"without a ping, the longest {d['longest_ping_gap_s']:.0f} s: a ping file missing? "
+                          "(`crustflow summary` says where)", highlight=False)
     for name, reason in {**facts["cruise_pending"], **facts["cruise_quarantined"]}.items():
         console.print(f"[red]cruise file[/] {escape(name)}: {escape(reason)}", highlight=False)
     _print_watch_status(facts)

@@ -117,3 +117,13 @@ def test_ingest_records_a_gap_inside_a_ping_file(tmp_path):
     ingest(cruise, tmp_path / "s.zarr", settle_s=0.0)
     [entry] = [e for e in CruiseStore(tmp_path / "s.zarr").entries("D01", "pings") if e.get("gaps")]
     assert entry["gaps"] == [[pytest.approx(pings.time[19]), pytest.approx(pings.time[20])]]
+
+
+def test_status_prints_a_dive_s_ping_gaps(tmp_path):
+    from typer.testing import CliRunner
+    from crustflow.cli import app
+
+    cruise = build_cruise(tmp_path / "in", constants={"ping_gap_min_s": 2.0})
+    ingest(cruise, tmp_path / "s.zarr", settle_s=0.0)
+    result = CliRunner().invoke(app, ["status", "--store", str(tmp_path / "s.zarr")])
+    assert "ping gaps D01: 2 stretch(es) of navigated track without a ping, the longest 289 s" in " ".join(result.output.split())
