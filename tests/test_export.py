@@ -217,3 +217,22 @@ def test_a_failed_export_creates_no_folder_and_keeps_what_was_there(tmp_path):
     with pytest.raises(IncompleteDataError):
         export_dive(store, "D01", tmp_path / "old", facts={})
     assert [p.name for p in (tmp_path / "old").iterdir()] == ["notes.txt"]
+
+
+def test_the_geopackage_pings_layer_has_every_per_ping_field_with_its_codes_described(exported):
+    import pyogrio
+
+    store, out = exported
+    path = out / f"{DIVE}.gpkg"
+    meta, _, _, fields = pyogrio.raw.read(path, layer="pings")
+    columns = dict(zip(meta["fields"], fields))
+    pings = xr_pings(store)
+    for name in ("column_mm", "footprint_source", "quality_relative", "no_thickness_reason", "stack_length_m",
+                 "cos_incidence", "pose_clipped", "bad_pose"):
+        assert name in columns, name
+    np.testing.assert_array_equal(columns["no_thickness_reason"], pings.no_thickness_reason.values)
+    np.testing.assert_array_equal(columns["footprint_source"], pings.footprint_source.values)
+    np.testing.assert_array_equal(columns["bad_pose"].astype(bool), pings.bad_pose.values)
+    description = pyogrio.read_info(path, layer="pings")["layer_metadata"] or {}
+    text = " ".join(str(v) for v in description.values())
+    assert "no_thickness_reason: 0 measured, 1 not crust" in text and "footprint_source: 0 none, 1 echo" in text
