@@ -26,11 +26,19 @@ def frame_sections(store: CruiseStore, dive: str, section: int, config: Config) 
 
 def batch_halo(store: CruiseStore, dive: str, section: int, config: Config) -> list[int]:
     """The sections within the halo of any section of ``section``'s batch: what the batch's shared fused grid
-    and thickness variogram are made from (empty for a batch of one section, as at the default 10 m)."""
-    batch = frame_sections(store, dive, section, config)
-    if len(batch) < 2:
-        return []
-    return sorted(set().union(*(section_neighbours(store, dive, k, config) for k in batch)))
+    and thickness variogram are made from (empty for a batch of one section, as at the default 10 m). Found for
+    every section of the dive at once, once per process (each 1 m fusion section asks twice, for its inputs and
+    its grid)."""
+    def every() -> tuple[tuple[int, ...], ...]:
+        out = []
+        for k in range(len(store.section_bounds(dive).s_start_m)):
+            batch = frame_sections(store, dive, k, config)
+            out.append(() if len(batch) < 2 else
+                       tuple(sorted(set().union(*(section_neighbours(store, dive, j, config) for j in batch)))))
+        return tuple(out)
+
+    key = ("batch-halo", store.nav_part(dive), config.acoustic_frame_m, config.section_halo_m)
+    return list(store.memo(key, every)[section])
 
 
 def shared(key: tuple, compute: Callable[[], Any]) -> Any:

@@ -32,10 +32,16 @@ def frame_table(store: CruiseStore, dive: str, config: Config | None = None) -> 
 
 
 def section_neighbours(store: CruiseStore, dive: str, section: int, config: Config) -> list[int]:
-    """Sections within ``section_halo_m`` of a section along track (the section itself among them)."""
-    sections = store.section_bounds(dive)
-    return neighbours(sections.s_start_m, sections.s_end_m, float(sections.s_start_m[section]),
-                      float(sections.s_end_m[section]), config.section_halo_m)
+    """Sections within ``section_halo_m`` of a section along track (the section itself among them); found for every
+    section of the dive at once, once per process (a 1 m fusion section asks for those of each section of its
+    batch, #18)."""
+    def every() -> tuple[tuple[int, ...], ...]:
+        sections = store.section_bounds(dive)
+        return tuple(tuple(neighbours(sections.s_start_m, sections.s_end_m, float(start), float(end),
+                                      config.section_halo_m))
+                     for start, end in zip(sections.s_start_m, sections.s_end_m))
+
+    return list(store.memo(("neighbours", store.nav_part(dive), config.section_halo_m), every)[section])
 
 
 def model_attrs(path: str | Path) -> dict[str, Any]:

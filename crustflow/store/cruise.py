@@ -27,6 +27,7 @@ written by the methods of ``crustflow.store.results.ResultStore``, which ``Cruis
 from __future__ import annotations
 
 import json
+import os
 import shutil
 from pathlib import Path
 from typing import Any, Callable
@@ -88,6 +89,7 @@ class CruiseStore(ResultStore):
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
+        self._manifest_file = str(self.path / layout.MANIFEST)
         try:
             root = self.path / "zarr.json"
             found = json.loads(root.read_text()).get("attributes", {}).get("layout")
@@ -129,7 +131,7 @@ class CruiseStore(ResultStore):
     def _view(self) -> dict[str, Any]:
         """The manifest for reading inside this class, parsed again only when the file was replaced."""
         try:
-            st = self.manifest_path.stat()
+            st = os.stat(self._manifest_file)     # a string, not a Path made again each call (~30 µs, #18)
             key = (st.st_ino, st.st_mtime_ns, st.st_size)
         except FileNotFoundError:
             key = None
@@ -271,9 +273,20 @@ class CruiseStore(ResultStore):
         return self.dive_meta(dive).get("crs") or (self._view().get("cruise") or {}).get("crs")
 
     def entries(self, dive: str, kind: str) -> list[dict[str, Any]]:
-        """Manifest entries of a dive's files of one kind, in time order."""
+        """Manifest entries of a dive's files of one kind, in time order (sorted once per manifest: asked for a
+        few times per section stage, #18)."""
+        view = self._view()
+        of, cache = getattr(self, "_entries_cache", (None, None))
+        if of is not view:          # one tuple: a thread never takes another view's entries
+            cache = {}
+            self._entries_cache = (view, cache)
+        try:
+            return list(cache[(dive, kind)])
+        except KeyError:
+            pass
         entries = [e for e in self._dive(dive)["files"].values() if e["kind"] == kind]
-        return sorted(entries, key=lambda e: (e.get("t_min", 0.0), e["part"]))
+        cache[(dive, kind)] = found = sorted(entries, key=lambda e: (e.get("t_min", 0.0), e["part"]))
+        return list(found)
 
     def parts(self, dive: str, kind: str, t0: float | None = None, t1: float | None = None) -> list[str]:
         """Names of a dive's parts of one kind (overlapping [t0, t1] in time when given)."""
