@@ -2,7 +2,7 @@
 
 - section length: the demo cruise (three 6-minute dives, decimated by 8) cut into 10 m and into 1 m sections,
   the same points and pings, processed from scratch with ``--sequential`` and in the default mode (a thread per
-  core of the CLI's process, no cluster); the extra time of the 1 m run over its extra sections and stages is
+  core of the CLI's process, no cluster), the two stores' runs alternating; the extra time of the 1 m run over its extra sections and stages is
   the fixed cost of one (wall and CPU; each run also gives the load average it ended at: the machine is shared);
 - a rerun on the finished cruise (everything up to date), which starts no cluster;
 - :func:`fixed_cost`, the fixed cost of a run (the default mode, and the local cluster asked for with
@@ -74,6 +74,29 @@ def process_times(store: Path, repeats: int, *extra, rerun: bool = True) -> tupl
     return wall, stages, again, cpu
 
 
+def alternating_times(stores: dict[float, Path], repeats: int, *extra) -> dict[float, dict]:
+    """:func:`process_times` of each store, the stores' runs alternating (10 m, 1 m, 10 m, 1 m, ...), then their
+    reruns: a ratio between two stores is then not the machine's drift between two blocks of runs (the same code
+    moved by up to 18 % between blocks of runs on the idle machine, session 8)."""
+    runs: dict[float, list] = {length: [] for length in stores}
+    for _ in range(repeats):
+        for length, store in stores.items():
+            reset(store)
+            runs[length].append(timed_cpu(cli("process", "--store", store, "--model", "quick", *extra), cli_env()))
+    out = {}
+    for length, store in stores.items():
+        stages = sum(1 for p in (store / "records").rglob("s*.json") if json.loads(p.read_text())["status"] == "done")
+        out[length] = {"seconds": median([w for w, _ in runs[length]]), "cpu_s": median([c for _, c in runs[length]]),
+                       "runs_s": [w for w, _ in runs[length]], "section_stages": stages}
+    reruns: dict[float, list] = {length: [] for length in stores}
+    for _ in range(repeats):
+        for length, store in stores.items():
+            reruns[length].append(timed_cpu(cli("process", "--store", store, "--model", "quick", *extra), cli_env())[0])
+    for length in stores:
+        out[length]["rerun_s"] = median(reruns[length])
+    return out
+
+
 def fixed_cost(work: Path, repeats: int, model: Path, *, seconds: float = 300.0, prefect: bool = False) -> dict:
     """The fixed cost of a run: the default mode (a local dask cluster) against ``--sequential`` on a dive of
     nearly empty sections (a few points and pings each), and with ``prefect`` as the Prefect flow with a
@@ -88,17 +111,21 @@ def fixed_cost(work: Path, repeats: int, model: Path, *, seconds: float = 300.0,
         ingested(root, folder, "EM01.zarr", model_from=model)
     store = root / "EM01.zarr"
     stages = CruiseStore(store).sections("EM01-D01").sizes["section"] * 3
-    default, _, _, default_cpu = process_times(store, repeats, rerun=False)
-    sequential, _, _, sequential_cpu = process_times(store, repeats, "--sequential", rerun=False)
+    # a few pings per section: the summary says the pings are missing (exit 3), which is what this dive is
+    partial = "--allow-partial"
+    default, _, _, default_cpu = process_times(store, repeats, partial, rerun=False)
+    sequential, _, _, sequential_cpu = process_times(store, repeats, "--sequential", partial, rerun=False)
     # the local cluster itself, asked for: the default mode runs a dive this small on threads of its own process
-    cluster, _, _, cluster_cpu = process_times(store, repeats, "--workers", str(os.cpu_count() or 1), rerun=False)
+    cluster, _, _, cluster_cpu = process_times(store, repeats, "--workers", str(os.cpu_count() or 1), partial,
+                                               rerun=False)
     out = {"stages": stages, "default_s": default, "sequential_s": sequential, "per_run_s": default - sequential,
            "per_stage_s": (default - sequential) / stages, "default_cpu_s": default_cpu,
            "sequential_cpu_s": sequential_cpu, "per_run_cpu_s": default_cpu - sequential_cpu,
            "cluster_s": cluster, "cluster_cpu_s": cluster_cpu, "per_run_cluster_cpu_s": cluster_cpu - sequential_cpu}
     if prefect:
         try:
-            out["prefect_s"], _, _, out["prefect_cpu_s"] = process_times(store, repeats, "--prefect", rerun=False)
+            out["prefect_s"], _, _, out["prefect_cpu_s"] = process_times(store, repeats, "--prefect", partial,
+                                                                         rerun=False)
         except RuntimeError as exc:     # the temporary server may not start in time on a loaded machine: say so
             out["prefect_error"] = str(exc).strip().splitlines()[-1].split(" - ")[-1][:300]
             return out
@@ -123,11 +150,9 @@ def main(argv=None) -> dict:
     out: dict = {"repeats": args.repeats, "modes": {}}
     for mode in args.modes:
         extra = ("--sequential",) if mode == "sequential" else ()
-        runs = {}
-        for length, store in stores.items():
-            seconds, stages, rerun, cpu = process_times(store, args.repeats, *extra)
-            runs[length] = {"seconds": seconds, "section_stages": stages, "rerun_s": rerun, "cpu_s": cpu,
-                            "load": round(os.getloadavg()[0], 2)}
+        runs = alternating_times(stores, args.repeats, *extra)
+        for length in runs:
+            runs[length]["load"] = round(os.getloadavg()[0], 2)
         fine, coarse = runs[1.0], runs[10.0]
         extra_stages = fine["section_stages"] - coarse["section_stages"]
         out["modes"][mode] = {"runs": runs, "ratio": fine["seconds"] / coarse["seconds"],
