@@ -13,7 +13,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from . import __version__
-from .errors import CrustflowError, ExitCode, IncompleteDataError, exit_code
+from .errors import CrustflowError, ExitCode, IncompleteDataError, StoreError, exit_code
 
 LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
 LogLevel = enum.Enum("LogLevel", {name: name for name in LOG_LEVELS}, type=str)
@@ -203,12 +203,16 @@ def _stage_cell(counts) -> str:
 
 
 @app.command()
-def status(store: Path = typer.Option(Path("stores/cruise.zarr"), "--store", help="The cruise store."),
+def status(ctx: typer.Context,
+           store: Path = typer.Option(Path("stores/cruise.zarr"), "--store", help="The cruise store."),
            as_json: bool = typer.Option(False, "--json", help="Print the same facts as JSON.")) -> None:
     """Per dive: files ingested / pending / quarantined, pings, points, time span, track length, sections."""
     from .store import CruiseStore
     from .products.status import store_status
 
+    if _defaulted(ctx, "store") and not (store / "zarr.json").exists():
+        _fail(StoreError(f"{store}: not a crustflow store, and it is the default --store: name yours with "
+                         "--store (ingest writes one)"))
     facts = _call(lambda: store_status(CruiseStore(store)))
     if _printed_json(facts, as_json):
         return

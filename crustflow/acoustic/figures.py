@@ -52,6 +52,7 @@ def spatial_frame(frames: xr.Dataset, pings: xr.Dataset, path: str | Path, *, tr
         ax2.plot(np.arange(len(t)), truth_mm, "-", color="black", linewidth=0.8, label="truth")
     ax2.set_xlabel("ping in section")
     ax2.set_ylabel("thickness (mm)")
+    ax2.set_title("thickness of each ping of the section, in time order (not on the trace axis above)", fontsize=9)
     ax2.legend(fontsize=8)
     if title:
         fig.suptitle(title)

@@ -71,7 +71,7 @@ def overview_map(maps: dict[str, xr.Dataset], name: str, samples: xr.Dataset | N
     side_pt = max(cell / metres_per_point, 2.5)
     low, high = CLIPPED_PERCENTILES
     vmin, vmax = limits or ((np.nanpercentile(values[ok], low), np.nanpercentile(values[ok], high)) if ok.any() else (0, 1))
-    # surveyed map cells without a value (e.g. crust too far from any measured ping) in light grey
+    # surveyed map cells without a value (e.g. crust too far from any measured ping) in light grey, in the legend
     ax.scatter(xs[~ok], ys[~ok], s=side_pt ** 2, marker="s", c="#dddddd", linewidths=0)
     art = ax.scatter(xs[ok], ys[ok], s=side_pt ** 2, marker="s", c=values[ok], cmap=cmap, vmin=vmin, vmax=vmax,
                      linewidths=0)
@@ -86,7 +86,13 @@ def overview_map(maps: dict[str, xr.Dataset], name: str, samples: xr.Dataset | N
                    linewidths=1.0, label="physical samples", zorder=5)
         for sid, sx, sy in zip(samples.sample_id.values, samples.x.values, samples.y.values):
             ax.annotate(str(sid), (sx, sy), xytext=(5, -3), textcoords="offset points", fontsize=7, zorder=6)
-        ax.legend(loc="upper right", fontsize=8)
+    handles = ax.get_legend_handles_labels()[0]
+    if (~ok).any():
+        from matplotlib.patches import Patch
+
+        handles.append(Patch(facecolor="#dddddd", label="surveyed, no value"))
+    if handles:
+        ax.legend(handles=handles, loc="upper right", fontsize=8)
     # a clipped scale says so: arrows where values lie beyond it (the caption says which percentiles)
     fig.colorbar(art, ax=ax, label=label, shrink=0.8, extend=colour_extend(values[ok], vmin, vmax))
     ax.set_xlabel(f"easting (m, {crs})")
@@ -245,6 +251,7 @@ def section_panel(points: xr.Dataset | None, cells: xr.Dataset, windows: xr.Data
         ax.set_ylim(v0, v1)
         ax.set_aspect("equal")
         ax.set_ylabel("across (m)")
+        ax.set_xlabel("along track (m)")
     if frames is not None and frames.sizes.get("trace", 0):
         depth_mm = frames.depth_m.values * 1000
         trace = frames.trace_m.values

@@ -157,3 +157,11 @@ def test_ingest_into_the_default_store_says_where_it_wrote(tmp_path, monkeypatch
     assert f"store {tmp_path / 'stores' / 'cruise.zarr'} (the default --store)" in result.output
     given = runner.invoke(app, ["ingest", str(cruise), "--store", str(tmp_path / "s.zarr")])
     assert given.exit_code == 0 and "(the default --store)" not in given.output
+
+
+def test_status_of_the_default_store_when_there_is_none_says_it_is_the_default(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    result = runner.invoke(app, ["status"])
+    assert result.exit_code == 2 and "it is the default --store" in result.output, result.output
+    named = runner.invoke(app, ["status", "--store", str(tmp_path / "nope.zarr")])
+    assert named.exit_code == 2 and "default --store" not in named.output and "not a crustflow store" in named.output
