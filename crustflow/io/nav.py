@@ -81,15 +81,20 @@ def check_speed(time: np.ndarray, x: np.ndarray, y: np.ndarray, path: Path) -> N
 
 
 def frozen_stretches(path: Path, nav: Nav, *, min_s: float, max_pct: float) -> list[dict]:
-    """The stretches of fixes at one position (x and y unchanged) while time runs on for ``min_s`` or more: a
-    positioning dropout that held its last fix. Each is flagged (file rows, times, the position held); a file
+    """The stretches of fixes at one position (x and y unchanged) while time runs on for ``min_s`` or more, and the
+    vehicle's depth or heading changes or no field changes at all (:func:`_frozen`): a positioning dropout that held
+    its last fix, or a logger repeating its last record (a vehicle landed or holding station, whose attitude still
+    reads its noise, is neither). Each is flagged (file rows, times, the position held); a file
     frozen over more than ``max_pct`` of its time is not a track and is an error naming its rows."""
     if len(nav) < 2:
         return []
     same = (np.diff(nav.x) == 0) & (np.diff(nav.y) == 0)
     edges = np.diff(np.concatenate([[0], same.astype(np.int8), [0]]))
+    # fixes a..b share one position: frozen where the vehicle's own sensors move under it (a positioning feed that
+    # stopped) or where nothing changes at all (a logger repeating its last record); a vehicle landed or holding
+    # station keeps its position, depth and heading while its attitude sensors still read their noise
     runs = [(int(a), int(b)) for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1))
-            if nav.time[b] - nav.time[a] >= min_s]          # fixes a..b share one position
+            if nav.time[b] - nav.time[a] >= min_s and _frozen(nav, a, b)]
     stretches = [{"rows": [a + HEADER_ROWS + 1, b + HEADER_ROWS + 1], "n": b - a + 1,
                   "t_min": float(nav.time[a]), "t_max": float(nav.time[b]),
                   "x": float(nav.x[a]), "y": float(nav.y[a])} for a, b in runs]
@@ -105,11 +110,31 @@ def frozen_stretches(path: Path, nav: Nav, *, min_s: float, max_pct: float) -> l
     return stretches
 
 
+def _frozen(nav: Nav, a: int, b: int) -> bool:
+    """Whether fixes a..b, at one position, are a frozen navigation: the vehicle's depth or heading changes under
+    the held position, or every field is unchanged (not even the attitude's noise)."""
+    def changes(values: np.ndarray) -> bool:
+        return bool(np.ptp(values[a:b + 1]) > 0)
+
+    moving = changes(nav.depth) or changes(nav.heading)
+    still = not any(changes(v) for v in (nav.depth, nav.heading, nav.altitude, nav.roll, nav.pitch))
+    return moving or still
+
+
 def frozen_message(stretch: dict) -> str:
     """How a frozen stretch is said (ingest's warning, the summary's missing entry)."""
     return (f"rows {stretch['rows'][0]}-{stretch['rows'][1]} ({stretch['t_min']:.3f}-{stretch['t_max']:.3f} s, "
             f"{stretch['t_max'] - stretch['t_min']:.1f} s): x, y unchanged at ({stretch['x']:.3f}, {stretch['y']:.3f}) "
             f"while time runs on: a frozen navigation places that stretch's pings and points at one position")
+
+
+def within_longitudes(lon: np.ndarray, west: float, east: float, margin_deg: float) -> np.ndarray:
+    """Whether each longitude lies from ``west`` eastward to ``east`` (give or take ``margin_deg``), also for an
+    area across the antimeridian (west > east: UTM zone 60 from 174 deg E to 180, PDC Mercator from 98.69 deg E
+    to 68 deg W) or touching it: measured in degrees east of ``west``."""
+    span = (east - west) % 360.0 or (360.0 if east != west else 0.0)
+    east_of_west = (np.asarray(lon, float) - west) % 360.0
+    return (east_of_west <= span + margin_deg) | (east_of_west >= 360.0 - margin_deg)
 
 
 def check_in_crs_area(path: Path, nav: Nav, crs: str, *, margin_deg: float) -> None:
@@ -127,8 +152,8 @@ def check_in_crs_area(path: Path, nav: Nav, crs: str, *, margin_deg: float) -> N
     def inside(x: np.ndarray, y: np.ndarray) -> np.ndarray:
         lon, lat = to_degrees.transform(x, y, errcheck=False)
         lon, lat = np.asarray(lon, float), np.asarray(lat, float)
-        return ((lon >= area.west - margin_deg) & (lon <= area.east + margin_deg)
-                & (lat >= area.south - margin_deg) & (lat <= area.north + margin_deg))
+        return within_longitudes(lon, area.west, area.east, margin_deg) & (lat >= area.south - margin_deg) & (
+            lat <= area.north + margin_deg)
 
     ok = inside(nav.x, nav.y)
     if ok.all():

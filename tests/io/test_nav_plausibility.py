@@ -70,3 +70,41 @@ def test_a_nav_in_another_zone_is_quarantined_without_blaming_a_swap(tmp_path):
     [report] = ingest(_cruise_with_nav(tmp_path, nav), tmp_path / "s.zarr")
     error = report.quarantined["F01-D01/nav.csv"]
     assert "another CRS" in error and "exchanged" not in error
+
+
+def test_a_vehicle_landed_or_holding_station_is_not_a_frozen_navigation(tmp_path):
+    # position, depth and heading steady for 20 s while the attitude sensors read their noise: a vehicle on the
+    # seafloor taking a sample, not a positioning dropout (the same stretch with the heading turning is one)
+    nav = _held(make_nav(60), 200, 399)
+    nav.roll = np.random.default_rng(0).normal(0.0, 0.05, len(nav.roll))
+    [report] = ingest(_cruise_with_nav(tmp_path / "landed", nav), tmp_path / "landed.zarr")
+    assert "F01-D01/nav.csv" in report.ingested and "F01-D01/nav.csv" not in report.warnings
+    nav.heading = nav.heading + np.linspace(0.0, 30.0, len(nav.heading))
+    [report] = ingest(_cruise_with_nav(tmp_path / "turning", nav), tmp_path / "turning.zarr")
+    assert "rows 202-401" in report.warnings["F01-D01/nav.csv"]
+
+
+def test_the_crs_area_of_use_is_checked_across_the_antimeridian():
+    from crustflow.io.nav import within_longitudes
+
+    # UTM zone 60N (174-180 deg E): a track that crosses 180 deg lies within the zone's margin; PDC Mercator's area
+    # runs from 98.69 deg E eastward across 180 to 68 deg W, so 160 deg E and 150 deg W are inside, 0 deg is not
+    assert within_longitudes(np.array([179.9, -179.9]), 174.0, 180.0, 5.0).all()
+    assert not within_longitudes(np.array([-170.0]), 174.0, 180.0, 5.0).any()
+    assert within_longitudes(np.array([160.0, -150.0]), 98.69, -68.0, 0.0).all()
+    assert not within_longitudes(np.array([0.0, 90.0]), 98.69, -68.0, 0.0).any()
+    assert within_longitudes(np.array([138.0]), 138.0, 144.0, 0.0).all()          # an ordinary zone, 54N
+    assert not within_longitudes(np.array([150.0, 130.0]), 138.0, 144.0, 5.0).any()
+
+
+def test_a_track_across_the_antimeridian_in_utm_60_is_not_quarantined(tmp_path):
+    import pyproj
+
+    from crustflow.io.nav import check_in_crs_area
+
+    nav = make_nav(60)
+    to_utm = pyproj.Transformer.from_crs("EPSG:4326", "EPSG:32660", always_xy=True)
+    lon = np.linspace(179.9, 180.1, len(nav.x))
+    nav.x, nav.y = (np.asarray(v, float) for v in to_utm.transform(np.where(lon > 180, lon - 360, lon),
+                                                                      np.full(len(lon), 15.0)))
+    check_in_crs_area(tmp_path / "nav.csv", nav, "EPSG:32660", margin_deg=5.0)          # no error
