@@ -338,7 +338,7 @@ def _print_training_checks(checks: dict) -> None:
     better = checks["better_on_cv"]
     if better is not None:
         what = ", ".join(str(v) for v in (better.get("kernel"), f"{len(better.get('features', []))} features",
-                                          better.get("family") or better.get("stage")) if v)
+                                          better.get("family")) if v)
         console.print(f"[yellow]warning:[/] the kept model's CV crust F1 is {checks['kept_cv_crust_f1']:.3f}, another "
                       f"candidate's {better['cv_crust_f1']:.3f} ({escape(what)}): the model was chosen on the "
                       f"{checks['selection_split']} split and the CV dive only scores; to choose the feature set on CV "

@@ -14,7 +14,7 @@ from ..io.meta import check_id
 from ..io.plausibility import MAX_TRACK_DISTANCE_M
 from ..store import CruiseStore, atomic_directory
 from ..visual.classifier import SvmModel, fit_svm, scores
-from ..visual.features import FEATURES, ZETA9, feature_matrix
+from ..visual.features import FEATURES, feature_matrix
 from ..visual.selection import better_on_cv, make_split, select, weak_classes
 from .inputs import resolve_model
 from .visual import labelled_cells
@@ -105,18 +105,17 @@ def check_labelled(store: CruiseStore, dive: str, cells, y: np.ndarray, x: np.nd
 
 
 def training_checks(metadata: dict[str, Any], config: Config) -> dict[str, Any]:
-    """What a trained model's scores warn of (``crustflow train`` prints them): ``better_on_cv``, a candidate of
-    the search whose CV crust F1 beats the kept model's by more than ``cv_crust_f1_margin`` (None if none, or
-    without a CV dive), and ``weak_classes``, the classes whose CV recall is under ``cv_recall_warn_pct`` or that
-    have no CV cells (their map is not validated), with whether the crust class is fine (``crust_ok``: its recall
-    and precision at least ``cv_recall_warn_pct``)."""
+    """What a trained model's scores warn of (``crustflow train`` prints them): ``better_on_cv``, a finalist of
+    the feature-set search whose CV crust F1 beats the kept model's by more than ``cv_crust_f1_margin`` (None if
+    none, without a CV dive, or when the feature set was already chosen on CV), and ``weak_classes``, the classes
+    whose CV recall is under ``cv_recall_warn_pct`` or that have no CV cells (their map is not validated), with
+    whether the crust class is fine (``crust_ok``: its recall and precision at least ``cv_recall_warn_pct``)."""
     cv = (metadata.get("scores") or {}).get("cv") or {}
-    candidates = [*metadata.get("feature_search", []), *metadata.get("hyper_search", []),
-                  *({"cv_crust_f1": m["cv"]["crust_f1"], "features": m.get("features", list(ZETA9)), "stage": stage}
-                    for stage, m in (("zeta9 default", metadata.get("before")), ("zeta9 tuned", metadata.get("zeta9_tuned")))
-                    if m and m.get("cv"))]
-    better = (None if metadata.get("cv_is_test_split") or "crust_f1" not in cv else
-              better_on_cv(cv["crust_f1"], candidates, margin=config.cv_crust_f1_margin))
+    chosen_on = (metadata.get("selection") or {}).get("feature_set_on", config.selection_split)
+    # only the feature-search finalists: selection_split = "cv" (what the warning advises) chooses among them;
+    # hyper-parameters, and the tuned zeta-9 set, are chosen on the test split whatever it says
+    better = (None if metadata.get("cv_is_test_split") or chosen_on == "cv" or "crust_f1" not in cv else
+              better_on_cv(cv["crust_f1"], metadata.get("feature_search", []), margin=config.cv_crust_f1_margin))
     weak = weak_classes(cv["confusion"], min_recall_pct=config.cv_recall_warn_pct) if cv.get("confusion") else []
     recall, precision = (100 * cv[k] if k in cv else None for k in ("crust_recall", "crust_precision"))
     crust_ok = all(w["code"] != CRUST for w in weak) and precision is not None and \
@@ -124,7 +123,7 @@ def training_checks(metadata: dict[str, Any], config: Config) -> dict[str, Any]:
     return {"kept_cv_crust_f1": cv.get("crust_f1"), "better_on_cv": better, "weak_classes": weak,
             "crust_recall_pct": recall, "crust_precision_pct": precision, "crust_ok": crust_ok,
             "validated_on": "test split" if metadata.get("cv_is_test_split") else metadata.get("cv_dive") or "test split",
-            "selection_split": (metadata.get("selection") or {}).get("feature_set_on", config.selection_split)}
+            "selection_split": chosen_on}
 
 
 def _compact(record: dict) -> dict:

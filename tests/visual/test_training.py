@@ -214,6 +214,27 @@ def test_train_warns_when_another_candidate_scores_better_on_cv():
     assert "0.900" in output and "0.950" in output and 'selection_split = "cv"' in output and "[constants]" in output
 
 
+def test_no_better_on_cv_warning_when_the_feature_set_was_already_chosen_on_cv():
+    from crustflow.stages.training import training_checks
+
+    fine = [[100, 0, 0], [0, 100, 0], [0, 0, 100]]
+    chosen_on_cv = {**_metadata(0.90, fine), "selection": {"feature_set_on": "cv"}}
+    assert training_checks(chosen_on_cv, Config())["better_on_cv"] is None
+
+
+def test_better_on_cv_compares_only_the_feature_search_finalists():
+    from crustflow.stages.training import training_checks
+
+    fine = [[100, 0, 0], [0, 100, 0], [0, 0, 100]]
+    # hyper-parameters (and the tuned zeta-9 set) are chosen on the test split whatever selection_split says
+    metadata = _metadata(0.90, fine, candidate_f1=0.85)
+    metadata["hyper_search"].append({"features": ["a"], "kernel": "rbf", "stage": "random", "cv_crust_f1": 0.99})
+    metadata["zeta9_tuned"] = {"cv": {"crust_f1": 0.99}}
+    assert training_checks(metadata, Config())["better_on_cv"] is None
+    metadata["feature_search"].append({"features": ["a", "b"], "kernel": "poly", "family": "mixed", "cv_crust_f1": 0.97})
+    assert training_checks(metadata, Config())["better_on_cv"]["cv_crust_f1"] == 0.97
+
+
 def test_train_warns_of_each_class_cv_does_not_back_and_says_crust_stands():
     from crustflow.stages.training import training_checks
 
