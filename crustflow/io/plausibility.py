@@ -212,21 +212,22 @@ def dives_overlap(time: np.ndarray, x: np.ndarray, y: np.ndarray, vehicle: str, 
                   same_track_m: float) -> str | None:
     """Why two dives' navigations cannot both be counted, or None when they can.
 
-    One vehicle flies one dive at a time: two dives of one vehicle (or of which either names none) that share
-    more than ``tolerance_s`` of time are one dive delivered twice (a copied folder under a second id). Two
-    vehicles may dive at one time, but not on one track: whatever they name, dives whose positions at the shared
-    fixes lie within ``same_track_m`` (median) of each other are the same dive too."""
+    One vehicle flies one dive at a time: two dives of one named vehicle that share more than ``tolerance_s`` of
+    time are one dive delivered twice (a copied folder under a second id). Two vehicles may dive at one time (an
+    AUV and an ROV), but not on one track: dives of different vehicles, or of which either names none, whose
+    positions at the shared fixes lie within ``same_track_m`` (median) of each other are the same dive too."""
     s0, s1 = max(time[0], other_time[0]), min(time[-1], other_time[-1])
     if s1 - s0 <= tolerance_s:
         return None
-    if not vehicle or not other_vehicle or vehicle == other_vehicle:
-        return (f"vehicle {vehicle!r}, which flies one dive at a time" if vehicle == other_vehicle else
-                "a vehicle not named in dive.toml, so compared with every dive of the cruise")
+    if vehicle and vehicle == other_vehicle:
+        return f"vehicle {vehicle!r}, which flies one dive at a time"
     shared = (time >= s0) & (time <= s1)
     apart = np.hypot(x[shared] - np.interp(time[shared], other_time, other_x),
                      y[shared] - np.interp(time[shared], other_time, other_y))
     median = float(np.median(apart)) if len(apart) else np.inf
     if median > same_track_m:
         return None
+    named = (f"although the vehicles named differ ({vehicle!r}, {other_vehicle!r})" if vehicle and other_vehicle
+             else "with a vehicle not named in dive.toml")
     return (f"the same track (median {median:.2f} m from its positions at the shared fixes, within "
-            f"{same_track_m:g} m), although the vehicles named differ ({vehicle!r}, {other_vehicle!r})")
+            f"{same_track_m:g} m), {named}")

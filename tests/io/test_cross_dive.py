@@ -74,3 +74,25 @@ def test_two_vehicles_at_one_time_in_other_places_are_both_ingested_but_not_on_o
     [report] = ingest(cruise, tmp_path / "s.zarr")
     error = report.quarantined["X01-D04/nav.csv"]
     assert "X01-D01/nav.csv" in error and "same track" in error and "X01-D02" not in error
+
+
+def test_a_dive_without_a_vehicle_named_at_the_time_of_another_is_judged_by_its_track(tmp_path):
+    # an unnamed vehicle may be another one (an ROV beside the AUV): its dive is a copy only if it is on the same track
+    cruise = build_cruise(tmp_path / "in", cruise="X01", dives=("X01-D01", "X01-D02"), **SMALL)
+    write_dive_toml(cruise / "X01-D02" / "dive.toml", "X01-D02", "X01", crs=CRS, vehicle="", kind="rov")
+    nav = make_nav(60)                                      # D01's times, 200 m north
+    nav.y = nav.y + 200.0
+    write_nav_csv(cruise / "X01-D02" / "nav.csv", nav)
+    shutil.rmtree(cruise / "X01-D02" / "points")
+    shutil.rmtree(cruise / "X01-D02" / "pings")
+    (cruise / "X01-D02" / "labels.geojson").unlink()
+    age(cruise)
+    [report] = ingest(cruise, tmp_path / "s.zarr")
+    assert "X01-D02/nav.csv" in report.ingested and not report.quarantined
+    _copy_dive(cruise, "X01-D01", "X01-D05")                # D01 again, with no vehicle named
+    toml = cruise / "X01-D05" / "dive.toml"
+    toml.write_text(toml.read_text().replace('vehicle = "Boss-A"', 'vehicle = ""'))
+    age(cruise)
+    [report] = ingest(cruise, tmp_path / "s.zarr")
+    error = report.quarantined["X01-D05/nav.csv"]
+    assert "X01-D01/nav.csv" in error and "same track" in error and "not named" in error
