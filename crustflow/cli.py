@@ -353,9 +353,12 @@ def _print_training_checks(checks: dict) -> None:
             went = ", ".join(f"{n:,} as {code_name(c)}" for c, n in weak["called"].items())
             said = (f"has a CV recall of {weak['recall_pct']:.0f} % ({weak['n'] - sum(weak['called'].values()):,} of "
                     f"{weak['n']:,} cells; {went}): the {name} map is largely wrong")
-        crust = (f"; the crust results (cover, thickness, tonnes) are unaffected: crust CV recall "
-                 f"{checks['crust_recall_pct']:.0f} %, precision {checks['crust_precision_pct']:.0f} %"
-                 if checks["crust_ok"] and weak["code"] != 0 else "")
+        crust = ""
+        if weak["code"] != 0 and checks["crust_recall_pct"] is not None and checks["crust_precision_pct"] is not None:
+            numbers = (f"crust CV recall {checks['crust_recall_pct']:.0f} %, "
+                       f"precision {checks['crust_precision_pct']:.0f} %")
+            crust = (f"; the crust results (cover, thickness, tonnes) are unaffected: {numbers}" if checks["crust_ok"]
+                     else f"; {numbers} (under {checks['crust_ok_pct']:.0f} %: the crust results may be affected too)")
         console.print(f"[yellow]warning:[/] class {name} {said}{crust}", highlight=False)
 
 

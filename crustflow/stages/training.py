@@ -6,7 +6,6 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..classes import CRUST
 from ..config import Config
 from ..errors import CrustflowError
 from ..io.labels import parse_labels
@@ -104,12 +103,13 @@ def check_labelled(store: CruiseStore, dive: str, cells, y: np.ndarray, x: np.nd
                          f"{'train' if minimum > 1 else 'cross-validate'}: {reason}")
 
 
-def training_checks(metadata: dict[str, Any], config: Config) -> dict[str, Any]:
+def training_checks(metadata: dict[str, Any], config: Config, *, crust_ok_pct: float = 90.0) -> dict[str, Any]:
     """What a trained model's scores warn of (``crustflow train`` prints them): ``better_on_cv``, a finalist of
     the feature-set search whose CV crust F1 beats the kept model's by more than ``cv_crust_f1_margin`` (None if
     none, without a CV dive, or when the feature set was already chosen on CV), and ``weak_classes``, the classes
     whose CV recall is under ``cv_recall_warn_pct`` or that have no CV cells (their map is not validated), with
-    whether the crust class is fine (``crust_ok``: its recall and precision at least ``cv_recall_warn_pct``)."""
+    the crust class's CV recall and precision and whether they are both at least ``crust_ok_pct`` (``crust_ok``:
+    then another class's errors leave the crust results standing)."""
     cv = (metadata.get("scores") or {}).get("cv") or {}
     chosen_on = (metadata.get("selection") or {}).get("feature_set_on", config.selection_split)
     # only the feature-search finalists: selection_split = "cv" (what the warning advises) chooses among them;
@@ -118,10 +118,11 @@ def training_checks(metadata: dict[str, Any], config: Config) -> dict[str, Any]:
               better_on_cv(cv["crust_f1"], metadata.get("feature_search", []), margin=config.cv_crust_f1_margin))
     weak = weak_classes(cv["confusion"], min_recall_pct=config.cv_recall_warn_pct) if cv.get("confusion") else []
     recall, precision = (100 * cv[k] if k in cv else None for k in ("crust_recall", "crust_precision"))
-    crust_ok = all(w["code"] != CRUST for w in weak) and precision is not None and \
-        precision >= config.cv_recall_warn_pct          # crust called so seldom wrongly that its cover stands
+    # crust found, and called so seldom wrongly, that its cover, thickness and tonnes stand
+    crust_ok = recall is not None and precision is not None and min(recall, precision) >= crust_ok_pct
     return {"kept_cv_crust_f1": cv.get("crust_f1"), "better_on_cv": better, "weak_classes": weak,
             "crust_recall_pct": recall, "crust_precision_pct": precision, "crust_ok": crust_ok,
+            "crust_ok_pct": crust_ok_pct,
             "validated_on": "test split" if metadata.get("cv_is_test_split") else metadata.get("cv_dive") or "test split",
             "selection_split": chosen_on}
 

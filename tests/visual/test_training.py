@@ -195,8 +195,9 @@ def test_summary_after_process(store, trained):
     assert table.exit_code == 0 and "Table 4.3" in table.output
 
 
-def _metadata(cv_f1: float, confusion, candidate_f1: float = 0.95) -> dict:
-    cv = {"crust_f1": cv_f1, "crust_recall": 0.99, "crust_precision": 0.99, "confusion": confusion}
+def _metadata(cv_f1: float, confusion, candidate_f1: float = 0.95, crust_recall: float = 0.99,
+              crust_precision: float = 0.99) -> dict:
+    cv = {"crust_f1": cv_f1, "crust_recall": crust_recall, "crust_precision": crust_precision, "confusion": confusion}
     return {"scores": {"cv": cv}, "cv_dive": "B", "cv_is_test_split": False, "selection": {"feature_set_on": "test"},
             "feature_search": [{"features": ["a"], "kernel": "poly", "family": "image", "cv_crust_f1": candidate_f1}],
             "hyper_search": [{"features": ["a"], "kernel": "rbf", "stage": "grid", "test_crust_f1": 0.99}]}
@@ -244,8 +245,20 @@ def test_train_warns_of_each_class_cv_does_not_back_and_says_crust_stands():
     output = _printed_checks(checks)
     assert "the nodules map is not validated" in output and "CV recall of 26 %" in output
     assert "351 as nodules" in output and output.count("crust results (cover, thickness, tonnes) are unaffected") == 2
-    bad_crust = training_checks(_metadata(0.5, [[10, 90, 0], [0, 100, 0], [0, 0, 100]]), Config())
+    bad_crust = training_checks(_metadata(0.5, [[10, 90, 0], [0, 100, 0], [0, 0, 100]], crust_recall=0.1), Config())
     assert not bad_crust["crust_ok"] and "unaffected" not in _printed_checks(bad_crust)
+
+
+def test_crust_results_are_said_unaffected_only_at_90_pct_crust_recall_and_precision():
+    from crustflow.stages.training import training_checks
+
+    nodules_weak = [[55, 20, 25], [40, 30, 30], [0, 0, 100]]
+    middling = training_checks(_metadata(0.55, nodules_weak, crust_recall=0.55, crust_precision=0.55), Config())
+    assert [w["code"] for w in middling["weak_classes"]] == [1] and not middling["crust_ok"]
+    output = _printed_checks(middling)
+    assert "unaffected" not in output and "crust CV recall 55 %, precision 55 %" in output
+    good = training_checks(_metadata(0.95, nodules_weak, crust_recall=0.92, crust_precision=0.90), Config())
+    assert good["crust_ok"] and "unaffected: crust CV recall 92 %, precision 90 %" in _printed_checks(good)
 
 
 def _printed_checks(checks: dict) -> str:
