@@ -219,6 +219,28 @@ def test_a_failed_export_creates_no_folder_and_keeps_what_was_there(tmp_path):
     assert [p.name for p in (tmp_path / "old").iterdir()] == ["notes.txt"]
 
 
+def test_an_export_failing_after_its_folder_is_made_removes_that_folder_and_keeps_what_was_there(
+        exported, tmp_path, monkeypatch):
+    from crustflow.products import export
+
+    store, _ = exported
+
+    def broken_csv(data, out):
+        assert out.is_dir()                        # the folder is made before the first writer runs
+        raise OSError("disk full")
+
+    monkeypatch.setattr(export, "export_csv", broken_csv)
+    with pytest.raises(OSError, match="disk full"):
+        export.export_dive(store, DIVE, tmp_path / "new" / DIVE)
+    assert not (tmp_path / "new").exists()         # the parents it made go too
+    (tmp_path / "old").mkdir()
+    (tmp_path / "old" / "notes.txt").write_text("mine")
+    with pytest.raises(OSError, match="disk full"):
+        export.export_dive(store, DIVE, tmp_path / "old")
+    assert [p.name for p in (tmp_path / "old").iterdir()] == ["notes.txt"]
+    assert (tmp_path / "old" / "notes.txt").read_text() == "mine"
+
+
 def test_the_geopackage_pings_layer_has_every_per_ping_field_with_its_codes_described(exported):
     import pyogrio
 
