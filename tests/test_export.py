@@ -258,3 +258,14 @@ def test_the_geopackage_pings_layer_has_every_per_ping_field_with_its_codes_desc
     description = pyogrio.read_info(path, layer="pings")["layer_metadata"] or {}
     text = " ".join(str(v) for v in description.values())
     assert "no_thickness_reason: 0 measured, 1 not crust" in text and "footprint_source: 0 none, 1 echo" in text
+
+
+def test_the_class_code_meanings_come_from_the_class_table(monkeypatch):
+    import xarray as xr
+
+    from crustflow import classes
+    from crustflow.products.export import _code_meanings
+
+    assert _code_meanings(xr.Dataset()) == "class_code: -1 unknown, 0 crust, 1 nodules, 2 sediment"
+    monkeypatch.setattr(classes, "CLASS_NAMES", (*classes.CLASS_NAMES, "basalt"))
+    assert _code_meanings(xr.Dataset()) == "class_code: -1 unknown, 0 crust, 1 nodules, 2 sediment, 3 basalt"

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from ..classes import CLASS_COLOURS, CLASS_NAMES, code_name
+from ..classes import CLASS_COLOURS, CLASS_NAMES, code_name, flag_attrs
 from ..errors import CrustflowError
 from ..stages.acoustic import open_section_pings
 from ..stages.fusion import dive_results
@@ -188,13 +188,18 @@ def _ping_fields(ds: xr.Dataset) -> dict[str, np.ndarray]:
 
 def _code_meanings(ds: xr.Dataset) -> str:
     """What the coded per-ping fields' integers mean (their CF flag attributes), for a layer's description."""
-    said = ["class_code: -1 unknown, 0 crust, 1 nodules, 2 sediment"]
+    classes = flag_attrs("unknown")          # a footprint without a class is unknown, not an invalid cell
+    said = [f"class_code: {_flag_text(classes['flag_values'], classes['flag_meanings'])}"]
     for name in GPKG_PING_CODES:
         if name in ds and "flag_values" in ds[name].attrs:
-            meanings = ds[name].attrs["flag_meanings"]
-            meanings = meanings.split("; ") if "; " in meanings else meanings.split()
-            said.append(f"{name}: " + ", ".join(f"{v} {m}" for v, m in zip(ds[name].attrs["flag_values"], meanings)))
+            said.append(f"{name}: {_flag_text(ds[name].attrs['flag_values'], ds[name].attrs['flag_meanings'])}")
     return "; ".join(said)
+
+
+def _flag_text(values, meanings: str) -> str:
+    """CF flag attributes as ``0 measured, 1 not crust``; meanings are split on ``"; "`` when they hold spaces."""
+    names = meanings.split("; ") if "; " in meanings else meanings.split()
+    return ", ".join(f"{v} {m}" for v, m in zip(values, names))
 
 
 def _outline(data: dict[str, Any]) -> bytes | None:
