@@ -70,6 +70,10 @@ class Config(BaseModel):
     cv_recall_warn_pct: float = Field(
         50.0, ge=0, le=100, description="train warns of each class whose CV recall (% of its CV cells called it) is "
                                         "below this, or which has no CV cells: its map is not validated")
+    cv_crust_ok_pct: float = Field(
+        90.0, ge=0, le=100, description="train says another class's CV errors leave the crust results (cover, "
+                                        "thickness, tonnes) standing only when crust's CV recall and precision both "
+                                        "reach this")
 
     # --- §3 thickness ---------------------------------------------------------
     acoustic_frame_m: float = Field(10.0, ge=1.0, le=1000.0,

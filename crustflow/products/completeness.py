@@ -157,6 +157,15 @@ def held_back_ping_files(info: dict[str, Any]) -> int:
     return quarantined + sum(name.startswith("pings/") for name in info.get("pending", {}))
 
 
+def gaps_leave_out_ground(entries: list[dict[str, Any]], area_m2_all_cells: float, config: Config) -> bool:
+    """Whether a processed dive's gaps in the pings (``entries`` with their ``area_m2``) leave more than
+    ``partial_unseen_area_pct`` of its valid cells without a ping within d_th: only then do its results stand on
+    partial data. A navigation logged before the probe starts or after it stops, or through a turn with the
+    camera off too, leaves gaps over no ground (or a sliver): listed in ``status``, not partial data."""
+    area_m2 = sum(e.get("area_m2") or 0.0 for e in entries)
+    return area_m2_all_cells > 0 and 100 * area_m2 / area_m2_all_cells > config.partial_unseen_area_pct
+
+
 def dive_ping_gaps(store: CruiseStore, dive: str) -> list[dict[str, float]]:
     """The gaps in a dive's ingested pings (:func:`ping_gaps` over its manifest entries; none without a
     navigation or without a probe, whose pings are not used at all)."""
@@ -256,19 +265,26 @@ def partial_entries(dive: str, m: Measurements, config: Config) -> list[dict[str
 EVERY_DIVE = "every dive"      # ``applies_to`` of a cruise entry that every dive's results stand on
 
 
-def sample_bias_entries(bias: dict[str, Any] | None) -> list[dict[str, Any]]:
-    """The ``missing`` entry of a cruise whose estimates differ significantly from its physical samples: the
-    mean difference (sample - estimate) over the judged samples, whose interval (``Config.sample_bias_level``)
-    excludes 0 (:func:`crustflow.fusion.validation.cruise_bias`). The thickness, and so the tonnes, of every
-    dive may be biased: doubtful data, as partial data is (README "What the summary stands on")."""
+def sample_bias_entries(bias: dict[str, Any] | None, stated_mm: float | None) -> list[dict[str, Any]]:
+    """The ``missing`` entry of a cruise whose estimates differ from its physical samples both significantly and by
+    more than the thickness uncertainty its budget already states (``stated_mm``, the summary's
+    ``thickness_mm.uncertainty``): the mean difference (sample - estimate) over the judged samples, whose interval
+    (``Config.sample_bias_level``) excludes 0 (:func:`crustflow.fusion.validation.cruise_bias`), beyond
+    ``stated_mm``. Significance alone fires on 1 in 20 unbiased cruises, and on a 2 mm bias with 30 samples, which
+    the stated uncertainty already holds. The thickness, and so the tonnes, of every dive may be biased: doubtful
+    data, as partial data is (README "What the summary stands on")."""
     if not bias or not bias.get("significant"):
+        return []
+    stated_mm = float(stated_mm) if stated_mm is not None and math.isfinite(stated_mm) else 0.0
+    if abs(bias["mean_mm"]) <= stated_mm:
         return []
     lo, hi = bias["interval_mm"]
     return [{"dive": None, "file": "samples.csv", "what": "significant sample bias", "applies_to": EVERY_DIVE,
              "reason": f"the physical samples differ from the estimates by {bias['mean_mm']:+.1f} mm on average "
                        f"(sample - estimate over {bias['n']} judged samples; {100 * bias['level']:g} % interval "
-                       f"{lo:+.1f} to {hi:+.1f} mm, which excludes 0): the thickness, and so the tonnes, of every "
-                       "dive may be biased", "held": bias["n"], "kind": "samples"}]
+                       f"{lo:+.1f} to {hi:+.1f} mm, which excludes 0), more than the thickness uncertainty the "
+                       f"budget states (±{stated_mm:.1f} mm): the thickness, and so the tonnes, of every dive may be "
+                       "biased", "held": bias["n"], "kind": "samples"}]
 
 
 def exit_code(facts: dict[str, Any], *, allow_partial: bool) -> int:

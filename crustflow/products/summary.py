@@ -16,9 +16,8 @@ from ..store import (CruiseStore, StoreLock, atomic_write_text, processed_dives,
                      records_snapshot, write_product_record)
 from ..stages.inputs import NO_PROBE_NOTE
 from .completeness import (EVERY_DIVE, PING_GAP, Measurements, covered_by_pings, cruise_completeness, dive_ping_gaps,
-                           dumps_strict, far_samples, held_back_ping_files, partial_entries, ping_gap_areas_m2,
-                           ping_gap_entries,
-                           sample_bias_entries)
+                           dumps_strict, far_samples, gaps_leave_out_ground, held_back_ping_files, partial_entries,
+                           ping_gap_areas_m2, ping_gap_entries, sample_bias_entries)
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -60,14 +59,16 @@ def cruise_summary(store: CruiseStore, dives: list[str] | None = None, *,
     facts = cruise_estimate(per_dive, samples, config, confusion=model_confusion(store, names))
     state = cruise_completeness(store, scope or names)
     for dive, entries in gap_entries.items():       # the gaps in the pings, said with the area they leave
-        _replace_ping_gaps(state, dive, entries)
+        area_m2_all_cells = next(e["row"]["area_m2_all_cells"] for e in per_dive if e["row"]["dive"] == dive)
+        _replace_ping_gaps(state, dive, entries if gaps_leave_out_ground(entries, area_m2_all_cells, config) else [])
     for dive, entries in measured.items():          # what the results say they lack (#15, the hostile-input audit)
         if entries and dive in state["dives"]:
             state["dives"][dive]["missing"] += entries
             state["dives"][dive]["complete"] = False
             state["missing"] += entries
             state["complete"] = False
-    bias = sample_bias_entries(facts.get("sample_bias"))       # doubtful for every dive: said once, for the cruise
+    # doubtful for every dive: said once, for the cruise
+    bias = sample_bias_entries(facts.get("sample_bias"), (facts.get("thickness_mm") or {}).get("uncertainty"))
     if bias:
         state["missing"] += bias
         state["complete"] = False
@@ -122,14 +123,25 @@ def _ping_gap_entries(store: CruiseStore, dive: str, cells: xr.Dataset, seen_cel
 
 
 def _replace_ping_gaps(state: dict[str, Any], dive: str, entries: list[dict[str, Any]]) -> None:
-    """The dive's gap entries of ``state`` (said from the manifest, without an area) replaced, in place, by those of
-    ``entries`` (the same gaps, with their areas)."""
-    with_area = {(e["t_start"], e["t_end"]): e for e in entries}
-    swap = lambda m: with_area.get((m.get("t_start"), m.get("t_end")), m) \
-        if m.get("dive") == dive and m["what"] == PING_GAP else m  # noqa: E731
-    state["missing"] = [swap(m) for m in state["missing"]]
+    """The dive's gap entries of ``state`` (said from the manifest, without an area) replaced, in place, by
+    ``entries`` (the same gaps, with their areas; none when they leave out no ground worth saying,
+    :func:`~crustflow.products.completeness.gaps_leave_out_ground`), and whether the dive and the cruise are
+    complete said again."""
+    def replaced(missing: list[dict[str, Any]]) -> list[dict[str, Any]]:
+        out, placed = [], False
+        for m in missing:
+            if m.get("dive") == dive and m["what"] == PING_GAP:
+                out += [] if placed else entries        # where the first was
+                placed = True
+            else:
+                out.append(m)
+        return out
+
+    state["missing"] = replaced(state["missing"])
+    state["complete"] = not state["missing"]
     if dive in state["dives"]:
-        state["dives"][dive]["missing"] = [swap(m) for m in state["dives"][dive]["missing"]]
+        state["dives"][dive]["missing"] = replaced(state["dives"][dive]["missing"])
+        state["dives"][dive]["complete"] = not state["dives"][dive]["missing"]
 
 
 def dive_measurements(store: CruiseStore, dive: str, row: dict[str, Any], seen: xr.Dataset,

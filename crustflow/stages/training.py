@@ -103,12 +103,12 @@ def check_labelled(store: CruiseStore, dive: str, cells, y: np.ndarray, x: np.nd
                          f"{'train' if minimum > 1 else 'cross-validate'}: {reason}")
 
 
-def training_checks(metadata: dict[str, Any], config: Config, *, crust_ok_pct: float = 90.0) -> dict[str, Any]:
+def training_checks(metadata: dict[str, Any], config: Config) -> dict[str, Any]:
     """What a trained model's scores warn of (``crustflow train`` prints them): ``better_on_cv``, a finalist of
     the feature-set search whose CV crust F1 beats the kept model's by more than ``cv_crust_f1_margin`` (None if
     none, without a CV dive, or when the feature set was already chosen on CV), and ``weak_classes``, the classes
     whose CV recall is under ``cv_recall_warn_pct`` or that have no CV cells (their map is not validated), with
-    the crust class's CV recall and precision and whether they are both at least ``crust_ok_pct`` (``crust_ok``:
+    the crust class's CV recall and precision and whether they are both at least ``cv_crust_ok_pct`` (``crust_ok``:
     then another class's errors leave the crust results standing)."""
     cv = (metadata.get("scores") or {}).get("cv") or {}
     chosen_on = (metadata.get("selection") or {}).get("feature_set_on", config.selection_split)
@@ -119,6 +119,7 @@ def training_checks(metadata: dict[str, Any], config: Config, *, crust_ok_pct: f
     weak = weak_classes(cv["confusion"], min_recall_pct=config.cv_recall_warn_pct) if cv.get("confusion") else []
     recall, precision = (100 * cv[k] if k in cv else None for k in ("crust_recall", "crust_precision"))
     # crust found, and called so seldom wrongly, that its cover, thickness and tonnes stand
+    crust_ok_pct = config.cv_crust_ok_pct
     crust_ok = recall is not None and precision is not None and min(recall, precision) >= crust_ok_pct
     return {"kept_cv_crust_f1": cv.get("crust_f1"), "better_on_cv": better, "weak_classes": weak,
             "crust_recall_pct": recall, "crust_precision_pct": precision, "crust_ok": crust_ok,

@@ -127,3 +127,25 @@ def test_status_prints_a_dive_s_ping_gaps(tmp_path):
     ingest(cruise, tmp_path / "s.zarr", settle_s=0.0)
     result = CliRunner().invoke(app, ["status", "--store", str(tmp_path / "s.zarr")])
     assert "ping gaps D01: 2 stretch(es) of navigated track without a ping, the longest 289 s" in " ".join(result.output.split())
+
+
+def test_gaps_in_the_pings_over_no_ground_are_not_partial_data():
+    # the navigation logged before the probe starts (descent, camera off too) leaves a gap over no valid cell; a lost
+    # ping file over surveyed ground leaves its cells without thickness: only that makes the results partial
+    from crustflow.config import Config
+    from crustflow.products.completeness import gaps_leave_out_ground
+    from crustflow.products.summary import _replace_ping_gaps
+
+    config = Config()
+    assert not gaps_leave_out_ground([{"area_m2": 0.0}, {"area_m2": 0.2}], 100.0, config)     # 0.2 % of the dive
+    assert gaps_leave_out_ground([{"area_m2": 0.0}, {"area_m2": 6.1}], 36.8, config)
+    assert not gaps_leave_out_ground([{"area_m2": 6.1}], 0.0, config)
+    gap = {"dive": "D01", "what": "pings missing", "t_start": 0.0, "t_end": 5.0}
+    other = {"dive": "D02", "what": "pings missing", "t_start": 0.0, "t_end": 5.0}
+    state = {"missing": [gap, other], "complete": False,
+             "dives": {"D01": {"missing": [gap], "complete": False}, "D02": {"missing": [other], "complete": False}}}
+    _replace_ping_gaps(state, "D01", [])
+    assert state["dives"]["D01"] == {"missing": [], "complete": True} and state["missing"] == [other]
+    assert not state["complete"]
+    _replace_ping_gaps(state, "D02", [{**other, "area_m2": 3.0}])
+    assert state["missing"] == [{**other, "area_m2": 3.0}] and not state["dives"]["D02"]["complete"]

@@ -71,3 +71,14 @@ def test_samples_that_agree_with_the_estimates_leave_the_summary_complete(one_di
     facts = cruise_summary(store, scope=store.dives())
     assert facts["sample_bias"]["n"] >= 2 and not facts["sample_bias"]["significant"]
     assert facts["complete"] is True, facts["missing"]
+
+
+def test_a_bias_within_the_stated_thickness_uncertainty_is_not_doubtful_data():
+    # 30 samples can make a 2 mm bias significant; the budget already states ±3.9 mm of thickness uncertainty
+    from crustflow.products.completeness import sample_bias_entries
+
+    bias = {"significant": True, "mean_mm": 2.0, "interval_mm": [0.5, 3.5], "n": 30, "level": 0.95}
+    assert sample_bias_entries(bias, 3.9) == []
+    [entry] = sample_bias_entries({**bias, "mean_mm": -6.0, "interval_mm": [-9.0, -3.0]}, 3.9)
+    assert "±3.9 mm" in entry["reason"] and entry["applies_to"] == "every dive"
+    assert sample_bias_entries({**bias, "significant": False, "mean_mm": 20.0}, 3.9) == []
