@@ -40,7 +40,7 @@ import zarr.storage
 
 from .. import __version__
 from ..config import Config
-from ..errors import StoreError
+from ..errors import IncompleteDataError, StoreError
 from ..sections import SectionTable
 from . import kept, layout, packed
 from .atomic import atomic_write_text
@@ -368,8 +368,8 @@ class CruiseStore(ResultStore):
         self.check_dive(dive)       # a dive the store has not is said as such, not as one without navigation
         try:
             return self.nav_part(dive)
-        except StoreError:
-            raise StoreError(f"{self.path}: dive {dive!r} has no navigation yet, so no sections") from None
+        except StoreError:          # data not there yet (exit 3), not a store that cannot be used
+            raise IncompleteDataError(f"{self.path}: dive {dive!r} has no navigation yet, so no sections") from None
 
     def section_bounds(self, dive: str) -> SectionTable:
         """The dive's section table as plain arrays, read with zarr alone (once per process): what planning a run

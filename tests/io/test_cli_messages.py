@@ -165,3 +165,14 @@ def test_status_of_the_default_store_when_there_is_none_says_it_is_the_default(t
     assert result.exit_code == 2 and "it is the default --store" in result.output, result.output
     named = runner.invoke(app, ["status", "--store", str(tmp_path / "nope.zarr")])
     assert named.exit_code == 2 and "default --store" not in named.output and "not a crustflow store" in named.output
+
+
+def test_a_dive_without_its_navigation_yet_is_data_not_there_yet(tmp_path):
+    from pathlib import Path as _Path
+
+    cruise = build_cruise(tmp_path / "in")
+    dive = sorted(p.name for p in _Path(cruise).iterdir() if p.is_dir())[0]
+    (_Path(cruise) / dive / "nav.csv").unlink()
+    runner.invoke(app, ["ingest", str(cruise), "--store", str(tmp_path / "s.zarr")])
+    result = runner.invoke(app, ["summary", "--store", str(tmp_path / "s.zarr"), "--dive", dive])
+    assert result.exit_code == 3 and "no navigation yet" in result.output, result.output

@@ -31,11 +31,11 @@ def test_a_snapshot_is_the_opening_threads_alone(tmp_path):
     write_record(store, "D01", "fusion", 3, _record("done", "a"))
     seen = []
     with records_snapshot():
-        read_record(store, "D01", "fusion", 3)
-        write_record(store, "D01", "fusion", 3, _record("failed", "b"))   # through this thread: dropped from it
-        layout.record(store.path, "D01", "fusion", 3).write_text('{"status": "done", "key": "c"}')
+        assert read_record(store, "D01", "fusion", 3)["key"] == "a"              # held by this thread's snapshot
+        layout.record(store.path, "D01", "fusion", 3).write_text('{"status": "done", "key": "c"}')   # another writer
         other = threading.Thread(target=lambda: seen.append(read_record(store, "D01", "fusion", 3)["key"]))
         other.start()
         other.join()
-        assert read_record(store, "D01", "fusion", 3)["key"] == "c"
-    assert seen == ["c"]
+        assert read_record(store, "D01", "fusion", 3)["key"] == "a"              # still this thread's view
+    assert seen == ["c"]                                                        # the other thread read the file
+    assert read_record(store, "D01", "fusion", 3)["key"] == "c"
