@@ -23,6 +23,19 @@ def _copy_dive(cruise, source: str, target: str) -> None:
     age(cruise)
 
 
+def _second_vehicle_elsewhere(cruise, vehicle: str) -> None:
+    """X01-D02 as another vehicle's dive (``vehicle``, empty for none named) at D01's times, 200 m north, with its
+    navigation alone."""
+    write_dive_toml(cruise / "X01-D02" / "dive.toml", "X01-D02", "X01", crs=CRS, vehicle=vehicle, kind="rov")
+    nav = make_nav(60)
+    nav.y = nav.y + 200.0
+    write_nav_csv(cruise / "X01-D02" / "nav.csv", nav)
+    shutil.rmtree(cruise / "X01-D02" / "points")
+    shutil.rmtree(cruise / "X01-D02" / "pings")
+    (cruise / "X01-D02" / "labels.geojson").unlink()
+    age(cruise)
+
+
 def test_a_dive_delivered_twice_under_another_id_is_quarantined_naming_both_dives_and_times(tmp_path):
     cruise = build_cruise(tmp_path / "in", cruise="X01", dives=("X01-D01",), **SMALL)
     _copy_dive(cruise, "X01-D01", "X01-D03")
@@ -57,14 +70,7 @@ def test_dives_of_one_vehicle_that_only_touch_in_time_are_both_ingested(tmp_path
 
 def test_two_vehicles_at_one_time_in_other_places_are_both_ingested_but_not_on_one_track(tmp_path):
     cruise = build_cruise(tmp_path / "in", cruise="X01", dives=("X01-D01", "X01-D02"), **SMALL)
-    write_dive_toml(cruise / "X01-D02" / "dive.toml", "X01-D02", "X01", crs=CRS, vehicle="Hyper-Dolphin", kind="rov")
-    nav = make_nav(60)                                      # D01's times, 200 m north: another vehicle
-    nav.y = nav.y + 200.0
-    write_nav_csv(cruise / "X01-D02" / "nav.csv", nav)
-    shutil.rmtree(cruise / "X01-D02" / "points")
-    shutil.rmtree(cruise / "X01-D02" / "pings")
-    (cruise / "X01-D02" / "labels.geojson").unlink()
-    age(cruise)
+    _second_vehicle_elsewhere(cruise, "Hyper-Dolphin")
     [report] = ingest(cruise, tmp_path / "s.zarr")
     assert "X01-D02/nav.csv" in report.ingested and not report.quarantined
     _copy_dive(cruise, "X01-D01", "X01-D04")                # D01 again, its vehicle renamed as well
@@ -79,14 +85,7 @@ def test_two_vehicles_at_one_time_in_other_places_are_both_ingested_but_not_on_o
 def test_a_dive_without_a_vehicle_named_at_the_time_of_another_is_judged_by_its_track(tmp_path):
     # an unnamed vehicle may be another one (an ROV beside the AUV): its dive is a copy only if it is on the same track
     cruise = build_cruise(tmp_path / "in", cruise="X01", dives=("X01-D01", "X01-D02"), **SMALL)
-    write_dive_toml(cruise / "X01-D02" / "dive.toml", "X01-D02", "X01", crs=CRS, vehicle="", kind="rov")
-    nav = make_nav(60)                                      # D01's times, 200 m north
-    nav.y = nav.y + 200.0
-    write_nav_csv(cruise / "X01-D02" / "nav.csv", nav)
-    shutil.rmtree(cruise / "X01-D02" / "points")
-    shutil.rmtree(cruise / "X01-D02" / "pings")
-    (cruise / "X01-D02" / "labels.geojson").unlink()
-    age(cruise)
+    _second_vehicle_elsewhere(cruise, "")
     [report] = ingest(cruise, tmp_path / "s.zarr")
     assert "X01-D02/nav.csv" in report.ingested and not report.quarantined
     _copy_dive(cruise, "X01-D01", "X01-D05")                # D01 again, with no vehicle named
