@@ -166,8 +166,11 @@ def ingest(ctx: typer.Context,
             console.print(f"[{colour}]{event:>11}[/] {escape(dive + '/' if dive else '')}{escape(name)}  {escape(detail)}",
                           highlight=False)
 
-    if _defaulted(ctx, "store") and not as_json:
-        console.print(f"store {store.resolve()} (the default --store)", highlight=False)   # no surprise where it went
+    if _defaulted(ctx, "store") and not as_json:             # no surprise where it went
+        of_cruises = incoming.is_dir() and not (incoming / "cruise.toml").exists()
+        console.print(f"store {store.resolve()} (the default --store"
+                      + ("; for a folder of cruises, the folder of their stores <cruise>.zarr)" if of_cruises else ")"),
+                      highlight=False)
     try:
         reports = run_ingest(incoming, store, settle_s=settle, wait_s=wait, progress=progress,
                              follow_symlinks=follow_symlinks)

@@ -176,3 +176,11 @@ def test_a_dive_without_its_navigation_yet_is_data_not_there_yet(tmp_path):
     runner.invoke(app, ["ingest", str(cruise), "--store", str(tmp_path / "s.zarr")])
     result = runner.invoke(app, ["summary", "--store", str(tmp_path / "s.zarr"), "--dive", dive])
     assert result.exit_code == 3 and "no navigation yet" in result.output, result.output
+
+
+def test_ingest_of_a_folder_of_cruises_into_the_default_store_says_it_is_a_folder_of_stores(tmp_path, monkeypatch):
+    build_cruise(tmp_path / "ship", cruise="A01", dives=("A01-D01",))
+    monkeypatch.chdir(tmp_path)
+    result = runner.invoke(app, ["ingest", str(tmp_path / "ship")])
+    assert "(the default --store; for a folder of cruises, the folder of their stores <cruise>.zarr)" in result.output
+    assert (tmp_path / "stores" / "cruise.zarr" / "A01.zarr" / "zarr.json").exists(), result.output
