@@ -798,7 +798,7 @@ def export(store: Path = typer.Option(..., "--store", help="The cruise store (af
     dive's folder gets completeness.json (what its results stand on), its GeoTIFFs a CRUSTFLOW_COMPLETE tag;
     a dive on partial data makes the command exit 3 (unless --allow-partial)."""
     from .products.export import export_dive, parse_formats
-    from .products.summary import current_summary
+    from .products.summary import current_summary, dives_state
     from .stages.fusion import require_processed
     from .store import CruiseStore
 
@@ -813,7 +813,7 @@ def export(store: Path = typer.Option(..., "--store", help="The cruise store (af
     summary = _call(current_summary, cruise_store)          # once for every dive exported
     written = [_call(export_dive, cruise_store, d, out if len(dive) == 1 else out / d, formats=chosen, compress=compress,
                      facts=summary) for d in dive]
-    facts = _export_facts(written)
+    facts = dives_state(written)
     if _printed_json(written, as_json):
         _exit_if_partial(facts, allow_partial, quiet=True)
         return
@@ -821,19 +821,6 @@ def export(store: Path = typer.Option(..., "--store", help="The cruise store (af
         console.print(f"{w['dive']} ({w['crs']}): " + ", ".join(Path(f).name for f in w["files"]) +
                       f" in {Path(w['files'][0]).parent}", highlight=False)
     _exit_if_partial(facts, allow_partial)
-
-
-def _export_facts(written: list[dict]) -> dict:
-    """What the exported dives stand on together: an entry that every dive shares (a sample bias) once."""
-    import json
-
-    missing, seen = [], set()
-    for m in (m for w in written for m in w["missing"]):
-        key = json.dumps(m, sort_keys=True, default=str)
-        if key not in seen:
-            seen.add(key)
-            missing.append(m)
-    return {"complete": all(w["complete"] for w in written), "missing": missing}
 
 
 @app.command()

@@ -57,7 +57,7 @@ def test_log_level_is_a_choice():
 
 
 def test_an_export_of_several_dives_lists_an_entry_every_dive_shares_once():
-    from crustflow.cli import _export_facts
+    from crustflow.products.summary import dives_state as _export_facts
 
     bias = {"dive": None, "what": "samples.csv", "reason": "significant sample bias", "applies_to": "every dive"}
     own = {"dive": "D02", "section": 3, "what": "section", "reason": "failed"}

@@ -202,9 +202,15 @@ def items_held(path: Path, kind: str) -> int | None:
     return None
 
 
+def shared_range(a0: float, a1: float, b0: float, b1: float) -> tuple[float, float]:
+    """(start, end) of the time two ranges share (end before start when they are apart)."""
+    return max(a0, b0), min(a1, b1)
+
+
 def shared_time_s(a0: float, a1: float, b0: float, b1: float) -> float:
     """Length of the time two ranges share (0 when they are apart)."""
-    return max(0.0, min(a1, b1) - max(a0, b0))
+    s0, s1 = shared_range(a0, a1, b0, b1)
+    return max(0.0, s1 - s0)
 
 
 def dives_overlap(time: np.ndarray, x: np.ndarray, y: np.ndarray, vehicle: str, other_time: np.ndarray,
@@ -216,7 +222,7 @@ def dives_overlap(time: np.ndarray, x: np.ndarray, y: np.ndarray, vehicle: str, 
     time are one dive delivered twice (a copied folder under a second id). Two vehicles may dive at one time (an
     AUV and an ROV), but not on one track: dives of different vehicles, or of which either names none, whose
     positions at the shared fixes lie within ``same_track_m`` (median) of each other are the same dive too."""
-    s0, s1 = max(time[0], other_time[0]), min(time[-1], other_time[-1])
+    s0, s1 = shared_range(time[0], time[-1], other_time[0], other_time[-1])
     if s1 - s0 <= tolerance_s:
         return None
     if vehicle and vehicle == other_vehicle:

@@ -169,10 +169,10 @@ def gaps_leave_out_ground(entries: list[dict[str, Any]], area_m2_all_cells: floa
 def dive_ping_gaps(store: CruiseStore, dive: str) -> list[dict[str, float]]:
     """The gaps in a dive's ingested pings (:func:`ping_gaps` over its manifest entries; none without a
     navigation or without a probe, whose pings are not used at all)."""
-    nav = store.manifest()["dives"][dive]["files"].get("nav.csv")
-    if nav is None or (store.dive_meta(dive) or {}).get("lever_arm_m") is None:
+    navs = store.entries(dive, "nav")            # the manifest as read once, not again per dive
+    if not navs or (store.dive_meta(dive) or {}).get("lever_arm_m") is None:
         return []
-    return ping_gaps(store.entries(dive, "pings"), nav["t_min"], nav["t_max"],
+    return ping_gaps(store.entries(dive, "pings"), navs[0]["t_min"], navs[0]["t_max"],
                      min_gap_s=store.config().ping_gap_min_s)
 
 

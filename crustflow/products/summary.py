@@ -38,7 +38,7 @@ def cruise_summary(store: CruiseStore, dives: list[str] | None = None, *,
     names = dives or store.dives()
     if not names:
         raise IncompleteDataError(f"{store.path}: the store has no dive yet; `crustflow ingest` the ship's folder")
-    per_dive, measured, gap_entries = [], {}, {}
+    per_dive, measured, gap_entries, all_cells_m2_of = [], {}, {}, {}
     for dive in names:
         cells, windows = dive_results(store, dive)
         usable, faults = usable_pings(windows)
@@ -47,7 +47,7 @@ def cruise_summary(store: CruiseStore, dives: list[str] | None = None, *,
         # a window stands for the ground where a ping could measure; on a complete dive that is every window
         kept = windows if in_reach.all() else windows.isel(ping=np.flatnonzero(in_reach))
         estimate = transect_estimate(dive, seen, kept, store.track_length_m(dive), config)
-        estimate["row"]["area_m2_all_cells"] = all_cells_m2
+        estimate["row"]["area_m2_all_cells"] = all_cells_m2_of[dive] = all_cells_m2
         unusable = int((~usable).sum())
         estimate["ping_counts"].update(total=int(windows.sizes["ping"]), unusable=unusable)
         estimate["row"]["pings_unusable"] = unusable
@@ -59,8 +59,7 @@ def cruise_summary(store: CruiseStore, dives: list[str] | None = None, *,
     facts = cruise_estimate(per_dive, samples, config, confusion=model_confusion(store, names))
     state = cruise_completeness(store, scope or names)
     for dive, entries in gap_entries.items():       # the gaps in the pings, said with the area they leave
-        area_m2_all_cells = next(e["row"]["area_m2_all_cells"] for e in per_dive if e["row"]["dive"] == dive)
-        _replace_ping_gaps(state, dive, entries if gaps_leave_out_ground(entries, area_m2_all_cells, config) else [])
+        _replace_ping_gaps(state, dive, entries if gaps_leave_out_ground(entries, all_cells_m2_of[dive], config) else [])
     for dive, entries in measured.items():          # what the results say they lack (#15, the hostile-input audit)
         if entries and dive in state["dives"]:
             state["dives"][dive]["missing"] += entries
@@ -259,6 +258,18 @@ def dive_state(facts: dict[str, Any], dive: str) -> dict[str, Any]:
     are each dive's too)."""
     missing = [m for m in facts.get("missing", []) if m.get("dive") == dive or m.get("applies_to") == EVERY_DIVE]
     return {"dive": dive, "complete": not missing, "missing": missing}
+
+
+def dives_state(states: list[dict[str, Any]]) -> dict[str, Any]:
+    """``{"complete", "missing"}`` of several dives together (their :func:`dive_state`): an entry that every dive
+    stands on (a significant sample bias) listed once."""
+    missing, seen = [], set()
+    for m in (m for state in states for m in state["missing"]):
+        key = json.dumps(m, sort_keys=True, default=str)
+        if key not in seen:
+            seen.add(key)
+            missing.append(m)
+    return {"complete": all(state["complete"] for state in states), "missing": missing}
 
 
 def _summary_once(store: CruiseStore) -> dict[str, Any]:

@@ -26,7 +26,7 @@ from ..config import Config
 from ..errors import InputError
 from ..io.files import refusal
 from ..io.plausibility import (SAME_PLACE_M, SAME_PLACE_SHARE, TOUCHING_PINGS_INTERVALS, TOUCHING_POINTS_S, items_held,
-                               same_place_share, time_ranges_overlap)
+                               same_place_share, shared_range, shared_time_s, time_ranges_overlap)
 from ..store import CruiseStore, atomic_write_text, layout
 
 Progress = Callable[[str, str, str, str], None]   # (event, dive or "", file, detail) -> None
@@ -340,7 +340,7 @@ class FileIngest:
             a0, a1 = float(entry["t_min"]), float(entry["t_max"])
             if not time_ranges_overlap(times, a0, a1, tolerance):
                 continue
-            s0, s1 = max(a0, b0), min(a1, b1)
+            s0, s1 = shared_range(a0, a1, b0, b1)
             place = ""
             if kind == "points":
                 theirs = self.store.part_window(entry["part"], s0, s1, ("x", "y"))
@@ -353,7 +353,7 @@ class FileIngest:
             raise OverlapError(path, f"expected no {unit} of the time of another file of this dive (the same data "
                                f"under a second name, counted twice; a correction is sent under the file's own name), "
                                f"got {b0:.3f}-{b1:.3f} s, which overlaps {other}'s {a0:.3f}-{a1:.3f} s "
-                               f"({max(s1 - s0, 0.0):.3f} s shared{place})", other, entry["sha256"])
+                               f"({shared_time_s(a0, a1, b0, b1):.3f} s shared{place})", other, entry["sha256"])
 
     def _overlap_gone(self, files: dict, quarantined: dict) -> bool:
         """Whether the file a quarantined file overlapped (of its dive, or of another) has changed or gone since
