@@ -332,14 +332,27 @@ class Config(BaseModel):
 
     @functools.cached_property
     def _config_hash(self) -> str:
-        canonical = json.dumps(self.values(), sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(canonical.encode()).hexdigest()[:16]
+        return _digest(self.values())
+
+    def stage_hash(self, stage: str) -> str:
+        """:meth:`config_hash` of the constants ``stage`` reads alone (``STAGE_CONSTANTS``: ``visual``,
+        ``acoustic``, ``fusion``, ``maps``); what the stage's key holds of the config."""
+        try:
+            return self._stage_hashes[stage]
+        except KeyError:
+            raise ConfigError(f"no constants are listed for stage {stage!r}; stages: {', '.join(STAGE_CONSTANTS)}") from None
+
+    @functools.cached_property
+    def _stage_hashes(self) -> dict[str, str]:
+        values = self.values()
+        return {stage: _digest({name: values[name] for name in names}) for stage, names in STAGE_CONSTANTS.items()}
 
     def model_copy(self, *, update: dict[str, Any] | None = None, deep: bool = False) -> "Config":
-        """pydantic's copy without the hash of the values copied from (pydantic copies the object's ``__dict__``,
+        """pydantic's copy without the hashes of the values copied from (pydantic copies the object's ``__dict__``,
         where the hash is kept)."""
         copy = super().model_copy(update=update, deep=deep)
-        copy.__dict__.pop("_config_hash", None)
+        for cached in ("_config_hash", "_stage_hashes"):
+            copy.__dict__.pop(cached, None)
         return copy
 
     def as_record(self) -> dict[str, Any]:
@@ -348,6 +361,46 @@ class Config(BaseModel):
 
     def __hash__(self) -> int:  # pydantic frozen models hash fields; make it the content hash
         return int(self.config_hash(), 16)
+
+
+# The constants each step of processing reads: a section stage's key (``crustflow.pipeline.stage_inputs``) and the
+# dive maps' record hold the hash of these alone (:meth:`Config.stage_hash`), so that a constant of ingest,
+# training, the summary, the report or the block estimate changed in ``cruise.toml`` leaves processed sections
+# standing, and an acoustic constant leaves the visual stage's. A stage's results still record every value
+# (``Config.as_record``). tests/test_stage_constants.py runs every stage under a Config that records which
+# constants it reads, with each picker and fusion option, and fails on one read but not listed here.
+STAGE_CONSTANTS: dict[str, tuple[str, ...]] = {
+    "visual": (
+        "cell_size_m", "min_points_per_cell", "section_margin_s",
+    ),
+    "acoustic": (
+        "cell_size_m", "sound_speed_crust_m_s", "attenuation_db_cm", "sample_rate_hz", "csd_band_low_hz",
+        "csd_band_high_hz", "section_margin_s", "section_halo_m", "acoustic_frame_m", "csd_x_shift",
+        "csd_window_samples", "roi_lead_samples", "roi_samples", "pulse_length_s", "closing_rows", "closing_pings",
+        "min_run_mm", "median_filter_mm", "hough_min_length_m", "hough_max_gap_m", "trace_step_m", "peak_search_px",
+        "thickness_min_mm", "thickness_max_mm", "echo_over_noise", "saturation_counts", "prominence_rows",
+        "min_echo_snr", "picker", "viterbi_penalty", "buried_min_fraction", "buried_min_quality", "class_boundary_m",
+        "record_blank_s", "pose_clip_tolerance_deg", "track_support_m", "min_track_support", "despike_ratio",
+        "despike_floor_counts", "stack_m", "stack_long_m", "stack_min_support", "stack_bridge_m",
+        "min_interface_snr", "own_pick_snr", "stack_normal_depth", "stack_normal_min_cos", "refraction",
+    ),
+    "fusion": (
+        "cell_size_m", "sound_speed_crust_m_s", "sound_speed_crust_sd_m_s", "density_kg_m3", "window_of_influence_m",
+        "section_halo_m", "acoustic_frame_m", "picker", "fusion_weights", "picking_error_mm", "quality_band_edges",
+        "quality_band_mae_mm", "quality_relative_min", "quality_band_mae_weak_mm", "picking_error_shared",
+        "picking_error_correlation_m", "thickness_sigma_parts", "variogram_min_pairs", "silent_share_sigma_rel",
+        "variogram_local_prior", "fusion_min_quality", "column_from", "column_max_slope_deg",
+        "fusion_quality_weights",
+    ),
+    "maps": (
+        "cell_size_m", "map_cell_size_m",
+    ),
+}
+
+
+def _digest(values: dict[str, Any]) -> str:
+    """SHA-256 (hex, 16 chars) of the canonical JSON of ``values``."""
+    return hashlib.sha256(json.dumps(values, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:16]
 
 
 DEFAULT = Config()

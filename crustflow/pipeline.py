@@ -68,7 +68,8 @@ def stage_inputs(store: CruiseStore, dive: str, section: int, stage: str, model_
     sections = store.section_bounds(dive)
     t0, t1 = float(sections.t_start[section]), float(sections.t_end[section])
     s0, s1 = float(sections.s_start_m[section]), float(sections.s_end_m[section])
-    common = {"stage": stage, "config_hash": config.config_hash(), "crustflow": __version__,
+    # of the config, the constants this stage reads (a summary or training constant changed leaves it standing)
+    common = {"stage": stage, "constants": config.stage_hash(stage), "crustflow": __version__,
               "nav": store.parts(dive, "nav"), "section": [t0, t1, s0, s1]}
     if stage == "visual":
         m = config.section_margin_s
@@ -206,7 +207,7 @@ def _process_section(store: CruiseStore | str | Path, dive: str, section: int, s
                   "traceback": traceback.format_exc(), "finished_at": time.time(), "seconds": time.time() - started}
         write_record(store, dive, stage, section, record)
         return record
-    record = {**base, "status": "done", "key": key, "inputs": inputs, "config_hash": inputs["config_hash"],
+    record = {**base, "status": "done", "key": key, "inputs": inputs, "config_hash": config.config_hash(),
               "model": inputs.get("model"), "summary": summary, "finished_at": time.time(),
               "seconds": time.time() - started, "peak_rss_mib": peak_rss_mib()}
     write_record(store, dive, stage, section, record)
@@ -325,15 +326,16 @@ def _up_to_date(store: CruiseStore, dive: str, k: int, stage: str, ref: str) -> 
 
 
 def maps_key(store: CruiseStore, dive: str) -> dict[str, Any] | None:
-    """The record the dive's maps are written under: the keys of its sections' fusion records (None while any
-    is not done)."""
+    """The record the dive's maps are written under: the keys of its sections' fusion records and the constants
+    the maps read (None while any section's fusion is not done)."""
     keys = []
     for k in range(store.n_sections(dive)):
         rec = read_record(store, dive, "fusion", k)
         if not rec or rec["status"] != "done":
             return None
         keys.append(rec["key"])
-    return {"status": "done", "key": _key({"fusion": keys, "crustflow": __version__})}
+    constants = store.config().stage_hash("maps")
+    return {"status": "done", "key": _key({"fusion": keys, "constants": constants, "crustflow": __version__})}
 
 
 def summary_key(store: CruiseStore) -> dict[str, Any]:
