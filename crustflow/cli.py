@@ -796,8 +796,9 @@ def export(store: Path = typer.Option(..., "--store", help="The cruise store (af
     """For GIS: COGs in the dive CRS (class at 0.1 m; cover, thickness and mass per unit area at 0.5 m), a
     GeoPackage (pings, windows, track, samples, labels, outline) and CSV tables with ISO-8601 UTC times. Each
     dive's folder gets completeness.json (what its results stand on), its GeoTIFFs a CRUSTFLOW_COMPLETE tag;
-    a dive on partial data makes the command exit 3 (unless --allow-partial)."""
-    from .products.export import export_dive, parse_formats
+    a dive on partial data makes the command exit 3 (unless --allow-partial). All or nothing: a failure leaves
+    the folders as they were."""
+    from .products.export import export_dives, parse_formats
     from .products.summary import current_summary, dives_state
     from .stages.fusion import require_processed
     from .store import CruiseStore
@@ -811,8 +812,7 @@ def export(store: Path = typer.Option(..., "--store", help="The cruise store (af
     for d in dive:
         _call(require_processed, cruise_store, d)
     summary = _call(current_summary, cruise_store)          # once for every dive exported
-    written = [_call(export_dive, cruise_store, d, out if len(dive) == 1 else out / d, formats=chosen, compress=compress,
-                     facts=summary) for d in dive]
+    written = _call(export_dives, cruise_store, dive, out, formats=chosen, compress=compress, facts=summary)
     facts = dives_state(written)
     if _printed_json(written, as_json):
         _exit_if_partial(facts, allow_partial, quiet=True)

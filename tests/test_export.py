@@ -1,6 +1,7 @@
 """crustflow export: valid COGs with exact transforms, a GeoPackage that reads back, CSVs with UTC times and a .prj."""
 import csv
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,13 +13,14 @@ from crustflow.stages.fusion import dive_results
 from tests.conftest import SIM_CRUISE, fresh_store
 
 DIVE = f"{SIM_CRUISE}-D01"
+DIVE2 = f"{SIM_CRUISE}-D02"
 
 
 @pytest.fixture(scope="module")
 def exported(sim_cruise, sim_model, tmp_path_factory):
     root = tmp_path_factory.mktemp("export")
     store, _ = fresh_store(sim_cruise, root, "e")
-    process_cruise(store, [DIVE], model=str(sim_model))
+    process_cruise(store, [DIVE, DIVE2], model=str(sim_model))
     out = root / "out"
     result = CliRunner().invoke(app, ["export", "--store", str(store.path), "--dive", DIVE, "--out", str(out)])
     assert result.exit_code == 0, result.output
@@ -194,7 +196,7 @@ def test_python_api_at_the_package_top(exported):
     # dive_results' arrays are shared within the process, read-only; the API gives the caller its own copies
     name = next(iter(cells.data_vars))
     assert not cells[name].values.flags.writeable and tree["cells"].to_dataset()[name].values.flags.writeable
-    facts = crustflow.summary(store.path, [DIVE])
+    facts = crustflow.summary(store.path, [DIVE, DIVE2])            # the processed dives, as summary.json
     stored = json.loads(store.summary_path.read_text())
     assert facts["area_m2"] == stored["area_m2"] and facts["mass_t"] == stored["mass_t"]
     assert callable(crustflow.ingest) and callable(crustflow.train) and callable(crustflow.process)
@@ -226,7 +228,7 @@ def test_an_export_failing_after_its_folder_is_made_removes_that_folder_and_keep
     store, _ = exported
 
     def broken_csv(data, out):
-        assert out.is_dir()                        # the folder is made before the first writer runs
+        assert out.is_dir()                        # the (staging) folder is made before the first writer runs
         raise OSError("disk full")
 
     monkeypatch.setattr(export, "export_csv", broken_csv)
@@ -269,3 +271,151 @@ def test_the_class_code_meanings_come_from_the_class_table(monkeypatch):
     assert _code_meanings(xr.Dataset()) == "class_code: -1 unknown, 0 crust, 1 nodules, 2 sediment"
     monkeypatch.setattr(classes, "CLASS_NAMES", (*classes.CLASS_NAMES, "basalt"))
     assert _code_meanings(xr.Dataset()) == "class_code: -1 unknown, 0 crust, 1 nodules, 2 sediment, 3 basalt"
+
+
+def _files(folder):
+    """Every file under ``folder`` with its bytes, by path relative to ``folder``."""
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def _old_export(folder, names=("pings.csv", "cells.csv", "windows.csv", "completeness.json", "notes.txt")):
+    """An earlier export's folder: each file holds its own name, so a file written again is seen."""
+    folder.mkdir(parents=True)
+    for name in names:
+        (folder / name).write_text(f"old {name}")
+    return _files(folder)
+
+
+def _gpkg_failing_for(monkeypatch, failing_dive):
+    from crustflow.products import export
+
+    gpkg = export.export_gpkg
+
+    def export_gpkg(store, dive, data, out):
+        if dive == failing_dive:
+            raise OSError("disk full")
+        return gpkg(store, dive, data, out)
+
+    monkeypatch.setattr(export, "export_gpkg", export_gpkg)
+
+
+def _export_two(store, out):
+    return CliRunner().invoke(app, ["export", "--store", str(store.path), "--dive", DIVE, "--dive", DIVE2,
+                                    "--out", str(out), "--format", "csv,gpkg"])
+
+
+def test_a_two_dive_export_whose_second_dive_fails_leaves_no_folder(exported, tmp_path, monkeypatch):
+    store, _ = exported
+    _gpkg_failing_for(monkeypatch, DIVE2)
+    result = _export_two(store, tmp_path / "new" / "out")
+    assert result.exit_code != 0 and "disk full" in result.output
+    assert list(tmp_path.iterdir()) == []          # not the first dive's folder, nor the parent, nor a staging folder
+
+
+def test_a_two_dive_export_whose_second_dive_fails_keeps_every_old_file_of_both_dives(exported, tmp_path,
+                                                                                      monkeypatch):
+    store, _ = exported
+    old = {dive: _old_export(tmp_path / "out" / dive) for dive in (DIVE, DIVE2)}
+    _gpkg_failing_for(monkeypatch, DIVE2)
+    assert _export_two(store, tmp_path / "out").exit_code != 0
+    assert {dive: _files(tmp_path / "out" / dive) for dive in (DIVE, DIVE2)} == old
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]
+
+
+def test_a_re_export_whose_last_writer_fails_keeps_the_old_files_and_verdict(exported, tmp_path, monkeypatch):
+    from crustflow.products import export
+
+    store, _ = exported
+    old = _old_export(tmp_path / "out")
+    _gpkg_failing_for(monkeypatch, DIVE)            # csv and cog are written before the GeoPackage
+    with pytest.raises(OSError, match="disk full"):
+        export.export_dive(store, DIVE, tmp_path / "out")
+    assert _files(tmp_path / "out") == old
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]
+
+
+def test_a_re_export_replaces_its_files_and_keeps_the_others(exported, tmp_path):
+    import json
+
+    from crustflow.products import export
+
+    store, _ = exported
+    _old_export(tmp_path / "out", names=("pings.csv", "completeness.json", "notes.txt", "class_0.1m.tif"))
+    written = export.export_dive(store, DIVE, tmp_path / "out", formats=("csv",))
+    after = _files(tmp_path / "out")
+    assert after["notes.txt"] == b"old notes.txt"             # the user's file
+    assert after["class_0.1m.tif"] == b"old class_0.1m.tif"   # a format not asked for this time
+    assert after["pings.csv"].startswith(b"time_utc,") and json.loads(after["completeness.json"])["dive"] == DIVE
+    assert sorted(written["files"]) == sorted(str(tmp_path / "out" / name) for name in after
+                                              if name not in ("notes.txt", "class_0.1m.tif"))
+
+
+def test_a_two_dive_re_export_fills_the_folder_that_was_there_and_adds_the_new_one(exported, tmp_path):
+    from crustflow.products import export
+
+    store, _ = exported
+    _old_export(tmp_path / "out" / DIVE, names=("pings.csv", "completeness.json", "notes.txt"))
+    written = export.export_dives(store, [DIVE, DIVE2], tmp_path / "out", formats=("csv",))
+    assert [w["dive"] for w in written] == [DIVE, DIVE2]
+    for w in written:
+        folder = tmp_path / "out" / w["dive"]
+        assert sorted(w["files"]) == sorted(str(p) for p in folder.iterdir() if p.name != "notes.txt")
+    assert (tmp_path / "out" / DIVE / "notes.txt").read_text() == "old notes.txt"
+    assert (tmp_path / "out" / DIVE / "pings.csv").read_text().startswith("time_utc,")
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]
+
+
+def test_a_killed_exports_staging_folder_is_removed_by_the_next_and_never_output(exported, tmp_path):
+    store, _ = exported
+    stale = tmp_path / ".out.crustflow-export-killed"
+    stale.mkdir()
+    (stale / "pings.csv").write_text("half")
+    result = CliRunner().invoke(app, ["export", "--store", str(store.path), "--dive", DIVE, "--out",
+                                      str(tmp_path / "out"), "--format", "csv", "--json"])
+    assert result.exit_code == 0, result.output
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]
+    assert "crustflow-export" not in result.output
+    assert (tmp_path / "out").stat().st_mode & 0o777 == 0o755      # the renamed staging folder, readable by all
+
+
+def test_a_running_exports_staging_folder_is_left_alone(exported, tmp_path):
+    import os
+
+    from crustflow.errors import CrustflowError
+    from crustflow.products import export
+
+    store, _ = exported
+    running = tmp_path / ".out.crustflow-export-running"
+    running.mkdir()
+    claim = export._claim(running)                  # as the export writing into it holds it
+    try:
+        with pytest.raises(CrustflowError, match="another crustflow export into it is running"):
+            export.export_dive(store, DIVE, tmp_path / "out", formats=("csv",))
+    finally:
+        os.close(claim)
+    assert [p.name for p in tmp_path.iterdir()] == [running.name]
+
+
+def test_a_re_export_stopped_during_its_final_moves_leaves_no_old_verdict_beside_new_files(exported, tmp_path,
+                                                                                         monkeypatch):
+    import os
+
+    from crustflow.products import export
+
+    store, _ = exported
+    _old_export(tmp_path / "out")
+    moves, replace = [], os.replace
+
+    def replace_then_stop(source, target):
+        if Path(target).parent == tmp_path / "out":    # a final move, not a writer's own rename
+            if moves:                                   # as a kill after the first file is in place
+                raise KeyboardInterrupt
+            moves.append(Path(target))
+        replace(source, target)
+
+    monkeypatch.setattr(export.os, "replace", replace_then_stop)
+    with pytest.raises(KeyboardInterrupt):
+        export.export_dive(store, DIVE, tmp_path / "out", formats=("csv",))
+    after = _files(tmp_path / "out")
+    assert "completeness.json" not in after         # not exported, and it says so
+    assert after[moves[0].name] != f"old {moves[0].name}".encode() and after["notes.txt"] == b"old notes.txt"

@@ -12,7 +12,10 @@
 from __future__ import annotations
 
 import csv
+import fcntl
+import os
 import shutil
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +42,9 @@ FLAGS = ("buried_crust", "dropped", "saturated", "empty")
 GPKG_PING_VALUES = ("column_mm", "quality_relative", "stack_length_m", "cos_incidence")
 GPKG_PING_CODES = ("footprint_source", "no_thickness_reason")
 GPKG_PING_FLAGS = ("pose_clipped", "bad_pose")
+SIDECAR = "completeness.json"          # an export folder's verdict: what its files stand on
+# the staging folder of an export into DIR, beside it: DIR.parent/.<DIR name>.crustflow-export-<random>
+STAGE_TAG = ".crustflow-export-"
 
 
 def parse_formats(text: str) -> tuple[str, ...]:
@@ -264,37 +270,130 @@ def _gpkg_layers(store: CruiseStore, dive: str, data: dict[str, Any], tmp: Path)
 
 def export_dive(store: CruiseStore, dive: str, out: str | Path, *, formats: tuple[str, ...] = FORMATS,
                 compress: str = "deflate", facts: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Write a dive's exports in ``formats`` (any of ``cog``, ``gpkg``, ``csv``) into ``out``; what they stand on
-    comes from the store's summary ``facts`` (``crustflow.products.summary.current_summary``: found here when not
-    given, once per call; give it when exporting several dives)."""
-    from .completeness import dumps_strict
-    from .summary import current_summary, dive_state
+    """Write a dive's exports in ``formats`` (any of ``cog``, ``gpkg``, ``csv``) into ``out``, all or nothing
+    (see :func:`export_dives`); what they stand on comes from the store's summary ``facts``
+    (``crustflow.products.summary.current_summary``: found here when not given)."""
+    return export_dives(store, [dive], out, formats=formats, compress=compress, facts=facts)[0]
+
+
+def export_dives(store: CruiseStore, dives: list[str], out: str | Path, *, formats: tuple[str, ...] = FORMATS,
+                 compress: str = "deflate", facts: dict[str, Any] | None = None) -> list[dict[str, Any]]:
+    """Write the exports of ``dives`` into ``out`` (one dive) or ``out/<dive>`` (several), all or nothing: every
+    file goes to a staging folder beside ``out`` first and is moved into place only once all are written
+    (:func:`_commit`). A failure before that leaves the folders as they were and removes the folders it made;
+    files of ``out`` that this export does not write stay. Returns, per dive, its CRS, verdict and final files."""
+    from .summary import current_summary
 
     out = Path(out)
+    folders = {dive: out if len(dives) == 1 else out / dive for dive in dives}
+    _check_folders([out, *folders.values()])
+    facts = facts if facts is not None else current_summary(store)     # once for every dive
+    place = out.resolve()               # the staging folder's: beside the real folder, on its file system
+    new_parent = _first_missing(place.parent)
+    stage, claim = None, None
+    try:
+        place.parent.mkdir(parents=True, exist_ok=True)
+        _remove_stale_stages(place)
+        stage = Path(tempfile.mkdtemp(dir=place.parent, prefix=f".{place.name}{STAGE_TAG}"))
+        claim = _claim(stage)
+        exported = [_stage_dive(store, dive, facts, stage / folders[dive].relative_to(out), folders[dive],
+                                formats, compress) for dive in dives]
+        _commit(stage, out, list(folders.values()))
+    except BaseException:
+        if stage is not None:
+            shutil.rmtree(stage, ignore_errors=True)
+        if new_parent is not None:      # the parents this export made go too
+            shutil.rmtree(new_parent, ignore_errors=True)
+        raise
+    finally:
+        if claim is not None:
+            os.close(claim)
+    return exported
+
+
+def _stage_dive(store: CruiseStore, dive: str, facts: dict[str, Any], staged: Path, folder: Path,
+                formats: tuple[str, ...], compress: str) -> dict[str, Any]:
+    """Write ``dive``'s files into its staging folder ``staged``, its completeness.json last; they are named as
+    they will be once moved to ``folder``."""
+    from .completeness import dumps_strict
+    from .summary import dive_state
+
     data = _load(store, dive)
     # what the exported values stand on travels with them: a sidecar, and a tag of every GeoTIFF
-    state = dive_state(facts if facts is not None else current_summary(store), dive)
-    new_folder = _first_missing(out)    # made here only now that there is something to write
-    out.mkdir(parents=True, exist_ok=True)
-    sidecar = out / "completeness.json"
-    sidecar.unlink(missing_ok=True)     # a re-export killed midway leaves no earlier verdict beside the new files
+    state = dive_state(facts, dive)
     data["tags"] = {"CRUSTFLOW_COMPLETE": "yes" if state["complete"] else "no (see completeness.json)"}
+    staged.mkdir(exist_ok=True)
     written: list[Path] = []
-    try:
-        if "csv" in formats:
-            written += export_csv(data, out)
-        if "cog" in formats:
-            written += export_cog(data, out, compress)
-        if "gpkg" in formats:
-            written += export_gpkg(store, dive, data, out)
-        atomic_write_text(sidecar, dumps_strict(state, indent=1))
-    except BaseException:
-        if new_folder is not None:      # what this export created goes; a folder that was there stays
-            shutil.rmtree(new_folder, ignore_errors=True)
-        raise
-    written.append(sidecar)
-    return {"dive": dive, "crs": data["crs"], "formats": list(formats), "files": [str(p) for p in written],
+    if "csv" in formats:
+        written += export_csv(data, staged)
+    if "cog" in formats:
+        written += export_cog(data, staged, compress)
+    if "gpkg" in formats:
+        written += export_gpkg(store, dive, data, staged)
+    atomic_write_text(staged / SIDECAR, dumps_strict(state, indent=1))
+    return {"dive": dive, "crs": data["crs"], "formats": list(formats),
+            "files": [str(folder / p.relative_to(staged)) for p in (*written, staged / SIDECAR)],
             "complete": state["complete"], "missing": state["missing"]}
+
+
+def _commit(stage: Path, out: Path, folders: list[Path]) -> None:
+    """Move the staged export into place. A new ``out`` is the staging folder renamed. Into a folder that was
+    there, its old completeness.json goes first and the staged completeness.json comes last, the data files
+    between replace their namesakes one by one, its other files stay: a kill during the moves leaves folders
+    without a verdict (not exported), never an old verdict beside new files. A dive folder that was not there
+    is renamed into place last, its verdict inside."""
+    if not out.exists():
+        os.chmod(stage, 0o755)          # readable by the other users, unlike mkdtemp's 0700
+        os.replace(stage, out)
+        return
+    existing = [folder for folder in folders if folder.exists()]
+    for folder in existing:
+        (folder / SIDECAR).unlink(missing_ok=True)
+    for folder in existing:
+        for staged in sorted((stage / folder.relative_to(out)).iterdir()):
+            if staged.name != SIDECAR:
+                os.replace(staged, folder / staged.name)
+    for folder in folders:
+        staged = stage / folder.relative_to(out)
+        if folder in existing:
+            os.replace(staged / SIDECAR, folder / SIDECAR)
+        else:
+            os.replace(staged, folder)
+    shutil.rmtree(stage)
+
+
+def _check_folders(folders: list[Path]) -> None:
+    """Every output folder is a folder or not there yet (found before anything is written)."""
+    for folder in folders:
+        if folder.exists() and not folder.is_dir():
+            raise CrustflowError(f"{folder}: exists and is not a folder (the export's output folder)")
+
+
+def _claim(stage: Path) -> int:
+    """Lock ``stage`` for this export (the open folder, to close when done); the operating system releases the
+    lock of a killed export, so its staging folder is then seen as stale."""
+    fd = os.open(stage, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BaseException:
+        os.close(fd)
+        raise
+    return fd
+
+
+def _remove_stale_stages(out: Path) -> None:
+    """Remove the staging folders of ``out`` left by killed exports; one still locked is a running export's."""
+    prefix = f".{out.name}{STAGE_TAG}"
+    for stage in [p for p in out.parent.iterdir() if p.name.startswith(prefix) and p.is_dir()]:
+        try:
+            claim = _claim(stage)
+        except BlockingIOError:
+            raise CrustflowError(f"{out}: another crustflow export into it is running (its staging folder "
+                                 f"{stage}); wait for it to finish") from None
+        try:
+            shutil.rmtree(stage)
+        finally:
+            os.close(claim)
 
 
 def _first_missing(folder: Path) -> Path | None:
