@@ -23,6 +23,9 @@ class Pose:
     lever_arm_m: tuple[float, float, float]
     water_m_s: float
     gimbal_range_deg: tuple[float, float] = (15.0, 45.0)
+    # (t_min, t_max) of each stretch of the navigation that ingest found frozen at one position (its fixes repeat
+    # the first one's): a ping inside has no position of its own
+    held: tuple[tuple[float, float], ...] = ()
 
 
 @dataclass
@@ -92,6 +95,15 @@ def signal_region(echoes: Echoes, usable: np.ndarray, fs: float, record_delay_s:
     return Region(frame, binary, top, bottom, peak_row, np.where(peak_row >= 0, twt, np.nan))
 
 
+def held_pings(ping_time: np.ndarray, held: tuple[tuple[float, float], ...]) -> np.ndarray:
+    """Per ping: inside a frozen stretch of the navigation, after its first fix (the last true position) and up to
+    its last (a ping after it is interpolated towards the next true fix)."""
+    inside = np.zeros(len(ping_time), bool)
+    for t_min, t_max in held:
+        inside |= (ping_time > t_min) & (ping_time <= t_max)
+    return inside
+
+
 def ping_footprints(region: Region, ping_time: np.ndarray, gimbal_roll_deg: np.ndarray, gimbal_pitch_deg: np.ndarray,
                     pose: Pose, terrain: footprint.Terrain | None, config: Config) -> dict[str, np.ndarray]:
     """Step 3: the footprint of every ping with a pose: the echo's hit point where the seafloor echo was timed,
@@ -99,7 +111,8 @@ def ping_footprints(region: Region, ping_time: np.ndarray, gimbal_roll_deg: np.n
     p6 = geometry.interpolate_pose(pose.time, pose.nav, ping_time)
     checked = check_pose(gimbal_roll_deg, gimbal_pitch_deg, pose.gimbal_range_deg, tolerance_deg=config.pose_clip_tolerance_deg,
                          attitude_deg={k: np.degrees(p6[k]) for k in ("roll", "pitch", "heading")})
-    good = ~checked.bad_pose
+    bad = checked.bad_pose | held_pings(ping_time, pose.held)
+    good = ~bad
     gr, gp = np.radians(np.nan_to_num(checked.gimbal_roll_deg)), np.radians(np.nan_to_num(checked.gimbal_pitch_deg))
     args = [np.nan_to_num(p6[k]) for k in ("x", "y", "depth", "roll", "pitch", "heading")]
     echo = good & (region.peak_row >= 0)
@@ -120,7 +133,7 @@ def ping_footprints(region: Region, ping_time: np.ndarray, gimbal_roll_deg: np.n
     cos_w, cos_c = footprint.refracted_cosines(beam, np.where(np.isfinite(normal), normal, [0.0, 0.0, 1.0]),
                                                pose.water_m_s, config.sound_speed_crust_m_s)
     known = np.isfinite(normal[:, 0])
-    return {"hit": hit, "source": source, "echo": echo, "pose_clipped": checked.pose_clipped, "bad_pose": checked.bad_pose,
+    return {"hit": hit, "source": source, "echo": echo, "pose_clipped": checked.pose_clipped & good, "bad_pose": bad,
             "normal": normal, "cos_incidence": np.where(known, cos_w, np.nan),
             "cos_refracted": np.where(known & config.refraction, cos_c, 1.0)}
 

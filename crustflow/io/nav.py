@@ -125,7 +125,8 @@ def frozen_message(stretch: dict) -> str:
     """How a frozen stretch is said (ingest's warning, the summary's missing entry)."""
     return (f"rows {stretch['rows'][0]}-{stretch['rows'][1]} ({stretch['t_min']:.3f}-{stretch['t_max']:.3f} s, "
             f"{stretch['t_max'] - stretch['t_min']:.1f} s): x, y unchanged at ({stretch['x']:.3f}, {stretch['y']:.3f}) "
-            f"while time runs on: a frozen navigation places that stretch's pings and points at one position")
+            f"while time runs on: a frozen navigation (its pings are flagged bad_pose, without a position of "
+            "their own; its points keep the positions their tiles give)")
 
 
 def within_longitudes(lon: np.ndarray, west: float, east: float, margin_deg: float) -> np.ndarray:

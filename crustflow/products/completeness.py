@@ -83,7 +83,8 @@ def _section_entries(store: CruiseStore, dive: str) -> list[dict[str, Any]]:
 
 def _frozen_entries(dive: str, nav_entry: dict[str, Any]) -> list[dict[str, Any]]:
     """The stretches of the dive's navigation that ingest found frozen at one position (its manifest entry's
-    ``frozen``): the pings and points there stand on one position."""
+    ``frozen``): the pings there have no position of their own (flagged ``bad_pose``), the points keep the
+    positions their tiles give."""
     stretches = nav_entry.get("frozen", [])
     if not stretches:
         return []

@@ -23,15 +23,17 @@ if TYPE_CHECKING:
 
 
 def dive_pose(store: CruiseStore, dive: str) -> Pose:
-    """The vehicle's pose along the dive (read once per process and dive's nav and meta parts)."""
+    """The vehicle's pose along the dive, with the frozen stretches ingest found in its navigation (read once per
+    process and dive's nav and meta parts)."""
     from ..acoustic.thickness import Pose       # the science is imported when used: checking keys needs none of it
 
     def read() -> Pose:
         nav = store.nav(dive).load()
         meta = store.dive_meta(dive)
+        held = tuple((float(s["t_min"]), float(s["t_max"])) for s in store.entries(dive, "nav")[0].get("frozen", []))
         return Pose(nav["time"].values, {k: nav[k].values for k in ("x", "y", "depth", "roll", "pitch", "heading")},
                     tuple(meta["lever_arm_m"] or (0.0, 0.0, 0.0)), float(meta["water_m_s"]),
-                    tuple(meta.get("gimbal_range_deg") or GIMBAL_RANGE_DEG))
+                    tuple(meta.get("gimbal_range_deg") or GIMBAL_RANGE_DEG), held)
 
     return store.memo(("pose", store.nav_part(dive), *store.parts(dive, "meta")), read)
 

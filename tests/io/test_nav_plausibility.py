@@ -108,3 +108,22 @@ def test_a_track_across_the_antimeridian_in_utm_60_is_not_quarantined(tmp_path):
     nav.x, nav.y = (np.asarray(v, float) for v in to_utm.transform(np.where(lon > 180, lon - 360, lon),
                                                                       np.full(len(lon), 15.0)))
     check_in_crs_area(tmp_path / "nav.csv", nav, "EPSG:32660", margin_deg=5.0)          # no error
+
+
+def test_the_pings_of_a_frozen_stretch_have_no_position_of_their_own_and_are_flagged_bad_pose(tmp_path):
+    from crustflow.acoustic.thickness import Region, held_pings, ping_footprints
+    from crustflow.stages.acoustic import dive_pose
+
+    nav = _held(make_nav(60), 200, 399)         # 19.9 s held at fix 200's position
+    ingest(_cruise_with_nav(tmp_path, nav), tmp_path / "s.zarr")
+    store = CruiseStore(tmp_path / "s.zarr")
+    pose = dive_pose(store, "F01-D01")
+    [(t_min, t_max)] = pose.held
+    assert (t_min, t_max) == (float(nav.time[200]), float(nav.time[399]))
+    times = np.array([nav.time[100], nav.time[200], nav.time[201], nav.time[300], nav.time[399], nav.time[450]])
+    assert held_pings(times, pose.held).tolist() == [False, False, True, True, True, False]
+    n = len(times)
+    region = Region(None, None, None, None, np.full(n, 10), np.full(n, 2e-3))    # a seafloor echo at 1.5 m
+    feet = ping_footprints(region, times, np.zeros(n), np.zeros(n), pose, None, store.config())
+    assert feet["bad_pose"].tolist() == [False, False, True, True, True, False]
+    assert np.isnan(feet["hit"][2:5]).all() and np.isfinite(feet["hit"][[0, 1, 5]]).all()
