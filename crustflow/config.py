@@ -96,6 +96,8 @@ class Config(BaseModel):
     thickness_max_mm: float = Field(300.0, gt=0, le=2000)
     echo_over_noise: float = Field(8.0, gt=0, le=1000, description="a first echo stands this far over the record's level")
     saturation_counts: int = Field(32000, ge=1, le=32767, description="|ADC counts| at which a sample is clipped")
+    saturated_samples: int = Field(3, ge=1, le=1 << 20, description="a ping with this many clipped samples or more "
+                                   "is flagged saturated")
     prominence_rows: int = Field(4, ge=1, le=100, description="flank over which a depth peak's prominence is measured")
     min_echo_snr: float = Field(2.0, ge=0, le=1000, description="secondary echo over the ping's noise floor to count")
     # "stacked" (default, issue 14) and "viterbi" go beyond the thesis; "hough" is eq. 3.14-3.15 as printed
@@ -180,6 +182,52 @@ class Config(BaseModel):
     nav_area_margin_deg: float = Field(5.0, ge=0, le=180, description="fixes farther than this (degrees of longitude "
                                        "or latitude) outside the dive CRS's area of use quarantine the nav.csv "
                                        "(x and y exchanged, another CRS)")
+    # --- ingest: plausibility of one file (issue #15, docs/formats.md "Errors and what is rejected"; not in the
+    # thesis). Each decides what ingest quarantines; none is read by a processing stage (STAGE_CONSTANTS)
+    nav_min_rate_hz: float = Field(1.0, gt=0, le=1000, description="a nav.csv with two fixes further apart than 1 / "
+                                   "this (s) has a gap in its track: quarantined")
+    # an AUV or ROV flies at 0.1-2 m/s: a fix implying more is a jump, not a track
+    nav_max_speed_m_s: float = Field(5.0, gt=0, le=1000, description="a nav.csv fix that implies a faster move than "
+                                     "this from the one before is a jump, not a track: quarantined")
+    # the probe flies 1.5 m over the seafloor; 20 m is far beyond any echo it can hear
+    max_probe_range_m: float = Field(20.0, gt=0, le=1000, description="a ping file whose record_delay_s puts its "
+                                     "first sample farther from the probe than this (there and back at the slowest "
+                                     "sound speed of sea water, 1400 m/s: 28.6 ms at 20 m) is quarantined")
+    max_outside_nav_s: float = Field(10.0, ge=0, le=86400, description="a tile or ping file whose times run further "
+                                     "than this past either end of the navigation is quarantined")
+    # points lie within the swath (1.5 m) of the track; 25 m allows for drift
+    max_track_distance_m: float = Field(25.0, gt=0, le=10000, description="a tile with a point farther than this from "
+                                        "the track (the vehicle's position at the point's time, or the nearest fix) "
+                                        "is quarantined, so are labels with no polygon this close to it; train says "
+                                        "labels this far from every cell are of another dive or CRS")
+    # vertically, a tile's points lie on the seafloor the navigation gives, z = -(depth + altitude): the pressure
+    # depth is good to ~0.1 % of depth (1.5 m at 1,500 m), the DVL altitude to centimetres, the swath's cross-slope
+    # adds under 1 m and a tile placed by its nearest fix (no times) up to 25 m off on a 10-20 deg flank a few
+    # metres more. A flipped sign is off by twice the depth (kilometres), a depth given for an elevation or feet for
+    # metres by hundreds of metres, an ellipsoid for sea level by tens: 10 m lies between the two
+    max_seafloor_offset_m: float = Field(10.0, gt=0, le=10000, description="a tile whose points lie farther than this "
+                                         "(median) from the seafloor the navigation gives, -(depth + altitude), is "
+                                         "quarantined")
+    # two ping files or tiles of a dive hold the same data twice when one has an item well inside the other's time
+    # range; files that follow each other may share the instant at their boundary: a ping (half an interval apart is
+    # the same ping) or, for tiles, a fix (untimed tiles take their nearest fixes' times, and tiles that follow each
+    # other share those at their boundary, more in turns): 1 s, the navigation's slowest rate
+    touching_pings_intervals: float = Field(0.5, ge=0, le=100, description="a ping of one file this many ping "
+                                            "intervals (1 / ping_rate_hz) or less inside another ping file's time "
+                                            "range is their shared boundary, not an overlap")
+    touching_points_s: float = Field(1.0, ge=0, le=3600, description="a point of one tile this long (s) or less "
+                                     "inside another tile's time range is their shared boundary, not an overlap")
+    # tiles may also be cut by area: two tiles of one time then image different places. Laser-line points lie
+    # 1.4 x 6.7 mm apart; 5 cm allows for re-export's rounding and re-timing; a tile boundary inside the swath puts
+    # only the points within 5 cm of it near the other tile's
+    same_place_m: float = Field(0.05, gt=0, le=100, description="a point of a tile with a point of another tile of "
+                                "its time this close images the same place")
+    same_place_min_pct: float = Field(50.0, ge=0, le=100, description="tiles of one time overlap (the same data "
+                                      "twice: quarantined) when at least this share (%) of a spread sample of the "
+                                      "new tile's points of that time image the same place as the other's")
+    # the probe sits on the vehicle: an arm of hundreds of "metres" is millimetres
+    max_lever_arm_m: float = Field(5.0, gt=0, le=1000, description="a dive.toml whose [probe].lever_arm_m has a "
+                                   "component beyond +- this is quarantined (millimetres given for metres?)")
     # --- #16 uncertainty from the data ----------------------------------------
     cover_correction: Literal["confusion", "none"] = Field(
         "confusion", description="correct the cover for the classifier's held-out confusion matrix (not in the thesis)")
@@ -255,6 +303,11 @@ class Config(BaseModel):
     block_indicated_max_range_frac: float = Field(1.0, gt=0, le=10,
                                                   description="distance rule: indicated within this share of the range")
 
+    # --- report (crustflow report; not in the thesis) -------------------------------------------------------
+    report_colour_percentiles: tuple[float, float] = Field(
+        (1.0, 99.0), description="percentiles (low, high) of the values the overview maps' colour scale is clipped "
+                                 "to, where the map has no fixed limits (cover is drawn 0-100 %)")
+
     @model_validator(mode="after")
     def _check_ranges(self) -> "Config":
         if self.csd_band_low_hz >= self.csd_band_high_hz:
@@ -274,6 +327,9 @@ class Config(BaseModel):
         if self.block_measured_max_rel_var > self.block_indicated_max_rel_var or \
                 self.block_measured_max_range_frac > self.block_indicated_max_range_frac:
             raise ValueError("the measured thresholds must not exceed the indicated ones")
+        low, high = self.report_colour_percentiles
+        if not 0 <= low < high <= 100:
+            raise ValueError("report_colour_percentiles must be (low, high) with 0 <= low < high <= 100")
         return self
 
     @model_validator(mode="after")
@@ -378,10 +434,10 @@ STAGE_CONSTANTS: dict[str, tuple[str, ...]] = {
         "csd_band_high_hz", "section_margin_s", "section_halo_m", "acoustic_frame_m", "csd_x_shift",
         "csd_window_samples", "roi_lead_samples", "roi_samples", "pulse_length_s", "closing_rows", "closing_pings",
         "min_run_mm", "median_filter_mm", "hough_min_length_m", "hough_max_gap_m", "trace_step_m", "peak_search_px",
-        "thickness_min_mm", "thickness_max_mm", "echo_over_noise", "saturation_counts", "prominence_rows",
-        "min_echo_snr", "picker", "viterbi_penalty", "buried_min_fraction", "buried_min_quality", "class_boundary_m",
-        "record_blank_s", "pose_clip_tolerance_deg", "track_support_m", "min_track_support", "despike_ratio",
-        "despike_floor_counts", "stack_m", "stack_long_m", "stack_min_support", "stack_bridge_m",
+        "thickness_min_mm", "thickness_max_mm", "echo_over_noise", "saturation_counts", "saturated_samples",
+        "prominence_rows", "min_echo_snr", "picker", "viterbi_penalty", "buried_min_fraction", "buried_min_quality",
+        "class_boundary_m", "record_blank_s", "pose_clip_tolerance_deg", "track_support_m", "min_track_support",
+        "despike_ratio", "despike_floor_counts", "stack_m", "stack_long_m", "stack_min_support", "stack_bridge_m",
         "min_interface_snr", "own_pick_snr", "stack_normal_depth", "stack_normal_min_cos", "refraction",
     ),
     "fusion": (

@@ -16,11 +16,13 @@ def test_every_listed_constant_is_a_field_and_only_listed_ones_move_a_stage_hash
         assert set(names) <= set(Config.model_fields), stage
         assert len(set(names)) == len(names), stage
     base = Config()
-    unread = Config(sample_bias_level=0.9, cv_crust_ok_pct=80.0, block_realisations=50, nav_frozen_min_s=20.0)
+    unread = Config(sample_bias_level=0.9, cv_crust_ok_pct=80.0, block_realisations=50, nav_frozen_min_s=20.0,
+                    nav_max_speed_m_s=10.0, max_track_distance_m=50.0, report_colour_percentiles=(2.0, 98.0))
     assert unread.config_hash() != base.config_hash()
     assert all(unread.stage_hash(s) == base.stage_hash(s) for s in STAGE_CONSTANTS)
     acoustic = Config(min_interface_snr=5.0)
     assert acoustic.stage_hash("acoustic") != base.stage_hash("acoustic")
+    assert Config(saturated_samples=5).stage_hash("acoustic") != base.stage_hash("acoustic")
     assert acoustic.stage_hash("visual") == base.stage_hash("visual") and acoustic.stage_hash("fusion") == base.stage_hash("fusion")
     # a copy with other values gets its own stage hashes, not those cached on the object copied
     base.stage_hash("acoustic")
@@ -106,9 +108,9 @@ def test_a_constant_a_stage_does_not_read_leaves_its_sections_standing(sim_cruis
         return pipeline.run_waves(store, [DIVE], model=str(sim_model))["counts"]
 
     maps_before = pipeline.read_product_record(store, "maps", DIVE)
-    # the summary, training, ingest and block estimate read these: no section is computed again
+    # the summary, training, ingest, the report and block estimate read these: no section is computed again
     counts = reingest_with("\n[constants]\nsample_bias_level = 0.9\ncv_crust_ok_pct = 80.0\nnav_frozen_min_s = 20.0\n"
-                           "block_realisations = 50\n")
+                           "nav_max_speed_m_s = 10.0\nreport_colour_percentiles = [2.0, 98.0]\nblock_realisations = 50\n")
     assert store.config().sample_bias_level == 0.9
     assert counts == {"done": 0, "skipped": 3 * n, "failed": 0}
     assert pipeline.read_product_record(store, "maps", DIVE) == maps_before

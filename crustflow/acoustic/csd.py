@@ -7,8 +7,6 @@ from ..config import Config
 from ..errors import CrustflowError
 from . import _kernels
 
-SATURATED_SAMPLES = 3            # this many clipped samples flag a ping as saturated
-
 
 def reference_kernel(pulse: np.ndarray, window: int, sample_rate_hz: float, band_hz: tuple[float, float]) -> np.ndarray:
     """Complex taps h (window,) with sum_m x[k+m] h[m] = sum over band bins of X_k(f) P*(f).
@@ -33,7 +31,8 @@ def first_echo(amplitude: np.ndarray, pulse_samples: int, noise_samples: int = 1
     sample wide) and averaged over half a pulse; the onset is the first sample
     above a quarter of the strongest level. The first ``record_blank_s`` of the record (transmit ringing,
     reverberation) are skipped; the ``noise_samples`` after them (1000 = 0.375 m of range at 2 MHz) hold
-    no echo and set the noise level.
+    no echo and set the noise level. A ping with ``saturated_samples`` or more samples at ``saturation_counts``
+    or beyond is saturated.
     """
     config = config or Config()
     if amplitude.dtype.kind not in "iu" or amplitude.dtype.itemsize > 2:
@@ -48,7 +47,7 @@ def first_echo(amplitude: np.ndarray, pulse_samples: int, noise_samples: int = 1
     _kernels.echo_search(amplitude, blank, max(2, pulse_samples // 2), noise_samples, 0.25, float(config.saturation_counts),
                          onset, peak, noise, a_max, clipped)
     dropped = a_max == 0
-    saturated = clipped >= SATURATED_SAMPLES
+    saturated = clipped >= config.saturated_samples
     empty = ~dropped & (peak < config.echo_over_noise * (noise + 1e-9))
     return onset, dropped, saturated, empty
 

@@ -24,7 +24,6 @@ DIVE_TOML_KEYS = {"dive": {"id", "cruise", "vehicle", "kind", "crs"},
                   "probe": {"lever_arm_m", "gimbal_roll_range_deg", "gimbal_pitch_range_deg"},
                   "sound": {"water_m_s"}, "pings": None}
 CRUISE_TOML_KEYS = {"cruise": {"id", "crs"}, "constants": None}     # constants: checked by Config
-MAX_LEVER_ARM_M = 5.0        # the probe sits on the vehicle: an arm of hundreds of "metres" is millimetres
 
 
 def check_id(value: Any, path: str | Path, field_name: str) -> str:
@@ -134,12 +133,14 @@ class DiveMeta:
                    gimbal_range_deg=tuple(attrs.get("gimbal_range_deg") or GIMBAL_RANGE_DEG), segy=attrs.get("segy"))
 
 
-def read_dive_toml(path: str | Path, *, folder_name: str | None = None) -> DiveMeta:
-    """Read and validate a ``dive.toml``.
+def read_dive_toml(path: str | Path, *, folder_name: str | None = None, config: Config | None = None) -> DiveMeta:
+    """Read and validate a ``dive.toml``; its lever arm within ``config.max_lever_arm_m`` (the cruise's; the
+    defaults without one).
 
     ``folder_name``, when given, must equal ``[dive].id``: the folder and the
     metadata would otherwise disagree about which dive the files belong to.
     """
+    config = config or Config()
     path = Path(path)
     doc = _read_toml(path)
     check_known_keys(doc, DIVE_TOML_KEYS, path)
@@ -163,9 +164,10 @@ def read_dive_toml(path: str | Path, *, folder_name: str | None = None) -> DiveM
                 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in arm)):
             raise InputError(path, "[probe].lever_arm_m", f"expected 3 numbers (forward, starboard, down) in m, got {arm!r}")
         lever_arm = tuple(float(v) for v in arm)
-        if not all(np.isfinite(v) and abs(v) <= MAX_LEVER_ARM_M for v in lever_arm):
-            raise InputError(path, "[probe].lever_arm_m", f"expected each component within ±{MAX_LEVER_ARM_M:g} m of "
-                             f"the vehicle's reference point (metres, not millimetres), got {list(lever_arm)}")
+        if not all(np.isfinite(v) and abs(v) <= config.max_lever_arm_m for v in lever_arm):
+            raise InputError(path, "[probe].lever_arm_m", f"expected each component within ±{config.max_lever_arm_m:g} "
+                             f"m of the vehicle's reference point (metres, not millimetres; max_lever_arm_m), got "
+                             f"{list(lever_arm)}")
     gimbal_range = tuple(_number(probe, f"gimbal_{axis}_range_deg", path, "[probe]", default=default)
                          for axis, default in zip(("roll", "pitch"), GIMBAL_RANGE_DEG))
     for axis, value in zip(("roll", "pitch"), gimbal_range):

@@ -4,7 +4,8 @@ A file can be well formed and still be wrong: a record delay that puts the seafl
 hundreds of kilometres away, a pulse of zeros, a tile or ping file from another day or
 another place. Each check here raises an :class:`~crustflow.errors.InputError` naming the
 file and the field, so the file is quarantined and said, instead of being processed into
-a wrong (or unbounded) result.
+a wrong (or unbounded) result. The thresholds are fields of the cruise's :class:`~crustflow.config.Config`
+(``max_probe_range_m``, ``max_track_distance_m``, ...), which each error names beside its value.
 """
 from __future__ import annotations
 
@@ -15,40 +16,21 @@ import numpy as np
 from ..config import Config
 from ..errors import InputError
 
-MAX_PROBE_RANGE_M = 20.0       # the probe flies 1.5 m over the seafloor; 20 m is far beyond any echo it can hear
+# sound in sea water is no slower (dive.toml's [sound].water_m_s is held to 1400-1600 m/s): a fact of the water,
+# not a threshold; the record delay's limit is the probe's range there and back at this speed
 SLOWEST_WATER_M_S = 1400.0
-MAX_RECORD_DELAY_S = 2 * MAX_PROBE_RANGE_M / SLOWEST_WATER_M_S     # 28.6 ms
-MAX_OUTSIDE_NAV_S = 10.0       # a tile or ping file may run this far past the navigation's ends
-MAX_TRACK_DISTANCE_M = 25.0    # points lie within the swath (1.5 m) of the track; 25 m allows for drift
 TRACK_SAMPLE = 4096            # points of a tile checked against the track (a spread sample, not every point)
-# Vertically, a tile's points lie on the seafloor the navigation gives, z = -(depth + altitude): the pressure
-# depth is good to ~0.1 % of depth (1.5 m at 1,500 m), the DVL altitude to centimetres, the swath's cross-slope
-# adds under 1 m and a tile placed by its nearest fix (no times) up to 25 m off on a 10-20 deg flank a few metres
-# more. A flipped sign is off by twice the depth (kilometres), a depth given for an elevation or feet for metres
-# by hundreds of metres, an ellipsoid for sea level by tens: 10 m lies between the two.
-MAX_SEAFLOOR_OFFSET_M = 10.0
-# Two ping files or tiles of a dive hold the same data twice when one has an item well inside the other's time
-# range. Files that follow each other may share the instant at their boundary: a ping (pings are 1 / ping_rate_hz
-# apart, so half an interval is the same ping), or for tiles a fix (untimed tiles take their nearest fixes'
-# times, and tiles that follow each other share those at their boundary, more in turns): 1 s, the navigation's
-# slowest rate.
-TOUCHING_PINGS_INTERVALS = 0.5
-TOUCHING_POINTS_S = 1.0
-# Tiles may also be cut by area: two tiles of one time then image different places. Overlapping tiles must also
-# image the same place: most (SAME_PLACE_SHARE) of a spread sample of one's points in the shared time within
-# SAME_PLACE_M of the other's there (laser-line points lie 1.4 x 6.7 mm apart; 5 cm allows for re-export's rounding
-# and re-timing; a tile boundary inside the swath puts only the points within 5 cm of it near the other tile's).
-SAME_PLACE_M = 0.05
-SAME_PLACE_SHARE = 0.5
 
 
 def check_probe(path: Path, *, record_delay_s: float, pulse_frequency_hz: float, pulse: np.ndarray | None,
                 config: Config) -> None:
-    """Record delay within the probe's range, pulse frequency within the CSD band, a pulse with energy."""
-    if not 0.0 <= record_delay_s <= MAX_RECORD_DELAY_S:
+    """Record delay within the probe's range (``max_probe_range_m``), pulse frequency within the CSD band, a pulse
+    with energy."""
+    longest_delay_s = 2 * config.max_probe_range_m / SLOWEST_WATER_M_S     # 28.6 ms at 20 m
+    if not 0.0 <= record_delay_s <= longest_delay_s:
         raise InputError(path, "attribute 'record_delay_s'",
-                         f"expected 0 to {MAX_RECORD_DELAY_S * 1e3:.1f} ms (an echo within {MAX_PROBE_RANGE_M:g} m "
-                         f"of the probe), got {float(record_delay_s):g} s")
+                         f"expected 0 to {longest_delay_s * 1e3:.1f} ms (an echo within {config.max_probe_range_m:g} m "
+                         f"of the probe, max_probe_range_m), got {float(record_delay_s):g} s")
     low, high = config.csd_band_low_hz, config.csd_band_high_hz
     if not low <= pulse_frequency_hz <= high:
         raise InputError(path, "attribute 'pulse_frequency_hz'",
@@ -59,11 +41,13 @@ def check_probe(path: Path, *, record_delay_s: float, pulse_frequency_hz: float,
             raise InputError(path, "variable 'pulse'", "expected a reference waveform with energy, got all zeros")
 
 
-def check_in_nav_time(path: Path, what: str, t_min: float, t_max: float, nav_t0: float, nav_t1: float) -> None:
-    """The file's time span lies within the navigation's (give or take :data:`MAX_OUTSIDE_NAV_S`)."""
-    if t_min < nav_t0 - MAX_OUTSIDE_NAV_S or t_max > nav_t1 + MAX_OUTSIDE_NAV_S:
+def check_in_nav_time(path: Path, what: str, t_min: float, t_max: float, nav_t0: float, nav_t1: float, *,
+                      config: Config) -> None:
+    """The file's time span lies within the navigation's (give or take ``max_outside_nav_s``)."""
+    margin_s = config.max_outside_nav_s
+    if t_min < nav_t0 - margin_s or t_max > nav_t1 + margin_s:
         raise InputError(path, f"{what} times", f"expected times within the navigation's {nav_t0:.1f}-{nav_t1:.1f} s "
-                         f"(± {MAX_OUTSIDE_NAV_S:g} s), got {float(t_min):.1f}-{float(t_max):.1f} s "
+                         f"(± {margin_s:g} s, max_outside_nav_s), got {float(t_min):.1f}-{float(t_max):.1f} s "
                          f"({_offset(t_min, t_max, nav_t0, nav_t1)})")
 
 
@@ -73,8 +57,8 @@ def _offset(t_min: float, t_max: float, nav_t0: float, nav_t1: float) -> str:
 
 
 def check_near_track(path: Path, x: np.ndarray, y: np.ndarray, nav_x: np.ndarray, nav_y: np.ndarray, *,
-                     time: np.ndarray | None = None, nav_time: np.ndarray | None = None) -> None:
-    """A spread sample of the tile's points lies within :data:`MAX_TRACK_DISTANCE_M` of the logged track:
+                     config: Config, time: np.ndarray | None = None, nav_time: np.ndarray | None = None) -> None:
+    """A spread sample of the tile's points lies within ``max_track_distance_m`` of the logged track:
     of the vehicle's position at each point's time when the points have times (position and time must
     agree), else of the nearest fix."""
     step = max(1, len(x) // TRACK_SAMPLE)
@@ -86,32 +70,33 @@ def check_near_track(path: Path, x: np.ndarray, y: np.ndarray, nav_x: np.ndarray
         from scipy.spatial import cKDTree
 
         distance, _ = cKDTree(np.column_stack([nav_x, nav_y])).query(np.column_stack([xs, ys]))
-    far = distance > MAX_TRACK_DISTANCE_M
+    far = distance > config.max_track_distance_m
     if far.any():
         i = int(np.argmax(far)) * step
-        raise InputError(path, f"point {i}", f"expected points within {MAX_TRACK_DISTANCE_M:g} m of the dive's track, "
-                         f"got one {float(distance.max()):,.0f} m away ({int(far.sum())} of {len(far)} checked points)")
+        raise InputError(path, f"point {i}", f"expected points within {config.max_track_distance_m:g} m of the dive's "
+                         f"track (max_track_distance_m), got one {float(distance.max()):,.0f} m away "
+                         f"({int(far.sum())} of {len(far)} checked points)")
 
 
 def check_near_seafloor(path: Path, z: np.ndarray, time: np.ndarray, nav_time: np.ndarray, nav_depth: np.ndarray,
-                        nav_altitude: np.ndarray) -> None:
-    """The tile's points lie within :data:`MAX_SEAFLOOR_OFFSET_M` of the seafloor the navigation gives at their
+                        nav_altitude: np.ndarray, *, config: Config) -> None:
+    """The tile's points lie within ``max_seafloor_offset_m`` of the seafloor the navigation gives at their
     times, ``-(depth + altitude)`` (elevation, m, negative below sea level), as a median over a spread sample
     of :data:`TRACK_SAMPLE` points: single outliers (a fish, a rock) do not reject a tile, a tile whose z has
     another sign, unit or datum does. ``time`` is each point's own or, for untimed tiles, its nearest fix's."""
     step = max(1, len(z) // TRACK_SAMPLE)
     zs = np.asarray(z[::step], float)
     seafloor = -(np.interp(time[::step], nav_time, nav_depth) + np.interp(time[::step], nav_time, nav_altitude))
-    offset = float(np.median(zs - seafloor))
-    if abs(offset) <= MAX_SEAFLOOR_OFFSET_M:
+    offset, limit_m = float(np.median(zs - seafloor)), config.max_seafloor_offset_m
+    if abs(offset) <= limit_m:
         return
     found, expected = float(np.median(zs)), float(np.median(seafloor))
-    flipped = abs(float(np.median(-zs - seafloor))) <= MAX_SEAFLOOR_OFFSET_M
+    flipped = abs(float(np.median(-zs - seafloor))) <= limit_m
     hint = ("; the sign of z is flipped? z is an elevation, negative below sea level" if flipped
             else "; z in another unit or vertical datum than the navigation's depth?")
     raise InputError(path, "field 'z'", f"expected points on the seafloor the navigation gives, z = -(depth + altitude) "
-                     f"= {expected:.1f} m (median; within {MAX_SEAFLOOR_OFFSET_M:g} m), got a median z of {found:.1f} m, "
-                     f"{offset:+.1f} m off{hint}")
+                     f"= {expected:.1f} m (median; within {limit_m:g} m, max_seafloor_offset_m), got a median z of "
+                     f"{found:.1f} m, {offset:+.1f} m off{hint}")
 
 
 def reaches_into(times: np.ndarray, t0: float, t1: float, tolerance_s: float) -> bool:
@@ -127,21 +112,23 @@ def time_ranges_overlap(times: np.ndarray, t0: float, t1: float, tolerance_s: fl
     return reaches_into(times, t0, t1, tolerance_s) or reaches_into(np.array([t0, t1]), b0, b1, tolerance_s)
 
 
-def same_place_share(x: np.ndarray, y: np.ndarray, other_x: np.ndarray, other_y: np.ndarray) -> float:
-    """The share of a spread sample of points (x, y) with a point of the other set within :data:`SAME_PLACE_M`."""
+def same_place_share(x: np.ndarray, y: np.ndarray, other_x: np.ndarray, other_y: np.ndarray, *,
+                     within_m: float) -> float:
+    """The share of a spread sample of points (x, y) with a point of the other set within ``within_m``
+    (``same_place_m``)."""
     if len(x) == 0 or len(other_x) == 0:
         return 0.0
     from scipy.spatial import cKDTree
 
     step = max(1, len(x) // TRACK_SAMPLE)
     distance, _ = cKDTree(np.column_stack([other_x, other_y])).query(
-        np.column_stack([x[::step], y[::step]]), distance_upper_bound=SAME_PLACE_M)
+        np.column_stack([x[::step], y[::step]]), distance_upper_bound=within_m)
     return float(np.mean(np.isfinite(distance)))
 
 
-def check_labels_near_track(path: Path, labels, nav_x: np.ndarray, nav_y: np.ndarray, crs: str, *,
+def check_labels_near_track(path: Path, labels, nav_x: np.ndarray, nav_y: np.ndarray, crs: str, *, config: Config,
                             read_as_lonlat: bool = False) -> None:
-    """Some label polygon lies over the dive's track: a vertex within :data:`MAX_TRACK_DISTANCE_M` of a fix, or a
+    """Some label polygon lies over the dive's track: a vertex within ``max_track_distance_m`` of a fix, or a
     fix inside a polygon. Labels of another dive, or in another CRS, would label no cell (``train`` would find
     none) and are rejected here, where the file can be named."""
     from scipy.spatial import cKDTree
@@ -151,7 +138,7 @@ def check_labels_near_track(path: Path, labels, nav_x: np.ndarray, nav_y: np.nda
         return
     step = max(1, len(nav_x) // (16 * TRACK_SAMPLE))
     fixes = np.column_stack([nav_x[::step], nav_y[::step]])
-    distance, _ = cKDTree(fixes).query(xy, distance_upper_bound=MAX_TRACK_DISTANCE_M)
+    distance, _ = cKDTree(fixes).query(xy, distance_upper_bound=config.max_track_distance_m)
     if np.isfinite(distance).any() or (labels.label_points(fixes[:, 0], fixes[:, 1]) >= 0).any():
         return
     swapped = bool(np.all(np.abs(xy[:, 0]) <= 90.0) and np.all(np.abs(xy[:, 1]) <= 180.0))
@@ -162,8 +149,8 @@ def check_labels_near_track(path: Path, labels, nav_x: np.ndarray, nav_y: np.nda
         hint = ": labels of another dive, or in another CRS?"
     raise InputError(path, "coordinates", f"expected polygons in the dive CRS {crs} over the dive's track (x "
                      f"{nav_x.min():.0f}-{nav_x.max():.0f}, y {nav_y.min():.0f}-{nav_y.max():.0f} m), got none within "
-                     f"{MAX_TRACK_DISTANCE_M:g} m of it (polygons x {xy[:, 0].min():.6g}-{xy[:, 0].max():.6g}, "
-                     f"y {xy[:, 1].min():.6g}-{xy[:, 1].max():.6g}){hint}")
+                     f"{config.max_track_distance_m:g} m of it (max_track_distance_m; polygons x "
+                     f"{xy[:, 0].min():.6g}-{xy[:, 0].max():.6g}, y {xy[:, 1].min():.6g}-{xy[:, 1].max():.6g}){hint}")
 
 
 def check_same_crs(path: Path, dive_crs: str, cruise_crs: str | None) -> None:

@@ -135,7 +135,8 @@ def draw_figures(store: CruiseStore, data: ReportData, fig_dir: Path, progress: 
     fig_dir.mkdir(parents=True, exist_ok=True)
     crs = (data.manifest.get("cruise") or {}).get("crs") or ""
     progress("overview maps")
-    overview = [(name, figures.overview_map(data.maps, name, data.samples, crs, fig_dir / f"overview_{name}.png"))
+    overview = [(name, figures.overview_map(data.maps, name, data.samples, crs, fig_dir / f"overview_{name}.png",
+                                            percentiles=data.config.report_colour_percentiles))
                 for name in MAP_NAMES if all(name in m for m in data.maps.values())]   # maps of older stores lack the sigma
     progress("transects and simulated sampling")
     transects = figures.transects_and_sampling(data.summary, fig_dir / "transects_sampling.png")
@@ -163,18 +164,19 @@ def _section_figure(store: CruiseStore, dive: str, k: int, label: str, fig_dir: 
                                  fig_dir / f"section_{dive}_s{k:05d}.png")
 
 
-def map_caption(name: str) -> str:
-    """An overview map's caption; one whose colour scale is clipped to percentiles says so."""
+def map_caption(name: str, percentiles: tuple[float, float]) -> str:
+    """An overview map's caption; one whose colour scale is clipped to ``percentiles`` says so."""
     if figures.MAP_LABELS[name][2] is not None:
         return MAP_CAPTIONS[name]
-    low, high = figures.CLIPPED_PERCENTILES
+    low, high = percentiles
     return (f"{MAP_CAPTIONS[name]} The colour scale is clipped to the {_ordinal(low)}-{_ordinal(high)} percentile of "
             "the values; arrows on the colour bar mark values beyond it, drawn in its end colours (the GeoTIFFs "
             "hold every value).")
 
 
-def _ordinal(n: int) -> str:
-    return f"{n}{'th' if 10 <= n % 100 <= 20 else {1: 'st', 2: 'nd', 3: 'rd'}.get(n % 10, 'th')}"
+def _ordinal(n: float) -> str:
+    """1st, 2nd, 99th, 2.5th."""
+    return f"{n:g}{'th' if 10 <= n % 100 <= 20 else {1: 'st', 2: 'nd', 3: 'rd'}.get(n % 10, 'th')}"
 
 
 MAP_CAPTIONS = {"cover_pct": "Percentage cover within d_th of each cell (thesis Fig. 4-9).",
@@ -204,7 +206,7 @@ def render_page(store: CruiseStore, data: ReportData, drawn: ReportFigures, out:
              "<h2>Transects (thesis Table 4.4)</h2>" + transect_table(summary),
              "<h2>Maps</h2><p>Each transect on the 0.5 m grid (the mean of the 0.1 m cells); where transects "
              "cross, the later one is drawn on top. Triangles: physical samples.</p>"]
-    parts += [_figure(path, out, map_caption(name)) for name, path in drawn.overview]
+    parts += [_figure(path, out, map_caption(name, config.report_colour_percentiles)) for name, path in drawn.overview]
     parts.append("<h2>Mass per transect and simulated sampling</h2>" +
                  _figure(drawn.transects, out, "Mass per unit area per transect (mean ± sd) and the estimate from k "
                                                "random measurement points, 50 draws each (thesis Fig. 4-17)."))

@@ -30,7 +30,18 @@ def _scale_bar(ax, extent_m: float) -> None:
     ax.add_artist(AnchoredSizeBar(ax.transData, length, label, "lower right", pad=0.5, frameon=True, size_vertical=0))
 
 
-CLIPPED_PERCENTILES = (1, 99)      # the overview maps' colour scale where MAP_LABELS gives no limits
+def colour_limits(values: np.ndarray, limits: tuple[float, float] | None,
+                  percentiles: tuple[float, float]) -> tuple[float, float]:
+    """A map's colour scale: its fixed ``limits`` (``MAP_LABELS``), else the ``percentiles`` (low, high) of its finite
+    ``values`` (0-1 when it has none)."""
+    if limits is not None:
+        return limits
+    values = np.asarray(values, float)
+    values = values[np.isfinite(values)]
+    if not len(values):
+        return 0.0, 1.0
+    low, high = np.percentile(values, percentiles)
+    return float(low), float(high)
 
 
 def colour_extend(values: np.ndarray, vmin: float, vmax: float) -> str:
@@ -42,8 +53,11 @@ def colour_extend(values: np.ndarray, vmin: float, vmax: float) -> str:
     return {(False, False): "neither", (True, False): "min", (False, True): "max", (True, True): "both"}[(low, high)]
 
 
-def overview_map(maps: dict[str, xr.Dataset], name: str, samples: xr.Dataset | None, crs: str, path: Path) -> Path:
-    """All transects' 0.5 m map of ``name`` (thesis Figs. 4-9 to 4-11), sample locations as triangles.
+def overview_map(maps: dict[str, xr.Dataset], name: str, samples: xr.Dataset | None, crs: str, path: Path, *,
+                 percentiles: tuple[float, float]) -> Path:
+    """All transects' 0.5 m map of ``name`` (thesis Figs. 4-9 to 4-11), sample locations as triangles; a map
+    without fixed limits (``MAP_LABELS``) has its colour scale clipped to these ``percentiles`` of its values
+    (``report_colour_percentiles``).
 
     Each 0.5 m cell is drawn as a square of its true size, or of a few pixels where the cruise is so large
     that a true-size cell would vanish (transects stay visible; crossings show where they overlap).
@@ -69,8 +83,7 @@ def overview_map(maps: dict[str, xr.Dataset], name: str, samples: xr.Dataset | N
     metres_per_point = width / (ax.get_window_extent().width * 72 / fig.dpi)
     cell = float(next(iter(maps.values())).attrs.get("map_cell_size_m", 0.5))
     side_pt = max(cell / metres_per_point, 2.5)
-    low, high = CLIPPED_PERCENTILES
-    vmin, vmax = limits or ((np.nanpercentile(values[ok], low), np.nanpercentile(values[ok], high)) if ok.any() else (0, 1))
+    vmin, vmax = colour_limits(values[ok], limits, percentiles)
     # surveyed map cells without a value (e.g. crust too far from any measured ping) in light grey, in the legend
     ax.scatter(xs[~ok], ys[~ok], s=side_pt ** 2, marker="s", c="#dddddd", linewidths=0)
     art = ax.scatter(xs[ok], ys[ok], s=side_pt ** 2, marker="s", c=values[ok], cmap=cmap, vmin=vmin, vmax=vmax,

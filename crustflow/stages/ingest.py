@@ -129,7 +129,7 @@ class _CruiseIngest(FileIngest):
             return
 
         def build_meta(path: Path):
-            meta = read_dive_toml(path, folder_name=dive)
+            meta = read_dive_toml(path, folder_name=dive, config=self.config)
             if meta.cruise != self.manifest["cruise"]["id"]:
                 raise InputError(path, "[dive].cruise", f"expected the cruise id {self.manifest['cruise']['id']!r}, got {meta.cruise!r}")
             check_same_crs(path, meta.crs, self.manifest["cruise"].get("crs"))
@@ -170,7 +170,8 @@ class _CruiseIngest(FileIngest):
         if labels.exists() or labels.is_symlink():
             # in the dive CRS (projected from WGS84 when it can only be that) and over the track: checked against the nav
             self.handle(dive, "labels.geojson", labels, "labels", complete,
-                        lambda p: labels_part(p, meta.crs, self._track(dive, "label polygons")), {"crs": meta.crs}, checked)
+                        lambda p: labels_part(p, meta.crs, self.config, self._track(dive, "label polygons")),
+                        {"crs": meta.crs}, checked)
 
     def _data_file(self, dive: str, meta: DiveMeta, sub: str, kind: str, path: Path, complete: bool,
                    checked: dict) -> Callable[[], bool]:
@@ -227,7 +228,7 @@ class _CruiseIngest(FileIngest):
                                f"this dive {dive} waits for a nav.csv of its own", "nav.csv", entry["sha256"], other)
 
     def _build_points(self, path: Path, dive: str):
-        part = points_part(path, self._track(dive, "point times and positions"))
+        part = points_part(path, self.config, self._track(dive, "point times and positions"))
         if part[1].get("has_colour") is False:          # ingested, but the classifier will lack its colours
             self.report.warnings[f"{dive}/points/{path.name}"] = NO_COLOUR_MESSAGE
             self.progress("warning", dive, f"points/{path.name}", NO_COLOUR_MESSAGE)

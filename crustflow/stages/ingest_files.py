@@ -25,8 +25,7 @@ import numpy as np
 from ..config import Config
 from ..errors import InputError
 from ..io.files import refusal
-from ..io.plausibility import (SAME_PLACE_M, SAME_PLACE_SHARE, TOUCHING_PINGS_INTERVALS, TOUCHING_POINTS_S, items_held,
-                               same_place_share, shared_range, shared_time_s, time_ranges_overlap)
+from ..io.plausibility import items_held, same_place_share, shared_range, shared_time_s, time_ranges_overlap
 from ..store import CruiseStore, atomic_write_text, layout
 
 Progress = Callable[[str, str, str, str], None]   # (event, dive or "", file, detail) -> None
@@ -333,7 +332,8 @@ class FileIngest:
             return
         times = arrays["time"][0]
         b0, b1 = float(facts["t_min"]), float(facts["t_max"])
-        tolerance = TOUCHING_PINGS_INTERVALS / self.config.ping_rate_hz if kind == "pings" else TOUCHING_POINTS_S
+        config = self.config
+        tolerance = config.touching_pings_intervals / config.ping_rate_hz if kind == "pings" else config.touching_points_s
         for other, entry in sorted(files.items()):
             if other == name or entry["kind"] != kind or "t_min" not in entry or entry["t_min"] > b1 or entry["t_max"] < b0:
                 continue
@@ -345,10 +345,12 @@ class FileIngest:
             if kind == "points":
                 theirs = self.store.part_window(entry["part"], s0, s1, ("x", "y"))
                 lo, hi = np.searchsorted(times, s0, "left"), np.searchsorted(times, s1, "right")
-                share = same_place_share(arrays["x"][0][lo:hi], arrays["y"][0][lo:hi], theirs["x"], theirs["y"])
-                if share < SAME_PLACE_SHARE:
+                share = same_place_share(arrays["x"][0][lo:hi], arrays["y"][0][lo:hi], theirs["x"], theirs["y"],
+                                         within_m=config.same_place_m)
+                if 100 * share < config.same_place_min_pct:
                     continue                    # one time, different places: a tile cut by area
-                place = f"; {share:.0%} of its points of that time lie within {SAME_PLACE_M * 100:g} cm of that tile's"
+                place = (f"; {share:.0%} of its points of that time lie within {config.same_place_m * 100:g} cm of "
+                         f"that tile's (same_place_m)")
             unit = "pings" if kind == "pings" else "points"
             raise OverlapError(path, f"expected no {unit} of the time of another file of this dive (the same data "
                                f"under a second name, counted twice; a correction is sent under the file's own name), "

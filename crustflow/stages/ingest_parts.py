@@ -42,7 +42,7 @@ SEGY_SUFFIXES = (".sgy", ".segy")
 def nav_part(path: Path, dive: str, meta: DiveMeta, config: Config, deps: dict) -> Part:
     """The fixes and the dive's section table; a track outside the CRS's area (x and y exchanged) or frozen over
     most of its time is an error, shorter frozen stretches are flagged in the facts (``frozen``)."""
-    nav = read_nav(path, meta.crs)
+    nav = read_nav(path, meta.crs, config)
     check_in_crs_area(path, nav, meta.crs, margin_deg=config.nav_area_margin_deg)
     frozen = frozen_stretches(path, nav, min_s=config.nav_frozen_min_s, max_pct=config.nav_frozen_max_pct)
     warnings = [*nav.warnings, *(f"{path}: {frozen_message(stretch)}" for stretch in frozen)]
@@ -62,23 +62,24 @@ def nav_part(path: Path, dive: str, meta: DiveMeta, config: Config, deps: dict) 
     return arrays, attrs, facts, deps
 
 
-def points_part(path: Path, track: Track) -> Part:
-    """A tile sorted by time, checked against the track (x/y near it, z near the seafloor under it); points
-    without time get the nearest fix's."""
+def points_part(path: Path, config: Config, track: Track) -> Part:
+    """A tile sorted by time, checked against the track (x/y near it, z near the seafloor under it: ``config``'s
+    limits); points without time get the nearest fix's."""
     tile = read_tile(path)
     deps: dict[str, Any] = {}
     time = tile.time
     nav_sha, nav_time, nav_x, nav_y = track.sha256, track.time, track.x, track.y
     if time is not None:                  # times first: a position at a time outside the track means nothing
-        check_in_nav_time(path, "point", float(time.min()), float(time.max()), nav_time[0], nav_time[-1])
-    check_near_track(path, tile.x, tile.y, nav_x, nav_y, time=time, nav_time=nav_time)
+        check_in_nav_time(path, "point", float(time.min()), float(time.max()), nav_time[0], nav_time[-1],
+                          config=config)
+    check_near_track(path, tile.x, tile.y, nav_x, nav_y, config=config, time=time, nav_time=nav_time)
     if time is None:
         from scipy.spatial import cKDTree
 
         _, nearest = cKDTree(np.column_stack([nav_x, nav_y])).query(np.column_stack([tile.x, tile.y]))
         time = nav_time[nearest]
         deps = {"nav": nav_sha}
-    check_near_seafloor(path, tile.z, time, nav_time, track.depth, track.altitude)
+    check_near_seafloor(path, tile.z, time, nav_time, track.depth, track.altitude, config=config)
     order = np.argsort(time, kind="stable")
     columns = {name: getattr(tile, name) for name in ("x", "y", "z", "red", "green", "blue")}
     if not tile.has_colour:                       # zeros in the store; the part and manifest say it has none
@@ -100,7 +101,8 @@ def pings_part(path: Path, config: Config, track: Track, *, segy: dict | None = 
     check_probe(path, record_delay_s=pings.record_delay_s, pulse_frequency_hz=pings.pulse_frequency_hz,
                 pulse=pings.pulse, config=config)
     nav_time = track.time
-    check_in_nav_time(path, "ping", float(pings.time[0]), float(pings.time[-1]), nav_time[0], nav_time[-1])
+    check_in_nav_time(path, "ping", float(pings.time[0]), float(pings.time[-1]), nav_time[0], nav_time[-1],
+                      config=config)
     n, n_samples = pings.amplitude.shape
     arrays = {"time": (pings.time, ("ping",), None),
               "amplitude": (pings.amplitude, ("ping", "sample"), (n, n_samples)),
@@ -117,7 +119,7 @@ def pings_part(path: Path, config: Config, track: Track, *, segy: dict | None = 
     return arrays, attrs, facts, deps or {}
 
 
-def labels_part(path: Path, crs: str, track: Track) -> Part:
+def labels_part(path: Path, crs: str, config: Config, track: Track) -> Part:
     """The label polygons as GeoJSON attributes, in the dive CRS, over the dive's track; what the reader repaired
     is said in the facts. Positions that can only be WGS84 degrees (all within +-180, +-90 while the track is in
     projected metres beyond that: RFC 7946's GeoJSON) are projected to the dive CRS, and a warning says so."""
@@ -128,7 +130,7 @@ def labels_part(path: Path, crs: str, track: Track) -> Part:
         labels = labels.projected_from_lonlat(projected_crs(crs, path, "dive crs"))
         warnings.append(f"{path}: coordinates are WGS84 longitude/latitude degrees (as RFC 7946 writes GeoJSON), not "
                         f"the dive CRS {crs} of the format: projected to it")
-    check_labels_near_track(path, labels, track.x, track.y, crs, read_as_lonlat=in_lonlat)
+    check_labels_near_track(path, labels, track.x, track.y, crs, config=config, read_as_lonlat=in_lonlat)
     facts = {"n": len(labels.classes), **({"repaired": labels.repairs} if labels.repairs else {}),
              **({"projected_from": "EPSG:4326", "warnings": warnings} if in_lonlat else {})}
     return {}, {"geojson": labels.to_geojson()}, facts, {"crs": crs}

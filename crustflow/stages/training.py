@@ -10,7 +10,6 @@ from ..config import Config
 from ..errors import CrustflowError
 from ..io.labels import parse_labels
 from ..io.meta import check_id
-from ..io.plausibility import MAX_TRACK_DISTANCE_M
 from ..store import CruiseStore, atomic_directory
 from ..visual.classifier import SvmModel, fit_svm, scores
 from ..visual.features import FEATURES, feature_matrix
@@ -87,7 +86,7 @@ def check_labelled(store: CruiseStore, dive: str, cells, y: np.ndarray, x: np.nd
         from scipy.spatial import cKDTree
 
         gap = float(cKDTree(np.column_stack([cx, cy])).query(xy)[0].min())
-        if gap > MAX_TRACK_DISTANCE_M:
+        if gap > store.config().max_track_distance_m:
             reason = (f"its polygons lie {gap:,.0f} m from the nearest cell ({where}; {cells_at}): labels of another "
                       f"dive, or in another CRS than the dive's {store.dive_crs(dive)}?")
         else:

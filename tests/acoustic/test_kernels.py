@@ -7,6 +7,7 @@ from scipy import ndimage
 from crustflow.acoustic import _kernels, filters, picking
 from crustflow.acoustic.csd import first_echo
 from crustflow.acoustic.footprint import terrain_from_points
+from crustflow.config import Config
 from crustflow.errors import CrustflowError
 from tests import naive
 
@@ -70,6 +71,16 @@ def test_echo_search_is_first_echo_after_the_blank_and_counts_negative_full_scal
     magnitude = np.abs(a.astype(np.int32))
     assert np.array_equal(largest, magnitude.max(axis=1)) and np.array_equal(clipped, (magnitude >= 32000).sum(axis=1))
     assert first_echo(a, 40)[2].tolist() == [False, False, True, False, False]       # saturated: 3+ clipped samples
+
+
+def test_the_clipped_samples_that_flag_a_ping_saturated_are_the_configured_saturated_samples():
+    a = np.random.default_rng(3).normal(0, 300, (3, 3000)).astype(np.int16)
+    a[:, 1800:1840] += 5000
+    a[1, 2000:2002] = 32767                                 # 2 clipped samples
+    a[2, 2000:2004] = -32768                                # 4
+    assert first_echo(a, 40)[2].tolist() == [False, False, True]
+    assert first_echo(a, 40, config=Config(saturated_samples=2))[2].tolist() == [False, True, True]
+    assert first_echo(a, 40, config=Config(saturated_samples=5))[2].tolist() == [False, False, False]
 
 
 def test_echo_search_sums_exactly_as_the_plain_moving_mean_of_the_median_over_the_full_int16_range():

@@ -12,8 +12,8 @@ from tests.builders import age, build_cruise, make_nav
 SMALL = {"seconds": 60, "points_per_tile": 500, "ping_files": 1}
 
 
-def _cruise_with_nav(tmp_path, nav):
-    cruise = build_cruise(tmp_path / "in", cruise="F01", dives=("F01-D01",), **SMALL)
+def _cruise_with_nav(tmp_path, nav, **constants):
+    cruise = build_cruise(tmp_path / "in", cruise="F01", dives=("F01-D01",), constants=constants, **SMALL)
     write_nav_csv(cruise / "F01-D01" / "nav.csv", nav)
     age(cruise)
     return cruise
@@ -70,6 +70,17 @@ def test_a_nav_in_another_zone_is_quarantined_without_blaming_a_swap(tmp_path):
     [report] = ingest(_cruise_with_nav(tmp_path, nav), tmp_path / "s.zarr")
     error = report.quarantined["F01-D01/nav.csv"]
     assert "another CRS" in error and "exchanged" not in error
+
+
+def test_a_jump_is_quarantined_at_the_default_speed_limit_and_ingested_under_a_cruises_higher_one(tmp_path):
+    nav = make_nav(60)
+    nav.x[300:] += 0.6                          # 0.61 m in 0.1 s from fix 299 to fix 300 (file row 302): 6.1 m/s
+    [report] = ingest(_cruise_with_nav(tmp_path / "default", nav), tmp_path / "default.zarr")
+    error = report.quarantined["F01-D01/nav.csv"]
+    assert "row 302, columns 'x', 'y'" in error and "at most 5 m/s (nav_max_speed_m_s)" in error
+    [report] = ingest(_cruise_with_nav(tmp_path / "fast", nav, nav_max_speed_m_s=10.0), tmp_path / "fast.zarr")
+    assert "F01-D01/nav.csv" in report.ingested and not report.quarantined
+    assert CruiseStore(tmp_path / "fast.zarr").config().nav_max_speed_m_s == 10.0
 
 
 def test_a_vehicle_landed_or_holding_station_is_not_a_frozen_navigation(tmp_path):

@@ -9,6 +9,7 @@ import h5netcdf
 import numpy as np
 import pytest
 
+from crustflow.config import Config
 from crustflow.errors import InputError
 from crustflow.stages.ingest import ingest
 from crustflow.io.labels import parse_labels, read_labels
@@ -40,6 +41,12 @@ def _quarantined(cruise, tmp_path, name):
     return report.quarantined.get(f"{DIVE}/{name}") or report.quarantined.get(name), report
 
 
+def _with_constants(cruise, **constants):
+    """The cruise's cruise.toml with a [constants] table of these."""
+    toml = cruise / "cruise.toml"
+    toml.write_text(toml.read_text() + "\n[constants]\n" + "".join(f"{k} = {v}\n" for k, v in constants.items()))
+
+
 def _set_attr(path, name, value):
     with h5netcdf.File(path, "a") as nc:
         nc.attrs[name] = value
@@ -54,6 +61,15 @@ def test_implausible_probe_attributes(cruise, tmp_path, name, value, expected):
     _set_attr(cruise / DIVE / "pings" / "pings_0000.nc", name, value)
     error, _ = _quarantined(cruise, tmp_path, "pings/pings_0000.nc")
     assert error is not None and re.search(expected, error), error
+
+
+def test_the_record_delay_limit_follows_the_cruises_probe_range(cruise, tmp_path):
+    _set_attr(cruise / DIVE / "pings" / "pings_0000.nc", "record_delay_s", 0.04)    # 40 ms: an echo 28-30 m away
+    error, _ = _quarantined(cruise, tmp_path / "default", "pings/pings_0000.nc")
+    assert "expected 0 to 28.6 ms (an echo within 20 m of the probe, max_probe_range_m)" in error
+    _with_constants(cruise, max_probe_range_m=40.0)
+    error, report = _quarantined(cruise, tmp_path / "far", "pings/pings_0000.nc")
+    assert error is None and f"{DIVE}/pings/pings_0000.nc" in report.ingested
 
 
 def test_pulse_of_zeros(cruise, tmp_path):
@@ -87,6 +103,17 @@ def test_tile_far_from_the_track(cruise, tmp_path):
     write_ply(_tile(cruise), tile)
     error, _ = _quarantined(cruise, tmp_path, "points/tile_0000.ply")
     assert "within 25 m of the dive's track" in error and "10,0" in error
+
+
+def test_the_track_distance_limit_is_the_cruises_max_track_distance_m(cruise, tmp_path):
+    tile = read_ply(_tile(cruise))
+    tile.x += 40.0
+    write_ply(_tile(cruise), tile)
+    error, _ = _quarantined(cruise, tmp_path / "default", "points/tile_0000.ply")
+    assert "within 25 m of the dive's track (max_track_distance_m), got one 4" in error
+    _with_constants(cruise, max_track_distance_m=60.0)
+    error, report = _quarantined(cruise, tmp_path / "wide", "points/tile_0000.ply")
+    assert error is None and f"{DIVE}/points/tile_0000.ply" in report.ingested
 
 
 @pytest.mark.parametrize("with_time", [True, False])
@@ -178,6 +205,9 @@ def test_lever_arm_in_millimetres(cruise, tmp_path):
     _dive_toml(cruise).write_text(text[:start] + "lever_arm_m = [400, 0, 350]" + text[end:])
     with pytest.raises(InputError, match=r"\[probe\]\.lever_arm_m.*within ±5 m.*not millimetres"):
         read_dive_toml(_dive_toml(cruise))
+    with pytest.raises(InputError, match=r"\[probe\]\.lever_arm_m.*within ±0.3 m.*max_lever_arm_m"):
+        read_dive_toml(_dive_toml(cruise), config=Config(max_lever_arm_m=0.3))
+    assert read_dive_toml(_dive_toml(cruise), config=Config(max_lever_arm_m=500.0)).lever_arm_m == (400.0, 0.0, 350.0)
 
 
 def test_dive_crs_differs_from_the_cruise(cruise, tmp_path):

@@ -5,6 +5,7 @@ import h5netcdf
 import numpy as np
 import pytest
 
+from crustflow.config import Config
 from crustflow.errors import InputError
 from crustflow.io.labels import read_labels
 from crustflow.io.meta import read_cruise_toml, read_dive_toml
@@ -122,6 +123,14 @@ def test_nav_gap_longer_than_one_second(tmp_path):
     path.write_text("time,x,y,depth,altitude,roll,pitch,heading\n1,0,0,1,1,0,0,0\n2,0,0,1,1,0,0,0\n5,0,0,1,1,0,0,0\n")
     with raises_naming(path, r"row 4, column 'time'", "at least every 1 s"):
         read_nav(path, CRS)
+
+
+def test_nav_gap_limit_is_the_configured_rate(tmp_path):
+    path = tmp_path / "nav.csv"
+    path.write_text("time,x,y,depth,altitude,roll,pitch,heading\n1,0,0,1,1,0,0,0\n2,0,0,1,1,0,0,0\n5,0,0,1,1,0,0,0\n")
+    with raises_naming(path, r"row 4, column 'time'", r"at least every 2 s \(nav_min_rate_hz\), got a gap of 3.000 s"):
+        read_nav(path, CRS, Config(nav_min_rate_hz=0.5))
+    assert len(read_nav(path, CRS, Config(nav_min_rate_hz=0.25))) == 3
 
 
 # --- dive.toml / cruise.toml -------------------------------------------------
