@@ -403,6 +403,10 @@ class Config(BaseModel):
         values = self.values()
         return {stage: _digest({name: values[name] for name in names}) for stage, names in STAGE_CONSTANTS.items()}
 
+    def judged_by(self, kind: str) -> dict[str, Any]:
+        """The values of the constants ingest judges a ``kind`` of file by (``INGEST_CONSTANTS``)."""
+        return {name: getattr(self, name) for name in INGEST_CONSTANTS.get(kind, ())}
+
     def model_copy(self, *, update: dict[str, Any] | None = None, deep: bool = False) -> "Config":
         """pydantic's copy without the hashes of the values copied from (pydantic copies the object's ``__dict__``,
         where the hash is kept)."""
@@ -451,6 +455,24 @@ STAGE_CONSTANTS: dict[str, tuple[str, ...]] = {
     "maps": (
         "cell_size_m", "map_cell_size_m",
     ),
+}
+
+# The constants ingest judges each kind of ship file by (what it accepts, flags or quarantines, and the facts it
+# records of it, such as a nav's frozen stretches or a ping file's gaps). A file's manifest entry records their
+# values (``judged_by``), and a file ingested or quarantined under other values is read and judged again at the
+# next ingest (``crustflow.stages.ingest_files``); a processing stage reads none of them (STAGE_CONSTANTS).
+# tests/test_stage_constants.py ingests every kind under a Config that records what is read, and fails on a
+# constant read but not listed here.
+INGEST_CONSTANTS: dict[str, tuple[str, ...]] = {
+    "meta": ("max_lever_arm_m",),
+    "nav": ("section_length_m", "nav_min_rate_hz", "nav_max_speed_m_s", "nav_area_margin_deg", "nav_frozen_min_s",
+            "nav_frozen_max_pct", "dive_overlap_tolerance_s", "same_track_m"),
+    "points": ("max_outside_nav_s", "max_track_distance_m", "max_seafloor_offset_m", "touching_points_s",
+               "same_place_m", "same_place_min_pct"),
+    "pings": ("sample_rate_hz", "samples_per_ping", "ping_rate_hz", "csd_band_low_hz", "csd_band_high_hz",
+              "max_probe_range_m", "max_outside_nav_s", "touching_pings_intervals", "ping_gap_min_s"),
+    "labels": ("max_track_distance_m",),
+    "samples": (),
 }
 
 

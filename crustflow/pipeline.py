@@ -83,8 +83,9 @@ def stage_inputs(store: CruiseStore, dive: str, section: int, stage: str, model_
         else:
             f0, f1, fs0, fs1 = t0, t1, s0, s1
         near = neighbours(sections.s_start_m, sections.s_end_m, fs0, fs1, config.section_halo_m)
+        # the nav's frozen stretches too: their pings are bad_pose, and a nav judged again keeps its part
         return {**common, "meta": store.parts(dive, "meta"), "pings": store.parts(dive, "pings", f0, f1),
-                "visual": _upstream(store, dive, "visual", near)}
+                "nav_held": [list(s) for s in store.nav_held(dive)], "visual": _upstream(store, dive, "visual", near)}
     if stage == "fusion":
         near = section_neighbours(store, dive, section, config)
         inputs = {**common, "visual": _upstream(store, dive, "visual", near),

@@ -120,3 +120,27 @@ def test_a_constant_a_stage_does_not_read_leaves_its_sections_standing(sim_cruis
     assert reingest_with("map_cell_size_m = 1.0\n") == {"done": 0, "skipped": 3 * n, "failed": 0}
     maps = store.open_maps(DIVE)
     assert float(maps.x[1] - maps.x[0]) == pytest.approx(1.0)
+
+
+def test_ingest_judges_each_kind_of_file_only_by_the_constants_its_entries_record(sim_cruise, tmp_path, monkeypatch):
+    from crustflow.config import INGEST_CONSTANTS
+    from crustflow.stages.ingest_files import FileIngest
+
+    handle = FileIngest.handle
+
+    with reads_of_config(monkeypatch) as reads:
+        def recording_handle(self, dive, name, path, kind, *args, **kwargs):
+            outer, reads["stage"] = reads["stage"], kind
+            try:
+                return handle(self, dive, name, path, kind, *args, **kwargs)
+            finally:
+                reads["stage"] = outer
+
+        monkeypatch.setattr(FileIngest, "handle", recording_handle)
+        fresh_store(sim_cruise, tmp_path, "s")
+    for kind in ("meta", "nav", "points", "pings", "labels"):
+        assert reads.get(kind), f"no {kind} file was judged: the recording is broken"
+    for kind, names in reads.items():
+        if kind != "stage":
+            unlisted = names - set(INGEST_CONSTANTS[kind])
+            assert not unlisted, f"ingest judges {kind} files by {sorted(unlisted)}, which their entries do not record"

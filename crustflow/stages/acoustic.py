@@ -27,15 +27,16 @@ def dive_pose(store: CruiseStore, dive: str) -> Pose:
     process and dive's nav and meta parts)."""
     from ..acoustic.thickness import Pose       # the science is imported when used: checking keys needs none of it
 
+    held = store.nav_held(dive)       # a fact of the nav's manifest entry: judged again, its part may stay
+
     def read() -> Pose:
         nav = store.nav(dive).load()
         meta = store.dive_meta(dive)
-        held = tuple((float(s["t_min"]), float(s["t_max"])) for s in store.entries(dive, "nav")[0].get("frozen", []))
         return Pose(nav["time"].values, {k: nav[k].values for k in ("x", "y", "depth", "roll", "pitch", "heading")},
                     tuple(meta["lever_arm_m"] or (0.0, 0.0, 0.0)), float(meta["water_m_s"]),
                     tuple(meta.get("gimbal_range_deg") or GIMBAL_RANGE_DEG), held)
 
-    return store.memo(("pose", store.nav_part(dive), *store.parts(dive, "meta")), read)
+    return store.memo(("pose", store.nav_part(dive), *store.parts(dive, "meta"), held), read)
 
 
 def visual_classifier(store: CruiseStore, dive: str, sections: list[int] | dict[str, str] | None = None) -> Callable:

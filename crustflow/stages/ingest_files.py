@@ -36,6 +36,12 @@ def now() -> str:
     return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
 
 
+# The version of ingest's checks: raised when a check is added or changed, so that the files of stores ingested
+# before are judged again under it at their next ingest (1: session 10, after the nav, cross-dive and ping-gap
+# checks of session 9, which files ingested before them had not had)
+INGEST_RULES = 1
+
+
 @dataclass
 class IngestReport:
     store: str
@@ -202,7 +208,9 @@ class FileIngest:
                deps_before: dict[str, Any] | None = None, checked: dict[str, Any] | None = None) -> bool:
         """Ingest one file; returns True if it changed the store. ``deps_before`` are the inputs besides the
         file that its part is made from (known before reading it); ``checked`` the inputs it is only checked
-        against (the dive's nav, for tiles and pings): a change of either reads the file again."""
+        against (the dive's nav, for tiles and pings), to which the constants it is judged by are added
+        (``Config.judged_by``, with ``INGEST_RULES``): a change of any reads the file again. A file read again
+        whose part comes out the same keeps its part, so nothing downstream of it is computed again."""
         files, pending, quarantined = self.files_state(dive)
         label = self.label(dive, name)
         why = refusal(path, follow_symlinks=self.follow_symlinks)
@@ -212,7 +220,9 @@ class FileIngest:
             return False
         if self.extra_state(dive, "skipped").pop(name, None) is not None:
             self.commit()
-        deps_before, checked = deps_before or {}, checked or {}
+        deps_before = deps_before or {}
+        # what it is judged by: a file ingested or quarantined under other constants, or by older rules, is judged again
+        checked = {**(checked or {}), "judged_by": {"rules": INGEST_RULES, **self.config.judged_by(kind)}}
         try:
             stat = self._settled_stat(path, complete, pending.get(name))
             sha = self._hash(path, stat)

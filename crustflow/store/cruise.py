@@ -338,6 +338,11 @@ class CruiseStore(ResultStore):
             raise StoreError(f"{self.path}: dive {dive!r} has no navigation yet")
         return entries[0]["part"]
 
+    def nav_held(self, dive: str) -> tuple[tuple[float, float], ...]:
+        """(t_min, t_max) of each stretch of the dive's navigation that ingest found frozen at one position
+        (``crustflow.io.nav.frozen_stretches``): its pings have no position of their own."""
+        return tuple((float(s["t_min"]), float(s["t_max"])) for s in self.entries(dive, "nav")[0].get("frozen", []))
+
     def nav(self, dive: str) -> xr.Dataset:
         return self._open_plain(self.nav_part(dive))[["time", "x", "y", "depth", "altitude", "roll", "pitch",
                                                        "heading"]]

@@ -132,7 +132,7 @@ def test_a_nav_correction_rechecks_tiles_and_pings_and_reruns_only_that_dives_se
     files = store.manifest()["dives"]["N01-D01"]["files"]
     nav_sha = files["nav.csv"]["sha256"]
     for name in ("points/tile_000.ply", "points/tile_001.ply", "points/tile_002.las", PINGS, "labels.geojson"):
-        assert files[name]["checked"] == {"nav": nav_sha}
+        assert files[name]["checked"]["nav"] == nav_sha and files[name]["checked"]["judged_by"]["rules"] >= 1
     for name in ("points/tile_000.ply", "points/tile_002.las", PINGS, "labels.geojson"):   # bytes and part unchanged
         assert files[name]["part"] == before[name]["part"]
     assert files["points/tile_001.ply"]["part"] != before["points/tile_001.ply"]["part"]

@@ -357,3 +357,38 @@ def test_csv_cell_longer_than_the_csv_module_takes(cruise, tmp_path):
     path.write_text("\n".join(lines) + "\n")
     with pytest.raises(InputError, match=r"samples.csv: row 2"):
         read_samples(path, "EPSG:32654")
+
+
+def test_a_file_quarantined_under_one_limit_is_judged_again_in_the_same_store_when_the_limit_changes(cruise, tmp_path):
+    tile = read_ply(_tile(cruise))
+    tile.x += 40.0
+    write_ply(_tile(cruise), tile)
+    error, _ = _quarantined(cruise, tmp_path, "points/tile_0000.ply")
+    assert "max_track_distance_m" in error
+    _with_constants(cruise, max_track_distance_m=60.0)
+    error, report = _quarantined(cruise, tmp_path, "points/tile_0000.ply")          # the same store
+    assert error is None and f"{DIVE}/points/tile_0000.ply" in report.ingested
+    entry = CruiseStore(tmp_path / "store.zarr").manifest()["dives"][DIVE]["files"]["points/tile_0000.ply"]
+    assert entry["checked"]["judged_by"]["max_track_distance_m"] == 60.0
+
+
+def test_the_files_of_a_store_ingested_under_older_rules_are_judged_again_and_keep_their_parts(cruise, tmp_path):
+    from crustflow.store import atomic_write_text, layout
+
+    age(cruise)
+    ingest(cruise, tmp_path / "store.zarr", settle_s=0.0)
+    path = tmp_path / "store.zarr" / layout.MANIFEST
+    manifest = json.loads(path.read_text())
+    files = manifest["dives"][DIVE]["files"]
+    for entry in files.values():                 # as a store ingested before the entries recorded their judges
+        entry.get("checked", {}).pop("judged_by", None)
+        if entry.get("checked") == {}:
+            del entry["checked"]
+    atomic_write_text(path, json.dumps(manifest))
+    [report] = ingest(cruise, tmp_path / "store.zarr", settle_s=0.0)
+    assert sorted(report.rechecked) == sorted(f"{DIVE}/{name}" for name in files)
+    after = CruiseStore(tmp_path / "store.zarr").manifest()["dives"][DIVE]["files"]
+    assert {n: e["part"] for n, e in after.items()} == {n: e["part"] for n, e in files.items()}
+    assert all(e["checked"]["judged_by"]["rules"] >= 1 for e in after.values())
+    [report] = ingest(cruise, tmp_path / "store.zarr", settle_s=0.0)
+    assert report.rechecked == [] and report.ingested == [] and report.unchanged >= len(files)
