@@ -157,7 +157,8 @@ class Config(BaseModel):
                                        "its sections (before the navigation's first fix or after its last)")
     partial_unknown_crust_pct: float = Field(
         50.0, ge=0, le=100, description="a dive is partial when more of the crust cells in its area than this (%) have "
-                                        "no thickness measured within d_th (eq. 3.19 leaves them out of the mass; the "
+                                        "no thickness measured within d_th (their windows' mass is taken from the "
+                                        "transect's measured windows; the "
                                         "hard scenario's 10-minute dive has 29 %)")
     partial_unclassified_pct: float = Field(
         1.0, ge=0, le=100, description="a dive is partial when more of its cells with enough points than this (%) have "

@@ -165,8 +165,11 @@ def fuse(valid, crust, measured_mm, d_th=1.0, cell=0.1, density=1920.0, weights=
         out["thickness_mm"][i, j] = thickness[i, j]
         out["thickness_sigma_mm"][i, j] = sigma[i, j]
         out["cover_pct"][i, j] = 100 * sum(crust[a, b] for a, b in J) / len(J)
-        known = [(a, b) for a, b in J if np.isfinite(column[a, b])]
-        out["mass_kg_m2"][i, j] = density * sum(column[a, b] / 1000 for a, b in known) / len(known) if known else np.nan
+        # density x cover x the mean column of the window's crust whose thickness is known; NaN when none is
+        crust_j = [(a, b) for a, b in J if crust[a, b]]
+        known = [(a, b) for a, b in crust_j if np.isfinite(column[a, b])]
+        mean_column = sum(column[a, b] / 1000 for a, b in known) / len(known) if known else np.nan
+        out["mass_kg_m2"][i, j] = density * len(crust_j) / len(J) * mean_column if crust_j else 0.0
     return out
 
 

@@ -46,7 +46,7 @@ def transect_estimate(dive: str, cells: xr.Dataset, windows: xr.Dataset, length_
     keep = window_positions(thickness, config.window_centres)       # thesis 3.4 reading as an option (#16)
     thickness = thickness[np.isfinite(thickness)]
     cover_series = np.where(keep, windows.cover_pct.values, np.nan)
-    mass_series = np.where(keep, windows.mass_kg_m2.values, np.nan)
+    mass_series, filled = fill_unknown_mass(np.where(keep, windows.mass_kg_m2.values, np.nan), cover_series)
     area = float(valid.sum() * size * size)
     mass_mean = _mean(mass_series)
     row = {"dive": dive, "length_m": float(length_m),
@@ -54,7 +54,7 @@ def transect_estimate(dive: str, cells: xr.Dataset, windows: xr.Dataset, length_
            "cover_pct_mean": _mean(cover_series), "cover_pct_sd": _sd(cover_series),
            "mass_kg_m2_mean": mass_mean, "mass_kg_m2_sd": _sd(mass_series),
            "total_t": mass_mean * area / 1000.0, "pings_with_thickness": int(len(thickness)),
-           "pings_sigma_uncalibrated": _uncalibrated(ping_thickness, windows)}
+           "pings_sigma_uncalibrated": _uncalibrated(ping_thickness, windows), "windows_mass_filled": filled}
     valid_cells = set(zip(cells.ix.values[valid].tolist(), cells.iy.values[valid].tolist()))
     counts = {"total": int(windows.sizes["ping"]), "with_thickness": int(len(thickness)),
               "on_crust": int((windows.footprint_class.values == 0).sum())}
@@ -62,6 +62,21 @@ def transect_estimate(dive: str, cells: xr.Dataset, windows: xr.Dataset, length_
             "thickness": thickness, "cells": cells, "grid_codes": codes, "ping_counts": counts,
             "ping_x": windows.hit_x.values, "ping_y": windows.hit_y.values,
             "ping_thickness": ping_thickness, "ping_sigma": ping_sigma}
+
+
+def fill_unknown_mass(mass_kg_m2: np.ndarray, cover_pct: np.ndarray) -> tuple[np.ndarray, int]:
+    """The window series' mass with the windows none of whose crust has a thickness within d_th (mass NaN, cover
+    known and above 0) given the transect's mean crust mass over their cover: ``cover x sum(mass) / sum(cover)``
+    of the windows with a mass and crust. Left out of the series, those crust-rich windows would take the
+    transect's mean mass towards its sediment; at 0 kg/m2 (before session 10) they halved a hard dive's tonnes.
+    Returns (the series, how many windows were given a mass)."""
+    mass, cover = np.asarray(mass_kg_m2, float), np.asarray(cover_pct, float)
+    gap = np.isnan(mass) & np.isfinite(cover) & (cover > 0)
+    known = np.isfinite(mass) & np.isfinite(cover) & (cover > 0)
+    if not gap.any() or not known.any():
+        return mass, 0
+    per_cover = float(mass[known].sum() / cover[known].sum())        # kg/m2 per percentage point of cover
+    return np.where(gap, cover * per_cover, mass), int(gap.sum())
 
 
 def _uncalibrated(ping_thickness: np.ndarray, windows: xr.Dataset) -> int | None:

@@ -180,10 +180,15 @@ def fuse(grid: CellGrid, config: Config | None = None, *, weights: str | None = 
     column = vertical_column(grid, thickness, weights, config, disc, cone)
     with np.errstate(invalid="ignore", divide="ignore"):
         n_j = _conv(grid.valid, disc)
-        cover = np.where(grid.valid, 100.0 * _conv(grid.crust, disc) / n_j, np.nan)
-        known = grid.valid & np.isfinite(column)         # unknown crust is skipped from both sums
-        c_known = np.where(known, column, 0.0) / 1000.0
-        mass = np.where(grid.valid, config.density_kg_m3 * _conv(c_known, disc) / _conv(known, disc), np.nan)
+        n_crust = _conv(grid.crust, disc)
+        cover = np.where(grid.valid, 100.0 * n_crust / n_j, np.nan)
+        # eq. 3.19 is density x cover x the mean column of the window's crust; crust of unknown thickness (no pick
+        # within d_th) takes the mean of the window's known crust, and a window none of whose crust is known has
+        # no mass (NaN, not 0: counting only its known cells, sediment, read 0 kg/m2 on crust, session 10)
+        known = grid.valid & grid.crust & np.isfinite(column)
+        crust_column = _conv(np.where(known, column, 0.0) / 1000.0, disc) / _conv(known, disc)
+        mass = np.where(n_crust > 0, config.density_kg_m3 * n_crust / n_j * crust_column, 0.0)
+        mass = np.where(grid.valid, mass, np.nan)
     return {"thickness_mm": np.where(grid.valid, thickness, np.nan), "cover_pct": cover, "mass_kg_m2": mass,
             "thickness_sigma_mm": np.where(grid.valid, sigma, np.nan)}
 

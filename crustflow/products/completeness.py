@@ -252,8 +252,10 @@ def partial_entries(dive: str, m: Measurements, config: Config) -> list[dict[str
               sum(m.ping_faults.values()), "pings")
     if m.crust_cells and 100 * m.crust_unknown / m.crust_cells > config.partial_unknown_crust_pct:
         entry("crust of unknown thickness", f"{100 * m.crust_unknown / m.crust_cells:.0f} % of the crust cells in the "
-                                           "area have no thickness measured within d_th: the mass per unit area "
-                                           "leaves them out (eq. 3.19), so it stands on the rest",
+                                           "area have no thickness measured within d_th: their windows' mass is "
+                                           "their cover times the mean crust mass per cover of the windows measured "
+                                           "on the transect, which reads low where the picker went silent over "
+                                           "thicker crust",
               m.crust_unknown, "cells")
     if m.valid_cells and 100 * m.unclassified_cells / m.valid_cells > config.partial_unclassified_pct:
         entry("cells not classified", f"{m.unclassified_cells:,} of the {m.valid_cells:,} cells with enough points have "

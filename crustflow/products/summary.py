@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any, Callable, ContextManager
 import numpy as np
 
 from ..config import Config
-from ..errors import CrustflowError, IncompleteDataError
+from ..errors import IncompleteDataError
 from ..pipeline import in_this_thread, run_waves, summary_key
 from ..store import (CruiseStore, StoreLock, atomic_write_text, processed_dives, read_product_record, read_record,
                      records_snapshot, write_product_record)
@@ -179,18 +179,19 @@ def _samples_near_transects(store: CruiseStore, dives: list[str], config: Config
 
 def model_confusion(store: CruiseStore, dives: list[str]) -> dict[str, Any] | None:
     """The held-out confusion matrix of the model that classified the dives (its CV dive's, else its test
-    split's), with where it comes from; None when the sections used several models or the model is gone."""
+    split's), with where it comes from; None when the sections used several models, or when neither the copy of
+    its attributes that processing keeps nor the store's model of its name is that model."""
     used = {(read_record(store, d, "visual", k) or {}).get("model") or ""
             for d in dives for k in range(store.n_sections(d))} - {""}
     if len(used) != 1:
         return None
     model_id = used.pop()
-    from ..stages.training import load_model
+    from ..stages.inputs import used_model_card
 
-    try:
-        meta = load_model(store, model_id.split("@")[0]).metadata
-    except CrustflowError:
+    card = used_model_card(store, model_id)
+    if card is None:
         return None
+    meta = card.get("metadata") or {}
     scores = meta.get("scores") or {}
     which = "cv" if (scores.get("cv") or {}).get("confusion") and not meta.get("cv_is_test_split") else "test"
     confusion = (scores.get(which) or {}).get("confusion")

@@ -14,12 +14,12 @@ import xarray as xr
 from .. import __version__
 from ..classes import CLASS_NAMES
 from ..config import Config
-from ..errors import CrustflowError, IncompleteDataError
+from ..errors import IncompleteDataError
 from ..products.completeness import banner_html
 from ..products.summary import cruise_summary, write_summary
 from ..stages.acoustic import open_section_pings
 from ..stages.fusion import dive_results, open_fused
-from ..stages.training import load_model
+from ..stages.inputs import used_model_card
 from ..store import CruiseStore, atomic_write_text, has_pings, is_done, processed_dives, read_record
 from . import figures
 from .block import block_section
@@ -233,23 +233,23 @@ def classifier_card(store: CruiseStore, dives: list[str]) -> str:
                    for d in dives for k in range(store.n_sections(d))} - {""})
     parts = ["<h2>Classifier</h2>"]
     for model_id in used:
-        name = model_id.split("@")[0]
-        try:
-            model = load_model(store, name)
-        except CrustflowError:
-            parts.append(f"<p>model <code>{html.escape(model_id)}</code> (no longer in the store)</p>")
+        card = used_model_card(store, model_id)
+        if card is None:
+            parts.append(f"<p>model <code>{html.escape(model_id)}</code> (its attributes were not kept with the "
+                         "results, and the store holds no model of that id)</p>")
             continue
-        m = model.metadata
+        m = card.get("metadata") or {}
         cv = (m.get("scores") or {}).get("cv") or {}
         test = (m.get("scores") or {}).get("test") or {}
-        gamma = f", γ = {model.gamma:g}" if model.kernel in ("poly", "rbf") else ""     # a linear kernel has none
-        parts.append(f"<p>model <code>{html.escape(model_id)}</code>: {html.escape(model.kernel)} kernel, C = {model.C:g}"
+        kernel = str(card.get("kernel"))
+        gamma = f", γ = {card['gamma']:g}" if kernel in ("poly", "rbf") and card.get("gamma") is not None else ""
+        parts.append(f"<p>model <code>{html.escape(model_id)}</code>: {html.escape(kernel)} kernel, C = {card.get('C'):g}"
                      f"{gamma}; trained on <b>{html.escape(str(m.get('training_dive')))}</b>"
                      f"{', cross-validated on ' + html.escape(str(m['cv_dive'])) if m.get('cv_dive') else ''}.</p>")
         note = (m.get("selection") or {}).get("note")
         if note:
             parts.append(f"<p class='small'>Model selection: {html.escape(note)}.</p>")
-        parts.append("<p>features: " + ", ".join(f"<code>{html.escape(f)}</code>" for f in model.features) + "</p>")
+        parts.append("<p>features: " + ", ".join(f"<code>{html.escape(f)}</code>" for f in card.get("features", [])) + "</p>")
         if cv or test:
             rows = [[_label(which), f"<td>{_fmt(s.get('crust_f1'), 3)}</td>", f"<td>{_fmt(s.get('crust_precision'), 3)}</td>",
                      f"<td>{_fmt(s.get('crust_recall'), 3)}</td>", f"<td>{_fmt(s.get('accuracy'), 3)}</td>",

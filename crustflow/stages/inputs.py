@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config import Config
-from ..errors import NoModelError
+from ..errors import CrustflowError, NoModelError
 from ..sections import SectionTable, neighbours, section_table
 from ..store import CruiseStore
 
@@ -64,6 +64,20 @@ def model_ref(path: str | Path) -> str:
     ``crustflow.stages.training.model_id`` of the loaded model)."""
     meta = model_attrs(path).get("metadata", {})
     return f"{meta.get('name', '')}@{meta.get('created', '')}"
+
+
+def used_model_card(store: CruiseStore, model_id: str) -> dict[str, Any] | None:
+    """The attributes of the model ``model_id`` (``name@created``) that classified a store's dives: the copy
+    processing kept (``CruiseStore.keep_model_card``), else the store's model of that name if it is that very
+    model (results processed before session 10); None when neither is."""
+    card = store.model_card(model_id)
+    if card is not None:
+        return card
+    path = store.model_path(model_id.split("@")[0]) if model_id.split("@")[0] else None
+    try:
+        return model_attrs(path) if path is not None and model_ref(path) == model_id else None
+    except CrustflowError:
+        return None
 
 
 def newest_model(store: CruiseStore) -> str | None:

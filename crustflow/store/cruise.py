@@ -182,6 +182,20 @@ class CruiseStore(ResultStore):
     def model_path(self, name: str) -> Path:
         return layout.model(self.path, name)
 
+    def model_card(self, model_id: str) -> dict[str, Any] | None:
+        """The attributes (kernel, features, ``metadata`` with the scores) of the model ``model_id`` as processing
+        kept them (:meth:`keep_model_card`; None when it kept none: results processed before session 10)."""
+        path = layout.model_card(self.path, model_id)
+        return json.loads(path.read_text()) if path.exists() else None
+
+    def keep_model_card(self, model_id: str, attrs: dict[str, Any]) -> None:
+        """Keep a copy of the attributes of a model the dives are classified with, so that the summary and the
+        report can say how it was validated also when it was given by path from elsewhere, and never mistake a
+        model of the same name for it."""
+        path = layout.model_card(self.path, model_id)
+        if not path.exists():
+            atomic_write_text(path, json.dumps({"id": model_id, **attrs}, sort_keys=True))
+
     def write_text(self, path: Path, text: str) -> None:
         """Write a file of the store atomically."""
         atomic_write_text(path, text)

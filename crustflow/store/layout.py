@@ -100,6 +100,14 @@ def records(root: Path, dive: str | None = None, stage: str | None = None) -> Pa
     return out
 
 
+def model_card(root: Path, model_id: str) -> Path:
+    """The copy of the attributes of a model the store's dives were classified with (its id ``name@created``,
+    hashed: the id holds ':' and '+')."""
+    import hashlib
+
+    return root / RESULTS / "model_cards" / f"{hashlib.sha256(model_id.encode()).hexdigest()[:16]}.json"
+
+
 def models(root: Path) -> Path:
     return root / MODELS
 

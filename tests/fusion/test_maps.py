@@ -77,3 +77,26 @@ def test_thesis_weights_give_zero_where_no_measurement_is_near():
     assert np.isnan(normal[far]).all()                                   # crustflow: unknown
     assert (thesis[far] == 0.0).all()                                    # eq. 3.16: 0 otherwise
     assert np.isfinite(fuse(grid, weights="thesis")["mass_kg_m2"][far]).all()
+
+
+def test_crust_of_unknown_thickness_takes_its_windows_known_crust_and_a_window_of_none_has_no_mass():
+    """Eq. 3.19 with unknown crust (session 10): before, a window's unknown crust left both of its sums, so a
+    window of unknown crust and some sediment read 0 kg/m2 (a hard dive's tonnes came out at 40 %)."""
+    config = Config()
+    nx, ny = 60, 15
+    ix, iy = np.indices((nx, ny)).reshape(2, -1)
+    codes = np.where((iy % 5 == 0), 2, 0)                    # crust with a sediment stripe every 0.5 m: 80 % cover
+    on = (ix < 15) & (iy == 7)                               # picks along the first 1.5 m only
+    grid = rasterise(ix, iy, codes, ix[on], iy[on], np.full(on.sum(), 80.0))
+    maps = fuse(grid, config)
+    mass = maps["mass_kg_m2"].reshape(nx, ny) if maps["mass_kg_m2"].ndim == 1 else maps["mass_kg_m2"]
+    cover = maps["cover_pct"]
+    far = np.zeros((nx, ny), bool)
+    far[40:, :] = True                                       # more than d_th from every pick: crust, none known
+    assert (cover[far] > 50).all() and np.isnan(mass[far]).all()
+    near = np.zeros((nx, ny), bool)
+    near[:5, 5:10] = True                                    # every crust cell of these windows is known
+    expected = config.density_kg_m3 * cover[near] / 100 * 0.080
+    np.testing.assert_allclose(mass[near], expected, rtol=1e-9)
+    edge = np.isfinite(mass) & ~near & (cover > 0)           # partly known crust: the known part's mean column
+    assert edge.any() and np.allclose(mass[edge], config.density_kg_m3 * cover[edge] / 100 * 0.080, rtol=1e-9)
