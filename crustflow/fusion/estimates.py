@@ -54,7 +54,8 @@ def transect_estimate(dive: str, cells: xr.Dataset, windows: xr.Dataset, length_
            "cover_pct_mean": _mean(cover_series), "cover_pct_sd": _sd(cover_series),
            "mass_kg_m2_mean": mass_mean, "mass_kg_m2_sd": _sd(mass_series),
            "total_t": mass_mean * area / 1000.0, "pings_with_thickness": int(len(thickness)),
-           "pings_sigma_uncalibrated": _uncalibrated(ping_thickness, windows), "windows_mass_filled": filled}
+           "pings_sigma_uncalibrated": _uncalibrated(ping_thickness, windows), "windows_mass_filled": filled,
+           "crust_cells_sigma_unknown": _sigma_unknown(cells)}
     valid_cells = set(zip(cells.ix.values[valid].tolist(), cells.iy.values[valid].tolist()))
     counts = {"total": int(windows.sizes["ping"]), "with_thickness": int(len(thickness)),
               "on_crust": int((windows.footprint_class.values == 0).sum())}
@@ -77,6 +78,16 @@ def fill_unknown_mass(mass_kg_m2: np.ndarray, cover_pct: np.ndarray) -> tuple[np
         return mass, 0
     per_cover = float(mass[known].sum() / cover[known].sum())        # kg/m2 per percentage point of cover
     return np.where(gap, cover * per_cover, mass), int(gap.sum())
+
+
+def _sigma_unknown(cells: xr.Dataset) -> int | None:
+    """How many crust cells have a fused thickness but no sigma: their section's measured cells were too few to
+    fit a thickness variogram (``variogram_min_pairs`` pairs in no lag bin), so the interpolation part is not
+    known; None for results fused without a sigma."""
+    if "thickness_sigma_mm" not in cells:
+        return None
+    crust = (cells.class_code.values == CRUST) & np.isfinite(cells.thickness_mm.values)
+    return int((crust & ~np.isfinite(cells.thickness_sigma_mm.values)).sum())
 
 
 def _uncalibrated(ping_thickness: np.ndarray, windows: xr.Dataset) -> int | None:
