@@ -182,6 +182,7 @@ def ingest(ctx: typer.Context,
                           f"{len(r.pending)} pending, {len(r.quarantined)} quarantined, {len(r.skipped)} skipped, "
                           f"{len(r.duplicates)} duplicates, {len(r.rechecked)} re-checked against a corrected nav, "
                           f"{len(r.withdrawn)} withdrawn", highlight=False)
+            _print_constants_changed(r.constants_changed)
     quarantined = sum(len(r.quarantined) for r in reports)
     withdrawn = sum(len(r.withdrawn) for r in reports)
     if quarantined:                                   # the store holds less than the ship sent: say so in the code
@@ -192,6 +193,19 @@ def ingest(ctx: typer.Context,
         raise typer.Exit(code=int(ExitCode.INCOMPLETE))
 
 
+def _print_constants_changed(changed: dict) -> None:
+    """The constants whose values differ from those the store was ingested with (cruise.toml's [constants], or
+    another crustflow's defaults), and what that does to the results."""
+    if not changed:
+        return
+    said = "; ".join(f"{name}: {'unset' if old is None else old} -> {'unset' if new is None else new}"
+                     for name, (old, new) in changed.items())
+    console.print(f"[yellow]constants changed[/] since the store's last ingest: {escape(said)}. `crustflow process` "
+                  "recomputes what reads them (the section stages whose constants they are, the maps, the summary: "
+                  "README \"What a changed constant recomputes\"); until then `crustflow status` shows those "
+                  "sections stale", highlight=False)
+
+
 def _time(t: float | None) -> str:
     if t is None:
         return "-"
@@ -199,17 +213,32 @@ def _time(t: float | None) -> str:
 
 
 def _stage_cell(counts) -> str:
-    """``done`` sections, with the failed ones in red (pending = sections - done - failed)."""
+    """``done`` sections, of them the stale ones in yellow, and the failed ones in red (pending = sections -
+    done - failed)."""
     if not counts:
         return "-"
-    return f"{counts['done']}" + (f" [red]{counts['failed']} failed[/]" if counts["failed"] else "")
+    return (f"{counts['done']}" + (f" [yellow]({counts['stale']} stale)[/]" if counts.get("stale") else "")
+            + (f" [red]{counts['failed']} failed[/]" if counts["failed"] else ""))
+
+
+def _print_stale(d: dict) -> None:
+    """A dive's sections done on inputs that changed since, and what to run (the summary lists them as missing)."""
+    if not d.get("stale_sections"):
+        return
+    stages = ", ".join(f"{stage} {c['stale']}" for stage, c in d["stages"].items() if c.get("stale"))
+    console.print(f"[yellow]stale[/] {escape(d['dive'])}: {d['stale_sections']} of {d['sections']} sections done on "
+                  f"inputs that changed after they were processed ({stages}; a constant in cruise.toml ingested "
+                  "again, a re-ingested file, or another crustflow version): run `crustflow process` to compute them "
+                  "again (until then `crustflow summary` lists them as missing and exits 3)", highlight=False)
 
 
 @app.command()
 def status(ctx: typer.Context,
            store: Path = typer.Option(Path("stores/cruise.zarr"), "--store", help="The cruise store."),
            as_json: bool = typer.Option(False, "--json", help="Print the same facts as JSON.")) -> None:
-    """Per dive: files ingested / pending / quarantined, pings, points, time span, track length, sections."""
+    """Per dive: files ingested / pending / quarantined, pings, points, time span, track length, sections, and
+    per stage the sections done (of them stale: inputs changed since, `crustflow process` computes them again)
+    and failed."""
     from .store import CruiseStore
     from .products.status import store_status
 
@@ -250,6 +279,7 @@ def status(ctx: typer.Context,
         for f in d["failed_sections"]:
             console.print(f"[red]failed[/] {escape(d['dive'])} section {f['section']} {f['stage']}: {escape(f['error'])}",
                           highlight=False)
+        _print_stale(d)
         if d.get("ping_gaps"):
             console.print(f"[yellow]ping gaps[/] {escape(d['dive'])}: {d['ping_gaps']} stretch(es) of navigated track "
                           f"without a ping, the longest {d['longest_ping_gap_s']:.0f} s: a ping file missing? "
@@ -544,14 +574,32 @@ def _report_process(result) -> None:
         err_console.print("the summary needs every section: fix the data and run `crustflow process` again "
                           "(`crustflow status` lists the failures)")
         raise typer.Exit(code=int(ExitCode.SECTION_FAILED))
-    s = result["summary"]
+    console.print(cruise_line(result["summary"]) + " (`crustflow summary` for the tables)", highlight=False)
 
-    def num(value, digits: int) -> str:               # unknown values are null in the strict summary
-        return "–" if value is None or value != value else f"{value:.{digits}f}"
 
-    console.print(f"cruise: {num(s['area_m2']['mean'], 1)} m2, cover {num(s['cover_pct']['mean'], 1)} %, thickness "
-                  f"{num(s['thickness_mm']['mean'], 1)} mm, {num(s['mass_t']['value'], 2)} ± "
-                  f"{num(s['mass_t']['uncertainty'], 2)} t (`crustflow summary` for the tables)", highlight=False)
+def _num(value, digits: int) -> str:
+    """A summary's number, "–" when unknown (null in the strict summary)."""
+    return "–" if value is None or value != value else f"{value:.{digits}f}"
+
+
+def cruise_line(s: dict) -> str:
+    """The cruise estimate in one line (``process`` and ``summary`` print it): area, cover, thickness with the
+    crust pings it was measured on, total."""
+    return (f"cruise: {_num(s['area_m2']['mean'], 1)} m2, cover {_num(s['cover_pct']['mean'], 1)} %, thickness "
+            f"{_num(s['thickness_mm']['mean'], 1)} mm{thickness_pings(s.get('pings'))}, "
+            f"{_num(s['mass_t']['value'], 2)} ± {_num(s['mass_t']['uncertainty'], 2)} t")
+
+
+def thickness_pings(pings: dict | None) -> str:
+    """How many crust pings the thickness stands on (the summary's ``pings``): " (measured on 981 of 6,180 crust
+    pings, 16 %)". The mean thickness is that of the measured pings alone: a low share is the first thing to
+    know of it. "" without the counts."""
+    if not pings or pings.get("on_crust") is None or pings.get("with_thickness") is None:
+        return ""
+    measured, crust = pings["with_thickness"], pings["on_crust"]
+    if not crust:
+        return " (no crust ping to measure it on)"
+    return f" (measured on {measured:,} of {crust:,} crust pings, {100 * measured / crust:.0f} %)"
 
 
 @app.command()
@@ -632,6 +680,7 @@ def summary(store: Path = typer.Option(..., "--store", help="The cruise store (a
                            f"± {value * rss['relative_pct'] / 100:.2f} ({rss['relative_pct']:.1f} %)",
                            sample_cells.get(key, "-"))
         Console(width=max(console.width, 140)).print(budget)
+        console.print(cruise_line(facts), highlight=False)
         if s:
             console.print(f"{s['n']} samples; {s['samples_needed']} would bring the statistical error under the "
                           f"thickness error", highlight=False)
@@ -647,7 +696,9 @@ def summary(store: Path = typer.Option(..., "--store", help="The cruise store (a
 def _print_intervals(facts: dict) -> None:
     """The total with its three intervals, the cover corrected for the classifier, the crossings rule."""
     m, boot = facts["mass_t"], facts.get("bootstrap") or {}
-    line = f"total {m['value']:.2f} t: ± {m['uncertainty']:.2f} (linear), ± {m['uncertainty_rss']:.2f} (rss)"
+    # a cruise without a mass has none of them (null): said as unknown, not a crash
+    line = (f"total {_num(m['value'], 2)} t: ± {_num(m['uncertainty'], 2)} (linear), "
+            f"± {_num(m['uncertainty_rss'], 2)} (rss)")
     if boot.get("interval_t"):
         line += (f", 90 % {boot['interval_t'][0]:.2f}-{boot['interval_t'][1]:.2f} t (block bootstrap, blocks of "
                  f"{boot['block_m']:.1f} m)")

@@ -51,7 +51,9 @@ def summary(store: StoreLike, dives: list[str] | None = None) -> dict[str, Any]:
 
 def open_results(store: StoreLike, dive: str) -> xr.DataTree:
     """A processed dive's results as an xarray DataTree: ``cells`` (fused 0.1 m cells), ``windows`` (the
-    moving window at each ping), ``pings`` (thickness per ping) and ``maps`` (the 0.5 m maps)."""
+    moving window at each ping), ``pings`` (thickness per ping) and ``maps`` (the 0.5 m maps, as
+    :meth:`CruiseStore.open_maps` gives them: dims (x, y), both ascending; ``plot(x="x", y="y")`` draws them
+    north up)."""
     cruise = _store(store)
     # the caller's own copies: the arrays dive_results shares within this process are read-only
     cells, windows = (ds.copy(deep=True) for ds in dive_results(cruise, dive))

@@ -61,6 +61,14 @@ def _file_entries(dive: str | None, state: dict[str, Any]) -> list[dict[str, Any
     return out
 
 
+def is_stale(store: CruiseStore, dive: str, section: int, stage: str, record: dict[str, Any]) -> bool:
+    """Whether a section stage's done ``record`` stands on inputs that changed after it was processed: its key is
+    not the one the stage would have now (a constant the stage reads changed in cruise.toml, a file it read was
+    re-ingested, crustflow's version, an upstream record computed again). Decided from the records and the
+    store's parts alone, loading no result; the summary's "section stale" and ``crustflow status`` both ask it."""
+    return record.get("key") != current_key(store, dive, section, stage, record.get("model"))
+
+
 def _section_entries(store: CruiseStore, dive: str) -> list[dict[str, Any]]:
     """Sections whose stages are not done, failed, or done with inputs that have changed since."""
     out = []
@@ -72,7 +80,7 @@ def _section_entries(store: CruiseStore, dive: str) -> list[dict[str, Any]]:
                 what, reason = "section not processed", f"{stage} stage not run"
             elif rec["status"] != "done":
                 what, reason = "section failed", f"{stage}: {rec.get('error')}"
-            elif rec.get("key") != current_key(store, dive, k, stage, rec.get("model")):
+            elif is_stale(store, dive, k, stage, rec):
                 what, reason = "section stale", f"{stage}: its inputs changed after it was processed"
             else:
                 continue

@@ -4,21 +4,27 @@ from __future__ import annotations
 from typing import Any
 
 from ..stages.training import list_models
-from .completeness import dive_ping_gaps, overlap_of
-from ..store import CruiseStore, section_states
+from .completeness import dive_ping_gaps, is_stale, overlap_of
+from ..store import CruiseStore, read_record, records_snapshot, section_states
 from ..store.layout import STAGES
 from .watch_state import WAITING_FOR_MODEL, read_watch_state, watcher_status
 
 
 def _processing(store: CruiseStore, dive: str, nav) -> dict[str, Any]:
-    """Sections done / failed / pending per stage, and the failures with their errors."""
+    """Sections done / failed / pending per stage, and of the done ones those stale (their inputs changed since:
+    ``process`` computes them again); the sections with a stale stage, and the failures with their errors."""
     if not nav:
-        return {"stages": {}, "failed_sections": []}
-    states = section_states(store, dive)
-    stages = {stage: {s: sum(row[stage] == s for row in states) for s in ("done", "failed", "pending")} for stage in STAGES}
+        return {"stages": {}, "stale_sections": 0, "failed_sections": []}
+    with records_snapshot():        # each record once, not again for each neighbour's key
+        states = section_states(store, dive)
+        stale = [{stage for stage in STAGES if row[stage] == "done" and
+                  is_stale(store, dive, row["section"], stage, read_record(store, dive, stage, row["section"]))}
+                 for row in states]
+    stages = {stage: {**{s: sum(row[stage] == s for row in states) for s in ("done", "failed", "pending")},
+                      "stale": sum(stage in of for of in stale)} for stage in STAGES}
     failed = [{"section": row["section"], "stage": stage, "error": error}
               for row in states for stage, error in row.get("errors", {}).items()]
-    return {"stages": stages, "failed_sections": failed}
+    return {"stages": stages, "stale_sections": sum(bool(of) for of in stale), "failed_sections": failed}
 
 
 def _watch(entry: dict[str, Any] | None, complete: bool, stages: dict, has_model: bool) -> dict[str, Any] | None:
@@ -40,7 +46,8 @@ def _ping_gaps(store: CruiseStore, dive: str) -> dict[str, Any]:
 
 
 def store_status(store: CruiseStore) -> dict[str, Any]:
-    """Per dive: files ingested / pending / quarantined, counts, time span, track length, sections."""
+    """Per dive: files ingested / pending / quarantined, counts, time span, track length, sections, and the
+    sections' stages done (stale among them), failed or pending."""
     manifest = store.manifest()
     cruise = manifest.get("cruise") or {}
     watch_state, has_model = read_watch_state(store), bool(list_models(store))

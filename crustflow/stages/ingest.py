@@ -87,6 +87,8 @@ class _CruiseIngest(FileIngest):
             raise StoreError(f"{self.store.path}: holds cruise {cruise['id']!r}, not {meta.id!r}; use one store per cruise")
         record = {"id": meta.id, "crs": meta.crs, **meta.config.as_record()}
         if cruise != record:
+            if cruise:                                  # said: the results that read them are stale now
+                self.report.constants_changed = changed_constants(cruise.get("config") or {}, record["config"])
             self.manifest["cruise"] = record
             self.commit()
         self.config = meta.config
@@ -236,6 +238,19 @@ class _CruiseIngest(FileIngest):
 
     def _build_pings(self, path: Path, dive: str, segy: dict | None = None, deps: dict | None = None):
         return pings_part(path, self.config, self._track(dive, "ping times"), segy=segy, deps=deps)
+
+
+def changed_constants(old: dict, new: dict) -> dict[str, list]:
+    """The constants whose values differ between two records of ``Config.values()`` (the store's manifest, and
+    cruise.toml as read now): name -> [old, new], compared as JSON (the manifest gives a tuple back as a list). A
+    constant one record lacks (another crustflow version added or removed it) is None there."""
+    import json
+
+    def plain(value):
+        return json.loads(json.dumps(value))
+
+    return {name: [plain(old.get(name)), plain(new.get(name))] for name in sorted(set(old) | set(new))
+            if plain(old.get(name)) != plain(new.get(name))}
 
 
 def _arrival(path: Path) -> tuple[int, str]:

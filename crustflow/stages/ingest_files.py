@@ -59,6 +59,8 @@ class IngestReport:
     completed: list[str] = field(default_factory=list)      # dives whose COMPLETE marker appeared in this run
     complete: list[str] = field(default_factory=list)       # every dive with its marker, after this run
     warnings: dict[str, str] = field(default_factory=dict)  # ingested, but with something the later stages lack
+    # constant -> [the store's value, cruise.toml's] where they differ (``process`` recomputes what reads them)
+    constants_changed: dict[str, list] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
         return self.__dict__.copy()

@@ -96,7 +96,8 @@ def resolve_model(store: CruiseStore, name: str | None = None) -> str:
     if name is None:
         newest = newest_model(store)
         if newest is None:
-            raise NoModelError(f"{store.path}: no trained model; run `crustflow train` first")
+            raise NoModelError(f"{store.path}: no trained model; run `crustflow train` first, or pass --model PATH "
+                               "to use a model trained elsewhere (another store's models/NAME folder)")
         return newest
     candidate = Path(name)
     if (candidate / "zarr.json").exists():

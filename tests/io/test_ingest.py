@@ -286,3 +286,18 @@ def test_a_nav_and_samples_cut_inside_their_last_field_are_ingested_without_that
     assert manifest["dives"]["D01"]["files"]["nav.csv"]["n"] == 2999
     assert manifest["dives"]["D01"]["files"]["nav.csv"]["warnings"] == [report.warnings["D01/nav.csv"]]
     assert manifest["cruise_files"]["samples.csv"]["n"] == 1
+
+
+def test_a_changed_constant_is_reported_with_its_old_and_new_value(tmp_path):
+    cruise = build_cruise(tmp_path / "in", seconds=60, points_per_tile=500, ping_files=1)
+    [first] = ingest(cruise, tmp_path / "s.zarr")
+    assert first.constants_changed == {}                       # a new store: nothing to compare with
+    toml = cruise / "cruise.toml"                              # its [constants] table is the last one
+    toml.write_text(toml.read_text() + "min_interface_snr = 5.0\nreport_colour_percentiles = [2.0, 98.0]\n")
+    [report] = ingest(cruise, tmp_path / "s.zarr")
+    assert not report.ingested and report.unchanged > 0       # no file changed: the constants alone did
+    assert report.constants_changed == {"min_interface_snr": [6.0, 5.0],
+                                        "report_colour_percentiles": [[1.0, 99.0], [2.0, 98.0]]}
+    assert report.as_dict()["constants_changed"] == report.constants_changed
+    [again] = ingest(cruise, tmp_path / "s.zarr")
+    assert again.constants_changed == {}                       # said once, when the store took them
