@@ -180,7 +180,7 @@ def ingest(ctx: typer.Context,
         for r in reports:
             console.print(f"{r.store}: {len(r.ingested)} ingested ({len(r.replaced)} replaced), {r.unchanged} unchanged, "
                           f"{len(r.pending)} pending, {len(r.quarantined)} quarantined, {len(r.skipped)} skipped, "
-                          f"{len(r.duplicates)} duplicates, {len(r.rechecked)} re-checked against a corrected nav, "
+                          f"{len(r.duplicates)} duplicates, {len(r.rechecked)} judged again (a corrected nav, changed constants or checks), "
                           f"{len(r.withdrawn)} withdrawn", highlight=False)
             _print_constants_changed(r.constants_changed)
     quarantined = sum(len(r.quarantined) for r in reports)

@@ -55,7 +55,7 @@ class IngestReport:
     duplicates: dict[str, str] = field(default_factory=dict)    # file -> the ingested file with the same content
     repaired: list[str] = field(default_factory=list)          # entries whose part was missing, dropped to re-ingest
     withdrawn: dict[str, str] = field(default_factory=dict)    # file -> why its ingested version is no longer used
-    rechecked: list[str] = field(default_factory=list)         # files checked again against a corrected nav.csv
+    rechecked: list[str] = field(default_factory=list)         # files judged again: a corrected nav.csv, changed constants or checks
     completed: list[str] = field(default_factory=list)      # dives whose COMPLETE marker appeared in this run
     complete: list[str] = field(default_factory=list)       # every dive with its marker, after this run
     warnings: dict[str, str] = field(default_factory=dict)  # ingested, but with something the later stages lack
