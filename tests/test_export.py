@@ -120,7 +120,17 @@ def test_csvs_have_utc_times_units_positive_depth_and_a_prj(exported):
     assert rows[k]["depth_m"] and float(rows[k]["depth_m"]) == pytest.approx(-float(pings.hit_z.values[k]), abs=1e-3)
     assert float(rows[k]["depth_m"]) > 1000                                  # positive down, as in nav.csv
     cells_header = (out / "cells.csv").read_text().splitlines()[0]
-    assert cells_header == "x_m,y_m,class,thickness_mm,cover_pct,mass_kg_m2"
+    assert cells_header == "x_m,y_m,class,thickness_mm,cover_pct,mass_kg_m2,thickness_sigma_mm,thickness_measured"
+    # what each thickness stands on: the reason a ping has none, and whether a cell's is measured or extrapolated
+    assert {"no_thickness_reason", "footprint_source", "quality_relative", "bad_pose"} <= set(rows[0])
+    reasons = np.array([int(r["no_thickness_reason"]) for r in rows])
+    np.testing.assert_array_equal(reasons, pings.no_thickness_reason.values)
+    with open(out / "cells.csv") as stream:
+        cells = list(csv.DictReader(stream))
+    measured = np.array([int(c["thickness_measured"]) for c in cells])
+    thick = np.array([c["thickness_mm"] != "" and c["class"] == "crust" for c in cells])
+    assert set(measured[~thick]) == {-1} and (measured[thick] == 1).any() and (measured[thick] == 0).any()
+    assert (measured[thick] == 0).sum() > (measured[thick] == 1).sum()       # most crust cells hold no pick
     for name in ("pings", "cells", "windows"):
         assert pyproj.CRS.from_wkt((out / f"{name}.prj").read_text()).equals(pyproj.CRS(store.dive_crs(DIVE)))
 

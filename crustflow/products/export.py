@@ -112,7 +112,27 @@ def _ping_table(ds: xr.Dataset, with_flags: bool) -> tuple[list[str], list, list
             header.append(flag)
             columns.append(ds[flag].values.astype(int))
             formats.append("")
+    # what a ping's thickness stands on, or why it has none (the GeoPackage's per-ping fields; codes in README)
+    for name in (*GPKG_PING_VALUES, *GPKG_PING_CODES, *GPKG_PING_FLAGS) if with_flags else ():
+        if name in ds:
+            header.append(name)
+            columns.append(ds[name].values.astype(np.float64 if name in GPKG_PING_VALUES else int))
+            formats.append("%.4f" if name in GPKG_PING_VALUES else "")
     return header, columns, formats
+
+
+def _thickness_measured(cells: xr.Dataset, windows: xr.Dataset, cell_size_m: float) -> np.ndarray:
+    """Per cell: 1 where a pick fusion used lies in it (its thickness is measured), 0 where its thickness is
+    extrapolated from picks within d_th, -1 where it has none (not crust, or no pick near)."""
+    from ..grid import cell_index
+
+    used = (windows.ping_weight.values > 0) & np.isfinite(windows.ping_thickness_mm.values)
+    pi, pj = cell_index(windows.hit_x.values[used], windows.hit_y.values[used], cell_size_m)
+    picked = set(zip(pi.tolist(), pj.tolist()))
+    mine = np.fromiter(((i, j) in picked for i, j in zip(cells.ix.values.tolist(), cells.iy.values.tolist())), bool,
+                       count=cells.sizes["cell"])
+    has = (cells.class_code.values == 0) & np.isfinite(cells.thickness_mm.values)
+    return np.where(has, mine.astype(int), -1)
 
 
 def export_csv(data: dict[str, Any], out: Path) -> list[Path]:
@@ -121,10 +141,17 @@ def export_csv(data: dict[str, Any], out: Path) -> list[Path]:
     if data["pings"] is not None:
         written.append(_atomic_csv(out / "pings.csv", *_ping_table(data["pings"], with_flags=True)))
     cells = data["cells"]
-    written.append(_atomic_csv(out / "cells.csv", ["x_m", "y_m", "class", "thickness_mm", "cover_pct", "mass_kg_m2"],
-                               [cells.x.values, cells.y.values, _class_name(cells.class_code.values, "invalid"),
-                                cells.thickness_mm.values, cells.cover_pct.values, cells.mass_kg_m2.values],
-                               ["%.2f", "%.2f", "", "%.2f", "%.2f", "%.3f"]))
+    header = ["x_m", "y_m", "class", "thickness_mm", "cover_pct", "mass_kg_m2"]
+    columns = [cells.x.values, cells.y.values, _class_name(cells.class_code.values, "invalid"),
+               cells.thickness_mm.values, cells.cover_pct.values, cells.mass_kg_m2.values]
+    formats = ["%.2f", "%.2f", "", "%.2f", "%.2f", "%.3f"]
+    if "thickness_sigma_mm" in cells:
+        header, formats = [*header, "thickness_sigma_mm"], [*formats, "%.2f"]
+        columns.append(cells.thickness_sigma_mm.values)
+    if "ping_weight" in data["windows"]:
+        header, formats = [*header, "thickness_measured"], [*formats, ""]
+        columns.append(_thickness_measured(cells, data["windows"], data["config"].cell_size_m))
+    written.append(_atomic_csv(out / "cells.csv", header, columns, formats))
     written.append(_atomic_csv(out / "windows.csv", *_ping_table(data["windows"], with_flags=False)))
     return written + [_prj(p, data["crs"]) for p in list(written)]
 
