@@ -203,6 +203,12 @@ def test_ingest_hands_on_exactly_the_dives_it_made_ready(tmp_path):
     age(cruise)
     later = ingest(cruise, tmp_path / "R01.zarr")[0]
     assert later.ready_dives() == ["R01-D01"]                            # new file on a complete dive only
+    (cruise / "R01-D02" / "COMPLETE").touch()
+    ingest(cruise, tmp_path / "R01.zarr")
+    toml = (cruise / "cruise.toml").read_text()                       # a constant changed: every complete dive
+    (cruise / "cruise.toml").write_text(toml.replace("[constants]", "[constants]\nmin_interface_snr = 7.0", 1))
+    changed = ingest(cruise, tmp_path / "R01.zarr")[0]
+    assert changed.constants_changed and changed.ready_dives() == ["R01-D01", "R01-D02"]
 
 
 def test_a_store_in_use_fails_in_one_line_before_a_server_or_a_cluster_starts(tmp_path):

@@ -67,7 +67,10 @@ class IngestReport:
 
     def ready_dives(self) -> list[str]:
         """Complete dives that this run changed: newly complete, or complete and given new, corrected,
-        re-checked or withdrawn files (what a scheduled ingest hands on to ``process``)."""
+        re-checked or withdrawn files, or every complete dive when the cruise's constants changed (what a
+        scheduled ingest hands on to ``process``, which skips the sections whose stages read none of them)."""
+        if self.constants_changed:
+            return sorted(self.complete)
         labels = [*self.ingested, *self.rechecked, *self.withdrawn]
         changed = {label.split("/", 1)[0] for label in labels if "/" in label}
         return sorted(set(self.completed) | (changed & set(self.complete)))
