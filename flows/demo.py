@@ -6,7 +6,7 @@ from pathlib import Path
 
 from prefect import flow
 
-from crustflow.products.export import export_dive
+from crustflow.products.export import export_dives
 from crustflow.store import CruiseStore
 from crustflow.simulate import simulate_cruise
 
@@ -26,7 +26,7 @@ def demo(out: str = "stores/demo", cruise: str = "DEMO01", dives: int = 3, minut
     ingest(str(folder), store)
     model = train(store, f"{cruise}-D02", cv_dive=f"{cruise}-D01", name="demo")
     result = process(store, None, model)
-    for dive in CruiseStore(store).dives():
-        export_dive(CruiseStore(store), dive, out_path / "exports" / dive, facts=result["summary"])
+    cruise_store = CruiseStore(store)
+    export_dives(cruise_store, cruise_store.dives(), out_path / "exports", facts=result["summary"])    # all or nothing
     report(store, str(out_path / "report"))
     return result["summary"]

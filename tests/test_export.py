@@ -429,3 +429,24 @@ def test_a_re_export_stopped_during_its_final_moves_leaves_no_old_verdict_beside
     after = _files(tmp_path / "out")
     assert "completeness.json" not in after         # not exported, and it says so
     assert after[moves[0].name] != f"old {moves[0].name}".encode() and after["notes.txt"] == b"old notes.txt"
+
+
+def test_a_re_export_stages_inside_the_folder_it_writes_into(exported, tmp_path, monkeypatch):
+    """Not beside it: the folder may be a mount point, or its parent not writable (a shared /data)."""
+    import tempfile
+
+    from crustflow.products import export
+
+    store, _ = exported
+    _old_export(tmp_path / "out")
+    made, mkdtemp = [], tempfile.mkdtemp
+
+    def recording_mkdtemp(*args, **kwargs):
+        made.append(Path(kwargs["dir"]))
+        return mkdtemp(*args, **kwargs)
+
+    monkeypatch.setattr(export.tempfile, "mkdtemp", recording_mkdtemp)
+    export.export_dive(store, DIVE, tmp_path / "out", formats=("csv",))
+    assert made == [(tmp_path / "out").resolve()]
+    assert not [p for p in (tmp_path / "out").iterdir() if "crustflow-export" in p.name]
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]

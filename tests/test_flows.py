@@ -209,6 +209,10 @@ def test_ingest_hands_on_exactly_the_dives_it_made_ready(tmp_path):
     (cruise / "cruise.toml").write_text(toml.replace("[constants]", "[constants]\nmin_interface_snr = 7.0", 1))
     changed = ingest(cruise, tmp_path / "R01.zarr")[0]
     assert changed.constants_changed and changed.ready_dives() == ["R01-D01", "R01-D02"]
+    from crustflow.stages.ingest_files import IngestReport      # a dive that cannot be processed is not handed on
+
+    blocked = IngestReport(store="s", complete=["R01-D01", "R01-D02"], usable=["R01-D02"], constants_changed={"x": [1, 2]})
+    assert blocked.ready_dives() == ["R01-D02"]
 
 
 def test_a_store_in_use_fails_in_one_line_before_a_server_or_a_cluster_starts(tmp_path):

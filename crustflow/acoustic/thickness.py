@@ -95,12 +95,15 @@ def signal_region(echoes: Echoes, usable: np.ndarray, fs: float, record_delay_s:
     return Region(frame, binary, top, bottom, peak_row, np.where(peak_row >= 0, twt, np.nan))
 
 
-def held_pings(ping_time: np.ndarray, held: tuple[tuple[float, float], ...]) -> np.ndarray:
-    """Per ping: inside a frozen stretch of the navigation, after its first fix (the last true position) and up to
-    its last (a ping after it is interpolated towards the next true fix)."""
+def held_pings(ping_time: np.ndarray, held: tuple[tuple[float, float], ...], fix_time: np.ndarray) -> np.ndarray:
+    """Per ping: inside a frozen stretch of the navigation, after its first fix (the last true position) and
+    before the first fix after its last (``fix_time``: the navigation's times); a ping between its last held fix
+    and that one is interpolated from the held position, up to the whole drift of the stretch off."""
     inside = np.zeros(len(ping_time), bool)
     for t_min, t_max in held:
-        inside |= (ping_time > t_min) & (ping_time <= t_max)
+        after = np.searchsorted(fix_time, t_max, side="right")
+        t_end = fix_time[after] if after < len(fix_time) else np.inf
+        inside |= (ping_time > t_min) & (ping_time < t_end)
     return inside
 
 
@@ -111,7 +114,7 @@ def ping_footprints(region: Region, ping_time: np.ndarray, gimbal_roll_deg: np.n
     p6 = geometry.interpolate_pose(pose.time, pose.nav, ping_time)
     checked = check_pose(gimbal_roll_deg, gimbal_pitch_deg, pose.gimbal_range_deg, tolerance_deg=config.pose_clip_tolerance_deg,
                          attitude_deg={k: np.degrees(p6[k]) for k in ("roll", "pitch", "heading")})
-    bad = checked.bad_pose | held_pings(ping_time, pose.held)
+    bad = checked.bad_pose | held_pings(ping_time, pose.held, pose.time)
     good = ~bad
     gr, gp = np.radians(np.nan_to_num(checked.gimbal_roll_deg)), np.radians(np.nan_to_num(checked.gimbal_pitch_deg))
     args = [np.nan_to_num(p6[k]) for k in ("x", "y", "depth", "roll", "pitch", "heading")]

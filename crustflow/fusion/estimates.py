@@ -101,12 +101,13 @@ def _uncalibrated(ping_thickness: np.ndarray, windows: xr.Dataset) -> int | None
 def dive_maps(cells: xr.Dataset, config: Config) -> xr.Dataset:
     """The 0.5 m maps of a dive: the mean of the 0.1 m values of each map cell (method.md §4), on a grid
     aligned to multiples of ``map_cell_size_m``; x and y are cell centres in the dive CRS. The thickness
-    map and its sigma average the crust cells only (NaN where a map cell has none)."""
+    map and its sigma average the crust cells only (NaN where a map cell has none); the mass map counts the
+    cells of unknown crust thickness as the summary does (``mass_filled_cells``)."""
     factor = int(round(config.map_cell_size_m / config.cell_size_m))
     if cells.sizes["cell"] == 0:                 # a dive without points (a camera that failed): empty maps
         empty = {name: (("x", "y"), np.empty((0, 0)), dict(FUSED_ATTRS[name])) for name in MAP_NAMES}
-        return xr.Dataset({**empty, "cells": (("x", "y"), np.empty((0, 0), np.int16)),
-                           "crust_cells": (("x", "y"), np.empty((0, 0), np.int16))},
+        return xr.Dataset({**empty, **{name: (("x", "y"), np.empty((0, 0), np.int16))
+                                       for name in ("cells", "crust_cells", "mass_filled_cells")}},
                           coords={"x": ("x", np.empty(0)), "y": ("y", np.empty(0))},
                           attrs={"map_cell_size_m": config.map_cell_size_m})
     bi, bj = np.floor_divide(cells.ix.values, factor), np.floor_divide(cells.iy.values, factor)
@@ -115,8 +116,12 @@ def dive_maps(cells: xr.Dataset, config: Config) -> xr.Dataset:
     flat = (bi - i0) * shape[1] + (bj - j0)
     out = {}
     crust_cell = cells.class_code.values == CRUST
+    # as the summary's series (fill_unknown_mass): a cell whose window's crust has no thickness within d_th gets
+    # its cover times the dive's mean mass per cover, so the maps (and the block estimate on them) count it
+    mass, _ = fill_unknown_mass(cells.mass_kg_m2.values, cells.cover_pct.values)
+    filled = np.isnan(cells.mass_kg_m2.values) & np.isfinite(mass)
     for name in MAP_NAMES:
-        v = cells[name].values
+        v = mass if name == "mass_kg_m2" else cells[name].values
         # thickness is that of the crust in the block: its non-crust cells hold 0 (method §4), not a thickness
         ok = np.isfinite(v) & (crust_cell if name in CRUST_ONLY else True)
         total = np.bincount(flat[ok], weights=v[ok], minlength=shape[0] * shape[1])
@@ -129,6 +134,12 @@ def dive_maps(cells: xr.Dataset, config: Config) -> xr.Dataset:
                                             minlength=shape[0] * shape[1]).reshape(shape).astype(np.int16),
                     {"long_name": "valid 0.1 m cells in the map cell"})
     out["crust_cells"] = (("x", "y"), crust.reshape(shape).astype(np.int16), {"long_name": "crust 0.1 m cells"})
+    out["mass_kg_m2"][2]["comment"] = ("cells of crust without a thickness within d_th count their cover times the "
+                                       "dive's mean mass per cover (mass_filled_cells)")
+    out["mass_filled_cells"] = (("x", "y"), np.bincount(flat, weights=filled, minlength=shape[0] * shape[1])
+                                .reshape(shape).astype(np.int16),
+                                {"long_name": "0.1 m cells whose mass is their cover times the dive's mean mass per "
+                                              "cover (their crust has no thickness within d_th)"})
     step = config.map_cell_size_m
     return xr.Dataset(out, coords={"x": ("x", (np.arange(shape[0]) + i0 + 0.5) * step, {"units": "m"}),
                                    "y": ("y", (np.arange(shape[1]) + j0 + 0.5) * step, {"units": "m"})},

@@ -43,7 +43,8 @@ GPKG_PING_VALUES = ("column_mm", "quality_relative", "stack_length_m", "cos_inci
 GPKG_PING_CODES = ("footprint_source", "no_thickness_reason")
 GPKG_PING_FLAGS = ("pose_clipped", "bad_pose")
 SIDECAR = "completeness.json"          # an export folder's verdict: what its files stand on
-# the staging folder of an export into DIR, beside it: DIR.parent/.<DIR name>.crustflow-export-<random>
+# the staging folder of an export into DIR: DIR/.crustflow-export-<random> when DIR exists, else beside it,
+# DIR.parent/.<DIR name>.crustflow-export-<random>
 STAGE_TAG = ".crustflow-export-"
 
 
@@ -131,7 +132,8 @@ def _thickness_measured(cells: xr.Dataset, windows: xr.Dataset, cell_size_m: flo
     picked = set(zip(pi.tolist(), pj.tolist()))
     mine = np.fromiter(((i, j) in picked for i, j in zip(cells.ix.values.tolist(), cells.iy.values.tolist())), bool,
                        count=cells.sizes["cell"])
-    has = (cells.class_code.values == 0) & np.isfinite(cells.thickness_mm.values)
+    thickness = cells.thickness_mm.values         # NaN where no pick is near; 0 with fusion_weights = "thesis"
+    has = (cells.class_code.values == 0) & np.isfinite(thickness) & (thickness > 0)
     return np.where(has, mine.astype(int), -1)
 
 
@@ -306,7 +308,8 @@ def export_dive(store: CruiseStore, dive: str, out: str | Path, *, formats: tupl
 def export_dives(store: CruiseStore, dives: list[str], out: str | Path, *, formats: tuple[str, ...] = FORMATS,
                  compress: str = "deflate", facts: dict[str, Any] | None = None) -> list[dict[str, Any]]:
     """Write the exports of ``dives`` into ``out`` (one dive) or ``out/<dive>`` (several), all or nothing: every
-    file goes to a staging folder beside ``out`` first and is moved into place only once all are written
+    file goes to a staging folder (inside ``out`` when it exists, else beside it) first and is moved into place
+    only once all are written
     (:func:`_commit`). A failure before that leaves the folders as they were and removes the folders it made;
     files of ``out`` that this export does not write stay. Returns, per dive, its CRS, verdict and final files."""
     from .summary import current_summary
@@ -315,13 +318,13 @@ def export_dives(store: CruiseStore, dives: list[str], out: str | Path, *, forma
     folders = {dive: out if len(dives) == 1 else out / dive for dive in dives}
     _check_folders([out, *folders.values()])
     facts = facts if facts is not None else current_summary(store)     # once for every dive
-    place = out.resolve()               # the staging folder's: beside the real folder, on its file system
-    new_parent = _first_missing(place.parent)
+    home, prefix = _stage_home(out.resolve())
+    new_parent = _first_missing(home)
     stage, claim = None, None
     try:
-        place.parent.mkdir(parents=True, exist_ok=True)
-        _remove_stale_stages(place)
-        stage = Path(tempfile.mkdtemp(dir=place.parent, prefix=f".{place.name}{STAGE_TAG}"))
+        home.mkdir(parents=True, exist_ok=True)
+        _remove_stale_stages(home, prefix, out)
+        stage = Path(tempfile.mkdtemp(dir=home, prefix=prefix))
         claim = _claim(stage)
         exported = [_stage_dive(store, dive, facts, stage / folders[dive].relative_to(out), folders[dive],
                                 formats, compress) for dive in dives]
@@ -408,10 +411,18 @@ def _claim(stage: Path) -> int:
     return fd
 
 
-def _remove_stale_stages(out: Path) -> None:
-    """Remove the staging folders of ``out`` left by killed exports; one still locked is a running export's."""
-    prefix = f".{out.name}{STAGE_TAG}"
-    for stage in [p for p in out.parent.iterdir() if p.name.startswith(prefix) and p.is_dir()]:
+def _stage_home(place: Path) -> tuple[Path, str]:
+    """Where an export into the folder ``place`` stages its files, and their prefix: inside the folder when it
+    exists (on its file system, also when it is a mount point, and writable where the files go), else beside it
+    (in the parent, which makes the folder anyway)."""
+    return (place, STAGE_TAG) if place.is_dir() else (place.parent, f".{place.name}{STAGE_TAG}")
+
+
+def _remove_stale_stages(home: Path, prefix: str, out: Path) -> None:
+    """Remove the staging folders of an export into ``out`` left in ``home`` by killed exports; one still locked is
+    a running export's (checked between another export's making its staging folder and locking it, the two may
+    also run side by side: the lock is a guard against the usual case, not a guarantee)."""
+    for stage in [p for p in home.iterdir() if p.name.startswith(prefix) and p.is_dir()]:
         try:
             claim = _claim(stage)
         except BlockingIOError:

@@ -32,7 +32,8 @@ def _watch(entry: dict[str, Any] | None, complete: bool, stages: dict, has_model
     is waiting for a model too (what `process` would say)."""
     if entry is not None:
         return {k: entry[k] for k in ("state", "reason", "error", "attempts", "next_try", "at", "exit_code") if k in entry}
-    unprocessed = not stages or stages["fusion"]["done"] < sum(stages["fusion"].values())
+    fusion = stages.get("fusion", {})
+    unprocessed = not stages or fusion["done"] < sum(fusion[s] for s in ("done", "failed", "pending"))
     if complete and unprocessed and not has_model:
         return {"state": WAITING_FOR_MODEL, "reason": "no trained model in the store"}
     return None

@@ -103,6 +103,7 @@ class _CruiseIngest(FileIngest):
             crs = meta.crs or next((d["meta"]["crs"] for _, d in sorted(self.manifest["dives"].items()) if d.get("meta")), None)
             self.handle(None, "samples.csv", samples, "samples", True, lambda p: samples_part(p, crs),
                          {"crs": crs})
+        self.report.usable = self.store.usable_dives()      # what a hand-off to ``process`` may name
         self.save_cache()
         return self.report
 

@@ -61,6 +61,7 @@ class IngestReport:
     warnings: dict[str, str] = field(default_factory=dict)  # ingested, but with something the later stages lack
     # constant -> [the store's value, cruise.toml's] where they differ (``process`` recomputes what reads them)
     constants_changed: dict[str, list] = field(default_factory=dict)
+    usable: list[str] = field(default_factory=list)            # the dives that can be processed after this run
 
     def as_dict(self) -> dict[str, Any]:
         return self.__dict__.copy()
@@ -69,8 +70,8 @@ class IngestReport:
         """Complete dives that this run changed: newly complete, or complete and given new, corrected,
         re-checked or withdrawn files, or every complete dive when the cruise's constants changed (what a
         scheduled ingest hands on to ``process``, which skips the sections whose stages read none of them)."""
-        if self.constants_changed:
-            return sorted(self.complete)
+        if self.constants_changed:           # not a dive whose nav or dive.toml is quarantined: plan() refuses it
+            return sorted(set(self.complete) & set(self.usable))
         labels = [*self.ingested, *self.rechecked, *self.withdrawn]
         changed = {label.split("/", 1)[0] for label in labels if "/" in label}
         return sorted(set(self.completed) | (changed & set(self.complete)))
@@ -461,14 +462,18 @@ class FileIngest:
 def _why_withdrawn(old: dict[str, Any], sha: str, checked: dict[str, Any]) -> str:
     if old["sha256"] != sha:
         return "replaced"
-    return "nav" if not FileIngest._checked_with(old, checked) else "settings"
+    if not FileIngest._checked_with(old, {k: v for k, v in checked.items() if k != "judged_by"}):
+        return "nav"
+    return "constants" if old.get("checked", {}).get("judged_by") != checked.get("judged_by") else "settings"
 
 
 def _withdrawn_reason(old: dict[str, Any]) -> str:
     """Why the version ingested before is no longer used: said with the quarantine, in status and the summary."""
     held = f" and its {old['n']:,} {'fixes' if old['kind'] == 'nav' else old['kind']}" if "n" in old else ""
     cause = {"replaced": "the ship replaced it with this file",
-             "nav": "it fails its checks against the dive's corrected nav.csv"}.get(
+             "nav": "it fails its checks against the dive's corrected nav.csv",
+             "constants": "it fails its checks under the cruise's changed constants or crustflow's changed checks "
+                          "(its entry's checked.judged_by)"}.get(
         old.get("why"), "it fails with the dive's changed settings (dive.toml, cruise.toml)")
     return (f"the version ingested {old.get('ingested_at', '?')} (sha256 {old['sha256'][:12]}){held} is withdrawn "
             f"from use: {cause}; the dive needs a valid correction")

@@ -23,3 +23,23 @@ def test_crust_cells_with_a_thickness_but_no_sigma_are_counted():
                         "thickness_sigma_mm": ("cell", np.array([3.0, np.nan, np.nan, 0.0, np.nan]))})
     assert _sigma_unknown(cells) == 2
     assert _sigma_unknown(cells.drop_vars("thickness_sigma_mm")) is None
+
+
+def test_the_mass_map_counts_crust_of_unknown_thickness_as_the_summary_does():
+    from crustflow.config import Config
+    from crustflow.fusion.estimates import dive_maps
+
+    ix, iy = np.meshgrid(np.arange(10), np.arange(5), indexing="ij")          # two 0.5 m map cells along x
+    ix, iy = ix.ravel(), iy.ravel()
+    n = len(ix)
+    known = ix < 5
+    cells = xr.Dataset({"ix": ("cell", ix), "iy": ("cell", iy), "class_code": ("cell", np.zeros(n, int)),
+                        "cover_pct": ("cell", np.full(n, 80.0)),
+                        "mass_kg_m2": ("cell", np.where(known, 120.0, np.nan)),
+                        "thickness_mm": ("cell", np.where(known, 78.0, np.nan)),
+                        "thickness_sigma_mm": ("cell", np.where(known, 3.0, np.nan))})
+    maps = dive_maps(cells, Config())
+    mass = maps.mass_kg_m2.values.ravel()
+    assert mass.tolist() == [120.0, 120.0]                      # 80 % cover x 1.5 kg/m2 per point of cover
+    assert maps.mass_filled_cells.values.ravel().tolist() == [0, 25]
+    assert np.isnan(maps.thickness_mm.values.ravel()[1])         # the thickness map does not make one up

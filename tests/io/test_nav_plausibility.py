@@ -131,10 +131,14 @@ def test_the_pings_of_a_frozen_stretch_have_no_position_of_their_own_and_are_fla
     pose = dive_pose(store, "F01-D01")
     [(t_min, t_max)] = pose.held
     assert (t_min, t_max) == (float(nav.time[200]), float(nav.time[399]))
-    times = np.array([nav.time[100], nav.time[200], nav.time[201], nav.time[300], nav.time[399], nav.time[450]])
-    assert held_pings(times, pose.held).tolist() == [False, False, True, True, True, False]
+    # up to the first true fix after the stretch: a ping before it is interpolated from the held position
+    between = (nav.time[399] + nav.time[400]) / 2
+    times = np.array([nav.time[100], nav.time[200], nav.time[201], nav.time[300], nav.time[399], between,
+                      nav.time[400], nav.time[450]])
+    flagged = [False, False, True, True, True, True, False, False]
+    assert held_pings(times, pose.held, pose.time).tolist() == flagged
     n = len(times)
     region = Region(None, None, None, None, np.full(n, 10), np.full(n, 2e-3))    # a seafloor echo at 1.5 m
     feet = ping_footprints(region, times, np.zeros(n), np.zeros(n), pose, None, store.config())
-    assert feet["bad_pose"].tolist() == [False, False, True, True, True, False]
-    assert np.isnan(feet["hit"][2:5]).all() and np.isfinite(feet["hit"][[0, 1, 5]]).all()
+    assert feet["bad_pose"].tolist() == flagged
+    assert np.isnan(feet["hit"][2:6]).all() and np.isfinite(feet["hit"][[0, 1, 6, 7]]).all()
