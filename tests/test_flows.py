@@ -117,6 +117,34 @@ def _session(sid: int) -> list:
     return out
 
 
+def _with_env(name: str, value: str) -> list:
+    """Every process whose environment has ``name=value``: what a test's run started, in its session or not (a
+    process that left the session, or came up after the snapshot of the run's children)."""
+    import psutil
+
+    out = []
+    for p in psutil.process_iter():
+        try:
+            if p.environ().get(name) == value:
+                out.append(p)
+        except (psutil.Error, OSError):
+            pass
+    return out
+
+
+def _settled(store, quiet_s: float = 3.0, timeout_s: float = 60.0) -> list[Path]:
+    """The done records once none has been added for ``quiet_s``."""
+    deadline, last, since = time.monotonic() + timeout_s, None, time.monotonic()
+    while time.monotonic() < deadline:
+        now = sorted(_done_records(store))
+        if now != last:
+            last, since = now, time.monotonic()
+        elif time.monotonic() - since >= quiet_s:
+            return now
+        time.sleep(0.3)
+    raise AssertionError(f"records still being written {timeout_s:g} s after the run was killed")
+
+
 def test_a_killed_process_leaves_nothing_running_and_is_resumed_exactly(sim_cruise, sim_model, local_run, tmp_path):
     """`process --prefect` without a server (a temporary one for the run) killed with SIGKILL: its temporary
     Prefect server and its dask workers stop by themselves; a rerun computes exactly what was not done."""
@@ -134,11 +162,12 @@ def test_a_killed_process_leaves_nothing_running_and_is_resumed_exactly(sim_crui
         proc.wait(timeout=30)
         # every process of the run's session, also those started after the snapshot above (a worker that came up
         # late would otherwise write a record after done_before is counted)
-        _, alive = psutil.wait_procs(_session(proc.pid) + children, timeout=30)
+        mine = [p for p in _with_env("PREFECT_HOME", env["PREFECT_HOME"]) if p.pid != os.getpid()]
+        _, alive = psutil.wait_procs(_session(proc.pid) + children + mine, timeout=30)
         assert alive == [], f"left running after the CLI was killed: {[c.cmdline() for c in alive]}"
     finally:
         stop(proc, group=True)
-    before = {p: json.loads(p.read_text()) for p in _done_records(store)}
+    before = {p: json.loads(p.read_text()) for p in _settled(store)}
     done_before = len(before)
     n_sections = sum(store.sections(d).sizes["section"] for d in store.dives())
     assert 4 <= done_before < 3 * n_sections
@@ -148,7 +177,8 @@ def test_a_killed_process_leaves_nothing_running_and_is_resumed_exactly(sim_crui
     computed = 3 * n_sections - done_before
     redone = {str(p.relative_to(store.path)): (rec["key"], rec["finished_at"], json.loads(p.read_text())["key"])
               for p, rec in before.items() if json.loads(p.read_text())["finished_at"] != rec["finished_at"]}
-    assert f"{computed} computed, {done_before} already done, 0 failed" in rerun.stdout, (rerun.stdout, redone)
+    said = [line for line in rerun.stdout.splitlines() if "computed," in line]
+    assert f"{computed} computed, {done_before} already done, 0 failed" in rerun.stdout, (said, redone, done_before)
     _same_results(local_run, store)
 
 
