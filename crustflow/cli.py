@@ -582,6 +582,17 @@ def _num(value, digits: int) -> str:
     return "–" if value is None or value != value else f"{value:.{digits}f}"
 
 
+def _pm(value, spread, digits: int) -> str:
+    """``value ± spread`` of a summary, "–" for what is unknown."""
+    return f"{_num(value, digits)} ± {_num(spread, digits)}"
+
+
+def _share(value, relative_pct) -> str:
+    """``± value x relative_pct %`` of a budget row, "–" where either is unknown."""
+    known = value is not None and value == value and relative_pct is not None
+    return f"± {_num(value * relative_pct / 100 if known else None, 2)} ({_num(relative_pct, 1)} %)"
+
+
 def cruise_line(s: dict) -> str:
     """The cruise estimate in one line (``process`` and ``summary`` print it): area, cover, thickness with the
     crust pings it was measured on, total."""
@@ -659,25 +670,24 @@ def summary(store: Path = typer.Option(..., "--store", help="The cruise store (a
     for column in ("dive", "length m", "area m2", "thickness mm", "cover %", "mass kg/m2", "total t"):
         table.add_column(column, justify="right", no_wrap=True)
     for r in facts["transects"]:
-        table.add_row(r["dive"], f"{r['length_m']:.0f}", f"{r['area_m2']:.1f}",
-                      f"{r['thickness_mm_mean']:.1f} ± {r['thickness_mm_sd']:.1f}", f"{r['cover_pct_mean']:.1f} ± {r['cover_pct_sd']:.1f}",
-                      f"{r['mass_kg_m2_mean']:.1f} ± {r['mass_kg_m2_sd']:.1f}", f"{r['total_t']:.2f}")
+        table.add_row(r["dive"], _num(r["length_m"], 0), _num(r["area_m2"], 1),
+                      _pm(r["thickness_mm_mean"], r["thickness_mm_sd"], 1), _pm(r["cover_pct_mean"], r["cover_pct_sd"], 1),
+                      _pm(r["mass_kg_m2_mean"], r["mass_kg_m2_sd"], 1), _num(r["total_t"], 2))
     Console(width=max(console.width, 140)).print(table)
     if "budget_linear" in facts:
         budget = Table(title="cruise (thesis Table 4.3): value ± uncertainty, linear sum | root-sum-square")
         for column in ("", "value", "linear", "rss", "samples"):
             budget.add_column(column, justify="right", no_wrap=True)
         s = facts.get("samples_estimate")
-        sample_cells = {"thickness_mm": f"{s['thickness_mean_mm']:.1f} ± {s['thickness_mean_uncertainty_mm']:.1f}" if s else "-",
-                        "mass_kg_m2": f"{s['mass_kg_m2']:.1f} ± {s['mass_uncertainty_kg_m2']:.1f}" if s else "-",
-                        "total_t": f"{s['total_t']:.2f} ± {s['total_uncertainty_t']:.2f}" if s else "-"}
+        sample_cells = {"thickness_mm": _pm(s["thickness_mean_mm"], s["thickness_mean_uncertainty_mm"], 1) if s else "-",
+                        "mass_kg_m2": _pm(s["mass_kg_m2"], s["mass_uncertainty_kg_m2"], 1) if s else "-",
+                        "total_t": _pm(s["total_t"], s["total_uncertainty_t"], 2) if s else "-"}
         # mass rows: the one estimate (mean of the window series), not the thesis's product of means
         values = {"mass_kg_m2": facts["mass_kg_m2"]["mean"], "total_t": facts["mass_t"]["value"]}
         for key in ("area_m2", "cover_pct", "thickness_mm", "mass_kg_m2", "total_t"):
             lin, rss = facts["budget_linear"][key], facts["budget_rss"][key]
             value = values.get(key, lin["value"])
-            budget.add_row(key, f"{value:.2f}", f"± {value * lin['relative_pct'] / 100:.2f} ({lin['relative_pct']:.1f} %)",
-                           f"± {value * rss['relative_pct'] / 100:.2f} ({rss['relative_pct']:.1f} %)",
+            budget.add_row(key, _num(value, 2), _share(value, lin["relative_pct"]), _share(value, rss["relative_pct"]),
                            sample_cells.get(key, "-"))
         Console(width=max(console.width, 140)).print(budget)
         console.print(cruise_line(facts), highlight=False)

@@ -140,3 +140,12 @@ def test_the_cruise_line_says_how_many_crust_pings_the_thickness_stands_on():
                                   "pings, 16 %), 4.42 ± 1.20 t")
     assert "thickness – mm (no crust ping" in cruise_line({**facts, "thickness_mm": {"mean": None},
                                                            "pings": {"on_crust": 0, "with_thickness": 0}})
+
+
+def test_the_summary_tables_say_an_unknown_value_as_a_dash_not_nan():
+    from crustflow.cli import _pm, _share
+
+    assert _pm(80.3, 4.9, 1) == "80.3 ± 4.9"
+    assert _pm(None, float("nan"), 1) == "– ± –"
+    assert _share(10.0, 27.2) == "± 2.72 (27.2 %)"
+    assert _share(float("nan"), 27.2) == "± – (27.2 %)" and _share(None, None) == "± – (– %)"
