@@ -36,7 +36,7 @@ from . import __version__
 from .errors import CrustflowError, StoreError
 from .sections import neighbours, overlapping, piece_range
 from .stages.batch import batch_halo
-from .stages.inputs import frame_table, model_attrs, model_ref, resolve_model, section_neighbours
+from .stages.inputs import frame_table, model_attrs, model_id_of, model_ref, resolve_model, section_neighbours
 from .store import (CruiseStore, processed_dives, read_product_record, read_record, records_snapshot,
                     write_product_record, write_record)
 from .store.layout import STAGES
@@ -362,8 +362,9 @@ def run_waves(store: CruiseStore, dives: list[str] | None = None, *, model: str 
     """
     dives = dives or store.usable_dives()
     model_path = resolve_model(store, model)
-    ref = model_ref(model_path)        # read from the model's attributes: deciding what to do loads no model
-    store.keep_model_card(ref, model_attrs(model_path))     # how it was validated, for the summary and the report
+    attrs = model_attrs(model_path)    # read once: deciding what to do loads no model
+    ref = model_id_of(attrs)
+    store.keep_model_card(ref, attrs)  # how it was validated, for the summary and the report
     store.prepare_results(dives)
     work = plan(store, dives)
     run_stage = run_stage or sequential(store)

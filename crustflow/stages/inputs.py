@@ -62,7 +62,12 @@ def model_attrs(path: str | Path) -> dict[str, Any]:
 def model_ref(path: str | Path) -> str:
     """What a result records of the model it was classified with: ``name@created`` (the same as
     ``crustflow.stages.training.model_id`` of the loaded model)."""
-    meta = model_attrs(path).get("metadata", {})
+    return model_id_of(model_attrs(path))
+
+
+def model_id_of(attrs: dict[str, Any]) -> str:
+    """``name@created`` of a model from its attributes (:func:`model_attrs`)."""
+    meta = attrs.get("metadata", {})
     return f"{meta.get('name', '')}@{meta.get('created', '')}"
 
 
@@ -73,11 +78,12 @@ def used_model_card(store: CruiseStore, model_id: str) -> dict[str, Any] | None:
     card = store.model_card(model_id)
     if card is not None:
         return card
-    path = store.model_path(model_id.split("@")[0]) if model_id.split("@")[0] else None
+    name = model_id.split("@")[0]
     try:
-        return model_attrs(path) if path is not None and model_ref(path) == model_id else None
+        attrs = model_attrs(store.model_path(name)) if name else None
     except CrustflowError:
         return None
+    return attrs if attrs is not None and model_id_of(attrs) == model_id else None
 
 
 def newest_model(store: CruiseStore) -> str | None:
